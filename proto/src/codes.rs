@@ -128,6 +128,10 @@ wire_enum! {
         /// barrier exactly like [`Op::Flush`] (samples of that stream up to `stream_seq` are
         /// applied before the sequence ends).
         EndSequence = 21 => "end-sequence",
+        /// A sequence id no sample of this memory has used (above every stored and open one,
+        /// and above every id this daemon handed out before), in `Response::seq_id`, so that
+        /// two demonstrations never share one by accident.
+        NewSequence = 22 => "new-sequence",
     }
 }
 
@@ -148,9 +152,13 @@ impl Op {
         match self {
             Op::Hello => OpScope::Any,
             Op::Status | Op::ListMemories | Op::CreateMemory | Op::DropMemory => OpScope::Control,
-            Op::Predict | Op::Write | Op::Stats | Op::Snapshot | Op::Flush | Op::EndSequence => {
-                OpScope::Memory
-            }
+            Op::Predict
+            | Op::Write
+            | Op::Stats
+            | Op::Snapshot
+            | Op::Flush
+            | Op::EndSequence
+            | Op::NewSequence => OpScope::Memory,
         }
     }
 
@@ -216,8 +224,15 @@ wire_enum! {
         StreamGap = 13 => "stream-gap",
         /// A bug in the daemon; the message says more.
         Internal = 14 => "internal",
-        /// A fixed limit is reached (e.g. [`MAX_MEMORIES`](crate::MAX_MEMORIES)).
+        /// A fixed limit is reached (e.g. [`MAX_MEMORIES`](crate::MAX_MEMORIES)), or a setting
+        /// lies above its documented maximum, or the daemon's memory budget would be exceeded.
         LimitReached = 15 => "limit-reached",
+        /// Stream samples arrived but were refused (bad values, wrong order, a sequence open
+        /// on another stream), found by [`Op::Flush`] or [`Op::EndSequence`]; the response's
+        /// `report` counts them and `message` gives the first reasons.
+        SamplesRefused = 16 => "samples-refused",
+        /// The memory is a read-only replica; writes go to its leader.
+        ReadOnly = 17 => "read-only",
     }
 }
 
@@ -246,6 +261,8 @@ impl ErrorCode {
             ErrorCode::StreamGap => "stream gap, samples missing",
             ErrorCode::Internal => "internal error",
             ErrorCode::LimitReached => "limit reached",
+            ErrorCode::SamplesRefused => "stream samples refused",
+            ErrorCode::ReadOnly => "read-only memory",
         }
     }
 }
@@ -327,6 +344,31 @@ wire_enum! {
 }
 
 wire_enum! {
+    /// What a prediction farther than the jump limit from its query does
+    /// (`WireMemorySpec::jump`; 0 means the default, [`JumpPolicy::Flag`]).
+    pub enum JumpPolicy {
+        /// Answer it, flagged (`PREDICTION_FLAG_JUMP`).
+        Flag = 1 => "flag",
+        /// Flag it and move the answer back to the limit along the predicted step.
+        Clamp = 2 => "clamp",
+        /// Flag it and answer no state.
+        Refuse = 3 => "refuse",
+    }
+}
+
+wire_enum! {
+    /// The health of one memory (`WireStats::state`, `Response::states`).
+    pub enum MemoryState {
+        /// Serving requests.
+        Serving = 1 => "serving",
+        /// Its storage failed: nothing more is acknowledged, every request is answered with
+        /// [`ErrorCode::StorageFailure`]; the daemon's other memories keep serving. A restart
+        /// recovers it from its files.
+        Failed = 2 => "failed",
+    }
+}
+
+wire_enum! {
     /// The daemon's life-cycle state (`WireInfo::state`).
     pub enum DaemonState {
         /// Serving requests.
@@ -353,6 +395,8 @@ display_by_name!(
     Fallback,
     Reallocation,
     Allocation,
+    JumpPolicy,
+    MemoryState,
     DaemonState
 );
 

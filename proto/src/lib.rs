@@ -17,13 +17,13 @@
 //!
 //! Every payload is `#[repr(C)]`, fixed size, 8-byte aligned, without implicit padding, in
 //! native byte order (little-endian on x86-64 and aarch64), with an explicit iceoryx2 type
-//! name `sdm::v1::<Type>`. The offsets, sizes, types and units of every field are listed in
+//! name `sdm::v2::<Type>`. The offsets, sizes, types and units of every field are listed in
 //! [`layout`] (the file `proto/LAYOUT.md`; a test checks it against the code), enough to
 //! mirror the types with C structs or Python `ctypes.Structure`.
 //!
 //! iceoryx2 only compares type name, size and alignment when a service is opened, not the
 //! fields. Two layers guard against a peer of another contract version:
-//! 1. the type names carry the version (`sdm::v1::…`): a peer whose names or sizes differ
+//! 1. the type names carry the version (`sdm::v2::…`): a peer whose names or sizes differ
 //!    cannot open the service at all (`IncompatibleRequestOrResponseType`);
 //! 2. every message starts with `version: u32` = [`CONTRACT_VERSION`]; a request of another
 //!    version that gets through (a hand-written mirror, a bug) is answered with
@@ -54,6 +54,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod answers;
 mod codes;
 #[doc = include_str!("../LAYOUT.md")]
 pub mod layout {}
@@ -61,23 +62,33 @@ mod messages;
 mod name;
 pub mod names;
 pub mod qos;
+mod spec;
 
+pub use answers::{
+    PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, REPORT_RANGES,
+    REPORT_REFUSED, WireInfo, WirePrediction, WireStats, WireStreamReport,
+};
 pub use codes::{
-    Allocation, DaemonState, ErrorCode, Fallback, Mode, Op, OpScope, ReadRule, Reallocation,
-    Storage, UnknownCode, decode_or_default,
+    Allocation, DaemonState, ErrorCode, Fallback, JumpPolicy, MemoryState, Mode, Op, OpScope,
+    ReadRule, Reallocation, Storage, UnknownCode, decode_or_default,
 };
 pub use messages::{
-    DAEMON_VERSION_CAPACITY, DEFAULT_JOINT_COUNT, FIELD_COUNT, MAX_JOINTS, MAX_MEMORIES, MAX_NAMES,
-    MESSAGE_CAPACITY, POSE_LEN, REQUEST_FLAG_NO_FALLBACK, REQUEST_FLAG_SKIP_MEAN_DISTANCE,
-    REQUEST_FLAGS_KNOWN, Refusal, Request, Response, STREAM_FLAG_END_OF_SEQUENCE,
-    STREAM_FLAGS_KNOWN, StreamSample, TooManyJoints, WireField, WireInfo, WireMemorySpec,
-    WirePrediction, WireState, WireStats, field, truncate_utf8,
+    DAEMON_VERSION_CAPACITY, DEFAULT_JOINT_COUNT, FIELD_COUNT, MAX_HISTORY, MAX_JOINTS,
+    MAX_MEMORIES, MAX_NAMES, MESSAGE_CAPACITY, POSE_LEN, REQUEST_FLAG_NO_FALLBACK,
+    REQUEST_FLAG_SKIP_MEAN_DISTANCE, REQUEST_FLAGS_KNOWN, Refusal, Request, Response,
+    STREAM_FLAG_END_OF_SEQUENCE, STREAM_FLAG_RESENT, STREAM_FLAGS_KNOWN, StreamSample,
+    TooManyJoints, WireState, truncate_utf8,
 };
 pub use name::{NAME_CAPACITY, NAME_MAX_LEN, NameError, WireName, validate_name};
+pub use spec::{
+    SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP,
+    SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY, SPEC_PRESENT_KNOWN, SPEC_RADIUS, SPEC_READ_GAIN,
+    SPEC_SEED, WireField, WireMemorySpec, field,
+};
 
 /// The version of this contract, carried as the first field of every message. Bump it (and
 /// the `sdm::vN::` type names) whenever a layout or a meaning changes.
-pub const CONTRACT_VERSION: u32 = 1;
+pub const CONTRACT_VERSION: u32 = 2;
 
 /// The common imports: every message type, code, name helper and constant a client or the
 /// daemon needs.
@@ -85,11 +96,15 @@ pub mod prelude {
     pub use crate::names::{self, MemoryServices, RpcServices};
     pub use crate::qos::{self, wake_id};
     pub use crate::{
-        Allocation, CONTRACT_VERSION, DaemonState, ErrorCode, FIELD_COUNT, Fallback, MAX_JOINTS,
-        MAX_MEMORIES, MAX_NAMES, MESSAGE_CAPACITY, Mode, NAME_MAX_LEN, NameError, Op, OpScope,
-        POSE_LEN, REQUEST_FLAG_NO_FALLBACK, REQUEST_FLAG_SKIP_MEAN_DISTANCE, ReadRule,
-        Reallocation, Refusal, Request, Response, STREAM_FLAG_END_OF_SEQUENCE, Storage,
-        StreamSample, UnknownCode, WireField, WireInfo, WireMemorySpec, WireName, WirePrediction,
-        WireState, WireStats, field,
+        Allocation, CONTRACT_VERSION, DaemonState, ErrorCode, FIELD_COUNT, Fallback, JumpPolicy,
+        MAX_HISTORY, MAX_JOINTS, MAX_MEMORIES, MAX_NAMES, MESSAGE_CAPACITY, MemoryState, Mode,
+        NAME_MAX_LEN, NameError, Op, OpScope, POSE_LEN, PREDICTION_FLAG_CLAMPED,
+        PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, REQUEST_FLAG_NO_FALLBACK,
+        REQUEST_FLAG_SKIP_MEAN_DISTANCE, ReadRule, Reallocation, Refusal, Request, Response,
+        SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP,
+        SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED,
+        STREAM_FLAG_END_OF_SEQUENCE, STREAM_FLAG_RESENT, Storage, StreamSample, UnknownCode,
+        WireField, WireInfo, WireMemorySpec, WireName, WirePrediction, WireState, WireStats,
+        WireStreamReport, field,
     };
 }

@@ -10,11 +10,10 @@ use std::fmt;
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::CONTRACT_VERSION;
-use crate::codes::{
-    Allocation, ErrorCode, Fallback, Mode, Op, ReadRule, Reallocation, Storage, UnknownCode,
-    decode_or_default,
-};
+use crate::answers::{WireInfo, WirePrediction, WireStats, WireStreamReport};
+use crate::codes::{ErrorCode, Op, UnknownCode};
 use crate::name::WireName;
+use crate::spec::{SPEC_PRESENT_KNOWN, WireMemorySpec};
 
 /// Joint slots in a [`WireState`] (`joints_deg`); `joint_count` says how many are used.
 pub const MAX_JOINTS: usize = 8;
@@ -26,7 +25,7 @@ pub const DEFAULT_JOINT_COUNT: u32 = 6;
 pub const POSE_LEN: usize = 6;
 
 /// Per-field quantisation settings in a [`WireMemorySpec`]: one per joint slot, then one per
-/// pose value (indices as in [`field`]).
+/// pose value (indices as in [`field`](crate::field)).
 pub const FIELD_COUNT: usize = MAX_JOINTS + POSE_LEN;
 
 /// Capacity of [`Response::message`] in bytes.
@@ -37,6 +36,10 @@ pub const DAEMON_VERSION_CAPACITY: usize = 16;
 
 /// Capacity of [`Response::names`].
 pub const MAX_NAMES: usize = 16;
+
+/// Earlier states a [`Request`] carries for a k-fold prediction (`Request::history`): with
+/// the query itself, enough for k ≤ 8 folds.
+pub const MAX_HISTORY: usize = 7;
 
 /// The most memories one daemon serves; creating more is refused with
 /// [`ErrorCode::LimitReached`]. Equal to [`MAX_NAMES`], so `ListMemories` is never truncated.
@@ -59,34 +62,13 @@ pub const REQUEST_FLAGS_KNOWN: u32 = REQUEST_FLAG_SKIP_MEAN_DISTANCE | REQUEST_F
 /// stream).
 pub const STREAM_FLAG_END_OF_SEQUENCE: u32 = 1 << 0;
 
+/// `StreamSample::flags` bit 1: the sample is sent again after a daemon restart; if the
+/// memory has applied it before (its sequence has already seen that index), the daemon drops
+/// it and counts a duplicate instead of writing it twice.
+pub const STREAM_FLAG_RESENT: u32 = 1 << 1;
+
 /// Every `StreamSample::flags` bit this contract version defines.
-pub const STREAM_FLAGS_KNOWN: u32 = STREAM_FLAG_END_OF_SEQUENCE;
-
-/// Indices into [`WireMemorySpec::fields`], and the fields' names.
-pub mod field {
-    use super::{FIELD_COUNT, MAX_JOINTS};
-
-    /// Index of joint `i` (0-based: joint j1 is `joint(0)`).
-    pub const fn joint(i: usize) -> usize {
-        i
-    }
-    /// Index of the TCP x position (m).
-    pub const X: usize = MAX_JOINTS;
-    /// Index of the TCP y position (m).
-    pub const Y: usize = MAX_JOINTS + 1;
-    /// Index of the TCP z position (m).
-    pub const Z: usize = MAX_JOINTS + 2;
-    /// Index of roll (degrees).
-    pub const ROLL: usize = MAX_JOINTS + 3;
-    /// Index of pitch (degrees).
-    pub const PITCH: usize = MAX_JOINTS + 4;
-    /// Index of yaw (degrees).
-    pub const YAW: usize = MAX_JOINTS + 5;
-    /// The name of each field, by index.
-    pub const NAMES: [&str; FIELD_COUNT] = [
-        "j1", "j2", "j3", "j4", "j5", "j6", "j7", "j8", "x", "y", "z", "roll", "pitch", "yaw",
-    ];
-}
+pub const STREAM_FLAGS_KNOWN: u32 = STREAM_FLAG_END_OF_SEQUENCE | STREAM_FLAG_RESENT;
 
 /// Returns the longest prefix of `text` that fits in `max_bytes` and ends on a UTF-8
 /// character boundary.
@@ -103,7 +85,7 @@ pub fn truncate_utf8(text: &str, max_bytes: usize) -> &str {
 
 /// Copies `text` (truncated at a char boundary) into `dst`, zeroes the rest, returns the
 /// stored length.
-fn store_text(dst: &mut [u8], text: &str) -> u32 {
+pub(crate) fn store_text(dst: &mut [u8], text: &str) -> u32 {
     let text = truncate_utf8(text, dst.len());
     dst.fill(0);
     dst[..text.len()].copy_from_slice(text.as_bytes());
@@ -112,7 +94,7 @@ fn store_text(dst: &mut [u8], text: &str) -> u32 {
 }
 
 /// Reads `len` bytes of `bytes` as UTF-8, clamping `len` and replacing invalid sequences.
-fn load_text(bytes: &[u8], len: u32) -> Cow<'_, str> {
+pub(crate) fn load_text(bytes: &[u8], len: u32) -> Cow<'_, str> {
     let len = usize::try_from(len).unwrap_or(usize::MAX).min(bytes.len());
     String::from_utf8_lossy(&bytes[..len])
 }
@@ -191,7 +173,7 @@ impl std::error::Error for TooManyJoints {}
 /// seq_id, i⟩.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::WireState")]
+#[type_name("sdm::v2::WireState")]
 pub struct WireState {
     /// Sequence (demonstration) id.
     pub seq_id: u32,
@@ -276,7 +258,7 @@ impl Default for WireState {
 /// as a gap.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::StreamSample")]
+#[type_name("sdm::v2::StreamSample")]
 pub struct StreamSample {
     /// [`CONTRACT_VERSION`].
     pub version: u32,
@@ -348,161 +330,13 @@ impl Default for StreamSample {
     }
 }
 
-/// Quantisation of one state field (24 bytes). All zeros means "use the default".
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::WireField")]
-pub struct WireField {
-    /// Smallest accepted value (degrees or metres, as the field).
-    pub min: f64,
-    /// Largest accepted value.
-    pub max: f64,
-    /// Quantisation step; levels = (max − min) / resolution.
-    pub resolution: f64,
-}
-
-impl WireField {
-    /// All zeros: the default for this field.
-    pub const fn zeroed() -> Self {
-        Self {
-            min: 0.0,
-            max: 0.0,
-            resolution: 0.0,
-        }
-    }
-
-    /// A field from `min` to `max` at `resolution`.
-    pub const fn new(min: f64, max: f64, resolution: f64) -> Self {
-        Self {
-            min,
-            max,
-            resolution,
-        }
-    }
-
-    /// `true` when every value is exactly +0.0 (the "use the default" marker).
-    pub fn is_default(&self) -> bool {
-        self.min.to_bits() == 0 && self.max.to_bits() == 0 && self.resolution.to_bits() == 0
-    }
-}
-
-impl Default for WireField {
-    fn default() -> Self {
-        Self::zeroed()
-    }
-}
-
-/// Settings of a memory (408 bytes): sent with [`Op::CreateMemory`], returned (effective,
-/// every default resolved) in [`WireStats::spec`].
-///
-/// In a request, 0 means "the daemon's default" for every field except `seed` (used as
-/// given). A zeroed spec is therefore a complete request for a default memory.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::WireMemorySpec")]
-pub struct WireMemorySpec {
-    /// [`Mode`] code; 0 = default (arithmetic).
-    pub mode: u32,
-    /// [`Storage`] code (binary and sum-code); 0 = default (single bit).
-    pub storage: u32,
-    /// [`ReadRule`] code; 0 = default (mean; majority in binary mode).
-    pub read: u32,
-    /// [`Fallback`] code; 0 = default (nearest).
-    pub fallback: u32,
-    /// [`Reallocation`] code; 0 = default (random).
-    pub reallocation: u32,
-    /// [`Allocation`] code; 0 = default (dynamic).
-    pub allocation: u32,
-    /// Most hard locations; 0 = default (10000).
-    pub capacity: u32,
-    /// A write whose neighbourhood has fewer locations allocates new ones; 0 = default.
-    pub min_active: u32,
-    /// k of a k-folded memory (j-step memories, j = 1..k); 0 = default (1, unfolded).
-    pub folds: u32,
-    /// Joints per state; 0 = default (6).
-    pub joint_count: u32,
-    /// Activation radius r (inclusive) in the mode's distance unit: degrees (Euclidean) for
-    /// arithmetic, bits (Hamming) for binary and sum-code; 0 = default.
-    pub radius: f64,
-    /// Arithmetic update rate α (Δh = α(x − h)); 0 = default (0.02).
-    pub learning_rate: f64,
-    /// Seed of the memory's RNG, used as given (0 is a valid seed).
-    pub seed: u64,
-    /// A write also allocates a location at its address when no location lies within this
-    /// distance (mode's unit); 0 = default (0: every new address gets a location); negative
-    /// = never (pure Ratitch & Precup `min_active` allocation).
-    pub novelty: f64,
-    /// Quantisation per field, indexed as in [`field`]: joints 0..8, then x, y, z, roll,
-    /// pitch, yaw; an all-zero field uses the default (joints ±185° at 0.1°).
-    pub fields: [WireField; FIELD_COUNT],
-}
-
-impl WireMemorySpec {
-    /// All zeros: the daemon's default memory.
-    pub const fn zeroed() -> Self {
-        Self {
-            mode: 0,
-            storage: 0,
-            read: 0,
-            fallback: 0,
-            reallocation: 0,
-            allocation: 0,
-            capacity: 0,
-            min_active: 0,
-            folds: 0,
-            joint_count: 0,
-            radius: 0.0,
-            learning_rate: 0.0,
-            seed: 0,
-            novelty: 0.0,
-            fields: [WireField::zeroed(); FIELD_COUNT],
-        }
-    }
-
-    /// `mode`, `None` for 0 (default).
-    pub fn mode(&self) -> Result<Option<Mode>, UnknownCode> {
-        decode_or_default(self.mode)
-    }
-
-    /// `storage`, `None` for 0 (default).
-    pub fn storage(&self) -> Result<Option<Storage>, UnknownCode> {
-        decode_or_default(self.storage)
-    }
-
-    /// `read`, `None` for 0 (default).
-    pub fn read_rule(&self) -> Result<Option<ReadRule>, UnknownCode> {
-        decode_or_default(self.read)
-    }
-
-    /// `fallback`, `None` for 0 (default).
-    pub fn fallback(&self) -> Result<Option<Fallback>, UnknownCode> {
-        decode_or_default(self.fallback)
-    }
-
-    /// `reallocation`, `None` for 0 (default).
-    pub fn reallocation(&self) -> Result<Option<Reallocation>, UnknownCode> {
-        decode_or_default(self.reallocation)
-    }
-
-    /// `allocation`, `None` for 0 (default).
-    pub fn allocation(&self) -> Result<Option<Allocation>, UnknownCode> {
-        decode_or_default(self.allocation)
-    }
-}
-
-impl Default for WireMemorySpec {
-    fn default() -> Self {
-        Self::zeroed()
-    }
-}
-
-/// A request (656 bytes) on `sdm/<memory>/rpc` or [`CONTROL`](crate::names::CONTROL).
+/// A request (1144 bytes) on `sdm/<memory>/rpc` or [`CONTROL`](crate::names::CONTROL).
 ///
 /// Which fields an operation reads is documented on [`Op`]; fields an operation does not
 /// read are ignored (send zeros), except `_reserved` fields, which must be zero.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::Request")]
+#[type_name("sdm::v2::Request")]
 pub struct Request {
     /// [`CONTRACT_VERSION`] of the sender; another value is answered with
     /// [`ErrorCode::VersionMismatch`].
@@ -516,8 +350,10 @@ pub struct Request {
     pub memory: WireName,
     /// `REQUEST_FLAG_*` bits (defined for [`Op::Predict`]); unknown bits are refused.
     pub flags: u32,
-    /// Padding; must be zero.
-    pub _reserved: u32,
+    /// How long the client waits for the answer, in ms (0: it does not say). A barrier
+    /// ([`Op::Flush`], [`Op::EndSequence`]) waiting for samples not yet arrived is answered
+    /// with [`ErrorCode::StreamGap`] once this much time has passed (at most 60 s).
+    pub timeout_ms: u32,
     /// [`Op::Flush`] / [`Op::EndSequence`]: the stream to wait for (0 = none).
     pub stream_id: u64,
     /// [`Op::Flush`] / [`Op::EndSequence`]: the last `stream_seq` of `stream_id` to wait for.
@@ -529,6 +365,15 @@ pub struct Request {
     /// [`Op::Predict`]: the query (its joints are the address); [`Op::Write`]: the state to
     /// write; [`Op::EndSequence`]: `seq_id` names the sequence.
     pub state: WireState,
+    /// [`Op::Predict`]: used entries of `history` (at most [`MAX_HISTORY`]).
+    pub history_len: u32,
+    /// Padding; must be zero.
+    pub _reserved: u32,
+    /// [`Op::Predict`] of a k-fold memory: the joints of the states before the query, most
+    /// recent first (`history[0]` is one step back), `state.joint_count` values each, the
+    /// rest zero. The daemon keeps no per-client state: the history travels with the request.
+    /// Fold j needs j − 1 of them; a fold without its history does not take part.
+    pub history: [[f64; MAX_JOINTS]; MAX_HISTORY],
     /// [`Op::CreateMemory`]: the new memory's settings.
     pub spec: WireMemorySpec,
 }
@@ -542,11 +387,14 @@ impl Request {
             request_id: 0,
             memory: WireName::EMPTY,
             flags: 0,
-            _reserved: 0,
+            timeout_ms: 0,
             stream_id: 0,
             stream_seq: 0,
             reply_listener: [0; 2],
             state: WireState::zeroed(),
+            history_len: 0,
+            _reserved: 0,
+            history: [[0.0; MAX_JOINTS]; MAX_HISTORY],
             spec: WireMemorySpec::zeroed(),
         }
     }
@@ -595,6 +443,33 @@ impl Request {
     pub const fn with_reply_listener(mut self, listener_id: u128) -> Self {
         self.reply_listener = [listener_id as u64, (listener_id >> 64) as u64];
         self
+    }
+
+    /// Sets `timeout_ms` (saturating at `u32::MAX` ms).
+    pub fn with_timeout(mut self, timeout: std::time::Duration) -> Self {
+        self.timeout_ms = u32::try_from(timeout.as_millis()).unwrap_or(u32::MAX);
+        self
+    }
+
+    /// Sets `history` and `history_len` from the joints of earlier states, most recent first
+    /// (at most [`MAX_HISTORY`] of them and [`MAX_JOINTS`] values each are taken).
+    pub fn with_history(mut self, history: &[&[f64]]) -> Self {
+        self.history = [[0.0; MAX_JOINTS]; MAX_HISTORY];
+        let n = history.len().min(MAX_HISTORY);
+        for (slot, joints) in self.history.iter_mut().zip(&history[..n]) {
+            let k = joints.len().min(MAX_JOINTS);
+            slot[..k].copy_from_slice(&joints[..k]);
+        }
+        self.history_len = n as u32;
+        self
+    }
+
+    /// The used history entries (`history_len` clamped to [`MAX_HISTORY`]).
+    pub fn history(&self) -> &[[f64; MAX_JOINTS]] {
+        let n = usize::try_from(self.history_len)
+            .unwrap_or(MAX_HISTORY)
+            .min(MAX_HISTORY);
+        &self.history[..n]
     }
 
     /// `reply_listener` as one `u128` (0 = no wake-up wanted).
@@ -660,6 +535,11 @@ impl Request {
             .with_stream(stream_id, stream_seq)
     }
 
+    /// [`Op::NewSequence`].
+    pub const fn new_sequence(request_id: u64, memory: WireName) -> Self {
+        Self::new(Op::NewSequence, request_id).with_memory(memory)
+    }
+
     /// [`Op::EndSequence`] of `seq_id` (no stream barrier; add one with
     /// [`with_stream`](Self::with_stream)).
     pub const fn end_sequence(request_id: u64, memory: WireName, seq_id: u32) -> Self {
@@ -693,6 +573,24 @@ impl Request {
         }
         check_reserved("_reserved", self._reserved)?;
         check_reserved("state._reserved", self.state._reserved)?;
+        if self.history_len as usize > MAX_HISTORY {
+            return Err(Refusal::new(
+                ErrorCode::InvalidRequest,
+                format!(
+                    "history_len {} exceeds the {MAX_HISTORY} states a request carries",
+                    self.history_len
+                ),
+            ));
+        }
+        if self.spec.present & !SPEC_PRESENT_KNOWN != 0 {
+            return Err(Refusal::new(
+                ErrorCode::InvalidRequest,
+                format!(
+                    "unknown spec.present bits {:#x}",
+                    self.spec.present & !SPEC_PRESENT_KNOWN
+                ),
+            ));
+        }
         if op.needs_memory_name() {
             self.memory
                 .as_str()
@@ -726,218 +624,14 @@ impl Default for Request {
     }
 }
 
-/// The answer to [`Op::Predict`] (176 bytes). Distances are in the memory's unit (degrees
-/// for arithmetic, bits for binary and sum-code); NaN where undefined.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::WirePrediction")]
-pub struct WirePrediction {
-    /// 1 when `state` holds a prediction, 0 when there is none (no neighbours and no
-    /// fallback).
-    pub has_state: u32,
-    /// 1 when the neighbourhood was empty and `state` is the nearest location's datum.
-    pub fell_back: u32,
-    /// |NB|: locations within the radius (distance ≤ r).
-    pub neighbours: u32,
-    /// Padding; zero.
-    pub _reserved: u32,
-    /// The predicted next state (zeroed when `has_state` is 0).
-    pub state: WireState,
-    /// Distance from the query to the closest location; NaN for an empty memory.
-    pub nearest: f64,
-    /// Distance to the second closest location; NaN with fewer than two locations.
-    pub second_nearest: f64,
-    /// Average distance to all locations; NaN for an empty memory or when
-    /// [`REQUEST_FLAG_SKIP_MEAN_DISTANCE`] was set.
-    pub mean_distance: f64,
-    /// Time spent in the engine, in nanoseconds.
-    pub engine_ns: u64,
-}
-
-impl WirePrediction {
-    /// All zeros (no state).
-    pub const fn zeroed() -> Self {
-        Self {
-            has_state: 0,
-            fell_back: 0,
-            neighbours: 0,
-            _reserved: 0,
-            state: WireState::zeroed(),
-            nearest: 0.0,
-            second_nearest: 0.0,
-            mean_distance: 0.0,
-            engine_ns: 0,
-        }
-    }
-
-    /// The predicted state, if any.
-    pub fn state(&self) -> Option<&WireState> {
-        (self.has_state != 0).then_some(&self.state)
-    }
-}
-
-impl Default for WirePrediction {
-    fn default() -> Self {
-        Self::zeroed()
-    }
-}
-
-/// Statistics of one memory (544 bytes), for [`Op::Stats`] and [`Op::Snapshot`].
+/// A response (2504 bytes): exactly one per request.
 ///
-/// Log sequence numbers (`applied_seq`, `durable_seq`, `snapshot_seq`) number every operation
-/// the memory logged — each state it accepted (from the stream or from [`Op::Write`]) and each
-/// end of a sequence — 1, 2, 3, …; 0 means none.
+/// `status` says how to read the rest: on an error `message` is meaningful (and `report` for
+/// a stream's flush); on success the part named by the op ([`Op`] docs) is filled and the
+/// others are zero.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::WireStats")]
-pub struct WireStats {
-    /// Hard locations in use.
-    pub locations: u64,
-    /// Most hard locations.
-    pub capacity: u64,
-    /// Writes (state pairs) applied to the memory.
-    pub writes: u64,
-    /// Predictions answered.
-    pub predictions: u64,
-    /// Stream samples received.
-    pub stream_samples: u64,
-    /// Gaps detected in streams (each a run of missing `stream_seq`s).
-    pub stream_gaps: u64,
-    /// Stream samples missing in all gaps together.
-    pub stream_lost: u64,
-    /// Requests and samples refused with an error.
-    pub errors_refused: u64,
-    /// Write-ahead log records since the last snapshot.
-    pub wal_records: u64,
-    /// Log sequence number of the last applied operation.
-    pub applied_seq: u64,
-    /// Log sequence number of the last durable operation (in the write-ahead log, synced).
-    pub durable_seq: u64,
-    /// Log sequence number covered by the latest snapshot; 0 = no snapshot.
-    pub snapshot_seq: u64,
-    /// When the latest snapshot was written, ms since the Unix epoch; 0 = never.
-    pub snapshot_unix_ms: u64,
-    /// Time since the memory was loaded or created, in ms.
-    pub uptime_ms: u64,
-    /// Approximate memory used by the locations, in bytes.
-    pub memory_bytes: u64,
-    /// Bits of an address (binary and sum-code, e.g. 22200); 0 for arithmetic.
-    pub address_bits: u32,
-    /// Streams (stream ids) seen since the memory was loaded.
-    pub streams: u32,
-    /// Client ports connected to this memory's rpc service.
-    pub clients: u32,
-    /// Publishers connected to this memory's stream.
-    pub publishers: u32,
-    /// The effective settings, every default resolved.
-    pub spec: WireMemorySpec,
-}
-
-impl WireStats {
-    /// All zeros.
-    pub const fn zeroed() -> Self {
-        Self {
-            locations: 0,
-            capacity: 0,
-            writes: 0,
-            predictions: 0,
-            stream_samples: 0,
-            stream_gaps: 0,
-            stream_lost: 0,
-            errors_refused: 0,
-            wal_records: 0,
-            applied_seq: 0,
-            durable_seq: 0,
-            snapshot_seq: 0,
-            snapshot_unix_ms: 0,
-            uptime_ms: 0,
-            memory_bytes: 0,
-            address_bits: 0,
-            streams: 0,
-            clients: 0,
-            publishers: 0,
-            spec: WireMemorySpec::zeroed(),
-        }
-    }
-}
-
-impl Default for WireStats {
-    fn default() -> Self {
-        Self::zeroed()
-    }
-}
-
-/// Daemon information (72 bytes), for [`Op::Hello`] and [`Op::Status`].
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::WireInfo")]
-pub struct WireInfo {
-    /// Used bytes of `daemon_version`.
-    pub daemon_version_len: u32,
-    /// The daemon's process id.
-    pub pid: u32,
-    /// The daemon's package version, UTF-8 (e.g. `0.1.0`), zero padded.
-    pub daemon_version: [u8; DAEMON_VERSION_CAPACITY],
-    /// Memories served.
-    pub memories: u32,
-    /// Most memories this daemon serves ([`MAX_MEMORIES`] or fewer).
-    pub max_memories: u32,
-    /// Time since the daemon started, in ms.
-    pub uptime_ms: u64,
-    /// When the daemon started, ms since the Unix epoch.
-    pub started_unix_ms: u64,
-    /// Requests answered (all services, all outcomes).
-    pub requests: u64,
-    /// Requests and samples refused with an error (all memories).
-    pub errors_refused: u64,
-    /// Client ports connected (control and all memories).
-    pub clients: u32,
-    /// [`DaemonState`](crate::DaemonState) code.
-    pub state: u32,
-}
-
-impl WireInfo {
-    /// All zeros.
-    pub const fn zeroed() -> Self {
-        Self {
-            daemon_version_len: 0,
-            pid: 0,
-            daemon_version: [0; DAEMON_VERSION_CAPACITY],
-            memories: 0,
-            max_memories: 0,
-            uptime_ms: 0,
-            started_unix_ms: 0,
-            requests: 0,
-            errors_refused: 0,
-            clients: 0,
-            state: 0,
-        }
-    }
-
-    /// Stores `version` (truncated at a char boundary to 16 bytes).
-    pub fn set_daemon_version(&mut self, version: &str) {
-        self.daemon_version_len = store_text(&mut self.daemon_version, version);
-    }
-
-    /// The daemon version (invalid UTF-8 replaced, a garbage length clamped).
-    pub fn daemon_version_str(&self) -> Cow<'_, str> {
-        load_text(&self.daemon_version, self.daemon_version_len)
-    }
-}
-
-impl Default for WireInfo {
-    fn default() -> Self {
-        Self::zeroed()
-    }
-}
-
-/// A response (2088 bytes): exactly one per request.
-///
-/// `status` says how to read the rest: on an error only `message` is meaningful; on success
-/// the part named by the op ([`Op`] docs) is filled and the others are zero.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v1::Response")]
+#[type_name("sdm::v2::Response")]
 pub struct Response {
     /// The responder's [`CONTRACT_VERSION`] (also on [`ErrorCode::VersionMismatch`], so the
     /// client learns which version the daemon speaks).
@@ -960,12 +654,18 @@ pub struct Response {
     pub stats: WireStats,
     /// [`Op::Hello`], [`Op::Status`]: the daemon.
     pub info: WireInfo,
-    /// [`Op::ListMemories`]: used entries of `names`.
+    /// [`Op::Flush`], [`Op::EndSequence`] with a stream barrier (success and
+    /// [`ErrorCode::StreamGap`] / [`ErrorCode::SamplesRefused`]): what became of the stream's
+    /// samples.
+    pub report: WireStreamReport,
+    /// [`Op::ListMemories`]: used entries of `names` and `states`.
     pub names_count: u32,
-    /// Padding; zero.
-    pub _reserved: u32,
+    /// [`Op::NewSequence`]: the fresh sequence id.
+    pub seq_id: u32,
     /// [`Op::ListMemories`]: the memories' names (first `names_count`).
     pub names: [WireName; MAX_NAMES],
+    /// [`Op::ListMemories`]: each memory's [`MemoryState`](crate::MemoryState) code.
+    pub states: [u32; MAX_NAMES],
 }
 
 impl Response {
@@ -981,9 +681,11 @@ impl Response {
             prediction: WirePrediction::zeroed(),
             stats: WireStats::zeroed(),
             info: WireInfo::zeroed(),
+            report: WireStreamReport::zeroed(),
             names_count: 0,
-            _reserved: 0,
+            seq_id: 0,
             names: [WireName::EMPTY; MAX_NAMES],
+            states: [0; MAX_NAMES],
         }
     }
 

@@ -5,8 +5,8 @@
 
 use sdm_proto::prelude::*;
 use sdm_proto::{
-    DaemonState, NAME_CAPACITY, REQUEST_FLAGS_KNOWN, UnknownCode, decode_or_default, truncate_utf8,
-    validate_name,
+    DaemonState, NAME_CAPACITY, REQUEST_FLAGS_KNOWN, SPEC_PRESENT_KNOWN, UnknownCode,
+    decode_or_default, truncate_utf8, validate_name,
 };
 
 /// Round trip of every variant, and refusal of every other value in a range well past the
@@ -51,6 +51,8 @@ fn every_try_from_round_trips_and_refuses_unknown_values() {
     check_codes(Reallocation::ALL, "Reallocation");
     check_codes(Allocation::ALL, "Allocation");
     check_codes(DaemonState::ALL, "DaemonState");
+    check_codes(JumpPolicy::ALL, "JumpPolicy");
+    check_codes(MemoryState::ALL, "MemoryState");
 }
 
 #[test]
@@ -70,10 +72,25 @@ fn documented_code_values() {
             (19, "snapshot"),
             (20, "flush"),
             (21, "end-sequence"),
+            (22, "new-sequence"),
         ]
     );
     let errors: Vec<u32> = ErrorCode::ALL.iter().map(|e| e.code()).collect();
-    assert_eq!(errors, (0..=15).collect::<Vec<_>>());
+    assert_eq!(errors, (0..=17).collect::<Vec<_>>());
+    assert_eq!(ErrorCode::SamplesRefused.code(), 16);
+    assert_eq!(ErrorCode::ReadOnly.code(), 17);
+    assert_eq!(JumpPolicy::Flag.code(), 1);
+    assert_eq!(JumpPolicy::Clamp.code(), 2);
+    assert_eq!(JumpPolicy::Refuse.code(), 3);
+    assert_eq!(MemoryState::Serving.code(), 1);
+    assert_eq!(MemoryState::Failed.code(), 2);
+    assert_eq!(STREAM_FLAG_RESENT, 2);
+    assert_eq!(PREDICTION_FLAG_JUMP, 1);
+    assert_eq!(PREDICTION_FLAG_CLAMPED, 2);
+    assert_eq!(PREDICTION_FLAG_REFUSED, 4);
+    assert_eq!(SPEC_RADIUS, 1);
+    assert_eq!(SPEC_JOINT_COUNT, 0x400);
+    assert_eq!(SPEC_PRESENT_KNOWN, 0x7ff);
     assert_eq!(ErrorCode::Ok.code(), 0);
     assert_eq!(ErrorCode::VersionMismatch.code(), 1);
     assert_eq!(ErrorCode::StreamGap.code(), 13);
@@ -419,9 +436,24 @@ fn request_builders_and_envelope() {
     let good = Request::predict(5, arm, state);
     assert_eq!(refuse(Request::zeroed()), ErrorCode::VersionMismatch);
     assert_eq!(
-        refuse(Request { version: 2, ..good }),
-        ErrorCode::VersionMismatch
+        refuse(Request { version: 1, ..good }),
+        ErrorCode::VersionMismatch,
+        "a version-1 request is refused with the version code"
     );
+    assert_eq!(
+        refuse(Request {
+            history_len: 8,
+            ..good
+        }),
+        ErrorCode::InvalidRequest
+    );
+    let mut unknown_present = good;
+    unknown_present.spec.present = 1 << 11;
+    assert_eq!(refuse(unknown_present), ErrorCode::InvalidRequest);
+    let with_history = good.with_history(&[&[1.0; 6], &[2.0; 6]]);
+    assert_eq!(with_history.history_len, 2);
+    assert_eq!(with_history.history()[1][..6], [2.0; 6]);
+    assert_eq!(with_history.validate_envelope(), Ok(Op::Predict));
     assert_eq!(refuse(Request { op: 0, ..good }), ErrorCode::InvalidRequest);
     assert_eq!(
         refuse(Request { op: 99, ..good }),
@@ -486,7 +518,7 @@ fn stream_sample_envelope() {
         ErrorCode::VersionMismatch
     );
     assert_eq!(
-        code(StreamSample { flags: 2, ..s }),
+        code(StreamSample { flags: 4, ..s }),
         ErrorCode::InvalidRequest
     );
     assert_eq!(

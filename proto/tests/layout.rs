@@ -8,7 +8,7 @@ use core::mem::{align_of, offset_of, size_of, size_of_val};
 
 use sdm_proto::{
     Request, Response, StreamSample, WireField, WireInfo, WireMemorySpec, WireName, WirePrediction,
-    WireState, WireStats,
+    WireState, WireStats, WireStreamReport,
 };
 
 const LAYOUT_MD: &str = include_str!("../LAYOUT.md");
@@ -103,6 +103,8 @@ fn code_layouts() -> Vec<StructLayout> {
             fallback,
             reallocation,
             allocation,
+            jump,
+            present,
             capacity,
             min_active,
             folds,
@@ -111,6 +113,9 @@ fn code_layouts() -> Vec<StructLayout> {
             learning_rate,
             seed,
             novelty,
+            read_gain,
+            min_step,
+            max_step,
             fields,
         }),
         layout!(Request {
@@ -119,23 +124,28 @@ fn code_layouts() -> Vec<StructLayout> {
             request_id,
             memory,
             flags,
-            _reserved,
+            timeout_ms,
             stream_id,
             stream_seq,
             reply_listener,
             state,
+            history_len,
+            _reserved,
+            history,
             spec,
         }),
         layout!(WirePrediction {
             has_state,
             fell_back,
             neighbours,
-            _reserved,
+            flags,
             state,
             nearest,
             second_nearest,
             mean_distance,
             engine_ns,
+            step,
+            max_step,
         }),
         layout!(WireStats {
             locations,
@@ -157,6 +167,13 @@ fn code_layouts() -> Vec<StructLayout> {
             streams,
             clients,
             publishers,
+            state,
+            _reserved,
+            merged,
+            duplicates,
+            stream_refused,
+            snapshot_failures,
+            max_step_limit,
             spec,
         }),
         layout!(WireInfo {
@@ -171,6 +188,20 @@ fn code_layouts() -> Vec<StructLayout> {
             errors_refused,
             clients,
             state,
+            memories_failed,
+            _reserved,
+            budget_bytes,
+            committed_bytes,
+        }),
+        layout!(WireStreamReport {
+            stream_id,
+            missing,
+            refused,
+            applied,
+            ranges_count,
+            refused_count,
+            ranges,
+            refused_seqs,
         }),
         layout!(Response {
             version,
@@ -182,9 +213,11 @@ fn code_layouts() -> Vec<StructLayout> {
             prediction,
             stats,
             info,
+            report,
             names_count,
-            _reserved,
+            seq_id,
             names,
+            states,
         }),
     ]
 }
@@ -251,12 +284,13 @@ fn sizes_and_alignment() {
     assert_eq!(size_of::<WireState>(), 128);
     assert_eq!(size_of::<StreamSample>(), 152);
     assert_eq!(size_of::<WireField>(), 24);
-    assert_eq!(size_of::<WireMemorySpec>(), 408);
-    assert_eq!(size_of::<Request>(), 656);
-    assert_eq!(size_of::<WirePrediction>(), 176);
-    assert_eq!(size_of::<WireStats>(), 544);
-    assert_eq!(size_of::<WireInfo>(), 72);
-    assert_eq!(size_of::<Response>(), 2088);
+    assert_eq!(size_of::<WireMemorySpec>(), 440);
+    assert_eq!(size_of::<Request>(), 1144);
+    assert_eq!(size_of::<WirePrediction>(), 192);
+    assert_eq!(size_of::<WireStats>(), 624);
+    assert_eq!(size_of::<WireInfo>(), 96);
+    assert_eq!(size_of::<WireStreamReport>(), 232);
+    assert_eq!(size_of::<Response>(), 2504);
     assert_eq!(align_of::<WireName>(), 4);
     for a in [
         align_of::<WireState>(),
