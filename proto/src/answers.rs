@@ -279,7 +279,7 @@ pub const REPORT_RANGES: usize = 8;
 /// Refused sample numbers a [`WireStreamReport`] lists at most.
 pub const REPORT_REFUSED: usize = 8;
 
-/// What became of a stream's samples (232 bytes): in the answer to
+/// What became of a stream's samples (240 bytes): in the answer to
 /// [`Op::Flush`](crate::Op::Flush) and [`Op::EndSequence`](crate::Op::EndSequence) with a
 /// stream barrier. Counts what happened since the previous report of the same stream (each
 /// event is reported once); the first reasons of refusals are in `Response::message`.
@@ -289,6 +289,10 @@ pub const REPORT_REFUSED: usize = 8;
 pub struct WireStreamReport {
     /// The stream this report is about.
     pub stream_id: u64,
+    /// The first `stream_seq` of this stream that this daemon process received (after a
+    /// daemon restart, a client that finds it above its first unconfirmed sample knows that
+    /// the samples in between went to the daemon that stopped, and sends them again).
+    pub first_seq: u64,
     /// Samples of the stream that never arrived (in all gaps).
     pub missing: u64,
     /// Samples that arrived and were refused.
@@ -310,6 +314,7 @@ impl WireStreamReport {
     pub const fn zeroed() -> Self {
         Self {
             stream_id: 0,
+            first_seq: 0,
             missing: 0,
             refused: 0,
             applied: 0,

@@ -195,6 +195,7 @@ fn code_layouts() -> Vec<StructLayout> {
         }),
         layout!(WireStreamReport {
             stream_id,
+            first_seq,
             missing,
             refused,
             applied,
@@ -289,8 +290,8 @@ fn sizes_and_alignment() {
     assert_eq!(size_of::<WirePrediction>(), 192);
     assert_eq!(size_of::<WireStats>(), 624);
     assert_eq!(size_of::<WireInfo>(), 96);
-    assert_eq!(size_of::<WireStreamReport>(), 232);
-    assert_eq!(size_of::<Response>(), 2504);
+    assert_eq!(size_of::<WireStreamReport>(), 240);
+    assert_eq!(size_of::<Response>(), 2512);
     assert_eq!(align_of::<WireName>(), 4);
     for a in [
         align_of::<WireState>(),

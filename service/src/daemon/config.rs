@@ -7,8 +7,8 @@ use clap::{Parser, ValueEnum};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::{
-    ConfigError, Fallback, FieldRange, MemoryConfig, MemoryConfigBuilder, Mode, Read, Reallocation,
-    Storage,
+    ConfigError, Fallback, FieldRange, JumpPolicy, MemoryConfig, MemoryConfigBuilder, Mode, Read,
+    Reallocation, Storage,
 };
 
 /// How the daemon waits for work.
@@ -131,6 +131,21 @@ pub struct MemorySpec {
     /// Seed of the memory's RNG.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
+    /// k of a k-fold memory (1..=8).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub folds: Option<u32>,
+    /// κ of the read p = mean(d) + κ·(q − mean(a)); 0 is the paper's read.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub read_gain: Option<f64>,
+    /// Stream conditioning step (degrees in arithmetic mode, quantisation levels otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_step: Option<f64>,
+    /// Jump limit in the same unit as `min_step`; absent: derived from the data.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_step: Option<f64>,
+    /// `flag`, `clamp` or `refuse`: what a jump does.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jump: Option<JumpPolicy>,
     /// Quantisation overrides.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fields: Option<FieldsSpec>,
@@ -158,6 +173,11 @@ impl MemorySpec {
             read: Some(config.read),
             fallback: Some(config.fallback),
             seed: Some(config.seed),
+            folds: Some(config.folds),
+            read_gain: Some(config.read_gain),
+            min_step: Some(config.min_step),
+            max_step: config.max_step,
+            jump: Some(config.jump),
             fields: Some(FieldsSpec {
                 joints: Some(f[0]),
                 x: Some(f[6]),
@@ -198,6 +218,13 @@ impl MemorySpec {
         b = set(b, self.read, MemoryConfigBuilder::read);
         b = set(b, self.fallback, MemoryConfigBuilder::fallback);
         b = set(b, self.seed, MemoryConfigBuilder::seed);
+        b = set(b, self.folds, MemoryConfigBuilder::folds);
+        b = set(b, self.read_gain, MemoryConfigBuilder::read_gain);
+        b = set(b, self.min_step, MemoryConfigBuilder::min_step);
+        if let Some(m) = self.max_step {
+            b = b.max_step(Some(m));
+        }
+        b = set(b, self.jump, MemoryConfigBuilder::jump);
         let mut config = b.build()?;
         if let Some(f) = &self.fields {
             if let Some(j) = f.joints {
@@ -232,6 +259,9 @@ pub struct DaemonConfig {
     pub log_filter: String,
     /// Durability settings.
     pub durability: DurabilityConfig,
+    /// How long a stopping daemon keeps answering new requests with `shutting-down`
+    /// (0..=10000 ms), so that clients learn at once rather than at their timeout.
+    pub shutdown_grace_ms: u64,
     /// Memories to host; when none is configured, the daemon hosts the default `arm`.
     #[serde(rename = "memory")]
     pub memories: Vec<MemorySpec>,
@@ -245,6 +275,7 @@ impl Default for DaemonConfig {
             poll: Poll::Blocking,
             log_filter: "info".to_owned(),
             durability: DurabilityConfig::default(),
+            shutdown_grace_ms: 100,
             memories: Vec::new(),
         }
     }
@@ -264,7 +295,9 @@ Config file: --config, else $XDG_CONFIG_HOME/sdmd/sdmd.toml, else /etc/sdmd/sdmd
 \n\
 Signals: SIGTERM/SIGINT stop cleanly (exit 0); SIGHUP reloads the configuration.\n\
 \n\
-Exit status:\n  0  stopped cleanly\n  1  a runtime failure (IPC, storage write or fsync)\n  2  bad usage or an invalid configuration\n  3  stored data refused (corruption, or a configuration that conflicts with it)"
+Exit status:\n  0  stopped cleanly\n  1  a failure a retry may cure (IPC, a full disk, a read-only or unreadable data directory)\n  2  bad usage or an invalid configuration\n  3  stored data refused (corruption, missing log records, or a configuration that conflicts with it)\n  4  another sdmd holds the data directory or serves the domain\n\n\
+A storage failure while running fails only the memory it happened to (its requests are answered\n\
+storage-failure, `sdmctl status` shows it); the daemon and its other memories keep serving."
 )]
 pub struct Cli {
     /// The configuration file (TOML).
@@ -291,6 +324,9 @@ pub struct Cli {
     /// Snapshot every memory at least this often (0 = only on demand or count).
     #[arg(long, env = "SDMD_SNAPSHOT_INTERVAL_S", value_name = "SECONDS")]
     pub snapshot_interval_s: Option<u64>,
+    /// How long a stopping daemon answers new requests with `shutting-down`.
+    #[arg(long, env = "SDMD_SHUTDOWN_GRACE_MS", value_name = "MS")]
+    pub shutdown_grace_ms: Option<u64>,
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -385,6 +421,9 @@ pub fn load(cli: &Cli) -> Result<DaemonConfig, LoadError> {
     if let Some(s) = cli.snapshot_interval_s {
         config.durability.snapshot_interval_s = s;
     }
+    if let Some(g) = cli.shutdown_grace_ms {
+        config.shutdown_grace_ms = g;
+    }
     if config.memories.is_empty() {
         config.memories.push(MemorySpec::default_arm());
     }
@@ -403,6 +442,12 @@ pub fn validate(config: &DaemonConfig) -> Result<(), LoadError> {
         return Err(LoadError::Invalid(format!(
             "domain {:?}: use 1 to 32 of A-Z a-z 0-9 _ -",
             config.domain
+        )));
+    }
+    if config.shutdown_grace_ms > 10_000 {
+        return Err(LoadError::Invalid(format!(
+            "shutdown_grace_ms must lie in 0..=10000, got {}",
+            config.shutdown_grace_ms
         )));
     }
     if config.durability.fsync == FsyncMode::Batch && config.durability.batch_window_ms == 0 {

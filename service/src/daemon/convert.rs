@@ -1,13 +1,16 @@
 //! Translation between the wire contract (`sdm_proto`) and the engine.
 
 use sdm_proto::{
-    DEFAULT_JOINT_COUNT, ErrorCode, MAX_JOINTS, Refusal, WireField, WireMemorySpec, WirePrediction,
-    WireState, field,
+    DEFAULT_JOINT_COUNT, ErrorCode, MAX_JOINTS, PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP,
+    PREDICTION_FLAG_REFUSED, Refusal, Request, SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT,
+    SPEC_LEARNING_RATE, SPEC_MAX_STEP, SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY,
+    SPEC_PRESENT_KNOWN, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED, WireField, WireMemorySpec,
+    WirePrediction, WireState, field,
 };
 
 use crate::engine::{
-    Fallback, FieldRange, JOINTS, MemoryConfig, Mode, PredictError, Prediction, Read, Reallocation,
-    State, Storage, ValueError, WriteError,
+    ConfigError, Fallback, FieldRange, JOINTS, JumpPolicy, MemoryConfig, Mode, PredictError,
+    Prediction, Read, Reallocation, State, Storage, ValueError, WriteError,
 };
 
 fn refusal(code: ErrorCode, message: impl Into<String>) -> Refusal {
@@ -42,14 +45,46 @@ pub(crate) fn joints_from_wire(w: &WireState) -> Result<[f64; JOINTS], Refusal> 
     Ok(joints)
 }
 
+/// The query and the history of a predict: the current joints first, then the earlier
+/// states, most recent first, each with the query's joint count.
+pub(crate) fn history_from_wire(r: &Request) -> Result<Vec<[f64; JOINTS]>, Refusal> {
+    let current = joints_from_wire(&r.state)?;
+    let mut out = Vec::with_capacity(1 + r.history().len());
+    out.push(current);
+    for (k, h) in r.history().iter().enumerate() {
+        let mut joints = [0.0; JOINTS];
+        joints.copy_from_slice(&h[..JOINTS]);
+        if h[JOINTS..].iter().any(|&v| v != 0.0) {
+            return Err(refusal(
+                ErrorCode::WrongDimension,
+                format!("history[{k}] has values past joint {JOINTS}"),
+            ));
+        }
+        out.push(joints);
+    }
+    Ok(out)
+}
+
 /// An engine state on the wire.
 pub(crate) fn state_to_wire(s: &State) -> WireState {
     WireState::six(s.seq_id, s.index, s.joints, s.pose)
 }
 
-/// A prediction on the wire; undefined distances are NaN.
-pub(crate) fn prediction_to_wire(p: &Prediction) -> WirePrediction {
+/// A prediction on the wire; undefined distances are NaN. `limit` is the jump limit in force.
+pub(crate) fn prediction_to_wire(p: &Prediction, limit: Option<f64>) -> WirePrediction {
     let mut w = WirePrediction::zeroed();
+    w.step = f64::NAN;
+    w.max_step = limit.unwrap_or(f64::NAN);
+    if let Some(jump) = &p.jump {
+        w.flags |= PREDICTION_FLAG_JUMP;
+        w.step = jump.step;
+        w.max_step = jump.limit;
+        w.flags |= match jump.action {
+            JumpPolicy::Flag => 0,
+            JumpPolicy::Clamp => PREDICTION_FLAG_CLAMPED,
+            JumpPolicy::Refuse => PREDICTION_FLAG_REFUSED,
+        };
+    }
     if let Some(s) = &p.state {
         w.has_state = 1;
         w.state = state_to_wire(s);
@@ -135,14 +170,22 @@ pub(crate) fn config_to_spec(c: &MemoryConfig) -> WireMemorySpec {
     }
     .code();
     s.allocation = sdm_proto::Allocation::Dynamic.code();
+    s.jump = jump_to_wire(c.jump).code();
+    s.present = SPEC_PRESENT_KNOWN & !SPEC_MAX_STEP;
     s.capacity = c.capacity;
     s.min_active = c.min_active;
-    s.folds = 1;
+    s.folds = c.folds;
     s.joint_count = DEFAULT_JOINT_COUNT;
     s.radius = c.radius;
     s.learning_rate = c.learning_rate;
     s.seed = c.seed;
     s.novelty = c.novelty.unwrap_or(-1.0);
+    s.read_gain = c.read_gain;
+    s.min_step = c.min_step;
+    if let Some(m) = c.max_step {
+        s.present |= SPEC_MAX_STEP;
+        s.max_step = m;
+    }
     for j in 0..JOINTS {
         s.fields[field::joint(j)] = field_to_wire(&c.fields[j]);
     }
@@ -166,22 +209,21 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
             "fixed allocation (Kanerva's random set) is available in the engine library, not for arm memories",
         ));
     }
-    if s.folds > 1 {
+    if s.present & !SPEC_PRESENT_KNOWN != 0 {
         return Err(refusal(
             ErrorCode::InvalidRequest,
-            format!("k-folded memories (folds = {}) are not supported", s.folds),
+            format!("unknown spec.present bits {:#x}", s.present & !SPEC_PRESENT_KNOWN),
         ));
     }
-    if s.joint_count != 0 && s.joint_count != DEFAULT_JOINT_COUNT {
+    if let Some(n) = s.get(SPEC_JOINT_COUNT, s.joint_count)
+        && n != DEFAULT_JOINT_COUNT
+    {
         return Err(refusal(
             ErrorCode::WrongDimension,
-            format!(
-                "memories have {JOINTS} joints, the spec asks for {}",
-                s.joint_count
-            ),
+            format!("memories have {JOINTS} joints, the spec asks for {n}"),
         ));
     }
-    let mut b = MemoryConfig::builder(mode).seed(s.seed);
+    let mut b = MemoryConfig::builder(mode);
     if let Some(st) = s.storage().map_err(|e| unknown_code("storage", e))? {
         b = b.storage(match st {
             sdm_proto::Storage::SingleBit => Storage::SingleBit,
@@ -210,36 +252,64 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
         });
     }
     let numbers = [
-        ("radius", s.radius),
-        ("learning_rate", s.learning_rate),
-        ("novelty", s.novelty),
+        ("radius", SPEC_RADIUS, s.radius),
+        ("learning_rate", SPEC_LEARNING_RATE, s.learning_rate),
+        ("novelty", SPEC_NOVELTY, s.novelty),
+        ("read_gain", SPEC_READ_GAIN, s.read_gain),
+        ("min_step", SPEC_MIN_STEP, s.min_step),
+        ("max_step", SPEC_MAX_STEP, s.max_step),
     ];
-    if let Some((name, v)) = numbers.iter().find(|(_, v)| !v.is_finite()) {
+    if let Some((name, _, v)) = numbers
+        .iter()
+        .find(|(_, bit, v)| s.has(*bit) && !v.is_finite())
+    {
         return Err(refusal(
             ErrorCode::InvalidNumber,
             format!("{name} is not a finite number ({v})"),
         ));
     }
-    if s.capacity != 0 {
-        b = b.capacity(s.capacity);
+    if let Some(j) = s.jump_policy().map_err(|e| unknown_code("jump", e))? {
+        b = b.jump(jump_from_wire(j));
     }
-    if s.min_active != 0 {
-        b = b.min_active(s.min_active);
+    if let Some(v) = s.get(SPEC_SEED, s.seed) {
+        b = b.seed(v);
     }
-    if s.radius != 0.0 {
-        b = b.radius(s.radius);
+    if let Some(v) = s.get(SPEC_CAPACITY, s.capacity) {
+        b = b.capacity(v);
     }
-    if s.learning_rate != 0.0 {
-        b = b.learning_rate(s.learning_rate);
+    if let Some(v) = s.get(SPEC_MIN_ACTIVE, s.min_active) {
+        b = b.min_active(v);
     }
-    if s.novelty < 0.0 {
-        b = b.novelty(None);
-    } else if s.novelty > 0.0 {
-        b = b.novelty(Some(s.novelty));
+    if let Some(v) = s.get(SPEC_FOLDS, s.folds) {
+        b = b.folds(v);
     }
-    let mut config = b
-        .build()
-        .map_err(|e| refusal(ErrorCode::InvalidRequest, e.to_string()))?;
+    if let Some(v) = s.get(SPEC_RADIUS, s.radius) {
+        b = b.radius(v);
+    }
+    if let Some(v) = s.get(SPEC_LEARNING_RATE, s.learning_rate) {
+        b = b.learning_rate(v);
+    }
+    if let Some(v) = s.get(SPEC_NOVELTY, s.novelty) {
+        b = b.novelty((v >= 0.0).then_some(v));
+    }
+    if let Some(v) = s.get(SPEC_READ_GAIN, s.read_gain) {
+        b = b.read_gain(v);
+    }
+    if let Some(v) = s.get(SPEC_MIN_STEP, s.min_step) {
+        b = b.min_step(v);
+    }
+    if let Some(v) = s.get(SPEC_MAX_STEP, s.max_step) {
+        b = b.max_step(Some(v));
+    }
+    if let Some((i, _)) = s.fields.iter().enumerate().find(|(_, f)| {
+        !(f.min.is_finite() && f.max.is_finite() && f.resolution.is_finite())
+    }) {
+        return Err(refusal(
+            ErrorCode::InvalidNumber,
+            format!("field {} is not finite", field::NAMES[i]),
+        ));
+    }
+    let mut config = b.build().map_err(|e| config_refusal(&e))?;
     for j in 0..MAX_JOINTS {
         let f = &s.fields[field::joint(j)];
         if f.is_default() {
@@ -259,10 +329,49 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
             config.fields[JOINTS + k] = FieldRange::new(f.min, f.max, f.resolution);
         }
     }
-    config
-        .validate()
-        .map_err(|e| refusal(ErrorCode::InvalidRequest, e.to_string()))?;
+    config.validate().map_err(|e| config_refusal(&e))?;
     Ok(config)
+}
+
+/// The code of a refused configuration: a setting above its documented maximum is
+/// `limit-reached`, settings that contradict each other `config-conflict`, anything else out
+/// of its documented range `out-of-range` (NaN is caught as `invalid-number` before).
+pub(crate) fn config_refusal(e: &ConfigError) -> Refusal {
+    let code = match e {
+        ConfigError::CapacityTooLarge(_) | ConfigError::MinActiveTooLarge(_) => {
+            ErrorCode::LimitReached
+        }
+        ConfigError::BinaryMeanRead
+        | ConfigError::MinActiveAboveCapacity { .. }
+        | ConfigError::BinaryAddressTooWide(_)
+        | ConfigError::Field { .. } => ErrorCode::ConfigConflict,
+        ConfigError::Radius(_)
+        | ConfigError::ZeroCapacity
+        | ConfigError::ZeroMinActive
+        | ConfigError::Novelty(_)
+        | ConfigError::Folds(_)
+        | ConfigError::ReadGain(_)
+        | ConfigError::MinStep(_)
+        | ConfigError::MaxStep(_)
+        | ConfigError::LearningRate(_) => ErrorCode::OutOfRange,
+    };
+    refusal(code, e.to_string())
+}
+
+fn jump_to_wire(j: JumpPolicy) -> sdm_proto::JumpPolicy {
+    match j {
+        JumpPolicy::Flag => sdm_proto::JumpPolicy::Flag,
+        JumpPolicy::Clamp => sdm_proto::JumpPolicy::Clamp,
+        JumpPolicy::Refuse => sdm_proto::JumpPolicy::Refuse,
+    }
+}
+
+fn jump_from_wire(j: sdm_proto::JumpPolicy) -> JumpPolicy {
+    match j {
+        sdm_proto::JumpPolicy::Flag => JumpPolicy::Flag,
+        sdm_proto::JumpPolicy::Clamp => JumpPolicy::Clamp,
+        sdm_proto::JumpPolicy::Refuse => JumpPolicy::Refuse,
+    }
 }
 
 #[cfg(test)]
@@ -287,6 +396,11 @@ mod tests {
                 .novelty(None)
                 .seed(9)
                 .joint_range(FieldRange::new(-90.0, 90.0, 0.5))
+                .folds(2)
+                .read_gain(0.5)
+                .min_step(1.5)
+                .max_step(Some(20.0))
+                .jump(JumpPolicy::Clamp)
                 .build()
                 .unwrap();
             assert_eq!(spec_to_config(&config_to_spec(&c)).unwrap(), c);
@@ -301,18 +415,76 @@ mod tests {
             spec_to_config(&s).unwrap_err().code
         };
         assert_eq!(code(|s| s.mode = 99), ErrorCode::InvalidRequest);
+        assert_eq!(code(|s| s.jump = 9), ErrorCode::InvalidRequest);
+        assert_eq!(code(|s| s.present = 1 << 20), ErrorCode::InvalidRequest);
         assert_eq!(code(|s| s.allocation = 2), ErrorCode::InvalidRequest);
-        assert_eq!(code(|s| s.folds = 3), ErrorCode::InvalidRequest);
-        assert_eq!(code(|s| s.joint_count = 7), ErrorCode::WrongDimension);
-        assert_eq!(code(|s| s.radius = f64::NAN), ErrorCode::InvalidNumber);
-        assert_eq!(code(|s| s.radius = -3.0), ErrorCode::InvalidRequest);
+        let folds = |s: &mut WireMemorySpec| {
+            s.present = SPEC_FOLDS;
+            s.folds = 9;
+        };
+        assert_eq!(code(folds), ErrorCode::OutOfRange);
+        let joints = |s: &mut WireMemorySpec| {
+            s.present = SPEC_JOINT_COUNT;
+            s.joint_count = 7;
+        };
+        assert_eq!(code(joints), ErrorCode::WrongDimension);
+        let nan = |s: &mut WireMemorySpec| {
+            s.present = SPEC_RADIUS;
+            s.radius = f64::NAN;
+        };
+        assert_eq!(code(nan), ErrorCode::InvalidNumber);
+        let kappa_nan = |s: &mut WireMemorySpec| {
+            s.present = SPEC_READ_GAIN;
+            s.read_gain = f64::NAN;
+        };
+        assert_eq!(code(kappa_nan), ErrorCode::InvalidNumber);
+        let negative = |s: &mut WireMemorySpec| {
+            s.present = SPEC_RADIUS;
+            s.radius = -3.0;
+        };
+        assert_eq!(code(negative), ErrorCode::OutOfRange);
+        let huge = |s: &mut WireMemorySpec| {
+            s.present = SPEC_RADIUS;
+            s.radius = 1e300;
+        };
+        assert_eq!(code(huge), ErrorCode::OutOfRange);
+        let bomb = |s: &mut WireMemorySpec| {
+            s.present = SPEC_CAPACITY | SPEC_MIN_ACTIVE;
+            s.capacity = u32::MAX;
+            s.min_active = u32::MAX;
+        };
+        assert_eq!(code(bomb), ErrorCode::LimitReached);
+        let zero_capacity = |s: &mut WireMemorySpec| {
+            s.present = SPEC_CAPACITY;
+            s.capacity = 0;
+        };
+        assert_eq!(code(zero_capacity), ErrorCode::OutOfRange);
         assert_eq!(
             code(|s| s.fields[7] = WireField::new(0.0, 1.0, 0.5)),
             ErrorCode::WrongDimension
         );
         assert_eq!(
             code(|s| s.fields[0] = WireField::new(1.0, 0.0, 0.5)),
-            ErrorCode::InvalidRequest
+            ErrorCode::ConfigConflict
+        );
+        assert_eq!(
+            code(|s| s.fields[0] = WireField::new(f64::NAN, 0.0, 0.5)),
+            ErrorCode::InvalidNumber
+        );
+    }
+
+    #[test]
+    fn zero_is_a_value_not_a_default() {
+        let mut s = WireMemorySpec::zeroed();
+        s.present = SPEC_RADIUS | SPEC_SEED;
+        s.radius = 0.0;
+        s.seed = 0;
+        let c = spec_to_config(&s).unwrap();
+        assert_eq!(c.radius, 0.0, "radius 0 is kept");
+        assert_eq!(
+            spec_to_config(&WireMemorySpec::zeroed()).unwrap().radius,
+            MemoryConfig::defaults(Mode::Arithmetic).radius,
+            "an absent radius takes the default"
         );
     }
 

@@ -1,47 +1,27 @@
 //! One memory served by the daemon: its durable store, its ports and its request handling.
+//!
+//! A storage failure never takes the daemon down: the memory it happened to turns *failed*
+//! (every request but `Hello` and `Stats` is answered `storage-failure`, stats say so), and
+//! the daemon's other memories carry on. A failed optional snapshot is only counted and
+//! retried, because the log still holds everything.
 
-use std::collections::BTreeMap;
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::{CallbackProgression, ipc};
 use sdm_proto::prelude::*;
 
 use super::config::FsyncMode;
 use super::convert::{
-    config_to_spec, joints_from_wire, predict_refusal, prediction_to_wire, state_from_wire,
-    write_refusal,
+    config_to_spec, history_from_wire, joints_from_wire, predict_refusal, prediction_to_wire,
+    state_from_wire, write_refusal,
 };
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
-use crate::durability::{DurableMemory, FsStorage, ObserveError, SnapshotWriteError, SyncError};
+use super::streams::{Arrival, Streams};
+use crate::durability::{DurableMemory, FsStorage, ObserveError, SnapshotWriteError};
 use crate::engine::{Fallback, PredictOptions};
-
-/// A storage failure: the daemon must stop acknowledging and exit non-zero.
-#[derive(Debug, thiserror::Error)]
-#[error("memory {memory}: {detail}")]
-pub struct Fatal {
-    /// The memory whose storage failed.
-    pub memory: String,
-    /// What failed.
-    pub detail: String,
-}
-
-impl Fatal {
-    fn new(memory: &str, detail: impl std::fmt::Display) -> Self {
-        Self {
-            memory: memory.to_owned(),
-            detail: detail.to_string(),
-        }
-    }
-}
-
-/// Per-stream bookkeeping, keyed by `stream_id`.
-#[derive(Debug, Clone, Copy)]
-struct Track {
-    /// The `stream_seq` expected next.
-    next: u64,
-}
 
 /// Counters that are not part of the memory itself.
 #[derive(Debug, Default, Clone, Copy)]
@@ -50,14 +30,49 @@ pub(crate) struct Counters {
     pub(crate) stream_samples: u64,
     pub(crate) stream_gaps: u64,
     pub(crate) stream_lost: u64,
+    pub(crate) stream_refused: u64,
+    pub(crate) duplicates: u64,
     pub(crate) errors_refused: u64,
     pub(crate) requests: u64,
+    pub(crate) snapshot_failures: u64,
 }
 
 /// What the daemon knows about itself, for `Hello` answers on a memory's service.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct DaemonFacts {
     pub(crate) info: WireInfo,
+}
+
+/// A barrier (`Flush`, `EndSequence`) waiting for samples that have not arrived yet.
+struct Parked {
+    incoming: Incoming,
+    request: Request,
+    deadline: Instant,
+}
+
+/// How long a barrier may wait for its samples at most, whatever the client says.
+const MAX_BARRIER_WAIT: Duration = Duration::from_secs(60);
+/// Barriers waiting at once per memory; more are answered `busy`.
+const MAX_PARKED: usize = 64;
+/// The first retry of a failed snapshot; each further failure doubles it, up to the maximum.
+const SNAPSHOT_RETRY_FIRST: Duration = Duration::from_secs(1);
+const SNAPSHOT_RETRY_MAX: Duration = Duration::from_secs(300);
+
+/// Why a snapshot was not written.
+#[derive(Debug)]
+pub(crate) enum SnapshotFailed {
+    /// The snapshot file could not be written; the memory keeps serving and it is retried.
+    Retry(String),
+    /// The memory failed (its log could not be synced).
+    Failed(String),
+}
+
+impl std::fmt::Display for SnapshotFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SnapshotFailed::Retry(m) | SnapshotFailed::Failed(m) => f.write_str(m),
+        }
+    }
 }
 
 /// A memory with everything it needs to serve requests.
@@ -70,12 +85,20 @@ pub(crate) struct Hosted {
     pub(crate) rpc: RpcPorts,
     pub(crate) stream: StreamPorts,
     pub(crate) counters: Counters,
-    tracks: BTreeMap<u64, Track>,
+    streams: Streams,
     /// Answers that must wait until the log is synced (acknowledged writes, flushes).
     deferred: Vec<(Incoming, Response)>,
+    /// Barriers waiting for their samples.
+    parked: Vec<Parked>,
+    /// Why the memory failed; `None` while it serves.
+    pub(crate) failed: Option<String>,
+    /// The highest sequence id handed out by `NewSequence` in this process.
+    handed_out: Option<u32>,
     pub(crate) loaded: Instant,
     pub(crate) last_snapshot: Instant,
     pub(crate) snapshot_unix_ms: u64,
+    /// When a failed snapshot is tried again, and the wait after that.
+    pub(crate) snapshot_retry: Option<(Instant, Duration)>,
     refused_logged: u64,
 }
 
@@ -113,11 +136,15 @@ impl Hosted {
                 rpc,
                 stream,
                 counters: Counters::default(),
-                tracks: BTreeMap::new(),
+                streams: Streams::default(),
                 deferred: Vec::new(),
+                parked: Vec::new(),
+                failed: None,
+                handed_out: None,
                 loaded: now,
                 last_snapshot: now,
                 snapshot_unix_ms: 0,
+                snapshot_retry: None,
                 refused_logged: 0,
             },
             Wakers {
@@ -128,15 +155,16 @@ impl Hosted {
     }
 
     /// Serves everything pending: first the stream (so that a flush or an end of sequence
-    /// sees every sample sent before it), then the requests. Answers that promise durability
-    /// are sent after one sync of the log (group commit). Returns whether anything was done.
-    pub(crate) fn serve(&mut self, facts: &DaemonFacts, sync_now: bool) -> Result<bool, Fatal> {
-        let mut busy = self.drain_stream()?;
+    /// sees every sample sent before it), then the requests, then the barriers whose samples
+    /// have arrived. Answers that promise durability are sent after one sync of the log
+    /// (group commit). Returns whether anything was done.
+    pub(crate) fn serve(&mut self, facts: &DaemonFacts, sync_now: bool) -> bool {
+        let mut busy = self.drain_stream();
         loop {
             match self.rpc.server.receive() {
                 Ok(Some(incoming)) => {
                     busy = true;
-                    self.handle(incoming, facts)?;
+                    self.handle(incoming, facts);
                 }
                 Ok(None) => break,
                 Err(e) => {
@@ -145,20 +173,29 @@ impl Hosted {
                 }
             }
         }
+        if !self.parked.is_empty() {
+            self.check_parked();
+        }
+        if self.failed.is_some() {
+            return busy;
+        }
         if !self.deferred.is_empty() || sync_now {
-            self.sync()?;
+            self.sync();
         } else if self.store.buffered_bytes() > 0 {
             // Into the page cache at once: a crash of this process (kill -9) then loses
             // nothing it applied; only a power loss can take what is not yet synced.
             if let Err(e) = self.store.flush() {
-                return Err(Fatal::new(&self.name, sync_detail(&e)));
+                self.fail(&format!("writing the write-ahead log failed: {e}"));
             }
         }
-        Ok(busy)
+        busy
     }
 
-    /// Syncs the log and sends the answers that waited for it.
-    pub(crate) fn sync(&mut self) -> Result<(), Fatal> {
+    /// Syncs the log and sends the answers that waited for it; a failure fails the memory.
+    pub(crate) fn sync(&mut self) {
+        if self.failed.is_some() {
+            return;
+        }
         let result = self.store.sync();
         let deferred = std::mem::take(&mut self.deferred);
         match result {
@@ -169,18 +206,31 @@ impl Hosted {
                     }
                     self.rpc.answer(incoming, &response);
                 }
-                Ok(())
             }
             Err(e) => {
-                let message = format!("the write-ahead log could not be synced: {e}");
-                for (incoming, _) in deferred {
-                    let r = incoming
-                        .payload()
-                        .refuse(ErrorCode::StorageFailure, &message);
-                    self.rpc.answer(incoming, &r);
-                }
-                Err(Fatal::new(&self.name, sync_detail(&e)))
+                self.deferred = deferred;
+                self.fail(&format!("the write-ahead log could not be synced: {e}"));
             }
+        }
+    }
+
+    /// Puts the memory into the failed state: nothing more is acknowledged, waiting answers
+    /// get `storage-failure`, the other memories are not affected.
+    pub(crate) fn fail(&mut self, detail: &str) {
+        if self.failed.is_none() {
+            tracing::error!(memory = %self.name, "{detail}; the memory is failed and refuses all work until sdmd restarts (its other memories keep serving)");
+            self.failed = Some(detail.to_owned());
+        }
+        let message = format!("memory {} failed: {detail}", self.name);
+        for (incoming, _) in std::mem::take(&mut self.deferred) {
+            let r = incoming
+                .payload()
+                .refuse(ErrorCode::StorageFailure, &message);
+            self.rpc.answer(incoming, &r);
+        }
+        for p in std::mem::take(&mut self.parked) {
+            let r = p.request.refuse(ErrorCode::StorageFailure, &message);
+            self.rpc.answer(p.incoming, &r);
         }
     }
 
@@ -190,23 +240,19 @@ impl Hosted {
         self.rpc.answer(incoming, &response);
     }
 
-    fn handle(&mut self, incoming: Incoming, facts: &DaemonFacts) -> Result<(), Fatal> {
+    fn handle(&mut self, incoming: Incoming, facts: &DaemonFacts) {
         self.counters.requests += 1;
         let request = *incoming.payload();
         let op = match request.validate_envelope() {
             Ok(op) => op,
-            Err(r) => {
-                self.refuse(incoming, r.code, &r.message);
-                return Ok(());
-            }
+            Err(r) => return self.refuse(incoming, r.code, &r.message),
         };
         if !op.served_on_memory() {
             let msg = format!(
                 "{op} is served on {}, not on a memory's service",
                 names::CONTROL
             );
-            self.refuse(incoming, ErrorCode::InvalidRequest, &msg);
-            return Ok(());
+            return self.refuse(incoming, ErrorCode::InvalidRequest, &msg);
         }
         if op != Op::Hello && request.memory != self.wire_name {
             let msg = format!(
@@ -214,8 +260,13 @@ impl Hosted {
                 request.memory.as_str().unwrap_or("?"),
                 self.name
             );
-            self.refuse(incoming, ErrorCode::InvalidRequest, &msg);
-            return Ok(());
+            return self.refuse(incoming, ErrorCode::InvalidRequest, &msg);
+        }
+        if let Some(detail) = &self.failed
+            && !matches!(op, Op::Hello | Op::Stats)
+        {
+            let msg = format!("memory {} failed: {detail}", self.name);
+            return self.refuse(incoming, ErrorCode::StorageFailure, &msg);
         }
         let mut response = request.reply();
         match op {
@@ -223,130 +274,193 @@ impl Hosted {
                 response.info = facts.info;
                 response.stats = self.stats();
             }
-            Op::Predict => {
-                let joints = match joints_from_wire(&request.state) {
-                    Ok(j) => j,
-                    Err(r) => {
-                        self.refuse(incoming, r.code, &r.message);
-                        return Ok(());
-                    }
-                };
-                let options = PredictOptions {
-                    mean_distance: request.flags & REQUEST_FLAG_SKIP_MEAN_DISTANCE == 0,
-                    fallback: (request.flags & REQUEST_FLAG_NO_FALLBACK != 0)
-                        .then_some(Fallback::None),
-                };
-                match self.store.memory_mut().predict_with(&joints, options) {
-                    Ok(p) => {
-                        self.counters.predictions += 1;
-                        response.prediction = prediction_to_wire(&p);
-                    }
-                    Err(e) => {
-                        let r = predict_refusal(&e);
-                        self.refuse(incoming, r.code, &r.message);
-                        return Ok(());
-                    }
-                }
-            }
+            Op::Predict => match self.predict(&request) {
+                Ok(p) => response.prediction = p,
+                Err(r) => return self.refuse(incoming, r.code, &r.message),
+            },
             Op::Write => {
                 let state = match state_from_wire(&request.state) {
                     Ok(s) => s,
-                    Err(r) => {
-                        self.refuse(incoming, r.code, &r.message);
-                        return Ok(());
-                    }
+                    Err(r) => return self.refuse(incoming, r.code, &r.message),
                 };
                 // A client resends a write whose answer it lost in a daemon restart; the
                 // sequence's last state being exactly this one means it was applied already.
                 let duplicate = self.store.memory().last_state(state.seq_id) == Some(&state);
-                let applied = if duplicate {
-                    Ok(())
-                } else {
-                    self.store.observe(&state).map(drop)
-                };
-                match applied {
-                    Ok(()) if self.fsync == FsyncMode::Always => {
-                        self.deferred.push((incoming, response));
-                        return Ok(());
+                if !duplicate {
+                    match self.store.observe(&state) {
+                        Ok(_) => {}
+                        Err(ObserveError::Refused(e)) => {
+                            let r = write_refusal(&e);
+                            return self.refuse(incoming, r.code, &r.message);
+                        }
+                        Err(ObserveError::Poisoned(p)) => {
+                            let detail = format!("its storage failed earlier: {}", p.cause());
+                            self.fail(&detail);
+                            return self.refuse(incoming, ErrorCode::StorageFailure, &detail);
+                        }
                     }
-                    Ok(()) => {}
-                    Err(ObserveError::Refused(e)) => {
-                        let r = write_refusal(&e);
-                        self.refuse(incoming, r.code, &r.message);
-                        return Ok(());
-                    }
-                    Err(ObserveError::Poisoned(p)) => {
-                        let msg = format!("the memory's storage failed earlier: {}", p.cause());
-                        self.refuse(incoming, ErrorCode::StorageFailure, &msg);
-                        return Err(Fatal::new(&self.name, msg));
-                    }
+                }
+                if self.fsync == FsyncMode::Always {
+                    self.deferred.push((incoming, response));
+                    return;
                 }
             }
             Op::Stats => response.stats = self.stats(),
             Op::Snapshot => {
                 // The snapshot covers everything applied; sync first so that the answer's
                 // sequence numbers are all durable.
-                self.sync()?;
+                self.sync();
                 match self.snapshot() {
                     Ok(()) => response.stats = self.stats(),
-                    Err(fatal) => {
-                        let msg = fatal.to_string();
-                        self.refuse(incoming, ErrorCode::StorageFailure, &msg);
-                        return Err(fatal);
+                    Err(e) => return self.refuse(incoming, ErrorCode::StorageFailure, &e.to_string()),
+                }
+            }
+            Op::NewSequence => {
+                let above = self.store.memory().max_seq_id().max(self.handed_out);
+                match above.map_or(Some(1), |s| s.checked_add(1)) {
+                    Some(id) => {
+                        self.handed_out = Some(id);
+                        response.seq_id = id;
+                    }
+                    None => {
+                        return self.refuse(
+                            incoming,
+                            ErrorCode::LimitReached,
+                            "every sequence id up to 4294967295 is taken",
+                        );
                     }
                 }
             }
-            Op::Flush | Op::EndSequence => {
-                if request.stream_id != 0 {
-                    // Samples published just before this request may have reached the stream
-                    // after it was last read: read it again before calling anything lost.
-                    if self.reached(request.stream_id, request.stream_seq).is_err() {
-                        self.drain_stream()?;
-                    }
-                    if let Err(message) = self.reached(request.stream_id, request.stream_seq) {
-                        self.refuse(incoming, ErrorCode::StreamGap, &message);
-                        return Ok(());
-                    }
-                }
-                if op == Op::EndSequence
-                    && let Err(p) = self.store.end_sequence(request.state.seq_id)
-                {
-                    let msg = format!("the memory's storage failed earlier: {}", p.cause());
-                    self.refuse(incoming, ErrorCode::StorageFailure, &msg);
-                    return Err(Fatal::new(&self.name, msg));
-                }
-                self.deferred.push((incoming, response));
-                return Ok(());
-            }
+            Op::Flush | Op::EndSequence => return self.barrier(incoming, request),
             Op::Status | Op::ListMemories | Op::CreateMemory | Op::DropMemory => {
                 // Excluded by served_on_memory above; answered rather than dropped regardless.
                 response = request.refuse(ErrorCode::InvalidRequest, "not served here");
             }
         }
         self.rpc.answer(incoming, &response);
-        Ok(())
     }
 
-    /// Whether every sample of `stream_id` up to `seq` (inclusive) has been applied.
-    fn reached(&self, stream_id: u64, seq: u64) -> Result<(), String> {
-        match self.tracks.get(&stream_id) {
-            Some(t) if t.next > seq => Ok(()),
-            Some(t) => Err(format!(
-                "stream {stream_id:#x}: samples {}..={seq} never arrived (lost on the way)",
-                t.next
-            )),
-            None => Err(format!(
-                "stream {stream_id:#x}: no sample of this stream arrived"
-            )),
+    fn predict(&mut self, request: &Request) -> Result<WirePrediction, Refusal> {
+        let history = history_from_wire(request)?;
+        let options = PredictOptions {
+            mean_distance: request.flags & REQUEST_FLAG_SKIP_MEAN_DISTANCE == 0,
+            fallback: (request.flags & REQUEST_FLAG_NO_FALLBACK != 0).then_some(Fallback::None),
+        };
+        let p = self
+            .store
+            .memory_mut()
+            .predict_history(&history, options)
+            .map_err(|e| predict_refusal(&e))?;
+        self.counters.predictions += 1;
+        Ok(prediction_to_wire(&p, self.store.memory().max_step_limit()))
+    }
+
+    /// `Flush` and `EndSequence`: answered once every sample of the stream up to the barrier
+    /// has arrived (or the request's timeout has passed), with what became of them.
+    fn barrier(&mut self, incoming: Incoming, request: Request) {
+        if request.stream_id != 0 && !self.streams.reached(request.stream_id, request.stream_seq)
+        {
+            // Samples published just before this request may have reached the stream after
+            // it was last read.
+            self.drain_stream();
+        }
+        if request.stream_id == 0 || self.streams.reached(request.stream_id, request.stream_seq) {
+            return self.complete_barrier(incoming, &request);
+        }
+        let wait = Duration::from_millis(u64::from(request.timeout_ms)).min(MAX_BARRIER_WAIT);
+        if wait.is_zero() {
+            let msg = format!(
+                "{} had not arrived when the barrier was asked for",
+                self.streams
+                    .outstanding(request.stream_id, request.stream_seq)
+            );
+            return self.refuse_barrier(incoming, &request, ErrorCode::StreamGap, &msg);
+        }
+        if self.parked.len() >= MAX_PARKED {
+            return self.refuse(
+                incoming,
+                ErrorCode::Busy,
+                "too many flushes are waiting for their samples",
+            );
+        }
+        self.parked.push(Parked {
+            incoming,
+            request,
+            deadline: Instant::now() + wait,
+        });
+    }
+
+    /// Answers the parked barriers whose samples arrived or whose time is up.
+    fn check_parked(&mut self) {
+        let now = Instant::now();
+        let parked = std::mem::take(&mut self.parked);
+        for p in parked {
+            if self.streams.reached(p.request.stream_id, p.request.stream_seq) {
+                self.complete_barrier(p.incoming, &p.request);
+            } else if now >= p.deadline {
+                let msg = format!(
+                    "{} did not arrive within {} ms (lost on the way?)",
+                    self.streams
+                        .outstanding(p.request.stream_id, p.request.stream_seq),
+                    p.request.timeout_ms
+                );
+                self.refuse_barrier(p.incoming, &p.request, ErrorCode::StreamGap, &msg);
+            } else {
+                self.parked.push(p);
+            }
         }
     }
 
+    /// Whether a barrier waits, so that the main loop keeps looking (its deadline is a timer).
+    pub(crate) fn has_parked(&self) -> bool {
+        !self.parked.is_empty()
+    }
+
+    fn refuse_barrier(&mut self, incoming: Incoming, request: &Request, code: ErrorCode, msg: &str) {
+        self.counters.errors_refused += 1;
+        let mut r = request.refuse(code, msg);
+        if request.stream_id != 0 {
+            r.report = self.streams.take_report(request.stream_id).0;
+        }
+        self.rpc.answer(incoming, &r);
+    }
+
+    fn complete_barrier(&mut self, incoming: Incoming, request: &Request) {
+        let mut response = request.reply();
+        if request.stream_id != 0 {
+            let (report, text) = self.streams.take_report(request.stream_id);
+            if !report.is_clean() {
+                let code = if report.missing > 0 {
+                    ErrorCode::StreamGap
+                } else {
+                    ErrorCode::SamplesRefused
+                };
+                self.counters.errors_refused += 1;
+                let mut r = request.refuse(code, &format!("stream {:#x}: {text}", request.stream_id));
+                r.report = report;
+                return self.rpc.answer(incoming, &r);
+            }
+            response.report = report;
+        }
+        if request.op == Op::EndSequence.code() {
+            let seq_id = request.state.seq_id;
+            if let Err(p) = self.store.end_sequence(seq_id) {
+                let detail = format!("its storage failed earlier: {}", p.cause());
+                self.fail(&detail);
+                let r = request.refuse(ErrorCode::StorageFailure, &detail);
+                return self.rpc.answer(incoming, &r);
+            }
+            self.streams.release(seq_id);
+        }
+        self.deferred.push((incoming, response));
+    }
+
     /// Applies every pending stream sample.
-    fn drain_stream(&mut self) -> Result<bool, Fatal> {
+    fn drain_stream(&mut self) -> bool {
         let mut busy = false;
         loop {
-            let sample = match self.stream.subscriber.receive() {
-                Ok(Some(sample)) => *sample.payload(),
+            let (sample, origin) = match self.stream.subscriber.receive() {
+                Ok(Some(sample)) => (*sample.payload(), sample.origin()),
                 Ok(None) => break,
                 Err(e) => {
                     tracing::warn!(memory = %self.name, error = ?e, "receiving a stream sample failed");
@@ -354,13 +468,15 @@ impl Hosted {
                 }
             };
             busy = true;
-            self.apply_sample(&sample)?;
+            self.apply_sample(&sample, origin);
         }
-        Ok(busy)
+        busy
     }
 
-    fn refuse_sample(&mut self, reason: &str) {
+    fn refuse_sample(&mut self, stream_id: u64, seq: u64, reason: &str) {
         self.counters.errors_refused += 1;
+        self.counters.stream_refused += 1;
+        self.streams.refused(stream_id, seq, reason);
         self.refused_logged += 1;
         // A misbehaving publisher must not flood the log: the first few in full, then a
         // reminder at every power of two.
@@ -369,67 +485,171 @@ impl Hosted {
         }
     }
 
-    fn apply_sample(&mut self, sample: &StreamSample) -> Result<(), Fatal> {
+    fn publisher_connected(&self, id: UniquePublisherId) -> bool {
+        let mut found = false;
+        self.stream.factory_publishers(|p| {
+            if p == id {
+                found = true;
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        found
+    }
+
+    fn apply_sample(&mut self, sample: &StreamSample, origin: UniquePublisherId) {
+        let (stream_id, seq) = (sample.stream_id, sample.stream_seq);
         if let Err(r) = sample.validate_envelope() {
-            self.refuse_sample(&r.message);
-            return Ok(());
+            return self.refuse_sample(stream_id, seq, &r.message);
         }
-        let seq = sample.stream_seq;
-        match self.tracks.get_mut(&sample.stream_id) {
-            None => {
-                if seq != 0 {
-                    tracing::info!(memory = %self.name, stream = sample.stream_id, seq, "joined a stream already under way");
-                }
-                self.tracks
-                    .insert(sample.stream_id, Track { next: seq + 1 });
-            }
-            Some(t) if seq == t.next => t.next += 1,
-            Some(t) if seq > t.next => {
-                let lost = seq - t.next;
-                self.counters.stream_gaps += 1;
-                self.counters.stream_lost += lost;
-                tracing::warn!(memory = %self.name, stream = sample.stream_id, lost, "stream gap: samples were lost");
-                t.next = seq + 1;
-            }
-            Some(t) => {
-                let msg = format!(
-                    "stream {:#x}: sample {seq} arrived after {}",
-                    sample.stream_id,
-                    t.next - 1
-                );
-                self.refuse_sample(&msg);
-                return Ok(());
-            }
+        if self.failed.is_some() {
+            return self.refuse_sample(stream_id, seq, "the memory failed");
         }
+        let resent = sample.flags & STREAM_FLAG_RESENT != 0;
+        let arrival = self.streams.arrive(stream_id, seq, origin);
         let state = match state_from_wire(&sample.state) {
             Ok(s) => s,
-            Err(r) => {
-                self.refuse_sample(&r.message);
-                return Ok(());
-            }
+            Err(r) => return self.refuse_sample(stream_id, seq, &r.message),
         };
-        match self.store.observe(&state) {
-            Ok(_) => self.counters.stream_samples += 1,
-            Err(ObserveError::Refused(e)) => self.refuse_sample(&e.to_string()),
-            Err(ObserveError::Poisoned(p)) => return Err(Fatal::new(&self.name, p.cause())),
+        match arrival {
+            Arrival::InOrder => {}
+            Arrival::AfterGap { lost } => {
+                self.counters.stream_gaps += 1;
+                self.counters.stream_lost += lost;
+                tracing::warn!(memory = %self.name, stream = stream_id, lost, "stream gap: samples were lost");
+                // No write spans the gap: the sequence starts a new pairing here.
+                if self.streams.owner(state.seq_id) == Some(stream_id) {
+                    self.end_sequence(state.seq_id);
+                }
+            }
+            Arrival::Late { last } if !resent => {
+                let msg = format!("sample {seq} arrived after {last}");
+                return self.refuse_sample(stream_id, seq, &msg);
+            }
+            Arrival::Late { .. } => {}
         }
-        if sample.ends_sequence()
-            && let Err(p) = self.store.end_sequence(state.seq_id)
+        if resent
+            && self
+                .store
+                .memory()
+                .seen_index(state.seq_id)
+                .is_some_and(|i| i >= state.index)
         {
-            return Err(Fatal::new(&self.name, p.cause()));
+            self.counters.duplicates += 1;
+            self.streams.applied(stream_id);
+            return;
         }
+        if let Err(reason) = self.claim(state.seq_id, stream_id) {
+            return self.refuse_sample(stream_id, seq, &reason);
+        }
+        match self.store.observe(&state) {
+            Ok(_) => {
+                self.counters.stream_samples += 1;
+                self.streams.applied(stream_id);
+            }
+            Err(ObserveError::Refused(e)) => {
+                if self.store.memory().last_state(state.seq_id).is_none() {
+                    self.streams.release(state.seq_id);
+                }
+                return self.refuse_sample(stream_id, seq, &e.to_string());
+            }
+            Err(ObserveError::Poisoned(p)) => {
+                self.fail(&format!("its storage failed earlier: {}", p.cause()));
+                return self.refuse_sample(stream_id, seq, "the memory failed");
+            }
+        }
+        if sample.ends_sequence() {
+            self.end_sequence(state.seq_id);
+        }
+    }
+
+    /// Makes `stream_id` the owner of sequence `seq_id`, or says why it cannot be. An open
+    /// sequence belongs to the stream that opened it while that stream's publisher is
+    /// connected; a sequence left open by a publisher that went away (a client that died
+    /// mid-demonstration) is ended, so that its last state is never paired with another
+    /// stream's.
+    fn claim(&mut self, seq_id: u32, stream_id: u64) -> Result<(), String> {
+        let open = self.store.memory().last_state(seq_id).is_some();
+        match self.streams.owner(seq_id) {
+            Some(owner) if owner == stream_id => return Ok(()),
+            Some(owner) if open => {
+                let alive = self
+                    .streams
+                    .publisher(owner)
+                    .is_some_and(|p| self.publisher_connected(p));
+                if alive {
+                    return Err(format!(
+                        "sequence {seq_id} is open on another stream ({owner:#x}); use a fresh seq_id (NewSequence)"
+                    ));
+                }
+                tracing::info!(memory = %self.name, seq_id, "ending a sequence left open by a stream that went away");
+                self.end_sequence(seq_id);
+            }
+            _ => {}
+        }
+        self.streams.set_owner(seq_id, stream_id);
         Ok(())
     }
 
-    /// Writes a snapshot now.
-    pub(crate) fn snapshot(&mut self) -> Result<(), Fatal> {
+    fn end_sequence(&mut self, seq_id: u32) {
+        if let Err(p) = self.store.end_sequence(seq_id) {
+            self.fail(&format!("its storage failed earlier: {}", p.cause()));
+        }
+        self.streams.release(seq_id);
+    }
+
+    /// Writes a snapshot now. A snapshot file that cannot be written is counted and retried
+    /// later (with a growing wait); a log that cannot be synced fails the memory.
+    pub(crate) fn snapshot(&mut self) -> Result<(), SnapshotFailed> {
+        if let Some(detail) = &self.failed {
+            return Err(SnapshotFailed::Failed(format!(
+                "memory {} failed: {detail}",
+                self.name
+            )));
+        }
         match self.store.snapshot() {
             Ok(_) => {
                 self.last_snapshot = Instant::now();
                 self.snapshot_unix_ms = unix_ms();
+                self.snapshot_retry = None;
                 Ok(())
             }
-            Err(e) => Err(Fatal::new(&self.name, snapshot_detail(&e))),
+            Err(SnapshotWriteError::NotWritten(f)) => {
+                self.counters.snapshot_failures += 1;
+                let wait = self
+                    .snapshot_retry
+                    .map_or(SNAPSHOT_RETRY_FIRST, |(_, w)| (w * 2).min(SNAPSHOT_RETRY_MAX));
+                self.snapshot_retry = Some((Instant::now() + wait, wait));
+                let msg = format!(
+                    "memory {}: the snapshot could not be written ({f}); the log keeps every write, retrying in {} s",
+                    self.name,
+                    wait.as_secs()
+                );
+                tracing::warn!("{msg}");
+                Err(SnapshotFailed::Retry(msg))
+            }
+            Err(SnapshotWriteError::Encode(e)) => {
+                self.counters.snapshot_failures += 1;
+                Err(SnapshotFailed::Retry(format!(
+                    "memory {}: the snapshot could not be encoded: {e}",
+                    self.name
+                )))
+            }
+            Err(e) => {
+                let detail = format!("writing a snapshot failed: {e}");
+                self.fail(&detail);
+                Err(SnapshotFailed::Failed(detail))
+            }
+        }
+    }
+
+    /// The memory's state code on the wire.
+    pub(crate) fn state_code(&self) -> u32 {
+        if self.failed.is_some() {
+            MemoryState::Failed.code()
+        } else {
+            MemoryState::Serving.code()
         }
     }
 
@@ -437,14 +657,19 @@ impl Hosted {
     pub(crate) fn stats(&self) -> WireStats {
         let memory = self.store.memory();
         let config = memory.config();
+        let history = memory.history();
         let mut s = WireStats::zeroed();
         s.locations = memory.len() as u64;
         s.capacity = u64::from(config.capacity);
-        s.writes = memory.history().writes;
+        s.writes = history.writes;
+        s.merged = history.merged;
         s.predictions = self.counters.predictions;
         s.stream_samples = self.counters.stream_samples;
         s.stream_gaps = self.counters.stream_gaps;
         s.stream_lost = self.counters.stream_lost;
+        s.stream_refused = self.counters.stream_refused;
+        s.duplicates = self.counters.duplicates;
+        s.snapshot_failures = self.counters.snapshot_failures;
         s.errors_refused = self.counters.errors_refused;
         s.wal_records = self
             .store
@@ -460,18 +685,30 @@ impl Hosted {
             crate::engine::Mode::Arithmetic => 0,
             _ => config.address_bits(),
         };
-        s.streams = u32::try_from(self.tracks.len()).unwrap_or(u32::MAX);
+        s.streams = u32::try_from(self.streams.len()).unwrap_or(u32::MAX);
         s.clients = self.rpc.clients();
         s.publishers = self.stream.publishers();
+        s.state = self.state_code();
+        s.max_step_limit = memory.max_step_limit().unwrap_or(f64::NAN);
         s.spec = config_to_spec(config);
         s
     }
-}
 
-fn sync_detail(e: &SyncError) -> String {
-    format!("syncing the write-ahead log failed: {e}")
-}
+    /// Answers what is waiting with `shutting-down` (the daemon stops).
+    pub(crate) fn refuse_parked(&mut self, message: &str) {
+        for p in std::mem::take(&mut self.parked) {
+            let r = p.request.refuse(ErrorCode::ShuttingDown, message);
+            self.rpc.answer(p.incoming, &r);
+        }
+    }
 
-fn snapshot_detail(e: &SnapshotWriteError) -> String {
-    format!("writing a snapshot failed: {e}")
+    /// Answers every request waiting on the service with `shutting-down`.
+    pub(crate) fn refuse_all(&mut self, message: &str) -> bool {
+        let mut any = false;
+        while let Ok(Some(incoming)) = self.rpc.server.receive() {
+            any = true;
+            self.refuse(incoming, ErrorCode::ShuttingDown, message);
+        }
+        any
+    }
 }

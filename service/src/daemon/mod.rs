@@ -8,12 +8,13 @@
 
 pub mod config;
 mod convert;
+mod datadir;
 mod hosted;
 mod logging;
 mod ports;
 mod server;
+mod streams;
 
-pub use hosted::Fatal;
 pub use logging::{LogError, LogHandle, init as init_logging};
 pub use ports::PortError;
 pub use server::{DaemonError, ipc_config, run};

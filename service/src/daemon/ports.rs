@@ -3,6 +3,7 @@
 use std::collections::HashMap;
 
 use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::node::Node;
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
@@ -151,6 +152,17 @@ impl RpcPorts {
         }
     }
 
+    /// Tells every client listening on `reply_wake` that the daemon is stopping
+    /// ([`wake_id::SHUTDOWN`]).
+    pub(crate) fn notify_shutdown(&self) {
+        if let Err(e) = self
+            .reply
+            .notify_with_custom_event_id(EventId::new(wake_id::SHUTDOWN))
+        {
+            tracing::debug!(error = ?e, "notifying clients of the shutdown failed");
+        }
+    }
+
     /// Client ports connected to the service.
     pub(crate) fn clients(&self) -> u32 {
         u32::try_from(self.factory.dynamic_config().number_of_clients()).unwrap_or(u32::MAX)
@@ -195,6 +207,16 @@ impl StreamPorts {
             },
             listener,
         ))
+    }
+
+    /// Calls `f` with the id of every publisher connected to the stream.
+    pub(crate) fn factory_publishers(
+        &self,
+        mut f: impl FnMut(UniquePublisherId) -> CallbackProgression,
+    ) {
+        self.factory
+            .dynamic_config()
+            .list_publishers(|details| f(details.publisher_id));
     }
 
     /// Publishers connected to the stream.

@@ -15,10 +15,13 @@ use sdm_proto::prelude::*;
 
 use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec, Poll};
 use super::convert::spec_to_config;
-use super::hosted::{DaemonFacts, Fatal, Hosted, Wakers, unix_ms};
+use super::datadir::{DataDirLock, LockError, read_manifest, write_manifest};
+use super::hosted::{DaemonFacts, Hosted, SnapshotFailed, Wakers, unix_ms};
 use super::logging::LogHandle;
 use super::ports::{Incoming, PortError, RpcPorts, drain, ipc_error};
-use crate::durability::{DurableMemory, FsStorage, FsyncPolicy, OpenOrCreateError};
+use crate::durability::{
+    CreateError, DurableMemory, FsStorage, FsyncPolicy, OpenError, OpenOrCreateError,
+};
 use crate::engine::MemoryConfig;
 
 /// Why the daemon stopped with an error. Each maps to a documented exit status.
@@ -36,12 +39,35 @@ pub enum DaemonError {
         #[source]
         source: Box<OpenOrCreateError>,
     },
+    /// A memory's files could not be read or written at start-up (a full disk, a read-only
+    /// file system, permissions): a retry may cure it (exit 1).
+    #[error("memory {memory}: its storage is unavailable")]
+    StorageUnavailable {
+        /// The memory.
+        memory: String,
+        /// The cause.
+        #[source]
+        source: Box<OpenOrCreateError>,
+    },
     /// IPC could not be set up (exit 1).
     #[error("shared-memory IPC")]
     Ipc(#[from] PortError),
-    /// Storage failed while running; nothing more was acknowledged (exit 1).
-    #[error("storage failure")]
-    Storage(#[from] Fatal),
+    /// Another daemon holds the data directory (exit 4).
+    #[error("data directory {} is in use by another sdmd (pid {pid}); one data directory, one daemon", path.display())]
+    DataDirInUse {
+        /// The data directory.
+        path: PathBuf,
+        /// The holder's process id, as it wrote it into the lock file (0 if unreadable).
+        pid: u32,
+    },
+    /// Another daemon serves the domain (exit 4).
+    #[error("another sdmd already serves domain {domain:?}{holder}; give this one another --domain")]
+    DomainInUse {
+        /// The domain.
+        domain: String,
+        /// ", pid N" when the other daemon answered a status request.
+        holder: String,
+    },
     /// The data directory could not be prepared (exit 1).
     #[error("data directory {}", path.display())]
     DataDir {
@@ -59,7 +85,10 @@ impl DaemonError {
         match self {
             DaemonError::Config(_) => 2,
             DaemonError::Stored { .. } => 3,
-            DaemonError::Ipc(_) | DaemonError::Storage(_) | DaemonError::DataDir { .. } => 1,
+            DaemonError::DataDirInUse { .. } | DaemonError::DomainInUse { .. } => 4,
+            DaemonError::Ipc(_)
+            | DaemonError::StorageUnavailable { .. }
+            | DaemonError::DataDir { .. } => 1,
         }
     }
 }
@@ -111,6 +140,8 @@ struct Waker {
 }
 
 struct Daemon {
+    /// Held for the daemon's life: one data directory, one daemon.
+    _lock: DataDirLock,
     cli: Cli,
     config: DaemonConfig,
     data_dir: PathBuf,
@@ -141,12 +172,28 @@ struct Daemon {
     last_facts: Instant,
 }
 
+/// Whether an error opening a memory is the storage's (a retry may cure it: exit 1) rather
+/// than the stored data's (exit 3).
+fn storage_unavailable(e: &OpenOrCreateError) -> bool {
+    match e {
+        OpenOrCreateError::Open(OpenError::Storage(f))
+        | OpenOrCreateError::Create(CreateError::Storage(f)) => f.is_transient(),
+        _ => false,
+    }
+}
+
 /// Runs the daemon until SIGTERM/SIGINT. `log` is the already-installed logger.
 pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonError> {
     let data_dir = config::resolve_data_dir(&config);
-    std::fs::create_dir_all(data_dir.join("memories")).map_err(|source| DaemonError::DataDir {
-        path: data_dir.clone(),
-        source,
+    let lock = DataDirLock::acquire(&data_dir).map_err(|e| match e {
+        LockError::Held(pid) => DaemonError::DataDirInUse {
+            path: data_dir.clone(),
+            pid,
+        },
+        LockError::Io(source) => DaemonError::DataDir {
+            path: data_dir.clone(),
+            source,
+        },
     })?;
     let signals = Signals::install().map_err(|source| DaemonError::DataDir {
         path: data_dir.clone(),
@@ -161,10 +208,20 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     // Resources of processes that died before we started (a crashed daemon, killed clients).
     let cleaned = node.try_cleanup_dead_nodes();
     tracing::debug!(?cleaned, "cleaned up dead nodes");
-    let (control, control_wake) =
-        RpcPorts::create(&node, &RpcServices::control().map_err(PortError::from)?)?;
+    let control_services = RpcServices::control().map_err(PortError::from)?;
+    let (control, control_wake) = match RpcPorts::create(&node, &control_services) {
+        Ok(ports) => ports,
+        Err(PortError::Ipc { detail, .. }) if detail.contains("ExceedsMaxSupportedServers") => {
+            return Err(DaemonError::DomainInUse {
+                domain: config.domain.clone(),
+                holder: String::new(),
+            });
+        }
+        Err(e) => return Err(e.into()),
+    };
     let now = Instant::now();
     let mut daemon = Daemon {
+        _lock: lock,
         cli,
         data_dir,
         node,
@@ -243,19 +300,64 @@ impl Daemon {
             }
         };
         stored.sort();
+        let known = read_manifest(&self.data_dir).map_err(|source| DaemonError::DataDir {
+            path: self.data_dir.clone(),
+            source,
+        })?;
+        for name in known.iter().filter(|n| !stored.contains(n)) {
+            tracing::warn!(memory = %name, dir = %self.memory_dir(name).display(),
+                "a memory this daemon served before has no directory any more: its data is gone");
+        }
         for name in &stored {
             let requested = configured
                 .iter()
                 .find(|(n, _)| n == name)
                 .map(|(_, c)| c.clone());
+            let empty = std::fs::read_dir(self.memory_dir(name))
+                .map(|mut d| d.next().is_none())
+                .unwrap_or(false);
+            if empty {
+                tracing::warn!(memory = %name, dir = %self.memory_dir(name).display(),
+                    "the memory's directory is empty: its data is gone{}",
+                    if requested.is_some() { "; starting it afresh from the configuration" } else { "; not serving it" });
+                if requested.is_none() {
+                    continue;
+                }
+            }
             self.open_memory(name, requested.as_ref())?;
         }
         for (name, c) in &configured {
             if !stored.contains(name) {
+                if known.contains(name) {
+                    tracing::warn!(memory = %name, "starting a memory this daemon served before afresh");
+                }
                 self.open_memory(name, Some(c))?;
             }
         }
+        self.save_manifest();
         Ok(())
+    }
+
+    /// Records the memories served, so that a vanished one is noticed at the next start.
+    fn save_manifest(&self) {
+        let names: Vec<&str> = self.memories.iter().map(|m| m.name.as_str()).collect();
+        if let Err(e) = write_manifest(&self.data_dir, &names) {
+            tracing::warn!(error = %e, "the list of memories could not be saved");
+        }
+    }
+
+    /// The budget for all memories together, in bytes at full capacity: what the memories
+    /// configured at start need, and at least half of the machine's RAM.
+    fn budget_bytes(&self) -> u64 {
+        let configured: u64 = self.memories.iter().map(|m| m.store.memory().config().max_bytes()).sum();
+        configured.max(physical_memory_bytes() / 2)
+    }
+
+    fn committed_bytes(&self) -> u64 {
+        self.memories
+            .iter()
+            .map(|m| m.store.memory().config().max_bytes())
+            .sum()
     }
 
     /// Opens (recovering) or creates one memory and its ports.
@@ -271,9 +373,18 @@ impl Daemon {
             Some(c) => DurableMemory::open_or_create(storage, &dir, c.clone()),
             None => DurableMemory::open(storage, &dir).map_err(OpenOrCreateError::from),
         };
-        let store = opened.map_err(|source| DaemonError::Stored {
-            memory: name.to_owned(),
-            source: Box::new(source),
+        let store = opened.map_err(|source| {
+            if storage_unavailable(&source) {
+                DaemonError::StorageUnavailable {
+                    memory: name.to_owned(),
+                    source: Box::new(source),
+                }
+            } else {
+                DaemonError::Stored {
+                    memory: name.to_owned(),
+                    source: Box::new(source),
+                }
+            }
         })?;
         tracing::info!(
             memory = name,
@@ -334,6 +445,9 @@ impl Daemon {
         info.clients =
             self.control.clients() + self.memories.iter().map(|m| m.rpc.clients()).sum::<u32>();
         info.state = self.state.code();
+        info.memories_failed = self.memories.iter().filter(|m| m.failed.is_some()).count() as u32;
+        info.budget_bytes = self.budget_bytes();
+        info.committed_bytes = self.committed_bytes();
         DaemonFacts { info }
     }
 
@@ -457,7 +571,7 @@ impl Daemon {
             }
         };
         for m in &mut self.memories {
-            busy |= m.serve(&self.facts, sync_due)?;
+            busy |= m.serve(&self.facts, sync_due);
         }
         if sync_due {
             self.last_sync = Instant::now();
@@ -491,14 +605,26 @@ impl Daemon {
         }
         let d = &self.config.durability;
         for m in &mut self.memories {
-            let by_time = d.snapshot_interval_s > 0
-                && m.last_snapshot.elapsed() >= Duration::from_secs(d.snapshot_interval_s);
+            if m.failed.is_some() {
+                continue;
+            }
             let pending = m.store.applied_seq().saturating_sub(m.store.snapshot_seq());
-            let by_count = d.snapshot_after_ops > 0 && pending >= d.snapshot_after_ops;
-            if (by_time && pending > 0) || by_count {
-                m.sync()?;
-                m.snapshot()?;
-                tracing::info!(memory = %m.name, covered = pending, "snapshot written");
+            let due = match m.snapshot_retry {
+                Some((at, _)) => now >= at,
+                None => {
+                    let by_time = d.snapshot_interval_s > 0
+                        && m.last_snapshot.elapsed() >= Duration::from_secs(d.snapshot_interval_s);
+                    let by_count = d.snapshot_after_ops > 0 && pending >= d.snapshot_after_ops;
+                    (by_time && pending > 0) || by_count
+                }
+            };
+            if due {
+                m.sync();
+                match m.snapshot() {
+                    Ok(()) => tracing::info!(memory = %m.name, covered = pending, "snapshot written"),
+                    // Counted, logged and retried by the memory; the daemon carries on.
+                    Err(SnapshotFailed::Retry(_) | SnapshotFailed::Failed(_)) => {}
+                }
             }
         }
         Ok(())
@@ -568,7 +694,10 @@ impl Daemon {
             }
             Op::ListMemories => {
                 let names: Vec<WireName> = self.memories.iter().map(|m| m.wire_name).collect();
-                response.set_names(&names);
+                let n = response.set_names(&names);
+                for (slot, m) in response.states[..n].iter_mut().zip(&self.memories) {
+                    *slot = m.state_code();
+                }
             }
             Op::CreateMemory => {
                 let name = request.memory.as_str().map_err(|e| Refusal {
@@ -589,6 +718,19 @@ impl Daemon {
                     });
                 }
                 let c = spec_to_config(&request.spec)?;
+                let (budget, committed, wanted) =
+                    (self.budget_bytes(), self.committed_bytes(), c.max_bytes());
+                if committed.saturating_add(wanted) > budget {
+                    return Err(Refusal {
+                        code: ErrorCode::LimitReached,
+                        message: format!(
+                            "memory {name:?} needs up to {} MiB at full capacity; {} MiB of this daemon's budget of {} MiB are taken",
+                            wanted >> 20,
+                            committed >> 20,
+                            budget >> 20
+                        ),
+                    });
+                }
                 let dir = self.memory_dir(&name);
                 let store =
                     DurableMemory::create(FsStorage::new(), &dir, c).map_err(|e| Refusal {
@@ -602,6 +744,7 @@ impl Daemon {
                 if let Some(m) = self.memories.last() {
                     response.stats = m.stats();
                 }
+                self.save_manifest();
                 tracing::info!(memory = %name, "memory created");
             }
             Op::DropMemory => {
@@ -624,6 +767,7 @@ impl Daemon {
                 drop(hosted);
                 self.rewire = true;
                 self.facts = self.facts();
+                self.save_manifest();
                 std::fs::remove_dir_all(&dir).map_err(|e| Refusal {
                     code: ErrorCode::StorageFailure,
                     message: format!(
@@ -691,8 +835,11 @@ impl Daemon {
         }
     }
 
-    /// Answers what is in flight, syncs and snapshots every memory.
+    /// Answers what is in flight, tells every listening client that the daemon stops
+    /// (`SHUTDOWN`), syncs and snapshots every memory, and answers what arrives meanwhile
+    /// with `shutting-down`, for at least the configured grace period.
     fn shutdown(&mut self, clean: bool) {
+        let stopping = Instant::now();
         self.state = DaemonState::ShuttingDown;
         notify(&[NotifyState::Stopping, NotifyState::Status("stopping")]);
         if clean {
@@ -700,18 +847,54 @@ impl Daemon {
             if let Err(e) = self.cycle() {
                 tracing::error!(error = %format!("{e:#}"), "answering the last requests failed");
             }
+        }
+        self.control.notify_shutdown();
+        for m in &mut self.memories {
+            m.rpc.notify_shutdown();
+            m.refuse_parked("the daemon is stopping");
+        }
+        if clean {
             for m in &mut self.memories {
                 let pending = m.store.applied_seq().saturating_sub(m.store.snapshot_seq());
-                let result = m
-                    .sync()
-                    .and_then(|()| if pending > 0 { m.snapshot() } else { Ok(()) });
-                if let Err(e) = result {
+                m.sync();
+                if pending > 0
+                    && let Err(e) = m.snapshot()
+                {
                     tracing::error!(error = %e, "final snapshot failed; the log still holds every acknowledged write");
                 }
             }
         }
+        let grace = Duration::from_millis(self.config.shutdown_grace_ms);
+        loop {
+            self.refuse_everything();
+            if stopping.elapsed() >= grace {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
         tracing::info!("stopped");
     }
+
+    /// Answers every waiting request on every service with `shutting-down`.
+    fn refuse_everything(&mut self) {
+        const MESSAGE: &str = "the daemon is stopping";
+        while let Ok(Some(incoming)) = self.control.server.receive() {
+            let r = incoming
+                .payload()
+                .refuse(ErrorCode::ShuttingDown, MESSAGE);
+            self.control.answer(incoming, &r);
+        }
+        for m in &mut self.memories {
+            m.refuse_all(MESSAGE);
+        }
+    }
+}
+
+/// Physical memory of the machine in bytes (0 if unknown).
+fn physical_memory_bytes() -> u64 {
+    // SAFETY: sysconf has no preconditions.
+    let (pages, size) = unsafe { (libc::sysconf(libc::_SC_PHYS_PAGES), libc::sysconf(libc::_SC_PAGESIZE)) };
+    u64::try_from(pages).unwrap_or(0).saturating_mul(u64::try_from(size).unwrap_or(0))
 }
 
 fn unreachable_refusal(op: Op) -> Result<(), Refusal> {

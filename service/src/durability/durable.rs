@@ -229,6 +229,15 @@ fn replay<S: Storage>(
     mut memory: Memory,
 ) -> Result<Replayed, OpenError> {
     let seg_path = |first: u64| dir.join(segment_name(first));
+    // A snapshot is written only while its log exists, and its covered segments go only
+    // after the next segment exists: past the first snapshot a log is never legitimately
+    // absent. Without this check a deleted log would silently roll the memory back.
+    if segments.is_empty() && snap_seq > 0 {
+        return Err(OpenError::MissingLog {
+            dir: dir.to_path_buf(),
+            snapshot: snap_seq,
+        });
+    }
     // Segments starting at or before the record after the snapshot: only the last of them
     // can hold records the snapshot does not cover.
     let start = match segments.iter().rposition(|&f| f <= snap_seq + 1) {
@@ -780,7 +789,13 @@ impl<S: Storage> DurableMemory<S> {
     /// Syncs the log, then writes a snapshot at the current position (`snap-<seq>.tmp`,
     /// fsync, rename, fsync of the directory), starts a new log segment, and only then removes
     /// the segments and the snapshot it covers. Does nothing if the latest snapshot is already
-    /// at this position. A storage failure is fatal.
+    /// at this position.
+    ///
+    /// A failure to sync the log, or to start the new segment, is fatal (the memory is
+    /// poisoned). A failure while the snapshot file itself is written
+    /// ([`SnapshotWriteError::NotWritten`]) is not: nothing the log holds was touched, the
+    /// memory keeps working and the snapshot can be tried again later. Stale files that
+    /// cannot be removed after a good snapshot are only logged; recovery ignores them.
     pub fn snapshot(&mut self) -> Result<SnapshotInfo, SnapshotWriteError> {
         self.check()?;
         let seq = self
@@ -791,34 +806,45 @@ impl<S: Storage> DurableMemory<S> {
             return Ok(self.snapshot.clone());
         }
         let payload = self.memory.to_bytes()?;
-        self.write_snapshot(seq, &payload)
-            .map_err(|f| SnapshotWriteError::Fatal(self.poison(f)))
-    }
-
-    fn write_snapshot(&mut self, seq: u64, payload: &[u8]) -> Result<SnapshotInfo, StorageFailure> {
         let unix_ms = now_unix_ms();
-        let file = write_snapshot_file(&self.storage, &self.dir, seq, unix_ms, payload)?;
-        at(
-            self.storage.sync_dir(&self.dir),
-            StorageOp::SyncDir,
-            &self.dir,
-        )?;
+        let file = match write_snapshot_file(&self.storage, &self.dir, seq, unix_ms, &payload)
+            .and_then(|file| {
+                at(
+                    self.storage.sync_dir(&self.dir),
+                    StorageOp::SyncDir,
+                    &self.dir,
+                )
+                .map(|()| file)
+            }) {
+            Ok(file) => file,
+            Err(failure) => {
+                // Best effort: a leftover temporary file is ignored by recovery anyway.
+                let _ = self.storage.remove(&self.dir.join(snapshot_tmp_name(seq)));
+                return Err(SnapshotWriteError::NotWritten(failure));
+            }
+        };
         // The snapshot is durable: what it covers may go.
-        self.log.rotate(&self.storage, seq + 1)?;
-        self.log.remove_inactive(&self.storage)?;
+        self.log
+            .rotate(&self.storage, seq + 1)
+            .map_err(|f| SnapshotWriteError::Fatal(self.poison(f)))?;
         let mut stale: Vec<(u64, PathBuf)> = std::mem::take(&mut self.other_snapshots);
         stale.push((self.snapshot.seq, self.snapshot.file.clone()));
         stale.retain(|(s, _)| *s != seq);
         stale.sort();
-        for (_, path) in &stale {
-            at(self.storage.remove(path), StorageOp::Remove, path)?;
-        }
-        at(
-            self.storage.sync_dir(&self.dir),
-            StorageOp::SyncDir,
-            &self.dir,
-        )?;
         self.snapshot = SnapshotInfo { seq, unix_ms, file };
+        let removed = self.log.remove_inactive(&self.storage).and_then(|_| {
+            for (_, path) in &stale {
+                at(self.storage.remove(path), StorageOp::Remove, path)?;
+            }
+            at(
+                self.storage.sync_dir(&self.dir),
+                StorageOp::SyncDir,
+                &self.dir,
+            )
+        });
+        if let Err(failure) = removed {
+            tracing::warn!(dir = %self.dir.display(), %failure, "files covered by the new snapshot could not be removed; they are ignored");
+        }
         tracing::info!(dir = %self.dir.display(), seq, bytes = payload.len(), "snapshot written");
         Ok(self.snapshot.clone())
     }

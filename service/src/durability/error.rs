@@ -50,24 +50,41 @@ impl fmt::Display for StorageOp {
 }
 
 /// A storage operation that failed, with the file it was applied to.
+///
+/// The operating system's error is part of the message and deliberately not a `source()`:
+/// a storage failure travels to clients as one line, and an error chain printed with `{:#}`
+/// would otherwise say it twice.
 #[derive(Debug, thiserror::Error)]
-#[error("{op} {}: {source}", path.display())]
+#[error("{op} {}: {error}", path.display())]
 pub struct StorageFailure {
     /// What was attempted.
     pub op: StorageOp,
     /// The file or directory.
     pub path: PathBuf,
     /// What the operating system (or the simulated disk) said.
-    #[source]
-    pub source: io::Error,
+    pub error: io::Error,
 }
 
 impl StorageFailure {
-    pub(crate) fn new(op: StorageOp, path: impl Into<PathBuf>, source: io::Error) -> Self {
+    /// Whether a retry may cure it (a full disk, a read-only or unavailable file system)
+    /// rather than the data being at fault.
+    pub fn is_transient(&self) -> bool {
+        matches!(
+            self.error.raw_os_error(),
+            Some(libc::ENOSPC | libc::EROFS | libc::EDQUOT | libc::EIO | libc::EACCES | libc::EPERM | libc::EAGAIN)
+        ) || matches!(
+            self.error.kind(),
+            io::ErrorKind::PermissionDenied | io::ErrorKind::StorageFull | io::ErrorKind::ReadOnlyFilesystem
+        )
+    }
+}
+
+impl StorageFailure {
+    pub(crate) fn new(op: StorageOp, path: impl Into<PathBuf>, error: io::Error) -> Self {
         Self {
             op,
             path: path.into(),
-            source,
+            error,
         }
     }
 }
@@ -203,6 +220,15 @@ pub enum OpenError {
         /// What is wrong.
         damage: Damage,
     },
+    /// The snapshot covers operations up to `snapshot` but no log segment exists at all: the
+    /// write-ahead log was deleted, and whatever it held after the snapshot is lost.
+    #[error("{}: the snapshot covers record {snapshot} but the write-ahead log is missing (deleted?): refusing to roll the memory back silently", dir.display())]
+    MissingLog {
+        /// The memory's directory.
+        dir: PathBuf,
+        /// The sequence number the snapshot covers.
+        snapshot: u64,
+    },
     /// Records are missing between the snapshot and the log or between two log segments.
     #[error("write-ahead log {} starts at record {found}, expected {expected}: records are missing", file.display())]
     Gap {
@@ -317,4 +343,8 @@ pub enum SnapshotWriteError {
     /// The memory could not be encoded; nothing was written and the memory is still usable.
     #[error("the memory could not be encoded: {0}")]
     Encode(#[from] SnapshotError),
+    /// The snapshot file could not be written or made durable (a full disk, say). Nothing
+    /// the log holds was touched: the memory keeps working, and the snapshot can be retried.
+    #[error("the snapshot could not be written (the log is intact; retry later): {0}")]
+    NotWritten(StorageFailure),
 }

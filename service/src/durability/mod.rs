@@ -170,4 +170,4 @@ pub use error::{
 };
 pub use format::Record;
 pub use sim::{CrashOptions, DiskImage, FaultKind, SimDisk, SimOp, SimStats};
-pub use storage::{FsStorage, Storage};
+pub use storage::{DIR_MODE, FILE_MODE, FsStorage, Storage, create_private_dir_all};

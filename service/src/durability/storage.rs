@@ -69,9 +69,24 @@ impl FsStorage {
     }
 }
 
+/// Mode of every directory the daemon creates: its memories are private to its user,
+/// whatever the umask.
+pub const DIR_MODE: u32 = 0o700;
+/// Mode of every file the daemon creates.
+pub const FILE_MODE: u32 = 0o600;
+
+/// `mkdir -p` with [`DIR_MODE`] for every directory it creates.
+pub fn create_private_dir_all(dir: &Path) -> io::Result<()> {
+    use std::os::unix::fs::DirBuilderExt;
+    fs::DirBuilder::new()
+        .recursive(true)
+        .mode(DIR_MODE)
+        .create(dir)
+}
+
 impl Storage for FsStorage {
     fn create_dir_all(&self, dir: &Path) -> io::Result<()> {
-        fs::create_dir_all(dir)
+        create_private_dir_all(dir)
     }
 
     fn list_dir(&self, dir: &Path) -> io::Result<Vec<String>> {
@@ -112,7 +127,14 @@ impl Storage for FsStorage {
     fn write_file(&self, path: &Path, data: &[u8]) -> io::Result<()> {
         let mut cache = self.cache();
         *cache = None;
-        let mut file = File::create(path)?;
+        use std::os::unix::fs::OpenOptionsExt;
+        // The mode applies when the file is created; an existing file keeps its own.
+        let mut file = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .mode(FILE_MODE)
+            .open(path)?;
         let written = file.write_all(data);
         *cache = Some((path.to_path_buf(), file));
         written
