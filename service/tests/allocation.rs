@@ -35,7 +35,7 @@ fn config() -> impl Strategy<Value = MemoryConfig> {
             MemoryConfig::builder(mode)
                 .radius(radius)
                 .capacity(capacity)
-                .min_active(min_active)
+                .min_active(min_active.min(capacity))
                 .reallocation(policy)
                 .read(Read::Majority)
                 .storage(if counters {

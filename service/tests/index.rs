@@ -197,7 +197,7 @@ fn case() -> impl Strategy<Value = Case> {
                     .joint_range(range)
                     .radius(radius)
                     .capacity(capacity)
-                    .min_active(min_active)
+                    .min_active(min_active.min(capacity))
                     .novelty(novelty.then_some(0.0))
                     .reallocation(policy)
                     .read(Read::Majority)

@@ -514,6 +514,28 @@ pub fn config_differences(
         stored.seed.to_string(),
         requested.seed.to_string(),
     );
+    check(
+        "folds".into(),
+        stored.folds.to_string(),
+        requested.folds.to_string(),
+    );
+    check(
+        "read_gain".into(),
+        stored.read_gain.to_string(),
+        requested.read_gain.to_string(),
+    );
+    check(
+        "min_step".into(),
+        stored.min_step.to_string(),
+        requested.min_step.to_string(),
+    );
+    let limit = |m: Option<f64>| m.map_or_else(|| "derived".to_string(), |m| m.to_string());
+    check(
+        "max_step".into(),
+        limit(stored.max_step),
+        limit(requested.max_step),
+    );
+    check("jump".into(), name(&stored.jump), name(&requested.jump));
     out
 }
 

@@ -26,6 +26,19 @@ impl Mode {
         }
     }
 
+    /// The unit of `min_step`, `max_step` and a jump's step: Euclidean degrees over the
+    /// joints in arithmetic mode; in binary and sum-code mode the L1 distance of the joint
+    /// levels (quantisation steps, 0.1° at the default fields). For sum-code that is its own
+    /// Hamming distance; for binary it is not — a Hamming step over natural binary says
+    /// nothing about how far the arm moved (one level can flip every bit), so motion is
+    /// measured in levels there too.
+    pub fn step_unit(self) -> &'static str {
+        match self {
+            Mode::Arithmetic => "degrees (Euclidean over the six joints)",
+            Mode::Binary | Mode::SumCode => "quantisation levels (L1 over the six joints)",
+        }
+    }
+
     /// The unit of the activation radius and of every distance this mode reports.
     pub fn distance_unit(self) -> &'static str {
         match self {
@@ -84,6 +97,37 @@ pub enum Reallocation {
     /// reorders its active locations, O(1) each).
     LeastRecentlyUsed,
 }
+
+/// What a prediction farther than the jump limit from its query does (see
+/// [`MemoryConfig::max_step`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum JumpPolicy {
+    /// Answer the prediction as read, flagged as a jump (default: the caller decides).
+    Flag,
+    /// Move the predicted joints back along the step to the limit, flagged.
+    Clamp,
+    /// Answer no state, flagged.
+    Refuse,
+}
+
+/// Most folds a memory may have: a predict carries at most this many states of history.
+pub const MAX_FOLDS: u32 = 8;
+/// Most hard locations per fold. At 2^27 an arithmetic fold holds about 30 GB; the bound
+/// exists so that a typo cannot ask the daemon for more than a machine has (see
+/// [`MemoryConfig::max_bytes`] for the real budget check).
+pub const MAX_CAPACITY: u32 = 1 << 27;
+/// Most locations a write may allocate: each one is a random draw near the address, and
+/// more than this turns a single write into a scan-sized burst of work.
+pub const MAX_MIN_ACTIVE: u32 = 64;
+/// Largest activation radius (and novelty distance, step and jump limit) accepted, in the
+/// mode's unit. Every distance of every mode is below it (a sum-code address is at most
+/// 6 × 65535 levels wide, far under 10^6 only when fields are coarse; a larger radius
+/// means "everything" and is better said as such), so it only refuses nonsense such as 1e300.
+pub const MAX_RADIUS: f64 = 1.0e6;
+/// Largest read gain κ: beyond 2 the read extrapolates further than the neighbourhood's
+/// own displacement reaches and the closed loop overshoots.
+pub const MAX_READ_GAIN: f64 = 2.0;
 
 /// Range and resolution of one quantised field.
 ///
@@ -167,20 +211,23 @@ pub const DEFAULT_FIELDS: [FieldRange; DATUM_FIELDS] = [
 pub struct MemoryConfig {
     /// Representation and distance.
     pub mode: Mode,
-    /// Activation radius (inclusive), in the mode's unit (see [`Mode::distance_unit`]).
+    /// Activation radius (inclusive), in the mode's unit (see [`Mode::distance_unit`]),
+    /// `0..=MAX_RADIUS`.
     pub radius: f64,
-    /// Maximum number of hard locations.
+    /// Maximum number of hard locations per fold, `1..=MAX_CAPACITY`.
     pub capacity: u32,
-    /// A write whose neighbourhood holds fewer locations allocates new ones up to this number.
+    /// A write whose neighbourhood holds fewer locations allocates new ones up to this
+    /// number, `1..=MAX_MIN_ACTIVE` and at most the capacity.
     pub min_active: u32,
     /// A write also allocates a location at its address when no location lies within this
     /// distance of it (`None`: only `min_active` decides, as in Ratitch & Precup). The
     /// default, 0, gives every distinct address of a demonstration its own location, so that
     /// a learnt trajectory is represented entirely by hard locations (the paper's set-up).
+    /// `0..=MAX_RADIUS` in the mode's unit.
     pub novelty: Option<f64>,
     /// Which location is reallocated when the memory is full.
     pub reallocation: Reallocation,
-    /// Arithmetic learning rate α in Δh = α(x − h).
+    /// Arithmetic learning rate α in Δh = α(x − h), `0..=1`.
     pub learning_rate: f64,
     /// Datum storage of binary and sum-code locations.
     pub storage: Storage,
@@ -193,6 +240,26 @@ pub struct MemoryConfig {
     pub fields: [FieldRange; DATUM_FIELDS],
     /// Seed of the memory's ChaCha8 random number generator.
     pub seed: u64,
+    /// k, the number of folds, `1..=MAX_FOLDS`: fold j is addressed by the state j − 1 kept
+    /// steps back and stores the next state (Kanerva 1988, ch. 8). 1 is the paper's memory.
+    pub folds: u32,
+    /// κ in p = mean(d) + κ·(q − mean(a)), `0..=MAX_READ_GAIN`: 0 is the paper's read, 1
+    /// applies the neighbourhood's mean displacement at the query instead of at the
+    /// neighbourhood's centre, which removes the mean's lag. Joints only (an address has no
+    /// pose); binary and sum-code compute it in quantisation levels and decode after.
+    pub read_gain: f64,
+    /// Stream conditioning, `0..=MAX_RADIUS` in the step metric of
+    /// [`Mode::step_unit`]: a streamed sample is kept only once the arm has moved at least
+    /// this far from the last kept sample of its sequence; the others are merged (counted
+    /// in `History::merged`), and a sequence's last sample is always kept (written when the
+    /// sequence ends). 0 keeps every sample.
+    pub min_step: f64,
+    /// Jump limit in the step metric of [`Mode::step_unit`], `0..=MAX_RADIUS`: a prediction
+    /// farther than this from its query is a jump. `None` derives it from the data (see
+    /// `Memory::max_step_limit`).
+    pub max_step: Option<f64>,
+    /// What a jump does.
+    pub jump: JumpPolicy,
 }
 
 impl MemoryConfig {
@@ -217,6 +284,11 @@ impl MemoryConfig {
             fallback: Fallback::Nearest,
             fields: DEFAULT_FIELDS,
             seed: 0,
+            folds: 1,
+            read_gain: 0.0,
+            min_step: 0.0,
+            max_step: None,
+            jump: JumpPolicy::Flag,
         }
     }
 
@@ -227,21 +299,49 @@ impl MemoryConfig {
         }
     }
 
-    /// Checks that the configuration makes sense.
+    /// Checks that the configuration makes sense: every setting within its documented
+    /// range, nothing NaN.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if !self.radius.is_finite() || self.radius < 0.0 {
+        let distance = |x: f64| (0.0..=MAX_RADIUS).contains(&x);
+        if !distance(self.radius) {
             return Err(ConfigError::Radius(self.radius));
         }
         if self.capacity == 0 {
             return Err(ConfigError::ZeroCapacity);
         }
+        if self.capacity > MAX_CAPACITY {
+            return Err(ConfigError::CapacityTooLarge(self.capacity));
+        }
         if self.min_active == 0 {
             return Err(ConfigError::ZeroMinActive);
         }
+        if self.min_active > MAX_MIN_ACTIVE {
+            return Err(ConfigError::MinActiveTooLarge(self.min_active));
+        }
+        if self.min_active > self.capacity {
+            return Err(ConfigError::MinActiveAboveCapacity {
+                min_active: self.min_active,
+                capacity: self.capacity,
+            });
+        }
         if let Some(n) = self.novelty
-            && !(n.is_finite() && n >= 0.0)
+            && !distance(n)
         {
             return Err(ConfigError::Novelty(n));
+        }
+        if !(1..=MAX_FOLDS).contains(&self.folds) {
+            return Err(ConfigError::Folds(self.folds));
+        }
+        if !(0.0..=MAX_READ_GAIN).contains(&self.read_gain) {
+            return Err(ConfigError::ReadGain(self.read_gain));
+        }
+        if !distance(self.min_step) {
+            return Err(ConfigError::MinStep(self.min_step));
+        }
+        if let Some(m) = self.max_step
+            && !distance(m)
+        {
+            return Err(ConfigError::MaxStep(m));
         }
         if !(0.0..=1.0).contains(&self.learning_rate) {
             return Err(ConfigError::LearningRate(self.learning_rate));
@@ -272,6 +372,54 @@ impl MemoryConfig {
             Mode::Binary => joints.iter().map(FieldRange::binary_width).sum(),
             Mode::SumCode => joints.iter().map(FieldRange::levels).sum(),
         }
+    }
+
+    /// An upper estimate of the heap bytes this memory holds when every fold is at capacity:
+    /// the stored columns, the derived search structures (k-d tree leaves and nodes with
+    /// their copies of the addresses, packed binary words, the recency order), the sum-code
+    /// level sums and the bounded per-sequence tables. The daemon checks it against its
+    /// budget before creating a memory, so it errs high (the tree is counted at twice its
+    /// points, for leaves half full after removals).
+    pub fn max_bytes(&self) -> u64 {
+        let joints = JOINTS as u64;
+        let (addr, data, packed, tree) = match self.mode {
+            Mode::Arithmetic => (joints * 8, DATUM_FIELDS as u64 * 8, 0, 2 * (joints * 8 + 4)),
+            Mode::Binary => {
+                let data = match self.storage {
+                    Storage::SingleBit => DATUM_FIELDS as u64 * 2,
+                    Storage::Counters => u64::from(self.datum_bits()),
+                };
+                let words = if self.address_bits() > 64 { 16 } else { 8 };
+                (joints * 2, data, words, 0)
+            }
+            Mode::SumCode => {
+                let data = match self.storage {
+                    Storage::SingleBit => DATUM_FIELDS as u64 * 2,
+                    Storage::Counters => u64::from(self.datum_bits()),
+                };
+                (joints * 2, data, 0, 2 * (joints * 2 + 4))
+            }
+        };
+        // Nodes and bounding boxes of the tree: one per leaf of at least a few points.
+        let nodes = if tree > 0 { 64 } else { 0 };
+        let recency = if self.reallocation == Reallocation::LeastRecentlyUsed {
+            8
+        } else {
+            0
+        };
+        // seq_id, index, last_used.
+        let per_location = addr + data + 16 + packed + tree + nodes + recency;
+        let level_sums = match self.mode {
+            Mode::SumCode => self.fields[..JOINTS]
+                .iter()
+                .map(|f| u64::from(f.levels()) * 16)
+                .sum(),
+            _ => 0,
+        };
+        let fold = u64::from(self.capacity) * per_location + level_sums;
+        // The table of recently ended sequences and the transition-length histogram.
+        let fixed = 4096 * 16 + 4096;
+        u64::from(self.folds) * fold + fixed
     }
 
     /// Width of a datum in bits (binary and sum-code), or the number of fields (arithmetic).
@@ -378,6 +526,31 @@ impl MemoryConfigBuilder {
         self.config.seed = seed;
         self
     }
+    /// Number of folds k.
+    pub fn folds(mut self, folds: u32) -> Self {
+        self.config.folds = folds;
+        self
+    }
+    /// Read gain κ.
+    pub fn read_gain(mut self, kappa: f64) -> Self {
+        self.config.read_gain = kappa;
+        self
+    }
+    /// Stream conditioning step.
+    pub fn min_step(mut self, step: f64) -> Self {
+        self.config.min_step = step;
+        self
+    }
+    /// Jump limit (`None`: derived from the data).
+    pub fn max_step(mut self, limit: Option<f64>) -> Self {
+        self.config.max_step = limit;
+        self
+    }
+    /// What a jump does.
+    pub fn jump(mut self, policy: JumpPolicy) -> Self {
+        self.config.jump = policy;
+        self
+    }
     /// The validated configuration.
     pub fn build(self) -> Result<MemoryConfig, ConfigError> {
         self.config.validate()?;
@@ -388,18 +561,44 @@ impl MemoryConfigBuilder {
 /// A configuration that makes no sense.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
-    /// The activation radius is negative, NaN or infinite.
-    #[error("the activation radius must be a finite number ≥ 0, got {0}")]
+    /// The activation radius is negative, NaN or above [`MAX_RADIUS`].
+    #[error("the activation radius must lie in [0, {MAX_RADIUS}], got {0}")]
     Radius(f64),
     /// A memory must be able to hold at least one location.
     #[error("the capacity must be at least 1")]
     ZeroCapacity,
+    /// The capacity is above [`MAX_CAPACITY`].
+    #[error("the capacity must be at most {MAX_CAPACITY}, got {0}")]
+    CapacityTooLarge(u32),
     /// `min_active` 0 would never allocate a location.
     #[error("min_active must be at least 1")]
     ZeroMinActive,
-    /// The novelty distance is negative, NaN or infinite.
-    #[error("the novelty distance must be a finite number ≥ 0, got {0}")]
+    /// `min_active` is above [`MAX_MIN_ACTIVE`].
+    #[error("min_active must be at most {MAX_MIN_ACTIVE}, got {0}")]
+    MinActiveTooLarge(u32),
+    /// A write could never hold `min_active` locations.
+    #[error("min_active ({min_active}) must not exceed the capacity ({capacity})")]
+    MinActiveAboveCapacity {
+        /// The requested minimum.
+        min_active: u32,
+        /// The capacity.
+        capacity: u32,
+    },
+    /// The novelty distance is negative, NaN or above [`MAX_RADIUS`].
+    #[error("the novelty distance must lie in [0, {MAX_RADIUS}], got {0}")]
     Novelty(f64),
+    /// The number of folds is 0 or above [`MAX_FOLDS`].
+    #[error("folds must lie in 1..={MAX_FOLDS}, got {0}")]
+    Folds(u32),
+    /// κ is negative, NaN or above [`MAX_READ_GAIN`].
+    #[error("the read gain must lie in [0, {MAX_READ_GAIN}], got {0}")]
+    ReadGain(f64),
+    /// The conditioning step is negative, NaN or above [`MAX_RADIUS`].
+    #[error("min_step must lie in [0, {MAX_RADIUS}], got {0}")]
+    MinStep(f64),
+    /// The jump limit is negative, NaN or above [`MAX_RADIUS`].
+    #[error("max_step must lie in [0, {MAX_RADIUS}], got {0}")]
+    MaxStep(f64),
     /// α outside `[0, 1]` (or NaN).
     #[error("the learning rate must lie in [0, 1], got {0}")]
     LearningRate(f64),

@@ -7,12 +7,15 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{ConfigError, Fallback, MemoryConfig, Mode, Read, Reallocation, Storage};
+use super::config::{
+    ConfigError, Fallback, JumpPolicy, MemoryConfig, Mode, Read, Reallocation, Storage,
+};
 use super::index::{Euclid, KdTree, LevelSums, Manhattan, Recency, TwoNearest};
 use super::popcount::{self, Visit};
 use super::quant::{Codec, ValueError};
 use super::state::{DATUM_FIELDS, JOINTS, State};
 use super::store::{Addresses, Data, Store};
+use super::stream::{Ended, JUMP_FACTOR, JUMP_QUANTILE, Steps, Stream};
 
 /// Why a prediction was refused. The memory is unchanged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -115,16 +118,32 @@ pub struct Diagnostics {
     pub engine_time: Duration,
 }
 
+/// A prediction that lies farther from its query than the memory's jump limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Jump {
+    /// Distance from the query to the prediction as read, in the step metric
+    /// ([`Mode::step_unit`]).
+    pub step: f64,
+    /// The limit it exceeded ([`Memory::max_step_limit`]).
+    pub limit: f64,
+    /// What was done about it (the memory's [`JumpPolicy`]).
+    pub action: JumpPolicy,
+}
+
 /// The answer to "where does the arm go next from here?".
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prediction {
     /// The combined datum of the neighbourhood; `None` when no location was within the
-    /// radius and no fallback applied. `seq_id` and `index` are those carried by the
-    /// nearest location that contributed.
+    /// radius and no fallback applied, or when a jump was refused. `seq_id` and `index` are
+    /// those carried by the nearest location that contributed.
     pub state: Option<State>,
     /// True when the state is the nearest location's datum because the neighbourhood was
     /// empty.
     pub fell_back: bool,
+    /// Set when the prediction as read lay farther than the jump limit from the query:
+    /// with [`JumpPolicy::Clamp`] the joints of `state` were moved back along the step to
+    /// the limit (the pose is the one read), with [`JumpPolicy::Refuse`] `state` is `None`.
+    pub jump: Option<Jump>,
     /// Table I diagnostics.
     pub diagnostics: Diagnostics,
 }
@@ -145,8 +164,12 @@ pub struct WriteOutcome {
 pub enum Observed {
     /// The first state of its sequence: remembered, nothing written yet.
     First,
-    /// The state completed a pair (previous → this) and was written.
+    /// The state was kept: written as the datum of the transitions from the sequence's
+    /// previous kept states (one per fold that has its history). The outcome sums the folds.
     Wrote(WriteOutcome),
+    /// The state is closer than `min_step` to the sequence's last kept state: held back
+    /// (and written when the sequence ends, unless a later state replaces it).
+    Merged,
 }
 
 /// Counts that describe a memory's history; part of its snapshot.
@@ -158,6 +181,9 @@ pub struct History {
     pub allocations: u64,
     /// Locations reallocated because the memory was full.
     pub reallocations: u64,
+    /// Streamed samples absorbed by conditioning (never written; see
+    /// [`MemoryConfig::min_step`]).
+    pub merged: u64,
 }
 
 /// A sparse distributed memory of arm-state transitions (paper §III, DESIGN §2).
@@ -191,9 +217,9 @@ pub struct History {
 /// ([`Memory::set_exhaustive`]).
 #[derive(Debug, Clone)]
 pub struct Memory {
-    config: MemoryConfig,
-    codec: Codec,
-    store: Store,
+    pub(super) config: MemoryConfig,
+    pub(super) codec: Codec,
+    pub(super) store: Store,
     /// Binary mode: the packed natural-binary address of each location, low and high 64
     /// bits as two columns (the second empty for addresses of at most 64 bits). Derived from
     /// the stored levels, rebuilt on load.
@@ -204,12 +230,19 @@ pub struct Memory {
     recency: Option<Recency>,
     /// Use the brute-force scans (the oracles) instead of the derived structures.
     exhaustive: bool,
-    rng: ChaCha8Rng,
+    pub(super) rng: ChaCha8Rng,
     /// Incremented by every write; `last_used` holds the tick of a location's last activation.
-    tick: u64,
-    /// Last state of every open sequence, for pairing.
-    streams: BTreeMap<u32, State>,
-    history: History,
+    pub(super) tick: u64,
+    /// The conditioning state of every open sequence, for pairing.
+    pub(super) streams: BTreeMap<u32, Stream>,
+    /// The highest index of recently ended sequences.
+    pub(super) ended: Ended,
+    /// Lengths of the transitions written, for the derived jump limit.
+    pub(super) steps: Steps,
+    /// Folds 2..=k, each a one-fold memory of its own (own locations, allocation and RNG
+    /// stream) written and read through this one. Empty for k = 1.
+    pub(super) folds: Vec<Memory>,
+    pub(super) history: History,
     scratch: Scratch,
 }
 
@@ -253,25 +286,26 @@ struct Scan {
     best_in_nb: Option<u32>,
 }
 
-const SNAPSHOT_MAGIC: u32 = 0x5344_4d31; // "SDM1"
-const SNAPSHOT_FORMAT: u32 = 1;
-
-#[derive(Serialize, Deserialize)]
-struct SnapshotV1 {
-    magic: u32,
-    format: u32,
-    config: MemoryConfig,
-    store: Store,
-    rng: ChaCha8Rng,
-    tick: u64,
-    streams: Vec<State>,
-    history: History,
-}
-
 impl Memory {
     /// An empty memory.
     pub fn new(config: MemoryConfig) -> Result<Self, ConfigError> {
         config.validate()?;
+        let folds = (2..=config.folds)
+            .map(|j| {
+                let mut fold = Self::single(fold_config(&config))?;
+                // Fold j draws from stream j − 1 of the seed: independent of fold 1's draws,
+                // which stay those of a one-fold memory.
+                fold.rng.set_stream(u64::from(j - 1));
+                Ok(fold)
+            })
+            .collect::<Result<Vec<_>, ConfigError>>()?;
+        let mut memory = Self::single(config)?;
+        memory.folds = folds;
+        Ok(memory)
+    }
+
+    /// An empty memory of one fold.
+    fn single(config: MemoryConfig) -> Result<Self, ConfigError> {
         let codec = Codec::new(&config);
         let addr = match config.mode {
             Mode::Arithmetic => Addresses::Real(Default::default()),
@@ -303,6 +337,9 @@ impl Memory {
             rng,
             tick: 0,
             streams: BTreeMap::new(),
+            ended: Ended::default(),
+            steps: Steps::default(),
+            folds: Vec::new(),
             history: History::default(),
             scratch: Scratch::default(),
         };
@@ -315,19 +352,71 @@ impl Memory {
         &self.config
     }
 
-    /// Number of hard locations.
+    /// Number of hard locations, summed over the folds.
     pub fn len(&self) -> usize {
-        self.store.len()
+        self.store.len() + self.folds.iter().map(|f| f.store.len()).sum::<usize>()
     }
 
     /// True when no location has been allocated yet.
     pub fn is_empty(&self) -> bool {
-        self.store.len() == 0
+        self.len() == 0
     }
 
-    /// Counts of writes and allocations so far.
+    /// Number of hard locations of each fold, fold 1 first.
+    pub fn fold_lens(&self) -> Vec<usize> {
+        std::iter::once(self.store.len())
+            .chain(self.folds.iter().map(|f| f.store.len()))
+            .collect()
+    }
+
+    /// Counts of writes and allocations so far, summed over the folds.
     pub fn history(&self) -> History {
-        self.history
+        let mut h = self.history;
+        for f in &self.folds {
+            h.writes += f.history.writes;
+            h.allocations += f.history.allocations;
+            h.reallocations += f.history.reallocations;
+        }
+        h
+    }
+
+    /// The jump limit in force now, in the step metric of [`Mode::step_unit`]: the
+    /// configured `max_step`, or else [`JUMP_FACTOR`](super::stream) (3) times the 99th
+    /// percentile of the lengths of the transitions written to fold 1 (known to within a
+    /// quarter octave, from a histogram kept in the snapshot). `None` while nothing has been
+    /// written and no limit is configured.
+    pub fn max_step_limit(&self) -> Option<f64> {
+        self.config
+            .max_step
+            .or_else(|| self.steps.quantile(JUMP_QUANTILE).map(|q| q * JUMP_FACTOR))
+    }
+
+    /// The highest seq_id among the stored locations, the open sequences and the recently
+    /// ended ones: a client wanting a fresh sequence takes the next one.
+    pub fn max_seq_id(&self) -> Option<u32> {
+        let stored = self.store.seq.iter().copied().max();
+        let open = self.streams.keys().next_back().copied();
+        stored.max(open).max(self.ended.max_seq_id())
+    }
+
+    /// The highest index observed for `seq_id` while it is open, or when it ended if that
+    /// was among the last 4096 sequences to end. A daemon restarted under a streaming client
+    /// uses it to drop the samples the client sends again.
+    pub fn seen_index(&self, seq_id: u32) -> Option<u32> {
+        match self.streams.get(&seq_id) {
+            Some(stream) => stream.last().map(|s| s.index),
+            None => self.ended.get(seq_id),
+        }
+    }
+
+    /// Distance between two joint vectors in the step metric of [`Mode::step_unit`].
+    pub fn step_distance(&self, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+        match self.config.mode {
+            Mode::Arithmetic => super::state::joint_distance(a, b),
+            Mode::Binary | Mode::SumCode => (0..JOINTS)
+                .map(|f| (a[f] - b[f]).abs() / self.codec.fields[f].resolution)
+                .sum(),
+        }
     }
 
     /// Bytes of heap held per location: the store (addresses, data and carried integers)
@@ -369,38 +458,93 @@ impl Memory {
         self.exhaustive
     }
 
-    /// Streams one state: pairs it with the previous state of its sequence and writes the
-    /// transition (address = previous joints, datum = this state).
+    /// Streams one state: pairs it with the previous kept state of its sequence and writes
+    /// the transition (address = previous joints, datum = this state), in every fold that has
+    /// the history for it — unless conditioning holds it back ([`MemoryConfig::min_step`]).
     pub fn observe(&mut self, state: &State) -> Result<Observed, WriteError> {
         self.codec.check_datum(&state.values())?;
-        match self.streams.get(&state.seq_id) {
-            Some(prev) if state.index <= prev.index => Err(WriteError::NotIncreasing {
+        let Some(mut stream) = self.streams.remove(&state.seq_id) else {
+            self.streams.insert(state.seq_id, Stream::start(*state));
+            return Ok(Observed::First);
+        };
+        let result = self.continue_stream(&mut stream, state);
+        self.streams.insert(state.seq_id, stream);
+        result
+    }
+
+    fn continue_stream(
+        &mut self,
+        stream: &mut Stream,
+        state: &State,
+    ) -> Result<Observed, WriteError> {
+        if let Some(last) = stream.last()
+            && state.index <= last.index
+        {
+            return Err(WriteError::NotIncreasing {
                 seq_id: state.seq_id,
-                last: prev.index,
+                last: last.index,
                 got: state.index,
-            }),
-            Some(prev) => {
-                let address = prev.joints;
-                let outcome = self.write(&address, state)?;
-                self.streams.insert(state.seq_id, *state);
-                Ok(Observed::Wrote(outcome))
-            }
-            None => {
-                self.streams.insert(state.seq_id, *state);
-                Ok(Observed::First)
-            }
+            });
+        }
+        let moved = stream.kept.first().map_or(f64::INFINITY, |k| {
+            self.step_distance(&k.joints, &state.joints)
+        });
+        if stream.pending.is_some() {
+            // The held-back sample is superseded, whether this one is kept or held back.
+            self.history.merged += 1;
+        }
+        if moved >= self.config.min_step {
+            let outcome = self.write_kept(&stream.kept, state)?;
+            stream.keep(*state, self.config.folds as usize);
+            Ok(Observed::Wrote(outcome))
+        } else {
+            stream.pending = Some(*state);
+            Ok(Observed::Merged)
         }
     }
 
-    /// Forgets the last state of a sequence, so that its next state starts a new pairing.
-    /// Returns whether the sequence was open.
-    pub fn end_sequence(&mut self, seq_id: u32) -> bool {
-        self.streams.remove(&seq_id).is_some()
+    /// Writes `datum` in fold j at `kept[j − 1]` for every fold that has it.
+    fn write_kept(&mut self, kept: &[State], datum: &State) -> Result<WriteOutcome, WriteError> {
+        let mut total = WriteOutcome::default();
+        let Some(first) = kept.first() else {
+            return Ok(total);
+        };
+        let o = self.write(&first.joints, datum)?;
+        total.active += o.active;
+        total.allocated += o.allocated;
+        total.reallocated += o.reallocated;
+        for (fold, address) in self.folds.iter_mut().zip(&kept[1..]) {
+            let o = fold.write(&address.joints, datum)?;
+            total.active += o.active;
+            total.allocated += o.allocated;
+            total.reallocated += o.reallocated;
+        }
+        Ok(total)
     }
 
-    /// The last state streamed for a sequence, if it is open.
+    /// Ends a sequence: its held-back sample, if any, is written (a sequence's last sample
+    /// is always kept), and its next state starts a new pairing. Returns whether the
+    /// sequence was open.
+    pub fn end_sequence(&mut self, seq_id: u32) -> bool {
+        let Some(stream) = self.streams.remove(&seq_id) else {
+            return false;
+        };
+        if let Some(pending) = stream.pending {
+            // Validated when it was observed, so the write cannot be refused; were it
+            // refused, the memory would be unchanged and the sample lost like a merged one.
+            if self.write_kept(&stream.kept, &pending).is_err() {
+                self.history.merged += 1;
+            }
+        }
+        if let Some(last) = stream.last() {
+            self.ended.record(seq_id, last.index);
+        }
+        true
+    }
+
+    /// The last state streamed for a sequence (kept or held back), if it is open.
     pub fn last_state(&self, seq_id: u32) -> Option<&State> {
-        self.streams.get(&seq_id)
+        self.streams.get(&seq_id).and_then(Stream::last)
     }
 
     /// Writes one transition: `datum` is stored at the locations within the radius of
@@ -463,6 +607,8 @@ impl Memory {
         for (n, &(i, _)) in nb.iter().enumerate() {
             self.update_datum(i as usize, n >= first_new, &values, &datum_levels, datum);
         }
+        self.steps
+            .record(self.step_distance(&address, &datum.joints));
         self.history.writes += 1;
         self.history.allocations += u64::from(outcome.allocated);
         self.history.reallocations += u64::from(outcome.reallocated);
@@ -475,13 +621,12 @@ impl Memory {
         self.predict_with(joints, PredictOptions::default())
     }
 
-    /// Predicts the next state from six joint angles (paper eqs. 6–7).
+    /// Predicts the next state from six joint angles (paper eqs. 6–7): a history of one.
     pub fn predict_with(
         &mut self,
         joints: &[f64],
         options: PredictOptions,
     ) -> Result<Prediction, PredictError> {
-        let started = Instant::now();
         let joints: [f64; JOINTS] =
             joints
                 .try_into()
@@ -489,10 +634,126 @@ impl Memory {
                     expected: JOINTS,
                     got: joints.len(),
                 })?;
-        let query = self.query(&joints)?;
-        let mut nb = std::mem::take(&mut self.scratch.nb);
-        let scan = self.neighbourhood(&query, &mut nb, options.mean_distance);
+        self.predict_history(&[joints], options)
+    }
+
+    /// Predicts the next state from the recent path: `history[0]` is the current joints,
+    /// `history[j]` the state j steps back (steps of the kind the memory learnt: kept,
+    /// conditioned samples — a closed loop feeds back its own predictions). Fold j reads at
+    /// `history[j − 1]`; folds beyond the history are skipped, history beyond k is ignored.
+    /// An empty history is refused ([`PredictError::WrongDimension`] with `got: 0`).
+    ///
+    /// The folds combine as a weighted mean of their reads: fold j weighs 4^(j − 1), and a
+    /// fold whose neighbourhood is empty weighs 0 (its fallback is used only when no fold
+    /// has neighbours, and then fold 1's). A longer context thus dominates where the folds
+    /// disagree — at a crossing, fold 1 sees both branches and fold 2 only the one the arm
+    /// came along — while on an unambiguous path all folds agree and the mean changes
+    /// nothing. The diagnostics are fold 1's.
+    pub fn predict_history(
+        &mut self,
+        history: &[[f64; JOINTS]],
+        options: PredictOptions,
+    ) -> Result<Prediction, PredictError> {
+        let started = Instant::now();
+        // An empty history lacks the current state's joints: the same refusal as a query
+        // with no values.
+        let Some(current) = history.first() else {
+            return Err(PredictError::WrongDimension {
+                expected: JOINTS,
+                got: 0,
+            });
+        };
+        let used = history.len().min(1 + self.folds.len());
+        let mut queries = [Query::Real([0.0; JOINTS]); super::config::MAX_FOLDS as usize];
+        queries[0] = self.query(current)?;
+        for (j, h) in history.iter().enumerate().take(used).skip(1) {
+            queries[j] = self.folds[j - 1].query(h)?;
+        }
         let fallback = options.fallback.unwrap_or(self.config.fallback);
+        let first = self.read_fold(&queries[0], options.mean_distance, fallback);
+        let mut best = first.read.filter(|_| !first.fell_back).map(|r| (1.0, r));
+        let mut total = [0.0; DATUM_FIELDS];
+        let mut weight = 0.0;
+        if let Some((w, r)) = &best {
+            accumulate(&mut total, &mut weight, *w, &r.values);
+        }
+        let mut fold_weight = 1.0;
+        for (fold, query) in self.folds.iter_mut().zip(&queries[1..used]) {
+            fold_weight *= FOLD_WEIGHT_RATIO;
+            let read = fold.read_fold(query, false, Fallback::None);
+            if let Some(r) = read.read {
+                accumulate(&mut total, &mut weight, fold_weight, &r.values);
+                if best.as_ref().is_none_or(|(w, _)| fold_weight > *w) {
+                    best = Some((fold_weight, r));
+                }
+            }
+        }
+        let fell_back = best.is_none() && first.fell_back;
+        let combined = match best {
+            Some((_, r)) if weight > 0.0 => Some((
+                r.carrier,
+                if self.folds.is_empty() {
+                    r.values
+                } else {
+                    total.map(|t| t / weight)
+                },
+            )),
+            _ => first
+                .read
+                .filter(|_| fell_back)
+                .map(|r| (r.carrier, r.values)),
+        };
+        let mut state =
+            combined.map(|((seq, index), values)| State::from_values(seq, index, &values));
+        let jump = state
+            .and_then(|s| self.guard(current, s))
+            .map(|(jump, joints)| {
+                match jump.action {
+                    JumpPolicy::Flag => {}
+                    JumpPolicy::Clamp => {
+                        if let Some(s) = &mut state {
+                            s.joints = joints;
+                        }
+                    }
+                    JumpPolicy::Refuse => state = None,
+                }
+                jump
+            });
+        let mut diagnostics = first.diagnostics;
+        diagnostics.engine_time = started.elapsed();
+        Ok(Prediction {
+            state,
+            fell_back,
+            jump,
+            diagnostics,
+        })
+    }
+
+    /// The jump a predicted state makes from `current`, if it is one, with the joints moved
+    /// back along the step to the limit.
+    fn guard(&self, current: &[f64; JOINTS], state: State) -> Option<(Jump, [f64; JOINTS])> {
+        let limit = self.max_step_limit()?;
+        let step = self.step_distance(current, &state.joints);
+        if step <= limit {
+            return None;
+        }
+        let scale = limit / step;
+        let joints = std::array::from_fn(|f| current[f] + (state.joints[f] - current[f]) * scale);
+        Some((
+            Jump {
+                step,
+                limit,
+                action: self.config.jump,
+            },
+            joints,
+        ))
+    }
+
+    /// One fold's read at `query`: the combined datum of its neighbourhood (or, with the
+    /// fallback, of the nearest location), with the read gain applied.
+    fn read_fold(&mut self, query: &Query, mean_distance: bool, fallback: Fallback) -> FoldRead {
+        let mut nb = std::mem::take(&mut self.scratch.nb);
+        let scan = self.neighbourhood(query, &mut nb, mean_distance);
         let mut fell_back = false;
         let mut carrier = scan.best_in_nb;
         if nb.is_empty()
@@ -502,26 +763,66 @@ impl Memory {
             carrier = Some(i);
             fell_back = true;
         }
-        let state = carrier.map(|c| {
-            let values = self.combine(&nb);
+        let read = carrier.map(|c| {
+            let mut values = self.combine(&nb);
+            if self.config.read_gain != 0.0 {
+                self.apply_gain(query, &nb, &mut values);
+            }
             let c = c as usize;
-            State::from_values(self.store.seq[c], self.store.index[c], &values)
+            Read1 {
+                carrier: (self.store.seq[c], self.store.index[c]),
+                values,
+            }
         });
         let n = self.store.len();
         let neighbours = if fell_back { 0 } else { nb.len() as u32 };
         self.scratch.nb = nb;
-        Ok(Prediction {
-            state,
+        FoldRead {
+            read,
             fell_back,
             diagnostics: Diagnostics {
                 neighbours,
                 locations: n as u32,
                 nearest: scan.nearest.map(|(_, d)| d),
                 second_nearest: scan.second,
-                mean_distance: (options.mean_distance && n > 0).then(|| scan.sum / n as f64),
-                engine_time: started.elapsed(),
+                mean_distance: (mean_distance && n > 0).then(|| scan.sum / n as f64),
+                engine_time: Duration::ZERO,
             },
-        })
+        }
+    }
+
+    /// Adds κ·(q − mean(a)) to the read joints: in degrees in arithmetic mode, in
+    /// quantisation levels otherwise (the query's level and the mean level of the
+    /// neighbourhood's addresses; the read value is taken back to its level, shifted and
+    /// decoded). The result is kept inside each joint's range, so that it is a valid query.
+    fn apply_gain(&self, query: &Query, nb: &[(u32, f64)], values: &mut [f64; DATUM_FIELDS]) {
+        let kappa = self.config.read_gain;
+        let n = nb.len() as f64;
+        match (query, &self.store.addr) {
+            (Query::Real(q), Addresses::Real(cols)) => {
+                for f in 0..JOINTS {
+                    let mean: f64 = nb.iter().map(|&(i, _)| cols[f][i as usize]).sum::<f64>() / n;
+                    let r = &self.codec.fields[f];
+                    values[f] = (values[f] + kappa * (q[f] - mean)).clamp(r.min, r.max);
+                }
+            }
+            (Query::Levels(q, _), Addresses::Levels(cols)) => {
+                for f in 0..JOINTS {
+                    let mean: f64 = nb
+                        .iter()
+                        .map(|&(i, _)| f64::from(cols[f][i as usize]))
+                        .sum::<f64>()
+                        / n;
+                    let r = &self.codec.fields[f];
+                    let level = (values[f] - r.min) / r.resolution - 0.5;
+                    let top = f64::from(self.codec.levels[f] - 1);
+                    let shifted = (level + kappa * (f64::from(q[f]) - mean)).clamp(0.0, top);
+                    values[f] = self.codec.value(f, shifted);
+                }
+            }
+            // A query is always built in the representation of the memory's mode.
+            _ => {}
+        }
     }
 
     /// The neighbourhood of six joint angles: (location, distance) of every location within
@@ -541,104 +842,28 @@ impl Memory {
     }
 
     /// Closed loop: predicts from `start`, feeds each prediction's joints back as the next
-    /// query, `steps` times or until a prediction has no state.
+    /// query (with the previous ones as the history of the folds), `steps` times or until a
+    /// prediction has no state.
     pub fn follow(&mut self, start: &[f64], steps: usize) -> Result<Vec<Prediction>, PredictError> {
+        let start: [f64; JOINTS] = start.try_into().map_err(|_| PredictError::WrongDimension {
+            expected: JOINTS,
+            got: start.len(),
+        })?;
         let mut out = Vec::with_capacity(steps);
-        let mut query: Vec<f64> = start.to_vec();
+        let mut history = vec![start];
+        let k = self.config.folds as usize;
         for _ in 0..steps {
-            let p = self.predict(&query)?;
+            let p = self.predict_history(&history, PredictOptions::default())?;
             out.push(p);
             match p.state {
-                Some(s) => query.copy_from_slice(&s.joints),
+                Some(s) => {
+                    history.insert(0, s.joints);
+                    history.truncate(k);
+                }
                 None => break,
             }
         }
         Ok(out)
-    }
-
-    /// The whole memory as bytes (serde + bincode 2), RNG state and open sequences included.
-    pub fn to_bytes(&self) -> Result<Vec<u8>, SnapshotError> {
-        let snapshot = SnapshotV1 {
-            magic: SNAPSHOT_MAGIC,
-            format: SNAPSHOT_FORMAT,
-            config: self.config.clone(),
-            store: self.store.clone(),
-            rng: self.rng.clone(),
-            tick: self.tick,
-            streams: self.streams.values().copied().collect(),
-            history: self.history,
-        };
-        Ok(bincode::serde::encode_to_vec(
-            &snapshot,
-            bincode::config::standard(),
-        )?)
-    }
-
-    /// A memory from [`Memory::to_bytes`]; damaged or inconsistent bytes give an error.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
-        let (s, _): (SnapshotV1, usize) =
-            bincode::serde::decode_from_slice(bytes, bincode::config::standard())?;
-        if s.magic != SNAPSHOT_MAGIC || s.format != SNAPSHOT_FORMAT {
-            return Err(SnapshotError::Format(s.format));
-        }
-        let mut memory = Memory::new(s.config)?;
-        let store = s.store;
-        if !store.is_consistent() {
-            return Err(SnapshotError::Inconsistent("columns of different lengths"));
-        }
-        if store.len() > memory.config.capacity as usize {
-            return Err(SnapshotError::Inconsistent(
-                "more locations than the capacity",
-            ));
-        }
-        if std::mem::discriminant(&store.addr) != std::mem::discriminant(&memory.store.addr)
-            || std::mem::discriminant(&store.data) != std::mem::discriminant(&memory.store.data)
-        {
-            return Err(SnapshotError::Inconsistent(
-                "storage does not match the mode",
-            ));
-        }
-        if let (Data::Counters { stride, .. }, Data::Counters { stride: want, .. }) =
-            (&store.data, &memory.store.data)
-            && stride != want
-        {
-            return Err(SnapshotError::Inconsistent("counter width does not match"));
-        }
-        let codec = &memory.codec;
-        let levels_ok = |cols: &[Vec<u16>], fields: std::ops::Range<usize>| {
-            cols.iter()
-                .zip(fields)
-                .all(|(col, f)| col.iter().all(|&q| u32::from(q) < codec.levels[f]))
-        };
-        match (&store.addr, &store.data) {
-            (Addresses::Levels(cols), _) if !levels_ok(cols, 0..JOINTS) => {
-                return Err(SnapshotError::Inconsistent(
-                    "an address level is out of range",
-                ));
-            }
-            (_, Data::Levels(rows))
-                if !rows.iter().all(|r| {
-                    r.iter()
-                        .enumerate()
-                        .all(|(f, &q)| u32::from(q) < codec.levels[f])
-                }) =>
-            {
-                return Err(SnapshotError::Inconsistent("a datum level is out of range"));
-            }
-            _ => {}
-        }
-        if store.last_used.iter().any(|&t| t > s.tick) {
-            return Err(SnapshotError::Inconsistent(
-                "a location was used after the last write",
-            ));
-        }
-        memory.store = store;
-        memory.rng = s.rng;
-        memory.tick = s.tick;
-        memory.streams = s.streams.into_iter().map(|st| (st.seq_id, st)).collect();
-        memory.history = s.history;
-        memory.rebuild_derived();
-        Ok(memory)
     }
 
     // ---- internals -------------------------------------------------------------------------
@@ -675,7 +900,7 @@ impl Memory {
     }
 
     /// Rebuilds every derived structure from the stored locations.
-    fn rebuild_derived(&mut self) {
+    pub(super) fn rebuild_derived(&mut self) {
         let n = self.store.len();
         self.packed = Default::default();
         self.index = SearchIndex::Scan;
@@ -1262,6 +1487,50 @@ impl Memory {
     }
 }
 
+/// The weight of fold j + 1 relative to fold j in a read (see [`Memory::predict_history`]).
+const FOLD_WEIGHT_RATIO: f64 = 4.0;
+
+/// The configuration of fold j ≥ 2 of a memory: the memory's own, as one fold that neither
+/// conditions (the memory conditions before the folds) nor guards jumps (the memory guards
+/// the combined read).
+pub(super) fn fold_config(config: &MemoryConfig) -> MemoryConfig {
+    MemoryConfig {
+        folds: 1,
+        min_step: 0.0,
+        max_step: None,
+        jump: JumpPolicy::Flag,
+        ..config.clone()
+    }
+}
+
+/// What one fold read.
+#[derive(Debug, Clone, Copy)]
+struct Read1 {
+    /// (seq_id, index) carried by the nearest contributing location.
+    carrier: (u32, u32),
+    values: [f64; DATUM_FIELDS],
+}
+
+/// One fold's read with its diagnostics.
+#[derive(Debug, Clone, Copy)]
+struct FoldRead {
+    read: Option<Read1>,
+    fell_back: bool,
+    diagnostics: Diagnostics,
+}
+
+fn accumulate(
+    total: &mut [f64; DATUM_FIELDS],
+    weight: &mut f64,
+    w: f64,
+    values: &[f64; DATUM_FIELDS],
+) {
+    for (t, v) in total.iter_mut().zip(values) {
+        *t += w * v;
+    }
+    *weight += w;
+}
+
 /// Interleaved partial sums of the distances to all locations.
 const LANES: usize = 8;
 
@@ -1372,6 +1641,9 @@ impl PartialEq for Memory {
             && self.rng == other.rng
             && self.tick == other.tick
             && self.streams == other.streams
+            && self.ended == other.ended
+            && self.steps == other.steps
+            && self.folds == other.folds
             && self.history == other.history
     }
 }

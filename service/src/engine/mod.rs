@@ -21,19 +21,22 @@ mod memory;
 mod popcount;
 mod quant;
 pub mod reference;
+mod snapshot;
 mod state;
 mod store;
+mod stream;
 
 pub use config::{
     ConfigError, DEFAULT_ANGLE_RANGE, DEFAULT_FIELDS, DEFAULT_JOINT_RANGE, DEFAULT_XY_RANGE,
-    DEFAULT_Z_RANGE, Fallback, FieldRange, MemoryConfig, MemoryConfigBuilder, Mode, Read,
-    Reallocation, Storage,
+    DEFAULT_Z_RANGE, Fallback, FieldRange, JumpPolicy, MAX_CAPACITY, MAX_FOLDS, MAX_MIN_ACTIVE,
+    MAX_RADIUS, MAX_READ_GAIN, MemoryConfig, MemoryConfigBuilder, Mode, Read, Reallocation,
+    Storage,
 };
 pub use kanerva::{
     BitsError, KanervaConfig, KanervaConfigError, KanervaMemory, KanervaRead, theory,
 };
 pub use memory::{
-    Diagnostics, History, Memory, Observed, PredictError, PredictOptions, Prediction,
+    Diagnostics, History, Jump, Memory, Observed, PredictError, PredictOptions, Prediction,
     SnapshotError, WriteError, WriteOutcome,
 };
 pub use quant::ValueError;

@@ -1,0 +1,205 @@
+//! What the memory remembers about the streams that enter it: the open sequences with their
+//! conditioning state, the recently ended sequences, and the lengths of the transitions
+//! written (from which the jump limit is derived).
+
+use std::collections::{BTreeMap, VecDeque};
+
+use serde::{Deserialize, Serialize};
+
+use super::state::State;
+
+/// An open sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Stream {
+    /// The kept samples, most recent first, at most `folds` of them: fold j's next write is
+    /// addressed by `kept[j − 1]`.
+    pub(crate) kept: Vec<State>,
+    /// The latest sample held back by conditioning (closer than `min_step` to `kept[0]`).
+    /// Written when the sequence ends, replaced (merged) by the next sample otherwise.
+    pub(crate) pending: Option<State>,
+}
+
+impl Stream {
+    /// A sequence whose first sample is `first`.
+    pub(crate) fn start(first: State) -> Self {
+        Self {
+            kept: vec![first],
+            pending: None,
+        }
+    }
+
+    /// The last sample observed, kept or not.
+    pub(crate) fn last(&self) -> Option<&State> {
+        self.pending.as_ref().or(self.kept.first())
+    }
+
+    /// Records a kept sample, remembering at most `folds` of them.
+    pub(crate) fn keep(&mut self, state: State, folds: usize) {
+        self.pending = None;
+        self.kept.insert(0, state);
+        self.kept.truncate(folds.max(1));
+    }
+}
+
+/// How many ended sequences [`Ended`] remembers.
+pub(crate) const ENDED_CAPACITY: usize = 4096;
+
+/// The highest index seen of the most recently ended sequences, oldest forgotten first: a
+/// client that re-sends samples after a daemon restart can be recognised and its samples
+/// dropped. Bounded, so that a long-running memory does not grow with every sequence.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub(crate) struct Ended {
+    order: VecDeque<u32>,
+    last: BTreeMap<u32, u32>,
+}
+
+impl Ended {
+    /// Remembers that `seq_id` ended at `index`, forgetting the oldest beyond the bound.
+    pub(crate) fn record(&mut self, seq_id: u32, index: u32) {
+        if self.last.insert(seq_id, index).is_some() {
+            self.order.retain(|&s| s != seq_id);
+        }
+        self.order.push_back(seq_id);
+        while self.order.len() > ENDED_CAPACITY {
+            if let Some(old) = self.order.pop_front() {
+                self.last.remove(&old);
+            }
+        }
+    }
+
+    /// The highest index of `seq_id` if it ended recently.
+    pub(crate) fn get(&self, seq_id: u32) -> Option<u32> {
+        self.last.get(&seq_id).copied()
+    }
+
+    /// The highest remembered sequence id.
+    pub(crate) fn max_seq_id(&self) -> Option<u32> {
+        self.last.keys().next_back().copied()
+    }
+
+    /// (seq_id, index) oldest first, for a snapshot.
+    pub(crate) fn to_vec(&self) -> Vec<(u32, u32)> {
+        self.order
+            .iter()
+            .filter_map(|s| self.last.get(s).map(|&i| (*s, i)))
+            .collect()
+    }
+
+    /// The table of a snapshot (oldest first).
+    pub(crate) fn from_vec(entries: &[(u32, u32)]) -> Self {
+        let mut ended = Self::default();
+        for &(s, i) in entries {
+            ended.record(s, i);
+        }
+        ended
+    }
+}
+
+/// Bins per doubling of the histogram of transition lengths.
+const BINS_PER_OCTAVE: f64 = 4.0;
+/// Bin of length 1: bins below cover lengths down to 2^−16, bins above up to 2^24.
+const UNIT_BIN: usize = 64;
+/// Bins of the histogram.
+pub(crate) const STEP_BINS: usize = 160;
+/// The quantile of the transition lengths the derived jump limit is a multiple of.
+pub(crate) const JUMP_QUANTILE: f64 = 0.99;
+/// The derived jump limit is this many times [`JUMP_QUANTILE`] of the transition lengths.
+pub(crate) const JUMP_FACTOR: f64 = 3.0;
+
+/// A histogram of the lengths of the transitions written, in geometric bins (a quarter
+/// octave each, so a quantile is known to within 19 %), maintained in O(1) per write and
+/// part of the snapshot. It gives the jump limit a scale that follows the data: the same
+/// motion recorded densely has short transitions and a tight limit, a sparse recording a
+/// wide one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Steps {
+    counts: Vec<u64>,
+}
+
+impl Default for Steps {
+    fn default() -> Self {
+        Self {
+            counts: vec![0; STEP_BINS],
+        }
+    }
+}
+
+impl Steps {
+    /// Bin of a length: bin b holds lengths in (2^((b − 1 − 64)/4), 2^((b − 64)/4)].
+    fn bin(length: f64) -> usize {
+        if length.is_nan() || length <= 0.0 {
+            return 0;
+        }
+        let b = (length.log2() * BINS_PER_OCTAVE).ceil() + UNIT_BIN as f64;
+        b.clamp(0.0, (STEP_BINS - 1) as f64) as usize
+    }
+
+    /// Upper edge of bin `b`.
+    fn edge(b: usize) -> f64 {
+        ((b as f64 - UNIT_BIN as f64) / BINS_PER_OCTAVE).exp2()
+    }
+
+    /// Counts one transition of `length`.
+    pub(crate) fn record(&mut self, length: f64) {
+        let b = Self::bin(length);
+        if let Some(c) = self.counts.get_mut(b) {
+            *c = c.saturating_add(1);
+        }
+    }
+
+    /// Whether the histogram has the shape a snapshot must have.
+    pub(crate) fn is_valid(&self) -> bool {
+        self.counts.len() == STEP_BINS
+    }
+
+    /// The upper edge of the bin holding quantile `q` (`None` before any transition).
+    pub(crate) fn quantile(&self, q: f64) -> Option<f64> {
+        let total: u64 = self.counts.iter().sum();
+        if total == 0 {
+            return None;
+        }
+        let want = ((total as f64) * q).ceil().max(1.0) as u64;
+        let mut seen = 0u64;
+        for (b, &c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen >= want {
+                return Some(Self::edge(b));
+            }
+        }
+        Some(Self::edge(STEP_BINS - 1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_quantile_bounds_the_lengths_below_it_within_a_bin() {
+        let mut s = Steps::default();
+        for i in 1..=100 {
+            s.record(f64::from(i));
+        }
+        let q = s.quantile(0.99).unwrap_or(0.0);
+        assert!((99.0..=99.0 * 1.19).contains(&q), "{q}");
+        assert_eq!(Steps::default().quantile(0.99), None);
+        s.record(0.0);
+        s.record(f64::MAX);
+        assert!(s.is_valid());
+    }
+
+    #[test]
+    fn the_ended_table_forgets_the_oldest_beyond_its_bound() {
+        let mut e = Ended::default();
+        for s in 0..(ENDED_CAPACITY as u32 + 10) {
+            e.record(s, s * 2);
+        }
+        assert_eq!(e.get(0), None);
+        assert_eq!(e.get(9), None);
+        assert_eq!(e.get(10), Some(20));
+        e.record(10, 99);
+        assert_eq!(e.get(10), Some(99));
+        assert_eq!(Ended::from_vec(&e.to_vec()), e);
+        assert_eq!(e.max_seq_id(), Some(ENDED_CAPACITY as u32 + 9));
+    }
+}
