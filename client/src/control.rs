@@ -9,7 +9,7 @@ use sdm_proto::prelude::*;
 use crate::DEFAULT_TIMEOUT;
 use crate::error::{ConnectError, RequestError};
 use crate::rpc::{RpcClient, node};
-use crate::types::{DaemonInfo, MemorySettings, Poll, Stats};
+use crate::types::{DaemonInfo, MemorySettings, MemoryState, Poll, Stats};
 
 /// A connection to a daemon's control service, for operators and tools.
 ///
@@ -68,6 +68,11 @@ impl Control {
         Ok(Self { node, rpc, timeout })
     }
 
+    /// Sets how long each call waits for its answer from now on.
+    pub fn set_timeout(&mut self, timeout: Duration) {
+        self.timeout = timeout;
+    }
+
     pub(crate) fn node(&self) -> &Node<ipc::Service> {
         &self.node
     }
@@ -115,6 +120,20 @@ impl Control {
         Ok(r.names()
             .iter()
             .filter_map(|n| n.as_str().ok().map(str::to_owned))
+            .collect())
+    }
+
+    /// The memories the daemon serves, each with its state (serving, or failed).
+    pub fn memories(&mut self) -> Result<Vec<(String, Option<MemoryState>)>, RequestError> {
+        let r = self.rpc.call(Request::list_memories(0), self.timeout)?;
+        Ok(r.names()
+            .iter()
+            .zip(r.states)
+            .filter_map(|(n, st)| {
+                n.as_str()
+                    .ok()
+                    .map(|n| (n.to_owned(), MemoryState::try_from(st).ok()))
+            })
             .collect())
     }
 

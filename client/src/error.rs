@@ -4,6 +4,8 @@ use std::time::Duration;
 
 use sdm_proto::ErrorCode;
 
+use crate::types::StreamReport;
+
 /// Why [`ClientBuilder::connect`](crate::ClientBuilder::connect) or
 /// [`Control::connect`](crate::Control::connect) failed.
 #[derive(Debug, thiserror::Error)]
@@ -61,6 +63,20 @@ pub enum RequestError {
         /// The daemon's explanation.
         message: String,
     },
+    /// A flush (or end of sequence) found that streamed samples never arrived
+    /// ([`ErrorCode::StreamGap`]) or were refused ([`ErrorCode::SamplesRefused`]). Each such
+    /// event is reported once; the next flush reports only what happened after it.
+    #[error("{code}: {}", report.message)]
+    Stream {
+        /// [`ErrorCode::StreamGap`] or [`ErrorCode::SamplesRefused`].
+        code: ErrorCode,
+        /// What became of the samples.
+        report: StreamReport,
+    },
+    /// The daemon is stopping ([`ErrorCode::ShuttingDown`]); nothing was changed. A
+    /// supervisor restarting it, or another daemon on the domain, will answer again.
+    #[error("the daemon is shutting down: {0}")]
+    ShuttingDown(String),
     /// The daemon speaks another contract version.
     #[error("contract version mismatch: this client speaks {ours}, the daemon {theirs}")]
     VersionMismatch {
@@ -84,7 +100,9 @@ impl RequestError {
     /// The daemon's error code, for a refused request.
     pub fn code(&self) -> Option<ErrorCode> {
         match self {
-            RequestError::Refused { code, .. } => Some(*code),
+            RequestError::Refused { code, .. } | RequestError::Stream { code, .. } => Some(*code),
+            RequestError::ShuttingDown(_) => Some(ErrorCode::ShuttingDown),
+            RequestError::VersionMismatch { .. } => Some(ErrorCode::VersionMismatch),
             _ => None,
         }
     }
@@ -93,12 +111,20 @@ impl RequestError {
 /// Why a streamed state was not sent.
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum StreamError {
-    /// No daemon received it (none is subscribed, or its buffer was full). The daemon will
-    /// see the hole in the stream's sequence numbers.
-    #[error("stream sample {stream_seq} reached no daemon")]
+    /// No daemon took it within the timeout (none is running, or its buffer stayed full).
+    /// The sample is kept: it is sent again, with everything not yet confirmed, once a
+    /// daemon is back; [`Client::flush`](crate::Client::flush) says whether all arrived.
+    #[error("stream sample {stream_seq} reached no daemon within the timeout")]
     NotDelivered {
         /// The sample's number in the stream.
         stream_seq: u64,
+    },
+    /// More samples than the client keeps for re-sending were streamed without a flush.
+    /// Nothing was sent; flush, then stream again.
+    #[error("{limit} samples were streamed since the last flush; flush before streaming more")]
+    Backlog {
+        /// How many unconfirmed samples a client keeps.
+        limit: usize,
     },
     /// The state cannot be expressed on the wire.
     #[error("invalid input: {0}")]

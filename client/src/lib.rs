@@ -55,10 +55,11 @@ pub use control::Control;
 pub use error::{ConnectError, RequestError, StreamError};
 pub use sdm_proto::ErrorCode;
 pub use types::{
-    DaemonInfo, Fallback, MemorySettings, Mode, Poll, PredictOptions, Prediction, ReadRule,
-    Reallocation, State, Stats, Storage,
+    DaemonInfo, Fallback, Jump, JumpPolicy, MemorySettings, MemoryState, Mode, Poll,
+    PredictOptions, Prediction, ReadRule, Reallocation, State, Stats, Storage, StreamReport,
 };
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::event_id::EventId;
@@ -146,17 +147,28 @@ impl ClientBuilder {
             settings: hello.1,
             daemon: hello.0,
             control,
+            history: VecDeque::new(),
         })
     }
 }
 
+/// Samples a client keeps for re-sending until a flush confirms them.
+pub const UNCONFIRMED_LIMIT: usize = 1 << 16;
+
 /// The publisher of a client's stream, created on the first [`Client::stream`].
 struct Stream {
-    publisher: Publisher<ipc::Service, StreamSample, ()>,
-    wake: Notifier<ipc::Service>,
+    ports: Option<StreamPorts>,
     id: u64,
     /// Sequence number of the next sample.
     next: u64,
+    /// Samples since the last successful flush, oldest first: what a daemon restart may have
+    /// taken, sent again (flagged as resent) to the daemon that comes back.
+    unconfirmed: VecDeque<StreamSample>,
+}
+
+struct StreamPorts {
+    publisher: Publisher<ipc::Service, StreamSample, ()>,
+    wake: Notifier<ipc::Service>,
 }
 
 /// A connection to one memory of a running `sdmd`. See the [crate docs](crate).
@@ -170,6 +182,8 @@ pub struct Client {
     timeout: Duration,
     settings: MemorySettings,
     daemon: DaemonInfo,
+    /// The joints of the last queries of [`Client::predict_next`], most recent first.
+    history: VecDeque<[f64; 6]>,
 }
 
 impl std::fmt::Debug for Client {
@@ -207,11 +221,27 @@ impl Client {
         &mut self.control
     }
 
+    /// Sets how long each call waits for its answer from now on.
+    pub fn set_timeout(&mut self, timeout: Duration) {
+        self.timeout = timeout;
+        self.control.set_timeout(timeout);
+    }
+
+    /// How long each call waits for its answer.
+    pub fn timeout(&self) -> Duration {
+        self.timeout
+    }
+
     /// Streams one state, without waiting for an answer. The daemon pairs it with the
-    /// previous state of its sequence and writes the transition. A state the daemon refuses
-    /// (NaN, out of range) is counted in its stats; use [`Client::write`] to get the error.
-    /// Samples are applied in order; [`Client::flush`] returns once all are applied and
-    /// durable.
+    /// previous state of its sequence and writes the transition. Samples are applied in
+    /// order; [`Client::flush`] returns once all are applied and durable, and reports every
+    /// sample the daemon refused (NaN, out of range, a sequence open on another stream) or
+    /// never received.
+    ///
+    /// Every sample is kept until a flush confirms it. If the daemon restarts in between,
+    /// the client opens the stream again and re-sends what is unconfirmed (flagged, so that
+    /// the daemon drops what it had applied already): nothing is lost silently. Flush at
+    /// least every [`UNCONFIRMED_LIMIT`] samples.
     pub fn stream(&mut self, state: &State) -> Result<(), StreamError> {
         self.publish(state, 0)
     }
@@ -224,32 +254,33 @@ impl Client {
 
     fn publish(&mut self, state: &State, flags: u32) -> Result<(), StreamError> {
         let wire = state.to_wire();
-        if self.stream.is_none() {
-            self.stream = Some(open_stream(&self.control, &self.services)?);
+        let stream = self.stream.get_or_insert_with(|| Stream {
+            ports: None,
+            id: rpc::random_stream_id(),
+            next: 0,
+            unconfirmed: VecDeque::new(),
+        });
+        if stream.unconfirmed.len() >= UNCONFIRMED_LIMIT {
+            return Err(StreamError::Backlog {
+                limit: UNCONFIRMED_LIMIT,
+            });
         }
-        let Some(stream) = self.stream.as_mut() else {
-            return Err(StreamError::Ipc("the stream could not be opened".into()));
-        };
         let mut sample = StreamSample::new(stream.id, stream.next, wire);
         sample.flags = flags;
         // The number is used even if the sample is not delivered, so that the daemon sees
         // the hole instead of a silently shorter demonstration.
         stream.next += 1;
-        let delivered = stream
-            .publisher
-            .send_copy(sample)
-            .map_err(|e| StreamError::Ipc(format!("{e:?}")))?;
-        if let Err(e) = stream.wake.notify() {
-            tracing::debug!(error = ?e, "waking the daemon failed");
-        }
-        if delivered == 0 {
-            return Err(StreamError::NotDelivered {
-                stream_seq: sample.stream_seq,
-            });
-        }
-        Ok(())
+        stream.unconfirmed.push_back(sample);
+        let deadline = Instant::now() + self.timeout;
+        deliver(&self.control, &self.services, stream, sample, deadline)
     }
 
+    /// A sequence id no other demonstration of this memory uses (nor was handed out
+    /// before by this daemon), for [`State::seq_id`].
+    pub fn new_sequence(&mut self) -> Result<u32, RequestError> {
+        let r = self.call(Request::new_sequence(0, self.memory))?;
+        Ok(r.seq_id)
+    }
     /// Writes one state and waits until the daemon has applied it and made it durable.
     pub fn write(&mut self, state: &State) -> Result<(), RequestError> {
         let wire = state.to_wire();
@@ -269,13 +300,7 @@ impl Client {
         options: PredictOptions,
     ) -> Result<Prediction, RequestError> {
         let query = types::query(joints)?;
-        let mut flags = 0;
-        if !options.mean_distance {
-            flags |= REQUEST_FLAG_SKIP_MEAN_DISTANCE;
-        }
-        if !options.fallback {
-            flags |= REQUEST_FLAG_NO_FALLBACK;
-        }
+        let flags = types::predict_flags(options);
         let started = Instant::now();
         let response = self.call(Request::predict(0, self.memory, query).with_flags(flags))?;
         Ok(Prediction::from_wire(
@@ -296,29 +321,122 @@ impl Client {
         Ok(Stats::from_wire(&r.stats))
     }
 
-    /// Returns once everything this client streamed so far is applied and durable. A sample
-    /// lost on the way is reported as [`ErrorCode::StreamGap`].
-    pub fn flush(&mut self) -> Result<Stats, RequestError> {
-        let mut request = Request::flush(0, self.memory, 0, 0);
-        if let Some(s) = &self.stream
-            && s.next > 0
+    /// Predicts the next state from the current joints and the joints of earlier states
+    /// (`earlier[0]` one step back), for a k-fold memory: fold j is addressed by the state
+    /// j − 1 steps back. At most 7 earlier states are sent; a memory with k folds uses k − 1.
+    pub fn predict_with_history(
+        &mut self,
+        joints: &[f64],
+        earlier: &[[f64; 6]],
+        options: PredictOptions,
+    ) -> Result<Prediction, RequestError> {
+        let query = types::query(joints)?;
+        let earlier: Vec<&[f64]> = earlier.iter().map(|h| &h[..]).collect();
+        let request = Request::predict(0, self.memory, query)
+            .with_flags(types::predict_flags(options))
+            .with_history(&earlier);
+        let started = Instant::now();
+        let response = self.call(request)?;
+        Ok(Prediction::from_wire(
+            &response.prediction,
+            started.elapsed(),
+        ))
+    }
+
+    /// Closed loop on a k-fold memory: predicts from `joints` with the history this client
+    /// keeps (the queries of its previous `predict_next` calls), then remembers `joints` as
+    /// the newest history entry. Feed each answer's joints back as the next query. A memory
+    /// of one fold needs no history, and this is then [`Client::predict`].
+    pub fn predict_next(&mut self, joints: &[f64]) -> Result<Prediction, RequestError> {
+        let depth = self.history_depth();
+        let earlier: Vec<[f64; 6]> = self.history.iter().take(depth).copied().collect();
+        let p = self.predict_with_history(joints, &earlier, PredictOptions::default())?;
+        if depth > 0
+            && let Ok(j) = <[f64; 6]>::try_from(joints)
         {
-            request = Request::flush(0, self.memory, s.id, s.next - 1);
+            self.history.push_front(j);
+            self.history.truncate(depth);
         }
-        let r = self.call(request)?;
+        Ok(p)
+    }
+
+    /// Forgets the history of [`Client::predict_next`] (start a new closed loop).
+    pub fn reset_history(&mut self) {
+        self.history.clear();
+    }
+
+    /// Starts the history of [`Client::predict_next`] from known earlier states (most recent
+    /// first), e.g. the last samples before the arm was handed to the memory.
+    pub fn seed_history(&mut self, earlier: &[[f64; 6]]) {
+        self.history = earlier.iter().copied().take(self.history_depth()).collect();
+    }
+
+    /// How many earlier states the memory's folds use.
+    fn history_depth(&self) -> usize {
+        let folds = self.settings.folds.unwrap_or(1).clamp(1, 8);
+        (folds as usize - 1).min(MAX_HISTORY)
+    }
+
+    /// Returns once everything this client streamed so far is applied and durable. A sample
+    /// that never arrived or that the daemon refused is reported as
+    /// [`RequestError::Stream`] (each once). Across a daemon restart, samples the new daemon
+    /// did not see are sent again first.
+    pub fn flush(&mut self) -> Result<Stats, RequestError> {
+        let r = self.barrier(Request::flush(0, self.memory, 0, 0))?;
         Ok(Stats::from_wire(&r.stats))
     }
 
     /// Ends a sequence after every sample this client streamed so far: the next state of
-    /// `seq_id` starts a new demonstration.
+    /// `seq_id` starts a new demonstration. Reports lost or refused samples like
+    /// [`Client::flush`].
     pub fn end_sequence(&mut self, seq_id: u32) -> Result<(), RequestError> {
-        let mut request = Request::end_sequence(0, self.memory, seq_id);
-        if let Some(s) = &self.stream
-            && s.next > 0
-        {
-            request = request.with_stream(s.id, s.next - 1);
+        let request = Request::end_sequence(0, self.memory, seq_id);
+        if self.stream.as_ref().is_some_and(|s| s.next > 0) {
+            self.barrier(request).map(drop)
+        } else {
+            self.call(request).map(drop)
         }
-        self.call(request).map(drop)
+    }
+
+    /// A barrier request for this client's stream: confirms the unconfirmed samples, or
+    /// first sends again those a restarted daemon never received.
+    fn barrier(&mut self, request: Request) -> Result<Response, RequestError> {
+        let deadline = Instant::now() + self.timeout;
+        for _ in 0..3 {
+            let Some(stream) = self.stream.as_ref() else {
+                return self.call(request);
+            };
+            let last = stream.next.saturating_sub(1);
+            let first_unconfirmed = stream.unconfirmed.front().map(|x| x.stream_seq);
+            let result = self.call(request.with_stream(stream.id, last));
+            let report = match &result {
+                Ok(r) => Some(r.report),
+                Err(_) => None,
+            };
+            // A daemon that came up after the samples were sent saw the stream only from
+            // `first_seq` on: the ones before went to its predecessor. Send them again.
+            if let (Some(rep), Some(first)) = (report, first_unconfirmed)
+                && rep.first_seq > first
+                && Instant::now() < deadline
+            {
+                tracing::info!(
+                    missed = rep.first_seq - first,
+                    "the daemon restarted under the stream; sending its unconfirmed samples again"
+                );
+                if let Some(stream) = self.stream.as_mut() {
+                    resend(&self.control, &self.services, stream, deadline)
+                        .map_err(|e| RequestError::Protocol(e.to_string()))?;
+                }
+                continue;
+            }
+            if result.is_ok()
+                && let Some(stream) = self.stream.as_mut()
+            {
+                stream.unconfirmed.retain(|x| x.stream_seq > last);
+            }
+            return result;
+        }
+        Err(RequestError::Timeout(self.timeout))
     }
 
     fn call(&mut self, request: Request) -> Result<Response, RequestError> {
@@ -326,7 +444,87 @@ impl Client {
     }
 }
 
-fn open_stream(control: &Control, services: &MemoryServices) -> Result<Stream, StreamError> {
+/// Hands one sample to the daemon. When no subscriber takes it — the daemon is gone or
+/// restarting, or its buffer is full — the publisher reconnects (a restarted daemon's
+/// subscriber is new) and every unconfirmed sample, this one last, is sent again flagged as
+/// resent: the daemon drops those it had applied, and applies those a dead daemon took with
+/// it. Waits up to `deadline`.
+fn deliver(
+    control: &Control,
+    services: &MemoryServices,
+    stream: &mut Stream,
+    sample: StreamSample,
+    deadline: Instant,
+) -> Result<(), StreamError> {
+    if stream.ports.is_none() {
+        stream.ports = Some(open_stream(control, services)?);
+    }
+    if let Some(ports) = stream.ports.as_ref()
+        && send(ports, sample)? > 0
+    {
+        return Ok(());
+    }
+    resend(control, services, stream, deadline)
+}
+
+/// Sends one sample and wakes the daemon; returns how many subscribers took it.
+fn send(ports: &StreamPorts, sample: StreamSample) -> Result<usize, StreamError> {
+    let delivered = ports
+        .publisher
+        .send_copy(sample)
+        .map_err(|e| StreamError::Ipc(format!("{e:?}")))?;
+    if let Err(e) = ports.wake.notify() {
+        tracing::debug!(error = ?e, "waking the daemon failed");
+    }
+    Ok(delivered)
+}
+
+/// Sends every unconfirmed sample again, flagged as resent, waiting (up to `deadline`) for
+/// a daemon to take each.
+fn resend(
+    control: &Control,
+    services: &MemoryServices,
+    stream: &mut Stream,
+    deadline: Instant,
+) -> Result<(), StreamError> {
+    let ports = match stream.ports.take() {
+        Some(p) => p,
+        None => open_stream(control, services)?,
+    };
+    let result = resend_on(&ports, &stream.unconfirmed, deadline);
+    stream.ports = Some(ports);
+    result
+}
+
+fn resend_on(
+    ports: &StreamPorts,
+    unconfirmed: &VecDeque<StreamSample>,
+    deadline: Instant,
+) -> Result<(), StreamError> {
+    for s in unconfirmed {
+        let mut again = *s;
+        again.flags |= STREAM_FLAG_RESENT;
+        loop {
+            // Connects the subscriber of a daemon that started since the last send.
+            if let Err(e) = ports.publisher.update_connections() {
+                tracing::debug!(error = ?e, "connecting the publisher failed");
+            }
+            if send(ports, again)? > 0 {
+                break;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(StreamError::NotDelivered {
+                    stream_seq: again.stream_seq,
+                });
+            }
+            std::thread::sleep((deadline - now).min(Duration::from_micros(200)));
+        }
+    }
+    Ok(())
+}
+
+fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPorts, StreamError> {
     let node = control.node();
     let factory = qos::stream(
         node.service_builder(&services.stream)
@@ -349,10 +547,5 @@ fn open_stream(control: &Control, services: &MemoryServices) -> Result<Stream, S
         .default_event_id(EventId::new(wake_id::SAMPLE))
         .create()
         .map_err(|e| StreamError::Ipc(format!("stream notifier: {e:?}")))?;
-    Ok(Stream {
-        publisher,
-        wake,
-        id: rpc::random_stream_id(),
-        next: 0,
-    })
+    Ok(StreamPorts { publisher, wake })
 }

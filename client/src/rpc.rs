@@ -14,7 +14,7 @@ use iceoryx2::service::port_factory::request_response::PortFactory;
 use sdm_proto::prelude::*;
 
 use crate::error::{ConnectError, RequestError};
-use crate::types::Poll;
+use crate::types::{Poll, StreamReport};
 
 /// A node in the domain's iceoryx2 prefix. Signal handling stays with the application.
 pub(crate) fn node(domain: &str) -> Result<Node<ipc::Service>, ConnectError> {
@@ -123,6 +123,7 @@ impl RpcClient {
         if self.poll == Poll::Blocking {
             request = request.with_reply_listener(self.reply.id().value());
         }
+        request = request.with_timeout(timeout);
         let deadline = Instant::now() + timeout;
         let response = self.exchange(&request, deadline, timeout)?;
         if response.version != CONTRACT_VERSION {
@@ -137,6 +138,18 @@ impl RpcClient {
                 ours: CONTRACT_VERSION,
                 theirs: response.version,
             }),
+            Ok(ErrorCode::ShuttingDown) => Err(RequestError::ShuttingDown(
+                response.message_str().into_owned(),
+            )),
+            Ok(code @ (ErrorCode::StreamGap | ErrorCode::SamplesRefused)) => {
+                Err(RequestError::Stream {
+                    code,
+                    report: StreamReport::from_wire(
+                        &response.report,
+                        response.message_str().into_owned(),
+                    ),
+                })
+            }
             Ok(code) => Err(RequestError::Refused {
                 code,
                 message: response.message_str().into_owned(),
@@ -156,10 +169,12 @@ impl RpcClient {
             // Drop wake-ups meant for answers we no longer wait for.
             let _ = self.reply.try_wait(|_| {});
             while self.servers() == 0 {
-                if Instant::now() >= deadline {
+                let now = Instant::now();
+                if now >= deadline {
                     return Err(RequestError::Timeout(timeout));
                 }
-                std::thread::sleep(Duration::from_millis(5));
+                // Short naps, so that the timeout holds to within a fraction of a millisecond.
+                std::thread::sleep((deadline - now).min(Duration::from_micros(500)));
             }
             let pending = match self.client.send_copy(*request) {
                 Ok(p) => p,

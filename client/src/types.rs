@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use sdm_proto::prelude::*;
-pub use sdm_proto::{Fallback, Mode, ReadRule, Reallocation, Storage};
+pub use sdm_proto::{Fallback, JumpPolicy, MemoryState, Mode, ReadRule, Reallocation, Storage};
 
 use crate::error::RequestError;
 
@@ -77,6 +77,18 @@ impl Default for PredictOptions {
     }
 }
 
+/// The request flags of a prediction's options.
+pub(crate) fn predict_flags(options: PredictOptions) -> u32 {
+    let mut flags = 0;
+    if !options.mean_distance {
+        flags |= REQUEST_FLAG_SKIP_MEAN_DISTANCE;
+    }
+    if !options.fallback {
+        flags |= REQUEST_FLAG_NO_FALLBACK;
+    }
+    flags
+}
+
 fn defined(x: f64) -> Option<f64> {
     (!x.is_nan()).then_some(x)
 }
@@ -103,6 +115,21 @@ pub struct Prediction {
     pub engine_time: Duration,
     /// The whole round trip as this client measured it.
     pub round_trip: Duration,
+    /// Set when the memory's prediction was farther than its jump limit from the query.
+    pub jump: Option<Jump>,
+}
+
+/// A prediction that jumped: farther from its query than the memory's jump limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Jump {
+    /// The distance from the query to what the memory read (degrees in arithmetic mode,
+    /// quantisation levels in binary and sum-code mode).
+    pub step: f64,
+    /// The limit in force, in the same unit.
+    pub limit: f64,
+    /// What the memory did about it: answered it as read (flag), moved it back to the limit
+    /// (clamp) or answered no state (refuse).
+    pub action: JumpPolicy,
 }
 
 impl Prediction {
@@ -116,6 +143,17 @@ impl Prediction {
             mean_distance: defined(w.mean_distance),
             engine_time: Duration::from_nanos(w.engine_ns),
             round_trip,
+            jump: w.is_jump().then_some(Jump {
+                step: w.step,
+                limit: w.max_step,
+                action: if w.flags & PREDICTION_FLAG_REFUSED != 0 {
+                    JumpPolicy::Refuse
+                } else if w.flags & PREDICTION_FLAG_CLAMPED != 0 {
+                    JumpPolicy::Clamp
+                } else {
+                    JumpPolicy::Flag
+                },
+            }),
         }
     }
 }
@@ -144,14 +182,36 @@ pub struct MemorySettings {
     pub fallback: Option<Fallback>,
     /// Which location gives way when the memory is full.
     pub reallocation: Option<Reallocation>,
-    /// Seed of the memory's RNG.
-    pub seed: u64,
+    /// Seed of the memory's RNG (`None`: 0).
+    pub seed: Option<u64>,
     /// Quantisation of every joint: (min, max, resolution) in degrees.
     pub joint_range: Option<(f64, f64, f64)>,
+    /// k of a k-fold memory (1..=8): fold j is addressed by the state j − 1 steps back, so
+    /// that paths that cross or recur are followed. Predictions then need history
+    /// ([`Client::predict_next`](crate::Client::predict_next)).
+    pub folds: Option<u32>,
+    /// κ of the read p = mean(d) + κ·(q − mean(a)); 0 is the paper's read.
+    pub read_gain: Option<f64>,
+    /// Stream conditioning: a streamed state is kept once the arm moved this far since the
+    /// last kept one (degrees in arithmetic mode, quantisation levels otherwise); 0 keeps all.
+    pub min_step: Option<f64>,
+    /// Jump limit in the unit of `min_step`; `None` when creating: derived from the data (in
+    /// [`Stats::settings`]: `None` when it is derived).
+    pub max_step: Option<f64>,
+    /// What a jump does.
+    pub jump: Option<JumpPolicy>,
 }
 
 fn code<T: Copy + Into<u32>>(v: Option<T>) -> u32 {
     v.map_or(0, Into::into)
+}
+
+/// Sets `field` and its presence bit when `value` is given.
+fn put<T>(present: &mut u32, bit: u32, field: &mut T, value: Option<T>) {
+    if let Some(v) = value {
+        *present |= bit;
+        *field = v;
+    }
 }
 
 impl MemorySettings {
@@ -162,12 +222,23 @@ impl MemorySettings {
         s.read = code(self.read);
         s.fallback = code(self.fallback);
         s.reallocation = code(self.reallocation);
-        s.capacity = self.capacity.unwrap_or(0);
-        s.min_active = self.min_active.unwrap_or(0);
-        s.radius = self.radius.unwrap_or(0.0);
-        s.learning_rate = self.learning_rate.unwrap_or(0.0);
-        s.novelty = self.novelty.unwrap_or(0.0);
-        s.seed = self.seed;
+        s.jump = code(self.jump);
+        let p = &mut s.present;
+        put(p, SPEC_CAPACITY, &mut s.capacity, self.capacity);
+        put(p, SPEC_MIN_ACTIVE, &mut s.min_active, self.min_active);
+        put(p, SPEC_FOLDS, &mut s.folds, self.folds);
+        put(p, SPEC_RADIUS, &mut s.radius, self.radius);
+        put(
+            p,
+            SPEC_LEARNING_RATE,
+            &mut s.learning_rate,
+            self.learning_rate,
+        );
+        put(p, SPEC_NOVELTY, &mut s.novelty, self.novelty);
+        put(p, SPEC_SEED, &mut s.seed, self.seed);
+        put(p, SPEC_READ_GAIN, &mut s.read_gain, self.read_gain);
+        put(p, SPEC_MIN_STEP, &mut s.min_step, self.min_step);
+        put(p, SPEC_MAX_STEP, &mut s.max_step, self.max_step);
         if let Some((min, max, resolution)) = self.joint_range {
             for j in 0..6 {
                 s.fields[field::joint(j)] = WireField::new(min, max, resolution);
@@ -180,17 +251,22 @@ impl MemorySettings {
         let j = &s.fields[field::joint(0)];
         Self {
             mode: s.mode().ok().flatten(),
-            radius: Some(s.radius),
-            capacity: Some(s.capacity),
-            min_active: Some(s.min_active),
-            novelty: Some(s.novelty),
-            learning_rate: Some(s.learning_rate),
+            radius: s.get(SPEC_RADIUS, s.radius),
+            capacity: s.get(SPEC_CAPACITY, s.capacity),
+            min_active: s.get(SPEC_MIN_ACTIVE, s.min_active),
+            novelty: s.get(SPEC_NOVELTY, s.novelty),
+            learning_rate: s.get(SPEC_LEARNING_RATE, s.learning_rate),
             storage: s.storage().ok().flatten(),
             read: s.read_rule().ok().flatten(),
             fallback: s.fallback().ok().flatten(),
             reallocation: s.reallocation().ok().flatten(),
-            seed: s.seed,
+            seed: s.get(SPEC_SEED, s.seed),
             joint_range: (!j.is_default()).then_some((j.min, j.max, j.resolution)),
+            folds: s.get(SPEC_FOLDS, s.folds),
+            read_gain: s.get(SPEC_READ_GAIN, s.read_gain),
+            min_step: s.get(SPEC_MIN_STEP, s.min_step),
+            max_step: s.get(SPEC_MAX_STEP, s.max_step),
+            jump: s.jump_policy().ok().flatten(),
         }
     }
 }
@@ -232,6 +308,18 @@ pub struct Stats {
     pub publishers: u32,
     /// Time since the memory was loaded.
     pub uptime: Duration,
+    /// Serving, or failed (its storage failed; it refuses all work until the daemon restarts).
+    pub state: Option<MemoryState>,
+    /// Streamed states absorbed by stream conditioning (not lost: counted).
+    pub merged: u64,
+    /// Re-sent samples dropped because they had been applied before a daemon restart.
+    pub duplicates: u64,
+    /// Stream samples refused.
+    pub stream_refused: u64,
+    /// Snapshots that failed (each retried).
+    pub snapshot_failures: u64,
+    /// The jump limit in force (`None` before there is data to derive it from).
+    pub max_step_limit: Option<f64>,
     /// Effective settings.
     pub settings: MemorySettings,
 }
@@ -256,6 +344,12 @@ impl Stats {
             clients: s.clients,
             publishers: s.publishers,
             uptime: Duration::from_millis(s.uptime_ms),
+            state: MemoryState::try_from(s.state).ok(),
+            merged: s.merged,
+            duplicates: s.duplicates,
+            stream_refused: s.stream_refused,
+            snapshot_failures: s.snapshot_failures,
+            max_step_limit: defined(s.max_step_limit),
             settings: MemorySettings::from_wire(&s.spec),
         }
     }
@@ -280,6 +374,12 @@ pub struct DaemonInfo {
     pub clients: u32,
     /// `ready` or `shutting-down`.
     pub state: String,
+    /// Memories in the failed state.
+    pub memories_failed: u32,
+    /// The daemon's memory budget (all memories at full capacity), in bytes.
+    pub budget_bytes: u64,
+    /// The part of the budget its memories take.
+    pub committed_bytes: u64,
 }
 
 impl DaemonInfo {
@@ -294,6 +394,40 @@ impl DaemonInfo {
             clients: i.clients,
             state: DaemonState::try_from(i.state)
                 .map_or_else(|_| "unknown".to_owned(), |s| s.name().to_owned()),
+            memories_failed: i.memories_failed,
+            budget_bytes: i.budget_bytes,
+            committed_bytes: i.committed_bytes,
+        }
+    }
+}
+
+/// What became of a stream's samples, as its flush reports them: samples that never reached
+/// the daemon and samples it refused, with the first reasons.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct StreamReport {
+    /// Samples that never arrived.
+    pub missing: u64,
+    /// The first missing ranges of `stream_seq` numbers, inclusive.
+    pub missing_ranges: Vec<(u64, u64)>,
+    /// Samples that arrived and were refused.
+    pub refused: u64,
+    /// The `stream_seq` numbers of the first refused samples.
+    pub refused_samples: Vec<u64>,
+    /// Samples applied since the previous report.
+    pub applied: u64,
+    /// The daemon's explanation (the first reasons).
+    pub message: String,
+}
+
+impl StreamReport {
+    pub(crate) fn from_wire(r: &WireStreamReport, message: String) -> Self {
+        Self {
+            missing: r.missing,
+            missing_ranges: r.ranges().iter().map(|[a, b]| (*a, *b)).collect(),
+            refused: r.refused,
+            refused_samples: r.refused_seqs().to_vec(),
+            applied: r.applied,
+            message,
         }
     }
 }

@@ -351,15 +351,17 @@ fn operations_before_first_removal() -> u32 {
 }
 
 /// A disk where snapshot 10 is durable but the segment and the snapshot it covers were not
-/// removed (the removal failed).
+/// removed (the removal failed: only logged, the snapshot stands).
 fn snapshot_with_covered_files_left() -> (SimDisk, Vec<Record>) {
     let (disk, ops) = with_records(10);
     let mut m = open(&disk);
     disk.inject(FaultKind::Any, operations_before_first_removal());
-    let err = m.snapshot().unwrap_err();
+    let info = m.snapshot().unwrap();
+    assert_eq!(info.seq, 10);
+    assert!(!disk.fault_pending(), "the removal failed");
     assert!(
-        matches!(&err, SnapshotWriteError::Fatal(f) if f.op == StorageOp::Remove),
-        "{err:?}"
+        m.poisoned().is_none(),
+        "a failed removal does not fail the memory"
     );
     drop(m);
     assert!(disk.read(&segment(&dir(), 1)).is_ok());
@@ -582,8 +584,12 @@ fn a_crash_between_the_snapshot_rename_and_the_directory_sync_is_recoverable() {
     disk.inject(FaultKind::Sync, 1);
     let err = m.snapshot().unwrap_err();
     assert!(
-        matches!(&err, SnapshotWriteError::Fatal(f) if f.op == StorageOp::SyncDir),
+        matches!(&err, SnapshotWriteError::NotWritten(f) if f.op == StorageOp::SyncDir),
         "{err:?}"
+    );
+    assert!(
+        m.poisoned().is_none(),
+        "the log is intact: the memory keeps working"
     );
     drop(m);
     assert!(
@@ -622,7 +628,15 @@ fn a_crash_at_any_storage_operation_of_a_snapshot_recovers() {
                 assert!(points > 8, "{points}");
                 return;
             }
-            assert!(matches!(outcome, Err(SnapshotWriteError::Fatal(_))));
+            match &outcome {
+                // A failure before the snapshot is durable only fails the snapshot; one of the
+                // log's fails the memory; a failed removal afterwards is only logged.
+                Err(SnapshotWriteError::NotWritten(_)) | Ok(_) => {
+                    assert!(m.poisoned().is_none(), "fault after {n}: {outcome:?}");
+                }
+                Err(SnapshotWriteError::Fatal(_)) => assert!(m.poisoned().is_some()),
+                Err(e) => panic!("fault after {n} operations: {e:?}"),
+            }
             drop(m);
             disk.crash_with(CrashOptions {
                 torn_tails: true,
@@ -817,4 +831,46 @@ fn records_whose_fsync_failed_in_a_previous_process_are_made_durable_by_recovery
     let m = open(&disk);
     assert_eq!(m.applied_seq(), 15);
     assert!(same(&m, &ops, 15));
+}
+
+#[test]
+fn a_snapshot_that_cannot_be_written_is_retried_and_the_memory_keeps_working() {
+    let (disk, ops) = with_records(10);
+    let mut m = open(&disk);
+    // The first write of the snapshot (its temporary file) fails, as on a full disk.
+    disk.inject(FaultKind::Any, 1);
+    let err = m.snapshot().unwrap_err();
+    assert!(matches!(err, SnapshotWriteError::NotWritten(_)), "{err:?}");
+    assert!(m.poisoned().is_none());
+    disk.clear_faults();
+    feed(&mut m, &observes(12)[10..]);
+    m.sync().unwrap();
+    let info = m.snapshot().unwrap();
+    assert_eq!(info.seq, 12, "the retry covers everything since");
+    drop(m);
+    disk.crash();
+    let m = open(&disk);
+    assert_eq!(m.applied_seq(), 12);
+    let all = observes(12);
+    assert!(same(&m, &all, 12));
+    let _ = ops;
+}
+
+#[test]
+fn a_deleted_log_is_refused_not_rolled_back() {
+    let (disk, _) = with_records(10);
+    let mut m = open(&disk);
+    m.snapshot().unwrap();
+    feed(&mut m, &observes(14)[10..]);
+    m.sync().unwrap();
+    drop(m);
+    for name in disk.list_dir(&dir()).unwrap() {
+        if name.starts_with("wal-") {
+            disk.remove(&dir().join(&name)).unwrap();
+        }
+    }
+    match DurableMemory::open(disk.clone(), dir()) {
+        Err(OpenError::MissingLog { snapshot, .. }) => assert_eq!(snapshot, 10),
+        other => panic!("expected a missing log to be refused, got {other:?}"),
+    }
 }

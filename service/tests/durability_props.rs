@@ -185,6 +185,12 @@ impl Harness {
                     assert_eq!(self.m().durable_seq(), applied);
                 }
                 Err(SnapshotWriteError::Poisoned(_)) => assert!(self.poisoned),
+                // The snapshot file failed; the log was synced first and stays in use.
+                Err(SnapshotWriteError::NotWritten(_)) => {
+                    assert!(!self.poisoned);
+                    assert!(self.m().poisoned().is_none());
+                    assert_eq!(self.m().durable_seq(), applied);
+                }
                 Err(SnapshotWriteError::Fatal(_)) => {
                     let first = !self.poisoned;
                     self.fatal(first);

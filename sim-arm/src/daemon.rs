@@ -132,7 +132,7 @@ pub fn settings(spec: &MemorySpec) -> MemorySettings {
             Mode::SumCode => sdm_client::Mode::SumCode,
         }),
         radius: Some(spec.radius),
-        seed: spec.seed,
+        seed: Some(spec.seed),
         ..MemorySettings::default()
     }
 }

@@ -5,8 +5,8 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use sdm_client::{
-    Client, ConnectError, Control, DaemonInfo, Fallback, MemorySettings, Mode, Poll, Prediction,
-    ReadRule, Reallocation, RequestError, Stats, Storage,
+    Client, ConnectError, Control, DaemonInfo, Fallback, JumpPolicy, MemorySettings, MemoryState,
+    Mode, Poll, Prediction, ReadRule, Reallocation, RequestError, Stats, Storage,
 };
 use serde_json::{Value, json};
 
@@ -102,12 +102,27 @@ enum Command {
         /// Reallocation policy of a full memory.
         #[arg(long, value_enum)]
         reallocation: Option<ReallocationArg>,
-        /// RNG seed.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Quantisation of every joint: min,max,resolution in degrees.
-        #[arg(long, value_delimiter = ',', num_args = 3, allow_hyphen_values = true)]
+        /// RNG seed (default 0).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Quantisation of every joint: min,max,resolution in degrees, e.g. -185,185,0.1.
+        #[arg(long, value_delimiter = ',', num_args = 1, allow_hyphen_values = true)]
         joint_range: Option<Vec<f64>>,
+        /// k of a k-fold memory, 1..=8: follows paths that cross or recur.
+        #[arg(long)]
+        folds: Option<u32>,
+        /// κ of the read p = mean(d) + κ·(q − mean(a)); 0 is the paper's read.
+        #[arg(long)]
+        read_gain: Option<f64>,
+        /// Stream conditioning step (degrees in arithmetic mode, quantisation levels otherwise).
+        #[arg(long)]
+        min_step: Option<f64>,
+        /// Jump limit in the same unit (default: derived from the data).
+        #[arg(long)]
+        max_step: Option<f64>,
+        /// What a jump does.
+        #[arg(long, value_enum)]
+        jump: Option<JumpArg>,
     },
     /// The memories the daemon serves.
     List,
@@ -141,6 +156,12 @@ enum ReadArg {
 enum FallbackArg {
     Nearest,
     None,
+}
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum JumpArg {
+    Flag,
+    Clamp,
+    Refuse,
 }
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum ReallocationArg {
@@ -215,11 +236,22 @@ fn run(cli: &Cli) -> Result<(), Failure> {
         Command::Status => {
             let mut c = control(cli)?;
             let info = c.status()?;
-            let names = c.list()?;
+            let memories = c.memories()?;
+            let names: Vec<String> = memories
+                .iter()
+                .map(|(n, st)| match st {
+                    Some(MemoryState::Failed) => format!("{n} (FAILED)"),
+                    _ => n.clone(),
+                })
+                .collect();
             if cli.json {
+                let list: Vec<Value> = memories
+                    .iter()
+                    .map(|(n, st)| json!({ "name": n, "state": st.map(|s| s.name()) }))
+                    .collect();
                 println!(
                     "{}",
-                    json!({ "daemon": info_json(&info), "memories": names })
+                    json!({ "daemon": info_json(&info), "memories": list })
                 );
             } else {
                 println!(
@@ -306,7 +338,25 @@ fn run(cli: &Cli) -> Result<(), Failure> {
             reallocation,
             seed,
             joint_range,
+            folds,
+            read_gain,
+            min_step,
+            max_step,
+            jump,
         } => {
+            let joint_range = match joint_range.as_deref() {
+                None => None,
+                Some([a, b, c]) => Some((*a, *b, *c)),
+                Some(other) => {
+                    return Err(Failure {
+                        code: 2,
+                        error: anyhow::anyhow!(
+                            "--joint-range takes min,max,resolution (three numbers), got {} values",
+                            other.len()
+                        ),
+                    });
+                }
+            };
             let settings = MemorySettings {
                 mode: mode.map(|m| match m {
                     ModeArg::Arithmetic => Mode::Arithmetic,
@@ -335,9 +385,15 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                     ReallocationArg::LeastRecentlyUsed => Reallocation::LeastRecentlyUsed,
                 }),
                 seed: *seed,
-                joint_range: joint_range.as_ref().and_then(|v| match v.as_slice() {
-                    [a, b, c] => Some((*a, *b, *c)),
-                    _ => None,
+                joint_range,
+                folds: *folds,
+                read_gain: *read_gain,
+                min_step: *min_step,
+                max_step: *max_step,
+                jump: jump.map(|j| match j {
+                    JumpArg::Flag => JumpPolicy::Flag,
+                    JumpArg::Clamp => JumpPolicy::Clamp,
+                    JumpArg::Refuse => JumpPolicy::Refuse,
                 }),
             };
             let stats = control(cli)?.create(memory, &settings)?;
@@ -362,6 +418,9 @@ fn info_json(i: &DaemonInfo) -> Value {
         "requests": i.requests,
         "errors_refused": i.errors_refused,
         "clients": i.clients,
+        "memories_failed": i.memories_failed,
+        "budget_bytes": i.budget_bytes,
+        "committed_bytes": i.committed_bytes,
     })
 }
 
@@ -379,6 +438,11 @@ fn settings_json(s: &MemorySettings) -> Value {
         "reallocation": s.reallocation.map(|m| m.name()),
         "seed": s.seed,
         "joint_range": s.joint_range.map(|(a, b, c)| [a, b, c]),
+        "folds": s.folds,
+        "read_gain": s.read_gain,
+        "min_step": s.min_step,
+        "max_step": s.max_step,
+        "jump": s.jump.map(|j| j.name()),
     })
 }
 
@@ -402,6 +466,12 @@ fn stats_json(memory: &str, s: &Stats) -> Value {
         "clients": s.clients,
         "publishers": s.publishers,
         "uptime_ms": s.uptime.as_millis() as u64,
+        "state": s.state.map(|m| m.name()),
+        "merged": s.merged,
+        "duplicates": s.duplicates,
+        "stream_refused": s.stream_refused,
+        "snapshot_failures": s.snapshot_failures,
+        "max_step_limit": s.max_step_limit,
         "settings": settings_json(&s.settings),
     })
 }
@@ -418,6 +488,9 @@ fn print_stats(as_json: bool, memory: &str, s: &Stats) {
         st.radius.unwrap_or(f64::NAN),
         s.capacity
     );
+    if s.state == Some(MemoryState::Failed) {
+        println!("  state           FAILED (its storage failed; restart sdmd to recover it)");
+    }
     println!("  locations       {}", s.locations);
     println!("  writes          {}", s.writes);
     println!("  predictions     {}", s.predictions);
@@ -425,7 +498,17 @@ fn print_stats(as_json: bool, memory: &str, s: &Stats) {
         "  stream samples  {} (gaps {}, lost {})",
         s.stream_samples, s.stream_gaps, s.stream_lost
     );
-    println!("  errors refused  {}", s.errors_refused);
+    println!(
+        "  conditioning    {} merged  (resent duplicates dropped {})",
+        s.merged, s.duplicates
+    );
+    println!(
+        "  errors refused  {}  (stream samples {})",
+        s.errors_refused, s.stream_refused
+    );
+    if s.snapshot_failures > 0 {
+        println!("  snapshots failed {} (retried)", s.snapshot_failures);
+    }
     println!(
         "  log             applied {}  durable {}  snapshot {}  ({} records since)",
         s.applied_seq, s.durable_seq, s.snapshot_seq, s.wal_records
@@ -456,6 +539,7 @@ fn print_prediction(as_json: bool, p: &Prediction) {
                 "mean_distance": p.mean_distance,
                 "engine_us": p.engine_time.as_secs_f64() * 1e6,
                 "round_trip_us": p.round_trip.as_secs_f64() * 1e6,
+                "jump": p.jump.map(|j| json!({ "step": j.step, "limit": j.limit, "action": j.action.name() })),
             })
         );
         return;
@@ -479,7 +563,16 @@ fn print_prediction(as_json: bool, p: &Prediction) {
                 s.pose[0], s.pose[1], s.pose[2], s.pose[3], s.pose[4], s.pose[5]
             );
         }
+        None if p.jump.is_some() => println!("no state: the prediction jumped and was refused"),
         None => println!("no neighbours within the radius"),
+    }
+    if let Some(j) = p.jump {
+        println!(
+            "JUMP: the memory's answer is {:.2} from the query, beyond its limit {:.2} ({})",
+            j.step,
+            j.limit,
+            j.action.name()
+        );
     }
     println!(
         "neighbours {}  nearest {}  second {}  mean {}  engine {:.1} us  round trip {:.1} us",

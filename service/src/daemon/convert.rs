@@ -212,7 +212,10 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
     if s.present & !SPEC_PRESENT_KNOWN != 0 {
         return Err(refusal(
             ErrorCode::InvalidRequest,
-            format!("unknown spec.present bits {:#x}", s.present & !SPEC_PRESENT_KNOWN),
+            format!(
+                "unknown spec.present bits {:#x}",
+                s.present & !SPEC_PRESENT_KNOWN
+            ),
         ));
     }
     if let Some(n) = s.get(SPEC_JOINT_COUNT, s.joint_count)
@@ -301,9 +304,12 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
     if let Some(v) = s.get(SPEC_MAX_STEP, s.max_step) {
         b = b.max_step(Some(v));
     }
-    if let Some((i, _)) = s.fields.iter().enumerate().find(|(_, f)| {
-        !(f.min.is_finite() && f.max.is_finite() && f.resolution.is_finite())
-    }) {
+    if let Some((i, _)) = s
+        .fields
+        .iter()
+        .enumerate()
+        .find(|(_, f)| !(f.min.is_finite() && f.max.is_finite() && f.resolution.is_finite()))
+    {
         return Err(refusal(
             ErrorCode::InvalidNumber,
             format!("field {} is not finite", field::NAMES[i]),

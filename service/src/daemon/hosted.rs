@@ -15,8 +15,8 @@ use sdm_proto::prelude::*;
 
 use super::config::FsyncMode;
 use super::convert::{
-    config_to_spec, history_from_wire, joints_from_wire, predict_refusal, prediction_to_wire,
-    state_from_wire, write_refusal,
+    config_to_spec, history_from_wire, predict_refusal, prediction_to_wire, state_from_wire,
+    write_refusal,
 };
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
 use super::streams::{Arrival, Streams};
@@ -312,7 +312,9 @@ impl Hosted {
                 self.sync();
                 match self.snapshot() {
                     Ok(()) => response.stats = self.stats(),
-                    Err(e) => return self.refuse(incoming, ErrorCode::StorageFailure, &e.to_string()),
+                    Err(e) => {
+                        return self.refuse(incoming, ErrorCode::StorageFailure, &e.to_string());
+                    }
                 }
             }
             Op::NewSequence => {
@@ -358,8 +360,7 @@ impl Hosted {
     /// `Flush` and `EndSequence`: answered once every sample of the stream up to the barrier
     /// has arrived (or the request's timeout has passed), with what became of them.
     fn barrier(&mut self, incoming: Incoming, request: Request) {
-        if request.stream_id != 0 && !self.streams.reached(request.stream_id, request.stream_seq)
-        {
+        if request.stream_id != 0 && !self.streams.reached(request.stream_id, request.stream_seq) {
             // Samples published just before this request may have reached the stream after
             // it was last read.
             self.drain_stream();
@@ -395,7 +396,10 @@ impl Hosted {
         let now = Instant::now();
         let parked = std::mem::take(&mut self.parked);
         for p in parked {
-            if self.streams.reached(p.request.stream_id, p.request.stream_seq) {
+            if self
+                .streams
+                .reached(p.request.stream_id, p.request.stream_seq)
+            {
                 self.complete_barrier(p.incoming, &p.request);
             } else if now >= p.deadline {
                 let msg = format!(
@@ -416,7 +420,13 @@ impl Hosted {
         !self.parked.is_empty()
     }
 
-    fn refuse_barrier(&mut self, incoming: Incoming, request: &Request, code: ErrorCode, msg: &str) {
+    fn refuse_barrier(
+        &mut self,
+        incoming: Incoming,
+        request: &Request,
+        code: ErrorCode,
+        msg: &str,
+    ) {
         self.counters.errors_refused += 1;
         let mut r = request.refuse(code, msg);
         if request.stream_id != 0 {
@@ -436,7 +446,8 @@ impl Hosted {
                     ErrorCode::SamplesRefused
                 };
                 self.counters.errors_refused += 1;
-                let mut r = request.refuse(code, &format!("stream {:#x}: {text}", request.stream_id));
+                let mut r =
+                    request.refuse(code, &format!("stream {:#x}: {text}", request.stream_id));
                 r.report = report;
                 return self.rpc.answer(incoming, &r);
             }
@@ -617,9 +628,9 @@ impl Hosted {
             }
             Err(SnapshotWriteError::NotWritten(f)) => {
                 self.counters.snapshot_failures += 1;
-                let wait = self
-                    .snapshot_retry
-                    .map_or(SNAPSHOT_RETRY_FIRST, |(_, w)| (w * 2).min(SNAPSHOT_RETRY_MAX));
+                let wait = self.snapshot_retry.map_or(SNAPSHOT_RETRY_FIRST, |(_, w)| {
+                    (w * 2).min(SNAPSHOT_RETRY_MAX)
+                });
                 self.snapshot_retry = Some((Instant::now() + wait, wait));
                 let msg = format!(
                     "memory {}: the snapshot could not be written ({f}); the log keeps every write, retrying in {} s",

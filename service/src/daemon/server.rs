@@ -16,7 +16,7 @@ use sdm_proto::prelude::*;
 use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec, Poll};
 use super::convert::spec_to_config;
 use super::datadir::{DataDirLock, LockError, read_manifest, write_manifest};
-use super::hosted::{DaemonFacts, Hosted, SnapshotFailed, Wakers, unix_ms};
+use super::hosted::{DaemonFacts, Hosted, Wakers, unix_ms};
 use super::logging::LogHandle;
 use super::ports::{Incoming, PortError, RpcPorts, drain, ipc_error};
 use crate::durability::{
@@ -61,7 +61,9 @@ pub enum DaemonError {
         pid: u32,
     },
     /// Another daemon serves the domain (exit 4).
-    #[error("another sdmd already serves domain {domain:?}{holder}; give this one another --domain")]
+    #[error(
+        "another sdmd already serves domain {domain:?}{holder}; give this one another --domain"
+    )]
     DomainInUse {
         /// The domain.
         domain: String,
@@ -349,7 +351,11 @@ impl Daemon {
     /// The budget for all memories together, in bytes at full capacity: what the memories
     /// configured at start need, and at least half of the machine's RAM.
     fn budget_bytes(&self) -> u64 {
-        let configured: u64 = self.memories.iter().map(|m| m.store.memory().config().max_bytes()).sum();
+        let configured: u64 = self
+            .memories
+            .iter()
+            .map(|m| m.store.memory().config().max_bytes())
+            .sum();
         configured.max(physical_memory_bytes() / 2)
     }
 
@@ -548,6 +554,10 @@ impl Daemon {
     /// How long the loop may sleep: until the next timer, at most [`TICK`].
     fn next_timeout(&self) -> Duration {
         let mut t = TICK;
+        if self.memories.iter().any(Hosted::has_parked) {
+            // A barrier waits for samples: look at its deadline often.
+            t = t.min(Duration::from_millis(2));
+        }
         if let Some(w) = self.watchdog {
             t = t.min((w / 2).saturating_sub(self.last_watchdog.elapsed()));
         }
@@ -620,10 +630,9 @@ impl Daemon {
             };
             if due {
                 m.sync();
-                match m.snapshot() {
-                    Ok(()) => tracing::info!(memory = %m.name, covered = pending, "snapshot written"),
-                    // Counted, logged and retried by the memory; the daemon carries on.
-                    Err(SnapshotFailed::Retry(_) | SnapshotFailed::Failed(_)) => {}
+                // A failure is counted, logged and retried by the memory itself.
+                if m.snapshot().is_ok() {
+                    tracing::info!(memory = %m.name, covered = pending, "snapshot written");
                 }
             }
         }
@@ -879,9 +888,7 @@ impl Daemon {
     fn refuse_everything(&mut self) {
         const MESSAGE: &str = "the daemon is stopping";
         while let Ok(Some(incoming)) = self.control.server.receive() {
-            let r = incoming
-                .payload()
-                .refuse(ErrorCode::ShuttingDown, MESSAGE);
+            let r = incoming.payload().refuse(ErrorCode::ShuttingDown, MESSAGE);
             self.control.answer(incoming, &r);
         }
         for m in &mut self.memories {
@@ -893,8 +900,15 @@ impl Daemon {
 /// Physical memory of the machine in bytes (0 if unknown).
 fn physical_memory_bytes() -> u64 {
     // SAFETY: sysconf has no preconditions.
-    let (pages, size) = unsafe { (libc::sysconf(libc::_SC_PHYS_PAGES), libc::sysconf(libc::_SC_PAGESIZE)) };
-    u64::try_from(pages).unwrap_or(0).saturating_mul(u64::try_from(size).unwrap_or(0))
+    let (pages, size) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    u64::try_from(pages)
+        .unwrap_or(0)
+        .saturating_mul(u64::try_from(size).unwrap_or(0))
 }
 
 fn unreachable_refusal(op: Op) -> Result<(), Refusal> {

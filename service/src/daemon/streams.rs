@@ -175,7 +175,11 @@ impl Streams {
                 "{} sample(s) never arrived ({}{})",
                 p.missing,
                 ranges.join(", "),
-                if p.ranges.len() < REPORT_RANGES { "" } else { ", …" }
+                if p.ranges.len() < REPORT_RANGES {
+                    ""
+                } else {
+                    ", …"
+                }
             ));
         }
         if p.refused > 0 {

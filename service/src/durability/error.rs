@@ -71,10 +71,20 @@ impl StorageFailure {
     pub fn is_transient(&self) -> bool {
         matches!(
             self.error.raw_os_error(),
-            Some(libc::ENOSPC | libc::EROFS | libc::EDQUOT | libc::EIO | libc::EACCES | libc::EPERM | libc::EAGAIN)
+            Some(
+                libc::ENOSPC
+                    | libc::EROFS
+                    | libc::EDQUOT
+                    | libc::EIO
+                    | libc::EACCES
+                    | libc::EPERM
+                    | libc::EAGAIN
+            )
         ) || matches!(
             self.error.kind(),
-            io::ErrorKind::PermissionDenied | io::ErrorKind::StorageFull | io::ErrorKind::ReadOnlyFilesystem
+            io::ErrorKind::PermissionDenied
+                | io::ErrorKind::StorageFull
+                | io::ErrorKind::ReadOnlyFilesystem
         )
     }
 }
