@@ -62,11 +62,15 @@ pub use types::{
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use iceoryx2::identifiers::UniqueSubscriberId;
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::prelude::ipc;
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFactory;
 use sdm_proto::prelude::*;
 
 use rpc::{RpcClient, node};
@@ -167,8 +171,23 @@ struct Stream {
 }
 
 struct StreamPorts {
+    factory: StreamFactory<ipc::Service, StreamSample, ()>,
     publisher: Publisher<ipc::Service, StreamSample, ()>,
     wake: Notifier<ipc::Service>,
+    /// The daemon subscribers the stream delivered to last: when they change, the daemon
+    /// restarted and what it had not confirmed is sent again before anything new.
+    subscribers: Vec<UniqueSubscriberId>,
+}
+
+impl StreamPorts {
+    fn current_subscribers(&self) -> Vec<UniqueSubscriberId> {
+        let mut ids = Vec::with_capacity(2);
+        self.factory.dynamic_config().list_subscribers(|d| {
+            ids.push(d.subscriber_id);
+            CallbackProgression::Continue
+        });
+        ids
+    }
 }
 
 /// A connection to one memory of a running `sdmd`. See the [crate docs](crate).
@@ -459,10 +478,15 @@ fn deliver(
     if stream.ports.is_none() {
         stream.ports = Some(open_stream(control, services)?);
     }
-    if let Some(ports) = stream.ports.as_ref()
-        && send(ports, sample)? > 0
-    {
-        return Ok(());
+    if let Some(ports) = stream.ports.as_mut() {
+        let now = ports.current_subscribers();
+        // A daemon that restarted since the last sample lost what its predecessor had not
+        // applied: send the unconfirmed samples first, in order, so none is overtaken.
+        let restarted = !ports.subscribers.is_empty() && now != ports.subscribers;
+        ports.subscribers = now;
+        if !restarted && send(ports, sample)? > 0 {
+            return Ok(());
+        }
     }
     resend(control, services, stream, deadline)
 }
@@ -492,6 +516,8 @@ fn resend(
         None => open_stream(control, services)?,
     };
     let result = resend_on(&ports, &stream.unconfirmed, deadline);
+    let mut ports = ports;
+    ports.subscribers = ports.current_subscribers();
     stream.ports = Some(ports);
     result
 }
@@ -547,5 +573,12 @@ fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPor
         .default_event_id(EventId::new(wake_id::SAMPLE))
         .create()
         .map_err(|e| StreamError::Ipc(format!("stream notifier: {e:?}")))?;
-    Ok(StreamPorts { publisher, wake })
+    let mut ports = StreamPorts {
+        factory,
+        publisher,
+        wake,
+        subscribers: Vec::new(),
+    };
+    ports.subscribers = ports.current_subscribers();
+    Ok(ports)
 }

@@ -184,6 +184,32 @@ pub fn pin_command(cmd: &mut Command, cpu: usize) {
     }
 }
 
+/// Runs `cmd` with a file size limit (`RLIMIT_FSIZE`, `SIGXFSZ` ignored so that a write past
+/// it fails with `EFBIG` instead of killing the process) and/or a umask.
+pub fn limit_command(cmd: &mut Command, file_size: Option<u64>, umask: Option<u32>) {
+    use std::os::unix::process::CommandExt as _;
+    // SAFETY: between fork and exec only async-signal-safe calls are made: signal,
+    // setrlimit and umask with stack values.
+    unsafe {
+        cmd.pre_exec(move || {
+            if let Some(bytes) = file_size {
+                libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                let limit = libc::rlimit {
+                    rlim_cur: bytes,
+                    rlim_max: bytes,
+                };
+                if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+            }
+            if let Some(mask) = umask {
+                libc::umask(mask as libc::mode_t);
+            }
+            Ok(())
+        });
+    }
+}
+
 /// How to start a daemon. Every option has a sensible default; see the module docs.
 #[derive(Debug, Clone)]
 #[must_use]
@@ -196,6 +222,8 @@ pub struct SdmdBuilder {
     args: Vec<String>,
     env: Vec<(String, String)>,
     cpu: Option<usize>,
+    file_size_limit: Option<u64>,
+    umask: Option<u32>,
     ready_timeout: Duration,
     stop_timeout: Duration,
 }
@@ -212,6 +240,8 @@ impl SdmdBuilder {
             args: Vec::new(),
             env: vec![("RUST_LOG".into(), "info".into())],
             cpu: None,
+            file_size_limit: None,
+            umask: None,
             ready_timeout: Duration::from_secs(30),
             stop_timeout: Duration::from_secs(20),
         }
@@ -256,6 +286,18 @@ impl SdmdBuilder {
     /// Pin the daemon (every thread of it) to this CPU.
     pub fn cpu(mut self, cpu: usize) -> Self {
         self.cpu = Some(cpu);
+        self
+    }
+    /// Limit every file the daemon writes to this many bytes (`RLIMIT_FSIZE`, with `SIGXFSZ`
+    /// ignored): a write beyond it fails with `EFBIG`, as a full disk fails with `ENOSPC` —
+    /// how tests make a memory's storage fail without root or a small file system.
+    pub fn file_size_limit(mut self, bytes: u64) -> Self {
+        self.file_size_limit = Some(bytes);
+        self
+    }
+    /// Start the daemon with this umask (default: the caller's).
+    pub fn umask(mut self, mask: u32) -> Self {
+        self.umask = Some(mask);
         self
     }
     /// How long to wait for READY=1 (default 30 s).
@@ -316,6 +358,9 @@ impl SdmdBuilder {
         }
         if let Some(cpu) = self.cpu {
             pin_command(&mut cmd, cpu);
+        }
+        if self.file_size_limit.is_some() || self.umask.is_some() {
+            limit_command(&mut cmd, self.file_size_limit, self.umask);
         }
         let child = cmd
             .spawn()

@@ -12,6 +12,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use iceoryx2::prelude::*;
+pub use sdm_proto::prelude as wire;
 pub use sdm_service::launch::pin_command;
 use sdm_service::launch::{Sdmd, SdmdBuilder, remove_domain_files, unique_domain};
 
@@ -78,6 +80,10 @@ pub struct DaemonOptions {
     pub env: Vec<(String, String)>,
     /// Core to pin the daemon to.
     pub cpu: Option<usize>,
+    /// Largest file the daemon may write (`RLIMIT_FSIZE`): writes past it fail (`EFBIG`).
+    pub file_size_limit: Option<u64>,
+    /// The daemon's umask.
+    pub umask: Option<u32>,
 }
 
 impl Daemon {
@@ -96,6 +102,12 @@ impl Daemon {
         }
         if let Some(cpu) = options.cpu {
             b = b.cpu(cpu);
+        }
+        if let Some(bytes) = options.file_size_limit {
+            b = b.file_size_limit(bytes);
+        }
+        if let Some(mask) = options.umask {
+            b = b.umask(mask);
         }
         match b.spawn() {
             Ok(inner) => Self { inner },
@@ -158,6 +170,83 @@ impl Daemon {
     pub fn log(&self) -> String {
         self.inner.log()
     }
+}
+
+/// A raw request-response client of one service, to send what the typed client never would.
+pub struct Raw {
+    client: iceoryx2::port::client::Client<ipc::Service, wire::Request, (), wire::Response, ()>,
+    node: Node<ipc::Service>,
+}
+
+impl Raw {
+    /// Opens memory `memory`'s rpc service on `domain`.
+    ///
+    /// # Panics
+    /// When the service does not exist.
+    pub fn open(domain: &str, memory: &str) -> Self {
+        let node = raw_node(domain);
+        let service = wire::qos::rpc(
+            node.service_builder(&wire::names::rpc_service(memory).expect("a valid name"))
+                .request_response::<wire::Request, wire::Response>(),
+        )
+        .open()
+        .expect("the memory's rpc service exists");
+        let client = service.client_builder().create().expect("a client port");
+        Self { client, node }
+    }
+
+    /// The node, to open more ports (a stream publisher, a listener).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    /// Sends a request; returns its pending answer.
+    ///
+    /// # Panics
+    /// When iceoryx2 refuses to send.
+    pub fn send(
+        &self,
+        request: wire::Request,
+    ) -> iceoryx2::pending_response::PendingResponse<
+        ipc::Service,
+        wire::Request,
+        (),
+        wire::Response,
+        (),
+    > {
+        self.client.send_copy(request).expect("send the request")
+    }
+
+    /// Sends a request and waits (at most 10 s) for the one answer.
+    ///
+    /// # Panics
+    /// Without an answer in time.
+    pub fn call(&self, request: wire::Request) -> wire::Response {
+        let pending = self.send(request);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            if let Some(r) = pending.receive().expect("receive") {
+                return *r.payload();
+            }
+            assert!(Instant::now() < deadline, "no answer");
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+}
+
+/// A node in `domain`'s iceoryx2 prefix.
+///
+/// # Panics
+/// When iceoryx2 cannot create it.
+pub fn raw_node(domain: &str) -> Node<ipc::Service> {
+    let mut config = iceoryx2::config::Config::default();
+    config.global.prefix = FileName::new(wire::names::domain_prefix(domain).as_bytes())
+        .expect("a valid domain prefix");
+    NodeBuilder::new()
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .expect("an iceoryx2 node")
 }
 
 /// Runs a binary to completion and returns (status, stdout, stderr).

@@ -3,13 +3,12 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use iceoryx2::prelude::*;
 use sdm_client::{Client, ErrorCode, RequestError, State};
 use sdm_proto::prelude as wire;
 use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions as EngineOptions};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, eventually, run};
+use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, eventually, run};
 
 fn demo(seq_id: u32, n: u32) -> Vec<State> {
     (0..n)
@@ -83,48 +82,6 @@ fn streaming_then_predicting_matches_the_in_process_engine() {
         assert_eq!(remote.fell_back, local.fell_back);
     }
     assert_eq!(client.stats().unwrap().locations, engine.len() as u64);
-}
-
-/// A raw client, to send what the typed client never would.
-struct Raw {
-    client: iceoryx2::port::client::Client<ipc::Service, wire::Request, (), wire::Response, ()>,
-    _node: Node<ipc::Service>,
-}
-
-impl Raw {
-    fn open(domain: &str, memory: &str) -> Self {
-        let mut config = iceoryx2::config::Config::default();
-        config.global.prefix =
-            FileName::new(wire::names::domain_prefix(domain).as_bytes()).unwrap();
-        let node = NodeBuilder::new()
-            .config(&config)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .unwrap();
-        let service = wire::qos::rpc(
-            node.service_builder(&wire::names::rpc_service(memory).unwrap())
-                .request_response::<wire::Request, wire::Response>(),
-        )
-        .open()
-        .unwrap();
-        let client = service.client_builder().create().unwrap();
-        Self {
-            client,
-            _node: node,
-        }
-    }
-
-    fn call(&self, request: wire::Request) -> wire::Response {
-        let pending = self.client.send_copy(request).unwrap();
-        let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
-            if let Some(r) = pending.receive().unwrap() {
-                return *r.payload();
-            }
-            assert!(Instant::now() < deadline, "no answer");
-            std::thread::sleep(Duration::from_micros(200));
-        }
-    }
 }
 
 #[test]

@@ -92,6 +92,9 @@ impl Streams {
         track.last_active = now;
         track.publisher = publisher;
         if seq < track.next {
+            // A resent sample from before this process joined the stream: the report's
+            // `first_seq` tells the client it has arrived.
+            track.first = track.first.min(seq);
             return Arrival::Late {
                 last: track.next - 1,
             };

@@ -73,6 +73,7 @@ impl StorageFailure {
             self.error.raw_os_error(),
             Some(
                 libc::ENOSPC
+                    | libc::EFBIG
                     | libc::EROFS
                     | libc::EDQUOT
                     | libc::EIO
