@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use iceoryx2::node::Node;
-use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::ipc_threadsafe;
 use sdm_proto::prelude::*;
 
 use crate::DEFAULT_TIMEOUT;
@@ -25,7 +25,7 @@ use crate::types::{DaemonInfo, MemorySettings, MemoryState, Poll, Stats};
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub struct Control {
-    node: Node<ipc::Service>,
+    node: Node<ipc_threadsafe::Service>,
     rpc: RpcClient,
     timeout: Duration,
 }
@@ -53,7 +53,7 @@ impl Control {
     }
 
     pub(crate) fn with_node(
-        node: Node<ipc::Service>,
+        node: Node<ipc_threadsafe::Service>,
         domain: &str,
         timeout: Duration,
         poll: Poll,
@@ -63,6 +63,9 @@ impl Control {
             ConnectError::DaemonNotRunning => ConnectError::NoDaemon {
                 domain: domain.to_owned(),
             },
+            ConnectError::Ipc(detail) => {
+                crate::rpc::permission_problem(domain).unwrap_or(ConnectError::Ipc(detail))
+            }
             e => e,
         })?;
         Ok(Self { node, rpc, timeout })
@@ -73,7 +76,7 @@ impl Control {
         self.timeout = timeout;
     }
 
-    pub(crate) fn node(&self) -> &Node<ipc::Service> {
+    pub(crate) fn node(&self) -> &Node<ipc_threadsafe::Service> {
         &self.node
     }
 

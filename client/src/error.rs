@@ -41,6 +41,19 @@ pub enum ConnectError {
         /// The daemon's.
         theirs: u32,
     },
+    /// The daemon's shared memory belongs to another user: iceoryx2 0.10 makes it private to
+    /// its creator, so the daemon and its controllers must run as one user.
+    #[error(
+        "the sdmd of domain {domain:?} runs as uid {owner_uid}, this process as uid {uid}: its shared memory is private to its user; run the controller as the daemon's user"
+    )]
+    PermissionDenied {
+        /// The domain.
+        domain: String,
+        /// The user the daemon's files belong to.
+        owner_uid: u32,
+        /// This process's user.
+        uid: u32,
+    },
     /// The handshake request failed.
     #[error("the handshake failed")]
     Request(#[source] RequestError),

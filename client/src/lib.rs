@@ -43,8 +43,9 @@
 //!
 //! Every call blocks until the daemon answers or the timeout passes. When the daemon restarts
 //! while a request is in flight, the request is sent again to the new daemon within the same
-//! timeout, so a controller carries on across a restart. A [`Client`] is single-threaded
-//! (`!Sync`); give each thread its own.
+//! timeout, so a controller carries on across a restart. A [`Client`] is `Send`: build it in
+//! `main` and move it into the control thread. It is not `Sync` (every call takes
+//! `&mut self`); give each thread its own.
 
 mod control;
 mod error;
@@ -68,7 +69,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::CallbackProgression;
-use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::ipc_threadsafe;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFactory;
 use sdm_proto::prelude::*;
@@ -90,6 +91,7 @@ pub struct ClientBuilder {
     memory: String,
     timeout: Duration,
     poll: Poll,
+    wait: Duration,
 }
 
 impl Default for ClientBuilder {
@@ -99,6 +101,7 @@ impl Default for ClientBuilder {
             memory: DEFAULT_MEMORY.to_owned(),
             timeout: DEFAULT_TIMEOUT,
             poll: Poll::Blocking,
+            wait: Duration::ZERO,
         }
     }
 }
@@ -125,9 +128,34 @@ impl ClientBuilder {
         self
     }
 
+    /// Let [`connect`](Self::connect) wait up to `wait` for a daemon that is not running yet
+    /// (or does not serve the memory yet), like rclcpp's `wait_for_service`: a controller
+    /// started before the daemon connects once it is up. Default: no waiting.
+    pub fn wait_for_daemon(mut self, wait: Duration) -> Self {
+        self.wait = wait;
+        self
+    }
+
     /// Connects: checks that the daemon runs, speaks this contract version and serves the
-    /// memory, then opens the memory's services.
+    /// memory, then opens the memory's services. Waits for the daemon as set by
+    /// [`wait_for_daemon`](Self::wait_for_daemon).
     pub fn connect(self) -> Result<Client, ConnectError> {
+        let deadline = Instant::now() + self.wait;
+        loop {
+            match self.clone().connect_once() {
+                Err(
+                    ConnectError::NoDaemon { .. }
+                    | ConnectError::DaemonNotRunning
+                    | ConnectError::UnknownMemory { .. },
+                ) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                result => return result,
+            }
+        }
+    }
+
+    fn connect_once(self) -> Result<Client, ConnectError> {
         let memory = WireName::new(&self.memory).map_err(|e| ConnectError::InvalidName {
             name: self.memory.clone(),
             reason: e.to_string(),
@@ -171,9 +199,9 @@ struct Stream {
 }
 
 struct StreamPorts {
-    factory: StreamFactory<ipc::Service, StreamSample, ()>,
-    publisher: Publisher<ipc::Service, StreamSample, ()>,
-    wake: Notifier<ipc::Service>,
+    factory: StreamFactory<ipc_threadsafe::Service, StreamSample, ()>,
+    publisher: Publisher<ipc_threadsafe::Service, StreamSample, ()>,
+    wake: Notifier<ipc_threadsafe::Service>,
     /// The daemon subscribers the stream delivered to last: when they change, the daemon
     /// restarted and what it had not confirmed is sent again before anything new.
     subscribers: Vec<UniqueSubscriberId>,
@@ -549,6 +577,13 @@ fn resend_on(
     }
     Ok(())
 }
+
+/// A [`Client`] can move to the thread that runs the control loop.
+const _: () = {
+    const fn assert_send<T: Send>() {}
+    assert_send::<Client>();
+    assert_send::<Control>();
+};
 
 fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPorts, StreamError> {
     let node = control.node();

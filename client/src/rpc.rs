@@ -8,7 +8,7 @@ use iceoryx2::port::client::Client as IpcClient;
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::{FileName, SemanticString, SignalHandlingMode, ipc};
+use iceoryx2::prelude::{FileName, SemanticString, SignalHandlingMode, ipc_threadsafe};
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::request_response::PortFactory;
 use sdm_proto::prelude::*;
@@ -17,7 +17,7 @@ use crate::error::{ConnectError, RequestError};
 use crate::types::{Poll, StreamReport};
 
 /// A node in the domain's iceoryx2 prefix. Signal handling stays with the application.
-pub(crate) fn node(domain: &str) -> Result<Node<ipc::Service>, ConnectError> {
+pub(crate) fn node(domain: &str) -> Result<Node<ipc_threadsafe::Service>, ConnectError> {
     if !names::valid_domain(domain) {
         return Err(ConnectError::InvalidName {
             name: domain.to_owned(),
@@ -30,8 +30,40 @@ pub(crate) fn node(domain: &str) -> Result<Node<ipc::Service>, ConnectError> {
     NodeBuilder::new()
         .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| ConnectError::Ipc(format!("creating a node: {e:?}")))
+        .create::<ipc_threadsafe::Service>()
+        .map_err(|e| {
+            permission_problem(domain)
+                .unwrap_or_else(|| ConnectError::Ipc(format!("creating a node: {e:?}")))
+        })
+}
+
+/// When iceoryx2 fails, the usual reason on a deployment is that the daemon runs as another
+/// user: its shared memory is private to that user (iceoryx2 0.10 creates it 0600). Looks at
+/// the domain's files in /dev/shm for one this process may not open.
+pub(crate) fn permission_problem(domain: &str) -> Option<ConnectError> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    if me == 0 {
+        return None;
+    }
+    let prefix = names::domain_prefix(domain);
+    let entries = std::fs::read_dir("/dev/shm").ok()?;
+    for e in entries.flatten() {
+        if !e.file_name().to_string_lossy().starts_with(&prefix) {
+            continue;
+        }
+        if let Ok(meta) = e.metadata()
+            && meta.uid() != me
+        {
+            return Some(ConnectError::PermissionDenied {
+                domain: domain.to_owned(),
+                owner_uid: meta.uid(),
+                uid: me,
+            });
+        }
+    }
+    None
 }
 
 /// A random, nonzero stream id (the daemon tells streams apart by it).
@@ -50,10 +82,10 @@ pub(crate) fn random_stream_id() -> u64 {
 }
 
 pub(crate) struct RpcClient {
-    factory: PortFactory<ipc::Service, Request, (), Response, ()>,
-    client: IpcClient<ipc::Service, Request, (), Response, ()>,
-    wake: Notifier<ipc::Service>,
-    reply: Listener<ipc::Service>,
+    factory: PortFactory<ipc_threadsafe::Service, Request, (), Response, ()>,
+    client: IpcClient<ipc_threadsafe::Service, Request, (), Response, ()>,
+    wake: Notifier<ipc_threadsafe::Service>,
+    reply: Listener<ipc_threadsafe::Service>,
     poll: Poll,
     next_id: u64,
 }
@@ -66,7 +98,7 @@ const SPIN_FIRST: Duration = Duration::from_micros(30);
 
 impl RpcClient {
     pub(crate) fn open(
-        node: &Node<ipc::Service>,
+        node: &Node<ipc_threadsafe::Service>,
         services: &RpcServices,
         poll: Poll,
     ) -> Result<Self, ConnectError> {
@@ -78,6 +110,12 @@ impl RpcClient {
         .open()
         .map_err(|e| match format!("{e:?}") {
             s if s.contains("DoesNotExist") => ConnectError::DaemonNotRunning,
+            s if s.contains("IncompatibleTypes") || s.contains("IncompatibleRequestOrResponseType") => {
+                ConnectError::Ipc(format!(
+                    "{}: the daemon speaks another contract version (the message types differ: {s})",
+                    services.rpc.as_str()
+                ))
+            }
             s => ConnectError::Ipc(format!("{}: {s}", services.rpc.as_str())),
         })?;
         let client = factory

@@ -15,7 +15,7 @@ use serde_json::{Value, json};
     name = "sdmctl",
     version,
     about = "Operate a running sdmd: status, statistics, predictions, snapshots, creating and dropping memories.",
-    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, or no answer in time)"
+    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, no answer in time, or it runs as another user)\n\nEnvironment: SDM_DOMAIN sets --domain (sdmd reads SDMD_DOMAIN: SDMD_* configure the daemon, SDM_* the clients)."
 )]
 struct Cli {
     /// The daemon's domain (its --domain).
@@ -169,6 +169,32 @@ enum ReallocationArg {
     LeastRecentlyUsed,
 }
 
+thread_local! {
+    /// Everything sdmctl prints, written to stdout once at the end, so that a closed or
+    /// broken stdout is an error with a message, not a panic.
+    static OUT: std::cell::RefCell<String> = const { std::cell::RefCell::new(String::new()) };
+}
+
+/// `println!` into [`OUT`].
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        OUT.with(|o| {
+            let mut o = o.borrow_mut();
+            o.push_str(&format!($($arg)*));
+            o.push('\n');
+        })
+    };
+}
+
+/// Writes what was printed; a stdout that cannot take it is reported on stderr.
+fn flush_output() -> Result<(), std::io::Error> {
+    use std::io::Write as _;
+    let text = OUT.with(|o| std::mem::take(&mut *o.borrow_mut()));
+    let mut stdout = std::io::stdout().lock();
+    stdout.write_all(text.as_bytes())?;
+    stdout.flush()
+}
+
 /// A failure and the exit status it maps to.
 struct Failure {
     code: u8,
@@ -178,7 +204,9 @@ struct Failure {
 impl From<ConnectError> for Failure {
     fn from(e: ConnectError) -> Self {
         let code = match &e {
-            ConnectError::NoDaemon { .. } | ConnectError::DaemonNotRunning => 3,
+            ConnectError::NoDaemon { .. }
+            | ConnectError::DaemonNotRunning
+            | ConnectError::PermissionDenied { .. } => 3,
             ConnectError::Request(RequestError::Timeout(_)) => 3,
             ConnectError::InvalidName { .. } => 2,
             _ => 1,
@@ -206,7 +234,25 @@ impl From<RequestError> for Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match run(&cli) {
+    let result = run(&cli);
+    if let Err(f) = &result
+        && cli.json
+    {
+        let code = f
+            .error
+            .downcast_ref::<RequestError>()
+            .and_then(RequestError::code)
+            .map(|c| c.name());
+        outln!(
+            "{}",
+            json!({ "error": format!("{:#}", f.error), "code": code, "exit": f.code })
+        );
+    }
+    if let Err(e) = flush_output() {
+        eprintln!("sdmctl: cannot write to stdout: {e}");
+        return ExitCode::from(1);
+    }
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
             eprintln!("sdmctl: {:#}", f.error);
@@ -249,12 +295,12 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                     .iter()
                     .map(|(n, st)| json!({ "name": n, "state": st.map(|s| s.name()) }))
                     .collect();
-                println!(
+                outln!(
                     "{}",
                     json!({ "daemon": info_json(&info), "memories": list })
                 );
             } else {
-                println!(
+                outln!(
                     "sdmd {} (pid {}) on domain {}: {}, up {:.1} s",
                     info.version,
                     info.pid,
@@ -262,20 +308,22 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                     info.state,
                     info.uptime.as_secs_f64()
                 );
-                println!(
+                outln!(
                     "requests {}  refused {}  clients {}",
-                    info.requests, info.errors_refused, info.clients
+                    info.requests,
+                    info.errors_refused,
+                    info.clients
                 );
-                println!("memories ({}): {}", names.len(), names.join(", "));
+                outln!("memories ({}): {}", names.len(), names.join(", "));
             }
         }
         Command::List => {
             let names = control(cli)?.list()?;
             if cli.json {
-                println!("{}", json!(names));
+                outln!("{}", json!(names));
             } else {
                 for n in names {
-                    println!("{n}");
+                    outln!("{n}");
                 }
             }
         }
@@ -290,9 +338,9 @@ fn run(cli: &Cli) -> Result<(), Failure> {
             }
             control(cli)?.drop_memory(memory)?;
             if cli.json {
-                println!("{}", json!({ "dropped": memory }));
+                outln!("{}", json!({ "dropped": memory }));
             } else {
-                println!("memory {memory} dropped");
+                outln!("memory {memory} dropped");
             }
         }
         Command::Stats { memory } => {
@@ -302,11 +350,12 @@ fn run(cli: &Cli) -> Result<(), Failure> {
         Command::Snapshot { memory } => {
             let stats = client(cli, memory)?.snapshot()?;
             if cli.json {
-                println!("{}", stats_json(memory, &stats));
+                outln!("{}", stats_json(memory, &stats));
             } else {
-                println!(
+                outln!(
                     "memory {memory}: snapshot written at write {} ({} locations)",
-                    stats.snapshot_seq, stats.locations
+                    stats.snapshot_seq,
+                    stats.locations
                 );
             }
         }
@@ -398,9 +447,9 @@ fn run(cli: &Cli) -> Result<(), Failure> {
             };
             let stats = control(cli)?.create(memory, &settings)?;
             if cli.json {
-                println!("{}", stats_json(memory, &stats));
+                outln!("{}", stats_json(memory, &stats));
             } else {
-                println!("memory {memory} created");
+                outln!("memory {memory} created");
                 print_stats(false, memory, &stats);
             }
         }
@@ -478,42 +527,49 @@ fn stats_json(memory: &str, s: &Stats) -> Value {
 
 fn print_stats(as_json: bool, memory: &str, s: &Stats) {
     if as_json {
-        println!("{}", stats_json(memory, s));
+        outln!("{}", stats_json(memory, s));
         return;
     }
     let st = &s.settings;
-    println!(
+    outln!(
         "memory {memory}: {} mode, radius {}, capacity {}",
         st.mode.map_or("?", |m| m.name()),
         st.radius.unwrap_or(f64::NAN),
         s.capacity
     );
     if s.state == Some(MemoryState::Failed) {
-        println!("  state           FAILED (its storage failed; restart sdmd to recover it)");
+        outln!("  state           FAILED (its storage failed; restart sdmd to recover it)");
     }
-    println!("  locations       {}", s.locations);
-    println!("  writes          {}", s.writes);
-    println!("  predictions     {}", s.predictions);
-    println!(
+    outln!("  locations       {}", s.locations);
+    outln!("  writes          {}", s.writes);
+    outln!("  predictions     {}", s.predictions);
+    outln!(
         "  stream samples  {} (gaps {}, lost {})",
-        s.stream_samples, s.stream_gaps, s.stream_lost
+        s.stream_samples,
+        s.stream_gaps,
+        s.stream_lost
     );
-    println!(
+    outln!(
         "  conditioning    {} merged  (resent duplicates dropped {})",
-        s.merged, s.duplicates
+        s.merged,
+        s.duplicates
     );
-    println!(
+    outln!(
         "  errors refused  {}  (stream samples {})",
-        s.errors_refused, s.stream_refused
+        s.errors_refused,
+        s.stream_refused
     );
     if s.snapshot_failures > 0 {
-        println!("  snapshots failed {} (retried)", s.snapshot_failures);
+        outln!("  snapshots failed {} (retried)", s.snapshot_failures);
     }
-    println!(
+    outln!(
         "  log             applied {}  durable {}  snapshot {}  ({} records since)",
-        s.applied_seq, s.durable_seq, s.snapshot_seq, s.wal_records
+        s.applied_seq,
+        s.durable_seq,
+        s.snapshot_seq,
+        s.wal_records
     );
-    println!(
+    outln!(
         "  memory          {:.1} KiB",
         s.memory_bytes as f64 / 1024.0
     );
@@ -528,7 +584,7 @@ fn print_prediction(as_json: bool, p: &Prediction) {
         let state = p.state.map(
             |s| json!({ "seq_id": s.seq_id, "index": s.index, "joints": s.joints, "pose": s.pose }),
         );
-        println!(
+        outln!(
             "{}",
             json!({
                 "state": state,
@@ -547,7 +603,7 @@ fn print_prediction(as_json: bool, p: &Prediction) {
     match &p.state {
         Some(s) => {
             let j: Vec<String> = s.joints.iter().map(|v| format!("{v:.2}")).collect();
-            println!(
+            outln!(
                 "next: joints [{}] deg  (sequence {}, sample {}){}",
                 j.join(", "),
                 s.seq_id,
@@ -558,23 +614,28 @@ fn print_prediction(as_json: bool, p: &Prediction) {
                     ""
                 }
             );
-            println!(
+            outln!(
                 "      tcp ({:.4}, {:.4}, {:.4}) m  rpy ({:.2}, {:.2}, {:.2}) deg",
-                s.pose[0], s.pose[1], s.pose[2], s.pose[3], s.pose[4], s.pose[5]
+                s.pose[0],
+                s.pose[1],
+                s.pose[2],
+                s.pose[3],
+                s.pose[4],
+                s.pose[5]
             );
         }
-        None if p.jump.is_some() => println!("no state: the prediction jumped and was refused"),
-        None => println!("no neighbours within the radius"),
+        None if p.jump.is_some() => outln!("no state: the prediction jumped and was refused"),
+        None => outln!("no neighbours within the radius"),
     }
     if let Some(j) = p.jump {
-        println!(
+        outln!(
             "JUMP: the memory's answer is {:.2} from the query, beyond its limit {:.2} ({})",
             j.step,
             j.limit,
             j.action.name()
         );
     }
-    println!(
+    outln!(
         "neighbours {}  nearest {}  second {}  mean {}  engine {:.1} us  round trip {:.1} us",
         p.neighbours,
         opt(p.nearest),

@@ -1,0 +1,134 @@
+//! The client library as a controller uses it: moved into its control thread, bounded by
+//! its timeout whatever the daemon does, waiting for a daemon that starts later, and
+//! following a k-fold memory with the history it keeps.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::time::{Duration, Instant};
+
+use sdm_client::{Client, ConnectError, MemorySettings, Poll, RequestError, State};
+use sdm_tests::{Daemon, DaemonOptions, Domain};
+
+fn state(seq_id: u32, i: u32) -> State {
+    let t = f64::from(i);
+    State::new(
+        seq_id,
+        i,
+        [10.0 + t, 20.0, 30.0 - 0.5 * t, 0.0, 40.0, 0.0],
+        [0.3, 0.1, 0.6, 0.0, 0.0, 0.0],
+    )
+}
+
+#[test]
+fn a_client_built_in_main_works_in_the_control_thread() {
+    let domain = Domain::new("send");
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let mut client = Client::builder().domain(daemon.domain()).connect().unwrap();
+    client.write(&state(1, 0)).unwrap();
+    let joined = std::thread::spawn(move || {
+        client.write(&state(1, 1)).unwrap();
+        client.predict(&state(1, 0).joints).unwrap()
+    })
+    .join()
+    .unwrap();
+    assert_eq!(joined.state.map(|s| s.index), Some(1));
+}
+
+#[test]
+fn a_paused_daemon_cannot_hold_a_call_past_its_timeout() {
+    let domain = Domain::new("pause");
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    for poll in [Poll::Blocking, Poll::Spin] {
+        let mut c = Client::builder()
+            .domain(daemon.domain())
+            .poll(poll)
+            .connect()
+            .unwrap();
+        c.predict(&state(1, 0).joints).unwrap();
+        c.set_timeout(Duration::from_millis(1));
+        daemon.signal(libc::SIGSTOP);
+        let started = Instant::now();
+        let r = c.predict(&state(1, 0).joints);
+        let took = started.elapsed();
+        daemon.signal(libc::SIGCONT);
+        assert!(
+            matches!(r, Err(RequestError::Timeout(_))),
+            "{poll:?}: {r:?}"
+        );
+        // The bound is generous on purpose: this machine is shared (the distribution is a
+        // benchmark, `sdm-bench ipc`); what is tested is that the wait is not 5–20 ms
+        // sleeps long.
+        assert!(took < Duration::from_millis(50), "{poll:?}: {took:?}");
+        c.set_timeout(Duration::from_secs(5));
+        c.predict(&state(1, 0).joints).unwrap();
+    }
+}
+
+#[test]
+fn a_client_can_wait_for_a_daemon_that_starts_later() {
+    let domain = Domain::new("waitd");
+    let dir = tempfile::tempdir().unwrap();
+    let name = domain.name().to_owned();
+    let nothing = Client::builder().domain(&name).connect();
+    assert!(matches!(nothing, Err(ConnectError::NoDaemon { .. })));
+    let waiter = std::thread::spawn(move || {
+        Client::builder()
+            .domain(&name)
+            .wait_for_daemon(Duration::from_secs(30))
+            .connect()
+            .map(|c| c.memory().to_owned())
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let _daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    assert_eq!(waiter.join().unwrap().unwrap(), "arm");
+}
+
+#[test]
+fn predict_next_keeps_the_history_a_folded_memory_needs() {
+    let domain = Domain::new("folds");
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let mut control = sdm_client::Control::connect(daemon.domain()).unwrap();
+    let settings = MemorySettings {
+        folds: Some(2),
+        ..MemorySettings::default()
+    };
+    let stats = control.create("k2", &settings).unwrap();
+    assert_eq!(stats.settings.folds, Some(2));
+    let mut c = Client::builder()
+        .domain(daemon.domain())
+        .memory("k2")
+        .connect()
+        .unwrap();
+    let seq = c.new_sequence().unwrap();
+    for i in 0..30 {
+        c.stream(&state(seq, i)).unwrap();
+    }
+    c.end_sequence(seq).unwrap();
+    // Closed loop with the client's own history: it follows the sequence forward.
+    let mut q = state(seq, 0).joints;
+    let mut last = 0;
+    for _ in 0..10 {
+        let p = c.predict_next(&q).unwrap();
+        let s = p.state.expect("a prediction");
+        assert!(s.index >= last, "moves forward: {} after {last}", s.index);
+        last = s.index;
+        q = s.joints;
+    }
+    assert!(last >= 5, "followed {last} samples in 10 steps");
+    // The explicit form equals predict_next for the same history.
+    c.reset_history();
+    let a = c.predict_next(&state(seq, 3).joints).unwrap();
+    let b = c
+        .predict_with_history(
+            &state(seq, 4).joints,
+            &[state(seq, 3).joints],
+            sdm_client::PredictOptions::default(),
+        )
+        .unwrap();
+    let via_next = c.predict_next(&state(seq, 4).joints).unwrap();
+    assert_eq!(via_next.state, b.state);
+    assert!(a.state.is_some());
+}
