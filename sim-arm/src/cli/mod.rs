@@ -1,0 +1,322 @@
+//! The command line: argument parsing, output formats and exit codes, over the library.
+//!
+//! Commands that use a memory (`run`, `table1`, `learn`, `demo`) are written against
+//! [`sim_arm::eval::Backend`] / [`sim_arm::eval::BackendFactory`]: `--in-process` selects the engine in this
+//! process ([`sim_arm::eval::InProcessFactory`]), otherwise memories live in a running `sdmd`
+//! ([`sim_arm::daemon::DaemonFactory`], [`sim_arm::daemon::DaemonBackend`]) — the one named by `--domain`, or for `demo` and
+//! `table1` a private daemon started for the command. One file per subcommand.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use sdm_service::engine::Mode;
+use sdm_service::launch::{Sdmd, SdmdBuilder, find_sdmd};
+use sim_arm::daemon::DaemonError;
+use sim_arm::eval::InProcessError;
+use sim_arm::{ArmModel, TaskError, TaskId, TaskSpec, Trajectory};
+
+const EXIT_CODES: &str = "\
+Exit codes:
+  0  success
+  1  runtime failure (a file could not be written, the memory failed, …)
+  2  usage error or bad input (unknown option or task, NaN or out-of-range numbers,
+     missing or malformed CSV or arm file)
+
+Units: joints in degrees, positions in metres, roll/pitch/yaw in degrees. The activation
+radius is in the memory mode's unit: arithmetic — degrees (Euclidean over the six joints);
+binary — bits (Hamming over natural-binary joint codes); sum-code — bits (0.1° joint steps,
+summed over the joints).";
+
+/// A simulated PA10-6C arm with the tasks of Jockel, Lindner & Zhang (2009), following them
+/// from a sparse distributed memory.
+#[derive(Debug, Parser)]
+#[command(name = "sim-arm", version, after_help = EXIT_CODES)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+mod demo;
+mod fk;
+mod learn;
+mod record;
+mod run;
+mod table1;
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Forward kinematics: print the tool pose of a joint vector as JSON.
+    Fk(fk::FkArgs),
+    /// Record a task (plan, sample at 6–10 Hz with noise) and write it as CSV.
+    Record(record::RecordArgs),
+    /// Follow a learnt demonstration in closed loop (a daemon's memory, or --in-process a
+    /// fresh in-process memory that learns it first).
+    Run(run::RunArgs),
+    /// Stream a demonstration into a daemon's memory; returns once all of it is durable.
+    Learn(learn::LearnArgs),
+    /// Learn tasks A-C, follow each from perturbed starts, print the results, write plots.
+    Demo(demo::DemoArgs),
+    /// The paper's Table I: tasks A–C × modes × radii 10 and 30, ours beside the paper's.
+    Table1(table1::Table1Args),
+}
+
+#[derive(Debug, Args)]
+struct ArmArg {
+    /// Arm model (TOML: DH rows, limits, speeds, tool); default: the built-in PA10-6C.
+    #[arg(long, value_name = "FILE")]
+    arm: Option<PathBuf>,
+}
+
+impl ArmArg {
+    fn load(&self) -> Result<ArmModel, Failure> {
+        match &self.arm {
+            None => Ok(ArmModel::pa10_6c()),
+            Some(path) => ArmModel::from_toml_file(path)
+                .with_context(|| format!("loading the arm model {}", path.display()))
+                .map_err(Failure::Input),
+        }
+    }
+}
+
+/// Where a daemon-backed memory lives.
+#[derive(Debug, Args)]
+struct DaemonArgs {
+    /// The domain of a running sdmd (default for learn and run: sdm; demo and table1 start a
+    /// private daemon when this is not given).
+    #[arg(long, value_name = "NAME")]
+    domain: Option<String>,
+    /// The sdmd binary for a private daemon (default: next to sim-arm, else on PATH).
+    #[arg(long, value_name = "FILE")]
+    sdmd: Option<PathBuf>,
+    /// How long to wait for each answer of the daemon, in milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 10_000)]
+    timeout_ms: u64,
+}
+
+impl DaemonArgs {
+    fn timeout(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(self.timeout_ms)
+    }
+
+    /// The domain to use: the given one, or a private daemon's (returned to keep it alive).
+    fn domain_or_private(&self) -> Result<(String, Option<Sdmd>), Failure> {
+        if let Some(d) = &self.domain {
+            return Ok((d.clone(), None));
+        }
+        let sdmd = find_sdmd(self.sdmd.as_deref()).map_err(|e| Failure::Runtime(e.into()))?;
+        let daemon = SdmdBuilder::new(sdmd)
+            .env("RUST_LOG", "warn")
+            .spawn()
+            .map_err(|e| {
+                Failure::Runtime(anyhow::Error::new(e).context("starting a private sdmd"))
+            })?;
+        Ok((daemon.domain().to_owned(), Some(daemon)))
+    }
+
+    fn domain_or_default(&self) -> String {
+        self.domain
+            .clone()
+            .unwrap_or_else(|| sdm_client::DEFAULT_DOMAIN.to_owned())
+    }
+}
+
+fn daemon_failure(e: DaemonError) -> Failure {
+    if e.is_bad_input() {
+        Failure::Input(e.into())
+    } else {
+        Failure::Runtime(e.into())
+    }
+}
+
+/// Which tasks and modes a multi-memory command covers, and the recordings' seed.
+#[derive(Debug, Args)]
+struct GridArgs {
+    /// Tasks, comma-separated.
+    #[arg(long, value_name = "T", value_delimiter = ',', default_value = "A,B,C")]
+    tasks: Vec<TaskId>,
+    /// Modes, comma-separated.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "arithmetic,binary,sum-code"
+    )]
+    modes: Vec<ModeArg>,
+    /// Seed of the recordings.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// Where the demonstration comes from.
+#[derive(Debug, Args)]
+#[group(required = true, multiple = false)]
+struct DemoSource {
+    /// Record this task (default recording: seed 0, default noise and dead-band).
+    #[arg(long, value_name = "T")]
+    task: Option<TaskId>,
+    /// Read the demonstration from a CSV file (see `record`).
+    #[arg(long, value_name = "FILE")]
+    from_csv: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ModeArg {
+    /// Real values, Euclidean distance, mean of the neighbourhood (radius in degrees).
+    Arithmetic,
+    /// Natural binary codes, Hamming distance, per-bit majority (radius in bits).
+    Binary,
+    /// Thermometer codes, Hamming distance = L1 in 0.1° steps, mean level (radius in bits).
+    SumCode,
+}
+
+impl From<ModeArg> for Mode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Arithmetic => Mode::Arithmetic,
+            ModeArg::Binary => Mode::Binary,
+            ModeArg::SumCode => Mode::SumCode,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct JointList(Vec<f64>);
+
+fn parse_joint_list(s: &str) -> Result<JointList, String> {
+    let mut out = Vec::new();
+    for (k, part) in s.split(',').enumerate() {
+        let part = part.trim();
+        let v: f64 = part
+            .parse()
+            .map_err(|_| format!("joint {}: `{part}` is not a number", k + 1))?;
+        if !v.is_finite() {
+            return Err(format!("joint {}: {part} is not a finite number", k + 1));
+        }
+        out.push(v);
+    }
+    Ok(JointList(out))
+}
+
+fn parse_non_negative(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{s} is not a finite number ≥ 0"))
+    }
+}
+
+/// How a command failed: bad input (exit 2) or at run time (exit 1).
+#[derive(Debug)]
+enum Failure {
+    Input(anyhow::Error),
+    Runtime(anyhow::Error),
+}
+
+impl Failure {
+    fn report(&self) -> ExitCode {
+        let (e, code) = match self {
+            Failure::Input(e) => (e, 2),
+            Failure::Runtime(e) => (e, 1),
+        };
+        eprintln!("sim-arm: error: {e:#}");
+        ExitCode::from(code)
+    }
+
+    /// Bad input when the in-process engine refused a value, otherwise a runtime failure.
+    fn classify(e: anyhow::Error) -> Self {
+        if e.chain()
+            .any(|c| c.downcast_ref::<InProcessError>().is_some())
+        {
+            Failure::Input(e)
+        } else {
+            Failure::Runtime(e)
+        }
+    }
+}
+
+/// Parses the command line, runs the command, maps the outcome to an exit code.
+pub(crate) fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // Help and version exit 0, usage errors 2 (clap's convention).
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
+        }
+    };
+    init_logging();
+    let outcome = match cli.command {
+        Command::Fk(a) => fk::fk(&a),
+        Command::Record(a) => record::record(&a),
+        Command::Run(a) => run::run(&a),
+        Command::Learn(a) => learn::learn(&a),
+        Command::Demo(a) => demo::demo(&a),
+        Command::Table1(a) => table1::table1(&a),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => f.report(),
+    }
+}
+
+fn init_logging() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+fn print_stdout(text: &str) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("writing to standard output")
+        .map_err(Failure::Runtime)
+}
+
+fn generate(arm: &ArmModel, spec: &TaskSpec) -> Result<Trajectory, Failure> {
+    spec.generate(arm).map_err(|e| {
+        let input = matches!(
+            e,
+            TaskError::WrongDof { .. }
+                | TaskError::InvalidRate { .. }
+                | TaskError::InvalidNoise { .. }
+                | TaskError::InvalidMinStep { .. }
+        );
+        let e = anyhow::Error::new(e).context(format!("recording task {}", spec.task));
+        if input {
+            Failure::Input(e)
+        } else {
+            Failure::Runtime(e)
+        }
+    })
+}
+
+/// Bad input when the daemon or the in-process engine refused a value, else a runtime failure.
+fn daemon_or_classify(e: anyhow::Error) -> Failure {
+    if e.chain().any(|c| {
+        c.downcast_ref::<DaemonError>()
+            .is_some_and(DaemonError::is_bad_input)
+    }) {
+        Failure::Input(e)
+    } else {
+        Failure::classify(e)
+    }
+}
+
+fn join(tasks: &[TaskId]) -> String {
+    tasks
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
