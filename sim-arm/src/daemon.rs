@@ -119,6 +119,7 @@ impl Backend for DaemonBackend {
             second_nearest: p.second_nearest,
             mean_distance: p.mean_distance,
             predict_time: p.round_trip,
+            jump: false,
         })
     }
 }

@@ -4,8 +4,10 @@
 //! Everything here talks to a memory through the [`Backend`] trait (stream states, end a
 //! sequence, predict), so the same code runs against the in-process engine ([`InProcess`])
 //! and, once the client library exists, against a daemon over IPC. Closed-loop runs go
-//! through [`sdm_service::engine::follow::follow`], which decides what counts as an error: a
-//! prediction whose nearest demonstrated sample has an index ≤ that of the current state's.
+//! through [`sdm_service::engine::follow::follow_answers`], which decides what counts as an
+//! error: a prediction whose nearest demonstrated sample has an index ≤ that of the current
+//! state's (the paper's), one that skips part of the demonstration, or one that jumps (the
+//! memory flagged it as farther than its `max_step`).
 //!
 //! ```
 //! use sim_arm::eval::{self, InProcess, MemorySpec, RunOptions};
@@ -28,7 +30,7 @@
 
 use std::time::{Duration, Instant};
 
-use sdm_service::engine::follow::{FollowOptions, follow, nearest_index};
+use sdm_service::engine::follow::{Answer, FollowOptions, follow_answers, nearest_index};
 use sdm_service::engine::{
     ConfigError, Memory, MemoryConfig, Mode, PredictError, Prediction, State, WriteError,
 };
@@ -60,6 +62,9 @@ pub struct PredictionInfo {
     /// Time the prediction took as seen by the caller (in-process: the engine call; over IPC:
     /// the round trip).
     pub predict_time: Duration,
+    /// The memory flagged the answer as a jump (farther than its `max_step` from the query;
+    /// clamped or not, per its setting). Always false from a backend that cannot say.
+    pub jump: bool,
 }
 
 impl PredictionInfo {
@@ -73,6 +78,7 @@ impl PredictionInfo {
             second_nearest: p.diagnostics.second_nearest,
             mean_distance: p.diagnostics.mean_distance,
             predict_time,
+            jump: false,
         }
     }
 }
@@ -292,7 +298,7 @@ pub fn standard_placements(demo_len: usize) -> Vec<Placement> {
 // Closed loop.
 
 /// How long a closed-loop run may go on, and how many predictions Table I averages over.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunOptions {
     /// Step limit and patience of the closed loop.
     pub follow: FollowOptions,
@@ -303,19 +309,24 @@ pub struct RunOptions {
     /// patience runs out): a prediction at the end repeats the end, which is stuck and so an
     /// error by the paper's definition. This is Table I's protocol ("30 predictions").
     pub stop_at_end: bool,
+    /// Count only the paper's errors (stuck or backwards), not skips nor jumps: Table I's
+    /// protocol, so that its figures stay comparable with the paper's.
+    pub paper_errors: bool,
 }
 
 /// The paper's number of predictions per Table I run.
 pub const TABLE1_PREDICTIONS: usize = 30;
 
 impl RunOptions {
-    /// Following a task to its end: [`FollowOptions::for_demo`] (up to three traversals,
-    /// patience 3), Table I metrics over the first 30 predictions.
+    /// Following a task to its end: [`FollowOptions::for_states`] (up to three traversals,
+    /// patience 3, the skip limit scaled to the recording's density), Table I metrics over
+    /// the first 30 predictions, skips and jumps counted as errors.
     pub fn for_demo(demo: &Trajectory) -> Self {
         Self {
-            follow: FollowOptions::for_demo(demo.samples.len()),
+            follow: FollowOptions::for_states(&trajectory_states(demo)),
             table1_predictions: TABLE1_PREDICTIONS,
             stop_at_end: true,
+            paper_errors: false,
         }
     }
 
@@ -326,9 +337,12 @@ impl RunOptions {
             follow: FollowOptions {
                 max_steps: predictions,
                 patience: predictions.max(1),
+                max_advance: u32::MAX,
+                max_jump_deg: None,
             },
             table1_predictions: predictions,
             stop_at_end: false,
+            paper_errors: true,
         }
     }
 }
@@ -405,8 +419,12 @@ pub struct TraceStep {
     pub fell_back: bool,
     /// Distance to the closest location, in the mode's unit.
     pub nearest: Option<f64>,
-    /// The paper's error: the prediction does not move forward along the demonstration.
+    /// The step was an error: stuck or backwards (the paper's), a skip or a jump.
     pub error: bool,
+    /// The prediction skipped part of the demonstration (see [`FollowOptions::max_advance`]).
+    pub skip: bool,
+    /// The memory flagged the prediction as a jump.
+    pub jump: bool,
 }
 
 /// The result of one closed-loop run.
@@ -420,17 +438,26 @@ pub struct RunReport {
     pub start_index: u32,
     /// Predictions made.
     pub steps: usize,
-    /// Predictions that did not move forward along the demonstration (paper Table I).
+    /// Predictions that were errors: did not move forward along the demonstration (paper
+    /// Table I), skipped part of it, or jumped. Only the first kind under Table I's protocol
+    /// ([`RunOptions::paper_errors`]).
     pub errors: u32,
-    /// Whether the run reached the demonstration's last sample.
+    /// Predictions that skipped part of the demonstration (advanced more than
+    /// [`FollowOptions::max_advance`] samples at once).
+    pub skips: u32,
+    /// Predictions the memory flagged as jumps.
+    pub jumps: u32,
+    /// Whether the run reached the demonstration's last sample without a skip or a jump.
     pub reached_end: bool,
+    /// Whether the run came to the demonstration's last sample at all, skips and jumps
+    /// included.
+    pub arrived: bool,
     /// The furthest demonstrated sample reached (index of the sample nearest to a followed
     /// state).
     pub progress_index: u32,
-    /// Demonstrated samples jumped over: the sum over steps of `predicted − current − 1`
-    /// where the prediction moved forward by more than one sample. Not an error in the
-    /// paper's sense (it counts only stuck and backward steps), but a run that jumps to the
-    /// end of the task has not followed it.
+    /// Demonstrated samples skipped: `predicted − current − 1` summed over the skip steps
+    /// (those that advanced more than [`FollowOptions::max_advance`] samples; the samples an
+    /// advance within that limit passes over count as followed).
     pub skipped: u32,
     /// The largest forward jump of one step, in samples (1 when every step moves on by one).
     pub max_advance: u32,
@@ -462,7 +489,12 @@ impl RunReport {
                 predicted,
                 s.neighbours,
                 if s.fell_back { " fallback" } else { "" },
-                if s.error { "  ERROR" } else { "" },
+                match (s.error, s.jump, s.skip) {
+                    (false, ..) => "",
+                    (true, true, _) => "  ERROR (jump)",
+                    (true, false, true) => "  ERROR (skip)",
+                    (true, false, false) => "  ERROR",
+                },
                 s.nearest
                     .map_or_else(|| "-".to_owned(), |d| format!("{d:.2}")),
             ));
@@ -496,9 +528,14 @@ pub fn evaluate<E>(
             [f64::NAN; 6],
         ));
     }
-    let report = follow(&states, &start, options.follow, |q| {
+    let paper = options.paper_errors;
+    let report = follow_answers(&states, &start, options.follow, |q| {
         let info = predict(q)?;
-        Ok((info.state, info))
+        Ok(Answer {
+            state: info.state,
+            jump: info.jump && !paper,
+            extra: info,
+        })
     })?;
 
     let trace: Vec<TraceStep> = report
@@ -513,6 +550,8 @@ pub fn evaluate<E>(
             fell_back: s.answer.fell_back,
             nearest: s.answer.nearest,
             error: s.error,
+            skip: s.skip,
+            jump: s.jump,
         })
         .collect();
     let mut followed = vec![start];
@@ -541,11 +580,12 @@ pub fn evaluate<E>(
         .flat_map(|s| [Some(s.current_index), s.predicted_index])
         .flatten()
         .fold(start_index, u32::max);
-    let advances = trace
+    let max_advance = trace
         .iter()
-        .filter_map(|s| s.predicted_index.map(|p| p.saturating_sub(s.current_index)));
-    let skipped = advances.clone().map(|a| a.saturating_sub(1)).sum();
-    let max_advance = advances.max().unwrap_or(0);
+        .filter_map(|s| s.predicted_index.map(|p| p.saturating_sub(s.current_index)))
+        .max()
+        .unwrap_or(0);
+    let arrived = report.arrived || last.is_some_and(|l| progress_index >= l);
 
     Ok(RunReport {
         demo_samples: demo.samples.len(),
@@ -553,9 +593,12 @@ pub fn evaluate<E>(
         start_index,
         steps: report.steps.len(),
         errors: report.errors,
-        reached_end: report.reached_end || last.is_some_and(|l| progress_index >= l),
+        skips: report.skips,
+        jumps: report.jumps,
+        reached_end: arrived && report.skips == 0 && report.jumps == 0,
+        arrived,
         progress_index,
-        skipped,
+        skipped: report.skipped,
         max_advance,
         fallbacks: report.steps.iter().filter(|s| s.answer.fell_back).count() as u32,
         table1,
@@ -783,6 +826,7 @@ mod tests {
                     second_nearest: Some(4.0),
                     mean_distance: Some(100.0),
                     predict_time: Duration::from_micros(3),
+                    jump: false,
                 })
             },
         )

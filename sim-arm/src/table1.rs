@@ -371,13 +371,27 @@ pub fn run_table1<F: BackendFactory>(
             ours: report.table1,
             errors: report.errors,
             progress_index: report.progress_index,
-            skipped: report.skipped,
+            skipped: samples_jumped_over(&report),
             reached_end: report.reached_end,
             paper: paper_row(task, mode, radius).copied(),
         });
         progress(n + 1, cells.len());
     }
     Ok(rows)
+}
+
+/// Every demonstrated sample a prediction passed over (`predicted − current − 1` summed over
+/// all steps): Table I's "Skipped" column, which counts more than the evaluation's skips
+/// (those beyond the skip limit) so that the column keeps its meaning.
+fn samples_jumped_over(report: &crate::eval::RunReport) -> u32 {
+    report
+        .trace
+        .iter()
+        .filter_map(|s| {
+            s.predicted_index
+                .map(|p| p.saturating_sub(s.current_index).saturating_sub(1))
+        })
+        .sum()
 }
 
 fn num(v: f64) -> String {

@@ -86,8 +86,8 @@ fn line(task: TaskId, mode: Mode, r: f64, p: &Placement, rep: &RunReport) -> Str
 /// - arithmetic and sum-code follow sample by sample (never jump more than 2 samples in one
 ///   prediction). Binary may jump ahead: its Hamming distance is not monotonic in the joint
 ///   angles, so the nearest location to a perturbed start (or the per-bit majority of a
-///   neighbourhood) can lie far along the path. A jump forward is not an error by the
-///   paper's definition; it is printed and counted in `skipped`, not asserted.
+///   neighbourhood) can lie far along the path. An advance beyond the skip limit
+///   (`FollowOptions::max_advance`) is an error of the evaluation and spoils "end reached".
 #[test]
 fn every_mode_follows_tasks_a_to_c_at_radius_10() {
     let mut lines = Vec::new();
@@ -201,7 +201,9 @@ fn sum_code_stays_error_free_at_radius_30() {
 }
 
 /// Not a lucky recording: four more recordings of each task (other jitter and noise) meet
-/// the same bounds. The one exception the error definition itself allows: from a perturbed
+/// the same bounds, except that binary's first prediction from a perturbed start may skip
+/// ahead (an error; it then arrives at the end without another). The one exception the
+/// error definition itself allows: from a perturbed
 /// start the sum-code memory picks the location nearest in L1 (its distance), while the
 /// error is judged by the sample nearest in L2; when the offset points at the next sample
 /// the two can differ, making the *first* prediction an error. After it, none.
@@ -216,8 +218,17 @@ fn following_holds_for_other_recordings() {
                     follow_all(&demo, mode, 10.0, &placements, &RunOptions::for_demo(&demo))
                 {
                     let l = format!("seed {seed}: {}", line(task, mode, 10.0, &p, &rep));
-                    assert!(rep.reached_end, "{l}\n{}", rep.trace_text());
+                    assert!(rep.arrived, "{l}\n{}", rep.trace_text());
                     assert!(rep.errors <= 1, "{l}\n{}", rep.trace_text());
+                    // Binary's fallback from a perturbed start may land several samples
+                    // ahead (see the acceptance test): a skip, which spoils "end reached";
+                    // every later step follows.
+                    let first_skipped = rep.trace.first().is_some_and(|s| s.skip);
+                    assert!(
+                        rep.reached_end || (mode == Mode::Binary && first_skipped),
+                        "{l}\n{}",
+                        rep.trace_text()
+                    );
                     if mode == Mode::SumCode {
                         assert!(
                             rep.trace.iter().skip(1).all(|s| !s.error),

@@ -1,24 +1,90 @@
-//! Closed-loop following of a demonstration, and the paper's error count (Table I).
+//! Closed-loop following of a demonstration, and the error count of the evaluation: the
+//! paper's (Table I: stuck or backwards) extended by jumps and skips (DESIGN §8).
 
 use super::state::{JOINTS, State, joint_distance};
 
-/// Limits of one closed-loop run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Limits of one closed-loop run, and what counts as a skip or a jump.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowOptions {
     /// Give up after this many predictions.
     pub max_steps: usize,
     /// Give up after this many consecutive errors (the arm is stuck or going backwards).
     pub patience: usize,
+    /// The largest forward advance of one prediction, in demonstrated samples, that still
+    /// counts as following: a prediction whose nearest demonstrated sample lies more than
+    /// this many samples ahead of the current one has skipped part of the demonstration and
+    /// is an error (a memory that jumps from the start to the goal has not followed the task).
+    pub max_advance: u32,
+    /// A prediction farther than this (Euclidean over the joints, degrees) from its query is
+    /// a jump and an error, whether or not the predictor flagged it; `None`: only the
+    /// predictor's own flag ([`Answer::jump`]) counts.
+    pub max_jump_deg: Option<f64>,
 }
 
 impl FollowOptions {
-    /// Enough steps to traverse `demo_len` samples three times; patience 3.
+    /// The smallest skip limit: advancing by up to three samples in one prediction is
+    /// following, however sparse the recording (at the paper's 6–10 Hz samples lie 6–10°
+    /// apart).
+    pub const DEFAULT_MAX_ADVANCE: u32 = 3;
+
+    /// The stretch of demonstrated path, in degrees of joint arc, that one prediction may
+    /// advance over before it counts as a skip: two and a half default radii (r = 10°). A
+    /// prediction cannot sensibly land farther ahead than about the radius plus one step.
+    /// [`FollowOptions::for_states`] turns it into a number of samples.
+    pub const SKIP_ARC_DEG: f64 = 25.0;
+
+    /// The paper's judgement: enough steps to traverse `demo_len` samples three times,
+    /// patience 3, no skip limit (an advance of any length is following, as in Table I's
+    /// error definition); jumps only as the predictor flags them. The evaluation of DESIGN §8
+    /// uses [`Self::for_states`], which also counts skips.
     pub fn for_demo(demo_len: usize) -> Self {
         Self {
             max_steps: 3 * demo_len.max(1),
             patience: 3,
+            max_advance: u32::MAX,
+            max_jump_deg: None,
         }
     }
+
+    /// As [`Self::for_demo`], with a skip limit scaled to the demonstration's density so
+    /// that the same motion recorded at 10, 100 or 1000 Hz is judged alike: the number of
+    /// samples that [`Self::SKIP_ARC_DEG`] of joint arc spans at the demonstration's median
+    /// step, and never fewer than [`Self::DEFAULT_MAX_ADVANCE`].
+    pub fn for_states(demo: &[State]) -> Self {
+        let mut steps: Vec<f64> = demo
+            .windows(2)
+            .map(|w| joint_distance(&w[0].joints, &w[1].joints))
+            .filter(|d| d.is_finite())
+            .collect();
+        steps.sort_by(f64::total_cmp);
+        let median = steps.get(steps.len() / 2).copied().unwrap_or(0.0);
+        let max_advance = if median > 0.0 {
+            let n = (Self::SKIP_ARC_DEG / median).ceil();
+            if n >= f64::from(u32::MAX) {
+                u32::MAX
+            } else {
+                (n as u32).max(Self::DEFAULT_MAX_ADVANCE)
+            }
+        } else {
+            Self::DEFAULT_MAX_ADVANCE
+        };
+        Self {
+            max_advance,
+            ..Self::for_demo(demo.len())
+        }
+    }
+}
+
+/// What a predictor answered for one closed-loop step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Answer<P> {
+    /// The state to move to (`None`: nothing to follow).
+    pub state: Option<State>,
+    /// The predictor flagged the answer as a jump (e.g. the engine's `Prediction::jump`:
+    /// farther than the memory's `max_step`, whether it was clamped or not).
+    pub jump: bool,
+    /// The predictor's full answer, e.g. with diagnostics.
+    pub extra: P,
 }
 
 /// One closed-loop step.
@@ -35,6 +101,13 @@ pub struct FollowStep<P> {
     /// Index of the demonstrated sample nearest to the prediction.
     pub predicted_index: Option<u32>,
     /// The paper's error: the prediction does not move forward along the demonstration.
+    pub stuck: bool,
+    /// The prediction advanced more than [`FollowOptions::max_advance`] samples.
+    pub skip: bool,
+    /// The predictor flagged a jump, or the prediction moved farther than
+    /// [`FollowOptions::max_jump_deg`].
+    pub jump: bool,
+    /// Any of the three: the step counts as an error.
     pub error: bool,
 }
 
@@ -43,9 +116,20 @@ pub struct FollowStep<P> {
 pub struct FollowReport<P> {
     /// Every step, in order.
     pub steps: Vec<FollowStep<P>>,
-    /// Steps that were errors.
+    /// Steps that were errors (stuck or backwards, a skip, or a jump).
     pub errors: u32,
-    /// Whether the run reached the demonstration's last sample.
+    /// Steps that were jumps.
+    pub jumps: u32,
+    /// Steps that were skips.
+    pub skips: u32,
+    /// Demonstrated samples passed over by the skips: `predicted − current − 1` summed over
+    /// the skip steps (samples passed over within [`FollowOptions::max_advance`] count as
+    /// followed).
+    pub skipped: u32,
+    /// Whether the run came to the demonstration's last sample at all.
+    pub arrived: bool,
+    /// Whether the run reached the demonstration's last sample without a jump and without a
+    /// skip: the task was followed to its end.
     pub reached_end: bool,
 }
 
@@ -62,22 +146,46 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
     best.map(|(_, i)| i)
 }
 
-/// Follows `demo` from `start` in closed loop: each prediction's joints become the next query.
-///
-/// A step is an error (paper Table I, DESIGN §2) when the demonstrated sample nearest to the
-/// prediction has an index ≤ that of the sample nearest to the current state. The run ends
-/// when the current state is nearest to the demonstration's last sample (the end is reached),
-/// when the predictor has nothing to answer, after `patience` consecutive errors, or after
-/// `max_steps`. `predict` returns the state to move to and any extra answer to keep.
+/// Follows `demo` from `start` in closed loop with a predictor that flags no jumps itself;
+/// see [`follow_answers`]. `predict` returns the state to move to and any extra answer to
+/// keep.
 pub fn follow<P, E>(
     demo: &[State],
     start: &[f64; JOINTS],
     options: FollowOptions,
     mut predict: impl FnMut(&[f64; JOINTS]) -> Result<(Option<State>, P), E>,
 ) -> Result<FollowReport<P>, E> {
+    follow_answers(demo, start, options, |q| {
+        predict(q).map(|(state, extra)| Answer {
+            state,
+            jump: false,
+            extra,
+        })
+    })
+}
+
+/// Follows `demo` from `start` in closed loop: each prediction's joints become the next query.
+///
+/// A step is an error when it is stuck — the demonstrated sample nearest to the prediction
+/// has an index ≤ that of the sample nearest to the current state (paper Table I, DESIGN §2)
+/// — or a skip (it lands more than [`FollowOptions::max_advance`] samples ahead) or a jump
+/// (flagged by the predictor, or farther than [`FollowOptions::max_jump_deg`]). The run ends
+/// when the current state is nearest to the demonstration's last sample, when the predictor
+/// has nothing to answer, after `patience` consecutive errors, or after `max_steps`. The end
+/// counts as reached only when no step was a jump or a skip.
+pub fn follow_answers<P, E>(
+    demo: &[State],
+    start: &[f64; JOINTS],
+    options: FollowOptions,
+    mut predict: impl FnMut(&[f64; JOINTS]) -> Result<Answer<P>, E>,
+) -> Result<FollowReport<P>, E> {
     let mut report = FollowReport {
         steps: Vec::new(),
         errors: 0,
+        jumps: 0,
+        skips: 0,
+        skipped: 0,
+        arrived: false,
         reached_end: false,
     };
     let Some(last) = demo.iter().map(|s| s.index).max() else {
@@ -88,20 +196,39 @@ pub fn follow<P, E>(
     for _ in 0..options.max_steps {
         let current_index = nearest_index(demo, &query).unwrap_or(0);
         if current_index == last {
-            report.reached_end = true;
+            report.arrived = true;
             break;
         }
-        let (predicted, answer) = predict(&query)?;
+        let answer = predict(&query)?;
+        let predicted = answer.state;
         let predicted_index = predicted.and_then(|s| nearest_index(demo, &s.joints));
-        let error = predicted_index.is_none_or(|p| p <= current_index);
+        let stuck = predicted_index.is_none_or(|p| p <= current_index);
+        let advance = predicted_index.map_or(0, |p| p.saturating_sub(current_index));
+        let skip = advance > options.max_advance;
+        let too_far = match (predicted, options.max_jump_deg) {
+            (Some(p), Some(limit)) => joint_distance(&p.joints, &query) > limit,
+            _ => false,
+        };
+        let jump = answer.jump || too_far;
+        let error = stuck || skip || jump;
         report.steps.push(FollowStep {
             query,
             predicted,
-            answer,
+            answer: answer.extra,
             current_index,
             predicted_index,
+            stuck,
+            skip,
+            jump,
             error,
         });
+        if skip {
+            report.skips += 1;
+            report.skipped = report.skipped.saturating_add(advance - 1);
+        }
+        if jump {
+            report.jumps += 1;
+        }
         let Some(next) = predicted else { break };
         if error {
             report.errors += 1;
@@ -114,8 +241,147 @@ pub fn follow<P, E>(
         }
         query = next.joints;
     }
-    if !report.reached_end {
-        report.reached_end = nearest_index(demo, &query) == Some(last);
+    if !report.arrived {
+        report.arrived = nearest_index(demo, &query) == Some(last);
     }
+    report.reached_end = report.arrived && report.jumps == 0 && report.skips == 0;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A straight demonstration along j1, `n` samples `step` degrees apart.
+    fn line(n: u32, step: f64) -> Vec<State> {
+        (0..n)
+            .map(|i| {
+                let mut j = [0.0; JOINTS];
+                j[0] = f64::from(i) * step;
+                State::new(1, i, j, [0.0; 6])
+            })
+            .collect()
+    }
+
+    /// A predictor that moves `by` samples ahead of the query's nearest sample.
+    fn ahead(demo: &[State], by: u32) -> impl FnMut(&[f64; JOINTS]) -> Result<Answer<()>, ()> {
+        move |q| {
+            let i = nearest_index(demo, q).unwrap_or(0);
+            let last = demo.len() as u32 - 1;
+            Ok(Answer {
+                state: Some(demo[(i + by).min(last) as usize]),
+                jump: false,
+                extra: (),
+            })
+        }
+    }
+
+    #[test]
+    fn one_sample_per_step_reaches_the_end_without_errors() {
+        let demo = line(20, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_states(&demo),
+            ahead(&demo, 1),
+        )
+        .unwrap();
+        assert!(r.reached_end && r.arrived);
+        assert_eq!((r.errors, r.skips, r.skipped, r.jumps), (0, 0, 0, 0));
+        assert_eq!(r.steps.len(), 19);
+    }
+
+    #[test]
+    fn a_leap_to_the_goal_is_a_skip_and_not_the_end_reached() {
+        let demo = line(20, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_states(&demo),
+            ahead(&demo, 19),
+        )
+        .unwrap();
+        assert!(r.arrived);
+        assert!(!r.reached_end);
+        assert_eq!((r.errors, r.skips, r.skipped), (1, 1, 18));
+        assert!(r.steps[0].skip && r.steps[0].error && !r.steps[0].stuck);
+    }
+
+    #[test]
+    fn advances_within_the_limit_are_following() {
+        let demo = line(30, 8.0);
+        let opts = FollowOptions::for_states(&demo);
+        let r =
+            follow_answers(&demo, &demo[0].joints, opts, ahead(&demo, opts.max_advance)).unwrap();
+        assert!(r.reached_end);
+        assert_eq!((r.errors, r.skipped), (0, 0));
+    }
+
+    #[test]
+    fn a_flagged_jump_is_an_error_and_spoils_the_end() {
+        let demo = line(10, 8.0);
+        let mut inner = ahead(&demo, 1);
+        let mut n = 0;
+        let r = follow_answers(&demo, &demo[0].joints, FollowOptions::for_demo(10), |q| {
+            n += 1;
+            inner(q).map(|a| Answer { jump: n == 3, ..a })
+        })
+        .unwrap();
+        assert!(r.arrived && !r.reached_end);
+        assert_eq!((r.errors, r.jumps), (1, 1));
+        assert!(r.steps[2].jump && !r.steps[2].stuck);
+    }
+
+    #[test]
+    fn a_move_beyond_max_jump_deg_is_a_jump() {
+        let demo = line(10, 8.0);
+        let opts = FollowOptions {
+            max_jump_deg: Some(10.0),
+            ..FollowOptions::for_demo(10)
+        };
+        let r = follow_answers(&demo, &demo[0].joints, opts, ahead(&demo, 2)).unwrap();
+        assert_eq!(r.jumps as usize, r.steps.len());
+        assert!(!r.reached_end);
+    }
+
+    #[test]
+    fn the_skip_limit_scales_with_the_recording_rate() {
+        assert_eq!(FollowOptions::for_states(&line(50, 8.0)).max_advance, 4);
+        assert_eq!(FollowOptions::for_states(&line(50, 12.0)).max_advance, 3);
+        assert_eq!(FollowOptions::for_states(&line(500, 0.8)).max_advance, 32);
+        assert_eq!(
+            FollowOptions::for_states(&line(5000, 0.08)).max_advance,
+            313
+        );
+        assert_eq!(FollowOptions::for_states(&line(1, 1.0)).max_advance, 3);
+    }
+
+    #[test]
+    fn the_papers_judgement_has_no_skip_limit() {
+        let demo = line(20, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_demo(20),
+            ahead(&demo, 19),
+        )
+        .unwrap();
+        assert!(r.reached_end);
+        assert_eq!((r.errors, r.skips), (0, 0));
+    }
+
+    #[test]
+    fn stalling_is_the_papers_error() {
+        let demo = line(10, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_demo(10),
+            ahead(&demo, 0),
+        )
+        .unwrap();
+        assert_eq!(r.errors, 3);
+        assert!(r.steps.iter().all(|s| s.stuck && !s.skip && !s.jump));
+        assert!(!r.arrived && !r.reached_end);
+    }
 }

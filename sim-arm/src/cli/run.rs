@@ -246,7 +246,7 @@ fn summary(
          memory: {} r = {radius} ({})\n\
          start: {} (nearest sample {})\n\
          result: {} predictions, {} errors, end {}; reached sample {} of {}, skipped {}, \
-         {} fallbacks\n\
+         {} jumps, {} fallbacks\n\
          off the demonstrated path: mean {:.2}°, max {:.2}°; TCP mean {:.1} mm, max {:.1} mm\n\
          to the nearest sample:     mean {:.2}°, max {:.2}°; TCP mean {:.1} mm, max {:.1} mm\n\
          Table I ({} predictions): closest {:.2}, 2nd {:.2} (+{}), average {:.2} (+{}), \
@@ -266,6 +266,7 @@ fn summary(
         r.progress_index,
         demo.samples.len().saturating_sub(1),
         r.skipped,
+        r.jumps,
         r.fallbacks,
         t.mean_path_err_deg,
         t.max_path_err_deg,
