@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use sdm_client::{Client, Control, MemorySettings, Poll, RequestError, StreamError};
-use sdm_service::engine::{Mode, State};
+use sdm_service::engine::{MemoryConfig, Mode, State};
 
 use crate::arm::JOINTS;
 use crate::eval::{Backend, BackendFactory, MemorySpec, PredictionInfo};
@@ -32,6 +32,9 @@ pub enum DaemonError {
     /// A private daemon could not be started or stopped.
     #[error("the private daemon")]
     Private(#[from] sdm_service::launch::LaunchError),
+    /// The memory asks for a setting the client library cannot pass to a daemon yet.
+    #[error("{0} needs --in-process until the client supports it")]
+    Unsupported(String),
 }
 
 impl DaemonError {
@@ -48,6 +51,7 @@ impl DaemonError {
                     | ErrorCode::SequenceNotIncreasing,
                 ..
             }) | DaemonError::Request(RequestError::InvalidInput(_))
+                | DaemonError::Unsupported(_)
         )
     }
 }
@@ -124,9 +128,38 @@ impl Backend for DaemonBackend {
     }
 }
 
-/// The settings of a daemon memory for a [`MemorySpec`].
-pub fn settings(spec: &MemorySpec) -> MemorySettings {
-    MemorySettings {
+/// The settings of a daemon memory for a [`MemorySpec`]. A setting the client library
+/// cannot carry yet is refused ([`DaemonError::Unsupported`]) unless the spec asks for the
+/// engine's default, which a daemon memory gets anyway — so that a memory is never created
+/// with other settings than asked for.
+pub fn settings(spec: &MemorySpec) -> Result<MemorySettings, DaemonError> {
+    let defaults = MemoryConfig::defaults(spec.mode);
+    if spec.folds != defaults.folds {
+        return Err(DaemonError::Unsupported(format!(
+            "--folds {} (history with each predict)",
+            spec.folds
+        )));
+    }
+    let unsupported = [
+        ("--read-gain", spec.read_gain, defaults.read_gain),
+        ("--min-step", spec.min_step, defaults.min_step),
+    ];
+    for (flag, asked, default) in unsupported {
+        if let Some(v) = asked
+            && v != default
+        {
+            return Err(DaemonError::Unsupported(format!("{flag} {v}")));
+        }
+    }
+    if let Some(v) = spec.max_step {
+        return Err(DaemonError::Unsupported(format!("--max-step {v}")));
+    }
+    if let Some(j) = spec.jump
+        && j != defaults.jump
+    {
+        return Err(DaemonError::Unsupported(format!("--jump {j:?}")));
+    }
+    Ok(MemorySettings {
         mode: Some(match spec.mode {
             Mode::Arithmetic => sdm_client::Mode::Arithmetic,
             Mode::Binary => sdm_client::Mode::Binary,
@@ -135,7 +168,7 @@ pub fn settings(spec: &MemorySpec) -> MemorySettings {
         radius: Some(spec.radius),
         seed: spec.seed,
         ..MemorySettings::default()
-    }
+    })
 }
 
 /// Creates memories in a daemon. With `keep` = n, creating a memory beyond the n-th drops the
@@ -182,6 +215,7 @@ impl BackendFactory for DaemonFactory {
     type Error = DaemonError;
 
     fn create(&mut self, name: &str, spec: &MemorySpec) -> Result<DaemonBackend, DaemonError> {
+        let wanted = settings(spec)?;
         while self.created.len() >= self.keep {
             let old = self.created.remove(0);
             self.control.drop_memory(&old)?;
@@ -197,7 +231,7 @@ impl BackendFactory for DaemonFactory {
             })
             .take(48)
             .collect();
-        self.control.create(&full, &settings(spec))?;
+        self.control.create(&full, &wanted)?;
         self.created.push(full.clone());
         DaemonBackend::connect(&self.domain, &full, self.timeout)
     }

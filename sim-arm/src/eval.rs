@@ -32,7 +32,8 @@ use std::time::{Duration, Instant};
 
 use sdm_service::engine::follow::{Answer, FollowOptions, follow_answers, nearest_index};
 use sdm_service::engine::{
-    ConfigError, Memory, MemoryConfig, Mode, PredictError, Prediction, State, WriteError,
+    ConfigError, JumpPolicy, Memory, MemoryConfig, Mode, PredictError, PredictOptions, Prediction,
+    State, WriteError,
 };
 use serde::{Deserialize, Serialize};
 
@@ -78,7 +79,7 @@ impl PredictionInfo {
             second_nearest: p.diagnostics.second_nearest,
             mean_distance: p.diagnostics.mean_distance,
             predict_time,
-            jump: false,
+            jump: p.jump.is_some(),
         }
     }
 }
@@ -94,13 +95,19 @@ pub trait Backend {
     /// Ends a sequence, so that its next state starts a new pairing.
     fn end_sequence(&mut self, seq_id: u32) -> Result<(), Self::Error>;
 
-    /// Predicts the next state from six joint angles.
+    /// Predicts the next state from six joint angles. A backend of a k-fold memory keeps
+    /// the last k − 1 queries since [`Backend::begin_run`] as the history the folds read
+    /// (a closed loop's queries are its own earlier predictions).
     fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, Self::Error>;
+
+    /// A new closed-loop run begins: forget the history of earlier queries.
+    fn begin_run(&mut self) {}
 }
 
 /// Which memory to create: mode, activation radius (in the mode's unit, see
-/// [`Mode::distance_unit`]) and RNG seed; everything else is the engine's default
-/// (capacity 10000, α = 0.02, nearest-location fallback, the arm's quantisation).
+/// [`Mode::distance_unit`]), RNG seed, folds, and the read and stream settings of DESIGN §8.
+/// A setting left `None` is the engine's default; everything else is the engine's default
+/// too (capacity 10000, α = 0.02, nearest-location fallback, the arm's quantisation).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MemorySpec {
     /// Representation and distance.
@@ -109,24 +116,86 @@ pub struct MemorySpec {
     pub radius: f64,
     /// Seed of the memory's random number generator.
     pub seed: u64,
+    /// k, the number of folds (1: the paper's memory).
+    pub folds: u32,
+    /// κ of the read p = mean(d) + κ·(q − mean(a)) (0: the paper's read).
+    pub read_gain: Option<f64>,
+    /// Stream conditioning step, in [`Mode::step_unit`] (0: every sample is written).
+    pub min_step: Option<f64>,
+    /// Jump limit, in [`Mode::step_unit`]; `None` here and in the engine: derived from the
+    /// data.
+    pub max_step: Option<f64>,
+    /// What a jump does.
+    pub jump: Option<JumpPolicy>,
 }
 
 impl MemorySpec {
-    /// A spec with seed 0.
+    /// A spec with seed 0, one fold and the engine's defaults for the rest.
     pub fn new(mode: Mode, radius: f64) -> Self {
         Self {
             mode,
             radius,
             seed: 0,
+            folds: 1,
+            read_gain: None,
+            min_step: None,
+            max_step: None,
+            jump: None,
         }
+    }
+
+    /// The paper's memory, stated explicitly so that a change of the engine's defaults
+    /// cannot change it: one fold, the paper's read (κ = 0), no stream conditioning, jumps
+    /// only flagged. Table I and the demo use it, so that their figures stay comparable with
+    /// the paper's.
+    pub fn paper(mode: Mode, radius: f64) -> Self {
+        Self {
+            read_gain: Some(0.0),
+            min_step: Some(0.0),
+            jump: Some(JumpPolicy::Flag),
+            ..Self::new(mode, radius)
+        }
+    }
+
+    /// With `folds` folds.
+    pub fn with_folds(self, folds: u32) -> Self {
+        Self { folds, ..self }
+    }
+
+    /// With this RNG seed.
+    pub fn with_seed(self, seed: u64) -> Self {
+        Self { seed, ..self }
+    }
+
+    /// True when every setting beyond mode, radius and seed is the engine's default (`None`,
+    /// one fold): a memory any backend can create.
+    pub fn is_basic(&self) -> bool {
+        self.folds == 1
+            && self.read_gain.is_none()
+            && self.min_step.is_none()
+            && self.max_step.is_none()
+            && self.jump.is_none()
     }
 
     /// The engine configuration of this spec.
     pub fn config(&self) -> Result<MemoryConfig, ConfigError> {
-        MemoryConfig::builder(self.mode)
+        let mut b = MemoryConfig::builder(self.mode)
             .radius(self.radius)
             .seed(self.seed)
-            .build()
+            .folds(self.folds);
+        if let Some(k) = self.read_gain {
+            b = b.read_gain(k);
+        }
+        if let Some(s) = self.min_step {
+            b = b.min_step(s);
+        }
+        if self.max_step.is_some() {
+            b = b.max_step(self.max_step);
+        }
+        if let Some(j) = self.jump {
+            b = b.jump(j);
+        }
+        b.build()
     }
 }
 
@@ -147,6 +216,8 @@ pub trait BackendFactory {
 #[derive(Debug, Clone)]
 pub struct InProcess {
     memory: Memory,
+    /// The queries of this run, newest first, at most `folds` of them.
+    history: Vec<[f64; JOINTS]>,
 }
 
 /// Why the in-process engine refused something.
@@ -168,6 +239,7 @@ impl InProcess {
     pub fn new(spec: &MemorySpec) -> Result<Self, InProcessError> {
         Ok(Self {
             memory: Memory::new(spec.config()?)?,
+            history: Vec::new(),
         })
     }
 
@@ -191,9 +263,18 @@ impl Backend for InProcess {
     }
 
     fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, Self::Error> {
+        let folds = self.memory.config().folds.max(1) as usize;
+        self.history.insert(0, *joints);
+        self.history.truncate(folds);
         let started = Instant::now();
-        let p = self.memory.predict(joints)?;
+        let p = self
+            .memory
+            .predict_history(&self.history, PredictOptions::default())?;
         Ok(PredictionInfo::from_prediction(&p, started.elapsed()))
+    }
+
+    fn begin_run(&mut self) {
+        self.history.clear();
     }
 }
 
@@ -639,6 +720,7 @@ pub fn run_from<B: Backend>(
     let start = placement
         .joints(arm, demo)
         .with_context(|| format!("placing the arm at {}", placement.label()))?;
+    backend.begin_run();
     evaluate(arm, demo, start, options, |q| backend.predict(q))
         .with_context(|| format!("following from {}", placement.label()))
 }

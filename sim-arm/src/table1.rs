@@ -274,6 +274,9 @@ pub struct Table1Plan {
     pub memory_seed: u64,
     /// Predictions per cell (the paper: 30).
     pub predictions: usize,
+    /// Folds of every memory (the paper: 1). Whatever the folds, the memories keep the
+    /// paper's read and take every sample ([`MemorySpec::paper`]).
+    pub folds: u32,
 }
 
 impl Default for Table1Plan {
@@ -286,6 +289,7 @@ impl Default for Table1Plan {
             recording_seed: 0,
             memory_seed: 0,
             predictions: TABLE1_PREDICTIONS,
+            folds: 1,
         }
     }
 }
@@ -348,11 +352,9 @@ pub fn run_table1<F: BackendFactory>(
             .with_seed(plan.recording_seed)
             .generate(arm)
             .with_context(|| format!("recording task {task}"))?;
-        let spec = MemorySpec {
-            mode,
-            radius,
-            seed: plan.memory_seed,
-        };
+        let spec = MemorySpec::paper(mode, radius)
+            .with_seed(plan.memory_seed)
+            .with_folds(plan.folds);
         let name = format!("table1-{task}-{}-r{radius}", mode.as_str());
         let report = learn_and_run(
             factory,

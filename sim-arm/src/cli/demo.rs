@@ -1,16 +1,19 @@
 //! `sim-arm demo`: the README's main command — learn tasks into a daemon, follow each from
 //! perturbed starts, print the table, write plots.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use clap::Args;
 use sdm_service::engine::Mode;
+use sdm_service::launch::Sdmd;
 use serde::Serialize;
 use sim_arm::daemon::DaemonBackend;
-use sim_arm::eval::{MemorySpec, Placement, RunOptions, RunReport, run_from, standard_placements};
+use sim_arm::eval::{
+    Backend, InProcess, MemorySpec, Placement, RunOptions, RunReport, run_from, standard_placements,
+};
 use sim_arm::plot::plot_run;
-use sim_arm::{TaskId, TaskSpec};
+use sim_arm::{ArmModel, TaskId, TaskSpec, Trajectory};
 
 use super::{
     ArmArg, DaemonArgs, Failure, GridArgs, daemon_failure, daemon_or_classify, generate, join,
@@ -27,6 +30,13 @@ pub(super) struct DemoArgs {
     /// Activation radius of every memory, in each mode's unit.
     #[arg(long, value_name = "R", default_value_t = 10.0, value_parser = parse_non_negative, allow_negative_numbers = true)]
     radius: f64,
+    /// Folds of every memory (1..=8); with more than one the demo covers tasks A–E unless
+    /// --tasks says otherwise. The memories keep the paper's read either way.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
+    folds: u32,
+    /// Use memories in this process instead of a daemon.
+    #[arg(long)]
+    in_process: bool,
     #[command(flatten)]
     grid: GridArgs,
     /// Print the results as JSON instead of a table.
@@ -56,29 +66,116 @@ struct DemoRun<'a> {
     predict_us: f64,
 }
 
+/// Where the demo's memories live.
+// One value per command: the size of the daemon variant does not matter.
+#[allow(clippy::large_enum_variant)]
+enum Memories {
+    /// A daemon (running, or private to the demo).
+    Daemon {
+        domain: String,
+        private: Option<Sdmd>,
+        control: Box<sdm_client::Control>,
+        existing: Vec<String>,
+    },
+    /// This process.
+    InProcess,
+}
+
+/// Learns `demo` into a memory and follows it from the standard placements; plots the
+/// hardest placement (the farthest start midway) to `plot`.
+fn learn_and_follow<B: Backend>(
+    backend: &mut B,
+    arm: &ArmModel,
+    demo: &Trajectory,
+    plot: &Path,
+    title: &str,
+) -> anyhow::Result<Vec<(Placement, RunReport)>> {
+    sim_arm::eval::learn(backend, demo).context("learning")?;
+    let placements = standard_placements(demo.samples.len());
+    let mut out = Vec::new();
+    for (k, p) in placements.iter().enumerate() {
+        let report = run_from(backend, arm, demo, p, &RunOptions::for_demo(demo))?;
+        if k + 1 == placements.len() {
+            plot_run(
+                plot,
+                arm,
+                demo,
+                &report,
+                &format!("{title} · start {}", p.label()),
+            )
+            .with_context(|| format!("writing the plot {}", plot.display()))?;
+        }
+        out.push((*p, report));
+    }
+    Ok(out)
+}
+
 pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
     let arm = a.arm.load()?;
-    let (domain, mut private) = a.daemon.domain_or_private()?;
-    let where_ = match &private {
-        Some(_) => format!("a private sdmd (domain {domain})"),
-        None => format!("the sdmd of domain {domain}"),
+    let tasks = a.grid.tasks_or(if a.folds > 1 {
+        &TaskId::ALL
+    } else {
+        &[TaskId::A, TaskId::B, TaskId::C]
+    });
+    if !a.in_process {
+        // Refused before a private daemon is started for nothing.
+        sim_arm::daemon::settings(
+            &MemorySpec::paper(Mode::Arithmetic, a.radius).with_folds(a.folds),
+        )
+        .map_err(daemon_failure)?;
+    }
+    let mut memories = if a.in_process {
+        Memories::InProcess
+    } else {
+        let (domain, private) = a.daemon.domain_or_private()?;
+        let control = Box::new(
+            sdm_client::Control::connect_with(
+                &domain,
+                a.daemon.timeout(),
+                sdm_client::Poll::Blocking,
+            )
+            .map_err(|e| daemon_failure(e.into()))?,
+        );
+        let mut memories = Memories::Daemon {
+            domain,
+            private,
+            control,
+            existing: Vec::new(),
+        };
+        if let Memories::Daemon {
+            control, existing, ..
+        } = &mut memories
+        {
+            *existing = control.list().map_err(|e| daemon_failure(e.into()))?;
+        }
+        memories
+    };
+    let where_ = match &memories {
+        Memories::Daemon {
+            private: Some(_),
+            domain,
+            ..
+        } => format!("a private sdmd (domain {domain})"),
+        Memories::Daemon { domain, .. } => format!("the sdmd of domain {domain}"),
+        Memories::InProcess => "memories in this process".to_owned(),
     };
     if !a.json {
+        let folds = if a.folds > 1 {
+            format!(" ({} folds)", a.folds)
+        } else {
+            String::new()
+        };
         println!(
-            "sim-arm demo: learning tasks {} into {where_}",
-            join(&a.grid.tasks)
+            "sim-arm demo: learning tasks {} into {where_}{folds}",
+            join(&tasks)
         );
     }
-    let mut control =
-        sdm_client::Control::connect_with(&domain, a.daemon.timeout(), sdm_client::Poll::Blocking)
-            .map_err(|e| daemon_failure(e.into()))?;
-    let existing = control.list().map_err(|e| daemon_failure(e.into()))?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("creating {}", a.out.display()))
         .map_err(Failure::Runtime)?;
     let mut runs: Vec<(TaskId, Mode, String, Placement, RunReport)> = Vec::new();
     let mut plots = Vec::new();
-    for &task in &a.grid.tasks {
+    for &task in &tasks {
         let demo = generate(
             &arm,
             &TaskSpec::new(task).with_seq_id(1).with_seed(a.grid.seed),
@@ -93,50 +190,60 @@ pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
         for &m in &a.grid.modes {
             let mode = Mode::from(m);
             let name = format!("demo-{task}-{}", mode.as_str());
-            // The demo owns the demo-* memories: a rerun starts them afresh.
-            if existing.contains(&name) {
-                control
-                    .drop_memory(&name)
-                    .map_err(|e| daemon_failure(e.into()))?;
-            }
-            let spec = MemorySpec {
-                mode,
-                radius: a.radius,
-                seed: 0,
-            };
-            control
-                .create(&name, &sim_arm::daemon::settings(&spec))
-                .map_err(|e| daemon_failure(e.into()))?;
-            let mut backend = DaemonBackend::connect(&domain, &name, a.daemon.timeout())
-                .map_err(daemon_failure)?;
-            sim_arm::eval::learn(&mut backend, &demo).map_err(daemon_failure)?;
-            let placements = standard_placements(demo.samples.len());
-            for (k, p) in placements.iter().enumerate() {
-                let report = run_from(&mut backend, &arm, &demo, p, &RunOptions::for_demo(&demo))
-                    .map_err(daemon_or_classify)?;
-                // One plot per memory: the hardest placement, the farthest start midway.
-                if k + 1 == placements.len() {
-                    let path = a.out.join(format!("{task}-{}.png", mode.as_str()));
-                    let title = format!(
-                        "task {task} · {} r = {} · start {}",
-                        mode.as_str(),
-                        a.radius,
-                        p.label()
-                    );
-                    plot_run(&path, &arm, &demo, &report, &title)
-                        .with_context(|| format!("writing the plot {}", path.display()))
-                        .map_err(Failure::Runtime)?;
-                    plots.push(path);
+            // The paper's memory, with the folds asked for: the demo's figures stay
+            // comparable with the paper's whatever the engine's defaults.
+            let spec = MemorySpec::paper(mode, a.radius).with_folds(a.folds);
+            let path = a.out.join(format!("{task}-{}.png", mode.as_str()));
+            let title = format!("task {task} · {} r = {}", mode.as_str(), a.radius);
+            let results = match &mut memories {
+                Memories::InProcess => {
+                    let mut memory = InProcess::new(&spec)
+                        .context("creating the memory")
+                        .map_err(Failure::Input)?;
+                    learn_and_follow(&mut memory, &arm, &demo, &path, &title)
+                        .map_err(Failure::classify)?
                 }
-                runs.push((task, mode, name.clone(), *p, report));
+                Memories::Daemon {
+                    domain,
+                    control,
+                    existing,
+                    ..
+                } => {
+                    let settings = sim_arm::daemon::settings(&spec).map_err(daemon_failure)?;
+                    // The demo owns the demo-* memories: a rerun starts them afresh.
+                    if existing.contains(&name) {
+                        control
+                            .drop_memory(&name)
+                            .map_err(|e| daemon_failure(e.into()))?;
+                    }
+                    control
+                        .create(&name, &settings)
+                        .map_err(|e| daemon_failure(e.into()))?;
+                    let mut backend = DaemonBackend::connect(domain, &name, a.daemon.timeout())
+                        .map_err(daemon_failure)?;
+                    learn_and_follow(&mut backend, &arm, &demo, &path, &title)
+                        .map_err(daemon_or_classify)?
+                }
+            };
+            plots.push(path);
+            for (p, report) in results {
+                runs.push((task, mode, name.clone(), p, report));
             }
         }
     }
-    if let Some(d) = private.as_mut() {
-        d.stop().map_err(|e| {
-            Failure::Runtime(anyhow::Error::new(e).context("stopping the private sdmd"))
-        })?;
-    }
+    let (domain, private) = match &mut memories {
+        Memories::Daemon {
+            domain, private, ..
+        } => {
+            if let Some(d) = private.as_mut() {
+                d.stop().map_err(|e| {
+                    Failure::Runtime(anyhow::Error::new(e).context("stopping the private sdmd"))
+                })?;
+            }
+            (Some(domain.clone()), private.is_some())
+        }
+        Memories::InProcess => (None, false),
+    };
     let rows: Vec<DemoRun<'_>> = runs
         .iter()
         .map(|(task, mode, name, p, r)| DemoRun {
@@ -160,7 +267,8 @@ pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
     if a.json {
         let text = serde_json::to_string_pretty(&serde_json::json!({
             "domain": domain,
-            "private_daemon": private.is_some(),
+            "private_daemon": private,
+            "folds": a.folds,
             "radius": a.radius,
             "runs": rows,
             "plots": plots,
@@ -175,7 +283,7 @@ pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
     for n in names {
         println!("  {n}");
     }
-    if private.is_none() {
+    if let (Some(domain), false) = (&domain, private) {
         println!(
             "the memories demo-* stay in the daemon of domain {domain} for inspection (sdmctl stats)."
         );

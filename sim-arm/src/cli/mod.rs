@@ -12,10 +12,10 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use sdm_service::engine::Mode;
+use sdm_service::engine::{JumpPolicy, Mode};
 use sdm_service::launch::{Sdmd, SdmdBuilder, find_sdmd};
 use sim_arm::daemon::DaemonError;
-use sim_arm::eval::InProcessError;
+use sim_arm::eval::{InProcessError, MemorySpec};
 use sim_arm::{ArmModel, TaskError, TaskId, TaskSpec, Trajectory};
 
 const EXIT_CODES: &str = "\
@@ -134,8 +134,8 @@ fn daemon_failure(e: DaemonError) -> Failure {
 /// Which tasks and modes a multi-memory command covers, and the recordings' seed.
 #[derive(Debug, Args)]
 struct GridArgs {
-    /// Tasks, comma-separated.
-    #[arg(long, value_name = "T", value_delimiter = ',', default_value = "A,B,C")]
+    /// Tasks, comma-separated [default: A,B,C; demo --folds K > 1: A,B,C,D,E].
+    #[arg(long, value_name = "T", value_delimiter = ',')]
     tasks: Vec<TaskId>,
     /// Modes, comma-separated.
     #[arg(
@@ -150,6 +150,17 @@ struct GridArgs {
     seed: u64,
 }
 
+impl GridArgs {
+    /// The tasks given, or `default` when none were.
+    fn tasks_or(&self, default: &[TaskId]) -> Vec<TaskId> {
+        if self.tasks.is_empty() {
+            default.to_vec()
+        } else {
+            self.tasks.clone()
+        }
+    }
+}
+
 /// Where the demonstration comes from.
 #[derive(Debug, Args)]
 #[group(required = true, multiple = false)]
@@ -160,6 +171,98 @@ struct DemoSource {
     /// Read the demonstration from a CSV file (see `record`).
     #[arg(long, value_name = "FILE")]
     from_csv: Option<PathBuf>,
+}
+
+/// The settings of a memory a command creates (in process, or in a daemon when `learn`
+/// creates it). Every one is optional so that a command can tell which were given: a memory
+/// that already exists has its own settings, and flags that would be ignored are refused.
+#[derive(Debug, Args)]
+struct MemoryArgs {
+    /// Memory mode [default: arithmetic].
+    #[arg(long, value_enum)]
+    mode: Option<ModeArg>,
+    /// Activation radius, in the mode's unit (see below) [default: 10].
+    #[arg(long, value_name = "R", value_parser = parse_non_negative, allow_negative_numbers = true)]
+    radius: Option<f64>,
+    /// Seed of the memory's random number generator [default: 0].
+    #[arg(long, value_name = "N")]
+    memory_seed: Option<u64>,
+    /// k, the number of folds: fold j reads the state j − 1 steps back (1..=8) [default: 1].
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=8))]
+    folds: Option<u32>,
+    /// κ of the read p = mean(d) + κ·(q − mean(a)), 0..=2 (0: the paper's read)
+    /// [default: the engine's].
+    #[arg(long, value_name = "KAPPA", value_parser = parse_non_negative, allow_negative_numbers = true)]
+    read_gain: Option<f64>,
+    /// Stream conditioning: keep a sample once the arm moved this far from the last kept one
+    /// (arithmetic: degrees; binary, sum-code: 0.1° levels, L1) [default: the engine's].
+    #[arg(long, value_name = "STEP", value_parser = parse_non_negative, allow_negative_numbers = true)]
+    min_step: Option<f64>,
+    /// Jump limit, in the unit of --min-step [default: derived from the data].
+    #[arg(long, value_name = "STEP", value_parser = parse_non_negative, allow_negative_numbers = true)]
+    max_step: Option<f64>,
+    /// What a prediction beyond the jump limit does [default: flag].
+    #[arg(long, value_enum)]
+    jump: Option<JumpArg>,
+}
+
+impl MemoryArgs {
+    /// The flags given, as typed on the command line.
+    fn given(&self) -> Vec<&'static str> {
+        let flags = [
+            ("--mode", self.mode.is_some()),
+            ("--radius", self.radius.is_some()),
+            ("--memory-seed", self.memory_seed.is_some()),
+            ("--folds", self.folds.is_some()),
+            ("--read-gain", self.read_gain.is_some()),
+            ("--min-step", self.min_step.is_some()),
+            ("--max-step", self.max_step.is_some()),
+            ("--jump", self.jump.is_some()),
+        ];
+        flags
+            .into_iter()
+            .filter_map(|(f, given)| given.then_some(f))
+            .collect()
+    }
+
+    /// The memory these flags describe; what is not given is the default.
+    fn spec(&self) -> MemorySpec {
+        MemorySpec {
+            seed: self.memory_seed.unwrap_or(0),
+            folds: self.folds.unwrap_or(1),
+            read_gain: self.read_gain,
+            min_step: self.min_step,
+            max_step: self.max_step,
+            jump: self.jump.map(JumpPolicy::from),
+            ..MemorySpec::new(
+                self.mode.map_or(Mode::Arithmetic, Mode::from),
+                self.radius.unwrap_or(DEFAULT_RADIUS),
+            )
+        }
+    }
+}
+
+/// The activation radius of a memory created without `--radius` (the paper's r = 10).
+const DEFAULT_RADIUS: f64 = 10.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum JumpArg {
+    /// Answer the prediction, flagged as a jump.
+    Flag,
+    /// Move the prediction back to the limit, flagged.
+    Clamp,
+    /// Answer no state, flagged.
+    Refuse,
+}
+
+impl From<JumpArg> for JumpPolicy {
+    fn from(j: JumpArg) -> Self {
+        match j {
+            JumpArg::Flag => JumpPolicy::Flag,
+            JumpArg::Clamp => JumpPolicy::Clamp,
+            JumpArg::Refuse => JumpPolicy::Refuse,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

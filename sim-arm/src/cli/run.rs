@@ -1,5 +1,5 @@
 //! `sim-arm run`: follow a learnt demonstration in closed loop, in process or from a daemon's
-//! memory.
+//! memory, scored against the demonstration the memory learnt.
 
 use std::path::{Path, PathBuf};
 
@@ -8,25 +8,24 @@ use clap::Args;
 use sdm_service::engine::Mode;
 use serde::Serialize;
 use sim_arm::daemon::DaemonBackend;
-use sim_arm::eval::{
-    BackendFactory, InProcessFactory, MemorySpec, Placement, RunOptions, RunReport, learn_and_run,
-    run_from,
-};
+use sim_arm::eval::{Backend, InProcess, Placement, RunOptions, RunReport, evaluate, learn};
 use sim_arm::plot::plot_run;
-use sim_arm::{ArmModel, TaskSpec, Trajectory, read_csv_file};
+use sim_arm::{
+    ArmModel, JOINTS, Sample, TaskSpec, Trajectory, joint_distance, read_csv_file, write_csv_file,
+};
 
 use super::{
-    ArmArg, DaemonArgs, DemoSource, Failure, ModeArg, daemon_failure, daemon_or_classify, generate,
-    parse_non_negative, print_stdout,
+    ArmArg, DaemonArgs, DemoSource, Failure, JointList, MemoryArgs, daemon_failure,
+    daemon_or_classify, generate, parse_joint_list, parse_non_negative, print_stdout,
 };
 
 #[derive(Debug, Args)]
 pub(super) struct RunArgs {
     #[command(flatten)]
     arm: ArmArg,
-    /// Learn into a fresh memory in this process and follow it there (--mode, --radius,
-    /// --memory-seed apply); without it, follow the daemon's memory --memory, which must
-    /// have learnt the demonstration (sim-arm learn).
+    /// Learn into a fresh memory in this process and follow it there (the memory flags
+    /// apply); without it, follow the daemon's memory --memory, which must have learnt the
+    /// demonstration (sim-arm learn) and has its own settings.
     #[arg(long)]
     in_process: bool,
     /// The daemon memory to follow (without --in-process).
@@ -34,9 +33,12 @@ pub(super) struct RunArgs {
     memory: String,
     #[command(flatten)]
     daemon: DaemonArgs,
+    /// The demonstration the memory learnt (--in-process: learns now); the run is scored
+    /// against it.
     #[command(flatten)]
     source: DemoSource,
-    /// With --from-csv: which sequence of the file (default: the first).
+    /// With --from-csv: the sequence of the file to learn and score against (default: every
+    /// sequence is learnt, the run is scored against the one nearest to the start).
     #[arg(long, value_name = "N")]
     seq_id: Option<u32>,
     /// With --task: seed of the recording.
@@ -51,15 +53,15 @@ pub(super) struct RunArgs {
     /// Seed of the offset's direction.
     #[arg(long, value_name = "N", default_value_t = 1)]
     offset_seed: u64,
-    /// Memory mode.
-    #[arg(long, value_enum, default_value_t = ModeArg::Arithmetic)]
-    mode: ModeArg,
-    /// Activation radius, in the mode's unit (see below).
-    #[arg(long, value_name = "R", default_value_t = 10.0, value_parser = parse_non_negative, allow_negative_numbers = true)]
-    radius: f64,
-    /// Seed of the memory's random number generator.
-    #[arg(long, value_name = "N", default_value_t = 0)]
-    memory_seed: u64,
+    /// Start here instead (degrees, one per joint; within the arm's limits).
+    #[arg(long, value_name = "A,B,C,D,E,F", value_parser = parse_joint_list, allow_hyphen_values = true, conflicts_with_all = ["start_index", "offset_deg"])]
+    start_joints: Option<JointList>,
+    /// Give up after this many predictions [default: three traversals of the
+    /// demonstration].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    max_steps: Option<u64>,
+    #[command(flatten)]
+    memory_args: MemoryArgs,
     /// Print the whole report as JSON instead of a summary.
     #[arg(long)]
     json: bool,
@@ -69,13 +71,17 @@ pub(super) struct RunArgs {
     /// Write a PNG plot of the run (joints and tool path, demonstrated vs followed).
     #[arg(long, value_name = "FILE.png")]
     plot: Option<PathBuf>,
+    /// Write the followed states as CSV (the columns of `record`; seq_id 0, i = step).
+    #[arg(long, value_name = "FILE")]
+    csv_out: Option<PathBuf>,
 }
 
-/// The demonstration of `run`: recorded, or read from CSV.
-fn demonstration(arm: &ArmModel, a: &RunArgs) -> Result<(String, Trajectory), Failure> {
+/// The demonstrations the memory learnt: recorded, or read from CSV (one sequence, or every
+/// sequence of the file).
+fn demonstrations(arm: &ArmModel, a: &RunArgs) -> Result<Vec<(String, Trajectory)>, Failure> {
     if let Some(task) = a.source.task {
         let spec = TaskSpec::new(task).with_seq_id(1).with_seed(a.seed);
-        return Ok((format!("task {task}"), generate(arm, &spec)?));
+        return Ok(vec![(format!("task {task}"), generate(arm, &spec)?)]);
     }
     let path = a
         .source
@@ -85,25 +91,54 @@ fn demonstration(arm: &ArmModel, a: &RunArgs) -> Result<(String, Trajectory), Fa
     let all = read_csv_file(path, arm)
         .with_context(|| format!("reading {}", path.display()))
         .map_err(Failure::Input)?;
-    let t = match a.seq_id {
-        Some(id) => all
-            .into_iter()
-            .find(|t| t.seq_id == id)
-            .ok_or_else(|| Failure::Input(anyhow!("{} has no sequence {id}", path.display())))?,
-        None => all
-            .into_iter()
-            .next()
-            .ok_or_else(|| Failure::Input(anyhow!("{} holds no samples", path.display())))?,
+    let chosen: Vec<Trajectory> = match a.seq_id {
+        Some(id) => {
+            let t = all.into_iter().find(|t| t.seq_id == id).ok_or_else(|| {
+                Failure::Input(anyhow!("{} has no sequence {id}", path.display()))
+            })?;
+            vec![t]
+        }
+        None => all,
     };
-    if t.samples.len() < 2 {
+    if chosen.is_empty() {
         return Err(Failure::Input(anyhow!(
-            "sequence {} of {} has {} sample(s); following needs at least 2",
-            t.seq_id,
-            path.display(),
-            t.samples.len()
+            "{} holds no samples",
+            path.display()
         )));
     }
-    Ok((format!("{} (seq_id {})", path.display(), t.seq_id), t))
+    for t in &chosen {
+        if t.samples.len() < 2 {
+            return Err(Failure::Input(anyhow!(
+                "sequence {} of {} has {} sample(s); following needs at least 2",
+                t.seq_id,
+                path.display(),
+                t.samples.len()
+            )));
+        }
+    }
+    Ok(chosen
+        .into_iter()
+        .map(|t| (format!("{} (seq_id {})", path.display(), t.seq_id), t))
+        .collect())
+}
+
+/// The learnt demonstration a run from `start` is scored against: the one with the sample
+/// nearest to the start (the first on a tie).
+fn nearest_demo(demos: &[(String, Trajectory)], start: &[f64; JOINTS]) -> usize {
+    let dist = |t: &Trajectory| {
+        t.samples
+            .iter()
+            .map(|s| joint_distance(&s.joints_deg, start))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut best = (0, f64::INFINITY);
+    for (k, (_, t)) in demos.iter().enumerate() {
+        let d = dist(t);
+        if d < best.1 {
+            best = (k, d);
+        }
+    }
+    best.0
 }
 
 #[derive(Serialize)]
@@ -114,18 +149,47 @@ struct RunJson<'a> {
     radius: f64,
     radius_unit: &'static str,
     memory_seed: u64,
-    placement: Placement,
+    folds: u32,
+    /// `None` when the run started at `--start-joints`.
+    placement: Option<Placement>,
     report: &'a RunReport,
 }
 
-pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
-    let arm = a.arm.load()?;
-    let (label, demo) = demonstration(&arm, a)?;
-    if a.start_index >= demo.samples.len() {
+/// Where the run starts: the given joints (checked against the arm), or a placement on the
+/// first demonstration (with one demonstration: on it).
+fn start_of(
+    arm: &ArmModel,
+    a: &RunArgs,
+    demos: &[(String, Trajectory)],
+) -> Result<([f64; JOINTS], String, Option<Placement>), Failure> {
+    if let Some(JointList(q)) = &a.start_joints {
+        let joints: [f64; JOINTS] = q.as_slice().try_into().map_err(|_| {
+            Failure::Input(anyhow!(
+                "--start-joints needs {JOINTS} values, got {}",
+                q.len()
+            ))
+        })?;
+        if !arm.within_limits(&joints) {
+            return Err(Failure::Input(anyhow!(
+                "--start-joints {q:?} lies outside the joint limits of {}",
+                arm.name()
+            )));
+        }
+        let label = format!(
+            "joints {}",
+            q.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        return Ok((joints, label, None));
+    }
+    let (_, first) = &demos[0];
+    if a.start_index >= first.samples.len() {
         return Err(Failure::Input(anyhow!(
             "--start-index {} is beyond the demonstration's {} samples",
             a.start_index,
-            demo.samples.len()
+            first.samples.len()
         )));
     }
     let placement = Placement {
@@ -133,52 +197,89 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
         offset_deg: a.offset_deg,
         seed: a.offset_seed,
     };
-    let mut mode = Mode::from(a.mode);
-    let mut radius = a.radius;
-    let spec = MemorySpec {
-        mode,
-        radius,
-        seed: a.memory_seed,
-    };
+    let joints = placement
+        .joints(arm, first)
+        .with_context(|| format!("placing the arm at {}", placement.label()))
+        .map_err(Failure::Input)?;
+    Ok((joints, placement.label(), Some(placement)))
+}
+
+/// Follows from `start` with any backend.
+fn follow_with<B: Backend>(
+    backend: &mut B,
+    arm: &ArmModel,
+    demo: &Trajectory,
+    start: [f64; JOINTS],
+    options: &RunOptions,
+) -> anyhow::Result<RunReport> {
+    backend.begin_run();
+    evaluate(arm, demo, start, options, |q| backend.predict(q)).context("following")
+}
+
+pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
+    let arm = a.arm.load()?;
+    let given = a.memory_args.given();
+    if !a.in_process && !given.is_empty() {
+        return Err(Failure::Input(anyhow!(
+            "{} configure the memory --in-process creates; the daemon memory {} has its own              settings (sdmctl stats {}): add --in-process, or leave them out",
+            given.join(", "),
+            a.memory,
+            a.memory
+        )));
+    }
+    let demos = demonstrations(&arm, a)?;
+    let (start, start_label, placement) = start_of(&arm, a, &demos)?;
+    let (label, demo) = &demos[nearest_demo(&demos, &start)];
+    let mut options = RunOptions::for_demo(demo);
+    if let Some(n) = a.max_steps {
+        options.follow.max_steps = usize::try_from(n).unwrap_or(usize::MAX);
+    }
+    let mut spec = a.memory_args.spec();
     let report = if a.in_process {
-        run_with(&mut InProcessFactory, &arm, &demo, &spec, &placement)?
+        let mut memory = InProcess::new(&spec)
+            .context("creating the in-process memory")
+            .map_err(Failure::Input)?;
+        for (l, d) in &demos {
+            learn(&mut memory, d)
+                .with_context(|| format!("learning {l}"))
+                .map_err(Failure::Input)?;
+        }
+        follow_with(&mut memory, &arm, demo, start, &options).map_err(Failure::classify)?
     } else {
         let mut backend =
             DaemonBackend::connect(&a.daemon.domain_or_default(), &a.memory, a.daemon.timeout())
                 .map_err(daemon_failure)?;
         let settings = backend.client().settings().clone();
-        mode = match settings.mode {
+        spec.mode = match settings.mode {
             Some(sdm_client::Mode::Binary) => Mode::Binary,
             Some(sdm_client::Mode::SumCode) => Mode::SumCode,
             _ => Mode::Arithmetic,
         };
-        radius = settings.radius.unwrap_or(radius);
-        run_from(
-            &mut backend,
-            &arm,
-            &demo,
-            &placement,
-            &RunOptions::for_demo(&demo),
-        )
-        .map_err(daemon_or_classify)?
+        spec.radius = settings.radius.unwrap_or(spec.radius);
+        spec.seed = settings.seed;
+        follow_with(&mut backend, &arm, demo, start, &options).map_err(daemon_or_classify)?
     };
+    if let Some(path) = &a.csv_out {
+        write_followed(path, &arm, &report)?;
+    }
+    let (mode, radius) = (spec.mode, spec.radius);
     if let Some(path) = &a.plot {
         let title = format!(
-            "{label} · {} memory, r = {} · start {}",
+            "{label} · {} memory, r = {} · start {start_label}",
             mode.as_str(),
             radius,
-            placement.label()
         );
-        write_plot(path, &arm, &demo, &report, &title)?;
+        write_plot(path, &arm, demo, &report, &title)?;
     }
     if a.json {
         let json = RunJson {
-            demonstration: &label,
+            demonstration: label,
             samples: demo.samples.len(),
             mode,
             radius,
             radius_unit: mode.distance_unit(),
-            memory_seed: a.memory_seed,
+            memory_seed: spec.seed,
+            folds: spec.folds,
             placement,
             report: &report,
         };
@@ -187,7 +288,7 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
             .map_err(Failure::Runtime)?;
         print_stdout(&format!("{text}\n"))?;
     } else {
-        let mut text = summary(&label, &demo, mode, radius, &placement, &report);
+        let mut text = summary(label, demo, mode, radius, &start_label, &report);
         if a.trace {
             text.push_str(&report.trace_text());
         }
@@ -196,24 +297,26 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Learns and follows with memories from any backend.
-fn run_with<F: BackendFactory>(
-    factory: &mut F,
-    arm: &ArmModel,
-    demo: &Trajectory,
-    spec: &MemorySpec,
-    placement: &Placement,
-) -> Result<RunReport, Failure> {
-    learn_and_run(
-        factory,
-        "run",
-        spec,
-        arm,
-        demo,
-        placement,
-        &RunOptions::for_demo(demo),
-    )
-    .map_err(Failure::classify)
+/// The followed states as a CSV trajectory: seq_id 0, index = step (the start is 0), pose by
+/// forward kinematics.
+fn write_followed(path: &Path, arm: &ArmModel, report: &RunReport) -> Result<(), Failure> {
+    let samples = report
+        .followed
+        .iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let index = u32::try_from(i).unwrap_or(u32::MAX);
+            Sample::from_joints(arm, 0, index, f64::NAN, *q)
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .context("forward kinematics of the followed states")
+        .map_err(Failure::Runtime)?;
+    let t = Trajectory { seq_id: 0, samples };
+    write_csv_file(path, std::slice::from_ref(&t))
+        .with_context(|| format!("writing {}", path.display()))
+        .map_err(Failure::Runtime)?;
+    eprintln!("sim-arm: followed states written to {}", path.display());
+    Ok(())
 }
 
 fn write_plot(
@@ -235,7 +338,7 @@ fn summary(
     demo: &Trajectory,
     mode: Mode,
     radius: f64,
-    placement: &Placement,
+    start: &str,
     r: &RunReport,
 ) -> String {
     let t = &r.tracking;
@@ -254,7 +357,7 @@ fn summary(
         demo.samples.len(),
         mode.as_str(),
         mode.distance_unit(),
-        placement.label(),
+        start,
         r.start_index,
         r.steps,
         r.errors,

@@ -6,7 +6,7 @@ use clap::Args;
 use sdm_service::engine::Mode;
 use sim_arm::ArmModel;
 use sim_arm::daemon::DaemonFactory;
-use sim_arm::eval::{BackendFactory, InProcessFactory};
+use sim_arm::eval::{BackendFactory, InProcessFactory, MemorySpec};
 use sim_arm::table1::{Table1Plan, render_csv, render_markdown, run_table1};
 
 use super::{
@@ -34,12 +34,16 @@ pub(super) struct Table1Args {
     /// Predictions per cell (the paper: 30).
     #[arg(long, value_name = "N", default_value_t = 30, value_parser = clap::value_parser!(u32).range(1..))]
     predictions: u32,
+    /// Folds of every memory (1..=8; the paper: 1). The memories keep the paper's read.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
+    folds: u32,
 }
 
 pub(super) fn table1(a: &Table1Args) -> Result<(), Failure> {
     let arm = a.arm.load()?;
     let mut plan = Table1Plan {
-        tasks: a.grid.tasks.clone(),
+        tasks: a.grid.tasks_or(&Table1Plan::default().tasks),
+        folds: a.folds,
         modes: a.grid.modes.iter().map(|&m| Mode::from(m)).collect(),
         recording_seed: a.grid.seed,
         predictions: a.predictions as usize,
@@ -47,6 +51,11 @@ pub(super) fn table1(a: &Table1Args) -> Result<(), Failure> {
     };
     if !a.radius.is_empty() {
         plan.radii = a.radius.clone();
+    }
+    if !a.in_process {
+        // Refused before a private daemon is started for nothing.
+        sim_arm::daemon::settings(&MemorySpec::paper(Mode::Arithmetic, 10.0).with_folds(a.folds))
+            .map_err(daemon_failure)?;
     }
     let rows = if a.in_process {
         table1_with(&mut InProcessFactory, &arm, &plan)?
