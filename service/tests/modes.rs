@@ -8,7 +8,7 @@ use common::{distance_to_path, learn, offset, run, trajectory};
 use sdm_service::engine::{Memory, MemoryConfig, Mode, Read, Storage};
 
 fn configs() -> Vec<(&'static str, MemoryConfig)> {
-    let b = |mode| MemoryConfig::builder(mode);
+    let b = |mode| MemoryConfig::paper_builder(mode);
     vec![
         (
             "arithmetic r=0.5",

@@ -68,7 +68,7 @@ fn case() -> impl Strategy<Value = Case> {
                         } else {
                             Storage::SingleBit
                         };
-                        let config = MemoryConfig::builder(mode)
+                        let config = MemoryConfig::paper_builder(mode)
                             .radius(radius.floor())
                             .read(read)
                             .storage(storage)

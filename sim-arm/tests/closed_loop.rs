@@ -35,7 +35,7 @@ fn follow_all(
     options: &RunOptions,
 ) -> Vec<(Placement, RunReport)> {
     let arm = arm();
-    let mut memory = InProcess::new(&MemorySpec::new(mode, radius)).unwrap();
+    let mut memory = InProcess::new(&MemorySpec::paper(mode, radius)).unwrap();
     learn(&mut memory, demo).unwrap();
     placements
         .iter()

@@ -172,6 +172,15 @@ pub(crate) fn bits_for(levels: u32) -> u32 {
     u32::BITS - (levels.saturating_sub(1)).leading_zeros()
 }
 
+/// Default κ of arithmetic and sum-code memories (see [`MemoryConfig::defaults`]).
+pub const DEFAULT_READ_GAIN: f64 = 0.5;
+/// Default `min_step` of an arithmetic memory, degrees (see [`MemoryConfig::defaults`]).
+pub const DEFAULT_MIN_STEP_ARITHMETIC: f64 = 6.0;
+/// Default `min_step` of a binary memory, quantisation levels.
+pub const DEFAULT_MIN_STEP_BINARY: f64 = 100.0;
+/// Default `min_step` of a sum-code memory, quantisation levels.
+pub const DEFAULT_MIN_STEP_SUM_CODE: f64 = 20.0;
+
 /// Default joint range: ±185° at 0.1° (3700 levels, so a sum-code address is 22200 bits).
 pub const DEFAULT_JOINT_RANGE: FieldRange = FieldRange::new(-185.0, 185.0, 0.1);
 /// Default x and y range of the tool centre point: ±1.5 m at 1 mm.
@@ -265,7 +274,24 @@ pub struct MemoryConfig {
 impl MemoryConfig {
     /// The defaults for a mode: radius 10, capacity 10000, `min_active` 1, novelty 0,
     /// α = 0.02, single-bit storage, mean read (binary: majority), nearest-location fallback,
-    /// the arm's default fields.
+    /// the arm's default fields, one fold, a jump limit derived from the data and only
+    /// flagged, and — measured on tasks A–C recorded at 10, 100 and 1000 Hz (sim-arm
+    /// `tests/real_recordings.rs`) — the read and conditioning that follow any of those
+    /// recordings to the end:
+    ///
+    /// - arithmetic: κ = 0.5, `min_step` 6° (a little over half the radius: a neighbourhood
+    ///   spans one to three kept samples, and κ removes half the lag of their mean — enough
+    ///   to reach the end; κ = 1 removes all of it but also keeps any offset of the query
+    ///   from the path for ever, where 0.5 halves it at every step: from a start 3° off task
+    ///   B, κ = 1 follows 3° off the path, κ = 0.5 0.3° on average. Measured: κ 0.6–0.75
+    ///   or `min_step` 5° leave two or three stuck steps on task C at 10 Hz);
+    /// - sum-code: κ = 0.5, `min_step` 20 levels (2° of joint travel, L1, at 0.1° levels);
+    /// - binary: κ = 0, `min_step` 100 levels (10°, L1): a Hamming neighbourhood holds
+    ///   addresses whose levels lie far apart, so the mean address level is no position to
+    ///   correct by, and only samples spaced like the paper's keep the radius of 10 bits
+    ///   from reaching codes elsewhere on the path.
+    ///
+    /// The paper's own set-up is [`MemoryConfig::paper`].
     pub fn defaults(mode: Mode) -> Self {
         Self {
             mode,
@@ -285,10 +311,31 @@ impl MemoryConfig {
             fields: DEFAULT_FIELDS,
             seed: 0,
             folds: 1,
+            read_gain: match mode {
+                Mode::Binary => 0.0,
+                Mode::Arithmetic | Mode::SumCode => DEFAULT_READ_GAIN,
+            },
+            min_step: match mode {
+                Mode::Arithmetic => DEFAULT_MIN_STEP_ARITHMETIC,
+                Mode::Binary => DEFAULT_MIN_STEP_BINARY,
+                Mode::SumCode => DEFAULT_MIN_STEP_SUM_CODE,
+            },
+            max_step: None,
+            jump: JumpPolicy::Flag,
+        }
+    }
+
+    /// The paper's memory (Jockel et al.): the defaults with one fold, the paper's read
+    /// (κ = 0) and no stream conditioning — the set-up of Table I, stated explicitly so that
+    /// a change of the defaults does not change it.
+    pub fn paper(mode: Mode) -> Self {
+        Self {
+            folds: 1,
             read_gain: 0.0,
             min_step: 0.0,
             max_step: None,
             jump: JumpPolicy::Flag,
+            ..Self::defaults(mode)
         }
     }
 
@@ -296,6 +343,13 @@ impl MemoryConfig {
     pub fn builder(mode: Mode) -> MemoryConfigBuilder {
         MemoryConfigBuilder {
             config: Self::defaults(mode),
+        }
+    }
+
+    /// A builder starting from [`MemoryConfig::paper`].
+    pub fn paper_builder(mode: Mode) -> MemoryConfigBuilder {
+        MemoryConfigBuilder {
+            config: Self::paper(mode),
         }
     }
 
@@ -458,7 +512,7 @@ fn validate_field(name: &'static str, f: &FieldRange) -> Result<(), ConfigError>
     Ok(())
 }
 
-/// Builds a [`MemoryConfig`]; every setter has the default of [`MemoryConfig::defaults`].
+/// Builds a [`MemoryConfig`] from [`MemoryConfig::defaults`] or [`MemoryConfig::paper`].
 #[derive(Debug, Clone)]
 #[must_use]
 pub struct MemoryConfigBuilder {

@@ -27,10 +27,11 @@ mod store;
 mod stream;
 
 pub use config::{
-    ConfigError, DEFAULT_ANGLE_RANGE, DEFAULT_FIELDS, DEFAULT_JOINT_RANGE, DEFAULT_XY_RANGE,
-    DEFAULT_Z_RANGE, Fallback, FieldRange, JumpPolicy, MAX_CAPACITY, MAX_FOLDS, MAX_MIN_ACTIVE,
-    MAX_RADIUS, MAX_READ_GAIN, MemoryConfig, MemoryConfigBuilder, Mode, Read, Reallocation,
-    Storage,
+    ConfigError, DEFAULT_ANGLE_RANGE, DEFAULT_FIELDS, DEFAULT_JOINT_RANGE,
+    DEFAULT_MIN_STEP_ARITHMETIC, DEFAULT_MIN_STEP_BINARY, DEFAULT_MIN_STEP_SUM_CODE,
+    DEFAULT_READ_GAIN, DEFAULT_XY_RANGE, DEFAULT_Z_RANGE, Fallback, FieldRange, JumpPolicy,
+    MAX_CAPACITY, MAX_FOLDS, MAX_MIN_ACTIVE, MAX_RADIUS, MAX_READ_GAIN, MemoryConfig,
+    MemoryConfigBuilder, Mode, Read, Reallocation, Storage,
 };
 pub use kanerva::{
     BitsError, KanervaConfig, KanervaConfigError, KanervaMemory, KanervaRead, theory,
