@@ -253,6 +253,10 @@ struct Scratch {
     nb: Vec<(u32, f64)>,
     levels: Vec<u16>,
     sums: Vec<i32>,
+    /// The higher folds' neighbourhoods of a k-fold read.
+    context: Vec<Vec<(u32, f64)>>,
+    /// Whether the members of fold 1's last read are the fallback (nearest) location.
+    fell_back_member: bool,
 }
 
 /// The search structure of the memory's mode.
@@ -643,12 +647,31 @@ impl Memory {
     /// `history[j − 1]`; folds beyond the history are skipped, history beyond k is ignored.
     /// An empty history is refused ([`PredictError::WrongDimension`] with `got: 0`).
     ///
-    /// The folds combine as a weighted mean of their reads: fold j weighs 4^(j − 1), and a
-    /// fold whose neighbourhood is empty weighs 0 (its fallback is used only when no fold
-    /// has neighbours, and then fold 1's). A longer context thus dominates where the folds
-    /// disagree — at a crossing, fold 1 sees both branches and fold 2 only the one the arm
-    /// came along — while on an unambiguous path all folds agree and the mean changes
-    /// nothing. The diagnostics are fold 1's.
+    /// The folds vote on the continuation (after Kanerva 1988, ch. 8, where a k-fold memory
+    /// sums its folds' reads). Every fold stores the same datum for a transition — fold j
+    /// at the state j − 1 steps before it — so the datum's (seq_id, index) names the
+    /// transition in every fold. Each fold votes once for every datum its neighbourhood (at
+    /// its own history state) holds; a datum scores (votes, deepest fold voting for it), and
+    /// the best score wins: agreement first, and among equally supported continuations the
+    /// one seen by the longest context. The read is that of the lowest fold holding a
+    /// winning datum, over its members holding one (combined as in one fold, κ at that
+    /// fold's history state).
+    ///
+    /// On an unambiguous path all folds hold the same data and fold 1 reads as a one-fold
+    /// memory would. At a crossing fold 1's neighbourhood holds the other branch too — or,
+    /// with single-bit storage, its own locations overwritten by the other branch's writes
+    /// — while fold 2's, one step back, holds only the branch the arm came along: fold 2's
+    /// continuation wins. A fold whose neighbourhood is empty abstains. Only when every
+    /// fold's neighbourhood is empty does fold 1's fallback apply. With one fold or a history
+    /// of one the read is exactly the one-fold memory's. The diagnostics are fold 1's.
+    ///
+    /// An exact recurrence — the same states passed again with another continuation (task
+    /// E's four identical strokes, then a different ending) — cannot be told apart by any
+    /// context shorter than the repetition: every fold holds all repetitions' data near the
+    /// same addresses and votes for all of them, so the read combines the repetitions'
+    /// continuations (the same states while the strokes repeat) and may leave a repetition
+    /// out or go round once more; where the context differs (the ending's first step after
+    /// the last stroke's shape), the longer context decides as at a crossing.
     pub fn predict_history(
         &mut self,
         history: &[[f64; JOINTS]],
@@ -669,42 +692,25 @@ impl Memory {
         for (j, h) in history.iter().enumerate().take(used).skip(1) {
             queries[j] = self.folds[j - 1].query(h)?;
         }
-        let fallback = options.fallback.unwrap_or(self.config.fallback);
-        let first = self.read_fold(&queries[0], options.mean_distance, fallback);
-        let mut best = first.read.filter(|_| !first.fell_back).map(|r| (1.0, r));
-        let mut total = [0.0; DATUM_FIELDS];
-        let mut weight = 0.0;
-        if let Some((w, r)) = &best {
-            accumulate(&mut total, &mut weight, *w, &r.values);
-        }
-        let mut fold_weight = 1.0;
+        let mut context = std::mem::take(&mut self.scratch.context);
+        context.clear();
         for (fold, query) in self.folds.iter_mut().zip(&queries[1..used]) {
-            fold_weight *= FOLD_WEIGHT_RATIO;
-            let read = fold.read_fold(query, false, Fallback::None);
-            if let Some(r) = read.read {
-                accumulate(&mut total, &mut weight, fold_weight, &r.values);
-                if best.as_ref().is_none_or(|(w, _)| fold_weight > *w) {
-                    best = Some((fold_weight, r));
-                }
-            }
+            let mut nb = Vec::new();
+            fold.within(query, &mut nb);
+            context.push(nb);
         }
-        let fell_back = best.is_none() && first.fell_back;
-        let combined = match best {
-            Some((_, r)) if weight > 0.0 => Some((
-                r.carrier,
-                if self.folds.is_empty() {
-                    r.values
-                } else {
-                    total.map(|t| t / weight)
-                },
-            )),
-            _ => first
-                .read
-                .filter(|_| fell_back)
-                .map(|r| (r.carrier, r.values)),
-        };
-        let mut state =
-            combined.map(|((seq, index), values)| State::from_values(seq, index, &values));
+        let fallback = options.fallback.unwrap_or(self.config.fallback);
+        let (mut first, nb) = self.read_fold(&queries[0], options.mean_distance, fallback);
+        if context.iter().any(|nb| !nb.is_empty()) {
+            first.read = self.vote(&queries[..used], nb, &context);
+            first.fell_back = false;
+        } else {
+            self.scratch.nb = nb;
+        }
+        self.scratch.context = context;
+        let mut state = first
+            .read
+            .map(|r| State::from_values(r.carrier.0, r.carrier.1, &r.values));
         let jump = state
             .and_then(|s| self.guard(current, s))
             .map(|(jump, joints)| {
@@ -723,9 +729,95 @@ impl Memory {
         diagnostics.engine_time = started.elapsed();
         Ok(Prediction {
             state,
-            fell_back,
+            fell_back: first.fell_back,
             jump,
             diagnostics,
+        })
+    }
+
+    /// The k-fold read (see [`Memory::predict_history`]): `nb` is fold 1's neighbourhood
+    /// (before any fallback), `context[j − 2]` fold j's.
+    fn vote(
+        &mut self,
+        queries: &[Query],
+        mut nb: Vec<(u32, f64)>,
+        context: &[Vec<(u32, f64)>],
+    ) -> Option<Read1> {
+        if self.scratch.fell_back_member {
+            nb.clear();
+        }
+        // (datum tag, fold) for every member of every fold, folds numbered from 1.
+        let mut tags: Vec<((u32, u32), usize)> = Vec::new();
+        for (j, members) in std::iter::once(&nb).chain(context).enumerate() {
+            let store = if j == 0 {
+                &self.store
+            } else {
+                &self.folds[j - 1].store
+            };
+            tags.extend(
+                members
+                    .iter()
+                    .map(|&(i, _)| ((store.seq[i as usize], store.index[i as usize]), j + 1)),
+            );
+        }
+        tags.sort_unstable();
+        tags.dedup();
+        // Score of each tag: (folds voting, deepest fold voting).
+        let mut scores: Vec<((u32, u32), (usize, usize))> = Vec::new();
+        for &(tag, j) in &tags {
+            match scores.last_mut() {
+                Some((t, (votes, deepest))) if *t == tag => {
+                    *votes += 1;
+                    *deepest = (*deepest).max(j);
+                }
+                _ => scores.push((tag, (1, j))),
+            }
+        }
+        let best = scores.iter().map(|&(_, s)| s).max()?;
+        let winners: Vec<(u32, u32)> = scores
+            .iter()
+            .filter(|&&(_, s)| s == best)
+            .map(|&(t, _)| t)
+            .collect();
+        let fold = tags
+            .iter()
+            .filter(|(t, _)| winners.binary_search(t).is_ok())
+            .map(|&(_, j)| j)
+            .min()?;
+        let (memory, members) = if fold == 1 {
+            (&mut *self, nb)
+        } else {
+            (&mut self.folds[fold - 2], context[fold - 2].clone())
+        };
+        let store = &memory.store;
+        let kept: Vec<(u32, f64)> = members
+            .into_iter()
+            .filter(|&(i, _)| {
+                let tag = (store.seq[i as usize], store.index[i as usize]);
+                winners.binary_search(&tag).is_ok()
+            })
+            .collect();
+        let read = memory.read_members(&queries[fold - 1], &kept);
+        if fold == 1 {
+            self.scratch.nb = kept;
+        }
+        read
+    }
+
+    /// The combined datum of `members` (a neighbourhood, or the nearest location), with the
+    /// read gain applied at `query`, carried by the nearest member (ties: the lowest).
+    fn read_members(&mut self, query: &Query, members: &[(u32, f64)]) -> Option<Read1> {
+        let carrier = members
+            .iter()
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))?
+            .0 as usize;
+        let mut values = self.combine(members);
+        if self.config.read_gain != 0.0 {
+            self.apply_gain(query, members, &mut values);
+        }
+        Some(Read1 {
+            carrier: (self.store.seq[carrier], self.store.index[carrier]),
+            values,
         })
     }
 
@@ -749,9 +841,15 @@ impl Memory {
         ))
     }
 
-    /// One fold's read at `query`: the combined datum of its neighbourhood (or, with the
-    /// fallback, of the nearest location), with the read gain applied.
-    fn read_fold(&mut self, query: &Query, mean_distance: bool, fallback: Fallback) -> FoldRead {
+    /// Fold 1's read at `query`: the combined datum of its neighbourhood or, with the
+    /// fallback, of the nearest location, with the read gain applied. Also returns the
+    /// members read (`scratch.fell_back_member` says whether that is the fallback).
+    fn read_fold(
+        &mut self,
+        query: &Query,
+        mean_distance: bool,
+        fallback: Fallback,
+    ) -> (FoldRead, Vec<(u32, f64)>) {
         let mut nb = std::mem::take(&mut self.scratch.nb);
         let scan = self.neighbourhood(query, &mut nb, mean_distance);
         let mut fell_back = false;
@@ -763,6 +861,7 @@ impl Memory {
             carrier = Some(i);
             fell_back = true;
         }
+        self.scratch.fell_back_member = fell_back;
         let read = carrier.map(|c| {
             let mut values = self.combine(&nb);
             if self.config.read_gain != 0.0 {
@@ -776,8 +875,7 @@ impl Memory {
         });
         let n = self.store.len();
         let neighbours = if fell_back { 0 } else { nb.len() as u32 };
-        self.scratch.nb = nb;
-        FoldRead {
+        let read = FoldRead {
             read,
             fell_back,
             diagnostics: Diagnostics {
@@ -788,7 +886,8 @@ impl Memory {
                 mean_distance: (mean_distance && n > 0).then(|| scan.sum / n as f64),
                 engine_time: Duration::ZERO,
             },
-        }
+        };
+        (read, nb)
     }
 
     /// Adds κ·(q − mean(a)) to the read joints: in degrees in arithmetic mode, in
@@ -1487,9 +1586,6 @@ impl Memory {
     }
 }
 
-/// The weight of fold j + 1 relative to fold j in a read (see [`Memory::predict_history`]).
-const FOLD_WEIGHT_RATIO: f64 = 4.0;
-
 /// The configuration of fold j ≥ 2 of a memory: the memory's own, as one fold that neither
 /// conditions (the memory conditions before the folds) nor guards jumps (the memory guards
 /// the combined read).
@@ -1517,18 +1613,6 @@ struct FoldRead {
     read: Option<Read1>,
     fell_back: bool,
     diagnostics: Diagnostics,
-}
-
-fn accumulate(
-    total: &mut [f64; DATUM_FIELDS],
-    weight: &mut f64,
-    w: f64,
-    values: &[f64; DATUM_FIELDS],
-) {
-    for (t, v) in total.iter_mut().zip(values) {
-        *t += w * v;
-    }
-    *weight += w;
 }
 
 /// Interleaved partial sums of the distances to all locations.
