@@ -650,12 +650,12 @@ impl Memory {
     /// The folds vote on the continuation (after Kanerva 1988, ch. 8, where a k-fold memory
     /// sums its folds' reads). Every fold stores the same datum for a transition — fold j
     /// at the state j − 1 steps before it — so the datum's (seq_id, index) names the
-    /// transition in every fold. Each fold votes once for every datum its neighbourhood (at
-    /// its own history state) holds; a datum scores (votes, deepest fold voting for it), and
-    /// the best score wins: agreement first, and among equally supported continuations the
-    /// one seen by the longest context. The read is that of the lowest fold holding a
-    /// winning datum, over its members holding one (combined as in one fold, κ at that
-    /// fold's history state).
+    /// transition in every fold. Fold j votes for every datum its neighbourhood (at its own
+    /// history state) holds, with weight j × closeness, closeness = (r + 1 − d)/(r + 1) of
+    /// the nearest member holding that datum: a longer context and a closer match count
+    /// more. The data scoring at least 3/4 of the best win; the read is that of the lowest
+    /// fold holding a winner, over its members holding one (combined as in one fold, κ at
+    /// that fold's history state).
     ///
     /// On an unambiguous path all folds hold the same data and fold 1 reads as a one-fold
     /// memory would. At a crossing fold 1's neighbourhood holds the other branch too — or,
@@ -746,43 +746,51 @@ impl Memory {
         if self.scratch.fell_back_member {
             nb.clear();
         }
-        // (datum tag, fold) for every member of every fold, folds numbered from 1.
-        let mut tags: Vec<((u32, u32), usize)> = Vec::new();
+        // (datum tag, fold, closeness) for every member of every fold, folds numbered from
+        // 1; closeness (r + 1 − d)/(r + 1) is 1 at the query and falls to 1/(r + 1) at the
+        // radius.
+        let r = self.config.radius;
+        let mut tags: Vec<((u32, u32), usize, f64)> = Vec::new();
         for (j, members) in std::iter::once(&nb).chain(context).enumerate() {
             let store = if j == 0 {
                 &self.store
             } else {
                 &self.folds[j - 1].store
             };
-            tags.extend(
-                members
-                    .iter()
-                    .map(|&(i, _)| ((store.seq[i as usize], store.index[i as usize]), j + 1)),
-            );
+            tags.extend(members.iter().map(|&(i, d)| {
+                let tag = (store.seq[i as usize], store.index[i as usize]);
+                (tag, j + 1, (r + 1.0 - d) / (r + 1.0))
+            }));
         }
-        tags.sort_unstable();
-        tags.dedup();
-        // Score of each tag: (folds voting, deepest fold voting).
-        let mut scores: Vec<((u32, u32), (usize, usize))> = Vec::new();
-        for &(tag, j) in &tags {
+        tags.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(&b.1)).then(b.2.total_cmp(&a.2)));
+        // Score of each tag: Σ over the folds voting for it of j × its closest member's
+        // closeness in fold j.
+        let mut scores: Vec<((u32, u32), f64)> = Vec::new();
+        let mut previous: Option<((u32, u32), usize)> = None;
+        for &(tag, j, c) in &tags {
+            if previous == Some((tag, j)) {
+                continue;
+            }
+            previous = Some((tag, j));
+            let vote = j as f64 * c;
             match scores.last_mut() {
-                Some((t, (votes, deepest))) if *t == tag => {
-                    *votes += 1;
-                    *deepest = (*deepest).max(j);
-                }
-                _ => scores.push((tag, (1, j))),
+                Some((t, score)) if *t == tag => *score += vote,
+                _ => scores.push((tag, vote)),
             }
         }
-        let best = scores.iter().map(|&(_, s)| s).max()?;
+        let best = scores
+            .iter()
+            .map(|&(_, s)| s)
+            .fold(f64::NEG_INFINITY, f64::max);
         let winners: Vec<(u32, u32)> = scores
             .iter()
-            .filter(|&&(_, s)| s == best)
+            .filter(|&&(_, s)| s >= WIN_FRACTION * best)
             .map(|&(t, _)| t)
             .collect();
         let fold = tags
             .iter()
-            .filter(|(t, _)| winners.binary_search(t).is_ok())
-            .map(|&(_, j)| j)
+            .filter(|(t, _, _)| winners.binary_search(t).is_ok())
+            .map(|&(_, j, _)| j)
             .min()?;
         let (memory, members) = if fold == 1 {
             (&mut *self, nb)
@@ -1585,6 +1593,10 @@ impl Memory {
         }
     }
 }
+
+/// A continuation is read in a k-fold read when its score is at least this fraction of the
+/// best (see [`Memory::predict_history`]).
+const WIN_FRACTION: f64 = 0.75;
 
 /// The configuration of fold j ≥ 2 of a memory: the memory's own, as one fold that neither
 /// conditions (the memory conditions before the folds) nor guards jumps (the memory guards
