@@ -1,7 +1,7 @@
 //! Property: over random operation sequences with crashes at random points, the recovered
 //! memory is, bit for bit, the model after k operations with (last synced) ≤ k ≤ (applied),
 //! exactly the last synced one when nothing torn or unsynced could survive, and writing on
-//! after recovery gives what the model gives.
+//! after recovery gives what the model gives — for memories of one, two and three folds.
 
 // Test helpers outside #[test] functions panic on failure too.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -83,9 +83,12 @@ fn bytes(m: &Memory) -> Vec<u8> {
 }
 
 impl Harness {
-    fn new(mode: Mode) -> Self {
+    fn new(mode: Mode, folds: u32) -> Self {
         let disk = SimDisk::new();
-        let cfg = config(mode);
+        let cfg = MemoryConfig {
+            folds,
+            ..config(mode)
+        };
         let memory = DurableMemory::create(disk.clone(), dir(), cfg.clone()).unwrap();
         Self {
             disk,
@@ -277,9 +280,10 @@ proptest! {
     #[test]
     fn recovery_after_random_crashes_equals_the_model_after_an_acknowledged_prefix(
         mode in prop_oneof![Just(Mode::Arithmetic), Just(Mode::Binary), Just(Mode::SumCode)],
+        folds in prop_oneof![Just(1u32), Just(2u32), Just(3u32)],
         ops in proptest::collection::vec(op(), 1..120),
     ) {
-        let mut h = Harness::new(mode);
+        let mut h = Harness::new(mode, folds);
         for op in &ops {
             h.run(op);
         }

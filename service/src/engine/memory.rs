@@ -932,6 +932,20 @@ impl Memory {
         }
     }
 
+    /// The address of fold 1's location `i` in joint degrees (binary and sum-code: the
+    /// centres of its levels), for tools and tests; `None` beyond the locations.
+    pub fn location_address(&self, i: usize) -> Option<[f64; JOINTS]> {
+        if i >= self.store.len() {
+            return None;
+        }
+        Some(match &self.store.addr {
+            Addresses::Real(cols) => std::array::from_fn(|f| cols[f][i]),
+            Addresses::Levels(cols) => {
+                std::array::from_fn(|f| self.codec.value(f, f64::from(cols[f][i])))
+            }
+        })
+    }
+
     /// The neighbourhood of six joint angles: (location, distance) of every location within
     /// the radius, in location order. For tools and tests; [`Memory::predict`] reports |NB|.
     pub fn neighbourhood_of(&self, joints: &[f64]) -> Result<Vec<(u32, f64)>, PredictError> {

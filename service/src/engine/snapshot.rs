@@ -47,8 +47,9 @@ struct SnapshotV2 {
     ended: Vec<(u32, u32)>,
 }
 
-/// The configuration as format 1 stored it: frozen, never to change.
-#[derive(Deserialize)]
+/// The configuration as format 1 stored it: frozen, never to change. (Serialize only so
+/// that the tests can write format-1 bytes.)
+#[derive(Serialize, Deserialize)]
 struct ConfigV1 {
     mode: Mode,
     radius: f64,
@@ -65,18 +66,17 @@ struct ConfigV1 {
 }
 
 /// The history as format 1 stored it.
-#[derive(Deserialize)]
+#[derive(Serialize, Deserialize)]
 struct HistoryV1 {
     writes: u64,
     allocations: u64,
     reallocations: u64,
 }
 
-#[derive(Deserialize)]
+/// Format 1, as the first engine wrote it.
+#[derive(Serialize, Deserialize)]
 struct SnapshotV1 {
-    #[allow(dead_code)]
     magic: u32,
-    #[allow(dead_code)]
     format: u32,
     config: ConfigV1,
     store: Store,
@@ -322,5 +322,103 @@ mod tests {
         assert_eq!(m.folds.len(), 2);
         assert!(m.folds.iter().all(|f| f.config == fold_config(&config)));
         assert_eq!(m.fold_lens(), vec![0, 0, 0]);
+    }
+
+    /// Format-1 bytes, written as the first engine wrote them (the frozen structures above),
+    /// from a memory that learnt a path and has a sequence open.
+    fn v1_bytes(m: &Memory) -> Vec<u8> {
+        let c = &m.config;
+        let v1 = SnapshotV1 {
+            magic: SNAPSHOT_MAGIC,
+            format: SNAPSHOT_FORMAT_V1,
+            config: ConfigV1 {
+                mode: c.mode,
+                radius: c.radius,
+                capacity: c.capacity,
+                min_active: c.min_active,
+                novelty: c.novelty,
+                reallocation: c.reallocation,
+                learning_rate: c.learning_rate,
+                storage: c.storage,
+                read: c.read,
+                fallback: c.fallback,
+                fields: c.fields,
+                seed: c.seed,
+            },
+            store: m.store.clone(),
+            rng: m.rng.clone(),
+            tick: m.tick,
+            streams: m
+                .streams
+                .values()
+                .filter_map(|s| s.last().copied())
+                .collect(),
+            history: HistoryV1 {
+                writes: m.history.writes,
+                allocations: m.history.allocations,
+                reallocations: m.history.reallocations,
+            },
+        };
+        bincode::serde::encode_to_vec(&v1, bincode::config::standard())
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn a_format_1_snapshot_loads_as_the_memory_it_was() {
+        for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
+            let config = MemoryConfig::paper_builder(mode)
+                .min_active(2)
+                .build()
+                .unwrap_or_else(|e| panic!("{e}"));
+            let mut m = Memory::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
+            let state = |seq: u32, i: u32| {
+                let t = f64::from(i);
+                State::new(seq, i, [t, -t / 2.0, 30.0, 0.0, 10.0 + t, 5.0], [0.1; 6])
+            };
+            for i in 0..40 {
+                m.observe(&state(1, i)).unwrap_or_else(|e| panic!("{e}"));
+            }
+            m.end_sequence(1);
+            for i in 0..5 {
+                m.observe(&state(2, i)).unwrap_or_else(|e| panic!("{e}"));
+            }
+            let mut loaded = Memory::from_bytes(&v1_bytes(&m)).unwrap_or_else(|e| panic!("{e}"));
+            // The settings of the first engine: one fold, κ 0, no conditioning, flag only.
+            assert_eq!(loaded.config, config);
+            assert_eq!(loaded.store, m.store);
+            assert_eq!(loaded.rng, m.rng);
+            assert_eq!(loaded.tick, m.tick);
+            assert_eq!(loaded.streams, m.streams);
+            assert_eq!(loaded.history, m.history);
+            assert!(loaded.folds.is_empty());
+            for i in 0..40 {
+                let q = state(1, i).joints;
+                let a = m.predict(&q).unwrap_or_else(|e| panic!("{e}"));
+                let b = loaded.predict(&q).unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(a.state, b.state);
+            }
+            // It learns on as the original does and is saved in the current format.
+            let (mut a, mut b) = (m.clone(), loaded.clone());
+            for i in 5..20 {
+                assert_eq!(a.observe(&state(2, i)).ok(), b.observe(&state(2, i)).ok());
+            }
+            assert_eq!(a.store, b.store);
+            let again = Memory::from_bytes(&loaded.to_bytes().unwrap_or_else(|e| panic!("{e}")))
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert!(again == loaded);
+        }
+    }
+
+    #[test]
+    fn an_unknown_format_is_refused() {
+        let m = Memory::new(MemoryConfig::paper(Mode::SumCode)).unwrap_or_else(|e| panic!("{e}"));
+        let mut bytes = m.to_bytes().unwrap_or_else(|e| panic!("{e}"));
+        // The format is the second varint: 2 → 3.
+        assert_eq!(bytes[5], 2);
+        bytes[5] = 3;
+        assert!(matches!(
+            Memory::from_bytes(&bytes),
+            Err(SnapshotError::Format(3))
+        ));
     }
 }

@@ -1,0 +1,405 @@
+//! The engine of DESIGN §8–9: stream conditioning, the read gain κ, the jump guard's
+//! derived limit, the bookkeeping of sequences, and k-fold memories.
+//!
+//! κ = 0 is the paper's read bit for bit in every mode: `tests/reference.rs` checks every
+//! mode's answers at κ = 0 against the literal bit-vector reference; here κ > 0 is checked
+//! to move the read by exactly κ·(q − mean(a)).
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use proptest::prelude::*;
+use sdm_service::engine::{
+    ConfigError, MAX_CAPACITY, MAX_FOLDS, MAX_MIN_ACTIVE, Memory, MemoryConfig, Mode, Observed,
+    PredictOptions, Prediction, State, joint_distance,
+};
+
+const MODES: [Mode; 3] = [Mode::Arithmetic, Mode::Binary, Mode::SumCode];
+
+fn same(a: &Prediction, b: &Prediction) -> bool {
+    let (mut da, mut db) = (a.diagnostics, b.diagnostics);
+    da.engine_time = Default::default();
+    db.engine_time = Default::default();
+    a.state == b.state && a.fell_back == b.fell_back && a.jump == b.jump && da == db
+}
+
+fn mode() -> impl Strategy<Value = Mode> {
+    prop_oneof![
+        Just(Mode::Arithmetic),
+        Just(Mode::Binary),
+        Just(Mode::SumCode)
+    ]
+}
+
+/// A random walk of `n` states of sequence `seq_id` around a pose, steps up to `step`° per
+/// joint (some samples stand still).
+fn walk(seq_id: u32, n: usize, step: f64) -> impl Strategy<Value = Vec<State>> {
+    proptest::collection::vec(proptest::array::uniform6(-step..=step), n).prop_map(move |deltas| {
+        let mut j = [10.0, -20.0, 30.0, 0.0, 45.0, -60.0];
+        deltas
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                if i % 5 != 3 {
+                    for (x, dx) in j.iter_mut().zip(d) {
+                        *x = (*x + dx).clamp(-180.0, 180.0);
+                    }
+                }
+                State::new(seq_id, 2 * i as u32 + 1, j, [0.1, 0.2, 0.3, 0.0, 0.0, 0.0])
+            })
+            .collect()
+    })
+}
+
+/// Which samples conditioning keeps, computed independently of the engine: a sample is kept
+/// once it is at least `min_step` from the last kept one (in `memory`'s step metric), the
+/// first always; the last sample, when not kept so, is held back and kept at the end.
+/// Returns the samples kept as they come and the held-back last one.
+fn kept(memory: &Memory, states: &[State], min_step: f64) -> (Vec<State>, Option<State>) {
+    let mut out: Vec<State> = Vec::new();
+    for s in states {
+        let keep = out
+            .last()
+            .is_none_or(|k| memory.step_distance(&k.joints, &s.joints) >= min_step);
+        if keep {
+            out.push(*s);
+        }
+    }
+    let held = states.last().filter(|l| out.last() != Some(l)).copied();
+    (out, held)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Conditioning keeps what the model above keeps — so never a sequence's last sample —
+    /// and accounts for every other one as merged: the conditioned memory answers exactly
+    /// like a memory without conditioning fed only the kept samples.
+    #[test]
+    fn conditioning_never_drops_a_sequences_last_sample(
+        mode in mode(),
+        folds in 1u32..=3,
+        min_step in prop_oneof![Just(0.0), 0.0f64..40.0],
+        a in walk(1, 40, 3.0),
+        b in walk(2, 25, 3.0),
+    ) {
+        let base = MemoryConfig::paper_builder(mode).folds(folds).min_active(2).seed(5);
+        let mut conditioned = Memory::new(base.clone().min_step(min_step).build().unwrap()).unwrap();
+        let mut plain = Memory::new(base.build().unwrap()).unwrap();
+        let (ka, ha) = kept(&plain, &a, min_step);
+        let (kb, hb) = kept(&plain, &b, min_step);
+        // The last sample is kept: as it came, or held back and written at the end.
+        prop_assert!(ka.last() == a.last() || ha.as_ref() == a.last());
+        prop_assert!(kb.last() == b.last() || hb.as_ref() == b.last());
+        // Interleaved, as two clients would stream them.
+        let interleaved = |x: &[State], y: &[State]| -> Vec<State> {
+            (0..x.len().max(y.len()))
+                .flat_map(|i| x.get(i).into_iter().chain(y.get(i)).copied())
+                .collect()
+        };
+        for s in interleaved(&a, &b) {
+            let o = conditioned.observe(&s).unwrap();
+            let is_kept = ka.contains(&s) || kb.contains(&s);
+            prop_assert_eq!(matches!(o, Observed::Merged), !is_kept);
+        }
+        prop_assert!(conditioned.end_sequence(1));
+        prop_assert!(conditioned.end_sequence(2));
+        for s in interleaved(&a, &b) {
+            if ka.contains(&s) || kb.contains(&s) {
+                plain.observe(&s).unwrap();
+            }
+        }
+        for (seq, held) in [(1, ha), (2, hb)] {
+            if let Some(h) = held {
+                plain.observe(&h).unwrap();
+            }
+            plain.end_sequence(seq);
+        }
+        let h = conditioned.history();
+        let held = usize::from(ha.is_some()) + usize::from(hb.is_some());
+        prop_assert_eq!(h.merged, (a.len() - ka.len() + b.len() - kb.len() - held) as u64);
+        prop_assert_eq!(h.writes, plain.history().writes);
+        prop_assert_eq!(conditioned.fold_lens(), plain.fold_lens());
+        for s in a.iter().chain(&b) {
+            let p = conditioned.predict_with(&s.joints, PredictOptions::default()).unwrap();
+            let q = plain.predict_with(&s.joints, PredictOptions::default()).unwrap();
+            prop_assert!(same(&p, &q), "{:?} vs {:?}", p, q);
+        }
+        prop_assert_eq!(conditioned.seen_index(1), a.last().map(|s| s.index));
+        prop_assert_eq!(conditioned.seen_index(2), b.last().map(|s| s.index));
+    }
+
+    /// k = 1 is the one-fold memory: fold 1 of a k-fold memory evolves exactly as a one-fold
+    /// memory (same locations, same RNG draws), so with a history of one its answers are
+    /// the one-fold memory's; and a one-fold memory ignores any history beyond the current
+    /// state.
+    #[test]
+    fn fold_one_of_a_k_fold_memory_is_the_one_fold_memory(
+        mode in mode(),
+        folds in 2u32..=4,
+        capacity in 5u32..60,
+        a in walk(1, 50, 6.0),
+    ) {
+        let base = MemoryConfig::paper_builder(mode).capacity(capacity).min_active(2).seed(9);
+        let mut one = Memory::new(base.clone().build().unwrap()).unwrap();
+        let mut many = Memory::new(base.folds(folds).build().unwrap()).unwrap();
+        for s in &a {
+            one.observe(s).unwrap();
+            many.observe(s).unwrap();
+        }
+        prop_assert_eq!(many.fold_lens()[0], one.len());
+        prop_assert_eq!(many.fold_lens().len(), folds as usize);
+        for w in a.windows(3) {
+            let history = [w[2].joints, w[1].joints, w[0].joints];
+            let p1 = one.predict_with(&history[0], PredictOptions::default()).unwrap();
+            let pk = many.predict_history(&history[..1], PredictOptions::default()).unwrap();
+            let ph = one.predict_history(&history, PredictOptions::default()).unwrap();
+            prop_assert!(same(&p1, &pk), "{:?} vs {:?}", p1, pk);
+            prop_assert!(same(&p1, &ph), "{:?} vs {:?}", p1, ph);
+        }
+    }
+
+    /// A k-fold memory's snapshot holds all of it: reloaded, it has the same bytes and gives
+    /// the same answers from every history, and it learns on identically.
+    #[test]
+    fn a_k_fold_snapshot_round_trip_is_exact(
+        mode in mode(),
+        folds in 2u32..=3,
+        a in walk(1, 40, 6.0),
+        b in walk(2, 20, 6.0),
+    ) {
+        let config = MemoryConfig::builder(mode).folds(folds).capacity(30).min_active(2).build().unwrap();
+        let mut m = Memory::new(config).unwrap();
+        for s in &a {
+            m.observe(s).unwrap();
+        }
+        // b stays open (part held back by conditioning), a has ended.
+        m.end_sequence(1);
+        for s in &b[..10] {
+            m.observe(s).unwrap();
+        }
+        let bytes = m.to_bytes().unwrap();
+        let mut r = Memory::from_bytes(&bytes).unwrap();
+        prop_assert!(r == m);
+        prop_assert_eq!(r.to_bytes().unwrap(), bytes);
+        for w in a.windows(3) {
+            let history = [w[2].joints, w[1].joints, w[0].joints];
+            let p = m.predict_history(&history, PredictOptions::default()).unwrap();
+            let q = r.predict_history(&history, PredictOptions::default()).unwrap();
+            prop_assert!(same(&p, &q));
+        }
+        for s in &b[10..] {
+            prop_assert_eq!(m.observe(s).unwrap(), r.observe(s).unwrap());
+        }
+        m.end_sequence(2);
+        r.end_sequence(2);
+        prop_assert_eq!(m.to_bytes().unwrap(), r.to_bytes().unwrap());
+    }
+
+    /// The κ read in arithmetic mode is the paper's read moved by κ·(q − mean(a)), a the
+    /// addresses of the neighbourhood (joints only; the pose is the paper's read).
+    #[test]
+    fn the_read_gain_moves_the_read_by_kappa_times_the_query_offset(
+        kappa in 0.05f64..2.0,
+        a in walk(1, 40, 4.0),
+        offset in proptest::array::uniform6(-3.0f64..3.0),
+    ) {
+        let base = MemoryConfig::paper_builder(Mode::Arithmetic).radius(8.0).min_active(2).seed(3);
+        let mut paper = Memory::new(base.clone().build().unwrap()).unwrap();
+        let mut gain = Memory::new(base.read_gain(kappa).build().unwrap()).unwrap();
+        for s in &a {
+            paper.observe(s).unwrap();
+            gain.observe(s).unwrap();
+        }
+        for s in &a {
+            let q: [f64; 6] = std::array::from_fn(|f| s.joints[f] + offset[f]);
+            let nb = paper.neighbourhood_of(&q).unwrap();
+            if nb.is_empty() {
+                continue;
+            }
+            let p0 = paper.predict(&q).unwrap().state.unwrap();
+            let pk = gain.predict(&q).unwrap().state.unwrap();
+            let mean = |f: usize| {
+                nb.iter().map(|&(i, _)| paper_address(&paper, i, f)).sum::<f64>() / nb.len() as f64
+            };
+            for (f, &qf) in q.iter().enumerate() {
+                let want = (p0.joints[f] + kappa * (qf - mean(f))).clamp(-185.0, 185.0);
+                prop_assert!((pk.joints[f] - want).abs() < 1e-9, "{} vs {}", pk.joints[f], want);
+            }
+            prop_assert_eq!(pk.pose, p0.pose);
+        }
+    }
+}
+
+/// Joint `f` of the address of location `i`.
+fn paper_address(memory: &Memory, i: u32, f: usize) -> f64 {
+    memory.location_address(i as usize).unwrap()[f]
+}
+
+#[test]
+fn empty_history_is_refused_and_history_beyond_k_is_ignored() {
+    let mut m = Memory::new(
+        MemoryConfig::builder(Mode::SumCode)
+            .folds(2)
+            .build()
+            .unwrap(),
+    )
+    .unwrap();
+    for s in common::trajectory(1, 30) {
+        m.observe(&s).unwrap();
+    }
+    assert!(m.predict_history(&[], PredictOptions::default()).is_err());
+    let t = common::trajectory(1, 30);
+    let h3 = [t[5].joints, t[4].joints, t[3].joints];
+    let a = m.predict_history(&h3, PredictOptions::default()).unwrap();
+    let b = m
+        .predict_history(&h3[..2], PredictOptions::default())
+        .unwrap();
+    assert!(same(&a, &b));
+}
+
+#[test]
+fn seen_index_and_max_seq_id_cover_open_and_ended_sequences() {
+    let mut m = Memory::new(MemoryConfig::builder(Mode::Arithmetic).build().unwrap()).unwrap();
+    assert_eq!(m.max_seq_id(), None);
+    for s in common::trajectory(7, 12) {
+        m.observe(&s).unwrap();
+    }
+    let last = common::trajectory(7, 12).last().unwrap().index;
+    assert_eq!(m.seen_index(7), Some(last));
+    assert!(m.end_sequence(7));
+    assert_eq!(m.seen_index(7), Some(last));
+    assert_eq!(m.max_seq_id(), Some(7));
+    m.observe(&common::trajectory(3, 5)[0]).unwrap();
+    assert_eq!(m.max_seq_id(), Some(7));
+    assert_eq!(m.seen_index(3), Some(common::trajectory(3, 5)[0].index));
+    assert_eq!(m.seen_index(4), None);
+    let reloaded = Memory::from_bytes(&m.to_bytes().unwrap()).unwrap();
+    assert_eq!(reloaded.seen_index(7), Some(last));
+}
+
+/// The derived jump limit follows the data: 3 × the 99th percentile of the transition
+/// lengths, to within the histogram's quarter octave; a configured limit replaces it.
+#[test]
+fn the_derived_jump_limit_scales_with_the_transitions_written() {
+    for mode in MODES {
+        let mut m = Memory::new(MemoryConfig::paper(mode)).unwrap();
+        assert_eq!(m.max_step_limit(), None);
+        let demo = common::trajectory(1, 60);
+        for s in &demo {
+            m.observe(s).unwrap();
+        }
+        let mut lengths: Vec<f64> = demo
+            .windows(2)
+            .map(|w| m.step_distance(&w[0].joints, &w[1].joints))
+            .collect();
+        lengths.sort_by(f64::total_cmp);
+        let p99 = lengths[(lengths.len() as f64 * 0.99).ceil() as usize - 1];
+        let limit = m.max_step_limit().unwrap();
+        assert!(
+            limit >= 3.0 * p99 && limit <= 3.0 * p99 * 1.19 + 1e-9,
+            "{mode:?} {limit} {p99}"
+        );
+        let fixed = Memory::new(
+            MemoryConfig::paper_builder(mode)
+                .max_step(Some(2.5))
+                .build()
+                .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(fixed.max_step_limit(), Some(2.5));
+    }
+}
+
+#[test]
+fn every_new_setting_is_range_checked() {
+    let b = || MemoryConfig::builder(Mode::Arithmetic);
+    assert_eq!(b().folds(0).build(), Err(ConfigError::Folds(0)));
+    assert_eq!(
+        b().folds(MAX_FOLDS + 1).build(),
+        Err(ConfigError::Folds(MAX_FOLDS + 1))
+    );
+    assert!(matches!(
+        b().read_gain(f64::NAN).build(),
+        Err(ConfigError::ReadGain(_))
+    ));
+    assert_eq!(b().read_gain(2.5).build(), Err(ConfigError::ReadGain(2.5)));
+    assert_eq!(b().min_step(-1.0).build(), Err(ConfigError::MinStep(-1.0)));
+    assert!(matches!(
+        b().min_step(f64::INFINITY).build(),
+        Err(ConfigError::MinStep(_))
+    ));
+    assert!(matches!(
+        b().max_step(Some(f64::NAN)).build(),
+        Err(ConfigError::MaxStep(_))
+    ));
+    assert_eq!(b().radius(2.0e6).build(), Err(ConfigError::Radius(2.0e6)));
+    assert_eq!(
+        b().capacity(MAX_CAPACITY + 1).build(),
+        Err(ConfigError::CapacityTooLarge(MAX_CAPACITY + 1))
+    );
+    assert_eq!(
+        b().min_active(MAX_MIN_ACTIVE + 1).build(),
+        Err(ConfigError::MinActiveTooLarge(MAX_MIN_ACTIVE + 1))
+    );
+    assert_eq!(
+        b().capacity(3).min_active(4).build(),
+        Err(ConfigError::MinActiveAboveCapacity {
+            min_active: 4,
+            capacity: 3
+        })
+    );
+    assert!(
+        b().folds(MAX_FOLDS)
+            .read_gain(2.0)
+            .min_step(0.0)
+            .build()
+            .is_ok()
+    );
+}
+
+/// `max_bytes` is an upper estimate: a memory filled to capacity holds no more, and it
+/// grows with the folds.
+#[test]
+fn max_bytes_bounds_a_full_memory() {
+    for mode in MODES {
+        let config = MemoryConfig::paper_builder(mode)
+            .capacity(40)
+            .min_active(3)
+            .build()
+            .unwrap();
+        let mut m = Memory::new(config.clone()).unwrap();
+        for seq in 0..20 {
+            for s in common::trajectory(seq, 40) {
+                m.observe(&s).unwrap();
+            }
+        }
+        assert_eq!(m.len(), 40);
+        let used = (m.bytes_per_location() * m.len()) as u64;
+        assert!(
+            config.max_bytes() >= used,
+            "{mode:?}: {} < {used}",
+            config.max_bytes()
+        );
+        let two = MemoryConfig {
+            folds: 2,
+            ..config.clone()
+        };
+        assert!(two.max_bytes() > config.max_bytes());
+    }
+}
+
+/// Conditioning and jumps measure in Euclidean degrees in arithmetic mode, in L1
+/// quantisation steps (0.1° at the default fields) in the level modes.
+#[test]
+fn the_step_metric_is_degrees_or_levels_per_mode() {
+    let a = [0.0; 6];
+    let b = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+    let arith = Memory::new(MemoryConfig::paper(Mode::Arithmetic)).unwrap();
+    assert!((arith.step_distance(&a, &b) - joint_distance(&a, &b)).abs() < 1e-12);
+    for mode in [Mode::Binary, Mode::SumCode] {
+        let m = Memory::new(MemoryConfig::paper(mode)).unwrap();
+        assert!((m.step_distance(&a, &b) - 20.0).abs() < 1e-9);
+    }
+}
