@@ -176,7 +176,17 @@ fn what_sim_arm_learnt_survives_a_kill_9_of_the_daemon() {
         .connect()
         .unwrap();
     let before = client.stats().unwrap();
-    assert_eq!(before.writes, demo.samples.len() as u64 - 1);
+    // What the engine's default memory writes of the demonstration (it conditions the
+    // stream; the sequence's last sample is written when the sequence ends).
+    let mut model = sdm_service::engine::Memory::new(sdm_service::engine::MemoryConfig::defaults(
+        sdm_service::engine::Mode::Arithmetic,
+    ))
+    .unwrap();
+    for s in sim_arm::eval::trajectory_states(&demo) {
+        model.observe(&s).unwrap();
+    }
+    model.end_sequence(demo.seq_id);
+    assert_eq!(before.writes, model.history().writes);
     let expected = answers(&mut client);
 
     daemon.kill();

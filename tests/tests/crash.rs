@@ -124,7 +124,6 @@ fn no_acknowledged_write_is_lost_when_sdmd_is_killed_at_random_moments() {
         acked.len() as u64,
         "every acknowledged write is present, none twice"
     );
-    assert_eq!(stats.writes, acked.len() as u64 - 1);
     let mut model = Memory::new(MemoryConfig::defaults(Mode::Arithmetic)).unwrap();
     for s in &acked {
         model
@@ -133,6 +132,8 @@ fn no_acknowledged_write_is_lost_when_sdmd_is_killed_at_random_moments() {
             ))
             .unwrap();
     }
+    // One write per kept pair: the default memory conditions the stream.
+    assert_eq!(stats.writes, model.history().writes);
     assert_eq!(stats.locations, model.len() as u64);
     for q in probes() {
         let remote = client.predict(&q).unwrap();
@@ -162,6 +163,20 @@ fn tree_digest(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
     }
     out.sort();
     out
+}
+
+/// The writes the daemon's default memory (the engine's default arithmetic memory) makes of
+/// these states: its stream conditioning merges samples closer than its `min_step`, so
+/// the count is the engine's, not one per pair.
+fn default_writes(states: &[State]) -> u64 {
+    let mut m = Memory::new(MemoryConfig::defaults(Mode::Arithmetic)).unwrap();
+    for s in states {
+        m.observe(&sdm_service::engine::State::new(
+            s.seq_id, s.index, s.joints, s.pose,
+        ))
+        .unwrap();
+    }
+    m.history().writes
 }
 
 #[test]
@@ -220,5 +235,6 @@ fn a_restart_whose_configuration_conflicts_with_the_stored_memory_is_refused() {
     .unwrap();
     let _daemon = Daemon::start(domain.name(), &data, &options);
     let mut client = Client::builder().domain(domain.name()).connect().unwrap();
-    assert_eq!(client.stats().unwrap().writes, 24);
+    let states: Vec<State> = (0..25).map(state).collect();
+    assert_eq!(client.stats().unwrap().writes, default_writes(&states));
 }

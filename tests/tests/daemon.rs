@@ -41,6 +41,20 @@ fn connect(d: &Daemon, memory: &str) -> Client {
         .unwrap()
 }
 
+/// The writes the daemon's default memory (the engine's default arithmetic memory) makes of
+/// these states: its stream conditioning merges samples closer than its `min_step`, so
+/// the count is the engine's, not one per pair.
+fn default_writes(states: &[State]) -> u64 {
+    let mut m = Memory::new(MemoryConfig::defaults(Mode::Arithmetic)).unwrap();
+    for s in states {
+        m.observe(&sdm_service::engine::State::new(
+            s.seq_id, s.index, s.joints, s.pose,
+        ))
+        .unwrap();
+    }
+    m.history().writes
+}
+
 #[test]
 fn streaming_then_predicting_matches_the_in_process_engine() {
     let domain = Domain::new("engine");
@@ -53,7 +67,8 @@ fn streaming_then_predicting_matches_the_in_process_engine() {
     }
     let stats = client.flush().unwrap();
     assert_eq!(
-        stats.writes, 59,
+        stats.writes,
+        default_writes(&states),
         "every streamed pair is applied once flush returns"
     );
     assert_eq!(stats.durable_seq, stats.applied_seq);
@@ -312,7 +327,7 @@ fn a_client_carries_on_across_a_daemon_restart() {
     assert_eq!(client.predict(&states[10].joints).unwrap().state, expected);
     assert_eq!(
         client.stats().unwrap().writes,
-        29,
+        default_writes(&states),
         "every acknowledged write survived"
     );
 }
