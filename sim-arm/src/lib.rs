@@ -64,6 +64,7 @@ pub mod table1;
 mod tasks;
 mod timing;
 mod trajectory;
+mod variation;
 
 pub use arm::{ArmModel, ArmToTomlError, InvalidArmError, JOINTS, Joint, LoadArmError};
 pub use csv::{
@@ -74,6 +75,7 @@ pub use perturb::{PerturbError, perturb_joints, perturbed_start};
 pub use pose::Pose;
 pub use tasks::{ParseTaskIdError, QUANTISATION_RANGE_DEG, TaskError, TaskId, TaskSpec};
 pub use trajectory::{Sample, Trajectory, joint_distance};
+pub use variation::Variation;
 
 /// The types and functions most users need, in one `use`.
 pub mod prelude {

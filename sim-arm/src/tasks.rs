@@ -17,6 +17,7 @@ use crate::kinematics::{IkError, IkOptions};
 use crate::pose::Pose;
 use crate::timing::{TimeLaw, TimedPath};
 use crate::trajectory::{Sample, Trajectory, joint_distance};
+use crate::variation::Variation;
 
 /// The memory's default quantisation range: every joint of a generated task stays within
 /// ±this many degrees.
@@ -177,6 +178,8 @@ pub struct TaskSpec {
     /// at least this far (Euclidean, degrees) since the last kept sample; the first and the
     /// final sample are always kept. 0 keeps every clock sample.
     pub min_step_deg: f64,
+    /// Human-like variation of start, speed and shape (`None`: the task as planned).
+    pub variation: Option<Variation>,
 }
 
 impl TaskSpec {
@@ -197,6 +200,7 @@ impl TaskSpec {
             noise_sigma_deg: Self::DEFAULT_NOISE_SIGMA_DEG,
             rate_hz: Self::DEFAULT_RATE_HZ,
             min_step_deg: Self::DEFAULT_MIN_STEP_DEG,
+            variation: None,
         }
     }
 
@@ -234,6 +238,34 @@ impl TaskSpec {
         }
     }
 
+    /// With this human-like variation (see [`Variation`]).
+    pub fn with_variation(self, variation: Variation) -> Self {
+        Self {
+            variation: Some(variation),
+            ..self
+        }
+    }
+
+    /// `n` demonstrations of the task, as a person gives them: demonstration k (from 0) has
+    /// `seq_id + k`, recording seed `seed + k` (its own jitter and noise) and its own
+    /// variation of start, speed and shape — this spec's [`Variation`] (or the default one
+    /// with seed 0) with a seed derived from its seed and k.
+    pub fn generate_demos(&self, arm: &ArmModel, n: u32) -> Result<Vec<Trajectory>, TaskError> {
+        let base = self.variation.unwrap_or_else(|| Variation::new(0));
+        (0..n)
+            .map(|k| {
+                let variation = Variation {
+                    seed: mix(base.seed, u64::from(k)),
+                    ..base
+                };
+                self.with_seq_id(self.seq_id.wrapping_add(k))
+                    .with_seed(self.seed.wrapping_add(u64::from(k)))
+                    .with_variation(variation)
+                    .generate(arm)
+            })
+            .collect()
+    }
+
     /// Plans the task on `arm` and records it.
     pub fn generate(&self, arm: &ArmModel) -> Result<Trajectory, TaskError> {
         let [min_hz, max_hz] = self.rate_hz;
@@ -250,10 +282,22 @@ impl TaskSpec {
                 min_step_deg: self.min_step_deg,
             });
         }
-        let plan = plan_task(arm, self.task)?;
+        if let Some(v) = &self.variation
+            && !v.is_valid()
+        {
+            return Err(TaskError::InvalidVariation { variation: *v });
+        }
+        let mut plan = plan_task(arm, self.task)?;
+        if let Some(v) = &self.variation {
+            v.deform(arm, &mut plan.nodes);
+            plan.law.cruise_deg_s *= v.speed_factor();
+        }
         let timed = TimedPath::new(arm, &plan.nodes, &plan.corners, &plan.law);
         check_range(self.task, timed.nodes())?;
-        record(arm, &timed, self)
+        match &self.variation {
+            Some(v) => record(arm, &timed, self, v.time_warp(timed.duration_s())),
+            None => record(arm, &timed, self, |t| t),
+        }
     }
 }
 
@@ -285,6 +329,12 @@ pub enum TaskError {
     InvalidMinStep {
         /// The value given.
         min_step_deg: f64,
+    },
+    /// A variation amount is negative, not finite or beyond its range.
+    #[error("invalid variation {variation:?}")]
+    InvalidVariation {
+        /// The variation given.
+        variation: Variation,
     },
     /// The arm cannot follow the task's path (out of reach or blocked by a joint limit).
     #[error("task {task}: {step}")]
@@ -665,6 +715,15 @@ fn check_range(task: TaskId, nodes: &[[f64; JOINTS]]) -> Result<(), TaskError> {
     Ok(())
 }
 
+/// A seed for item `k` of a family seeded by `seed` (SplitMix64's finaliser), so that
+/// neighbouring seeds give unrelated variations.
+fn mix(seed: u64, k: u64) -> u64 {
+    let mut z = seed ^ k.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// A standard normal variate (Box–Muller).
 fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
     let u1 = 1.0 - rng.random::<f64>(); // (0, 1], so the log is finite
@@ -673,8 +732,14 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 /// Samples the timed path on the recorder's jittered clock, adds sensor noise and applies the
-/// dead-band (see `TaskId`, "Timing").
-fn record(arm: &ArmModel, path: &TimedPath, spec: &TaskSpec) -> Result<Trajectory, TaskError> {
+/// dead-band (see `TaskId`, "Timing"). `warp` maps clock time to path time (a variation's
+/// speed profile; the identity otherwise).
+fn record(
+    arm: &ArmModel,
+    path: &TimedPath,
+    spec: &TaskSpec,
+    warp: impl Fn(f64) -> f64,
+) -> Result<Trajectory, TaskError> {
     let [min_hz, max_hz] = spec.rate_hz;
     let (dt_min, dt_max) = (1.0 / max_hz, 1.0 / min_hz);
     let mut timing = ChaCha8Rng::seed_from_u64(spec.seed);
@@ -687,7 +752,7 @@ fn record(arm: &ArmModel, path: &TimedPath, spec: &TaskSpec) -> Result<Trajector
     let mut t = 0.0;
     loop {
         let last_tick = t >= total;
-        let mut q = path.joints_at(t);
+        let mut q = path.joints_at(warp(t));
         if spec.noise_sigma_deg > 0.0 {
             for v in &mut q {
                 *v += spec.noise_sigma_deg * gaussian(&mut noise);

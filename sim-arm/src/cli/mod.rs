@@ -394,6 +394,7 @@ fn generate(arm: &ArmModel, spec: &TaskSpec) -> Result<Trajectory, Failure> {
                 | TaskError::InvalidRate { .. }
                 | TaskError::InvalidNoise { .. }
                 | TaskError::InvalidMinStep { .. }
+                | TaskError::InvalidVariation { .. }
         );
         let e = anyhow::Error::new(e).context(format!("recording task {}", spec.task));
         if input {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use clap::Args;
-use sim_arm::{TaskId, TaskSpec, write_csv_file};
+use sim_arm::{TaskId, TaskSpec, Trajectory, Variation, write_csv_file};
 
 use super::{ArmArg, Failure, generate, parse_non_negative};
 
@@ -27,30 +27,101 @@ pub(super) struct RecordArgs {
     /// Sequence id of the recording.
     #[arg(long, default_value_t = 1)]
     seq_id: u32,
-    /// Recording dead-band in degrees (0 keeps every clock sample).
-    #[arg(long, value_name = "D", default_value_t = TaskSpec::DEFAULT_MIN_STEP_DEG, value_parser = parse_non_negative, allow_negative_numbers = true)]
-    min_step_deg: f64,
+    /// Recording dead-band in degrees (0 keeps every clock sample) [default: 2 at the
+    /// paper's rate, 0 with --rate-hz: a controller logs every tick].
+    #[arg(long, value_name = "D", value_parser = parse_non_negative, allow_negative_numbers = true)]
+    min_step_deg: Option<f64>,
+    /// Sample at this fixed rate, like a controller's log [default: the paper's 6–10 Hz
+    /// with jitter].
+    #[arg(long, value_name = "HZ", value_parser = parse_rate)]
+    rate_hz: Option<f64>,
+    /// Record this many demonstrations, each its own seq_id (from --seq-id on), recording
+    /// seed (from --seed on) and human-like variation of start, speed and shape.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    demos: u32,
+    /// Seed of the human-like variation (implied, seed 0, by --demos N > 1).
+    #[arg(long, value_name = "SEED")]
+    variation: Option<u64>,
+}
+
+/// A sampling rate: finite, positive, at most 100 kHz.
+pub(super) fn parse_rate(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && v > 0.0 && v <= 100_000.0 {
+        Ok(v)
+    } else {
+        Err(format!("{s} is not a rate in (0, 100000] Hz"))
+    }
+}
+
+/// The recording spec of `task` with a rate and a variation as `record` takes them: the
+/// paper's jittered 6–10 Hz and 2° dead-band by default, a fixed rate and no dead-band with
+/// `rate_hz`.
+pub(super) fn recording_spec(
+    task: TaskId,
+    seed: u64,
+    rate_hz: Option<f64>,
+    min_step_deg: Option<f64>,
+) -> TaskSpec {
+    let mut spec = TaskSpec::new(task).with_seed(seed);
+    if let Some(hz) = rate_hz {
+        spec = spec.with_rate_hz(hz, hz).with_min_step_deg(0.0);
+    }
+    if let Some(d) = min_step_deg {
+        spec = spec.with_min_step_deg(d);
+    }
+    spec
 }
 
 pub(super) fn record(a: &RecordArgs) -> Result<(), Failure> {
     let arm = a.arm.load()?;
-    let spec = TaskSpec::new(a.task)
+    let mut spec = recording_spec(a.task, a.seed, a.rate_hz, a.min_step_deg)
         .with_seq_id(a.seq_id)
-        .with_seed(a.seed)
-        .with_noise_sigma_deg(a.noise_deg)
-        .with_min_step_deg(a.min_step_deg);
-    let t = generate(&arm, &spec)?;
-    write_csv_file(&a.csv, std::slice::from_ref(&t))
+        .with_noise_sigma_deg(a.noise_deg);
+    if let Some(v) = a.variation {
+        spec = spec.with_variation(Variation::new(v));
+    }
+    let demos = if a.demos == 1 {
+        vec![generate(&arm, &spec)?]
+    } else {
+        spec.generate_demos(&arm, a.demos)
+            .map_err(|e| anyhow::Error::new(e).context(format!("recording task {}", a.task)))
+            .map_err(Failure::Runtime)?
+    };
+    write_csv_file(&a.csv, &demos)
         .with_context(|| format!("writing {}", a.csv.display()))
         .map_err(Failure::Runtime)?;
-    let duration = t.samples.last().map_or(0.0, |s| s.t_s);
-    eprintln!(
-        "sim-arm: task {} ({}): {} samples over {duration:.2} s, seq_id {} -> {}",
-        a.task,
-        a.task.description(),
-        t.samples.len(),
-        t.seq_id,
-        a.csv.display()
-    );
+    let duration = |t: &Trajectory| t.samples.last().map_or(0.0, |s| s.t_s);
+    if let [t] = demos.as_slice() {
+        eprintln!(
+            "sim-arm: task {} ({}): {} samples over {:.2} s, seq_id {} -> {}",
+            a.task,
+            a.task.description(),
+            t.samples.len(),
+            duration(t),
+            t.seq_id,
+            a.csv.display()
+        );
+    } else {
+        let lens: Vec<usize> = demos.iter().map(|t| t.samples.len()).collect();
+        let secs: Vec<f64> = demos.iter().map(duration).collect();
+        eprintln!(
+            "sim-arm: task {} ({}): {} demonstrations, seq_id {}..={}, {}–{} samples over \
+             {:.2}–{:.2} s -> {}",
+            a.task,
+            a.task.description(),
+            demos.len(),
+            demos.first().map_or(0, |t| t.seq_id),
+            demos.last().map_or(0, |t| t.seq_id),
+            lens.iter().min().unwrap_or(&0),
+            lens.iter().max().unwrap_or(&0),
+            secs.iter().copied().fold(f64::INFINITY, f64::min),
+            secs.iter().copied().fold(0.0, f64::max),
+            a.csv.display()
+        );
+    }
     Ok(())
 }
