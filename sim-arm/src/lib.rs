@@ -20,7 +20,9 @@
 //! follows it in closed loop, counting the paper's errors and measuring Table I's
 //! diagnostics and the tracking error, through a [`eval::Backend`] trait so that the same
 //! code runs in process or against a running `sdmd` ([`daemon`]); [`table1`] computes the paper's Table I beside
-//! its published figures; [`plot`] draws a run as PNG. The `sim-arm` binary puts all of it on
+//! its published figures; [`generalise`] scores memories of several human-like
+//! demonstrations ([`Variation`]) against held-out ones by [`dtw`], beside
+//! nearest-demonstration replay and the time-aligned mean; [`plot`] draws a run as PNG. The `sim-arm` binary puts all of it on
 //! the command line (`sim-arm --help`).
 //!
 //! Units everywhere: joints in degrees, positions in metres, orientations as roll/pitch/yaw in
@@ -55,7 +57,9 @@
 mod arm;
 mod csv;
 pub mod daemon;
+pub mod dtw;
 pub mod eval;
+pub mod generalise;
 mod kinematics;
 mod perturb;
 pub mod plot;

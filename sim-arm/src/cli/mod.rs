@@ -41,6 +41,7 @@ struct Cli {
 
 mod demo;
 mod fk;
+mod generalise;
 mod learn;
 mod record;
 mod run;
@@ -61,6 +62,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// The paper's Table I: tasks A–C × modes × radii 10 and 30, ours beside the paper's.
     Table1(table1::Table1Args),
+    /// Leave-one-out over several human-like demonstrations per task: every mode beside
+    /// nearest-demonstration replay and the time-aligned mean (in this process).
+    Generalise(generalise::GeneraliseArgs),
 }
 
 #[derive(Debug, Args)]
@@ -362,6 +366,7 @@ pub(crate) fn main() -> ExitCode {
         Command::Learn(a) => learn::learn(&a),
         Command::Demo(a) => demo::demo(&a),
         Command::Table1(a) => table1::table1(&a),
+        Command::Generalise(a) => generalise::generalise(&a),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,174 @@
+//! Comparing two joint paths whatever their speed: resampling by arc length and dynamic time
+//! warping (DTW), the score of `sim-arm generalise`.
+//!
+//! Two demonstrations of one task differ in speed and sampling rate; comparing them sample by
+//! sample would score the timing, not the path. So both paths are first resampled to the same
+//! number of points evenly spaced along their joint-space arc length ([`resample_by_arc`]),
+//! then aligned by DTW with the Euclidean joint distance ([`dtw`]); the score is the aligned
+//! cost per point ([`dtw_per_point`]), in degrees.
+
+use crate::arm::JOINTS;
+use crate::trajectory::joint_distance;
+
+/// The points the generalisation benchmark resamples every path to.
+pub const RESAMPLE_POINTS: usize = 100;
+
+/// `n` points evenly spaced along the polyline `path` by joint-space arc length, the first
+/// and the last point of `path` included. A path of one point (or of zero length) gives `n`
+/// copies of its first point; an empty path or `n` = 0 gives nothing.
+pub fn resample_by_arc(path: &[[f64; JOINTS]], n: usize) -> Vec<[f64; JOINTS]> {
+    let Some(first) = path.first() else {
+        return Vec::new();
+    };
+    if n == 0 {
+        return Vec::new();
+    }
+    let mut arc = Vec::with_capacity(path.len());
+    let mut acc = 0.0;
+    arc.push(0.0);
+    for w in path.windows(2) {
+        acc += joint_distance(&w[0], &w[1]);
+        arc.push(acc);
+    }
+    let total = acc;
+    if total <= 0.0 || n == 1 {
+        return vec![*first; n];
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut k = 0;
+    for m in 0..n {
+        let at = total * m as f64 / (n - 1) as f64;
+        while k + 2 < arc.len() && arc[k + 1] < at {
+            k += 1;
+        }
+        let (s0, s1) = (arc[k], arc[(k + 1).min(arc.len() - 1)]);
+        let (a, b) = (&path[k], &path[(k + 1).min(path.len() - 1)]);
+        let f = if s1 > s0 {
+            ((at - s0) / (s1 - s0)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        out.push(std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f));
+    }
+    out
+}
+
+/// The dynamic time warping cost of aligning `a` with `b`: the least sum of Euclidean joint
+/// distances over monotone alignments that match first with first and last with last (each
+/// step advances in `a`, in `b`, or in both). `None` when either path is empty.
+pub fn dtw(a: &[[f64; JOINTS]], b: &[[f64; JOINTS]]) -> Option<f64> {
+    if a.is_empty() || b.is_empty() {
+        return None;
+    }
+    let m = b.len();
+    let mut prev = vec![f64::INFINITY; m];
+    let mut cur = vec![f64::INFINITY; m];
+    for (i, p) in a.iter().enumerate() {
+        for (j, q) in b.iter().enumerate() {
+            let d = joint_distance(p, q);
+            let best = if i == 0 && j == 0 {
+                0.0
+            } else {
+                let up = if i > 0 { prev[j] } else { f64::INFINITY };
+                let left = if j > 0 { cur[j - 1] } else { f64::INFINITY };
+                let diag = if i > 0 && j > 0 {
+                    prev[j - 1]
+                } else {
+                    f64::INFINITY
+                };
+                up.min(left).min(diag)
+            };
+            cur[j] = best + d;
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    Some(prev[m - 1])
+}
+
+/// The score of a path against a reference: both resampled to [`RESAMPLE_POINTS`] points by
+/// arc length, the DTW cost divided by that number — the mean distance, in degrees, of a
+/// point of one path to the point of the other it is aligned with. 0 for the same path at
+/// any speed or sampling rate. `None` when either path is empty.
+pub fn dtw_per_point(path: &[[f64; JOINTS]], reference: &[[f64; JOINTS]]) -> Option<f64> {
+    let a = resample_by_arc(path, RESAMPLE_POINTS);
+    let b = resample_by_arc(reference, RESAMPLE_POINTS);
+    dtw(&a, &b).map(|c| c / RESAMPLE_POINTS as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(x: f64) -> [f64; JOINTS] {
+        [x, 0.0, 0.0, 0.0, 0.0, 0.0]
+    }
+
+    #[test]
+    fn resampling_spaces_points_evenly_along_the_path() {
+        // An L: 3 along j1, then 1 along j2; 5 points are 1 apart.
+        let l = [p(0.0), p(3.0), [3.0, 1.0, 0.0, 0.0, 0.0, 0.0]];
+        let r = resample_by_arc(&l, 5);
+        assert_eq!(r.len(), 5);
+        let expect = [
+            p(0.0),
+            p(1.0),
+            p(2.0),
+            p(3.0),
+            [3.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+        ];
+        for (got, want) in r.iter().zip(&expect) {
+            assert!(joint_distance(got, want) < 1e-12, "{got:?} vs {want:?}");
+        }
+    }
+
+    #[test]
+    fn resampling_ignores_how_densely_a_path_was_sampled() {
+        let sparse = [p(0.0), p(10.0)];
+        let dense: Vec<_> = (0..=1000).map(|k| p(f64::from(k) * 0.01)).collect();
+        let a = resample_by_arc(&sparse, 11);
+        let b = resample_by_arc(&dense, 11);
+        for (x, y) in a.iter().zip(&b) {
+            assert!(joint_distance(x, y) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn degenerate_paths_resample_to_copies_or_nothing() {
+        assert!(resample_by_arc(&[], 5).is_empty());
+        assert!(resample_by_arc(&[p(1.0)], 0).is_empty());
+        assert_eq!(resample_by_arc(&[p(1.0), p(1.0)], 3), vec![p(1.0); 3]);
+    }
+
+    #[test]
+    fn dtw_of_known_small_cases() {
+        // The same path: 0.
+        let a = [p(0.0), p(1.0), p(2.0)];
+        assert_eq!(dtw(&a, &a), Some(0.0));
+        // A repeated point is absorbed by the warp: 0.
+        let b = [p(0.0), p(1.0), p(1.0), p(2.0)];
+        assert_eq!(dtw(&a, &b), Some(0.0));
+        // Offset by one: the warp matches 1↔1 and 2↔2, leaving the ends: 1 + 0 + 0 + 1.
+        let c = [p(1.0), p(2.0), p(3.0)];
+        assert_eq!(dtw(&a, &c), Some(1.0 + 0.0 + 0.0 + 1.0));
+        // Worked by hand: a = 0,1,2 vs d = 0,2: 0↔0, 1↔2 (or 1↔0), 2↔2: cost 1.
+        let d = [p(0.0), p(2.0)];
+        assert_eq!(dtw(&a, &d), Some(1.0));
+        assert_eq!(dtw(&a, &[]), None);
+    }
+
+    #[test]
+    fn dtw_is_symmetric() {
+        let a = [p(0.0), p(0.5), p(3.0), p(4.0)];
+        let b = [p(0.2), p(2.0), p(4.5)];
+        assert_eq!(dtw(&a, &b), dtw(&b, &a));
+    }
+
+    #[test]
+    fn the_score_is_the_offset_of_a_parallel_path() {
+        let a: Vec<_> = (0..50).map(|k| p(f64::from(k))).collect();
+        let b: Vec<_> = a.iter().map(|q| [q[0], 2.0, 0.0, 0.0, 0.0, 0.0]).collect();
+        let s = dtw_per_point(&a, &b).unwrap();
+        assert!((s - 2.0).abs() < 1e-9, "{s}");
+        assert!(dtw_per_point(&a, &a).unwrap() < 1e-12);
+    }
+}

@@ -1,0 +1,478 @@
+//! The generalisation benchmark of DESIGN §8: does a memory that learnt several
+//! demonstrations of a task follow a new one, started where none of them started?
+//!
+//! # Protocol
+//!
+//! Per task, `N` human-like demonstrations ([`TaskSpec::generate_demos`]: own seq_ids,
+//! starts a few degrees apart, different speeds, small shape variations, one recording
+//! rate). Leave-one-out: for each held-out demonstration h, a fresh memory learns the other
+//! N − 1 and the arm is put at h's first sample, a start none of them had. The memory is
+//! followed in closed loop, judged against h ([`crate::eval::evaluate`]: errors, skips, jumps,
+//! "end reached" = h's last sample reached without a skip or a jump), and its followed path
+//! is scored against h by [`dtw_per_point`] (both resampled to 100 points by arc length,
+//! DTW cost per point, degrees) and by the final error (joint distance of the last followed
+//! state to h's last sample, degrees).
+//!
+//! Two baselines are computed in the same run on the same N − 1 demonstrations:
+//! - **nearest-demonstration replay**: the demonstration whose first sample is nearest to
+//!   h's start, replayed as it was recorded — what a memory that only recalls does;
+//! - **time-aligned mean**: every demonstration resampled to 100 points evenly in time
+//!   (its own duration; sample index where the time is unknown), averaged point by point.
+
+use std::fmt::Write as _;
+
+use anyhow::Context as _;
+use sdm_service::engine::Mode;
+use serde::Serialize;
+
+use crate::arm::{ArmModel, JOINTS};
+use crate::dtw::{RESAMPLE_POINTS, dtw_per_point};
+use crate::eval::{Backend, BackendFactory, MemorySpec, RunOptions, evaluate, learn};
+use crate::tasks::{TaskId, TaskSpec};
+use crate::trajectory::{Trajectory, joint_distance};
+
+/// What to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneralisePlan {
+    /// The tasks.
+    pub tasks: Vec<TaskId>,
+    /// The memory modes (each followed from every held-out start).
+    pub modes: Vec<Mode>,
+    /// Demonstrations per task, at least 2.
+    pub demos: u32,
+    /// How the demonstrations are recorded (task, seq_id and mode are set per run): rate,
+    /// noise, dead-band, variation.
+    pub recording: TaskSpec,
+    /// The memory of every run (its mode is replaced by each of `modes`).
+    pub memory: MemorySpec,
+}
+
+/// How a result was produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// A memory of this mode, followed in closed loop.
+    Memory(Mode),
+    /// Replaying the demonstration whose start is nearest to the held-out start.
+    NearestReplay,
+    /// The time-aligned mean of the demonstrations.
+    TimeAlignedMean,
+}
+
+impl Method {
+    /// The name printed in tables.
+    pub fn label(&self) -> String {
+        match self {
+            Method::Memory(m) => m.as_str().to_owned(),
+            Method::NearestReplay => "nearest replay".to_owned(),
+            Method::TimeAlignedMean => "time-aligned mean".to_owned(),
+        }
+    }
+}
+
+/// One held-out demonstration followed (or reproduced) by one method.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GeneraliseRun {
+    /// The task.
+    pub task: TaskId,
+    /// How.
+    pub method: Method,
+    /// The held-out demonstration's seq_id.
+    pub held_out: u32,
+    /// DTW per point against the held-out demonstration, degrees.
+    pub dtw_deg: f64,
+    /// Joint distance of the last state to the held-out demonstration's last sample, degrees.
+    pub final_err_deg: f64,
+    /// Closed loop only: the held-out end reached without a skip or a jump.
+    pub reached_end: Option<bool>,
+    /// Closed loop only: predictions flagged as jumps.
+    pub jumps: Option<u32>,
+    /// Closed loop only: demonstrated samples skipped.
+    pub skipped: Option<u32>,
+    /// Closed loop only: errors (stuck or backwards, skips, jumps).
+    pub errors: Option<u32>,
+}
+
+/// Runs the benchmark with memories from `factory`; `progress(done, total)` after each
+/// held-out demonstration of each task.
+pub fn run_generalise<F: BackendFactory>(
+    factory: &mut F,
+    arm: &ArmModel,
+    plan: &GeneralisePlan,
+    mut progress: impl FnMut(usize, usize),
+) -> anyhow::Result<Vec<GeneraliseRun>> {
+    anyhow::ensure!(
+        plan.demos >= 2,
+        "leave-one-out needs at least 2 demonstrations, got {}",
+        plan.demos
+    );
+    let total = plan.tasks.len() * plan.demos as usize;
+    let mut done = 0;
+    let mut runs = Vec::new();
+    for &task in &plan.tasks {
+        let demos = TaskSpec {
+            task,
+            ..plan.recording
+        }
+        .with_seq_id(1)
+        .generate_demos(arm, plan.demos)
+        .with_context(|| format!("recording task {task}"))?;
+        for (h, held) in demos.iter().enumerate() {
+            let train: Vec<&Trajectory> = demos
+                .iter()
+                .enumerate()
+                .filter(|&(k, _)| k != h)
+                .map(|(_, d)| d)
+                .collect();
+            let Some(start) = held.samples.first().map(|s| s.joints_deg) else {
+                continue;
+            };
+            for &mode in &plan.modes {
+                let spec = MemorySpec {
+                    mode,
+                    ..plan.memory
+                };
+                let name = format!("gen-{task}-{}-{}", mode.as_str(), held.seq_id);
+                let mut backend = factory
+                    .create(&name, &spec)
+                    .with_context(|| format!("creating memory {name}"))?;
+                for d in &train {
+                    learn(&mut backend, d)
+                        .with_context(|| format!("learning seq_id {}", d.seq_id))?;
+                }
+                backend.begin_run();
+                let report = evaluate(arm, held, start, &RunOptions::for_demo(held), |q| {
+                    backend.predict(q)
+                })
+                .with_context(|| format!("following task {task} from seq_id {}", held.seq_id))?;
+                runs.push(GeneraliseRun {
+                    task,
+                    method: Method::Memory(mode),
+                    held_out: held.seq_id,
+                    dtw_deg: score(&report.followed, held),
+                    final_err_deg: final_error(&report.followed, held),
+                    reached_end: Some(report.reached_end),
+                    jumps: Some(report.jumps),
+                    skipped: Some(report.skipped),
+                    errors: Some(report.errors),
+                });
+            }
+            let nearest = nearest_start(&train, &start);
+            let baselines = [
+                (
+                    Method::NearestReplay,
+                    nearest.map(joints_of).unwrap_or_default(),
+                ),
+                (Method::TimeAlignedMean, time_aligned_mean(&train)),
+            ];
+            for (method, path) in baselines {
+                runs.push(GeneraliseRun {
+                    task,
+                    method,
+                    held_out: held.seq_id,
+                    dtw_deg: score(&path, held),
+                    final_err_deg: final_error(&path, held),
+                    reached_end: None,
+                    jumps: None,
+                    skipped: None,
+                    errors: None,
+                });
+            }
+            done += 1;
+            progress(done, total);
+        }
+    }
+    Ok(runs)
+}
+
+fn joints_of(t: &Trajectory) -> Vec<[f64; JOINTS]> {
+    t.samples.iter().map(|s| s.joints_deg).collect()
+}
+
+fn score(path: &[[f64; JOINTS]], reference: &Trajectory) -> f64 {
+    dtw_per_point(path, &joints_of(reference)).unwrap_or(f64::NAN)
+}
+
+fn final_error(path: &[[f64; JOINTS]], reference: &Trajectory) -> f64 {
+    match (path.last(), reference.samples.last()) {
+        (Some(a), Some(b)) => joint_distance(a, &b.joints_deg),
+        _ => f64::NAN,
+    }
+}
+
+/// The demonstration whose first sample is nearest to `start` (the first on a tie).
+fn nearest_start<'a>(demos: &[&'a Trajectory], start: &[f64; JOINTS]) -> Option<&'a Trajectory> {
+    let d = |t: &Trajectory| {
+        t.samples
+            .first()
+            .map_or(f64::INFINITY, |s| joint_distance(&s.joints_deg, start))
+    };
+    let mut best: Option<(&Trajectory, f64)> = None;
+    for &t in demos {
+        let dt = d(t);
+        if best.is_none_or(|(_, b)| dt < b) {
+            best = Some((t, dt));
+        }
+    }
+    best.map(|(t, _)| t)
+}
+
+/// The demonstrations resampled to [`RESAMPLE_POINTS`] points evenly in time and averaged
+/// point by point. Time is the samples' `t_s` where every one is known, else the index.
+pub fn time_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
+    let mut sum = vec![[0.0; JOINTS]; RESAMPLE_POINTS];
+    let mut n = 0.0;
+    for d in demos {
+        let s = &d.samples;
+        if s.is_empty() {
+            continue;
+        }
+        let timed = s.iter().all(|x| x.t_s.is_finite());
+        let time = |k: usize| if timed { s[k].t_s } else { k as f64 };
+        let (t0, t1) = (time(0), time(s.len() - 1));
+        let mut k = 0;
+        for (m, acc) in sum.iter_mut().enumerate() {
+            let at = t0 + (t1 - t0) * m as f64 / (RESAMPLE_POINTS - 1) as f64;
+            while k + 2 < s.len() && time(k + 1) < at {
+                k += 1;
+            }
+            let k1 = (k + 1).min(s.len() - 1);
+            let (ta, tb) = (time(k), time(k1));
+            let f = if tb > ta {
+                ((at - ta) / (tb - ta)).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let (a, b) = (&s[k].joints_deg, &s[k1].joints_deg);
+            for j in 0..JOINTS {
+                acc[j] += a[j] + (b[j] - a[j]) * f;
+            }
+        }
+        n += 1.0;
+    }
+    if n == 0.0 {
+        return Vec::new();
+    }
+    sum.into_iter().map(|q| q.map(|v| v / n)).collect()
+}
+
+/// The summary of one task (or "all") and method over its held-out runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GeneraliseSummary {
+    /// The task, or `None` for all tasks together.
+    pub task: Option<TaskId>,
+    /// How.
+    pub method: Method,
+    /// Held-out demonstrations.
+    pub runs: usize,
+    /// Mean DTW per point, degrees.
+    pub dtw_mean_deg: f64,
+    /// Largest DTW per point, degrees.
+    pub dtw_max_deg: f64,
+    /// Mean final error, degrees.
+    pub final_mean_deg: f64,
+    /// Largest final error, degrees.
+    pub final_max_deg: f64,
+    /// Closed loop: runs that reached the end without a skip or a jump.
+    pub reached: Option<usize>,
+    /// Closed loop: jumps over all runs.
+    pub jumps: Option<u32>,
+    /// Closed loop: skipped samples over all runs.
+    pub skipped: Option<u32>,
+    /// Closed loop: errors over all runs.
+    pub errors: Option<u32>,
+}
+
+/// One summary per task and method in the order met, then one per method over all tasks
+/// (when there is more than one task).
+pub fn summarise(runs: &[GeneraliseRun]) -> Vec<GeneraliseSummary> {
+    let mut tasks: Vec<TaskId> = Vec::new();
+    let mut methods: Vec<Method> = Vec::new();
+    for r in runs {
+        if !tasks.contains(&r.task) {
+            tasks.push(r.task);
+        }
+        if !methods.contains(&r.method) {
+            methods.push(r.method);
+        }
+    }
+    let mut out = Vec::new();
+    let mut groups: Vec<Option<TaskId>> = tasks.iter().copied().map(Some).collect();
+    if tasks.len() > 1 {
+        groups.push(None);
+    }
+    for task in groups {
+        for &method in &methods {
+            let g: Vec<&GeneraliseRun> = runs
+                .iter()
+                .filter(|r| r.method == method && task.is_none_or(|t| r.task == t))
+                .collect();
+            if g.is_empty() {
+                continue;
+            }
+            let n = g.len() as f64;
+            let sum_opt = |f: fn(&GeneraliseRun) -> Option<u32>| -> Option<u32> {
+                g.iter().map(|r| f(r)).sum::<Option<u32>>()
+            };
+            out.push(GeneraliseSummary {
+                task,
+                method,
+                runs: g.len(),
+                dtw_mean_deg: g.iter().map(|r| r.dtw_deg).sum::<f64>() / n,
+                dtw_max_deg: g.iter().map(|r| r.dtw_deg).fold(0.0, f64::max),
+                final_mean_deg: g.iter().map(|r| r.final_err_deg).sum::<f64>() / n,
+                final_max_deg: g.iter().map(|r| r.final_err_deg).fold(0.0, f64::max),
+                reached: g
+                    .iter()
+                    .map(|r| r.reached_end.map(usize::from))
+                    .sum::<Option<usize>>(),
+                jumps: sum_opt(|r| r.jumps),
+                skipped: sum_opt(|r| r.skipped),
+                errors: sum_opt(|r| r.errors),
+            });
+        }
+    }
+    out
+}
+
+fn task_label(t: Option<TaskId>) -> String {
+    t.map_or_else(|| "all".to_owned(), |t| t.to_string())
+}
+
+fn opt<T: ToString>(v: Option<T>) -> String {
+    v.map_or_else(|| "–".to_owned(), |v| v.to_string())
+}
+
+/// The summaries as a Markdown table.
+pub fn render_markdown(rows: &[GeneraliseSummary]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "| task | method | runs | DTW per point mean / max (deg) | final error mean / max (deg) | end reached | jumps | skipped | errors |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        let reached = r
+            .reached
+            .map_or_else(|| "–".to_owned(), |k| format!("{k}/{}", r.runs));
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {:.2} / {:.2} | {:.2} / {:.2} | {reached} | {} | {} | {} |",
+            task_label(r.task),
+            r.method.label(),
+            r.runs,
+            r.dtw_mean_deg,
+            r.dtw_max_deg,
+            r.final_mean_deg,
+            r.final_max_deg,
+            opt(r.jumps),
+            opt(r.skipped),
+            opt(r.errors),
+        );
+    }
+    out
+}
+
+/// The summaries as CSV (empty fields where a column does not apply).
+pub fn render_csv(rows: &[GeneraliseSummary]) -> String {
+    let mut out = String::from(
+        "task,method,runs,dtw_mean_deg,dtw_max_deg,final_mean_deg,final_max_deg,reached,jumps,skipped,errors\n",
+    );
+    let e = |v: Option<String>| v.unwrap_or_default();
+    for r in rows {
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            task_label(r.task),
+            r.method.label(),
+            r.runs,
+            r.dtw_mean_deg,
+            r.dtw_max_deg,
+            r.final_mean_deg,
+            r.final_max_deg,
+            e(r.reached.map(|v| v.to_string())),
+            e(r.jumps.map(|v| v.to_string())),
+            e(r.skipped.map(|v| v.to_string())),
+            e(r.errors.map(|v| v.to_string())),
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::InProcessFactory;
+    use crate::trajectory::Sample;
+
+    fn traj(seq_id: u32, points: &[(f64, f64)]) -> Trajectory {
+        let arm = ArmModel::pa10_6c();
+        Trajectory {
+            seq_id,
+            samples: points
+                .iter()
+                .enumerate()
+                .map(|(i, &(t, x))| {
+                    Sample::from_joints(&arm, seq_id, i as u32, t, [x, 10.0, 90.0, 0.0, 40.0, 0.0])
+                        .unwrap()
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn the_time_aligned_mean_averages_at_equal_fractions_of_time() {
+        // One demonstration at constant speed, one that waits first: at half time the first
+        // is at 5, the second still at 0 → 2.5.
+        let a = traj(1, &[(0.0, 0.0), (1.0, 10.0)]);
+        let b = traj(2, &[(0.0, 0.0), (0.5, 0.0), (1.0, 10.0)]);
+        let m = time_aligned_mean(&[&a, &b]);
+        assert_eq!(m.len(), RESAMPLE_POINTS);
+        assert!((m[0][0]).abs() < 1e-12);
+        assert!((m[RESAMPLE_POINTS - 1][0] - 10.0).abs() < 1e-12);
+        let half = (RESAMPLE_POINTS - 1) as f64 / 2.0;
+        let k = half.floor() as usize;
+        let frac = k as f64 / (RESAMPLE_POINTS - 1) as f64;
+        let expect = (10.0 * frac + 0.0) / 2.0;
+        assert!((m[k][0] - expect).abs() < 1e-9, "{} vs {expect}", m[k][0]);
+    }
+
+    #[test]
+    fn the_nearest_start_is_chosen() {
+        let a = traj(1, &[(0.0, 0.0), (1.0, 10.0)]);
+        let b = traj(2, &[(0.0, 3.0), (1.0, 10.0)]);
+        let start = [2.5, 10.0, 90.0, 0.0, 40.0, 0.0];
+        assert_eq!(nearest_start(&[&a, &b], &start).map(|t| t.seq_id), Some(2));
+    }
+
+    #[test]
+    fn a_small_plan_scores_every_method_for_every_held_out_demonstration() {
+        let plan = GeneralisePlan {
+            tasks: vec![TaskId::C],
+            modes: vec![Mode::SumCode],
+            demos: 3,
+            recording: TaskSpec::new(TaskId::C),
+            memory: MemorySpec::new(Mode::SumCode, 10.0),
+        };
+        let mut calls = 0;
+        let runs = run_generalise(
+            &mut InProcessFactory,
+            &ArmModel::pa10_6c(),
+            &plan,
+            |_, _| {
+                calls += 1;
+            },
+        )
+        .unwrap();
+        assert_eq!(calls, 3);
+        assert_eq!(runs.len(), 3 * 3);
+        assert!(
+            runs.iter()
+                .all(|r| r.dtw_deg.is_finite() && r.dtw_deg >= 0.0)
+        );
+        let s = summarise(&runs);
+        assert_eq!(s.len(), 3);
+        assert!(render_markdown(&s).contains("| C | sum-code | 3 |"));
+        assert_eq!(render_csv(&s).lines().count(), 4);
+    }
+}
