@@ -1,13 +1,17 @@
-//! `sim-arm learn`: stream demonstrations into a daemon's memory.
+//! `sim-arm learn`: stream demonstrations into a daemon's memory, creating it when it does
+//! not exist; every row is checked before anything is streamed, and a refusal by the daemon
+//! fails the command.
 
 use anyhow::{Context as _, anyhow};
 use clap::Args;
-use sim_arm::daemon::DaemonBackend;
-use sim_arm::eval::Backend as _;
-use sim_arm::{TaskSpec, Trajectory, read_csv_file};
+use sdm_service::engine::{DEFAULT_FIELDS, FieldRange};
+use sim_arm::daemon::{DaemonBackend, DaemonError};
+use sim_arm::eval::{Backend as _, MemorySpec, sample_to_state};
+use sim_arm::{ArmModel, JOINTS, TaskSpec, Trajectory, read_csv_file};
 
 use super::{
-    ArmArg, DaemonArgs, DemoSource, Failure, daemon_failure, daemon_or_classify, generate,
+    ArmArg, DaemonArgs, DemoSource, Failure, MemoryArgs, daemon_failure, daemon_or_classify,
+    generate,
 };
 
 #[derive(Debug, Args)]
@@ -16,7 +20,8 @@ pub(super) struct LearnArgs {
     arm: ArmArg,
     #[command(flatten)]
     source: DemoSource,
-    /// With --from-csv: which sequence of the file (default: every sequence).
+    /// The sequence id to learn under (--from-csv: the sequence of the file to learn, kept
+    /// under its id) [default: a fresh one per sequence, printed].
     #[arg(long, value_name = "N")]
     seq_id: Option<u32>,
     /// With --task: seed of the recording.
@@ -28,42 +33,210 @@ pub(super) struct LearnArgs {
     /// Stream at the recording's own pace (its sample times) instead of as fast as possible.
     #[arg(long)]
     realtime: bool,
+    /// Settings of the memory when it does not exist yet (it is then created); a memory that
+    /// exists must have these settings.
+    #[command(flatten)]
+    memory_args: MemoryArgs,
     #[command(flatten)]
     daemon: DaemonArgs,
 }
 
+/// The demonstrations to learn, with a label each.
+fn demonstrations(arm: &ArmModel, a: &LearnArgs) -> Result<Vec<(String, Trajectory)>, Failure> {
+    if let Some(task) = a.source.task {
+        let spec = TaskSpec::new(task).with_seq_id(1).with_seed(a.seed);
+        return Ok(vec![(format!("task {task}"), generate(arm, &spec)?)]);
+    }
+    let path = a
+        .source
+        .from_csv
+        .as_deref()
+        .ok_or_else(|| Failure::Input(anyhow!("--task or --from-csv is required")))?;
+    let all = read_csv_file(path, arm)
+        .with_context(|| format!("reading {}", path.display()))
+        .map_err(Failure::Input)?;
+    let chosen: Vec<Trajectory> = all
+        .into_iter()
+        .filter(|t| a.seq_id.is_none_or(|id| t.seq_id == id))
+        .collect();
+    if chosen.is_empty() {
+        return Err(Failure::Input(anyhow!(
+            "{} holds no matching sequence",
+            path.display()
+        )));
+    }
+    Ok(chosen
+        .into_iter()
+        .map(|t| {
+            (
+                format!("{} (seq_id {} of the file)", path.display(), t.seq_id),
+                t,
+            )
+        })
+        .collect())
+}
+
+/// The field ranges of a daemon memory: the engine's defaults, with the memory's joint
+/// quantisation where it has one.
+fn field_ranges(settings: &sdm_client::MemorySettings) -> [FieldRange; 12] {
+    let mut fields = DEFAULT_FIELDS;
+    if let Some((min, max, resolution)) = settings.joint_range {
+        for f in fields.iter_mut().take(JOINTS) {
+            *f = FieldRange::new(min, max, resolution);
+        }
+    }
+    fields
+}
+
+const FIELD_NAMES: [&str; 12] = [
+    "j1", "j2", "j3", "j4", "j5", "j6", "x", "y", "z", "roll", "pitch", "yaw",
+];
+
+/// Every sample within the arm's joint limits and the memory's ranges, or why not.
+fn check_rows(
+    arm: &ArmModel,
+    fields: &[FieldRange; 12],
+    demos: &[(String, Trajectory)],
+) -> Result<(), Failure> {
+    for (label, d) in demos {
+        for s in &d.samples {
+            let at = || format!("{label}, i = {}", s.index);
+            for (j, (joint, &q)) in arm.joints().iter().zip(&s.joints_deg).enumerate() {
+                if !(joint.min_deg..=joint.max_deg).contains(&q) {
+                    return Err(Failure::Input(anyhow!(
+                        "{}: {} = {q} lies outside the joint limits of {} ([{}, {}] deg); \
+                         nothing was streamed",
+                        at(),
+                        FIELD_NAMES[j],
+                        arm.name(),
+                        joint.min_deg,
+                        joint.max_deg
+                    )));
+                }
+            }
+            let values = sample_to_state(s).values();
+            for ((name, f), v) in FIELD_NAMES.iter().zip(fields).zip(values) {
+                if !(f.min..=f.max).contains(&v) {
+                    return Err(Failure::Input(anyhow!(
+                        "{}: {name} = {v} lies outside the memory's range [{}, {}]; nothing \
+                         was streamed",
+                        at(),
+                        f.min,
+                        f.max
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Refuses to learn into an existing memory whose settings differ from those given.
+fn check_settings(
+    name: &str,
+    have: &sdm_client::MemorySettings,
+    given: &[&str],
+    spec: &MemorySpec,
+) -> Result<(), Failure> {
+    let want = sim_arm::daemon::settings(spec).map_err(daemon_failure)?;
+    let mut differ = Vec::new();
+    let show = |v: Option<String>| v.unwrap_or_else(|| "the default".to_owned());
+    if given.contains(&"--mode") && have.mode != want.mode {
+        differ.push(format!(
+            "mode {} (asked {})",
+            show(have.mode.map(|m| format!("{m:?}"))),
+            show(want.mode.map(|m| format!("{m:?}")))
+        ));
+    }
+    if given.contains(&"--radius") && have.radius != want.radius {
+        differ.push(format!(
+            "radius {} (asked {})",
+            show(have.radius.map(|r| r.to_string())),
+            show(want.radius.map(|r| r.to_string()))
+        ));
+    }
+    if given.contains(&"--memory-seed") && have.seed != want.seed {
+        differ.push(format!("seed {} (asked {})", have.seed, want.seed));
+    }
+    if differ.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure::Input(anyhow!(
+            "memory {name} exists with other settings: {}; drop it (sdmctl) or learn into \
+             another memory",
+            differ.join(", ")
+        )))
+    }
+}
+
+/// A sequence id no other demonstration of the memory uses.
+///
+/// The client library has no call for it yet (the lead adds `Client::fresh_seq_id`); until
+/// then an id is drawn from the clock and the process id into `[2^20, 2^31)`, far from the
+/// small ids people give by hand, so that two learns at once do not collide. Swap this one
+/// call when the client has its own.
+fn fresh_seq_id(_backend: &mut DaemonBackend, k: u32) -> u32 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let mut z = nanos ^ (u64::from(std::process::id()) << 32) ^ u64::from(k);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (1 << 20) + (z % ((1 << 31) - (1 << 20))) as u32
+}
+
 pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
     let arm = a.arm.load()?;
-    let demos: Vec<(String, Trajectory)> = if let Some(task) = a.source.task {
-        let spec = TaskSpec::new(task).with_seq_id(1).with_seed(a.seed);
-        vec![(format!("task {task}"), generate(&arm, &spec)?)]
-    } else {
-        let path = a
-            .source
-            .from_csv
-            .as_deref()
-            .ok_or_else(|| Failure::Input(anyhow!("--task or --from-csv is required")))?;
-        let all = read_csv_file(path, &arm)
-            .with_context(|| format!("reading {}", path.display()))
-            .map_err(Failure::Input)?;
-        let chosen: Vec<Trajectory> = all
-            .into_iter()
-            .filter(|t| a.seq_id.is_none_or(|id| t.seq_id == id))
-            .collect();
-        if chosen.is_empty() {
-            return Err(Failure::Input(anyhow!(
-                "{} holds no matching sequence",
-                path.display()
-            )));
-        }
-        chosen
-            .into_iter()
-            .map(|t| (format!("{} (seq_id {})", path.display(), t.seq_id), t))
-            .collect()
-    };
+    let mut demos = demonstrations(&arm, a)?;
     let domain = a.daemon.domain_or_default();
+    let given = a.memory_args.given();
+    let spec = a.memory_args.spec();
+    // Before anything talks to a daemon: every row within the arm's limits and the ranges
+    // of a memory with the engine's default quantisation (checked again against the
+    // memory's own ranges once it is known).
+    check_rows(&arm, &DEFAULT_FIELDS, &demos)?;
+
+    // The memory: created when missing, else checked against the settings given.
+    let mut control =
+        sdm_client::Control::connect_with(&domain, a.daemon.timeout(), sdm_client::Poll::Blocking)
+            .map_err(|e| daemon_failure(e.into()))?;
+    let exists = control
+        .list()
+        .map_err(|e| daemon_failure(e.into()))?
+        .contains(&a.memory);
+    if !exists {
+        let settings = sim_arm::daemon::settings(&spec).map_err(daemon_failure)?;
+        control
+            .create(&a.memory, &settings)
+            .map_err(|e| daemon_failure(e.into()))?;
+        eprintln!(
+            "sim-arm: created memory {} ({} r = {})",
+            a.memory,
+            spec.mode.as_str(),
+            spec.radius
+        );
+    }
     let mut backend =
         DaemonBackend::connect(&domain, &a.memory, a.daemon.timeout()).map_err(daemon_failure)?;
+    let settings = backend.client().settings().clone();
+    if exists {
+        check_settings(&a.memory, &settings, &given, &spec)?;
+    }
+    check_rows(&arm, &field_ranges(&settings), &demos)?;
+
+    // Sequence ids: the one given, or a fresh one per demonstration.
+    for (k, (label, demo)) in demos.iter_mut().enumerate() {
+        let id = a
+            .seq_id
+            .unwrap_or_else(|| fresh_seq_id(&mut backend, k as u32));
+        demo.seq_id = id;
+        for s in &mut demo.samples {
+            s.seq_id = id;
+        }
+        label.push_str(&format!(" as seq_id {id}"));
+    }
+
     let before = backend
         .client()
         .stats()
@@ -72,14 +245,14 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
     for (label, demo) in &demos {
         let t0 = std::time::Instant::now();
         for sample in &demo.samples {
-            if a.realtime {
+            if a.realtime && sample.t_s.is_finite() {
                 let due = std::time::Duration::from_secs_f64(sample.t_s.max(0.0));
                 if let Some(wait) = due.checked_sub(t0.elapsed()) {
                     std::thread::sleep(wait);
                 }
             }
             backend
-                .observe(&sim_arm::eval::sample_to_state(sample))
+                .observe(&sample_to_state(sample))
                 .with_context(|| format!("streaming {label} into {}", a.memory))
                 .map_err(daemon_or_classify)?;
         }
@@ -88,7 +261,19 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
             .with_context(|| format!("ending {label}"))
             .map_err(daemon_or_classify)?;
     }
-    let stats = backend.flush().map_err(daemon_failure)?;
+    let stats = backend
+        .flush()
+        .context("the final flush")
+        .map_err(|e| refused_or_failure(e, &a.memory))?;
+    let refused = stats.errors_refused.saturating_sub(before.errors_refused);
+    let lost = stats.stream_lost.saturating_sub(before.stream_lost);
+    if refused > 0 || lost > 0 {
+        return Err(Failure::Runtime(anyhow!(
+            "memory {}: the daemon refused {refused} and lost {lost} of the streamed samples \
+             (stats errors_refused / stream_lost); the demonstration is incomplete",
+            a.memory
+        )));
+    }
     let samples: usize = demos.iter().map(|(_, d)| d.samples.len()).sum();
     eprintln!(
         "sim-arm: learned {samples} samples of {} into memory {} on domain {domain} in {:.2} s: \
@@ -106,4 +291,18 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
         stats.durable_seq
     );
     Ok(())
+}
+
+/// A failed flush: the daemon's reasons (refused or lost samples) are printed with it.
+fn refused_or_failure(e: anyhow::Error, memory: &str) -> Failure {
+    let bad_input = e.chain().any(|c| {
+        c.downcast_ref::<DaemonError>()
+            .is_some_and(DaemonError::is_bad_input)
+    });
+    let e = e.context(format!("learning into memory {memory}"));
+    if bad_input {
+        Failure::Input(e)
+    } else {
+        Failure::Runtime(e)
+    }
 }

@@ -221,7 +221,8 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
     let given = a.memory_args.given();
     if !a.in_process && !given.is_empty() {
         return Err(Failure::Input(anyhow!(
-            "{} configure the memory --in-process creates; the daemon memory {} has its own              settings (sdmctl stats {}): add --in-process, or leave them out",
+            "{} configure the memory that --in-process creates; the daemon memory {} has its \
+             own settings (sdmctl stats {}): add --in-process, or leave them out",
             given.join(", "),
             a.memory,
             a.memory
