@@ -42,7 +42,15 @@ fn help_documents_exit_codes() {
     let out = ok(&["--help"]);
     assert!(out.contains("Exit codes:"), "{out}");
     assert!(out.contains("2  usage error or bad input"), "{out}");
-    for cmd in ["fk", "record", "run", "learn", "demo", "table1"] {
+    for cmd in [
+        "fk",
+        "record",
+        "run",
+        "learn",
+        "demo",
+        "table1",
+        "generalise",
+    ] {
         assert!(out.contains(cmd), "{cmd}: {out}");
         ok(&[cmd, "--help"]);
     }
@@ -327,4 +335,259 @@ fn run_in_process_reports_json_and_plots() {
         "9",
     ]);
     assert!(err.contains("no sequence 9"), "{err}");
+}
+
+fn read(path: &Path) -> Vec<Trajectory> {
+    read_csv_file(path, &ArmModel::pa10_6c()).unwrap()
+}
+
+#[test]
+fn record_several_demonstrations_at_a_controller_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demos.csv");
+    let p = path.to_str().unwrap();
+    let o = sim_arm(&[
+        "record",
+        "--task",
+        "C",
+        "--csv",
+        p,
+        "--demos",
+        "3",
+        "--variation",
+        "5",
+        "--rate-hz",
+        "50",
+        "--seq-id",
+        "10",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("3 demonstrations"), "{}", stderr(&o));
+    let demos = read(&path);
+    assert_eq!(
+        demos.iter().map(|d| d.seq_id).collect::<Vec<_>>(),
+        vec![10, 11, 12]
+    );
+    // At 50 Hz and no dead-band a 5–10 s task has hundreds of samples.
+    for d in &demos {
+        assert!(
+            (250..=600).contains(&d.samples.len()),
+            "{}",
+            d.samples.len()
+        );
+    }
+    // The demonstrations differ: different lengths or different starts.
+    let starts: Vec<[f64; 6]> = demos.iter().map(|d| d.samples[0].joints_deg).collect();
+    assert!(joint_distance(&starts[0], &starts[1]) > 0.5);
+    // A rate of 0 is bad input.
+    let err = bad_input(&["record", "--task", "C", "--csv", p, "--rate-hz", "0"]);
+    assert!(err.contains("rate"), "{err}");
+}
+
+#[test]
+fn run_refuses_memory_flags_without_in_process() {
+    for flags in [
+        &["--mode", "binary"][..],
+        &["--radius", "3"],
+        &["--folds", "2"],
+        &["--read-gain", "1"],
+    ] {
+        let mut args = vec!["run", "--task", "C", "--domain", "no-such-domain-sim"];
+        args.extend_from_slice(flags);
+        let err = bad_input(&args);
+        assert!(
+            err.contains(flags[0]) && err.contains("--in-process"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn run_from_given_joints_with_a_step_limit_writes_the_followed_states() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("c.csv");
+    ok(&["record", "--task", "C", "--csv", csv.to_str().unwrap()]);
+    let demo = &read(&csv)[0];
+    let start: Vec<String> = demo.samples[3]
+        .joints_deg
+        .iter()
+        .map(|v| (v + 1.0).to_string())
+        .collect();
+    let start = start.join(",");
+    let out_csv = dir.path().join("followed.csv");
+    let out = ok(&[
+        "run",
+        "--in-process",
+        "--from-csv",
+        csv.to_str().unwrap(),
+        "--mode",
+        "sum-code",
+        "--start-joints",
+        &start,
+        "--max-steps",
+        "5",
+        "--csv-out",
+        out_csv.to_str().unwrap(),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["placement"].is_null());
+    let steps = v["report"]["steps"].as_u64().unwrap();
+    assert_eq!(steps, 5, "stopped by --max-steps");
+    assert!(v["report"]["start_index"].as_u64().unwrap() >= 2);
+    // The followed states: the start, then one per prediction, with record's columns.
+    let text = std::fs::read_to_string(&out_csv).unwrap();
+    assert!(text.starts_with(sim_arm::CSV_HEADER));
+    let followed = read(&out_csv);
+    assert_eq!(followed[0].samples.len() as u64, steps + 1);
+    let first = followed[0].samples[0].joints_deg;
+    let expect: Vec<f64> = start.split(',').map(|s| s.parse().unwrap()).collect();
+    assert_eq!(first.to_vec(), expect);
+    // Outside the joint limits, or the wrong count: bad input.
+    let err = bad_input(&[
+        "run",
+        "--in-process",
+        "--task",
+        "C",
+        "--start-joints",
+        "0,0,0,0,0,999",
+    ]);
+    assert!(err.contains("joint limits"), "{err}");
+    let err = bad_input(&[
+        "run",
+        "--in-process",
+        "--task",
+        "C",
+        "--start-joints",
+        "1,2",
+    ]);
+    assert!(err.contains("6 values"), "{err}");
+}
+
+#[test]
+fn learn_refuses_a_row_outside_the_joint_limits_before_streaming() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("bad.csv");
+    let mut text = String::from("seq_id,i,j1,j2,j3,j4,j5,j6\n");
+    for i in 0..40 {
+        let j1 = if i == 20 { 999.0 } else { f64::from(i) };
+        text.push_str(&format!("1,{i},{j1},45,90,0,45,0\n"));
+    }
+    std::fs::write(&csv, text).unwrap();
+    // No daemon runs on this domain: the row is refused before anything connects.
+    let err = bad_input(&[
+        "learn",
+        "--from-csv",
+        csv.to_str().unwrap(),
+        "--domain",
+        "no-such-domain-sim-learn",
+    ]);
+    assert!(err.contains("i = 20") && err.contains("j1 = 999"), "{err}");
+    assert!(err.contains("nothing was streamed"), "{err}");
+}
+
+#[test]
+fn generalise_scores_every_mode_beside_the_baselines() {
+    let md = ok(&["generalise", "--task", "C", "--demos", "3"]);
+    for method in [
+        "arithmetic",
+        "binary",
+        "sum-code",
+        "nearest replay",
+        "time-aligned mean",
+    ] {
+        assert!(
+            md.contains(&format!("| C | {method} | 3 |")),
+            "{method}: {md}"
+        );
+    }
+    let csv = ok(&[
+        "generalise",
+        "--task",
+        "C,A",
+        "--demos",
+        "3",
+        "--mode",
+        "sum-code",
+        "--csv",
+    ]);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(
+        lines[0].starts_with("task,method,runs,dtw_mean_deg"),
+        "{csv}"
+    );
+    // C and A, then all: three methods each.
+    assert_eq!(lines.len(), 1 + 3 * 3, "{csv}");
+    assert!(
+        lines.iter().any(|l| l.starts_with("all,sum-code,6,")),
+        "{csv}"
+    );
+    let err = bad_input(&["generalise", "--demos", "1"]);
+    assert!(err.contains("demos"), "{err}");
+}
+
+#[test]
+fn folds_over_a_daemon_are_refused_until_the_client_carries_history() {
+    let err = bad_input(&[
+        "demo",
+        "--folds",
+        "2",
+        "--domain",
+        "no-such-domain-sim-demo",
+    ]);
+    assert!(
+        err.contains("--folds 2") && err.contains("--in-process"),
+        "{err}"
+    );
+    let err = bad_input(&[
+        "table1",
+        "--folds",
+        "2",
+        "--domain",
+        "no-such-domain-sim-t1",
+    ]);
+    assert!(err.contains("--in-process"), "{err}");
+}
+
+#[test]
+fn demo_in_process_with_folds_covers_the_sequence_tasks() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ok(&[
+        "demo",
+        "--in-process",
+        "--folds",
+        "2",
+        "--modes",
+        "sum-code",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(out.contains("(2 folds)"), "{out}");
+    for task in ["A", "B", "C", "D", "E"] {
+        assert!(
+            out.contains(&format!("| {task} | sum-code |")),
+            "{task}: {out}"
+        );
+        let png = std::fs::read(dir.path().join(format!("{task}-sum-code.png"))).unwrap();
+        assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
+    }
+}
+
+#[test]
+fn table1_with_folds_in_process() {
+    let out = ok(&[
+        "table1",
+        "--in-process",
+        "--csv",
+        "--folds",
+        "2",
+        "--tasks",
+        "C",
+        "--modes",
+        "sum-code",
+        "--radius",
+        "10",
+    ]);
+    let row = out.lines().nth(1).unwrap();
+    assert!(row.starts_with("C,sum-code,10,"), "{out}");
 }

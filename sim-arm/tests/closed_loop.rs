@@ -242,3 +242,57 @@ fn following_holds_for_other_recordings() {
         }
     }
 }
+
+/// A memory built to jump — binary at r = 30, whose per-bit majority over many codes lands
+/// far along the path — is flagged by the engine, and the evaluation counts every flagged
+/// prediction as an error and never calls the end reached; clamping keeps the arm within the
+/// jump limit, refusing stops the run at the first jump.
+#[test]
+fn the_evaluation_counts_a_memory_that_jumps() {
+    use sdm_service::engine::JumpPolicy;
+    let arm = arm();
+    let demo = demo(TaskId::A, 0);
+    let options = RunOptions::for_demo(&demo);
+    let run = |policy: JumpPolicy| {
+        let spec = MemorySpec {
+            jump: Some(policy),
+            ..MemorySpec::new(Mode::Binary, 30.0)
+        };
+        let mut memory = InProcess::new(&spec).unwrap();
+        learn(&mut memory, &demo).unwrap();
+        let limit = memory.memory().max_step_limit();
+        let rep = run_from(&mut memory, &arm, &demo, &Placement::EXACT_START, &options).unwrap();
+        (rep, limit)
+    };
+    let (flag, limit) = run(JumpPolicy::Flag);
+    let l = line(
+        TaskId::A,
+        Mode::Binary,
+        30.0,
+        &Placement::EXACT_START,
+        &flag,
+    );
+    assert!(limit.is_some(), "a limit derived from the data");
+    assert!(flag.jumps >= 1, "{l}\n{}", flag.trace_text());
+    assert!(flag.errors >= flag.jumps, "{l}");
+    assert!(!flag.reached_end, "{l}\n{}", flag.trace_text());
+    assert_eq!(
+        flag.trace.iter().filter(|s| s.jump).count() as u32,
+        flag.jumps
+    );
+    assert!(flag.trace.iter().filter(|s| s.jump).all(|s| s.error));
+
+    let (refuse, _) = run(JumpPolicy::Refuse);
+    assert_eq!(refuse.jumps, 1, "{}", refuse.trace_text());
+    assert!(
+        refuse
+            .trace
+            .last()
+            .is_some_and(|s| s.jump && s.predicted.is_none())
+    );
+    assert!(!refuse.reached_end);
+
+    let (clamp, _) = run(JumpPolicy::Clamp);
+    assert!(clamp.jumps >= 1, "{}", clamp.trace_text());
+    assert!(!clamp.reached_end);
+}

@@ -1,8 +1,8 @@
 //! Properties of the generated tasks.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use sim_arm::QUANTISATION_RANGE_DEG;
 use sim_arm::prelude::*;
+use sim_arm::{QUANTISATION_RANGE_DEG, Variation};
 
 const SEEDS: [u64; 4] = [0, 1, 7, 12345];
 
@@ -398,4 +398,79 @@ fn beckoning_repeats() {
             assert!(d < 1.0, "seed {seed}: sample {} is {d} deg off", a.index);
         }
     }
+}
+
+/// Human-like demonstrations (`--demos N --variation SEED`): every sample of every task,
+/// demonstration and rate within the joint limits and the speed limits; each demonstration
+/// its own seq_id; starts a few degrees apart, a common goal, different speeds.
+#[test]
+fn varied_demonstrations_stay_within_limits_and_share_the_goal() {
+    let arm = arm();
+    for task in TaskId::ALL {
+        for hz in [None, Some(100.0)] {
+            let mut spec = TaskSpec::new(task)
+                .with_seq_id(5)
+                .with_noise_sigma_deg(0.0)
+                .with_variation(Variation::new(9));
+            if let Some(hz) = hz {
+                spec = spec.with_rate_hz(hz, hz).with_min_step_deg(0.0);
+            }
+            let demos = spec.generate_demos(&arm, 5).unwrap();
+            let plain = TaskSpec::new(task)
+                .with_noise_sigma_deg(0.0)
+                .generate(&arm)
+                .unwrap();
+            let goal = plain.samples.last().unwrap().joints_deg;
+            let start = plain.samples[0].joints_deg;
+            assert_eq!(
+                demos.iter().map(|d| d.seq_id).collect::<Vec<_>>(),
+                vec![5, 6, 7, 8, 9]
+            );
+            let mut durations = Vec::new();
+            for d in &demos {
+                assert!(d.samples.iter().all(|s| s.seq_id == d.seq_id));
+                for s in &d.samples {
+                    assert!(arm.within_limits(&s.joints_deg), "{task}: {s:?}");
+                }
+                // The time warp never pushes a joint past its speed limit (the time law
+                // uses 80 % of it, the warp at most 1.2×).
+                for w in d.samples.windows(2) {
+                    let dt = w[1].t_s - w[0].t_s;
+                    for (i, j) in arm.joints().iter().enumerate() {
+                        let v = (w[1].joints_deg[i] - w[0].joints_deg[i]).abs() / dt;
+                        assert!(v <= j.max_speed_deg_s, "{task} {hz:?} joint {i}: {v} deg/s");
+                    }
+                }
+                let s0 = joint_distance(&d.samples[0].joints_deg, &start);
+                assert!((1.0..=3.0 + 1e-9).contains(&s0), "{task}: start {s0}° off");
+                let end = d.samples.last().unwrap();
+                assert!(
+                    joint_distance(&end.joints_deg, &goal) < 1e-6,
+                    "{task}: goal"
+                );
+                durations.push(end.t_s);
+            }
+            let (lo, hi) = durations
+                .iter()
+                .fold((f64::INFINITY, 0.0f64), |(l, h), &t| (l.min(t), h.max(t)));
+            assert!(hi > lo * 1.05, "{task}: durations {durations:?}");
+            if let Some(hz) = hz {
+                for w in demos[0].samples.windows(2) {
+                    assert!((w[1].t_s - w[0].t_s - 1.0 / hz).abs() < 1e-9);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn an_invalid_variation_is_refused() {
+    let v = Variation {
+        warp: 0.5,
+        ..Variation::new(0)
+    };
+    assert!(matches!(
+        TaskSpec::new(TaskId::A).with_variation(v).generate(&arm()),
+        Err(sim_arm::TaskError::InvalidVariation { .. })
+    ));
 }
