@@ -167,16 +167,6 @@ impl MemorySpec {
         Self { seed, ..self }
     }
 
-    /// True when every setting beyond mode, radius and seed is the engine's default (`None`,
-    /// one fold): a memory any backend can create.
-    pub fn is_basic(&self) -> bool {
-        self.folds == 1
-            && self.read_gain.is_none()
-            && self.min_step.is_none()
-            && self.max_step.is_none()
-            && self.jump.is_none()
-    }
-
     /// The engine configuration of this spec.
     pub fn config(&self) -> Result<MemoryConfig, ConfigError> {
         let mut b = MemoryConfig::builder(self.mode)
@@ -420,6 +410,7 @@ impl RunOptions {
                 patience: predictions.max(1),
                 max_advance: u32::MAX,
                 max_jump_deg: None,
+                progress_on_path: false,
             },
             table1_predictions: predictions,
             stop_at_end: false,
@@ -922,5 +913,62 @@ mod tests {
         assert_eq!(report.table1.inc_pct, None);
         assert!((report.table1.predict_us - 3.0).abs() < 1e-9);
         assert_eq!(report.followed.len(), samples.len());
+    }
+
+    #[test]
+    fn a_k_fold_backend_sends_its_queries_as_history() {
+        let arm = ArmModel::pa10_6c();
+        let demo = TaskSpec::new(TaskId::D).generate(&arm).unwrap();
+        let q: Vec<[f64; JOINTS]> = demo.samples.iter().map(|s| s.joints_deg).collect();
+        for folds in [1, 2, 3] {
+            let spec = MemorySpec::new(Mode::Arithmetic, 10.0).with_folds(folds);
+            let mut backend = InProcess::new(&spec).unwrap();
+            learn(&mut backend, &demo).unwrap();
+            let mut reference = backend.memory().clone();
+            for k in 0..6 {
+                let got = backend.predict(&q[k]).unwrap();
+                // history[0] = the current query, then the earlier ones, at most k of them.
+                let history: Vec<[f64; JOINTS]> =
+                    (0..=k).rev().take(folds as usize).map(|i| q[i]).collect();
+                let want = reference
+                    .predict_history(&history, PredictOptions::default())
+                    .unwrap();
+                assert_eq!(got.state, want.state, "folds {folds}, step {k}");
+            }
+            // A new run forgets the history: its first prediction is a history of one.
+            backend.begin_run();
+            let got = backend.predict(&q[10]).unwrap();
+            let want = reference
+                .predict_history(&[q[10]], PredictOptions::default())
+                .unwrap();
+            assert_eq!(got.state, want.state, "folds {folds} after begin_run");
+        }
+    }
+
+    #[test]
+    fn one_fold_is_the_plain_prediction() {
+        let arm = ArmModel::pa10_6c();
+        let demo = TaskSpec::new(TaskId::A).generate(&arm).unwrap();
+        let mut backend = InProcess::new(&MemorySpec::new(Mode::SumCode, 10.0)).unwrap();
+        learn(&mut backend, &demo).unwrap();
+        let mut plain = backend.memory().clone();
+        for s in &demo.samples {
+            let mut q = s.joints_deg;
+            q[0] += 1.0;
+            let a = backend.predict(&q).unwrap();
+            let b = plain.predict(&q).unwrap();
+            assert_eq!(a.state, b.state);
+            assert_eq!(a.neighbours, b.diagnostics.neighbours);
+        }
+    }
+
+    #[test]
+    fn the_paper_spec_states_the_papers_read() {
+        let c = MemorySpec::paper(Mode::Binary, 30.0)
+            .with_folds(2)
+            .config()
+            .unwrap();
+        assert_eq!((c.read_gain, c.min_step, c.folds), (0.0, 0.0, 2));
+        assert_eq!(c.jump, JumpPolicy::Flag);
     }
 }

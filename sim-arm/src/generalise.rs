@@ -7,8 +7,9 @@
 //! starts a few degrees apart, different speeds, small shape variations, one recording
 //! rate). Leave-one-out: for each held-out demonstration h, a fresh memory learns the other
 //! N − 1 and the arm is put at h's first sample, a start none of them had. The memory is
-//! followed in closed loop, judged against h ([`crate::eval::evaluate`]: errors, skips, jumps,
-//! "end reached" = h's last sample reached without a skip or a jump), and its followed path
+//! followed in closed loop, judged against h ([`crate::eval::evaluate`]: errors — stuck
+//! judged by progress along h's path, as h has its own speed — skips, jumps, "end reached" =
+//! h's last sample reached without a skip or a jump), and its followed path
 //! is scored against h by [`dtw_per_point`] (both resampled to 100 points by arc length,
 //! DTW cost per point, degrees) and by the final error (joint distance of the last followed
 //! state to h's last sample, degrees).
@@ -141,10 +142,14 @@ pub fn run_generalise<F: BackendFactory>(
                         .with_context(|| format!("learning seq_id {}", d.seq_id))?;
                 }
                 backend.begin_run();
-                let report = evaluate(arm, held, start, &RunOptions::for_demo(held), |q| {
-                    backend.predict(q)
-                })
-                .with_context(|| format!("following task {task} from seq_id {}", held.seq_id))?;
+                // Judged against a take the memory never saw, at its own speed: progress
+                // along its path, not its sample indices, tells stuck from moving on.
+                let mut options = RunOptions::for_demo(held);
+                options.follow.progress_on_path = true;
+                let report = evaluate(arm, held, start, &options, |q| backend.predict(q))
+                    .with_context(|| {
+                        format!("following task {task} from seq_id {}", held.seq_id)
+                    })?;
                 runs.push(GeneraliseRun {
                     task,
                     method: Method::Memory(mode),

@@ -19,6 +19,13 @@ pub struct FollowOptions {
     /// a jump and an error, whether or not the predictor flagged it; `None`: only the
     /// predictor's own flag ([`Answer::jump`]) counts.
     pub max_jump_deg: Option<f64>,
+    /// Judge "stuck" by progress along the demonstrated joint path (consecutive samples
+    /// joined linearly, see [`path_progress`]) instead of by the index of the nearest
+    /// sample: a prediction is stuck when it does not move forward along the path. For
+    /// judging a run against a demonstration the memory did not learn (another take, at
+    /// another speed): there a prediction that advances less than one of its samples is not
+    /// stuck, though its nearest sample stays the same.
+    pub progress_on_path: bool,
 }
 
 impl FollowOptions {
@@ -43,6 +50,7 @@ impl FollowOptions {
             patience: 3,
             max_advance: u32::MAX,
             max_jump_deg: None,
+            progress_on_path: false,
         }
     }
 
@@ -146,6 +154,35 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
     best.map(|(_, i)| i)
 }
 
+/// Where along the demonstrated joint path (consecutive samples joined linearly) the point
+/// nearest to `joints` lies, as a fractional sample index: `i_k + f·(i_k+1 − i_k)` for the
+/// point `f` of the way from sample k to k + 1. `None` for an empty demonstration.
+pub fn path_progress(demo: &[State], joints: &[f64; JOINTS]) -> Option<f64> {
+    let first = demo.first()?;
+    let mut best = (
+        joint_distance(&first.joints, joints),
+        f64::from(first.index),
+    );
+    for w in demo.windows(2) {
+        let (a, b) = (&w[0].joints, &w[1].joints);
+        let ab: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+        let len2: f64 = ab.iter().map(|x| x * x).sum();
+        let f = if len2 > 0.0 {
+            let t: f64 = (0..JOINTS).map(|j| (joints[j] - a[j]) * ab[j]).sum::<f64>() / len2;
+            t.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let p: [f64; JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
+        let d = joint_distance(&p, joints);
+        if d < best.0 {
+            let (i0, i1) = (f64::from(w[0].index), f64::from(w[1].index));
+            best = (d, i0 + (i1 - i0) * f);
+        }
+    }
+    Some(best.1)
+}
+
 /// Follows `demo` from `start` in closed loop with a predictor that flags no jumps itself;
 /// see [`follow_answers`]. `predict` returns the state to move to and any extra answer to
 /// keep.
@@ -167,8 +204,9 @@ pub fn follow<P, E>(
 /// Follows `demo` from `start` in closed loop: each prediction's joints become the next query.
 ///
 /// A step is an error when it is stuck — the demonstrated sample nearest to the prediction
-/// has an index ≤ that of the sample nearest to the current state (paper Table I, DESIGN §2)
-/// — or a skip (it lands more than [`FollowOptions::max_advance`] samples ahead) or a jump
+/// has an index ≤ that of the sample nearest to the current state (paper Table I, DESIGN §2;
+/// or, with [`FollowOptions::progress_on_path`], the prediction is no farther along the
+/// demonstrated path) — or a skip (it lands more than [`FollowOptions::max_advance`] samples ahead) or a jump
 /// (flagged by the predictor, or farther than [`FollowOptions::max_jump_deg`]). The run ends
 /// when the current state is nearest to the demonstration's last sample, when the predictor
 /// has nothing to answer, after `patience` consecutive errors, or after `max_steps`. The end
@@ -202,7 +240,16 @@ pub fn follow_answers<P, E>(
         let answer = predict(&query)?;
         let predicted = answer.state;
         let predicted_index = predicted.and_then(|s| nearest_index(demo, &s.joints));
-        let stuck = predicted_index.is_none_or(|p| p <= current_index);
+        let stuck = if options.progress_on_path {
+            let now = path_progress(demo, &query);
+            let next = predicted.and_then(|s| path_progress(demo, &s.joints));
+            match (now, next) {
+                (Some(a), Some(b)) => b <= a,
+                _ => true,
+            }
+        } else {
+            predicted_index.is_none_or(|p| p <= current_index)
+        };
         let advance = predicted_index.map_or(0, |p| p.saturating_sub(current_index));
         let skip = advance > options.max_advance;
         let too_far = match (predicted, options.max_jump_deg) {
@@ -368,6 +415,35 @@ mod tests {
         .unwrap();
         assert!(r.reached_end);
         assert_eq!((r.errors, r.skips), (0, 0));
+    }
+
+    #[test]
+    fn progress_on_the_path_counts_advances_shorter_than_a_sample() {
+        let demo = line(10, 8.0);
+        // A predictor that moves 3° along the line: a sample every 2–3 steps.
+        let step = |q: &[f64; JOINTS]| {
+            let mut next = *q;
+            next[0] = (q[0] + 3.0).min(72.0);
+            Ok::<_, ()>(Answer {
+                state: Some(State::new(1, 0, next, [0.0; 6])),
+                jump: false,
+                extra: (),
+            })
+        };
+        let by_index =
+            follow_answers(&demo, &demo[0].joints, FollowOptions::for_demo(10), step).unwrap();
+        assert!(by_index.errors > 0, "the nearest sample repeats");
+        let opts = FollowOptions {
+            progress_on_path: true,
+            ..FollowOptions::for_demo(10)
+        };
+        let on_path = follow_answers(&demo, &demo[0].joints, opts, step).unwrap();
+        assert_eq!(on_path.errors, 0);
+        assert!(on_path.reached_end);
+        assert_eq!(
+            path_progress(&demo, &[12.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            Some(1.5)
+        );
     }
 
     #[test]
