@@ -166,7 +166,7 @@ pub fn settings(spec: &MemorySpec) -> Result<MemorySettings, DaemonError> {
             Mode::SumCode => sdm_client::Mode::SumCode,
         }),
         radius: Some(spec.radius),
-        seed: spec.seed,
+        seed: Some(spec.seed),
         ..MemorySettings::default()
     })
 }
