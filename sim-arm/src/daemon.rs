@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use sdm_client::{Client, Control, MemorySettings, Poll, RequestError, StreamError};
-use sdm_service::engine::{MemoryConfig, Mode, State};
+use sdm_service::engine::{JumpPolicy, Mode, State};
 
 use crate::arm::JOINTS;
 use crate::eval::{Backend, BackendFactory, MemorySpec, PredictionInfo};
@@ -32,9 +32,6 @@ pub enum DaemonError {
     /// A private daemon could not be started or stopped.
     #[error("the private daemon")]
     Private(#[from] sdm_service::launch::LaunchError),
-    /// The memory asks for a setting the client library cannot pass to a daemon yet.
-    #[error("{0} needs --in-process until the client supports it")]
-    Unsupported(String),
 }
 
 impl DaemonError {
@@ -51,7 +48,6 @@ impl DaemonError {
                     | ErrorCode::SequenceNotIncreasing,
                 ..
             }) | DaemonError::Request(RequestError::InvalidInput(_))
-                | DaemonError::Unsupported(_)
         )
     }
 }
@@ -112,7 +108,8 @@ impl Backend for DaemonBackend {
     }
 
     fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, DaemonError> {
-        let p = self.client.predict(joints)?;
+        // The client keeps the history a k-fold memory needs (one fold: a plain predict).
+        let p = self.client.predict_next(joints)?;
         Ok(PredictionInfo {
             state: p
                 .state
@@ -123,43 +120,20 @@ impl Backend for DaemonBackend {
             second_nearest: p.second_nearest,
             mean_distance: p.mean_distance,
             predict_time: p.round_trip,
-            jump: false,
+            jump: p.jump.is_some(),
         })
+    }
+
+    fn begin_run(&mut self) {
+        self.client.reset_history();
     }
 }
 
-/// The settings of a daemon memory for a [`MemorySpec`]. A setting the client library
-/// cannot carry yet is refused ([`DaemonError::Unsupported`]) unless the spec asks for the
-/// engine's default, which a daemon memory gets anyway — so that a memory is never created
-/// with other settings than asked for.
-pub fn settings(spec: &MemorySpec) -> Result<MemorySettings, DaemonError> {
-    let defaults = MemoryConfig::defaults(spec.mode);
-    if spec.folds != defaults.folds {
-        return Err(DaemonError::Unsupported(format!(
-            "--folds {} (history with each predict)",
-            spec.folds
-        )));
-    }
-    let unsupported = [
-        ("--read-gain", spec.read_gain, defaults.read_gain),
-        ("--min-step", spec.min_step, defaults.min_step),
-    ];
-    for (flag, asked, default) in unsupported {
-        if let Some(v) = asked
-            && v != default
-        {
-            return Err(DaemonError::Unsupported(format!("{flag} {v}")));
-        }
-    }
-    if let Some(v) = spec.max_step {
-        return Err(DaemonError::Unsupported(format!("--max-step {v}")));
-    }
-    if let Some(j) = spec.jump
-        && j != defaults.jump
-    {
-        return Err(DaemonError::Unsupported(format!("--jump {j:?}")));
-    }
-    Ok(MemorySettings {
+/// The settings of a daemon memory for a [`MemorySpec`]: every setting the spec states is
+/// sent (the client carries them all with explicit presence), the rest is the daemon's
+/// default.
+pub fn settings(spec: &MemorySpec) -> MemorySettings {
+    MemorySettings {
         mode: Some(match spec.mode {
             Mode::Arithmetic => sdm_client::Mode::Arithmetic,
             Mode::Binary => sdm_client::Mode::Binary,
@@ -167,8 +141,40 @@ pub fn settings(spec: &MemorySpec) -> Result<MemorySettings, DaemonError> {
         }),
         radius: Some(spec.radius),
         seed: Some(spec.seed),
+        folds: Some(spec.folds),
+        read_gain: spec.read_gain,
+        min_step: spec.min_step,
+        max_step: spec.max_step,
+        jump: spec.jump.map(|j| match j {
+            JumpPolicy::Flag => sdm_client::JumpPolicy::Flag,
+            JumpPolicy::Clamp => sdm_client::JumpPolicy::Clamp,
+            JumpPolicy::Refuse => sdm_client::JumpPolicy::Refuse,
+        }),
         ..MemorySettings::default()
-    })
+    }
+}
+
+/// The [`MemorySpec`] of a daemon memory's settings (what `stats` reports), for labels and
+/// checks; a setting the daemon does not report is left to the engine's default.
+pub fn spec_of(s: &MemorySettings) -> MemorySpec {
+    let mode = match s.mode {
+        Some(sdm_client::Mode::Binary) => Mode::Binary,
+        Some(sdm_client::Mode::SumCode) => Mode::SumCode,
+        _ => Mode::Arithmetic,
+    };
+    MemorySpec {
+        seed: s.seed.unwrap_or(0),
+        folds: s.folds.unwrap_or(1),
+        read_gain: s.read_gain,
+        min_step: s.min_step,
+        max_step: s.max_step,
+        jump: s.jump.map(|j| match j {
+            sdm_client::JumpPolicy::Clamp => JumpPolicy::Clamp,
+            sdm_client::JumpPolicy::Refuse => JumpPolicy::Refuse,
+            _ => JumpPolicy::Flag,
+        }),
+        ..MemorySpec::new(mode, s.radius.unwrap_or(10.0))
+    }
 }
 
 /// Creates memories in a daemon. With `keep` = n, creating a memory beyond the n-th drops the
@@ -215,7 +221,7 @@ impl BackendFactory for DaemonFactory {
     type Error = DaemonError;
 
     fn create(&mut self, name: &str, spec: &MemorySpec) -> Result<DaemonBackend, DaemonError> {
-        let wanted = settings(spec)?;
+        let wanted = settings(spec);
         while self.created.len() >= self.keep {
             let old = self.created.remove(0);
             self.control.drop_memory(&old)?;

@@ -526,27 +526,83 @@ fn generalise_scores_every_mode_beside_the_baselines() {
     assert!(err.contains("demos"), "{err}");
 }
 
+/// A private sdmd (the workspace's binary, next to this test's directory: `cargo test
+/// --workspace` builds it) for the tests that learn into a daemon.
+fn private_daemon() -> sdm_service::launch::Sdmd {
+    let sdmd = sdm_service::launch::find_sdmd(None)
+        .expect("sdmd is built next to the tests (cargo build --workspace)");
+    sdm_service::launch::SdmdBuilder::new(sdmd)
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("a private sdmd starts")
+}
+
+/// `learn` creates a missing memory with the flags given, hands every sequence a fresh
+/// seq_id, refuses an existing memory with other settings, and a k-fold memory is followed
+/// through the daemon (the client sends the history).
 #[test]
-fn folds_over_a_daemon_are_refused_until_the_client_carries_history() {
-    let err = bad_input(&[
-        "demo",
+fn learn_creates_checks_and_picks_fresh_seq_ids_through_a_daemon() {
+    let daemon = private_daemon();
+    let domain = daemon.domain().to_owned();
+    let learn = |task: &str, extra: &[&str]| {
+        let mut args = vec![
+            "learn", "--task", task, "--domain", &domain, "--memory", "e2",
+        ];
+        args.extend_from_slice(extra);
+        sim_arm(&args)
+    };
+    let o = learn("C", &["--mode", "sum-code", "--folds", "2"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("created memory e2 (sum-code"), "{err}");
+    let first: u32 = err
+        .split("as seq_id ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .expect("learn prints the seq_id it used");
+    // Followed through the daemon with its two folds (the client sends the history): the
+    // same path as the same memory in this process.
+    let over_ipc = ok(&[
+        "run", "--task", "C", "--domain", &domain, "--memory", "e2", "--json",
+    ]);
+    let local = ok(&[
+        "run",
+        "--task",
+        "C",
+        "--in-process",
+        "--mode",
+        "sum-code",
         "--folds",
         "2",
-        "--domain",
-        "no-such-domain-sim-demo",
+        "--json",
     ]);
-    assert!(
-        err.contains("--folds 2") && err.contains("--in-process"),
-        "{err}"
+    let (a, b): (serde_json::Value, serde_json::Value) = (
+        serde_json::from_str(&over_ipc).unwrap(),
+        serde_json::from_str(&local).unwrap(),
     );
-    let err = bad_input(&[
-        "table1",
-        "--folds",
-        "2",
-        "--domain",
-        "no-such-domain-sim-t1",
-    ]);
-    assert!(err.contains("--in-process"), "{err}");
+    assert_eq!(a["folds"], 2);
+    assert_eq!(a["mode"], "sum-code");
+    assert_eq!(a["report"]["reached_end"], true, "{over_ipc}");
+    assert_eq!(a["report"]["followed"], b["report"]["followed"]);
+    // The same memory again, without flags: accepted, under another fresh seq_id.
+    let o = learn("C", &["--seed", "1"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("created"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("as seq_id "), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains(&format!("as seq_id {first} ")),
+        "{}",
+        stderr(&o)
+    );
+    // Other settings than the memory has: refused.
+    let o = learn("A", &["--mode", "binary"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("exists with other settings"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

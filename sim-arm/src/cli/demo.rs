@@ -117,13 +117,6 @@ pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
     } else {
         &[TaskId::A, TaskId::B, TaskId::C]
     });
-    if !a.in_process {
-        // Refused before a private daemon is started for nothing.
-        sim_arm::daemon::settings(
-            &MemorySpec::paper(Mode::Arithmetic, a.radius).with_folds(a.folds),
-        )
-        .map_err(daemon_failure)?;
-    }
     let mut memories = if a.in_process {
         Memories::InProcess
     } else {
@@ -209,7 +202,7 @@ pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
                     existing,
                     ..
                 } => {
-                    let settings = sim_arm::daemon::settings(&spec).map_err(daemon_failure)?;
+                    let settings = sim_arm::daemon::settings(&spec);
                     // The demo owns the demo-* memories: a rerun starts them afresh.
                     if existing.contains(&name) {
                         control

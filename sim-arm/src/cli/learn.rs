@@ -138,26 +138,63 @@ fn check_settings(
     given: &[&str],
     spec: &MemorySpec,
 ) -> Result<(), Failure> {
-    let want = sim_arm::daemon::settings(spec).map_err(daemon_failure)?;
-    let mut differ = Vec::new();
-    let show = |v: Option<String>| v.unwrap_or_else(|| "the default".to_owned());
-    if given.contains(&"--mode") && have.mode != want.mode {
-        differ.push(format!(
-            "mode {} (asked {})",
-            show(have.mode.map(|m| format!("{m:?}"))),
-            show(want.mode.map(|m| format!("{m:?}")))
-        ));
-    }
-    if given.contains(&"--radius") && have.radius != want.radius {
-        differ.push(format!(
-            "radius {} (asked {})",
-            show(have.radius.map(|r| r.to_string())),
-            show(want.radius.map(|r| r.to_string()))
-        ));
-    }
-    if given.contains(&"--memory-seed") && have.seed != want.seed {
-        differ.push(format!("seed {} (asked {})", have.seed, want.seed));
-    }
+    let have = sim_arm::daemon::spec_of(have);
+    let show = |v: Option<f64>| v.map_or_else(|| "the default".to_owned(), |v| v.to_string());
+    let checks: [(&str, bool, String, String); 8] = [
+        (
+            "--mode",
+            have.mode == spec.mode,
+            have.mode.as_str().to_owned(),
+            spec.mode.as_str().to_owned(),
+        ),
+        (
+            "--radius",
+            have.radius == spec.radius,
+            have.radius.to_string(),
+            spec.radius.to_string(),
+        ),
+        (
+            "--memory-seed",
+            have.seed == spec.seed,
+            have.seed.to_string(),
+            spec.seed.to_string(),
+        ),
+        (
+            "--folds",
+            have.folds == spec.folds,
+            have.folds.to_string(),
+            spec.folds.to_string(),
+        ),
+        (
+            "--read-gain",
+            have.read_gain == spec.read_gain,
+            show(have.read_gain),
+            show(spec.read_gain),
+        ),
+        (
+            "--min-step",
+            have.min_step == spec.min_step,
+            show(have.min_step),
+            show(spec.min_step),
+        ),
+        (
+            "--max-step",
+            have.max_step == spec.max_step,
+            show(have.max_step),
+            show(spec.max_step),
+        ),
+        (
+            "--jump",
+            have.jump == spec.jump,
+            format!("{:?}", have.jump),
+            format!("{:?}", spec.jump),
+        ),
+    ];
+    let differ: Vec<String> = checks
+        .iter()
+        .filter(|(flag, same, _, _)| given.contains(flag) && !same)
+        .map(|(flag, _, h, w)| format!("{} {h} (asked {w})", &flag[2..]))
+        .collect();
     if differ.is_empty() {
         Ok(())
     } else {
@@ -169,21 +206,13 @@ fn check_settings(
     }
 }
 
-/// A sequence id no other demonstration of the memory uses.
-///
-/// The client library has no call for it yet (the lead adds `Client::fresh_seq_id`); until
-/// then an id is drawn from the clock and the process id into `[2^20, 2^31)`, far from the
-/// small ids people give by hand, so that two learns at once do not collide. Swap this one
-/// call when the client has its own.
-fn fresh_seq_id(_backend: &mut DaemonBackend, k: u32) -> u32 {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64);
-    let mut z = nanos ^ (u64::from(std::process::id()) << 32) ^ u64::from(k);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (1 << 20) + (z % ((1 << 31) - (1 << 20))) as u32
+/// A sequence id no other demonstration of the memory uses, handed out by the daemon.
+fn fresh_seq_id(backend: &mut DaemonBackend) -> Result<u32, Failure> {
+    backend
+        .client()
+        .new_sequence()
+        .context("asking the daemon for a fresh seq_id")
+        .map_err(Failure::Runtime)
 }
 
 pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
@@ -206,7 +235,7 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
         .map_err(|e| daemon_failure(e.into()))?
         .contains(&a.memory);
     if !exists {
-        let settings = sim_arm::daemon::settings(&spec).map_err(daemon_failure)?;
+        let settings = sim_arm::daemon::settings(&spec);
         control
             .create(&a.memory, &settings)
             .map_err(|e| daemon_failure(e.into()))?;
@@ -226,10 +255,11 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
     check_rows(&arm, &field_ranges(&settings), &demos)?;
 
     // Sequence ids: the one given, or a fresh one per demonstration.
-    for (k, (label, demo)) in demos.iter_mut().enumerate() {
-        let id = a
-            .seq_id
-            .unwrap_or_else(|| fresh_seq_id(&mut backend, k as u32));
+    for (label, demo) in &mut demos {
+        let id = match a.seq_id {
+            Some(id) => id,
+            None => fresh_seq_id(&mut backend)?,
+        };
         demo.seq_id = id;
         for s in &mut demo.samples {
             s.seq_id = id;

@@ -250,14 +250,7 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
         let mut backend =
             DaemonBackend::connect(&a.daemon.domain_or_default(), &a.memory, a.daemon.timeout())
                 .map_err(daemon_failure)?;
-        let settings = backend.client().settings().clone();
-        spec.mode = match settings.mode {
-            Some(sdm_client::Mode::Binary) => Mode::Binary,
-            Some(sdm_client::Mode::SumCode) => Mode::SumCode,
-            _ => Mode::Arithmetic,
-        };
-        spec.radius = settings.radius.unwrap_or(spec.radius);
-        spec.seed = settings.seed;
+        spec = sim_arm::daemon::spec_of(backend.client().settings());
         follow_with(&mut backend, &arm, demo, start, &options).map_err(daemon_or_classify)?
     };
     if let Some(path) = &a.csv_out {

@@ -6,7 +6,7 @@ use clap::Args;
 use sdm_service::engine::Mode;
 use sim_arm::ArmModel;
 use sim_arm::daemon::DaemonFactory;
-use sim_arm::eval::{BackendFactory, InProcessFactory, MemorySpec};
+use sim_arm::eval::{BackendFactory, InProcessFactory};
 use sim_arm::table1::{Table1Plan, render_csv, render_markdown, run_table1};
 
 use super::{
@@ -51,11 +51,6 @@ pub(super) fn table1(a: &Table1Args) -> Result<(), Failure> {
     };
     if !a.radius.is_empty() {
         plan.radii = a.radius.clone();
-    }
-    if !a.in_process {
-        // Refused before a private daemon is started for nothing.
-        sim_arm::daemon::settings(&MemorySpec::paper(Mode::Arithmetic, 10.0).with_folds(a.folds))
-            .map_err(daemon_failure)?;
     }
     let rows = if a.in_process {
         table1_with(&mut InProcessFactory, &arm, &plan)?
