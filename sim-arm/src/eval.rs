@@ -411,6 +411,7 @@ impl RunOptions {
                 max_advance: u32::MAX,
                 max_jump_deg: None,
                 progress_on_path: false,
+                end_arc_deg: 0.0,
             },
             table1_predictions: predictions,
             stop_at_end: false,

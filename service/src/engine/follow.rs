@@ -26,6 +26,12 @@ pub struct FollowOptions {
     /// another speed): there a prediction that advances less than one of its samples is not
     /// stuck, though its nearest sample stays the same.
     pub progress_on_path: bool,
+    /// The end counts as reached once the current state is nearest to a demonstrated sample
+    /// within this much joint arc (degrees, along the demonstration) of its last sample. 0:
+    /// the last sample itself. A dense recording ends with samples that differ by little
+    /// more than sensor noise while the arm comes to rest; an arm at the goal can be nearest
+    /// to any of them.
+    pub end_arc_deg: f64,
 }
 
 impl FollowOptions {
@@ -40,6 +46,11 @@ impl FollowOptions {
     /// [`FollowOptions::for_states`] turns it into a number of samples.
     pub const SKIP_ARC_DEG: f64 = 25.0;
 
+    /// The end zone of [`Self::for_states`]: the last half degree of joint arc, where the
+    /// arm comes to rest (a tenth of the paper-rate dead-band's smallest step is 0.2°, so at
+    /// the paper's rate the zone holds the last sample alone).
+    pub const END_ARC_DEG: f64 = 0.5;
+
     /// The paper's judgement: enough steps to traverse `demo_len` samples three times,
     /// patience 3, no skip limit (an advance of any length is following, as in Table I's
     /// error definition); jumps only as the predictor flags them. The evaluation of DESIGN §8
@@ -51,6 +62,7 @@ impl FollowOptions {
             max_advance: u32::MAX,
             max_jump_deg: None,
             progress_on_path: false,
+            end_arc_deg: 0.0,
         }
     }
 
@@ -78,6 +90,7 @@ impl FollowOptions {
         };
         Self {
             max_advance,
+            end_arc_deg: Self::END_ARC_DEG,
             ..Self::for_demo(demo.len())
         }
     }
@@ -183,6 +196,22 @@ pub fn path_progress(demo: &[State], joints: &[f64; JOINTS]) -> Option<f64> {
     Some(best.1)
 }
 
+/// The smallest sample index from which on the rest of the demonstration is at most
+/// `arc_deg` of joint arc long (the end zone; `None` for an empty demonstration).
+fn end_zone(demo: &[State], arc_deg: f64) -> Option<u32> {
+    let mut zone = demo.last()?.index;
+    let mut arc = 0.0;
+    for w in demo.windows(2).rev() {
+        arc += joint_distance(&w[0].joints, &w[1].joints);
+        // NaN joints (a sentinel) end the zone, as a longer arc does.
+        if arc.partial_cmp(&arc_deg).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+            break;
+        }
+        zone = w[0].index;
+    }
+    Some(zone)
+}
+
 /// Follows `demo` from `start` in closed loop with a predictor that flags no jumps itself;
 /// see [`follow_answers`]. `predict` returns the state to move to and any extra answer to
 /// keep.
@@ -208,7 +237,8 @@ pub fn follow<P, E>(
 /// or, with [`FollowOptions::progress_on_path`], the prediction is no farther along the
 /// demonstrated path) — or a skip (it lands more than [`FollowOptions::max_advance`] samples ahead) or a jump
 /// (flagged by the predictor, or farther than [`FollowOptions::max_jump_deg`]). The run ends
-/// when the current state is nearest to the demonstration's last sample, when the predictor
+/// when the current state is nearest to the demonstration's last sample (or one within
+/// [`FollowOptions::end_arc_deg`] of it), when the predictor
 /// has nothing to answer, after `patience` consecutive errors, or after `max_steps`. The end
 /// counts as reached only when no step was a jump or a skip.
 pub fn follow_answers<P, E>(
@@ -229,11 +259,12 @@ pub fn follow_answers<P, E>(
     let Some(last) = demo.iter().map(|s| s.index).max() else {
         return Ok(report);
     };
+    let end_zone = end_zone(demo, options.end_arc_deg).unwrap_or(last);
     let mut query = *start;
     let mut streak = 0;
     for _ in 0..options.max_steps {
         let current_index = nearest_index(demo, &query).unwrap_or(0);
-        if current_index == last {
+        if current_index >= end_zone {
             report.arrived = true;
             break;
         }
@@ -289,7 +320,7 @@ pub fn follow_answers<P, E>(
         query = next.joints;
     }
     if !report.arrived {
-        report.arrived = nearest_index(demo, &query) == Some(last);
+        report.arrived = nearest_index(demo, &query).is_some_and(|i| i >= end_zone);
     }
     report.reached_end = report.arrived && report.jumps == 0 && report.skips == 0;
     Ok(report)
@@ -444,6 +475,46 @@ mod tests {
             path_progress(&demo, &[12.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
             Some(1.5)
         );
+    }
+
+    #[test]
+    fn an_arm_at_rest_near_the_last_samples_has_arrived() {
+        // Ten samples 8° apart, then three that settle within 0.1°: an arm stopping at the
+        // second-to-last is at the goal.
+        let mut demo = line(10, 8.0);
+        for (k, d) in [72.05, 72.08, 72.1].into_iter().enumerate() {
+            let mut j = [0.0; JOINTS];
+            j[0] = d;
+            demo.push(State::new(1, 10 + k as u32, j, [0.0; 6]));
+        }
+        let stop_short = |q: &[f64; JOINTS]| {
+            let mut next = *q;
+            next[0] = (q[0] + 8.0).min(72.08);
+            Ok::<_, ()>(Answer {
+                state: Some(State::new(1, 0, next, [0.0; 6])),
+                jump: false,
+                extra: (),
+            })
+        };
+        let exact = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_demo(13),
+            stop_short,
+        )
+        .unwrap();
+        assert!(!exact.arrived, "the paper's end is the last sample");
+        let zoned = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_states(&demo),
+            stop_short,
+        )
+        .unwrap();
+        assert!(zoned.arrived && zoned.reached_end);
+        assert_eq!(zoned.errors, 0);
+        assert_eq!(end_zone(&demo, 0.5), Some(9));
+        assert_eq!(end_zone(&demo, 0.0), Some(12));
     }
 
     #[test]
