@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use sdm_client::{Client, Control, MemorySettings, Poll, RequestError, StreamError};
-use sdm_service::engine::{Mode, State};
+use sdm_service::engine::{JumpPolicy, Mode, State};
 
 use crate::arm::JOINTS;
 use crate::eval::{Backend, BackendFactory, MemorySpec, PredictionInfo};
@@ -108,7 +108,8 @@ impl Backend for DaemonBackend {
     }
 
     fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, DaemonError> {
-        let p = self.client.predict(joints)?;
+        // The client keeps the history a k-fold memory needs (one fold: a plain predict).
+        let p = self.client.predict_next(joints)?;
         Ok(PredictionInfo {
             state: p
                 .state
@@ -119,11 +120,18 @@ impl Backend for DaemonBackend {
             second_nearest: p.second_nearest,
             mean_distance: p.mean_distance,
             predict_time: p.round_trip,
+            jump: p.jump.is_some(),
         })
+    }
+
+    fn begin_run(&mut self) {
+        self.client.reset_history();
     }
 }
 
-/// The settings of a daemon memory for a [`MemorySpec`].
+/// The settings of a daemon memory for a [`MemorySpec`]: every setting the spec states is
+/// sent (the client carries them all with explicit presence), the rest is the daemon's
+/// default.
 pub fn settings(spec: &MemorySpec) -> MemorySettings {
     MemorySettings {
         mode: Some(match spec.mode {
@@ -133,7 +141,39 @@ pub fn settings(spec: &MemorySpec) -> MemorySettings {
         }),
         radius: Some(spec.radius),
         seed: Some(spec.seed),
+        folds: Some(spec.folds),
+        read_gain: spec.read_gain,
+        min_step: spec.min_step,
+        max_step: spec.max_step,
+        jump: spec.jump.map(|j| match j {
+            JumpPolicy::Flag => sdm_client::JumpPolicy::Flag,
+            JumpPolicy::Clamp => sdm_client::JumpPolicy::Clamp,
+            JumpPolicy::Refuse => sdm_client::JumpPolicy::Refuse,
+        }),
         ..MemorySettings::default()
+    }
+}
+
+/// The [`MemorySpec`] of a daemon memory's settings (what `stats` reports), for labels and
+/// checks; a setting the daemon does not report is left to the engine's default.
+pub fn spec_of(s: &MemorySettings) -> MemorySpec {
+    let mode = match s.mode {
+        Some(sdm_client::Mode::Binary) => Mode::Binary,
+        Some(sdm_client::Mode::SumCode) => Mode::SumCode,
+        _ => Mode::Arithmetic,
+    };
+    MemorySpec {
+        seed: s.seed.unwrap_or(0),
+        folds: s.folds.unwrap_or(1),
+        read_gain: s.read_gain,
+        min_step: s.min_step,
+        max_step: s.max_step,
+        jump: s.jump.map(|j| match j {
+            sdm_client::JumpPolicy::Clamp => JumpPolicy::Clamp,
+            sdm_client::JumpPolicy::Refuse => JumpPolicy::Refuse,
+            _ => JumpPolicy::Flag,
+        }),
+        ..MemorySpec::new(mode, s.radius.unwrap_or(10.0))
     }
 }
 
@@ -181,6 +221,7 @@ impl BackendFactory for DaemonFactory {
     type Error = DaemonError;
 
     fn create(&mut self, name: &str, spec: &MemorySpec) -> Result<DaemonBackend, DaemonError> {
+        let wanted = settings(spec);
         while self.created.len() >= self.keep {
             let old = self.created.remove(0);
             self.control.drop_memory(&old)?;
@@ -196,7 +237,7 @@ impl BackendFactory for DaemonFactory {
             })
             .take(48)
             .collect();
-        self.control.create(&full, &settings(spec))?;
+        self.control.create(&full, &wanted)?;
         self.created.push(full.clone());
         DaemonBackend::connect(&self.domain, &full, self.timeout)
     }

@@ -4,8 +4,10 @@
 //! Everything here talks to a memory through the [`Backend`] trait (stream states, end a
 //! sequence, predict), so the same code runs against the in-process engine ([`InProcess`])
 //! and, once the client library exists, against a daemon over IPC. Closed-loop runs go
-//! through [`sdm_service::engine::follow::follow`], which decides what counts as an error: a
-//! prediction whose nearest demonstrated sample has an index ≤ that of the current state's.
+//! through [`sdm_service::engine::follow::follow_answers`], which decides what counts as an
+//! error: a prediction whose nearest demonstrated sample has an index ≤ that of the current
+//! state's (the paper's), one that skips part of the demonstration, or one that jumps (the
+//! memory flagged it as farther than its `max_step`).
 //!
 //! ```
 //! use sim_arm::eval::{self, InProcess, MemorySpec, RunOptions};
@@ -28,9 +30,10 @@
 
 use std::time::{Duration, Instant};
 
-use sdm_service::engine::follow::{FollowOptions, follow, nearest_index};
+use sdm_service::engine::follow::{Answer, FollowOptions, follow_answers, nearest_index};
 use sdm_service::engine::{
-    ConfigError, Memory, MemoryConfig, Mode, PredictError, Prediction, State, WriteError,
+    ConfigError, JumpPolicy, Memory, MemoryConfig, Mode, PredictError, PredictOptions, Prediction,
+    State, WriteError,
 };
 use serde::{Deserialize, Serialize};
 
@@ -60,6 +63,9 @@ pub struct PredictionInfo {
     /// Time the prediction took as seen by the caller (in-process: the engine call; over IPC:
     /// the round trip).
     pub predict_time: Duration,
+    /// The memory flagged the answer as a jump (farther than its `max_step` from the query;
+    /// clamped or not, per its setting). Always false from a backend that cannot say.
+    pub jump: bool,
 }
 
 impl PredictionInfo {
@@ -73,6 +79,7 @@ impl PredictionInfo {
             second_nearest: p.diagnostics.second_nearest,
             mean_distance: p.diagnostics.mean_distance,
             predict_time,
+            jump: p.jump.is_some(),
         }
     }
 }
@@ -88,13 +95,19 @@ pub trait Backend {
     /// Ends a sequence, so that its next state starts a new pairing.
     fn end_sequence(&mut self, seq_id: u32) -> Result<(), Self::Error>;
 
-    /// Predicts the next state from six joint angles.
+    /// Predicts the next state from six joint angles. A backend of a k-fold memory keeps
+    /// the last k − 1 queries since [`Backend::begin_run`] as the history the folds read
+    /// (a closed loop's queries are its own earlier predictions).
     fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, Self::Error>;
+
+    /// A new closed-loop run begins: forget the history of earlier queries.
+    fn begin_run(&mut self) {}
 }
 
 /// Which memory to create: mode, activation radius (in the mode's unit, see
-/// [`Mode::distance_unit`]) and RNG seed; everything else is the engine's default
-/// (capacity 10000, α = 0.02, nearest-location fallback, the arm's quantisation).
+/// [`Mode::distance_unit`]), RNG seed, folds, and the read and stream settings of DESIGN §8.
+/// A setting left `None` is the engine's default; everything else is the engine's default
+/// too (capacity 10000, α = 0.02, nearest-location fallback, the arm's quantisation).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MemorySpec {
     /// Representation and distance.
@@ -103,24 +116,76 @@ pub struct MemorySpec {
     pub radius: f64,
     /// Seed of the memory's random number generator.
     pub seed: u64,
+    /// k, the number of folds (1: the paper's memory).
+    pub folds: u32,
+    /// κ of the read p = mean(d) + κ·(q − mean(a)) (0: the paper's read).
+    pub read_gain: Option<f64>,
+    /// Stream conditioning step, in [`Mode::step_unit`] (0: every sample is written).
+    pub min_step: Option<f64>,
+    /// Jump limit, in [`Mode::step_unit`]; `None` here and in the engine: derived from the
+    /// data.
+    pub max_step: Option<f64>,
+    /// What a jump does.
+    pub jump: Option<JumpPolicy>,
 }
 
 impl MemorySpec {
-    /// A spec with seed 0.
+    /// A spec with seed 0, one fold and the engine's defaults for the rest.
     pub fn new(mode: Mode, radius: f64) -> Self {
         Self {
             mode,
             radius,
             seed: 0,
+            folds: 1,
+            read_gain: None,
+            min_step: None,
+            max_step: None,
+            jump: None,
         }
+    }
+
+    /// The paper's memory, stated explicitly so that a change of the engine's defaults
+    /// cannot change it: one fold, the paper's read (κ = 0), no stream conditioning, jumps
+    /// only flagged. Table I and the demo use it, so that their figures stay comparable with
+    /// the paper's.
+    pub fn paper(mode: Mode, radius: f64) -> Self {
+        Self {
+            read_gain: Some(0.0),
+            min_step: Some(0.0),
+            jump: Some(JumpPolicy::Flag),
+            ..Self::new(mode, radius)
+        }
+    }
+
+    /// With `folds` folds.
+    pub fn with_folds(self, folds: u32) -> Self {
+        Self { folds, ..self }
+    }
+
+    /// With this RNG seed.
+    pub fn with_seed(self, seed: u64) -> Self {
+        Self { seed, ..self }
     }
 
     /// The engine configuration of this spec.
     pub fn config(&self) -> Result<MemoryConfig, ConfigError> {
-        MemoryConfig::builder(self.mode)
+        let mut b = MemoryConfig::builder(self.mode)
             .radius(self.radius)
             .seed(self.seed)
-            .build()
+            .folds(self.folds);
+        if let Some(k) = self.read_gain {
+            b = b.read_gain(k);
+        }
+        if let Some(s) = self.min_step {
+            b = b.min_step(s);
+        }
+        if self.max_step.is_some() {
+            b = b.max_step(self.max_step);
+        }
+        if let Some(j) = self.jump {
+            b = b.jump(j);
+        }
+        b.build()
     }
 }
 
@@ -141,6 +206,8 @@ pub trait BackendFactory {
 #[derive(Debug, Clone)]
 pub struct InProcess {
     memory: Memory,
+    /// The queries of this run, newest first, at most `folds` of them.
+    history: Vec<[f64; JOINTS]>,
 }
 
 /// Why the in-process engine refused something.
@@ -162,6 +229,7 @@ impl InProcess {
     pub fn new(spec: &MemorySpec) -> Result<Self, InProcessError> {
         Ok(Self {
             memory: Memory::new(spec.config()?)?,
+            history: Vec::new(),
         })
     }
 
@@ -185,9 +253,18 @@ impl Backend for InProcess {
     }
 
     fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, Self::Error> {
+        let folds = self.memory.config().folds.max(1) as usize;
+        self.history.insert(0, *joints);
+        self.history.truncate(folds);
         let started = Instant::now();
-        let p = self.memory.predict(joints)?;
+        let p = self
+            .memory
+            .predict_history(&self.history, PredictOptions::default())?;
         Ok(PredictionInfo::from_prediction(&p, started.elapsed()))
+    }
+
+    fn begin_run(&mut self) {
+        self.history.clear();
     }
 }
 
@@ -292,7 +369,7 @@ pub fn standard_placements(demo_len: usize) -> Vec<Placement> {
 // Closed loop.
 
 /// How long a closed-loop run may go on, and how many predictions Table I averages over.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunOptions {
     /// Step limit and patience of the closed loop.
     pub follow: FollowOptions,
@@ -303,19 +380,24 @@ pub struct RunOptions {
     /// patience runs out): a prediction at the end repeats the end, which is stuck and so an
     /// error by the paper's definition. This is Table I's protocol ("30 predictions").
     pub stop_at_end: bool,
+    /// Count only the paper's errors (stuck or backwards), not skips nor jumps: Table I's
+    /// protocol, so that its figures stay comparable with the paper's.
+    pub paper_errors: bool,
 }
 
 /// The paper's number of predictions per Table I run.
 pub const TABLE1_PREDICTIONS: usize = 30;
 
 impl RunOptions {
-    /// Following a task to its end: [`FollowOptions::for_demo`] (up to three traversals,
-    /// patience 3), Table I metrics over the first 30 predictions.
+    /// Following a task to its end: [`FollowOptions::for_states`] (up to three traversals,
+    /// patience 3, the skip limit scaled to the recording's density), Table I metrics over
+    /// the first 30 predictions, skips and jumps counted as errors.
     pub fn for_demo(demo: &Trajectory) -> Self {
         Self {
-            follow: FollowOptions::for_demo(demo.samples.len()),
+            follow: FollowOptions::for_states(&trajectory_states(demo)),
             table1_predictions: TABLE1_PREDICTIONS,
             stop_at_end: true,
+            paper_errors: false,
         }
     }
 
@@ -326,9 +408,14 @@ impl RunOptions {
             follow: FollowOptions {
                 max_steps: predictions,
                 patience: predictions.max(1),
+                max_advance: u32::MAX,
+                max_jump_deg: None,
+                progress_on_path: false,
+                end_arc_deg: 0.0,
             },
             table1_predictions: predictions,
             stop_at_end: false,
+            paper_errors: true,
         }
     }
 }
@@ -405,8 +492,12 @@ pub struct TraceStep {
     pub fell_back: bool,
     /// Distance to the closest location, in the mode's unit.
     pub nearest: Option<f64>,
-    /// The paper's error: the prediction does not move forward along the demonstration.
+    /// The step was an error: stuck or backwards (the paper's), a skip or a jump.
     pub error: bool,
+    /// The prediction skipped part of the demonstration (see [`FollowOptions::max_advance`]).
+    pub skip: bool,
+    /// The memory flagged the prediction as a jump.
+    pub jump: bool,
 }
 
 /// The result of one closed-loop run.
@@ -420,17 +511,26 @@ pub struct RunReport {
     pub start_index: u32,
     /// Predictions made.
     pub steps: usize,
-    /// Predictions that did not move forward along the demonstration (paper Table I).
+    /// Predictions that were errors: did not move forward along the demonstration (paper
+    /// Table I), skipped part of it, or jumped. Only the first kind under Table I's protocol
+    /// ([`RunOptions::paper_errors`]).
     pub errors: u32,
-    /// Whether the run reached the demonstration's last sample.
+    /// Predictions that skipped part of the demonstration (advanced more than
+    /// [`FollowOptions::max_advance`] samples at once).
+    pub skips: u32,
+    /// Predictions the memory flagged as jumps.
+    pub jumps: u32,
+    /// Whether the run reached the demonstration's last sample without a skip or a jump.
     pub reached_end: bool,
+    /// Whether the run came to the demonstration's last sample at all, skips and jumps
+    /// included.
+    pub arrived: bool,
     /// The furthest demonstrated sample reached (index of the sample nearest to a followed
     /// state).
     pub progress_index: u32,
-    /// Demonstrated samples jumped over: the sum over steps of `predicted − current − 1`
-    /// where the prediction moved forward by more than one sample. Not an error in the
-    /// paper's sense (it counts only stuck and backward steps), but a run that jumps to the
-    /// end of the task has not followed it.
+    /// Demonstrated samples skipped: `predicted − current − 1` summed over the skip steps
+    /// (those that advanced more than [`FollowOptions::max_advance`] samples; the samples an
+    /// advance within that limit passes over count as followed).
     pub skipped: u32,
     /// The largest forward jump of one step, in samples (1 when every step moves on by one).
     pub max_advance: u32,
@@ -462,7 +562,12 @@ impl RunReport {
                 predicted,
                 s.neighbours,
                 if s.fell_back { " fallback" } else { "" },
-                if s.error { "  ERROR" } else { "" },
+                match (s.error, s.jump, s.skip) {
+                    (false, ..) => "",
+                    (true, true, _) => "  ERROR (jump)",
+                    (true, false, true) => "  ERROR (skip)",
+                    (true, false, false) => "  ERROR",
+                },
                 s.nearest
                     .map_or_else(|| "-".to_owned(), |d| format!("{d:.2}")),
             ));
@@ -496,9 +601,14 @@ pub fn evaluate<E>(
             [f64::NAN; 6],
         ));
     }
-    let report = follow(&states, &start, options.follow, |q| {
+    let paper = options.paper_errors;
+    let report = follow_answers(&states, &start, options.follow, |q| {
         let info = predict(q)?;
-        Ok((info.state, info))
+        Ok(Answer {
+            state: info.state,
+            jump: info.jump && !paper,
+            extra: info,
+        })
     })?;
 
     let trace: Vec<TraceStep> = report
@@ -513,6 +623,8 @@ pub fn evaluate<E>(
             fell_back: s.answer.fell_back,
             nearest: s.answer.nearest,
             error: s.error,
+            skip: s.skip,
+            jump: s.jump,
         })
         .collect();
     let mut followed = vec![start];
@@ -541,11 +653,12 @@ pub fn evaluate<E>(
         .flat_map(|s| [Some(s.current_index), s.predicted_index])
         .flatten()
         .fold(start_index, u32::max);
-    let advances = trace
+    let max_advance = trace
         .iter()
-        .filter_map(|s| s.predicted_index.map(|p| p.saturating_sub(s.current_index)));
-    let skipped = advances.clone().map(|a| a.saturating_sub(1)).sum();
-    let max_advance = advances.max().unwrap_or(0);
+        .filter_map(|s| s.predicted_index.map(|p| p.saturating_sub(s.current_index)))
+        .max()
+        .unwrap_or(0);
+    let arrived = report.arrived || last.is_some_and(|l| progress_index >= l);
 
     Ok(RunReport {
         demo_samples: demo.samples.len(),
@@ -553,9 +666,12 @@ pub fn evaluate<E>(
         start_index,
         steps: report.steps.len(),
         errors: report.errors,
-        reached_end: report.reached_end || last.is_some_and(|l| progress_index >= l),
+        skips: report.skips,
+        jumps: report.jumps,
+        reached_end: arrived && report.skips == 0 && report.jumps == 0,
+        arrived,
         progress_index,
-        skipped,
+        skipped: report.skipped,
         max_advance,
         fallbacks: report.steps.iter().filter(|s| s.answer.fell_back).count() as u32,
         table1,
@@ -596,6 +712,7 @@ pub fn run_from<B: Backend>(
     let start = placement
         .joints(arm, demo)
         .with_context(|| format!("placing the arm at {}", placement.label()))?;
+    backend.begin_run();
     evaluate(arm, demo, start, options, |q| backend.predict(q))
         .with_context(|| format!("following from {}", placement.label()))
 }
@@ -783,6 +900,7 @@ mod tests {
                     second_nearest: Some(4.0),
                     mean_distance: Some(100.0),
                     predict_time: Duration::from_micros(3),
+                    jump: false,
                 })
             },
         )
@@ -796,5 +914,62 @@ mod tests {
         assert_eq!(report.table1.inc_pct, None);
         assert!((report.table1.predict_us - 3.0).abs() < 1e-9);
         assert_eq!(report.followed.len(), samples.len());
+    }
+
+    #[test]
+    fn a_k_fold_backend_sends_its_queries_as_history() {
+        let arm = ArmModel::pa10_6c();
+        let demo = TaskSpec::new(TaskId::D).generate(&arm).unwrap();
+        let q: Vec<[f64; JOINTS]> = demo.samples.iter().map(|s| s.joints_deg).collect();
+        for folds in [1, 2, 3] {
+            let spec = MemorySpec::new(Mode::Arithmetic, 10.0).with_folds(folds);
+            let mut backend = InProcess::new(&spec).unwrap();
+            learn(&mut backend, &demo).unwrap();
+            let mut reference = backend.memory().clone();
+            for k in 0..6 {
+                let got = backend.predict(&q[k]).unwrap();
+                // history[0] = the current query, then the earlier ones, at most k of them.
+                let history: Vec<[f64; JOINTS]> =
+                    (0..=k).rev().take(folds as usize).map(|i| q[i]).collect();
+                let want = reference
+                    .predict_history(&history, PredictOptions::default())
+                    .unwrap();
+                assert_eq!(got.state, want.state, "folds {folds}, step {k}");
+            }
+            // A new run forgets the history: its first prediction is a history of one.
+            backend.begin_run();
+            let got = backend.predict(&q[10]).unwrap();
+            let want = reference
+                .predict_history(&[q[10]], PredictOptions::default())
+                .unwrap();
+            assert_eq!(got.state, want.state, "folds {folds} after begin_run");
+        }
+    }
+
+    #[test]
+    fn one_fold_is_the_plain_prediction() {
+        let arm = ArmModel::pa10_6c();
+        let demo = TaskSpec::new(TaskId::A).generate(&arm).unwrap();
+        let mut backend = InProcess::new(&MemorySpec::new(Mode::SumCode, 10.0)).unwrap();
+        learn(&mut backend, &demo).unwrap();
+        let mut plain = backend.memory().clone();
+        for s in &demo.samples {
+            let mut q = s.joints_deg;
+            q[0] += 1.0;
+            let a = backend.predict(&q).unwrap();
+            let b = plain.predict(&q).unwrap();
+            assert_eq!(a.state, b.state);
+            assert_eq!(a.neighbours, b.diagnostics.neighbours);
+        }
+    }
+
+    #[test]
+    fn the_paper_spec_states_the_papers_read() {
+        let c = MemorySpec::paper(Mode::Binary, 30.0)
+            .with_folds(2)
+            .config()
+            .unwrap();
+        assert_eq!((c.read_gain, c.min_step, c.folds), (0.0, 0.0, 2));
+        assert_eq!(c.jump, JumpPolicy::Flag);
     }
 }

@@ -274,6 +274,9 @@ pub struct Table1Plan {
     pub memory_seed: u64,
     /// Predictions per cell (the paper: 30).
     pub predictions: usize,
+    /// Folds of every memory (the paper: 1). Whatever the folds, the memories keep the
+    /// paper's read and take every sample ([`MemorySpec::paper`]).
+    pub folds: u32,
 }
 
 impl Default for Table1Plan {
@@ -286,6 +289,7 @@ impl Default for Table1Plan {
             recording_seed: 0,
             memory_seed: 0,
             predictions: TABLE1_PREDICTIONS,
+            folds: 1,
         }
     }
 }
@@ -348,11 +352,9 @@ pub fn run_table1<F: BackendFactory>(
             .with_seed(plan.recording_seed)
             .generate(arm)
             .with_context(|| format!("recording task {task}"))?;
-        let spec = MemorySpec {
-            mode,
-            radius,
-            seed: plan.memory_seed,
-        };
+        let spec = MemorySpec::paper(mode, radius)
+            .with_seed(plan.memory_seed)
+            .with_folds(plan.folds);
         let name = format!("table1-{task}-{}-r{radius}", mode.as_str());
         let report = learn_and_run(
             factory,
@@ -371,13 +373,27 @@ pub fn run_table1<F: BackendFactory>(
             ours: report.table1,
             errors: report.errors,
             progress_index: report.progress_index,
-            skipped: report.skipped,
+            skipped: samples_jumped_over(&report),
             reached_end: report.reached_end,
             paper: paper_row(task, mode, radius).copied(),
         });
         progress(n + 1, cells.len());
     }
     Ok(rows)
+}
+
+/// Every demonstrated sample a prediction passed over (`predicted − current − 1` summed over
+/// all steps): Table I's "Skipped" column, which counts more than the evaluation's skips
+/// (those beyond the skip limit) so that the column keeps its meaning.
+fn samples_jumped_over(report: &crate::eval::RunReport) -> u32 {
+    report
+        .trace
+        .iter()
+        .filter_map(|s| {
+            s.predicted_index
+                .map(|p| p.saturating_sub(s.current_index).saturating_sub(1))
+        })
+        .sum()
 }
 
 fn num(v: f64) -> String {

@@ -35,7 +35,7 @@ fn follow_all(
     options: &RunOptions,
 ) -> Vec<(Placement, RunReport)> {
     let arm = arm();
-    let mut memory = InProcess::new(&MemorySpec::new(mode, radius)).unwrap();
+    let mut memory = InProcess::new(&MemorySpec::paper(mode, radius)).unwrap();
     learn(&mut memory, demo).unwrap();
     placements
         .iter()
@@ -86,8 +86,8 @@ fn line(task: TaskId, mode: Mode, r: f64, p: &Placement, rep: &RunReport) -> Str
 /// - arithmetic and sum-code follow sample by sample (never jump more than 2 samples in one
 ///   prediction). Binary may jump ahead: its Hamming distance is not monotonic in the joint
 ///   angles, so the nearest location to a perturbed start (or the per-bit majority of a
-///   neighbourhood) can lie far along the path. A jump forward is not an error by the
-///   paper's definition; it is printed and counted in `skipped`, not asserted.
+///   neighbourhood) can lie far along the path. An advance beyond the skip limit
+///   (`FollowOptions::max_advance`) is an error of the evaluation and spoils "end reached".
 #[test]
 fn every_mode_follows_tasks_a_to_c_at_radius_10() {
     let mut lines = Vec::new();
@@ -201,7 +201,9 @@ fn sum_code_stays_error_free_at_radius_30() {
 }
 
 /// Not a lucky recording: four more recordings of each task (other jitter and noise) meet
-/// the same bounds. The one exception the error definition itself allows: from a perturbed
+/// the same bounds, except that binary's first prediction from a perturbed start may skip
+/// ahead or jump (an error; it then arrives at the end without another). The one exception the
+/// error definition itself allows: from a perturbed
 /// start the sum-code memory picks the location nearest in L1 (its distance), while the
 /// error is judged by the sample nearest in L2; when the offset points at the next sample
 /// the two can differ, making the *first* prediction an error. After it, none.
@@ -216,8 +218,18 @@ fn following_holds_for_other_recordings() {
                     follow_all(&demo, mode, 10.0, &placements, &RunOptions::for_demo(&demo))
                 {
                     let l = format!("seed {seed}: {}", line(task, mode, 10.0, &p, &rep));
-                    assert!(rep.reached_end, "{l}\n{}", rep.trace_text());
+                    assert!(rep.arrived, "{l}\n{}", rep.trace_text());
                     assert!(rep.errors <= 1, "{l}\n{}", rep.trace_text());
+                    // Binary's fallback from a perturbed start may land several samples
+                    // away (see the acceptance test): a skip ahead, or a step back that the
+                    // memory flags as a jump; either spoils "end reached". Every later step
+                    // follows.
+                    let first_skipped = rep.trace.first().is_some_and(|s| s.skip || s.jump);
+                    assert!(
+                        rep.reached_end || (mode == Mode::Binary && first_skipped),
+                        "{l}\n{}",
+                        rep.trace_text()
+                    );
                     if mode == Mode::SumCode {
                         assert!(
                             rep.trace.iter().skip(1).all(|s| !s.error),
@@ -229,4 +241,58 @@ fn following_holds_for_other_recordings() {
             }
         }
     }
+}
+
+/// A memory built to jump — binary at r = 30, whose per-bit majority over many codes lands
+/// far along the path — is flagged by the engine, and the evaluation counts every flagged
+/// prediction as an error and never calls the end reached; clamping keeps the arm within the
+/// jump limit, refusing stops the run at the first jump.
+#[test]
+fn the_evaluation_counts_a_memory_that_jumps() {
+    use sdm_service::engine::JumpPolicy;
+    let arm = arm();
+    let demo = demo(TaskId::A, 0);
+    let options = RunOptions::for_demo(&demo);
+    let run = |policy: JumpPolicy| {
+        let spec = MemorySpec {
+            jump: Some(policy),
+            ..MemorySpec::new(Mode::Binary, 30.0)
+        };
+        let mut memory = InProcess::new(&spec).unwrap();
+        learn(&mut memory, &demo).unwrap();
+        let limit = memory.memory().max_step_limit();
+        let rep = run_from(&mut memory, &arm, &demo, &Placement::EXACT_START, &options).unwrap();
+        (rep, limit)
+    };
+    let (flag, limit) = run(JumpPolicy::Flag);
+    let l = line(
+        TaskId::A,
+        Mode::Binary,
+        30.0,
+        &Placement::EXACT_START,
+        &flag,
+    );
+    assert!(limit.is_some(), "a limit derived from the data");
+    assert!(flag.jumps >= 1, "{l}\n{}", flag.trace_text());
+    assert!(flag.errors >= flag.jumps, "{l}");
+    assert!(!flag.reached_end, "{l}\n{}", flag.trace_text());
+    assert_eq!(
+        flag.trace.iter().filter(|s| s.jump).count() as u32,
+        flag.jumps
+    );
+    assert!(flag.trace.iter().filter(|s| s.jump).all(|s| s.error));
+
+    let (refuse, _) = run(JumpPolicy::Refuse);
+    assert_eq!(refuse.jumps, 1, "{}", refuse.trace_text());
+    assert!(
+        refuse
+            .trace
+            .last()
+            .is_some_and(|s| s.jump && s.predicted.is_none())
+    );
+    assert!(!refuse.reached_end);
+
+    let (clamp, _) = run(JumpPolicy::Clamp);
+    assert!(clamp.jumps >= 1, "{}", clamp.trace_text());
+    assert!(!clamp.reached_end);
 }

@@ -1,24 +1,111 @@
-//! Closed-loop following of a demonstration, and the paper's error count (Table I).
+//! Closed-loop following of a demonstration, and the error count of the evaluation: the
+//! paper's (Table I: stuck or backwards) extended by jumps and skips (DESIGN §8).
 
 use super::state::{JOINTS, State, joint_distance};
 
-/// Limits of one closed-loop run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Limits of one closed-loop run, and what counts as a skip or a jump.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowOptions {
     /// Give up after this many predictions.
     pub max_steps: usize,
     /// Give up after this many consecutive errors (the arm is stuck or going backwards).
     pub patience: usize,
+    /// The largest forward advance of one prediction, in demonstrated samples, that still
+    /// counts as following: a prediction whose nearest demonstrated sample lies more than
+    /// this many samples ahead of the current one has skipped part of the demonstration and
+    /// is an error (a memory that jumps from the start to the goal has not followed the task).
+    pub max_advance: u32,
+    /// A prediction farther than this (Euclidean over the joints, degrees) from its query is
+    /// a jump and an error, whether or not the predictor flagged it; `None`: only the
+    /// predictor's own flag ([`Answer::jump`]) counts.
+    pub max_jump_deg: Option<f64>,
+    /// Judge "stuck" by progress along the demonstrated joint path (consecutive samples
+    /// joined linearly, see [`path_progress`]) instead of by the index of the nearest
+    /// sample: a prediction is stuck when it does not move forward along the path. For
+    /// judging a run against a demonstration the memory did not learn (another take, at
+    /// another speed): there a prediction that advances less than one of its samples is not
+    /// stuck, though its nearest sample stays the same.
+    pub progress_on_path: bool,
+    /// The end counts as reached once the current state is nearest to a demonstrated sample
+    /// within this much joint arc (degrees, along the demonstration) of its last sample. 0:
+    /// the last sample itself. A dense recording ends with samples that differ by little
+    /// more than sensor noise while the arm comes to rest; an arm at the goal can be nearest
+    /// to any of them.
+    pub end_arc_deg: f64,
 }
 
 impl FollowOptions {
-    /// Enough steps to traverse `demo_len` samples three times; patience 3.
+    /// The smallest skip limit: advancing by up to three samples in one prediction is
+    /// following, however sparse the recording (at the paper's 6–10 Hz samples lie 6–10°
+    /// apart).
+    pub const DEFAULT_MAX_ADVANCE: u32 = 3;
+
+    /// The stretch of demonstrated path, in degrees of joint arc, that one prediction may
+    /// advance over before it counts as a skip: two and a half default radii (r = 10°). A
+    /// prediction cannot sensibly land farther ahead than about the radius plus one step.
+    /// [`FollowOptions::for_states`] turns it into a number of samples.
+    pub const SKIP_ARC_DEG: f64 = 25.0;
+
+    /// The end zone of [`Self::for_states`]: the last half degree of joint arc, where the
+    /// arm comes to rest (a tenth of the paper-rate dead-band's smallest step is 0.2°, so at
+    /// the paper's rate the zone holds the last sample alone).
+    pub const END_ARC_DEG: f64 = 0.5;
+
+    /// The paper's judgement: enough steps to traverse `demo_len` samples three times,
+    /// patience 3, no skip limit (an advance of any length is following, as in Table I's
+    /// error definition); jumps only as the predictor flags them. The evaluation of DESIGN §8
+    /// uses [`Self::for_states`], which also counts skips.
     pub fn for_demo(demo_len: usize) -> Self {
         Self {
             max_steps: 3 * demo_len.max(1),
             patience: 3,
+            max_advance: u32::MAX,
+            max_jump_deg: None,
+            progress_on_path: false,
+            end_arc_deg: 0.0,
         }
     }
+
+    /// As [`Self::for_demo`], with a skip limit scaled to the demonstration's density so
+    /// that the same motion recorded at 10, 100 or 1000 Hz is judged alike: the number of
+    /// samples that [`Self::SKIP_ARC_DEG`] of joint arc spans at the demonstration's median
+    /// step, and never fewer than [`Self::DEFAULT_MAX_ADVANCE`].
+    pub fn for_states(demo: &[State]) -> Self {
+        let mut steps: Vec<f64> = demo
+            .windows(2)
+            .map(|w| joint_distance(&w[0].joints, &w[1].joints))
+            .filter(|d| d.is_finite())
+            .collect();
+        steps.sort_by(f64::total_cmp);
+        let median = steps.get(steps.len() / 2).copied().unwrap_or(0.0);
+        let max_advance = if median > 0.0 {
+            let n = (Self::SKIP_ARC_DEG / median).ceil();
+            if n >= f64::from(u32::MAX) {
+                u32::MAX
+            } else {
+                (n as u32).max(Self::DEFAULT_MAX_ADVANCE)
+            }
+        } else {
+            Self::DEFAULT_MAX_ADVANCE
+        };
+        Self {
+            max_advance,
+            end_arc_deg: Self::END_ARC_DEG,
+            ..Self::for_demo(demo.len())
+        }
+    }
+}
+
+/// What a predictor answered for one closed-loop step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Answer<P> {
+    /// The state to move to (`None`: nothing to follow).
+    pub state: Option<State>,
+    /// The predictor flagged the answer as a jump (e.g. the engine's `Prediction::jump`:
+    /// farther than the memory's `max_step`, whether it was clamped or not).
+    pub jump: bool,
+    /// The predictor's full answer, e.g. with diagnostics.
+    pub extra: P,
 }
 
 /// One closed-loop step.
@@ -35,6 +122,13 @@ pub struct FollowStep<P> {
     /// Index of the demonstrated sample nearest to the prediction.
     pub predicted_index: Option<u32>,
     /// The paper's error: the prediction does not move forward along the demonstration.
+    pub stuck: bool,
+    /// The prediction advanced more than [`FollowOptions::max_advance`] samples.
+    pub skip: bool,
+    /// The predictor flagged a jump, or the prediction moved farther than
+    /// [`FollowOptions::max_jump_deg`].
+    pub jump: bool,
+    /// Any of the three: the step counts as an error.
     pub error: bool,
 }
 
@@ -43,9 +137,20 @@ pub struct FollowStep<P> {
 pub struct FollowReport<P> {
     /// Every step, in order.
     pub steps: Vec<FollowStep<P>>,
-    /// Steps that were errors.
+    /// Steps that were errors (stuck or backwards, a skip, or a jump).
     pub errors: u32,
-    /// Whether the run reached the demonstration's last sample.
+    /// Steps that were jumps.
+    pub jumps: u32,
+    /// Steps that were skips.
+    pub skips: u32,
+    /// Demonstrated samples passed over by the skips: `predicted − current − 1` summed over
+    /// the skip steps (samples passed over within [`FollowOptions::max_advance`] count as
+    /// followed).
+    pub skipped: u32,
+    /// Whether the run came to the demonstration's last sample at all.
+    pub arrived: bool,
+    /// Whether the run reached the demonstration's last sample without a jump and without a
+    /// skip: the task was followed to its end.
     pub reached_end: bool,
 }
 
@@ -62,46 +167,146 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
     best.map(|(_, i)| i)
 }
 
-/// Follows `demo` from `start` in closed loop: each prediction's joints become the next query.
-///
-/// A step is an error (paper Table I, DESIGN §2) when the demonstrated sample nearest to the
-/// prediction has an index ≤ that of the sample nearest to the current state. The run ends
-/// when the current state is nearest to the demonstration's last sample (the end is reached),
-/// when the predictor has nothing to answer, after `patience` consecutive errors, or after
-/// `max_steps`. `predict` returns the state to move to and any extra answer to keep.
+/// Where along the demonstrated joint path (consecutive samples joined linearly) the point
+/// nearest to `joints` lies, as a fractional sample index: `i_k + f·(i_k+1 − i_k)` for the
+/// point `f` of the way from sample k to k + 1. `None` for an empty demonstration.
+pub fn path_progress(demo: &[State], joints: &[f64; JOINTS]) -> Option<f64> {
+    let first = demo.first()?;
+    let mut best = (
+        joint_distance(&first.joints, joints),
+        f64::from(first.index),
+    );
+    for w in demo.windows(2) {
+        let (a, b) = (&w[0].joints, &w[1].joints);
+        let ab: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+        let len2: f64 = ab.iter().map(|x| x * x).sum();
+        let f = if len2 > 0.0 {
+            let t: f64 = (0..JOINTS).map(|j| (joints[j] - a[j]) * ab[j]).sum::<f64>() / len2;
+            t.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let p: [f64; JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
+        let d = joint_distance(&p, joints);
+        if d < best.0 {
+            let (i0, i1) = (f64::from(w[0].index), f64::from(w[1].index));
+            best = (d, i0 + (i1 - i0) * f);
+        }
+    }
+    Some(best.1)
+}
+
+/// The smallest sample index from which on the rest of the demonstration is at most
+/// `arc_deg` of joint arc long (the end zone; `None` for an empty demonstration).
+fn end_zone(demo: &[State], arc_deg: f64) -> Option<u32> {
+    let mut zone = demo.last()?.index;
+    let mut arc = 0.0;
+    for w in demo.windows(2).rev() {
+        arc += joint_distance(&w[0].joints, &w[1].joints);
+        // NaN joints (a sentinel) end the zone, as a longer arc does.
+        if arc.partial_cmp(&arc_deg).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+            break;
+        }
+        zone = w[0].index;
+    }
+    Some(zone)
+}
+
+/// Follows `demo` from `start` in closed loop with a predictor that flags no jumps itself;
+/// see [`follow_answers`]. `predict` returns the state to move to and any extra answer to
+/// keep.
 pub fn follow<P, E>(
     demo: &[State],
     start: &[f64; JOINTS],
     options: FollowOptions,
     mut predict: impl FnMut(&[f64; JOINTS]) -> Result<(Option<State>, P), E>,
 ) -> Result<FollowReport<P>, E> {
+    follow_answers(demo, start, options, |q| {
+        predict(q).map(|(state, extra)| Answer {
+            state,
+            jump: false,
+            extra,
+        })
+    })
+}
+
+/// Follows `demo` from `start` in closed loop: each prediction's joints become the next query.
+///
+/// A step is an error when it is stuck — the demonstrated sample nearest to the prediction
+/// has an index ≤ that of the sample nearest to the current state (paper Table I, DESIGN §2;
+/// or, with [`FollowOptions::progress_on_path`], the prediction is no farther along the
+/// demonstrated path) — or a skip (it lands more than [`FollowOptions::max_advance`] samples ahead) or a jump
+/// (flagged by the predictor, or farther than [`FollowOptions::max_jump_deg`]). The run ends
+/// when the current state is nearest to the demonstration's last sample (or one within
+/// [`FollowOptions::end_arc_deg`] of it), when the predictor
+/// has nothing to answer, after `patience` consecutive errors, or after `max_steps`. The end
+/// counts as reached only when no step was a jump or a skip.
+pub fn follow_answers<P, E>(
+    demo: &[State],
+    start: &[f64; JOINTS],
+    options: FollowOptions,
+    mut predict: impl FnMut(&[f64; JOINTS]) -> Result<Answer<P>, E>,
+) -> Result<FollowReport<P>, E> {
     let mut report = FollowReport {
         steps: Vec::new(),
         errors: 0,
+        jumps: 0,
+        skips: 0,
+        skipped: 0,
+        arrived: false,
         reached_end: false,
     };
     let Some(last) = demo.iter().map(|s| s.index).max() else {
         return Ok(report);
     };
+    let end_zone = end_zone(demo, options.end_arc_deg).unwrap_or(last);
     let mut query = *start;
     let mut streak = 0;
     for _ in 0..options.max_steps {
         let current_index = nearest_index(demo, &query).unwrap_or(0);
-        if current_index == last {
-            report.reached_end = true;
+        if current_index >= end_zone {
+            report.arrived = true;
             break;
         }
-        let (predicted, answer) = predict(&query)?;
+        let answer = predict(&query)?;
+        let predicted = answer.state;
         let predicted_index = predicted.and_then(|s| nearest_index(demo, &s.joints));
-        let error = predicted_index.is_none_or(|p| p <= current_index);
+        let stuck = if options.progress_on_path {
+            let now = path_progress(demo, &query);
+            let next = predicted.and_then(|s| path_progress(demo, &s.joints));
+            match (now, next) {
+                (Some(a), Some(b)) => b <= a,
+                _ => true,
+            }
+        } else {
+            predicted_index.is_none_or(|p| p <= current_index)
+        };
+        let advance = predicted_index.map_or(0, |p| p.saturating_sub(current_index));
+        let skip = advance > options.max_advance;
+        let too_far = match (predicted, options.max_jump_deg) {
+            (Some(p), Some(limit)) => joint_distance(&p.joints, &query) > limit,
+            _ => false,
+        };
+        let jump = answer.jump || too_far;
+        let error = stuck || skip || jump;
         report.steps.push(FollowStep {
             query,
             predicted,
-            answer,
+            answer: answer.extra,
             current_index,
             predicted_index,
+            stuck,
+            skip,
+            jump,
             error,
         });
+        if skip {
+            report.skips += 1;
+            report.skipped = report.skipped.saturating_add(advance - 1);
+        }
+        if jump {
+            report.jumps += 1;
+        }
         let Some(next) = predicted else { break };
         if error {
             report.errors += 1;
@@ -114,8 +319,216 @@ pub fn follow<P, E>(
         }
         query = next.joints;
     }
-    if !report.reached_end {
-        report.reached_end = nearest_index(demo, &query) == Some(last);
+    if !report.arrived {
+        report.arrived = nearest_index(demo, &query).is_some_and(|i| i >= end_zone);
     }
+    report.reached_end = report.arrived && report.jumps == 0 && report.skips == 0;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A straight demonstration along j1, `n` samples `step` degrees apart.
+    fn line(n: u32, step: f64) -> Vec<State> {
+        (0..n)
+            .map(|i| {
+                let mut j = [0.0; JOINTS];
+                j[0] = f64::from(i) * step;
+                State::new(1, i, j, [0.0; 6])
+            })
+            .collect()
+    }
+
+    /// A predictor that moves `by` samples ahead of the query's nearest sample.
+    fn ahead(demo: &[State], by: u32) -> impl FnMut(&[f64; JOINTS]) -> Result<Answer<()>, ()> {
+        move |q| {
+            let i = nearest_index(demo, q).unwrap_or(0);
+            let last = demo.len() as u32 - 1;
+            Ok(Answer {
+                state: Some(demo[(i + by).min(last) as usize]),
+                jump: false,
+                extra: (),
+            })
+        }
+    }
+
+    #[test]
+    fn one_sample_per_step_reaches_the_end_without_errors() {
+        let demo = line(20, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_states(&demo),
+            ahead(&demo, 1),
+        )
+        .unwrap();
+        assert!(r.reached_end && r.arrived);
+        assert_eq!((r.errors, r.skips, r.skipped, r.jumps), (0, 0, 0, 0));
+        assert_eq!(r.steps.len(), 19);
+    }
+
+    #[test]
+    fn a_leap_to_the_goal_is_a_skip_and_not_the_end_reached() {
+        let demo = line(20, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_states(&demo),
+            ahead(&demo, 19),
+        )
+        .unwrap();
+        assert!(r.arrived);
+        assert!(!r.reached_end);
+        assert_eq!((r.errors, r.skips, r.skipped), (1, 1, 18));
+        assert!(r.steps[0].skip && r.steps[0].error && !r.steps[0].stuck);
+    }
+
+    #[test]
+    fn advances_within_the_limit_are_following() {
+        let demo = line(30, 8.0);
+        let opts = FollowOptions::for_states(&demo);
+        let r =
+            follow_answers(&demo, &demo[0].joints, opts, ahead(&demo, opts.max_advance)).unwrap();
+        assert!(r.reached_end);
+        assert_eq!((r.errors, r.skipped), (0, 0));
+    }
+
+    #[test]
+    fn a_flagged_jump_is_an_error_and_spoils_the_end() {
+        let demo = line(10, 8.0);
+        let mut inner = ahead(&demo, 1);
+        let mut n = 0;
+        let r = follow_answers(&demo, &demo[0].joints, FollowOptions::for_demo(10), |q| {
+            n += 1;
+            inner(q).map(|a| Answer { jump: n == 3, ..a })
+        })
+        .unwrap();
+        assert!(r.arrived && !r.reached_end);
+        assert_eq!((r.errors, r.jumps), (1, 1));
+        assert!(r.steps[2].jump && !r.steps[2].stuck);
+    }
+
+    #[test]
+    fn a_move_beyond_max_jump_deg_is_a_jump() {
+        let demo = line(10, 8.0);
+        let opts = FollowOptions {
+            max_jump_deg: Some(10.0),
+            ..FollowOptions::for_demo(10)
+        };
+        let r = follow_answers(&demo, &demo[0].joints, opts, ahead(&demo, 2)).unwrap();
+        assert_eq!(r.jumps as usize, r.steps.len());
+        assert!(!r.reached_end);
+    }
+
+    #[test]
+    fn the_skip_limit_scales_with_the_recording_rate() {
+        assert_eq!(FollowOptions::for_states(&line(50, 8.0)).max_advance, 4);
+        assert_eq!(FollowOptions::for_states(&line(50, 12.0)).max_advance, 3);
+        assert_eq!(FollowOptions::for_states(&line(500, 0.8)).max_advance, 32);
+        assert_eq!(
+            FollowOptions::for_states(&line(5000, 0.08)).max_advance,
+            313
+        );
+        assert_eq!(FollowOptions::for_states(&line(1, 1.0)).max_advance, 3);
+    }
+
+    #[test]
+    fn the_papers_judgement_has_no_skip_limit() {
+        let demo = line(20, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_demo(20),
+            ahead(&demo, 19),
+        )
+        .unwrap();
+        assert!(r.reached_end);
+        assert_eq!((r.errors, r.skips), (0, 0));
+    }
+
+    #[test]
+    fn progress_on_the_path_counts_advances_shorter_than_a_sample() {
+        let demo = line(10, 8.0);
+        // A predictor that moves 3° along the line: a sample every 2–3 steps.
+        let step = |q: &[f64; JOINTS]| {
+            let mut next = *q;
+            next[0] = (q[0] + 3.0).min(72.0);
+            Ok::<_, ()>(Answer {
+                state: Some(State::new(1, 0, next, [0.0; 6])),
+                jump: false,
+                extra: (),
+            })
+        };
+        let by_index =
+            follow_answers(&demo, &demo[0].joints, FollowOptions::for_demo(10), step).unwrap();
+        assert!(by_index.errors > 0, "the nearest sample repeats");
+        let opts = FollowOptions {
+            progress_on_path: true,
+            ..FollowOptions::for_demo(10)
+        };
+        let on_path = follow_answers(&demo, &demo[0].joints, opts, step).unwrap();
+        assert_eq!(on_path.errors, 0);
+        assert!(on_path.reached_end);
+        assert_eq!(
+            path_progress(&demo, &[12.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            Some(1.5)
+        );
+    }
+
+    #[test]
+    fn an_arm_at_rest_near_the_last_samples_has_arrived() {
+        // Ten samples 8° apart, then three that settle within 0.1°: an arm stopping at the
+        // second-to-last is at the goal.
+        let mut demo = line(10, 8.0);
+        for (k, d) in [72.05, 72.08, 72.1].into_iter().enumerate() {
+            let mut j = [0.0; JOINTS];
+            j[0] = d;
+            demo.push(State::new(1, 10 + k as u32, j, [0.0; 6]));
+        }
+        let stop_short = |q: &[f64; JOINTS]| {
+            let mut next = *q;
+            next[0] = (q[0] + 8.0).min(72.08);
+            Ok::<_, ()>(Answer {
+                state: Some(State::new(1, 0, next, [0.0; 6])),
+                jump: false,
+                extra: (),
+            })
+        };
+        let exact = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_demo(13),
+            stop_short,
+        )
+        .unwrap();
+        assert!(!exact.arrived, "the paper's end is the last sample");
+        let zoned = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_states(&demo),
+            stop_short,
+        )
+        .unwrap();
+        assert!(zoned.arrived && zoned.reached_end);
+        assert_eq!(zoned.errors, 0);
+        assert_eq!(end_zone(&demo, 0.5), Some(9));
+        assert_eq!(end_zone(&demo, 0.0), Some(12));
+    }
+
+    #[test]
+    fn stalling_is_the_papers_error() {
+        let demo = line(10, 8.0);
+        let r = follow_answers(
+            &demo,
+            &demo[0].joints,
+            FollowOptions::for_demo(10),
+            ahead(&demo, 0),
+        )
+        .unwrap();
+        assert_eq!(r.errors, 3);
+        assert!(r.steps.iter().all(|s| s.stuck && !s.skip && !s.jump));
+        assert!(!r.arrived && !r.reached_end);
+    }
 }
