@@ -25,10 +25,16 @@ fn a_client_built_in_main_works_in_the_control_thread() {
     let dir = tempfile::tempdir().unwrap();
     let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
     let mut client = Client::builder().domain(daemon.domain()).connect().unwrap();
-    client.write(&state(1, 0)).unwrap();
+    let far = |i: u32| {
+        let mut s = state(1, i);
+        s.joints[0] = 10.0 * f64::from(i);
+        s
+    };
+    client.write(&far(0)).unwrap();
     let joined = std::thread::spawn(move || {
-        client.write(&state(1, 1)).unwrap();
-        client.predict(&state(1, 0).joints).unwrap()
+        client.write(&far(1)).unwrap();
+        client.write(&far(2)).unwrap();
+        client.predict(&far(0).joints).unwrap()
     })
     .join()
     .unwrap();
