@@ -15,15 +15,16 @@ use sdm_client::{Client, Control, ErrorCode, MemorySettings, MemoryState, Reques
 use sdm_service::launch::limit_command;
 use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, raw_node, run, wire};
 
+/// Sample `i` of a demonstration that moves 7° or more per sample (past the default stream
+/// conditioning step of 6°), so that every sample is kept and each pair is one write.
 fn state(seq_id: u32, i: u32) -> State {
-    let t = f64::from(i);
     State::new(
         seq_id,
         i,
         [
-            -40.0 + 0.5 * t,
-            20.0 + 0.3 * t,
-            60.0 - 0.2 * t,
+            -150.0 + f64::from((7 * i) % 301),
+            20.0 + f64::from(i % 5),
+            60.0,
             5.0,
             45.0,
             -10.0,
@@ -308,21 +309,7 @@ const FILE_LIMIT: u64 = 4 << 20;
 fn stream_many(c: &mut Client, n: u32) -> u32 {
     let seq = c.new_sequence().unwrap();
     for i in 0..n {
-        let t = f64::from(i);
-        let s = State::new(
-            seq,
-            i,
-            [
-                (t * 0.37) % 300.0 - 150.0,
-                (t * 0.11) % 160.0 - 80.0,
-                10.0,
-                0.0,
-                20.0,
-                0.0,
-            ],
-            [0.1, 0.2, 0.3, 0.0, 0.0, 0.0],
-        );
-        c.stream(&s).unwrap();
+        c.stream(&state(seq, i)).unwrap();
     }
     seq
 }
