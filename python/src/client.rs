@@ -1,0 +1,307 @@
+//! `sdm.Client`: one memory of a running sdmd.
+
+use std::time::Duration;
+
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyType};
+use sdm_client::{ErrorCode, Poll, PredictOptions, State};
+
+use crate::input::{pose, values};
+use crate::prediction::Prediction;
+use crate::{connect_detached, detached, dicts, errors};
+
+/// Parses the `timeout` argument (seconds).
+pub(crate) fn timeout(py: Python<'_>, seconds: f64) -> PyResult<Duration> {
+    Duration::try_from_secs_f64(seconds).map_err(|_| {
+        errors::invalid_input(
+            py,
+            ErrorCode::InvalidRequest,
+            format!("timeout must be a finite number of seconds >= 0, got {seconds}"),
+        )
+    })
+}
+
+/// Parses the `poll` argument.
+pub(crate) fn poll(py: Python<'_>, name: &str) -> PyResult<Poll> {
+    match name {
+        "blocking" => Ok(Poll::Blocking),
+        "spin" => Ok(Poll::Spin),
+        other => Err(errors::invalid_input(
+            py,
+            ErrorCode::InvalidRequest,
+            format!("poll must be \"blocking\" or \"spin\", got {other:?}"),
+        )),
+    }
+}
+
+/// A connection to one memory of a running sdmd.
+///
+/// ``Client(domain="sdm", memory="arm", timeout=5.0, *, poll="blocking")`` connects at once:
+/// it checks that a daemon serves ``domain``, speaks this contract version and has
+/// ``memory``, and raises ``sdm.NoDaemonError`` or ``sdm.RefusedError`` (code
+/// ``unknown-memory``, ``version-mismatch``) if not.
+///
+/// Teach by streaming a demonstration with :meth:`stream` (no round trip per state; the
+/// daemon pairs consecutive states of one ``seq_id`` into writes), then :meth:`flush` to wait
+/// until every state is applied and durable. Follow by calling :meth:`predict` with the arm's
+/// current joints and moving to ``prediction.joints``.
+///
+/// Every call blocks until the daemon answers or ``timeout`` seconds pass
+/// (``sdm.TimeoutError``), with the GIL released, so other Python threads run meanwhile. If
+/// the daemon restarts while a call waits, the call is sent again to the new daemon within
+/// the same timeout. ``poll="spin"`` busy-waits for the lowest latency (one core at 100 %).
+///
+/// A client belongs to the thread that made it; give each thread its own. Use it as a
+/// context manager, or call :meth:`close`, to release its shared-memory ports promptly.
+///
+/// Joints and poses are sequences of six numbers: lists, tuples or numpy arrays (float64 is
+/// read in place, other real dtypes are converted). Angles in degrees, positions in metres.
+#[pyclass(module = "sdm", name = "Client", unsendable)]
+pub(crate) struct Client {
+    inner: Option<sdm_client::Client>,
+    domain: String,
+    memory: String,
+    timeout: f64,
+}
+
+impl Client {
+    fn inner(&mut self, py: Python<'_>) -> PyResult<&mut sdm_client::Client> {
+        self.inner
+            .as_mut()
+            .ok_or_else(|| errors::error(py, "the client is closed"))
+    }
+
+    fn state(
+        py: Python<'_>,
+        seq_id: u32,
+        index: u32,
+        joints: &Bound<'_, PyAny>,
+        pose_arg: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<State> {
+        let joints = values(py, joints, "joints")?.six(py, "joints")?;
+        Ok(State::new(seq_id, index, joints, pose(py, pose_arg)?))
+    }
+}
+
+#[allow(
+    clippy::needless_pass_by_value,
+    reason = "PyO3 extracts owned strings: `&str` arguments need Python >= 3.10 under abi3"
+)]
+#[pymethods]
+impl Client {
+    #[new]
+    #[pyo3(signature = (domain = "sdm".to_owned(), memory = "arm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()))]
+    fn new(
+        py: Python<'_>,
+        domain: String,
+        memory: String,
+        timeout: f64,
+        poll: String,
+    ) -> PyResult<Self> {
+        let builder = sdm_client::Client::builder()
+            .domain(domain.clone())
+            .memory(memory.clone())
+            .timeout(self::timeout(py, timeout)?)
+            .poll(self::poll(py, &poll)?);
+        let inner = connect_detached(py, move || builder.connect())
+            .map_err(|e| errors::connect(py, e, &domain))?;
+        Ok(Self {
+            inner: Some(inner),
+            domain,
+            memory,
+            timeout,
+        })
+    }
+
+    /// The daemon's domain.
+    #[getter]
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+
+    /// The memory's name.
+    #[getter]
+    fn memory(&self) -> &str {
+        &self.memory
+    }
+
+    /// Seconds each call waits for its answer.
+    #[getter]
+    fn timeout(&self) -> f64 {
+        self.timeout
+    }
+
+    /// True once :meth:`close` was called.
+    #[getter]
+    fn closed(&self) -> bool {
+        self.inner.is_none()
+    }
+
+    /// The memory's settings as the daemon reported them when connecting (the keys of
+    /// ``sdmctl --json stats``' ``settings``).
+    #[getter]
+    fn settings<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.inner(py)?.settings().clone();
+        dicts::settings(py, &s)
+    }
+
+    /// What the daemon said about itself when connecting (the keys of ``sdmctl --json
+    /// status``' ``daemon``).
+    #[getter]
+    fn daemon<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = self.inner(py)?.daemon().clone();
+        dicts::daemon(py, &d)
+    }
+
+    /// Streams one arm state without waiting for an answer.
+    ///
+    /// ``seq_id`` names the demonstration, ``index`` is the state's index in it (increasing).
+    /// ``pose`` defaults to zeros: the memory stores it with the state but addresses by the
+    /// joints. ``last=True`` ends the demonstration after this state, so that a new one with
+    /// the same ``seq_id`` starts a new pairing. Call :meth:`flush` to wait until everything
+    /// streamed is applied and durable.
+    ///
+    /// A state with a NaN or infinity raises ``sdm.InvalidInputError`` (code
+    /// ``invalid-number``) here, since no answer comes back to say so; one the daemon refuses
+    /// for another reason (out of range, index not increasing) is counted in
+    /// ``stats()["errors_refused"]`` — use :meth:`write` to get such an error raised. A
+    /// state that reaches no daemon raises ``sdm.NotDeliveredError``.
+    #[pyo3(signature = (seq_id, index, joints, pose = None, *, last = false))]
+    fn stream(
+        &mut self,
+        py: Python<'_>,
+        seq_id: u32,
+        index: u32,
+        joints: &Bound<'_, PyAny>,
+        pose: Option<&Bound<'_, PyAny>>,
+        last: bool,
+    ) -> PyResult<()> {
+        let joints = values(py, joints, "joints")?
+            .finite(py, "joints")?
+            .six(py, "joints")?;
+        let pose = match pose {
+            Some(p) if !p.is_none() => {
+                values(py, p, "pose")?.finite(py, "pose")?.six(py, "pose")?
+            }
+            _ => [0.0; 6],
+        };
+        let state = State::new(seq_id, index, joints, pose);
+        let client = self.inner(py)?;
+        // Publishing is a copy into shared memory: too short to be worth releasing the GIL.
+        let sent = if last {
+            client.stream_last(&state)
+        } else {
+            client.stream(&state)
+        };
+        sent.map_err(|e| errors::stream(py, &e))
+    }
+
+    /// Waits until every state this client streamed is applied and durable; returns the
+    /// memory's statistics (as :meth:`stats`). A streamed state lost on the way raises
+    /// ``sdm.RefusedError`` with code ``stream-gap``.
+    fn flush<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let client = self.inner(py)?;
+        let stats = detached(py, client, |c| c.flush()).map_err(|e| errors::request(py, &e))?;
+        dicts::stats(py, &self.memory, &stats)
+    }
+
+    /// Ends demonstration ``seq_id`` after everything this client streamed so far: the
+    /// next state of ``seq_id`` starts a new pairing.
+    fn end_sequence(&mut self, py: Python<'_>, seq_id: u32) -> PyResult<()> {
+        let client = self.inner(py)?;
+        detached(py, client, |c| c.end_sequence(seq_id)).map_err(|e| errors::request(py, &e))
+    }
+
+    /// Writes one state and waits until the daemon applied it and made it durable.
+    ///
+    /// Arguments as :meth:`stream`. A refused state raises ``sdm.RefusedError`` with the
+    /// contract's code (``invalid-number``, ``out-of-range``, ``sequence-not-increasing``,
+    /// …); nothing is changed then.
+    #[pyo3(signature = (seq_id, index, joints, pose = None))]
+    fn write(
+        &mut self,
+        py: Python<'_>,
+        seq_id: u32,
+        index: u32,
+        joints: &Bound<'_, PyAny>,
+        pose: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let state = Self::state(py, seq_id, index, joints, pose)?;
+        let client = self.inner(py)?;
+        detached(py, client, |c| c.write(&state)).map_err(|e| errors::request(py, &e))
+    }
+
+    /// Predicts the next state from the arm's current joint angles (degrees).
+    ///
+    /// Returns a :class:`Prediction`; its ``joints`` is None when no location is within the
+    /// radius and the memory has no fallback (or ``fallback=False``). ``mean_distance=False``
+    /// skips the average distance to all locations (a full scan in arithmetic mode).
+    /// A query the daemon refuses (wrong number of joints, NaN, out of range) raises
+    /// ``sdm.RefusedError`` with the contract's code.
+    #[pyo3(signature = (joints, *, mean_distance = true, fallback = true))]
+    fn predict(
+        &mut self,
+        py: Python<'_>,
+        joints: &Bound<'_, PyAny>,
+        mean_distance: bool,
+        fallback: bool,
+    ) -> PyResult<Prediction> {
+        let query = values(py, joints, "joints")?;
+        let options = PredictOptions {
+            mean_distance,
+            fallback,
+        };
+        let client = self.inner(py)?;
+        let answer = detached(py, client, |c| c.predict_with(query.as_slice(), options))
+            .map_err(|e| errors::request(py, &e))?;
+        Ok(Prediction::new(py, &answer))
+    }
+
+    /// The memory's statistics: the keys of ``sdmctl --json stats``.
+    fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let client = self.inner(py)?;
+        let stats = detached(py, client, |c| c.stats()).map_err(|e| errors::request(py, &e))?;
+        dicts::stats(py, &self.memory, &stats)
+    }
+
+    /// Writes a snapshot of the memory now; returns the statistics after it.
+    fn snapshot<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let client = self.inner(py)?;
+        let stats = detached(py, client, |c| c.snapshot()).map_err(|e| errors::request(py, &e))?;
+        dicts::stats(py, &self.memory, &stats)
+    }
+
+    /// Releases the client's shared-memory ports. Further calls raise ``sdm.Error``.
+    fn close(&mut self) {
+        self.inner = None;
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (_kind = None, _value = None, _traceback = None))]
+    fn __exit__(
+        &mut self,
+        _kind: Option<&Bound<'_, PyType>>,
+        _value: Option<&Bound<'_, PyAny>>,
+        _traceback: Option<&Bound<'_, PyAny>>,
+    ) -> bool {
+        self.close();
+        false
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "sdm.Client(domain={:?}, memory={:?}, timeout={}){}",
+            self.domain,
+            self.memory,
+            self.timeout,
+            if self.inner.is_none() {
+                " [closed]"
+            } else {
+                ""
+            }
+        )
+    }
+}

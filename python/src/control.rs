@@ -1,0 +1,226 @@
+//! `sdm.Control`: the daemon-wide administration of memories.
+
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyType};
+use sdm_client::{ErrorCode, Fallback, MemorySettings, Mode, ReadRule, Reallocation, Storage};
+
+use crate::client::{poll, timeout};
+use crate::{connect_detached, detached, dicts, errors};
+
+/// Administration of a running sdmd: list, create and drop memories, read its status.
+///
+/// ``Control(domain="sdm", timeout=5.0)`` connects at once and checks the contract version;
+/// ``sdm.NoDaemonError`` if no daemon serves ``domain``. Like :class:`Client`, it belongs to
+/// the thread that made it, and every call releases the GIL while it waits.
+#[pyclass(module = "sdm", name = "Control", unsendable)]
+pub(crate) struct Control {
+    inner: Option<sdm_client::Control>,
+    domain: String,
+}
+
+/// Reads an optional enum argument by its contract name (`"sum-code"`, `"counters"`, …).
+fn named<T: Copy>(
+    py: Python<'_>,
+    what: &str,
+    value: Option<&str>,
+    from_name: fn(&str) -> Option<T>,
+    all: &[T],
+    name: fn(T) -> &'static str,
+) -> PyResult<Option<T>> {
+    let Some(v) = value else { return Ok(None) };
+    from_name(v).map(Some).ok_or_else(|| {
+        let known: Vec<&str> = all.iter().map(|t| name(*t)).collect();
+        errors::invalid_input(
+            py,
+            ErrorCode::InvalidRequest,
+            format!("unknown {what} {v:?}; one of: {}", known.join(", ")),
+        )
+    })
+}
+
+impl Control {
+    fn inner(&mut self, py: Python<'_>) -> PyResult<&mut sdm_client::Control> {
+        self.inner
+            .as_mut()
+            .ok_or_else(|| errors::error(py, "the control connection is closed"))
+    }
+}
+
+#[allow(
+    clippy::needless_pass_by_value,
+    reason = "PyO3 extracts owned strings: `&str` arguments need Python >= 3.10 under abi3"
+)]
+#[pymethods]
+impl Control {
+    #[new]
+    #[pyo3(signature = (domain = "sdm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()))]
+    fn new(py: Python<'_>, domain: String, timeout: f64, poll: String) -> PyResult<Self> {
+        let after = self::timeout(py, timeout)?;
+        let poll = self::poll(py, &poll)?;
+        let name = domain.clone();
+        let inner = connect_detached(py, move || {
+            sdm_client::Control::connect_with(&name, after, poll)
+        })
+        .map_err(|e| errors::connect(py, e, &domain))?;
+        Ok(Self {
+            inner: Some(inner),
+            domain,
+        })
+    }
+
+    /// The daemon's domain.
+    #[getter]
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+
+    /// The daemon's version, pid, state, uptime and counters (the keys of ``sdmctl --json
+    /// status``' ``daemon``).
+    fn status<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let control = self.inner(py)?;
+        let info = detached(py, control, |c| c.status()).map_err(|e| errors::request(py, &e))?;
+        dicts::daemon(py, &info)
+    }
+
+    /// The names of the memories the daemon serves.
+    fn list(&mut self, py: Python<'_>) -> PyResult<Vec<String>> {
+        let control = self.inner(py)?;
+        detached(py, control, |c| c.list()).map_err(|e| errors::request(py, &e))
+    }
+
+    /// Creates memory ``name``; settings left None take the daemon's defaults. Returns its
+    /// statistics (as ``Client.stats()``), whose ``settings`` are the effective ones.
+    ///
+    /// ``mode``: ``"arithmetic"``, ``"binary"`` or ``"sum-code"``. ``radius``: activation
+    /// radius in the mode's unit (degrees, or bits). ``capacity``: most hard locations.
+    /// ``min_active``: a write with fewer active locations allocates up to this many.
+    /// ``novelty``: allocate at a write's address when no location is this close (negative:
+    /// never). ``learning_rate``: arithmetic α. ``storage``: ``"single-bit"`` or
+    /// ``"counters"``. ``read``: ``"mean"`` or ``"majority"``. ``fallback``: ``"nearest"`` or
+    /// ``"none"``. ``reallocation``: ``"random"`` or ``"least-recently-used"``. ``seed``: the
+    /// memory's RNG seed. ``joint_range``: ``(min, max, resolution)`` in degrees for every
+    /// joint.
+    ///
+    /// Raises ``sdm.RefusedError`` with code ``already-exists`` or ``config-conflict``, and
+    /// ``sdm.InvalidInputError`` for an unknown mode or other name.
+    #[pyo3(signature = (
+        name, *, mode = None, radius = None, capacity = None, min_active = None, novelty = None,
+        learning_rate = None, storage = None, read = None, fallback = None, reallocation = None,
+        seed = 0, joint_range = None
+    ))]
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "Python keyword arguments, one per memory setting"
+    )]
+    fn create<'py>(
+        &mut self,
+        py: Python<'py>,
+        name: String,
+        mode: Option<String>,
+        radius: Option<f64>,
+        capacity: Option<u32>,
+        min_active: Option<u32>,
+        novelty: Option<f64>,
+        learning_rate: Option<f64>,
+        storage: Option<String>,
+        read: Option<String>,
+        fallback: Option<String>,
+        reallocation: Option<String>,
+        seed: u64,
+        joint_range: Option<(f64, f64, f64)>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let settings = MemorySettings {
+            mode: named(
+                py,
+                "mode",
+                mode.as_deref(),
+                Mode::from_name,
+                Mode::ALL,
+                Mode::name,
+            )?,
+            radius,
+            capacity,
+            min_active,
+            novelty,
+            learning_rate,
+            storage: named(
+                py,
+                "storage",
+                storage.as_deref(),
+                Storage::from_name,
+                Storage::ALL,
+                Storage::name,
+            )?,
+            read: named(
+                py,
+                "read rule",
+                read.as_deref(),
+                ReadRule::from_name,
+                ReadRule::ALL,
+                ReadRule::name,
+            )?,
+            fallback: named(
+                py,
+                "fallback",
+                fallback.as_deref(),
+                Fallback::from_name,
+                Fallback::ALL,
+                Fallback::name,
+            )?,
+            reallocation: named(
+                py,
+                "reallocation",
+                reallocation.as_deref(),
+                Reallocation::from_name,
+                Reallocation::ALL,
+                Reallocation::name,
+            )?,
+            seed,
+            joint_range,
+        };
+        let control = self.inner(py)?;
+        let stats = detached(py, control, |c| c.create(&name, &settings))
+            .map_err(|e| errors::request(py, &e))?;
+        dicts::stats(py, &name, &stats)
+    }
+
+    /// Stops serving memory ``name`` and deletes its data (snapshots and log) for good.
+    /// ``sdm.RefusedError`` with code ``unknown-memory`` if there is none.
+    #[pyo3(name = "drop")]
+    fn drop_memory(&mut self, py: Python<'_>, name: String) -> PyResult<()> {
+        let control = self.inner(py)?;
+        detached(py, control, |c| c.drop_memory(&name)).map_err(|e| errors::request(py, &e))
+    }
+
+    /// Releases the connection's shared-memory ports. Further calls raise ``sdm.Error``.
+    fn close(&mut self) {
+        self.inner = None;
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (_kind = None, _value = None, _traceback = None))]
+    fn __exit__(
+        &mut self,
+        _kind: Option<&Bound<'_, PyType>>,
+        _value: Option<&Bound<'_, PyAny>>,
+        _traceback: Option<&Bound<'_, PyAny>>,
+    ) -> bool {
+        self.close();
+        false
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "sdm.Control(domain={:?}){}",
+            self.domain,
+            if self.inner.is_none() {
+                " [closed]"
+            } else {
+                ""
+            }
+        )
+    }
+}

@@ -1,0 +1,67 @@
+//! Statistics, settings and daemon status as Python dicts, with the keys and values of
+//! `sdmctl --json` so that a script and the CLI can be read side by side.
+
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use sdm_client::{DaemonInfo, MemorySettings, Stats};
+
+fn millis(d: std::time::Duration) -> u64 {
+    u64::try_from(d.as_millis()).unwrap_or(u64::MAX)
+}
+
+/// The keys of `sdmctl --json stats`' `settings`.
+pub(crate) fn settings<'py>(py: Python<'py>, s: &MemorySettings) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("mode", s.mode.map(|m| m.name()))?;
+    d.set_item("radius", s.radius)?;
+    d.set_item("capacity", s.capacity)?;
+    d.set_item("min_active", s.min_active)?;
+    d.set_item("novelty", s.novelty)?;
+    d.set_item("learning_rate", s.learning_rate)?;
+    d.set_item("storage", s.storage.map(|m| m.name()))?;
+    d.set_item("read", s.read.map(|m| m.name()))?;
+    d.set_item("fallback", s.fallback.map(|m| m.name()))?;
+    d.set_item("reallocation", s.reallocation.map(|m| m.name()))?;
+    d.set_item("seed", s.seed)?;
+    d.set_item("joint_range", s.joint_range)?;
+    Ok(d)
+}
+
+/// The keys of `sdmctl --json stats MEMORY`.
+pub(crate) fn stats<'py>(py: Python<'py>, memory: &str, s: &Stats) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("memory", memory)?;
+    d.set_item("locations", s.locations)?;
+    d.set_item("capacity", s.capacity)?;
+    d.set_item("writes", s.writes)?;
+    d.set_item("predictions", s.predictions)?;
+    d.set_item("stream_samples", s.stream_samples)?;
+    d.set_item("stream_gaps", s.stream_gaps)?;
+    d.set_item("stream_lost", s.stream_lost)?;
+    d.set_item("errors_refused", s.errors_refused)?;
+    d.set_item("wal_records", s.wal_records)?;
+    d.set_item("applied_seq", s.applied_seq)?;
+    d.set_item("durable_seq", s.durable_seq)?;
+    d.set_item("snapshot_seq", s.snapshot_seq)?;
+    d.set_item("memory_bytes", s.memory_bytes)?;
+    d.set_item("address_bits", s.address_bits)?;
+    d.set_item("clients", s.clients)?;
+    d.set_item("publishers", s.publishers)?;
+    d.set_item("uptime_ms", millis(s.uptime))?;
+    d.set_item("settings", settings(py, &s.settings)?)?;
+    Ok(d)
+}
+
+/// The keys of `sdmctl --json status`' `daemon`.
+pub(crate) fn daemon<'py>(py: Python<'py>, i: &DaemonInfo) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("version", &i.version)?;
+    d.set_item("pid", i.pid)?;
+    d.set_item("state", &i.state)?;
+    d.set_item("memories", i.memories)?;
+    d.set_item("uptime_ms", millis(i.uptime))?;
+    d.set_item("requests", i.requests)?;
+    d.set_item("errors_refused", i.errors_refused)?;
+    d.set_item("clients", i.clients)?;
+    Ok(d)
+}
