@@ -1,0 +1,180 @@
+"""Type stubs of sdm: the Python client of sdmd, a sparse distributed memory for robot arms."""
+
+import builtins
+from types import TracebackType
+from typing import Any, Dict, List, Literal, Optional, Sequence, Tuple, Type, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+DEFAULT_DOMAIN: str
+DEFAULT_MEMORY: str
+MAX_JOINTS: int
+
+#: Six (or, for a query, up to MAX_JOINTS) numbers: a list, tuple or 1-D numpy array.
+Vector = Union[Sequence[float], npt.NDArray[Any]]
+Poll = Literal["blocking", "spin"]
+
+class Error(Exception):
+    """Base class of every exception the sdm package raises."""
+
+class NoDaemonError(Error, ConnectionError):
+    """No sdmd serves the domain."""
+
+    domain: Optional[str]
+    def __init__(self, message: str, domain: Optional[str] = ...) -> None: ...
+
+class TimeoutError(Error, builtins.TimeoutError):
+    """No answer within the client's timeout."""
+
+    timeout: Optional[float]
+    def __init__(self, message: str, timeout: Optional[float] = ...) -> None: ...
+
+class RefusedError(Error):
+    """The daemon refused the request with one of the contract's error codes."""
+
+    message: str
+    code: Optional[int]
+    code_name: Optional[str]
+    def __init__(
+        self, message: str, code: Optional[int] = ..., code_name: Optional[str] = ...
+    ) -> None: ...
+
+class InvalidInputError(RefusedError, ValueError):
+    """Refused before sending, with the code the daemon would have used."""
+
+class IpcError(Error):
+    """Shared-memory IPC failed."""
+
+class NotDeliveredError(IpcError):
+    """A streamed state reached no daemon."""
+
+    stream_seq: Optional[int]
+    def __init__(self, message: str, stream_seq: Optional[int] = ...) -> None: ...
+
+class Prediction:
+    """The memory's answer to "where does the arm go next from here?"."""
+
+    @property
+    def joints(self) -> Optional[npt.NDArray[np.float64]]:
+        """Predicted joint angles j1..j6 in degrees (read-only), or None."""
+    @property
+    def pose(self) -> Optional[npt.NDArray[np.float64]]:
+        """Predicted x, y, z (m), roll, pitch, yaw (°) (read-only), or None."""
+    @property
+    def seq_id(self) -> Optional[int]:
+        """The demonstration the predicted state belongs to."""
+    @property
+    def index(self) -> Optional[int]:
+        """The predicted state's index in its demonstration."""
+    @property
+    def neighbours(self) -> int:
+        """Locations within the activation radius."""
+    @property
+    def nearest(self) -> Optional[float]:
+        """Distance to the closest location (None in an empty memory)."""
+    @property
+    def second_nearest(self) -> Optional[float]:
+        """Distance to the second closest location."""
+    @property
+    def mean_distance(self) -> Optional[float]:
+        """Average distance to all locations (None if empty or not asked for)."""
+    @property
+    def fell_back(self) -> bool:
+        """The neighbourhood was empty; the state is the nearest location's datum."""
+    @property
+    def engine_time(self) -> float:
+        """Seconds the daemon's engine spent."""
+    @property
+    def round_trip(self) -> float:
+        """Seconds from request to decoded answer, measured in Rust."""
+    @property
+    def flags(self) -> Tuple[str, ...]:
+        """Conditions of the answer: "fell-back", "no-neighbours", "no-state"."""
+
+class Client:
+    """A connection to one memory of a running sdmd (see help(sdm.Client))."""
+
+    def __init__(
+        self,
+        domain: str = "sdm",
+        memory: str = "arm",
+        timeout: float = 5.0,
+        *,
+        poll: Poll = "blocking",
+    ) -> None: ...
+    @property
+    def domain(self) -> str: ...
+    @property
+    def memory(self) -> str: ...
+    @property
+    def timeout(self) -> float: ...
+    @property
+    def closed(self) -> bool: ...
+    @property
+    def settings(self) -> Dict[str, Any]: ...
+    @property
+    def daemon(self) -> Dict[str, Any]: ...
+    def stream(
+        self,
+        seq_id: int,
+        index: int,
+        joints: Vector,
+        pose: Optional[Vector] = None,
+        *,
+        last: bool = False,
+    ) -> None: ...
+    def flush(self) -> Dict[str, Any]: ...
+    def end_sequence(self, seq_id: int) -> None: ...
+    def write(
+        self, seq_id: int, index: int, joints: Vector, pose: Optional[Vector] = None
+    ) -> None: ...
+    def predict(
+        self, joints: Vector, *, mean_distance: bool = True, fallback: bool = True
+    ) -> Prediction: ...
+    def stats(self) -> Dict[str, Any]: ...
+    def snapshot(self) -> Dict[str, Any]: ...
+    def close(self) -> None: ...
+    def __enter__(self) -> "Client": ...
+    def __exit__(
+        self,
+        kind: Optional[Type[BaseException]] = None,
+        value: Optional[BaseException] = None,
+        traceback: Optional[TracebackType] = None,
+    ) -> bool: ...
+
+class Control:
+    """Administration of a running sdmd: list, create and drop memories, status."""
+
+    def __init__(self, domain: str = "sdm", timeout: float = 5.0, *, poll: Poll = "blocking") -> None: ...
+    @property
+    def domain(self) -> str: ...
+    def status(self) -> Dict[str, Any]: ...
+    def list(self) -> List[str]: ...
+    def create(
+        self,
+        name: str,
+        *,
+        mode: Optional[Literal["arithmetic", "binary", "sum-code"]] = None,
+        radius: Optional[float] = None,
+        capacity: Optional[int] = None,
+        min_active: Optional[int] = None,
+        novelty: Optional[float] = None,
+        learning_rate: Optional[float] = None,
+        storage: Optional[Literal["single-bit", "counters"]] = None,
+        read: Optional[Literal["mean", "majority"]] = None,
+        fallback: Optional[Literal["nearest", "none"]] = None,
+        reallocation: Optional[Literal["random", "least-recently-used"]] = None,
+        seed: int = 0,
+        joint_range: Optional[Tuple[float, float, float]] = None,
+    ) -> Dict[str, Any]: ...
+    def drop(self, name: str) -> None: ...
+    def close(self) -> None: ...
+    def __enter__(self) -> "Control": ...
+    def __exit__(
+        self,
+        kind: Optional[Type[BaseException]] = None,
+        value: Optional[BaseException] = None,
+        traceback: Optional[TracebackType] = None,
+    ) -> bool: ...
