@@ -4,7 +4,7 @@ The daemon reports readiness the systemd way (READY=1 on $NOTIFY_SOCKET), as the
 launcher sees it. At the end it gets SIGTERM, and the domain's iceoryx2 files under /dev/shm
 and /tmp/iceoryx2 are removed.
 
-The binaries: $SDM_SDMD and $SDM_SDMCTL if set, else the workspace's target/debug or
+The binaries: $SDM_SDMD, $SDM_SDMCTL and $SDM_SIM_ARM if set, else the workspace's target/debug or
 target/release, else $PATH.
 """
 
@@ -33,7 +33,7 @@ _counter = itertools.count()
 
 def binary(name: str) -> str:
     """Path of an sdm binary (see the module docs for the search order)."""
-    explicit = os.environ.get("SDM_" + name.upper())
+    explicit = os.environ.get("SDM_" + name.upper().replace("-", "_"))
     if explicit:
         return explicit
     for profile in ("debug", "release"):
@@ -42,7 +42,7 @@ def binary(name: str) -> str:
             return str(candidate)
     found = shutil.which(name)
     if found is None:
-        pytest.fail(f"{name} not found: build the workspace or set SDM_{name.upper()}")
+        pytest.fail(f"{name} not found: build the workspace or set SDM_{name.upper().replace('-', '_')}")
     return found
 
 
