@@ -390,13 +390,19 @@ def plot(path: str, demo_joints, joints, demo_poses, poses) -> None:
         print("(matplotlib is not installed: no plot)", file=sys.stderr)
         return
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    t_demo = np.arange(len(demo_joints)) * TIMESTEP_S
-    t_follow = np.arange(len(joints)) * TIMESTEP_S
+
+    def travelled(path):
+        # The follower keeps its own pace, so both are drawn over the joint-space distance
+        # travelled instead of over time.
+        steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        return np.concatenate([[0.0], np.cumsum(steps)])
+
+    s_demo, s_follow = travelled(demo_joints), travelled(joints)
     for j in range(6):
-        line, = axes[0].plot(t_demo, demo_joints[:, j], lw=1, alpha=0.6)
-        axes[0].plot(t_follow, joints[:, j], "--", color=line.get_color(), lw=1.5,
+        line, = axes[0].plot(s_demo, demo_joints[:, j], lw=1, alpha=0.6)
+        axes[0].plot(s_follow, joints[:, j], "--", color=line.get_color(), lw=1.5,
                      label=f"j{j + 1}")
-    axes[0].set(xlabel="time (s)", ylabel="joint angle (deg)",
+    axes[0].set(xlabel="joint-space distance travelled (deg)", ylabel="joint angle (deg)",
                 title="demonstrated (solid) vs followed (dashed)")
     axes[0].legend(ncol=3, fontsize=8)
     axes[1].plot(demo_poses[:, 0], demo_poses[:, 1], label="demonstrated")

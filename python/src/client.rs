@@ -90,7 +90,10 @@ impl Client {
 #[pymethods]
 impl Client {
     #[new]
-    #[pyo3(signature = (domain = "sdm".to_owned(), memory = "arm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()))]
+    #[pyo3(
+        signature = (domain = "sdm".to_owned(), memory = "arm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()),
+        text_signature = "(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking')"
+    )]
     fn new(
         py: Python<'_>,
         domain: String,

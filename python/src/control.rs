@@ -53,7 +53,10 @@ impl Control {
 #[pymethods]
 impl Control {
     #[new]
-    #[pyo3(signature = (domain = "sdm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()))]
+    #[pyo3(
+        signature = (domain = "sdm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()),
+        text_signature = "(domain='sdm', timeout=5.0, *, poll='blocking')"
+    )]
     fn new(py: Python<'_>, domain: String, timeout: f64, poll: String) -> PyResult<Self> {
         let after = self::timeout(py, timeout)?;
         let poll = self::poll(py, &poll)?;

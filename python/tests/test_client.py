@@ -313,5 +313,8 @@ def test_help_describes_the_api():
         assert needle in text, needle
     predict = inspect.signature(sdm.Client.predict)
     assert predict.parameters["mean_distance"].kind is inspect.Parameter.KEYWORD_ONLY
-    assert list(inspect.signature(sdm.Client).parameters)[:3] == ["domain", "memory", "timeout"]
+    client = inspect.signature(sdm.Client).parameters
+    assert list(client)[:3] == ["domain", "memory", "timeout"]
+    assert client["domain"].default == "sdm" and client["memory"].default == "arm"
+    assert inspect.signature(sdm.Control).parameters["domain"].default == "sdm"
     assert "code_name" in (sdm.RefusedError.__doc__ or "")
