@@ -3,6 +3,7 @@
 import inspect
 import pickle
 import pydoc
+import sys
 
 import numpy as np
 import pytest
@@ -313,8 +314,12 @@ def test_help_describes_the_api():
         assert needle in text, needle
     predict = inspect.signature(sdm.Client.predict)
     assert predict.parameters["mean_distance"].kind is inspect.Parameter.KEYWORD_ONLY
-    client = inspect.signature(sdm.Client).parameters
-    assert list(client)[:3] == ["domain", "memory", "timeout"]
-    assert client["domain"].default == "sdm" and client["memory"].default == "arm"
-    assert inspect.signature(sdm.Control).parameters["domain"].default == "sdm"
+    assert 'Client(domain="sdm", memory="arm", timeout=5.0, *, poll="blocking")' in text
+    # Under the stable ABI a class carries its text signature only from Python 3.10 on.
+    if sys.version_info >= (3, 10):
+        assert "Client(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking')" in text
+        client = inspect.signature(sdm.Client).parameters
+        assert list(client)[:3] == ["domain", "memory", "timeout"]
+        assert client["domain"].default == "sdm" and client["memory"].default == "arm"
+        assert inspect.signature(sdm.Control).parameters["domain"].default == "sdm"
     assert "code_name" in (sdm.RefusedError.__doc__ or "")
