@@ -7,8 +7,12 @@ use pyo3::types::{PyDict, PyType};
 use sdm_client::{ErrorCode, Poll, PredictOptions, State};
 
 use crate::input::{pose, values};
+use crate::owned::{Owned, connect_detached, detached};
 use crate::prediction::Prediction;
-use crate::{connect_detached, detached, dicts, errors};
+use crate::{dicts, errors};
+
+/// How errors name this class.
+const WHAT: &str = "sdm.Client";
 
 /// Parses the `timeout` argument (seconds).
 pub(crate) fn timeout(py: Python<'_>, seconds: f64) -> PyResult<Duration> {
@@ -51,21 +55,22 @@ pub(crate) fn poll(py: Python<'_>, name: &str) -> PyResult<Poll> {
 /// the daemon restarts while a call waits, the call is sent again to the new daemon within
 /// the same timeout. ``poll="spin"`` busy-waits for the lowest latency (one core at 100 %).
 ///
-/// A client belongs to the thread that made it; give each thread its own. Use it as a
+/// A client belongs to the thread that made it (its shared-memory ports do); a call from
+/// another thread raises ``sdm.Error``: give each thread its own client. Use it as a
 /// context manager, or call :meth:`close`, to release its shared-memory ports promptly.
 ///
 /// Joints and poses are sequences of six numbers: lists, tuples or numpy arrays (float64 is
 /// read in place, other real dtypes are converted). Angles in degrees, positions in metres.
-#[pyclass(module = "sdm", name = "Client", unsendable)]
+#[pyclass(module = "sdm", name = "Client")]
 pub(crate) struct Client {
-    inner: Option<sdm_client::Client>,
+    inner: Option<Owned<sdm_client::Client>>,
     domain: String,
     memory: String,
     timeout: f64,
 }
 
 impl Client {
-    fn inner(&mut self, py: Python<'_>) -> PyResult<&mut sdm_client::Client> {
+    fn inner(&mut self, py: Python<'_>) -> PyResult<&mut Owned<sdm_client::Client>> {
         self.inner
             .as_mut()
             .ok_or_else(|| errors::error(py, "the client is closed"))
@@ -144,7 +149,7 @@ impl Client {
     /// ``sdmctl --json stats``' ``settings``).
     #[getter]
     fn settings<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = self.inner(py)?.settings().clone();
+        let s = self.inner(py)?.here(py, WHAT)?.settings().clone();
         dicts::settings(py, &s)
     }
 
@@ -152,7 +157,7 @@ impl Client {
     /// status``' ``daemon``).
     #[getter]
     fn daemon<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = self.inner(py)?.daemon().clone();
+        let d = self.inner(py)?.here(py, WHAT)?.daemon().clone();
         dicts::daemon(py, &d)
     }
 
@@ -189,7 +194,7 @@ impl Client {
             _ => [0.0; 6],
         };
         let state = State::new(seq_id, index, joints, pose);
-        let client = self.inner(py)?;
+        let client = self.inner(py)?.here(py, WHAT)?;
         // Publishing is a copy into shared memory: too short to be worth releasing the GIL.
         let sent = if last {
             client.stream_last(&state)
@@ -204,7 +209,8 @@ impl Client {
     /// ``sdm.RefusedError`` with code ``stream-gap``.
     fn flush<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let client = self.inner(py)?;
-        let stats = detached(py, client, |c| c.flush()).map_err(|e| errors::request(py, &e))?;
+        let stats =
+            detached(py, client, WHAT, |c| c.flush())?.map_err(|e| errors::request(py, &e))?;
         dicts::stats(py, &self.memory, &stats)
     }
 
@@ -212,7 +218,7 @@ impl Client {
     /// next state of ``seq_id`` starts a new pairing.
     fn end_sequence(&mut self, py: Python<'_>, seq_id: u32) -> PyResult<()> {
         let client = self.inner(py)?;
-        detached(py, client, |c| c.end_sequence(seq_id)).map_err(|e| errors::request(py, &e))
+        detached(py, client, WHAT, |c| c.end_sequence(seq_id))?.map_err(|e| errors::request(py, &e))
     }
 
     /// Writes one state and waits until the daemon applied it and made it durable.
@@ -231,7 +237,7 @@ impl Client {
     ) -> PyResult<()> {
         let state = Self::state(py, seq_id, index, joints, pose)?;
         let client = self.inner(py)?;
-        detached(py, client, |c| c.write(&state)).map_err(|e| errors::request(py, &e))
+        detached(py, client, WHAT, |c| c.write(&state))?.map_err(|e| errors::request(py, &e))
     }
 
     /// Predicts the next state from the arm's current joint angles (degrees).
@@ -255,28 +261,36 @@ impl Client {
             fallback,
         };
         let client = self.inner(py)?;
-        let answer = detached(py, client, |c| c.predict_with(query.as_slice(), options))
-            .map_err(|e| errors::request(py, &e))?;
+        let answer = detached(py, client, WHAT, |c| {
+            c.predict_with(query.as_slice(), options)
+        })?
+        .map_err(|e| errors::request(py, &e))?;
         Ok(Prediction::new(py, &answer))
     }
 
     /// The memory's statistics: the keys of ``sdmctl --json stats``.
     fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let client = self.inner(py)?;
-        let stats = detached(py, client, |c| c.stats()).map_err(|e| errors::request(py, &e))?;
+        let stats =
+            detached(py, client, WHAT, |c| c.stats())?.map_err(|e| errors::request(py, &e))?;
         dicts::stats(py, &self.memory, &stats)
     }
 
     /// Writes a snapshot of the memory now; returns the statistics after it.
     fn snapshot<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let client = self.inner(py)?;
-        let stats = detached(py, client, |c| c.snapshot()).map_err(|e| errors::request(py, &e))?;
+        let stats =
+            detached(py, client, WHAT, |c| c.snapshot())?.map_err(|e| errors::request(py, &e))?;
         dicts::stats(py, &self.memory, &stats)
     }
 
     /// Releases the client's shared-memory ports. Further calls raise ``sdm.Error``.
-    fn close(&mut self) {
+    fn close(&mut self, py: Python<'_>) -> PyResult<()> {
+        if let Some(owned) = self.inner.as_mut() {
+            owned.here(py, WHAT)?;
+        }
         self.inner = None;
+        Ok(())
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {
@@ -286,12 +300,13 @@ impl Client {
     #[pyo3(signature = (_kind = None, _value = None, _traceback = None))]
     fn __exit__(
         &mut self,
+        py: Python<'_>,
         _kind: Option<&Bound<'_, PyType>>,
         _value: Option<&Bound<'_, PyAny>>,
         _traceback: Option<&Bound<'_, PyAny>>,
-    ) -> bool {
-        self.close();
-        false
+    ) -> PyResult<bool> {
+        self.close(py)?;
+        Ok(false)
     }
 
     fn __repr__(&self) -> String {

@@ -5,16 +5,21 @@ use pyo3::types::{PyDict, PyType};
 use sdm_client::{ErrorCode, Fallback, MemorySettings, Mode, ReadRule, Reallocation, Storage};
 
 use crate::client::{poll, timeout};
-use crate::{connect_detached, detached, dicts, errors};
+use crate::owned::{Owned, connect_detached, detached};
+use crate::{dicts, errors};
+
+/// How errors name this class.
+const WHAT: &str = "sdm.Control";
 
 /// Administration of a running sdmd: list, create and drop memories, read its status.
 ///
 /// ``Control(domain="sdm", timeout=5.0)`` connects at once and checks the contract version;
 /// ``sdm.NoDaemonError`` if no daemon serves ``domain``. Like :class:`Client`, it belongs to
-/// the thread that made it, and every call releases the GIL while it waits.
-#[pyclass(module = "sdm", name = "Control", unsendable)]
+/// the thread that made it (another thread's call raises ``sdm.Error``), and every call
+/// releases the GIL while it waits.
+#[pyclass(module = "sdm", name = "Control")]
 pub(crate) struct Control {
-    inner: Option<sdm_client::Control>,
+    inner: Option<Owned<sdm_client::Control>>,
     domain: String,
 }
 
@@ -39,7 +44,7 @@ fn named<T: Copy>(
 }
 
 impl Control {
-    fn inner(&mut self, py: Python<'_>) -> PyResult<&mut sdm_client::Control> {
+    fn inner(&mut self, py: Python<'_>) -> PyResult<&mut Owned<sdm_client::Control>> {
         self.inner
             .as_mut()
             .ok_or_else(|| errors::error(py, "the control connection is closed"))
@@ -81,14 +86,15 @@ impl Control {
     /// status``' ``daemon``).
     fn status<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let control = self.inner(py)?;
-        let info = detached(py, control, |c| c.status()).map_err(|e| errors::request(py, &e))?;
+        let info =
+            detached(py, control, WHAT, |c| c.status())?.map_err(|e| errors::request(py, &e))?;
         dicts::daemon(py, &info)
     }
 
     /// The names of the memories the daemon serves.
     fn list(&mut self, py: Python<'_>) -> PyResult<Vec<String>> {
         let control = self.inner(py)?;
-        detached(py, control, |c| c.list()).map_err(|e| errors::request(py, &e))
+        detached(py, control, WHAT, |c| c.list())?.map_err(|e| errors::request(py, &e))
     }
 
     /// Creates memory ``name``; settings left None take the daemon's defaults. Returns its
@@ -182,7 +188,7 @@ impl Control {
             joint_range,
         };
         let control = self.inner(py)?;
-        let stats = detached(py, control, |c| c.create(&name, &settings))
+        let stats = detached(py, control, WHAT, |c| c.create(&name, &settings))?
             .map_err(|e| errors::request(py, &e))?;
         dicts::stats(py, &name, &stats)
     }
@@ -192,12 +198,16 @@ impl Control {
     #[pyo3(name = "drop")]
     fn drop_memory(&mut self, py: Python<'_>, name: String) -> PyResult<()> {
         let control = self.inner(py)?;
-        detached(py, control, |c| c.drop_memory(&name)).map_err(|e| errors::request(py, &e))
+        detached(py, control, WHAT, |c| c.drop_memory(&name))?.map_err(|e| errors::request(py, &e))
     }
 
     /// Releases the connection's shared-memory ports. Further calls raise ``sdm.Error``.
-    fn close(&mut self) {
+    fn close(&mut self, py: Python<'_>) -> PyResult<()> {
+        if let Some(owned) = self.inner.as_mut() {
+            owned.here(py, WHAT)?;
+        }
         self.inner = None;
+        Ok(())
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {
@@ -207,12 +217,13 @@ impl Control {
     #[pyo3(signature = (_kind = None, _value = None, _traceback = None))]
     fn __exit__(
         &mut self,
+        py: Python<'_>,
         _kind: Option<&Bound<'_, PyType>>,
         _value: Option<&Bound<'_, PyAny>>,
         _traceback: Option<&Bound<'_, PyAny>>,
-    ) -> bool {
-        self.close();
-        false
+    ) -> PyResult<bool> {
+        self.close(py)?;
+        Ok(false)
     }
 
     fn __repr__(&self) -> String {

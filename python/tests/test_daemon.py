@@ -103,6 +103,29 @@ def test_other_threads_run_while_a_call_waits(daemon):
         daemon.start()
 
 
+def test_a_client_refuses_other_threads(daemon):
+    with sdm.Client(domain=daemon.domain) as c, sdm.Control(domain=daemon.domain) as control:
+        caught = []
+
+        def misuse():
+            for call in (c.stats, lambda: c.predict(QUERY), lambda: c.stream(1, 0, QUERY),
+                         c.close, control.list):
+                try:
+                    call()
+                    caught.append(None)
+                except BaseException as e:  # a PanicException would be caught here too
+                    caught.append(e)
+
+        other = threading.Thread(target=misuse)
+        other.start()
+        other.join()
+        assert all(type(e) is sdm.Error for e in caught), caught
+        assert all("another thread" in str(e) for e in caught)
+        # The owner still uses both, and the refused close() closed nothing.
+        assert not c.closed
+        assert c.stats()["memory"] == "arm" and control.list() == ["arm"]
+
+
 WORKER = textwrap.dedent(
     """
     import sys
