@@ -109,7 +109,8 @@ pub(crate) fn error(py: Python<'_>, message: impl Into<String>) -> PyErr {
     raise(py, |c| &c.error, (message.into(),))
 }
 
-/// A failed request.
+/// A failed request. A variant this file does not name yet becomes `sdm.RefusedError` when
+/// it carries one of the contract's codes, `sdm.Error` otherwise.
 pub(crate) fn request(py: Python<'_>, e: &RequestError) -> PyErr {
     let message = e.to_string();
     #[allow(
@@ -123,7 +124,10 @@ pub(crate) fn request(py: Python<'_>, e: &RequestError) -> PyErr {
         RequestError::InvalidInput(_) => invalid_input(py, ErrorCode::InvalidRequest, message),
         RequestError::Busy => refused(py, ErrorCode::Busy, message),
         RequestError::Protocol(_) => raise(py, |c| &c.ipc, (message,)),
-        _ => raise(py, |c| &c.error, (message,)),
+        _ => match e.code() {
+            Some(code) => refused(py, code, message),
+            None => raise(py, |c| &c.error, (message,)),
+        },
     }
 }
 

@@ -323,3 +323,30 @@ def test_help_describes_the_api():
         assert client["domain"].default == "sdm" and client["memory"].default == "arm"
         assert inspect.signature(sdm.Control).parameters["domain"].default == "sdm"
     assert "code_name" in (sdm.RefusedError.__doc__ or "")
+
+
+def test_the_stubs_name_what_the_module_has():
+    """sdm.pyi ships with the package and declares exactly the module's public names, and
+    each class's public members."""
+    import ast
+    from pathlib import Path
+
+    stub_path = Path(sdm.__file__).with_name("__init__.pyi")
+    assert stub_path.is_file() and stub_path.with_name("py.typed").is_file()
+    tree = ast.parse(stub_path.read_text())
+    declared = {}
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef):
+            declared[node.name] = {
+                n.name for n in node.body if isinstance(n, ast.FunctionDef)
+            } | {n.target.id for n in node.body if isinstance(n, ast.AnnAssign)}
+        elif isinstance(node, ast.AnnAssign):
+            declared[node.target.id] = None
+    public = {
+        n for n in dir(sdm) if not n.startswith("_") and not inspect.ismodule(getattr(sdm, n))
+    }
+    assert public == set(declared) - {"Vector", "Poll", "__version__"}
+    assert isinstance(sdm.__version__, str)
+    for cls in (sdm.Client, sdm.Control, sdm.Prediction):
+        members = {n for n in dir(cls) if not n.startswith("_")}
+        assert members == {n for n in declared[cls.__name__] if not n.startswith("_")}, cls
