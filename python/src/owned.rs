@@ -64,7 +64,8 @@ impl<T> Drop for Owned<T> {
             unsafe { ManuallyDrop::drop(&mut self.value) }
         }
         // On another thread (Python collected the object there) the ports are leaked rather
-        // than touched; iceoryx2 reclaims a dead process's ports when the process ends.
+        // than touched from the wrong thread; once this process ends, the daemon's cleanup
+        // of dead clients reclaims them.
     }
 }
 
