@@ -415,4 +415,7 @@ def plot(path: str, demo_joints, joints, demo_poses, poses) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except sdm.NoDaemonError as e:
+        sys.exit(f"{e}: start one first, e.g. sdmd --domain {e.domain} --data-dir /tmp/sdm-demo")
