@@ -166,7 +166,7 @@ class Control:
         read: Optional[Literal["mean", "majority"]] = None,
         fallback: Optional[Literal["nearest", "none"]] = None,
         reallocation: Optional[Literal["random", "least-recently-used"]] = None,
-        seed: int = 0,
+        seed: Optional[int] = None,
         joint_range: Optional[Tuple[float, float, float]] = None,
     ) -> Dict[str, Any]: ...
     def drop(self, name: str) -> None: ...

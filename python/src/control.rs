@@ -107,19 +107,23 @@ impl Control {
     /// never). ``learning_rate``: arithmetic α. ``storage``: ``"single-bit"`` or
     /// ``"counters"``. ``read``: ``"mean"`` or ``"majority"``. ``fallback``: ``"nearest"`` or
     /// ``"none"``. ``reallocation``: ``"random"`` or ``"least-recently-used"``. ``seed``: the
-    /// memory's RNG seed. ``joint_range``: ``(min, max, resolution)`` in degrees for every
-    /// joint.
+    /// memory's RNG seed (None: 0, as the daemon's default memory). ``joint_range``:
+    /// ``(min, max, resolution)`` in degrees for every joint.
     ///
     /// Raises ``sdm.RefusedError`` with code ``already-exists`` or ``config-conflict``, and
     /// ``sdm.InvalidInputError`` for an unknown mode or other name.
     #[pyo3(signature = (
         name, *, mode = None, radius = None, capacity = None, min_active = None, novelty = None,
         learning_rate = None, storage = None, read = None, fallback = None, reallocation = None,
-        seed = 0, joint_range = None
+        seed = None, joint_range = None
     ))]
     #[allow(
         clippy::too_many_arguments,
         reason = "Python keyword arguments, one per memory setting"
+    )]
+    #[allow(
+        clippy::field_reassign_with_default,
+        reason = "settings the client gains later must take their defaults here"
     )]
     fn create<'py>(
         &mut self,
@@ -135,58 +139,60 @@ impl Control {
         read: Option<String>,
         fallback: Option<String>,
         reallocation: Option<String>,
-        seed: u64,
+        seed: Option<u64>,
         joint_range: Option<(f64, f64, f64)>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let settings = MemorySettings {
-            mode: named(
-                py,
-                "mode",
-                mode.as_deref(),
-                Mode::from_name,
-                Mode::ALL,
-                Mode::name,
-            )?,
-            radius,
-            capacity,
-            min_active,
-            novelty,
-            learning_rate,
-            storage: named(
-                py,
-                "storage",
-                storage.as_deref(),
-                Storage::from_name,
-                Storage::ALL,
-                Storage::name,
-            )?,
-            read: named(
-                py,
-                "read rule",
-                read.as_deref(),
-                ReadRule::from_name,
-                ReadRule::ALL,
-                ReadRule::name,
-            )?,
-            fallback: named(
-                py,
-                "fallback",
-                fallback.as_deref(),
-                Fallback::from_name,
-                Fallback::ALL,
-                Fallback::name,
-            )?,
-            reallocation: named(
-                py,
-                "reallocation",
-                reallocation.as_deref(),
-                Reallocation::from_name,
-                Reallocation::ALL,
-                Reallocation::name,
-            )?,
-            seed,
-            joint_range,
-        };
+        // Field by field from the defaults, so that settings the client gains later keep
+        // the daemon's defaults until they get a keyword here.
+        let mut settings = MemorySettings::default();
+        settings.mode = named(
+            py,
+            "mode",
+            mode.as_deref(),
+            Mode::from_name,
+            Mode::ALL,
+            Mode::name,
+        )?;
+        settings.radius = radius;
+        settings.capacity = capacity;
+        settings.min_active = min_active;
+        settings.novelty = novelty;
+        settings.learning_rate = learning_rate;
+        settings.storage = named(
+            py,
+            "storage",
+            storage.as_deref(),
+            Storage::from_name,
+            Storage::ALL,
+            Storage::name,
+        )?;
+        settings.read = named(
+            py,
+            "read rule",
+            read.as_deref(),
+            ReadRule::from_name,
+            ReadRule::ALL,
+            ReadRule::name,
+        )?;
+        settings.fallback = named(
+            py,
+            "fallback",
+            fallback.as_deref(),
+            Fallback::from_name,
+            Fallback::ALL,
+            Fallback::name,
+        )?;
+        settings.reallocation = named(
+            py,
+            "reallocation",
+            reallocation.as_deref(),
+            Reallocation::from_name,
+            Reallocation::ALL,
+            Reallocation::name,
+        )?;
+        // This client's seed has no "unset": 0 is what the daemon's own default memory uses.
+        settings.seed = seed.unwrap_or(0);
+        settings.joint_range = joint_range;
         let control = self.inner(py)?;
         let stats = detached(py, control, WHAT, |c| c.create(&name, &settings))?
             .map_err(|e| errors::request(py, &e))?;
