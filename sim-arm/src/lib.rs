@@ -67,6 +67,7 @@ mod pose;
 pub mod table1;
 mod tasks;
 mod timing;
+mod tracking;
 mod trajectory;
 mod variation;
 
