@@ -562,7 +562,7 @@ fn learn_creates_checks_and_picks_fresh_seq_ids_through_a_daemon() {
         .and_then(|s| s.parse().ok())
         .expect("learn prints the seq_id it used");
     // Followed through the daemon with its two folds (the client sends the history): the
-    // same path as the same memory in this process.
+    // path of the same memory in this process.
     let over_ipc = ok(&[
         "run", "--task", "C", "--domain", &domain, "--memory", "e2", "--json",
     ]);
@@ -584,7 +584,18 @@ fn learn_creates_checks_and_picks_fresh_seq_ids_through_a_daemon() {
     assert_eq!(a["folds"], 2);
     assert_eq!(a["mode"], "sum-code");
     assert_eq!(a["report"]["reached_end"], true, "{over_ipc}");
-    assert_eq!(a["report"]["followed"], b["report"]["followed"]);
+    // The same path, to rounding (the daemon decodes on its side of the wire).
+    let path = |v: &serde_json::Value| -> Vec<Vec<f64>> {
+        serde_json::from_value(v["report"]["followed"].clone()).unwrap()
+    };
+    let (pa, pb) = (path(&a), path(&b));
+    assert_eq!(pa.len(), pb.len());
+    for (x, y) in pa.iter().zip(&pb) {
+        assert!(
+            x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-9),
+            "{x:?} vs {y:?}"
+        );
+    }
     // The same memory again, without flags: accepted, under another fresh seq_id.
     let o = learn("C", &["--seed", "1"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
