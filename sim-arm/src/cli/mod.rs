@@ -51,12 +51,14 @@ mod table1;
 enum Command {
     /// Forward kinematics: print the tool pose of a joint vector as JSON.
     Fk(fk::FkArgs),
-    /// Record a task (plan, sample at 6–10 Hz with noise) and write it as CSV.
+    /// Record a task (plan, sample at 6–10 Hz or --rate-hz, with noise; --demos N varied
+    /// takes) and write it as CSV.
     Record(record::RecordArgs),
     /// Follow a learnt demonstration in closed loop (a daemon's memory, or --in-process a
     /// fresh in-process memory that learns it first).
     Run(run::RunArgs),
-    /// Stream a demonstration into a daemon's memory; returns once all of it is durable.
+    /// Stream demonstrations into a daemon's memory (created when missing); returns once all
+    /// of it is durable, fails if any sample was refused.
     Learn(learn::LearnArgs),
     /// Learn tasks A-C, follow each from perturbed starts, print the results, write plots.
     Demo(demo::DemoArgs),
