@@ -80,6 +80,7 @@ fn engine(c: &mut Criterion) {
                 mut memory,
                 fill,
                 queries,
+                ..
             } = match filled(mode, n, radius, 1, 1000, |_| {}) {
                 Ok(f) => f,
                 Err(e) => {

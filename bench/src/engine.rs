@@ -83,9 +83,44 @@ pub struct EngineArgs {
     /// Seed of the data and of the memories.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Read gain κ of the memories, or a comma-separated list to compare (0: the paper's
+    /// read, p = mean(d); κ > 0: p = mean(d) + κ·(q − mean(a))).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0",
+        value_name = "KAPPA[,KAPPA…]"
+    )]
+    pub read_gain: Vec<f64>,
+    /// Folds k of the memories, or a comma-separated list; each fold is filled to
+    /// `--locations` and a predict carries a history of k states.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1",
+        value_name = "K[,K…]"
+    )]
+    pub folds: Vec<u32>,
     /// Print JSON Lines (one object per mode and size) instead of a table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The read and the folds a benchmarked memory has (everything else: the paper's memory).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Variant {
+    /// κ.
+    pub read_gain: f64,
+    /// k.
+    pub folds: u32,
+}
+
+impl Variant {
+    /// The paper's memory: κ = 0, one fold.
+    pub const PAPER: Self = Self {
+        read_gain: 0.0,
+        folds: 1,
+    };
 }
 
 /// One mode at one size: the row `sdm-bench engine --json` prints.
@@ -97,6 +132,10 @@ pub struct EngineRow {
     pub locations: usize,
     /// Activation radius (mode's unit).
     pub radius: f64,
+    /// Read gain κ.
+    pub read_gain: f64,
+    /// Folds k.
+    pub folds: u32,
     /// `Memory::bytes_per_location()`: heap bytes per hard location.
     pub bytes_per_location: usize,
     /// Seconds to fill the memory through `observe`.
@@ -150,20 +189,38 @@ pub fn run(args: &EngineArgs) -> anyhow::Result<()> {
         Some(m) => vec![m.into()],
         None => ALL_MODES.to_vec(),
     };
+    anyhow::ensure!(
+        !args.read_gain.is_empty() && !args.folds.is_empty(),
+        "--read-gain and --folds need at least one value"
+    );
+    let mut variants = Vec::new();
+    for &folds in &args.folds {
+        for &read_gain in &args.read_gain {
+            variants.push(Variant { read_gain, folds });
+        }
+    }
     let mut rows = Vec::new();
     for &n in &args.locations {
         for &mode in &modes {
-            let row = measure(mode, n, args)
-                .with_context(|| format!("{} memory of {n} locations", mode.as_str()))?;
-            if !args.json {
-                eprintln!(
-                    "sdm-bench: {} N={n}: predict p50 {} µs, write p50 {} µs",
-                    row.mode,
-                    us(row.predict_p50_us),
-                    us(row.write_p50_us)
-                );
+            for &variant in &variants {
+                let row = measure(mode, n, variant, args).with_context(|| {
+                    format!(
+                        "{} memory of {n} locations, κ {}, k {}",
+                        mode.as_str(),
+                        variant.read_gain,
+                        variant.folds
+                    )
+                })?;
+                if !args.json {
+                    eprintln!(
+                        "sdm-bench: {} N={n}: predict p50 {} µs, write p50 {} µs",
+                        row.mode,
+                        us(row.predict_p50_us),
+                        us(row.write_p50_us)
+                    );
+                }
+                rows.push(row);
             }
-            rows.push(row);
         }
     }
     if args.json {
@@ -183,6 +240,8 @@ pub fn run(args: &EngineArgs) -> anyhow::Result<()> {
 pub fn table(rows: &[EngineRow]) -> Table {
     let mut t = Table::new([
         "mode",
+        "κ",
+        "k",
         "locations",
         "B/loc",
         "fill s",
@@ -198,6 +257,8 @@ pub fn table(rows: &[EngineRow]) -> Table {
     for r in rows {
         t.push([
             r.mode.to_owned(),
+            r.read_gain.to_string(),
+            r.folds.to_string(),
             r.locations.to_string(),
             r.bytes_per_location.to_string(),
             format!("{:.2}", r.fill_s),
@@ -222,21 +283,38 @@ pub struct Filled {
     pub fill: crate::workload::Fill,
     /// Predict queries near the learnt paths.
     pub queries: Vec<[f64; 6]>,
+    /// The same queries with the states before them (a history of `folds` states each,
+    /// the query first), for k-fold predictions.
+    pub histories: Vec<Vec<[f64; 6]>>,
 }
 
-/// The configuration the benchmarks use for a mode and size: the defaults with capacity N
-/// and the given radius and seed.
+/// The configuration the benchmarks use for a mode and size: the paper's memory (no stream
+/// conditioning, so that every state of the workload is a write and the figures stay those
+/// of the search) with capacity N and the given radius and seed.
 pub fn config(
     mode: Mode,
     locations: usize,
     radius: f64,
     seed: u64,
 ) -> anyhow::Result<MemoryConfig> {
+    config_variant(mode, locations, radius, seed, Variant::PAPER)
+}
+
+/// [`config`] with the read gain and the folds of `variant`.
+pub fn config_variant(
+    mode: Mode,
+    locations: usize,
+    radius: f64,
+    seed: u64,
+    variant: Variant,
+) -> anyhow::Result<MemoryConfig> {
     let capacity = u32::try_from(locations).context("too many locations")?;
-    Ok(MemoryConfig::builder(mode)
+    Ok(MemoryConfig::paper_builder(mode)
         .capacity(capacity)
         .radius(radius)
         .seed(seed)
+        .read_gain(variant.read_gain)
+        .folds(variant.folds)
         .build()?)
 }
 
@@ -248,14 +326,38 @@ pub fn filled(
     radius: f64,
     seed: u64,
     queries: usize,
+    progress: impl FnMut(usize),
+) -> anyhow::Result<Filled> {
+    filled_variant(
+        mode,
+        locations,
+        radius,
+        seed,
+        Variant::PAPER,
+        queries,
+        progress,
+    )
+}
+
+/// [`filled`] for a memory of `variant`: every fold holds about `locations` (the memory
+/// as many times that in all).
+pub fn filled_variant(
+    mode: Mode,
+    locations: usize,
+    radius: f64,
+    seed: u64,
+    variant: Variant,
+    queries: usize,
     mut progress: impl FnMut(usize),
 ) -> anyhow::Result<Filled> {
-    let mut memory = Memory::new(config(mode, locations, radius, seed)?)?;
+    let mut memory = Memory::new(config_variant(mode, locations, radius, seed, variant)?)?;
     let mut data = Trajectories::new(seed, 1);
-    let max_states = locations as u64 * 4 + 10_000;
-    let fill = fill(&mut memory, &mut data, locations, max_states, &mut progress)?;
+    let k = variant.folds.max(1) as usize;
+    let target = locations * k;
+    let max_states = target as u64 * 4 + 10_000;
+    let fill = fill(&mut memory, &mut data, target, max_states, &mut progress)?;
     anyhow::ensure!(
-        fill.locations >= locations,
+        fill.locations >= target,
         "only {} locations after {} states",
         fill.locations,
         fill.states
@@ -265,22 +367,29 @@ pub fn filled(
     let mut again = Trajectories::new(seed, 1);
     let mut jitter = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let mut picked = Vec::with_capacity(queries);
-    for k in 0..fill.states as usize {
+    let mut histories = Vec::with_capacity(queries);
+    let mut recent: Vec<[f64; 6]> = Vec::with_capacity(k);
+    for i in 0..fill.states as usize {
         let s = again.next_state();
-        if k % stride == 0 && picked.len() < queries {
-            picked.push(std::array::from_fn(|j| {
-                (s.joints[j] + jitter.random_range(-0.5..=0.5)).clamp(-180.0, 180.0)
-            }));
+        let q: [f64; 6] = std::array::from_fn(|j| {
+            (s.joints[j] + jitter.random_range(-0.5..=0.5)).clamp(-180.0, 180.0)
+        });
+        recent.insert(0, q);
+        recent.truncate(k);
+        if i % stride == 0 && picked.len() < queries {
+            picked.push(q);
+            histories.push(recent.clone());
         }
     }
     Ok(Filled {
         memory,
         fill,
         queries: picked,
+        histories,
     })
 }
 
-fn measure(mode: Mode, n: usize, args: &EngineArgs) -> anyhow::Result<EngineRow> {
+fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow::Result<EngineRow> {
     let loud = n >= 100_000 && !args.json;
     let radius = args.radius.unwrap_or_else(|| default_radius(mode));
     if loud {
@@ -292,17 +401,19 @@ fn measure(mode: Mode, n: usize, args: &EngineArgs) -> anyhow::Result<EngineRow>
     let Filled {
         mut memory,
         fill,
-        queries,
-    } = filled(mode, n, radius, args.seed, args.samples, |len| {
+        histories,
+        ..
+    } = filled_variant(mode, n, radius, args.seed, variant, args.samples, |len| {
         if loud {
             eprintln!("sdm-bench:   {len} locations");
         }
     })?;
+    let queries = histories;
     let budget = Duration::from_secs_f64(args.max_seconds.max(0.0));
 
     // Warm the caches and the branch predictors.
     for q in queries.iter().cycle().take(queries.len().min(50)) {
-        black_box(memory.predict(q)?);
+        black_box(memory.predict_history(q, PredictOptions::default())?);
     }
     let mut predict = Latency::new();
     let mut neighbours = 0u64;
@@ -310,7 +421,7 @@ fn measure(mode: Mode, n: usize, args: &EngineArgs) -> anyhow::Result<EngineRow>
     timed(args.samples, budget, |k| {
         let q = &queries[k % queries.len()];
         let t = Instant::now();
-        let p = memory.predict(q)?;
+        let p = memory.predict_history(q, PredictOptions::default())?;
         predict.record(t.elapsed());
         neighbours += u64::from(p.diagnostics.neighbours);
         fell_back += u64::from(p.fell_back);
@@ -325,7 +436,7 @@ fn measure(mode: Mode, n: usize, args: &EngineArgs) -> anyhow::Result<EngineRow>
     timed(args.samples, budget, |k| {
         let q = &queries[k % queries.len()];
         let t = Instant::now();
-        let p = memory.predict_with(q, no_mean)?;
+        let p = memory.predict_history(q, no_mean)?;
         predict_nomean.record(t.elapsed());
         black_box(p);
         Ok(())
@@ -349,6 +460,8 @@ fn measure(mode: Mode, n: usize, args: &EngineArgs) -> anyhow::Result<EngineRow>
         mode: mode.as_str(),
         locations: memory.len(),
         radius,
+        read_gain: variant.read_gain,
+        folds: variant.folds,
         bytes_per_location: memory.bytes_per_location(),
         fill_s: round3(fill_s),
         fill_states: fill.states,

@@ -204,7 +204,10 @@ fn end_zone(demo: &[State], arc_deg: f64) -> Option<u32> {
     for w in demo.windows(2).rev() {
         arc += joint_distance(&w[0].joints, &w[1].joints);
         // NaN joints (a sentinel) end the zone, as a longer arc does.
-        if arc.partial_cmp(&arc_deg).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+        if arc
+            .partial_cmp(&arc_deg)
+            .is_none_or(|o| o == std::cmp::Ordering::Greater)
+        {
             break;
         }
         zone = w[0].index;
