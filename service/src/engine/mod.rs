@@ -6,6 +6,13 @@
 //! - [`follow`](follow::follow): closed-loop following of a demonstration and its error count.
 //! - [`reference`]: a literal bit-vector implementation that the fast paths are tested against.
 //!
+//! Beyond the paper (DESIGN §8–9): the stream is conditioned where it enters the memory
+//! (`min_step`, merged samples counted, a sequence's last sample always kept), the read can
+//! correct the neighbourhood mean's lag (κ in p = mean(d) + κ·(q − mean(a))), a prediction
+//! farther than the jump limit from its query is flagged, clamped or refused, and a k-fold
+//! memory reads with the recent path ([`Memory::predict_history`]), so that crossings and
+//! several tasks in one memory are followed. [`MemoryConfig::paper`] is the paper's set-up.
+//!
 //! A prediction does not scan every location: arithmetic and sum-code memories keep a k-d
 //! tree over the joint coordinates (and sum-code memories per-joint level sums for the
 //! average distance), binary and Kanerva memories scan packed words with the CPU's `popcnt`
