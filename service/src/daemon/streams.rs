@@ -100,7 +100,8 @@ impl Streams {
             };
         }
         let lost = seq - track.next;
-        track.next = seq + 1;
+        // Saturating: a stream never sends 2^64 samples, but a hostile one may claim to.
+        track.next = seq.saturating_add(1);
         if lost == 0 {
             return Arrival::InOrder;
         }
