@@ -499,3 +499,77 @@ fn radius_zero_is_kept_and_files_are_private_whatever_the_umask() {
         "lock, manifest, snapshots and logs were checked: {checked}"
     );
 }
+
+#[test]
+fn two_learns_at_once_into_one_memory_each_keep_their_own_sequence() {
+    let domain = Domain::new("twolearn");
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let (st, _, err) = run(
+        &bin("sdmctl"),
+        &[
+            "--domain",
+            daemon.domain(),
+            "create",
+            "both",
+            "--mode",
+            "sum-code",
+        ],
+    );
+    assert!(st.success(), "{err}");
+    let learn = |task: &str| {
+        Command::new(bin("sim-arm"))
+            .args([
+                "learn",
+                "--task",
+                task,
+                "--domain",
+                daemon.domain(),
+                "--memory",
+                "both",
+            ])
+            .output()
+            .unwrap()
+    };
+    let (a, b) = std::thread::scope(|s| {
+        let a = s.spawn(|| learn("A"));
+        let b = s.spawn(|| learn("B"));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    let mut learnt = Vec::new();
+    for (task, out) in [("A", &a), ("B", &b)] {
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if out.status.success() {
+            learnt.push(task);
+        } else {
+            // Refused, then loudly: a message and a non-zero exit, never a silent mix.
+            assert!(!stderr.trim().is_empty(), "{task}: {stdout}");
+        }
+    }
+    assert!(
+        !learnt.is_empty(),
+        "at least one learn went through: {a:?} {b:?}"
+    );
+    for task in learnt {
+        let (st, out, err) = run(
+            &bin("sim-arm"),
+            &[
+                "run",
+                "--task",
+                task,
+                "--domain",
+                daemon.domain(),
+                "--memory",
+                "both",
+                "--json",
+            ],
+        );
+        assert!(st.success(), "{task}: {err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(
+            v["reached_end"], true,
+            "task {task} is followed to its own end: {out}"
+        );
+    }
+}
