@@ -567,9 +567,11 @@ fn two_learns_at_once_into_one_memory_each_keep_their_own_sequence() {
         );
         assert!(st.success(), "{task}: {err}");
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let report = &v["report"];
         assert_eq!(
-            v["reached_end"], true,
+            report["reached_end"], true,
             "task {task} is followed to its own end: {out}"
         );
+        assert_eq!(report["errors"], 0, "task {task}: {out}");
     }
 }
