@@ -27,6 +27,7 @@ mod kanerva;
 mod memory;
 mod popcount;
 mod quant;
+mod read;
 pub mod reference;
 mod snapshot;
 mod state;
