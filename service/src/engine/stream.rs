@@ -1,12 +1,105 @@
 //! What the memory remembers about the streams that enter it: the open sequences with their
 //! conditioning state, the recently ended sequences, and the lengths of the transitions
-//! written (from which the jump limit is derived).
+//! written (from which the jump limit is derived) — and the conditioning of the stream where
+//! it enters the memory (`Memory::observe`, `Memory::end_sequence`).
 
 use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
 
+use super::memory::{Memory, Observed, WriteError, WriteOutcome};
 use super::state::State;
+
+impl Memory {
+    /// Streams one state: pairs it with the previous kept state of its sequence and writes
+    /// the transition (address = previous joints, datum = this state), in every fold that has
+    /// the history for it — unless conditioning holds it back ([`MemoryConfig::min_step`]).
+    pub fn observe(&mut self, state: &State) -> Result<Observed, WriteError> {
+        self.codec.check_datum(&state.values())?;
+        let Some(mut stream) = self.streams.remove(&state.seq_id) else {
+            self.streams.insert(state.seq_id, Stream::start(*state));
+            return Ok(Observed::First);
+        };
+        let result = self.continue_stream(&mut stream, state);
+        self.streams.insert(state.seq_id, stream);
+        result
+    }
+
+    fn continue_stream(
+        &mut self,
+        stream: &mut Stream,
+        state: &State,
+    ) -> Result<Observed, WriteError> {
+        if let Some(last) = stream.last()
+            && state.index <= last.index
+        {
+            return Err(WriteError::NotIncreasing {
+                seq_id: state.seq_id,
+                last: last.index,
+                got: state.index,
+            });
+        }
+        let moved = stream.kept.first().map_or(f64::INFINITY, |k| {
+            self.step_distance(&k.joints, &state.joints)
+        });
+        if stream.pending.is_some() {
+            // The held-back sample is superseded, whether this one is kept or held back.
+            self.history.merged += 1;
+        }
+        if moved >= self.config.min_step {
+            let outcome = self.write_kept(&stream.kept, state)?;
+            stream.keep(*state, self.config.folds as usize);
+            Ok(Observed::Wrote(outcome))
+        } else {
+            stream.pending = Some(*state);
+            Ok(Observed::Merged)
+        }
+    }
+
+    /// Writes `datum` in fold j at `kept[j − 1]` for every fold that has it.
+    fn write_kept(&mut self, kept: &[State], datum: &State) -> Result<WriteOutcome, WriteError> {
+        let mut total = WriteOutcome::default();
+        let Some(first) = kept.first() else {
+            return Ok(total);
+        };
+        let o = self.write(&first.joints, datum)?;
+        total.active += o.active;
+        total.allocated += o.allocated;
+        total.reallocated += o.reallocated;
+        for (fold, address) in self.folds.iter_mut().zip(&kept[1..]) {
+            let o = fold.write(&address.joints, datum)?;
+            total.active += o.active;
+            total.allocated += o.allocated;
+            total.reallocated += o.reallocated;
+        }
+        Ok(total)
+    }
+
+    /// Ends a sequence: its held-back sample, if any, is written (a sequence's last sample
+    /// is always kept), and its next state starts a new pairing. Returns whether the
+    /// sequence was open.
+    pub fn end_sequence(&mut self, seq_id: u32) -> bool {
+        let Some(stream) = self.streams.remove(&seq_id) else {
+            return false;
+        };
+        if let Some(pending) = stream.pending {
+            // Validated when it was observed, so the write cannot be refused; were it
+            // refused, the memory would be unchanged and the sample lost like a merged one.
+            if self.write_kept(&stream.kept, &pending).is_err() {
+                self.history.merged += 1;
+            }
+        }
+        if let Some(last) = stream.last() {
+            self.ended.record(seq_id, last.index);
+        }
+        true
+    }
+
+    /// The last state streamed for a sequence (kept or held back), if it is open.
+    pub fn last_state(&self, seq_id: u32) -> Option<&State> {
+        self.streams.get(&seq_id).and_then(Stream::last)
+    }
+}
 
 /// An open sequence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
