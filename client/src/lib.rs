@@ -43,8 +43,9 @@
 //!
 //! Every call blocks until the daemon answers or the timeout passes. When the daemon restarts
 //! while a request is in flight, the request is sent again to the new daemon within the same
-//! timeout, so a controller carries on across a restart. A [`Client`] is single-threaded
-//! (`!Sync`); give each thread its own.
+//! timeout, so a controller carries on across a restart. A [`Client`] is `Send`: build it in
+//! `main` and move it into the control thread. It is not `Sync` (every call takes
+//! `&mut self`); give each thread its own.
 
 mod control;
 mod error;
@@ -62,11 +63,15 @@ pub use types::{
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use iceoryx2::identifiers::UniqueSubscriberId;
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections as _;
-use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::CallbackProgression;
+use iceoryx2::prelude::ipc_threadsafe;
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFactory;
 use sdm_proto::prelude::*;
 
 use rpc::{RpcClient, node};
@@ -86,6 +91,7 @@ pub struct ClientBuilder {
     memory: String,
     timeout: Duration,
     poll: Poll,
+    wait: Duration,
 }
 
 impl Default for ClientBuilder {
@@ -95,6 +101,7 @@ impl Default for ClientBuilder {
             memory: DEFAULT_MEMORY.to_owned(),
             timeout: DEFAULT_TIMEOUT,
             poll: Poll::Blocking,
+            wait: Duration::ZERO,
         }
     }
 }
@@ -121,9 +128,34 @@ impl ClientBuilder {
         self
     }
 
+    /// Let [`connect`](Self::connect) wait up to `wait` for a daemon that is not running yet
+    /// (or does not serve the memory yet), like rclcpp's `wait_for_service`: a controller
+    /// started before the daemon connects once it is up. Default: no waiting.
+    pub fn wait_for_daemon(mut self, wait: Duration) -> Self {
+        self.wait = wait;
+        self
+    }
+
     /// Connects: checks that the daemon runs, speaks this contract version and serves the
-    /// memory, then opens the memory's services.
+    /// memory, then opens the memory's services. Waits for the daemon as set by
+    /// [`wait_for_daemon`](Self::wait_for_daemon).
     pub fn connect(self) -> Result<Client, ConnectError> {
+        let deadline = Instant::now() + self.wait;
+        loop {
+            match self.clone().connect_once() {
+                Err(
+                    ConnectError::NoDaemon { .. }
+                    | ConnectError::DaemonNotRunning
+                    | ConnectError::UnknownMemory { .. },
+                ) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                result => return result,
+            }
+        }
+    }
+
+    fn connect_once(self) -> Result<Client, ConnectError> {
         let memory = WireName::new(&self.memory).map_err(|e| ConnectError::InvalidName {
             name: self.memory.clone(),
             reason: e.to_string(),
@@ -167,8 +199,23 @@ struct Stream {
 }
 
 struct StreamPorts {
-    publisher: Publisher<ipc::Service, StreamSample, ()>,
-    wake: Notifier<ipc::Service>,
+    factory: StreamFactory<ipc_threadsafe::Service, StreamSample, ()>,
+    publisher: Publisher<ipc_threadsafe::Service, StreamSample, ()>,
+    wake: Notifier<ipc_threadsafe::Service>,
+    /// The daemon subscribers the stream delivered to last: when they change, the daemon
+    /// restarted and what it had not confirmed is sent again before anything new.
+    subscribers: Vec<UniqueSubscriberId>,
+}
+
+impl StreamPorts {
+    fn current_subscribers(&self) -> Vec<UniqueSubscriberId> {
+        let mut ids = Vec::with_capacity(2);
+        self.factory.dynamic_config().list_subscribers(|d| {
+            ids.push(d.subscriber_id);
+            CallbackProgression::Continue
+        });
+        ids
+    }
 }
 
 /// A connection to one memory of a running `sdmd`. See the [crate docs](crate).
@@ -459,10 +506,15 @@ fn deliver(
     if stream.ports.is_none() {
         stream.ports = Some(open_stream(control, services)?);
     }
-    if let Some(ports) = stream.ports.as_ref()
-        && send(ports, sample)? > 0
-    {
-        return Ok(());
+    if let Some(ports) = stream.ports.as_mut() {
+        let now = ports.current_subscribers();
+        // A daemon that restarted since the last sample lost what its predecessor had not
+        // applied: send the unconfirmed samples first, in order, so none is overtaken.
+        let restarted = !ports.subscribers.is_empty() && now != ports.subscribers;
+        ports.subscribers = now;
+        if !restarted && send(ports, sample)? > 0 {
+            return Ok(());
+        }
     }
     resend(control, services, stream, deadline)
 }
@@ -492,6 +544,8 @@ fn resend(
         None => open_stream(control, services)?,
     };
     let result = resend_on(&ports, &stream.unconfirmed, deadline);
+    let mut ports = ports;
+    ports.subscribers = ports.current_subscribers();
     stream.ports = Some(ports);
     result
 }
@@ -524,6 +578,13 @@ fn resend_on(
     Ok(())
 }
 
+/// A [`Client`] can move to the thread that runs the control loop.
+const _: () = {
+    const fn assert_send<T: Send>() {}
+    assert_send::<Client>();
+    assert_send::<Control>();
+};
+
 fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPorts, StreamError> {
     let node = control.node();
     let factory = qos::stream(
@@ -547,5 +608,12 @@ fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPor
         .default_event_id(EventId::new(wake_id::SAMPLE))
         .create()
         .map_err(|e| StreamError::Ipc(format!("stream notifier: {e:?}")))?;
-    Ok(StreamPorts { publisher, wake })
+    let mut ports = StreamPorts {
+        factory,
+        publisher,
+        wake,
+        subscribers: Vec::new(),
+    };
+    ports.subscribers = ports.current_subscribers();
+    Ok(ports)
 }
