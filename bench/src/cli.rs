@@ -4,8 +4,10 @@ use clap::{Parser, Subcommand};
 
 use crate::durability::DurabilityArgs;
 use crate::engine::EngineArgs;
+use crate::fuzz::FuzzArgs;
 use crate::ipc::IpcArgs;
 use crate::kanerva::KanervaArgs;
+use crate::load::{LoadArgs, WorkerArgs};
 
 /// Exit status: success.
 pub const EXIT_OK: u8 = 0;
@@ -42,6 +44,15 @@ pub enum Command {
     Durability(DurabilityArgs),
     /// Kanerva's textbook workload on KanervaMemory (our side of bench/peer).
     Kanerva(KanervaArgs),
+    /// Random and field-by-field mutated payloads into every service of a private sdmd;
+    /// every answer checked against the wire contract.
+    Fuzz(FuzzArgs),
+    /// Many client processes predicting at full rate plus a streaming writer: fairness,
+    /// status latency and leaks; or connect/disconnect cycles (--cycles).
+    Load(LoadArgs),
+    /// One predicting client of `load` (spawned by it).
+    #[command(hide = true)]
+    LoadWorker(WorkerArgs),
 }
 
 /// Runs the parsed command.
@@ -51,5 +62,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Ipc(a) => crate::ipc::run(a),
         Command::Durability(a) => crate::durability::run(a),
         Command::Kanerva(a) => crate::kanerva::run(a),
+        Command::Fuzz(a) => crate::fuzz::run(a),
+        Command::Load(a) => crate::load::run(a),
+        Command::LoadWorker(a) => crate::load::worker(a),
     }
 }

@@ -62,6 +62,11 @@ impl Daemon {
         self.inner.domain()
     }
 
+    /// Its process id (for the leak counters of /proc).
+    pub fn pid(&self) -> u32 {
+        self.inner.pid()
+    }
+
     /// Its data directory.
     pub fn data_dir(&self) -> PathBuf {
         self.inner.data_dir().to_path_buf()

@@ -10,6 +10,14 @@
 //! - [`kanerva`]: Kanerva's textbook workload on `KanervaMemory`, compared with the
 //!   `kanervasdm` package by `bench/peer/run.py`.
 //!
+//! - [`fuzz`]: random and field-by-field mutated payloads into every service of a private
+//!   `sdmd`, each answer checked against the wire contract.
+//! - [`load`]: many client processes predicting at full rate plus a streaming writer;
+//!   latency spread per client, status latency, memory, fds and shared memory before and
+//!   after; and connect/disconnect cycles.
+//!
+//! [`raw`] holds the raw iceoryx2 ports both use.
+//!
 //! [`workload`] makes the deterministic arm data that every benchmark (and the criterion
 //! benches in `benches/engine.rs`) fills memories with; [`stats`] and [`report`] hold the
 //! histograms and the output formats. See `bench/README.md` for what each number means.
@@ -18,8 +26,11 @@ pub mod cli;
 pub mod daemon;
 pub mod durability;
 pub mod engine;
+pub mod fuzz;
 pub mod ipc;
 pub mod kanerva;
+pub mod load;
+pub mod raw;
 pub mod report;
 pub mod stats;
 pub mod workload;
