@@ -37,6 +37,9 @@ pub const ANSWER_WAIT: Duration = Duration::from_secs(10);
 /// Consecutive missing answers after which the run stops (the daemon hangs).
 pub const MAX_MISSING_IN_A_ROW: u32 = 3;
 
+/// Payloads remembered for the report when the daemon dies.
+const RECENT: usize = 4;
+
 /// Options of `sdm-bench fuzz`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct FuzzArgs {
@@ -747,9 +750,14 @@ fn send_all(daemon: &Daemon, args: &FuzzArgs, report: &mut FuzzReport) -> anyhow
     // Memory requests name the memory's listener; the generator is the same otherwise.
     let memory_listener = memory.listener_id();
     let mut missing_in_a_row = 0;
+    let mut recent = std::collections::VecDeque::with_capacity(RECENT);
     let start = Instant::now();
     for _ in 0..args.payloads {
         let payload = control_gen.next_payload();
+        if recent.len() == RECENT {
+            recent.pop_front();
+        }
+        recent.push_back(format!("{payload:?}"));
         let (port, mut request, is_control) = match payload {
             Payload::Control(r) => (&control, r, true),
             Payload::Memory(r) => (&memory, r, false),
@@ -770,6 +778,15 @@ fn send_all(daemon: &Daemon, args: &FuzzArgs, report: &mut FuzzReport) -> anyhow
                 report.sent += 1;
                 report.missing_answers += 1;
                 report.fail(format!("no answer within {wait:?} to {request:?}"));
+                if !raw::alive(daemon.pid()) {
+                    // The killer may be a stream sample, which has no answer of its own.
+                    for p in recent.drain(..) {
+                        report
+                            .first_failures
+                            .push(format!("sent shortly before: {p}"));
+                    }
+                    anyhow::bail!("the daemon died after {} payloads", report.sent);
+                }
                 missing_in_a_row += 1;
                 anyhow::ensure!(
                     missing_in_a_row < MAX_MISSING_IN_A_ROW,
