@@ -840,3 +840,138 @@ fn still_answers(daemon: &Daemon) -> bool {
         _ => false,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    fn target() -> WireName {
+        WireName::new(TARGET).unwrap()
+    }
+
+    #[test]
+    fn the_same_seed_sends_the_same_payloads() {
+        let mut a = Generator::new(9, target(), 1);
+        let mut b = Generator::new(9, target(), 1);
+        for _ in 0..500 {
+            assert_eq!(
+                format!("{:?}", a.next_payload()),
+                format!("{:?}", b.next_payload())
+            );
+        }
+    }
+
+    #[test]
+    fn payloads_reach_every_service_and_never_drop_the_target() {
+        let mut g = Generator::new(3, target(), 1);
+        let (mut control, mut memory, mut stream) = (0, 0, 0);
+        for _ in 0..5000 {
+            match g.next_payload() {
+                Payload::Control(r) => {
+                    control += 1;
+                    assert!(!(r.op == Op::DropMemory.code() && r.memory == target()));
+                    assert!(r.timeout_ms <= MAX_BARRIER_TIMEOUT_MS);
+                }
+                Payload::Memory(r) => {
+                    memory += 1;
+                    assert!(r.timeout_ms <= MAX_BARRIER_TIMEOUT_MS);
+                }
+                Payload::Stream(_) => stream += 1,
+            }
+        }
+        assert!(control > 500 && memory > 1500 && stream > 500);
+    }
+
+    #[test]
+    fn payloads_mix_valid_and_refusable_requests() {
+        let mut g = Generator::new(5, target(), 1);
+        let (mut valid, mut invalid) = (0, 0);
+        for _ in 0..5000 {
+            if let Payload::Memory(r) | Payload::Control(r) = g.next_payload() {
+                match r.validate_envelope() {
+                    Ok(_) => valid += 1,
+                    Err(_) => invalid += 1,
+                }
+            }
+        }
+        assert!(
+            valid > 500 && invalid > 500,
+            "{valid} valid, {invalid} invalid"
+        );
+    }
+
+    fn stats_request() -> Request {
+        Request::stats(42, target())
+    }
+
+    #[test]
+    fn a_well_formed_answer_passes() {
+        let r = stats_request();
+        assert_eq!(check_answer(&r, &r.reply(), false), Ok(()));
+        let refused = r.refuse(ErrorCode::Busy, "retry");
+        assert_eq!(check_answer(&r, &refused, false), Ok(()));
+    }
+
+    #[test]
+    fn every_kind_of_malformed_answer_is_caught() {
+        let r = stats_request();
+        let mut a = r.reply();
+        a.version = 1;
+        assert!(check_answer(&r, &a, false).unwrap_err().contains("version"));
+        let mut a = r.reply();
+        a.op = 99;
+        assert!(check_answer(&r, &a, false).unwrap_err().contains("op"));
+        let mut a = r.reply();
+        a.request_id = 43;
+        assert!(
+            check_answer(&r, &a, false)
+                .unwrap_err()
+                .contains("request_id")
+        );
+        let mut a = r.reply();
+        a.status = 999;
+        assert!(check_answer(&r, &a, false).unwrap_err().contains("status"));
+        let mut a = r.reply();
+        a.message_len = 241;
+        assert!(
+            check_answer(&r, &a, false)
+                .unwrap_err()
+                .contains("message_len")
+        );
+        let mut a = r.reply();
+        a.message[0] = 0xff;
+        a.message_len = 1;
+        assert!(check_answer(&r, &a, false).unwrap_err().contains("UTF-8"));
+        let mut a = r.reply();
+        a.message[5] = b'x';
+        assert!(check_answer(&r, &a, false).unwrap_err().contains("padding"));
+        // Stats is a memory op: ok on control is the wrong service.
+        assert!(
+            check_answer(&r, &r.reply(), true)
+                .unwrap_err()
+                .contains("wrong service")
+        );
+    }
+
+    #[test]
+    fn accepting_what_the_contract_refuses_is_caught() {
+        let mut r = stats_request();
+        r._reserved = 1;
+        assert!(
+            check_answer(&r, &r.reply(), false)
+                .unwrap_err()
+                .contains("accepted")
+        );
+        let mut old = stats_request();
+        old.version = 1;
+        let mut a = old.refuse(ErrorCode::InvalidRequest, "no");
+        a.version = CONTRACT_VERSION;
+        assert!(
+            check_answer(&old, &a, false)
+                .unwrap_err()
+                .contains("version-mismatch")
+        );
+    }
+}

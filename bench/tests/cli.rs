@@ -247,3 +247,82 @@ fn usage_errors_exit_2_and_failures_exit_1_with_the_cause() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--window"));
 }
+
+#[test]
+fn load_runs_clients_writer_and_status_poller_and_loses_nothing() {
+    let d = sdmd();
+    let out = ok_stdout(&[
+        "load",
+        "--clients",
+        "2",
+        "--seconds",
+        "1",
+        "--lone-seconds",
+        "1",
+        "--locations",
+        "500",
+        "--json",
+        "--sdmd",
+        d.to_str().unwrap(),
+    ]);
+    let rows = json_lines(&out);
+    assert_eq!(rows.len(), 1, "{out}");
+    let r = &rows[0];
+    has_keys(
+        r,
+        &[
+            "responses",
+            "lost",
+            "p50_us",
+            "p99_us",
+            "max_us",
+            "client_min_responses",
+            "client_max_responses",
+            "lone_p99_us",
+            "client_max_p99_us",
+            "status_max_ms",
+            "rss_start_kb",
+            "rss_end_kb",
+            "fds_start",
+            "fds_end",
+            "shm_start",
+            "shm_end",
+        ],
+    );
+    assert_eq!(r["clients"], 2);
+    assert_eq!(r["lost"], 0, "{r}");
+    assert!(r["client_min_responses"].as_u64().unwrap() > 0, "{r}");
+    assert!(r["status_requests"].as_u64().unwrap() > 0, "{r}");
+    assert!(r["writer_sent"].as_u64().unwrap() > 0, "{r}");
+    assert!(r["rss_start_kb"].as_u64().unwrap() > 0, "{r}");
+}
+
+#[test]
+fn load_cycles_report_the_leak_counters() {
+    let d = sdmd();
+    let out = ok_stdout(&[
+        "load",
+        "--cycles",
+        "20",
+        "--json",
+        "--sdmd",
+        d.to_str().unwrap(),
+    ]);
+    let rows = json_lines(&out);
+    assert_eq!(rows.len(), 1, "{out}");
+    let r = &rows[0];
+    has_keys(
+        r,
+        &[
+            "cycles",
+            "per_cycle_ms",
+            "fds_start",
+            "fds_end",
+            "shm_start",
+            "shm_end",
+        ],
+    );
+    assert_eq!(r["cycles"], 20);
+    assert_eq!(r["leaked"], false, "{r}");
+    assert!(r["fds_start"].as_u64().unwrap() > 0, "{r}");
+}
