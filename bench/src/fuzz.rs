@@ -30,7 +30,7 @@ use crate::stats::round3;
 /// The memory the fuzzer aims its memory requests and samples at.
 pub const TARGET: &str = "arm";
 /// The largest `timeout_ms` a payload carries (a barrier waits that long for samples).
-pub const MAX_BARRIER_TIMEOUT_MS: u32 = 200;
+pub const MAX_BARRIER_TIMEOUT_MS: u32 = 50;
 /// How long the fuzzer waits for one answer beyond the request's own timeout before it counts
 /// the answer as missing.
 pub const ANSWER_WAIT: Duration = Duration::from_secs(10);
@@ -52,7 +52,9 @@ pub struct FuzzArgs {
     /// The sdmd binary (default: $SDM_BENCH_SDMD, else next to this executable).
     #[arg(long, value_name = "PATH")]
     pub sdmd: Option<PathBuf>,
-    /// Parent of the daemon's temporary data directory (default: the system's temp dir).
+    /// Parent of the daemon's temporary data directory (default: /dev/shm where it exists,
+    /// so that the fsyncs of accepted writes and snapshots cost nothing: the run is about
+    /// input handling, not durability).
     #[arg(long, value_name = "DIR")]
     pub data_parent: Option<PathBuf>,
     /// Print one JSON object (JSON Lines) instead of a table.
@@ -292,7 +294,7 @@ impl Generator {
                         (0, 0)
                     };
                     let mut r = Request::flush(id, m, sid, seq);
-                    r.timeout_ms = self.rng.random_range(0..50);
+                    r.timeout_ms = self.rng.random_range(0..20);
                     r
                 }
                 Op::EndSequence => Request::end_sequence(id, m, self.rng.random_range(0..5u32)),
@@ -721,7 +723,10 @@ fn table(r: &FuzzReport) -> Table {
 pub fn fuzz(sdmd: &std::path::Path, args: &FuzzArgs) -> anyhow::Result<FuzzReport> {
     let daemon = Daemon::start(&DaemonOptions {
         sdmd: sdmd.to_path_buf(),
-        data_parent: args.data_parent.clone(),
+        data_parent: args.data_parent.clone().or_else(|| {
+            let shm = PathBuf::from("/dev/shm");
+            shm.is_dir().then_some(shm)
+        }),
         ..DaemonOptions::default()
     })?;
     let mut report = FuzzReport {
