@@ -37,6 +37,9 @@ pub const ANSWER_WAIT: Duration = Duration::from_secs(10);
 /// Consecutive missing answers after which the run stops (the daemon hangs).
 pub const MAX_MISSING_IN_A_ROW: u32 = 3;
 
+/// A progress line on stderr every this many payloads (long runs take minutes).
+const PROGRESS_EVERY: u64 = 100_000;
+
 /// Payloads remembered for the report when the daemon dies.
 const RECENT: usize = 4;
 
@@ -757,7 +760,14 @@ fn send_all(daemon: &Daemon, args: &FuzzArgs, report: &mut FuzzReport) -> anyhow
     let mut missing_in_a_row = 0;
     let mut recent = std::collections::VecDeque::with_capacity(RECENT);
     let start = Instant::now();
-    for _ in 0..args.payloads {
+    for i in 0..args.payloads {
+        if i > 0 && i % PROGRESS_EVERY == 0 {
+            eprintln!(
+                "sdm-bench fuzz: {i} payloads, {} malformed, {:.0} s",
+                report.malformed_answers,
+                start.elapsed().as_secs_f64()
+            );
+        }
         let payload = control_gen.next_payload();
         if recent.len() == RECENT {
             recent.pop_front();
