@@ -88,6 +88,20 @@ impl Client {
     }
 }
 
+/// Reads a sequence of earlier joint vectors (six numbers each).
+fn history(py: Python<'_>, earlier: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 6]>> {
+    let mut out = Vec::new();
+    for item in earlier.try_iter()? {
+        let item = item?;
+        out.push(
+            values(py, &item, "earlier joints")?
+                .finite(py, "earlier joints")?
+                .six(py, "earlier joints")?,
+        );
+    }
+    Ok(out)
+}
+
 #[allow(
     clippy::needless_pass_by_value,
     reason = "PyO3 extracts owned strings: `&str` arguments need Python >= 3.10 under abi3"
@@ -133,10 +147,19 @@ impl Client {
         &self.memory
     }
 
-    /// Seconds each call waits for its answer.
+    /// Seconds each call waits for its answer; settable, e.g. a short one for a control
+    /// loop after a long one for teaching.
     #[getter]
     fn timeout(&self) -> f64 {
         self.timeout
+    }
+
+    #[setter(timeout)]
+    fn set_timeout(&mut self, py: Python<'_>, seconds: f64) -> PyResult<()> {
+        let after = self::timeout(py, seconds)?;
+        self.inner(py)?.here(py, WHAT)?.set_timeout(after);
+        self.timeout = seconds;
+        Ok(())
     }
 
     /// True once :meth:`close` was called.
@@ -172,8 +195,14 @@ impl Client {
     /// A state with a NaN or infinity raises ``sdm.InvalidInputError`` (code
     /// ``invalid-number``) here, since no answer comes back to say so; one the daemon refuses
     /// for another reason (out of range, index not increasing) is counted in
-    /// ``stats()["errors_refused"]`` — use :meth:`write` to get such an error raised. A
-    /// state that reaches no daemon raises ``sdm.NotDeliveredError``.
+    /// ``stats()["stream_refused"]`` and reported by the next :meth:`flush` — use
+    /// :meth:`write` to get such an error raised at once. A state that reaches no daemon
+    /// raises ``sdm.NotDeliveredError`` (it is kept and sent again once a daemon is back);
+    /// more than the client keeps unconfirmed without a flush raises ``sdm.BacklogError``.
+    ///
+    /// The memory conditions the stream: a state closer than the memory's ``min_step`` to
+    /// the last kept state of its demonstration is merged (counted in ``stats()["merged"]``)
+    /// instead of written; the last state of a demonstration is always kept.
     #[pyo3(signature = (seq_id, index, joints, pose = None, *, last = false))]
     fn stream(
         &mut self,
@@ -205,8 +234,9 @@ impl Client {
     }
 
     /// Waits until every state this client streamed is applied and durable; returns the
-    /// memory's statistics (as :meth:`stats`). A streamed state lost on the way raises
-    /// ``sdm.RefusedError`` with code ``stream-gap``.
+    /// memory's statistics (as :meth:`stats`). Streamed states that never arrived, or that
+    /// the daemon refused, raise ``sdm.StreamError`` (code ``stream-gap`` or
+    /// ``samples-refused``) whose ``report`` says which; each is reported once.
     fn flush<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let client = self.inner(py)?;
         let stats =
@@ -215,7 +245,8 @@ impl Client {
     }
 
     /// Ends demonstration ``seq_id`` after everything this client streamed so far: the
-    /// next state of ``seq_id`` starts a new pairing.
+    /// next state of ``seq_id`` starts a new pairing. Reports lost or refused samples like
+    /// :meth:`flush`.
     fn end_sequence(&mut self, py: Python<'_>, seq_id: u32) -> PyResult<()> {
         let client = self.inner(py)?;
         detached(py, client, WHAT, |c| c.end_sequence(seq_id))?.map_err(|e| errors::request(py, &e))
@@ -266,6 +297,64 @@ impl Client {
         })?
         .map_err(|e| errors::request(py, &e))?;
         Ok(Prediction::new(py, &answer))
+    }
+
+    /// A sequence id no other demonstration of this memory uses, for :meth:`stream`.
+    fn new_sequence(&mut self, py: Python<'_>) -> PyResult<u32> {
+        let client = self.inner(py)?;
+        detached(py, client, WHAT, |c| c.new_sequence())?.map_err(|e| errors::request(py, &e))
+    }
+
+    /// Predicts from ``joints`` and the joints of earlier states (``earlier[0]`` one step
+    /// back), for a memory with ``folds`` > 1: fold j is addressed by the state j − 1 steps
+    /// back. At most 7 earlier states are sent; a memory of k folds uses k − 1.
+    #[pyo3(signature = (joints, earlier, *, mean_distance = true, fallback = true))]
+    fn predict_with_history(
+        &mut self,
+        py: Python<'_>,
+        joints: &Bound<'_, PyAny>,
+        earlier: &Bound<'_, PyAny>,
+        mean_distance: bool,
+        fallback: bool,
+    ) -> PyResult<Prediction> {
+        let query = values(py, joints, "joints")?;
+        let earlier = history(py, earlier)?;
+        let options = PredictOptions {
+            mean_distance,
+            fallback,
+        };
+        let client = self.inner(py)?;
+        let answer = detached(py, client, WHAT, |c| {
+            c.predict_with_history(query.as_slice(), &earlier, options)
+        })?
+        .map_err(|e| errors::request(py, &e))?;
+        Ok(Prediction::new(py, &answer))
+    }
+
+    /// One step of a closed loop: predicts from ``joints`` with the history this client keeps
+    /// (the queries of its previous ``predict_next`` calls, as many as the memory's folds
+    /// use), then remembers ``joints``. Feed each answer's joints back as the next query. On
+    /// a memory of one fold this is :meth:`predict`.
+    fn predict_next(&mut self, py: Python<'_>, joints: &Bound<'_, PyAny>) -> PyResult<Prediction> {
+        let query = values(py, joints, "joints")?;
+        let client = self.inner(py)?;
+        let answer = detached(py, client, WHAT, |c| c.predict_next(query.as_slice()))?
+            .map_err(|e| errors::request(py, &e))?;
+        Ok(Prediction::new(py, &answer))
+    }
+
+    /// Forgets the history of :meth:`predict_next`: the next call starts a new closed loop.
+    fn reset_history(&mut self, py: Python<'_>) -> PyResult<()> {
+        self.inner(py)?.here(py, WHAT)?.reset_history();
+        Ok(())
+    }
+
+    /// Starts the history of :meth:`predict_next` from known earlier joints, most recent
+    /// first (e.g. the last samples before the arm was handed to the memory).
+    fn seed_history(&mut self, py: Python<'_>, earlier: &Bound<'_, PyAny>) -> PyResult<()> {
+        let earlier = history(py, earlier)?;
+        self.inner(py)?.here(py, WHAT)?.seed_history(&earlier);
+        Ok(())
     }
 
     /// The memory's statistics: the keys of ``sdmctl --json stats``.

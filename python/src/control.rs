@@ -2,7 +2,9 @@
 
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyType};
-use sdm_client::{ErrorCode, Fallback, MemorySettings, Mode, ReadRule, Reallocation, Storage};
+use sdm_client::{
+    ErrorCode, Fallback, JumpPolicy, MemorySettings, Mode, ReadRule, Reallocation, Storage,
+};
 
 use crate::client::{poll, timeout};
 use crate::owned::{Owned, connect_detached, detached};
@@ -110,12 +112,24 @@ impl Control {
     /// memory's RNG seed (None: 0, as the daemon's default memory). ``joint_range``:
     /// ``(min, max, resolution)`` in degrees for every joint.
     ///
+    /// Beyond the paper: ``folds`` (1..8): k of a k-fold memory, fold j addressed by the
+    /// state j − 1 steps back, so that paths which cross or recur are followed (predict with
+    /// :meth:`Client.predict_next`). ``read_gain``: κ of the read p = mean(d) + κ·(q −
+    /// mean(a)); 0 is the paper's read (daemon default 0.5). ``min_step``: stream
+    /// conditioning, a streamed state is kept once the arm moved this far since the last kept
+    /// one (degrees in arithmetic mode, quantisation levels otherwise; 0 keeps every state;
+    /// daemon defaults 6°, 100 binary levels, 20 sum-code levels); merged states are counted
+    /// in ``stats()["merged"]``. ``max_step``: the jump limit in the same unit (None: derived
+    /// from the data). ``jump``: what a prediction farther than that does, ``"flag"``,
+    /// ``"clamp"`` or ``"refuse"``.
+    ///
     /// Raises ``sdm.RefusedError`` with code ``already-exists`` or ``config-conflict``, and
     /// ``sdm.InvalidInputError`` for an unknown mode or other name.
     #[pyo3(signature = (
         name, *, mode = None, radius = None, capacity = None, min_active = None, novelty = None,
         learning_rate = None, storage = None, read = None, fallback = None, reallocation = None,
-        seed = None, joint_range = None
+        seed = None, joint_range = None, folds = None, read_gain = None, min_step = None,
+        max_step = None, jump = None
     ))]
     #[allow(
         clippy::too_many_arguments,
@@ -141,6 +155,11 @@ impl Control {
         reallocation: Option<String>,
         seed: Option<u64>,
         joint_range: Option<(f64, f64, f64)>,
+        folds: Option<u32>,
+        read_gain: Option<f64>,
+        min_step: Option<f64>,
+        max_step: Option<f64>,
+        jump: Option<String>,
     ) -> PyResult<Bound<'py, PyDict>> {
         // Field by field from the defaults, so that settings the client gains later keep
         // the daemon's defaults until they get a keyword here.
@@ -192,6 +211,18 @@ impl Control {
         )?;
         settings.seed = seed;
         settings.joint_range = joint_range;
+        settings.folds = folds;
+        settings.read_gain = read_gain;
+        settings.min_step = min_step;
+        settings.max_step = max_step;
+        settings.jump = named(
+            py,
+            "jump policy",
+            jump.as_deref(),
+            JumpPolicy::from_name,
+            JumpPolicy::ALL,
+            JumpPolicy::name,
+        )?;
         let control = self.inner(py)?;
         let stats = detached(py, control, WHAT, |c| c.create(&name, &settings))?
             .map_err(|e| errors::request(py, &e))?;

@@ -24,6 +24,11 @@ pub(crate) fn settings<'py>(py: Python<'py>, s: &MemorySettings) -> PyResult<Bou
     d.set_item("reallocation", s.reallocation.map(|m| m.name()))?;
     d.set_item("seed", s.seed)?;
     d.set_item("joint_range", s.joint_range)?;
+    d.set_item("folds", s.folds)?;
+    d.set_item("read_gain", s.read_gain)?;
+    d.set_item("min_step", s.min_step)?;
+    d.set_item("max_step", s.max_step)?;
+    d.set_item("jump", s.jump.map(|j| j.name()))?;
     Ok(d)
 }
 
@@ -48,6 +53,12 @@ pub(crate) fn stats<'py>(py: Python<'py>, memory: &str, s: &Stats) -> PyResult<B
     d.set_item("clients", s.clients)?;
     d.set_item("publishers", s.publishers)?;
     d.set_item("uptime_ms", millis(s.uptime))?;
+    d.set_item("state", s.state.map(|m| m.name()))?;
+    d.set_item("merged", s.merged)?;
+    d.set_item("duplicates", s.duplicates)?;
+    d.set_item("stream_refused", s.stream_refused)?;
+    d.set_item("snapshot_failures", s.snapshot_failures)?;
+    d.set_item("max_step_limit", s.max_step_limit)?;
     d.set_item("settings", settings(py, &s.settings)?)?;
     Ok(d)
 }
@@ -63,5 +74,8 @@ pub(crate) fn daemon<'py>(py: Python<'py>, i: &DaemonInfo) -> PyResult<Bound<'py
     d.set_item("requests", i.requests)?;
     d.set_item("errors_refused", i.errors_refused)?;
     d.set_item("clients", i.clients)?;
+    d.set_item("memories_failed", i.memories_failed)?;
+    d.set_item("budget_bytes", i.budget_bytes)?;
+    d.set_item("committed_bytes", i.committed_bytes)?;
     Ok(d)
 }

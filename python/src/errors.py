@@ -63,6 +63,32 @@ class RefusedError(Error):
         return (type(self), (self.message, self.code, self.code_name))
 
 
+class StreamError(RefusedError):
+    """A flush (or end of sequence) found streamed states that never arrived (code
+    ``stream-gap``) or that the daemon refused (code ``samples-refused``). Each such event is
+    reported once: the next flush reports only what happened after it.
+
+    Attributes:
+        report: a dict: ``missing`` (states that never arrived), ``missing_ranges`` (the
+            first missing ranges of stream numbers, inclusive pairs), ``refused`` (states
+            refused), ``refused_samples`` (the stream numbers of the first refused ones),
+            ``applied`` (states applied since the previous report) and ``message`` (the
+            daemon's first reasons).
+    """
+
+    def __init__(self, message, code=None, code_name=None, report=None):
+        super().__init__(message, code, code_name)
+        self.report = report
+
+    def __reduce__(self):
+        return (type(self), (self.message, self.code, self.code_name, self.report))
+
+
+class ShuttingDownError(RefusedError):
+    """The daemon is stopping (code ``shutting-down``); nothing was changed. A supervisor
+    restarting it, or another daemon on the domain, answers again: retry later."""
+
+
 class InvalidInputError(RefusedError, ValueError):
     """The input was refused before it was sent, with the code the daemon would have used.
 
@@ -79,8 +105,9 @@ class IpcError(Error):
 class NotDeliveredError(IpcError):
     """A streamed state reached no daemon (none subscribed, or its buffer was full).
 
-    The daemon sees the hole in the stream's sequence numbers; ``flush()`` reports it as a
-    ``RefusedError`` with code ``stream-gap``.
+    The state is kept and sent again, with everything not yet confirmed, once a daemon is
+    back; if it never arrives, ``flush()`` reports it as a ``StreamError`` with code
+    ``stream-gap``.
 
     Attributes:
         stream_seq: the lost sample's number in this client's stream.
@@ -94,14 +121,54 @@ class NotDeliveredError(IpcError):
         return (type(self), (str(self), self.stream_seq))
 
 
+class BacklogError(Error):
+    """More states were streamed without a flush than the client keeps for re-sending;
+    nothing was sent. Call ``flush()``, then stream again.
+
+    Attributes:
+        limit: how many unconfirmed states a client keeps.
+    """
+
+    def __init__(self, message, limit=None):
+        super().__init__(message)
+        self.limit = limit
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.limit))
+
+
+class PermissionDeniedError(Error, PermissionError):
+    """The daemon runs as another user, and its shared memory is private to that user: run
+    this process as the daemon's user.
+
+    Attributes:
+        domain: the daemon's domain.
+        owner_uid: the user the daemon's files belong to.
+        uid: this process's user.
+    """
+
+    def __init__(self, message, domain=None, owner_uid=None, uid=None):
+        super().__init__(message)
+        self.domain = domain
+        self.owner_uid = owner_uid
+        self.uid = uid
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.domain, self.owner_uid, self.uid))
+
+
 for _cls in (
     Error,
     NoDaemonError,
     TimeoutError,
     RefusedError,
+    StreamError,
+    ShuttingDownError,
     InvalidInputError,
     IpcError,
     NotDeliveredError,
+    BacklogError,
+    PermissionDeniedError,
 ):
     _cls.__module__ = "sdm"
 del _cls

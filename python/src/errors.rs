@@ -9,8 +9,8 @@ use std::ffi::CString;
 
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyModule, PyType};
-use sdm_client::{ConnectError, ErrorCode, RequestError, StreamError};
+use pyo3::types::{PyDict, PyModule, PyType};
+use sdm_client::{ConnectError, ErrorCode, RequestError, StreamError, StreamReport};
 
 const SOURCE: &str = include_str!("errors.py");
 
@@ -20,20 +20,28 @@ struct Classes {
     no_daemon: Py<PyType>,
     timeout: Py<PyType>,
     refused: Py<PyType>,
+    stream: Py<PyType>,
+    shutting_down: Py<PyType>,
     invalid_input: Py<PyType>,
     ipc: Py<PyType>,
     not_delivered: Py<PyType>,
+    backlog: Py<PyType>,
+    permission_denied: Py<PyType>,
 }
 
 /// The exported names, in the order [`Classes`] holds them.
-const NAMES: [&str; 7] = [
+const NAMES: [&str; 11] = [
     "Error",
     "NoDaemonError",
     "TimeoutError",
     "RefusedError",
+    "StreamError",
+    "ShuttingDownError",
     "InvalidInputError",
     "IpcError",
     "NotDeliveredError",
+    "BacklogError",
+    "PermissionDeniedError",
 ];
 
 static CLASSES: PyOnceLock<Classes> = PyOnceLock::new();
@@ -50,9 +58,13 @@ fn load(py: Python<'_>) -> PyResult<Classes> {
         no_daemon: get(NAMES[1])?,
         timeout: get(NAMES[2])?,
         refused: get(NAMES[3])?,
-        invalid_input: get(NAMES[4])?,
-        ipc: get(NAMES[5])?,
-        not_delivered: get(NAMES[6])?,
+        stream: get(NAMES[4])?,
+        shutting_down: get(NAMES[5])?,
+        invalid_input: get(NAMES[6])?,
+        ipc: get(NAMES[7])?,
+        not_delivered: get(NAMES[8])?,
+        backlog: get(NAMES[9])?,
+        permission_denied: get(NAMES[10])?,
     })
 }
 
@@ -69,9 +81,13 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         &c.no_daemon,
         &c.timeout,
         &c.refused,
+        &c.stream,
+        &c.shutting_down,
         &c.invalid_input,
         &c.ipc,
         &c.not_delivered,
+        &c.backlog,
+        &c.permission_denied,
     ];
     for (name, class) in NAMES.iter().zip(all) {
         m.add(*name, class.bind(py))?;
@@ -120,6 +136,22 @@ pub(crate) fn request(py: Python<'_>, e: &RequestError) -> PyErr {
     match e {
         RequestError::Timeout(after) => raise(py, |c| &c.timeout, (message, after.as_secs_f64())),
         RequestError::Refused { code, .. } => refused(py, *code, message),
+        RequestError::Stream { code, report } => match stream_report(py, report) {
+            Ok(report) => raise(
+                py,
+                |c| &c.stream,
+                (message, code.code(), code.name(), report),
+            ),
+            Err(e) => e,
+        },
+        RequestError::ShuttingDown(_) => {
+            let code = ErrorCode::ShuttingDown;
+            raise(
+                py,
+                |c| &c.shutting_down,
+                (message, code.code(), code.name()),
+            )
+        }
         RequestError::VersionMismatch { .. } => refused(py, ErrorCode::VersionMismatch, message),
         RequestError::InvalidInput(_) => invalid_input(py, ErrorCode::InvalidRequest, message),
         RequestError::Busy => refused(py, ErrorCode::Busy, message),
@@ -129,6 +161,18 @@ pub(crate) fn request(py: Python<'_>, e: &RequestError) -> PyErr {
             None => raise(py, |c| &c.error, (message,)),
         },
     }
+}
+
+/// The `report` of `sdm.StreamError`: a dict with the fields of [`StreamReport`].
+fn stream_report<'py>(py: Python<'py>, r: &StreamReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("missing", r.missing)?;
+    d.set_item("missing_ranges", r.missing_ranges.clone())?;
+    d.set_item("refused", r.refused)?;
+    d.set_item("refused_samples", r.refused_samples.clone())?;
+    d.set_item("applied", r.applied)?;
+    d.set_item("message", &r.message)?;
+    Ok(d)
 }
 
 /// A failed connection.
@@ -144,6 +188,15 @@ pub(crate) fn connect(py: Python<'_>, e: ConnectError, domain: &str) -> PyErr {
         ConnectError::InvalidName { .. } => invalid_input(py, ErrorCode::InvalidRequest, message),
         ConnectError::UnknownMemory { .. } => refused(py, ErrorCode::UnknownMemory, message),
         ConnectError::VersionMismatch { .. } => refused(py, ErrorCode::VersionMismatch, message),
+        ConnectError::PermissionDenied {
+            domain,
+            owner_uid,
+            uid,
+        } => raise(
+            py,
+            |c| &c.permission_denied,
+            (message, domain, owner_uid, uid),
+        ),
         ConnectError::Request(inner) => request(py, &inner),
         ConnectError::Ipc(_) => raise(py, |c| &c.ipc, (message,)),
         _ => raise(py, |c| &c.error, (message,)),
@@ -161,6 +214,7 @@ pub(crate) fn stream(py: Python<'_>, e: &StreamError) -> PyErr {
         StreamError::NotDelivered { stream_seq } => {
             raise(py, |c| &c.not_delivered, (message, *stream_seq))
         }
+        StreamError::Backlog { limit } => raise(py, |c| &c.backlog, (message, *limit)),
         StreamError::InvalidInput(_) => invalid_input(py, ErrorCode::InvalidRequest, message),
         StreamError::Ipc(_) => raise(py, |c| &c.ipc, (message,)),
         _ => raise(py, |c| &c.error, (message,)),

@@ -2,7 +2,7 @@
 
 use numpy::{PyArray1, PyArrayMethods as _};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::{PyDict, PyTuple};
 
 /// The memory's answer to "where does the arm go next from here?".
 ///
@@ -16,8 +16,11 @@ use pyo3::types::PyTuple;
 /// arithmetic mode, bits in binary and sum-code; None when undefined or not asked for),
 /// ``fell_back`` (the state is the nearest location's datum), ``engine_time`` (seconds the
 /// daemon's engine spent) and ``round_trip`` (seconds the call took, as the Rust client
-/// measured it, without Python's own overhead). ``flags`` names the conditions of the answer:
-/// ``"fell-back"``, ``"no-neighbours"``, ``"no-state"``.
+/// measured it, without Python's own overhead). ``jump`` is None, or a dict ``{"step",
+/// "limit", "action"}`` when the answer lay farther from the query than the memory's jump
+/// limit (``action``: ``"flag"`` answered as read, ``"clamp"`` moved back to the limit,
+/// ``"refuse"`` no state). ``flags`` names the conditions of the answer: ``"fell-back"``,
+/// ``"no-neighbours"``, ``"no-state"``, ``"jumped"``.
 #[pyclass(module = "sdm", name = "Prediction", frozen)]
 pub(crate) struct Prediction {
     joints: Option<Py<PyArray1<f64>>>,
@@ -31,6 +34,7 @@ pub(crate) struct Prediction {
     fell_back: bool,
     engine_time: f64,
     round_trip: f64,
+    jump: Option<sdm_client::Jump>,
 }
 
 /// A numpy array the caller cannot write to by accident: it is the memory's answer.
@@ -57,6 +61,7 @@ impl Prediction {
             fell_back: p.fell_back,
             engine_time: p.engine_time.as_secs_f64(),
             round_trip: p.round_trip.as_secs_f64(),
+            jump: p.jump,
         }
     }
 }
@@ -134,10 +139,22 @@ impl Prediction {
         self.round_trip
     }
 
-    /// Names of the answer's conditions: "fell-back", "no-neighbours", "no-state".
+    /// The jump the memory detected (keys ``step``, ``limit`` in the unit of ``min_step``,
+    /// and ``action``: ``"flag"``, ``"clamp"`` or ``"refuse"``), or None.
+    #[getter]
+    fn jump<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(j) = self.jump else { return Ok(None) };
+        let d = PyDict::new(py);
+        d.set_item("step", j.step)?;
+        d.set_item("limit", j.limit)?;
+        d.set_item("action", j.action.name())?;
+        Ok(Some(d))
+    }
+
+    /// Names of the answer's conditions: "fell-back", "no-neighbours", "no-state", "jumped".
     #[getter]
     fn flags<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let mut flags = Vec::with_capacity(3);
+        let mut flags = Vec::with_capacity(4);
         if self.fell_back {
             flags.push("fell-back");
         }
@@ -146,6 +163,9 @@ impl Prediction {
         }
         if self.joints.is_none() {
             flags.push("no-state");
+        }
+        if self.jump.is_some() {
+            flags.push("jumped");
         }
         PyTuple::new(py, flags)
     }
