@@ -11,6 +11,8 @@ __version__: str
 DEFAULT_DOMAIN: str
 DEFAULT_MEMORY: str
 MAX_JOINTS: int
+#: States a client streams without a flush before ``stream`` raises BacklogError.
+UNCONFIRMED_LIMIT: int
 
 #: Six (or, for a query, up to MAX_JOINTS) numbers: a list, tuple or 1-D numpy array.
 Vector = Union[Sequence[float], npt.NDArray[Any]]
@@ -41,6 +43,22 @@ class RefusedError(Error):
         self, message: str, code: Optional[int] = ..., code_name: Optional[str] = ...
     ) -> None: ...
 
+class StreamError(RefusedError):
+    """A flush found streamed states missing (``stream-gap``) or refused (``samples-refused``)."""
+
+    #: Keys: missing, missing_ranges, refused, refused_samples, applied, message.
+    report: Optional[Dict[str, Any]]
+    def __init__(
+        self,
+        message: str,
+        code: Optional[int] = ...,
+        code_name: Optional[str] = ...,
+        report: Optional[Dict[str, Any]] = ...,
+    ) -> None: ...
+
+class ShuttingDownError(RefusedError):
+    """The daemon is stopping (``shutting-down``); nothing was changed."""
+
 class InvalidInputError(RefusedError, ValueError):
     """Refused before sending, with the code the daemon would have used."""
 
@@ -52,6 +70,26 @@ class NotDeliveredError(IpcError):
 
     stream_seq: Optional[int]
     def __init__(self, message: str, stream_seq: Optional[int] = ...) -> None: ...
+
+class BacklogError(Error):
+    """UNCONFIRMED_LIMIT states were streamed without a flush; nothing was sent."""
+
+    limit: Optional[int]
+    def __init__(self, message: str, limit: Optional[int] = ...) -> None: ...
+
+class PermissionDeniedError(Error, PermissionError):
+    """The daemon runs as another user; its shared memory is private to that user."""
+
+    domain: Optional[str]
+    owner_uid: Optional[int]
+    uid: Optional[int]
+    def __init__(
+        self,
+        message: str,
+        domain: Optional[str] = ...,
+        owner_uid: Optional[int] = ...,
+        uid: Optional[int] = ...,
+    ) -> None: ...
 
 class Prediction:
     """The memory's answer to "where does the arm go next from here?"."""
@@ -90,8 +128,11 @@ class Prediction:
     def round_trip(self) -> float:
         """Seconds from request to decoded answer, measured in Rust."""
     @property
+    def jump(self) -> Optional[Dict[str, Any]]:
+        """The jump detected, {"step", "limit", "action": "flag"|"clamp"|"refuse"}, or None."""
+    @property
     def flags(self) -> Tuple[str, ...]:
-        """Conditions of the answer: "fell-back", "no-neighbours", "no-state"."""
+        """Conditions of the answer: "fell-back", "no-neighbours", "no-state", "jumped"."""
 
 class Client:
     """A connection to one memory of a running sdmd (see help(sdm.Client))."""
@@ -110,6 +151,8 @@ class Client:
     def memory(self) -> str: ...
     @property
     def timeout(self) -> float: ...
+    @timeout.setter
+    def timeout(self, seconds: float) -> None: ...
     @property
     def closed(self) -> bool: ...
     @property
@@ -133,6 +176,18 @@ class Client:
     def predict(
         self, joints: Vector, *, mean_distance: bool = True, fallback: bool = True
     ) -> Prediction: ...
+    def new_sequence(self) -> int: ...
+    def predict_with_history(
+        self,
+        joints: Vector,
+        earlier: Sequence[Vector],
+        *,
+        mean_distance: bool = True,
+        fallback: bool = True,
+    ) -> Prediction: ...
+    def predict_next(self, joints: Vector) -> Prediction: ...
+    def reset_history(self) -> None: ...
+    def seed_history(self, earlier: Sequence[Vector]) -> None: ...
     def stats(self) -> Dict[str, Any]: ...
     def snapshot(self) -> Dict[str, Any]: ...
     def close(self) -> None: ...
@@ -168,6 +223,11 @@ class Control:
         reallocation: Optional[Literal["random", "least-recently-used"]] = None,
         seed: Optional[int] = None,
         joint_range: Optional[Tuple[float, float, float]] = None,
+        folds: Optional[int] = None,
+        read_gain: Optional[float] = None,
+        min_step: Optional[float] = None,
+        max_step: Optional[float] = None,
+        jump: Optional[Literal["flag", "clamp", "refuse"]] = None,
     ) -> Dict[str, Any]: ...
     def drop(self, name: str) -> None: ...
     def close(self) -> None: ...

@@ -311,7 +311,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     with sdm.Control(domain=args.domain) as control:
         if args.memory in control.list():
             control.drop(args.memory)
-        control.create(args.memory, mode="arithmetic", radius=args.radius)
+        # min_step=0: the example keyframes the demonstration itself (--step-deg, 2° by
+        # default), and the daemon's default conditioning (6°) would merge most keyframes.
+        control.create(args.memory, mode="arithmetic", radius=args.radius, min_step=0.0)
     try:
         with sdm.Client(domain=args.domain, memory=args.memory, timeout=10.0) as client:
             for i, k in enumerate(streamed):

@@ -178,14 +178,29 @@ class Daemon:
         return json.loads(self.sdmctl("--json", *args).stdout)
 
 
+# The memory `arm` of the tests' daemon: the daemon's defaults, but every streamed state is
+# kept (min_step = 0), so that a demonstration of n states is n − 1 writes and the tests can
+# count them. The default conditioning (6° in arithmetic mode) has tests of its own, on
+# memories created with the defaults.
+ARM_CONFIG = """\
+[[memory]]
+name = "arm"
+mode = "arithmetic"
+min_step = 0.0
+"""
+
+
 @pytest.fixture
 def daemon() -> Iterator[Daemon]:
-    """A running sdmd on a fresh domain with the default memory `arm` (arithmetic, r = 10)."""
+    """A running sdmd on a fresh domain with the memory `arm` (arithmetic, r = 10, the
+    daemon's defaults but min_step = 0: see ARM_CONFIG)."""
     domain = unique_domain()
     with tempfile.TemporaryDirectory(prefix="sdm-py-") as scratch:
         scratch_path = Path(scratch)
         data_dir = scratch_path / "data"
-        d = Daemon(domain, data_dir, scratch_path, [])
+        config = scratch_path / "sdmd.toml"
+        config.write_text(ARM_CONFIG)
+        d = Daemon(domain, data_dir, scratch_path, ["--config", str(config)])
         try:
             d.start()
             yield d

@@ -113,8 +113,23 @@ def test_stats_have_the_keys_of_sdmctl(daemon, client):
     theirs = daemon.sdmctl_json("stats", "arm")
     assert set(ours) == set(theirs)
     assert set(ours["settings"]) == set(theirs["settings"])
-    for key in ("memory", "locations", "capacity", "writes", "stream_samples", "applied_seq"):
+    for key in (
+        "memory",
+        "locations",
+        "capacity",
+        "writes",
+        "stream_samples",
+        "applied_seq",
+        "state",
+        "merged",
+        "duplicates",
+        "stream_refused",
+        "snapshot_failures",
+        "max_step_limit",
+    ):
         assert ours[key] == theirs[key], key
+    assert ours["settings"]["min_step"] == theirs["settings"]["min_step"] == 0.0
+    assert ours["state"] == "serving" and ours["merged"] == 0
     assert ours["writes"] == 29 and ours["stream_samples"] == 30
     assert ours["settings"]["mode"] == "arithmetic"
     assert client.settings["radius"] == theirs["settings"]["radius"]
@@ -246,11 +261,18 @@ def test_exceptions_pickle_with_their_attributes():
         sdm.TimeoutError("t", 1.5),
         sdm.NoDaemonError("n", "dom"),
         sdm.NotDeliveredError("s", 7),
+        sdm.StreamError("g", 13, "stream-gap", {"missing": 2, "missing_ranges": [(3, 4)]}),
+        sdm.ShuttingDownError("d", 12, "shutting-down"),
+        sdm.BacklogError("b", 65536),
+        sdm.PermissionDeniedError("p", "dom", 0, 1000),
     ):
         back = pickle.loads(pickle.dumps(e))
         assert type(back) is type(e) and str(back) == str(e)
         assert back.__dict__ == e.__dict__
     assert issubclass(sdm.TimeoutError, TimeoutError)
+    assert issubclass(sdm.PermissionDeniedError, PermissionError)
+    assert issubclass(sdm.StreamError, sdm.RefusedError)
+    assert issubclass(sdm.ShuttingDownError, sdm.RefusedError)
     assert sdm.TimeoutError.__module__ == "sdm"
 
 

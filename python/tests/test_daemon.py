@@ -44,6 +44,20 @@ def test_the_daemon_restarting_under_a_client(daemon):
         assert c.predict(QUERY).joints.tolist() == before.joints.tolist()
 
 
+def test_the_timeout_can_be_changed_on_a_connected_client(daemon):
+    with sdm.Client(domain=daemon.domain, timeout=30.0) as c:
+        c.timeout = 0.5
+        assert c.timeout == 0.5
+        with pytest.raises(sdm.InvalidInputError):
+            c.timeout = -1.0
+        assert c.timeout == 0.5
+        assert daemon.stop() == 0
+        with pytest.raises(sdm.TimeoutError) as e:
+            c.predict(QUERY)
+        assert e.value.timeout == pytest.approx(0.5)
+        daemon.start()
+
+
 def test_a_call_waits_through_a_restart_with_the_gil_released(daemon):
     """The daemon is started by a Python thread while the main thread waits in predict:
     that thread can only run if predict released the GIL."""
