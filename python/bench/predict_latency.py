@@ -78,7 +78,10 @@ def remove_domain_files(domain: str) -> None:
 
 
 def fill(client: sdm.Client, locations: int, rng: np.random.Generator) -> None:
-    """Streams random-walk demonstrations, 200 states per flush, until `locations` writes."""
+    """Streams random-walk demonstrations, 200 states per flush, until `locations` writes.
+
+    The memory conditions the stream (states closer than its `min_step` are merged), so the
+    writes are counted by the daemon, not by the states sent."""
     written, seq_id = 0, 1
     while written < locations:
         joints = rng.uniform(-120.0, 120.0, size=6)
@@ -86,9 +89,8 @@ def fill(client: sdm.Client, locations: int, rng: np.random.Generator) -> None:
         for i in range(n):
             joints = np.clip(joints + rng.normal(0.0, 1.0, size=6), -180.0, 180.0)
             client.stream(seq_id, i, joints, last=(i == n - 1))
-        written += n - 1
         seq_id += 1
-        client.flush()
+        written = client.flush()["writes"]
 
 
 def percentiles(ns) -> dict:
