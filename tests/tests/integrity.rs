@@ -575,3 +575,19 @@ fn two_learns_at_once_into_one_memory_each_keep_their_own_sequence() {
         assert_eq!(report["errors"], 0, "task {task}: {out}");
     }
 }
+
+#[test]
+fn a_data_directory_that_cannot_be_written_exits_1_with_one_message() {
+    let domain = Domain::new("rodir");
+    // sysfs refuses new directories (EPERM, for root too): like a read-only file system, a
+    // retry may cure it once the operator fixes the path.
+    let dir = Path::new("/sys/fs").join(domain.name());
+    let (code, text) = sdmd_exit(domain.name(), &dir, None);
+    assert_eq!(code, Some(1), "{text}");
+    let line = text
+        .lines()
+        .find(|l| l.contains("data directory"))
+        .unwrap_or_else(|| panic!("the data directory is named: {text}"));
+    assert!(line.contains(&dir.display().to_string()), "{line}");
+    assert_eq!(line.matches("os error").count(), 1, "said once: {line}");
+}
