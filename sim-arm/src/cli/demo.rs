@@ -73,9 +73,11 @@ enum Memories {
     /// A daemon (running, or private to the demo).
     Daemon {
         domain: String,
-        private: Option<Sdmd>,
+        // Fields drop in order: the connection before the private daemon it talks to, so
+        // that the daemon's shared-memory files are still there when the client lets go.
         control: Box<sdm_client::Control>,
         existing: Vec<String>,
+        private: Option<Sdmd>,
     },
     /// This process.
     InProcess,
