@@ -60,6 +60,8 @@ pub(super) fn table1(a: &Table1Args) -> Result<(), Failure> {
             .map_err(daemon_failure)?;
         let rows = table1_with(&mut factory, &arm, &plan)?;
         factory.drop_all().map_err(daemon_failure)?;
+        // The connections first, then the private daemon whose shared memory they use.
+        drop(factory);
         drop(private);
         rows
     };
