@@ -491,11 +491,11 @@ impl Client {
     }
 }
 
-/// Hands one sample to the daemon. When no subscriber takes it — the daemon is gone or
-/// restarting, or its buffer is full — the publisher reconnects (a restarted daemon's
-/// subscriber is new) and every unconfirmed sample, this one last, is sent again flagged as
-/// resent: the daemon drops those it had applied, and applies those a dead daemon took with
-/// it. Waits up to `deadline`.
+/// Hands one sample to the daemon, waiting (up to `deadline`) while its buffer is full or no
+/// daemon is there. When the daemon's subscriber changed since the last sample — it
+/// restarted, and may have taken unapplied samples with it — every unconfirmed sample, this
+/// one last, is sent again flagged as resent: the daemon drops those it had applied. A full
+/// buffer alone only waits: re-sending on it would repeat the whole backlog for nothing.
 fn deliver(
     control: &Control,
     services: &MemoryServices,
@@ -503,20 +503,34 @@ fn deliver(
     sample: StreamSample,
     deadline: Instant,
 ) -> Result<(), StreamError> {
-    if stream.ports.is_none() {
-        stream.ports = Some(open_stream(control, services)?);
-    }
-    if let Some(ports) = stream.ports.as_mut() {
+    loop {
+        if stream.ports.is_none() {
+            stream.ports = Some(open_stream(control, services)?);
+        }
+        let Some(ports) = stream.ports.as_mut() else {
+            continue;
+        };
         let now = ports.current_subscribers();
-        // A daemon that restarted since the last sample lost what its predecessor had not
-        // applied: send the unconfirmed samples first, in order, so none is overtaken.
         let restarted = !ports.subscribers.is_empty() && now != ports.subscribers;
         ports.subscribers = now;
-        if !restarted && send(ports, sample)? > 0 {
+        if restarted {
+            return resend(control, services, stream, deadline);
+        }
+        if send(ports, sample)? > 0 {
             return Ok(());
         }
+        // Connects the subscriber of a daemon that started since the last send.
+        if let Err(e) = ports.publisher.update_connections() {
+            tracing::debug!(error = ?e, "connecting the publisher failed");
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return Err(StreamError::NotDelivered {
+                stream_seq: sample.stream_seq,
+            });
+        }
+        std::thread::sleep((deadline - now).min(Duration::from_micros(200)));
     }
-    resend(control, services, stream, deadline)
 }
 
 /// Sends one sample and wakes the daemon; returns how many subscribers took it.

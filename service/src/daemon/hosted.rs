@@ -705,10 +705,11 @@ impl Hosted {
         s
     }
 
-    /// Answers what is waiting with `shutting-down` (the daemon stops).
-    pub(crate) fn refuse_parked(&mut self, message: &str) {
+    /// Answers the barriers still waiting, with `code` (the daemon stops, or the memory is
+    /// dropped): every request gets its one answer.
+    pub(crate) fn refuse_parked(&mut self, code: ErrorCode, message: &str) {
         for p in std::mem::take(&mut self.parked) {
-            let r = p.request.refuse(ErrorCode::ShuttingDown, message);
+            let r = p.request.refuse(code, message);
             self.rpc.answer(p.incoming, &r);
         }
     }

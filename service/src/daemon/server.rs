@@ -769,7 +769,11 @@ impl Daemon {
                         code: ErrorCode::UnknownMemory,
                         message: format!("no memory named {name:?} on this daemon"),
                     })?;
-                let hosted = self.memories.remove(index);
+                let mut hosted = self.memories.remove(index);
+                hosted.refuse_parked(
+                    ErrorCode::UnknownMemory,
+                    &format!("memory {name:?} was dropped"),
+                );
                 let dir = hosted.store.dir().to_path_buf();
                 // Dropping the ports ends the memory's services; its wake listeners go with
                 // the next WaitSet.
@@ -860,7 +864,7 @@ impl Daemon {
         self.control.notify_shutdown();
         for m in &mut self.memories {
             m.rpc.notify_shutdown();
-            m.refuse_parked("the daemon is stopping");
+            m.refuse_parked(ErrorCode::ShuttingDown, "the daemon is stopping");
         }
         if clean {
             for m in &mut self.memories {
