@@ -54,6 +54,10 @@ struct Parked {
 const MAX_BARRIER_WAIT: Duration = Duration::from_secs(60);
 /// Barriers waiting at once per memory; more are answered `busy`.
 const MAX_PARKED: usize = 64;
+/// Requests taken per round; more wait for the next round.
+const MAX_BATCH: usize = 64;
+/// Stream samples applied per round.
+const MAX_STREAM_ROUND: usize = 1024;
 /// The first retry of a failed snapshot; each further failure doubles it, up to the maximum.
 const SNAPSHOT_RETRY_FIRST: Duration = Duration::from_secs(1);
 const SNAPSHOT_RETRY_MAX: Duration = Duration::from_secs(300);
@@ -90,6 +94,8 @@ pub(crate) struct Hosted {
     deferred: Vec<(Incoming, Response)>,
     /// Barriers waiting for their samples.
     parked: Vec<Parked>,
+    /// The requests of the current round (kept to reuse its allocation).
+    batch: Vec<Incoming>,
     /// Why the memory failed; `None` while it serves.
     pub(crate) failed: Option<String>,
     /// The highest sequence id handed out by `NewSequence` in this process.
@@ -139,6 +145,7 @@ impl Hosted {
                 streams: Streams::default(),
                 deferred: Vec::new(),
                 parked: Vec::new(),
+                batch: Vec::with_capacity(MAX_BATCH),
                 failed: None,
                 handed_out: None,
                 loaded: now,
@@ -154,18 +161,21 @@ impl Hosted {
         ))
     }
 
-    /// Serves everything pending: first the stream (so that a flush or an end of sequence
-    /// sees every sample sent before it), then the requests, then the barriers whose samples
+    /// Serves one round: first the stream (so that a flush or an end of sequence sees every
+    /// sample sent before it), then the requests waiting now, then the barriers whose samples
     /// have arrived. Answers that promise durability are sent after one sync of the log
-    /// (group commit). Returns whether anything was done.
+    /// (group commit). Returns whether anything was done; the caller repeats while it is.
     pub(crate) fn serve(&mut self, facts: &DaemonFacts, sync_now: bool) -> bool {
         let mut busy = self.drain_stream();
-        loop {
+        // Everything waiting is taken first and answered after: a client has at most a few
+        // requests in flight, so each round holds every waiting client once. Answering while
+        // receiving would let the clients that iceoryx2 looks at first re-ask before the
+        // others are reached, and starve them (measured: 16 responses in 30 s for one of 16
+        // clients, 700 000 for another).
+        let mut batch = std::mem::take(&mut self.batch);
+        while batch.len() < MAX_BATCH {
             match self.rpc.server.receive() {
-                Ok(Some(incoming)) => {
-                    busy = true;
-                    self.handle(incoming, facts);
-                }
+                Ok(Some(incoming)) => batch.push(incoming),
                 Ok(None) => break,
                 Err(e) => {
                     tracing::warn!(memory = %self.name, error = ?e, "receiving a request failed");
@@ -173,6 +183,11 @@ impl Hosted {
                 }
             }
         }
+        busy |= !batch.is_empty();
+        for incoming in batch.drain(..) {
+            self.handle(incoming, facts);
+        }
+        self.batch = batch;
         if !self.parked.is_empty() {
             self.check_parked();
         }
@@ -466,10 +481,11 @@ impl Hosted {
         self.deferred.push((incoming, response));
     }
 
-    /// Applies every pending stream sample.
+    /// Applies the pending stream samples, at most [`MAX_STREAM_ROUND`] at a time so that a
+    /// fast writer cannot hold off the requests (a barrier waits for its samples anyway).
     fn drain_stream(&mut self) -> bool {
         let mut busy = false;
-        loop {
+        for _ in 0..MAX_STREAM_ROUND {
             let (sample, origin) = match self.stream.subscriber.receive() {
                 Ok(Some(sample)) => (*sample.payload(), sample.origin()),
                 Ok(None) => break,
@@ -714,13 +730,11 @@ impl Hosted {
         }
     }
 
-    /// Answers every request waiting on the service with `shutting-down`.
-    pub(crate) fn refuse_all(&mut self, message: &str) -> bool {
-        let mut any = false;
+    /// Answers every request waiting on the service with `code` (the daemon stops, or the
+    /// memory is dropped).
+    pub(crate) fn refuse_all_with(&mut self, code: ErrorCode, message: &str) {
         while let Ok(Some(incoming)) = self.rpc.server.receive() {
-            any = true;
-            self.refuse(incoming, ErrorCode::ShuttingDown, message);
+            self.refuse(incoming, code, message);
         }
-        any
     }
 }

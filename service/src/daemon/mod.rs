@@ -14,6 +14,7 @@ mod logging;
 mod ports;
 mod server;
 mod streams;
+mod worker;
 
 pub use logging::{LogError, LogHandle, init as init_logging};
 pub use ports::PortError;

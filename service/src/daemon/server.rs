@@ -12,13 +12,15 @@ use iceoryx2::prelude::{
 };
 use sd_notify::NotifyState;
 use sdm_proto::prelude::*;
+use std::sync::{Mutex, PoisonError};
 
-use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec, Poll};
+use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec};
 use super::convert::spec_to_config;
 use super::datadir::{DataDirLock, LockError, read_manifest, write_manifest};
-use super::hosted::{DaemonFacts, Hosted, Wakers, unix_ms};
+use super::hosted::{DaemonFacts, unix_ms};
 use super::logging::LogHandle;
 use super::ports::{Incoming, PortError, RpcPorts, drain, ipc_error};
+use super::worker::{Settings, SharedFacts, Stop, TICK, Worker};
 use crate::durability::{
     CreateError, DurableMemory, FsStorage, FsyncPolicy, OpenError, OpenOrCreateError,
 };
@@ -113,10 +115,6 @@ impl Signals {
     }
 }
 
-/// The longest the loop sleeps, so that signals and timers are seen promptly.
-const TICK: Duration = Duration::from_millis(100);
-/// How long the blocking loop keeps polling after its last request before it sleeps again.
-const LINGER: Duration = Duration::from_micros(50);
 /// How often dead peers' resources are reclaimed.
 const CLEANUP_EVERY: Duration = Duration::from_secs(2);
 
@@ -135,12 +133,6 @@ pub fn ipc_config(domain: &str) -> Result<iceoryx2::config::Config, PortError> {
     Ok(c)
 }
 
-/// A wake listener and the memory it belongs to (`None`: the control service).
-struct Waker {
-    owner: Option<String>,
-    listener: Listener<ipc::Service>,
-}
-
 struct Daemon {
     /// Held for the daemon's life: one data directory, one daemon.
     _lock: DataDirLock,
@@ -149,12 +141,12 @@ struct Daemon {
     data_dir: PathBuf,
     node: Node<ipc::Service>,
     control: RpcPorts,
-    memories: Vec<Hosted>,
-    /// Wake listeners: control's, then each memory's rpc and stream listener.
-    wakers: Vec<Waker>,
-    /// Listeners of memories created while a WaitSet borrowed `wakers`; merged in before the
-    /// next WaitSet is built.
-    new_wakers: Vec<Waker>,
+    /// The memories, each served by its own thread.
+    memories: Vec<Worker>,
+    /// What every memory's thread needs to know of the daemon's configuration.
+    settings: Settings,
+    /// The facts `Hello` on a memory's service reports, refreshed by the timers.
+    shared_facts: SharedFacts,
     signals: Signals,
     log: LogHandle,
     started: Instant,
@@ -165,13 +157,9 @@ struct Daemon {
     watchdog: Option<Duration>,
     last_watchdog: Instant,
     last_cleanup: Instant,
-    last_sync: Instant,
-    /// The set of wake listeners changed: the WaitSet must be rebuilt.
-    rewire: bool,
-    /// What `Hello` on a memory's service reports; refreshed by the timers, not per request,
-    /// because summing every service's clients does not belong on the predict path.
-    facts: DaemonFacts,
     last_facts: Instant,
+    /// Memories whose thread was found ended on its own (logged once).
+    lost_logged: Vec<String>,
 }
 
 /// Whether an error opening a memory is the storage's (a retry may cure it: exit 1) rather
@@ -222,6 +210,12 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         Err(e) => return Err(e.into()),
     };
     let now = Instant::now();
+    let settings = Settings {
+        ipc,
+        durability: config.durability.clone(),
+        poll: config.poll,
+        shutdown_grace: Duration::from_millis(config.shutdown_grace_ms),
+    };
     let mut daemon = Daemon {
         _lock: lock,
         cli,
@@ -229,11 +223,10 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         node,
         control,
         memories: Vec::new(),
-        wakers: vec![Waker {
-            owner: None,
-            listener: control_wake,
-        }],
-        new_wakers: Vec::new(),
+        settings,
+        shared_facts: Arc::new(Mutex::new(DaemonFacts {
+            info: WireInfo::zeroed(),
+        })),
         signals,
         log,
         started: now,
@@ -244,12 +237,8 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         watchdog: sd_notify::watchdog_enabled(),
         last_watchdog: now,
         last_cleanup: now,
-        last_sync: now,
-        rewire: true,
-        facts: DaemonFacts {
-            info: WireInfo::zeroed(),
-        },
         last_facts: now,
+        lost_logged: Vec::new(),
         config,
     };
     daemon.load_memories()?;
@@ -265,7 +254,7 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     );
     tracing::info!(data_dir = %daemon.data_dir.display(), poll = ?daemon.config.poll, "{status}");
     notify(&[NotifyState::Ready, NotifyState::Status(&status)]);
-    let result = daemon.main_loop();
+    let result = daemon.main_loop(&control_wake);
     daemon.shutdown(result.is_ok());
     result
 }
@@ -351,19 +340,12 @@ impl Daemon {
     /// The budget for all memories together, in bytes at full capacity: what the memories
     /// configured at start need, and at least half of the machine's RAM.
     fn budget_bytes(&self) -> u64 {
-        let configured: u64 = self
-            .memories
-            .iter()
-            .map(|m| m.store.memory().config().max_bytes())
-            .sum();
+        let configured: u64 = self.memories.iter().map(|m| m.config.max_bytes()).sum();
         configured.max(physical_memory_bytes() / 2)
     }
 
     fn committed_bytes(&self) -> u64 {
-        self.memories
-            .iter()
-            .map(|m| m.store.memory().config().max_bytes())
-            .sum()
+        self.memories.iter().map(|m| m.config.max_bytes()).sum()
     }
 
     /// Opens (recovering) or creates one memory and its ports.
@@ -415,17 +397,20 @@ impl Daemon {
                 window: self.config.durability.batch_window(),
             },
         });
-        let (hosted, Wakers { rpc, stream }) = Hosted::new(&self.node, name, store, fsync)?;
-        self.memories.push(hosted);
-        for listener in [rpc, stream] {
-            self.new_wakers.push(Waker {
-                owner: Some(name.to_owned()),
-                listener,
-            });
-        }
-        self.rewire = true;
-        self.facts = self.facts();
+        let worker = Worker::spawn(name, store, &self.settings, &self.shared_facts)?;
+        self.memories.push(worker);
+        self.refresh_facts();
         Ok(())
+    }
+
+    /// Recomputes the daemon's facts and hands them to the memories' threads.
+    fn refresh_facts(&mut self) {
+        let facts = self.facts();
+        *self
+            .shared_facts
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner) = facts;
+        self.last_facts = Instant::now();
     }
 
     fn facts(&self) -> DaemonFacts {
@@ -440,166 +425,101 @@ impl Daemon {
             + self
                 .memories
                 .iter()
-                .map(|m| m.counters.requests)
+                .map(|m| m.shared.requests.load(Ordering::Relaxed))
                 .sum::<u64>();
         info.errors_refused = self.errors_refused
             + self
                 .memories
                 .iter()
-                .map(|m| m.counters.errors_refused)
+                .map(|m| m.shared.errors_refused.load(Ordering::Relaxed))
                 .sum::<u64>();
-        info.clients =
-            self.control.clients() + self.memories.iter().map(|m| m.rpc.clients()).sum::<u32>();
+        info.clients = self.control.clients()
+            + self
+                .memories
+                .iter()
+                .map(|m| m.shared.clients.load(Ordering::Relaxed))
+                .sum::<u32>();
         info.state = self.state.code();
-        info.memories_failed = self.memories.iter().filter(|m| m.failed.is_some()).count() as u32;
+        info.memories_failed = self
+            .memories
+            .iter()
+            .filter(|m| m.state_code() == MemoryState::Failed.code())
+            .count() as u32;
         info.budget_bytes = self.budget_bytes();
         info.committed_bytes = self.committed_bytes();
         DaemonFacts { info }
     }
 
-    fn main_loop(&mut self) -> Result<(), DaemonError> {
-        while !self.signals.stop.load(Ordering::Relaxed) {
-            match self.config.poll {
-                Poll::Blocking => self.blocking_epoch()?,
-                Poll::Spin => self.spin_epoch()?,
-            }
-        }
-        Ok(())
-    }
-
-    /// Sleeps in a WaitSet on every wake listener until the set of listeners changes, a
-    /// signal arrives or the configuration is reloaded.
-    fn blocking_epoch(&mut self) -> Result<(), DaemonError> {
-        self.merge_wakers();
-        let wakers = std::mem::take(&mut self.wakers);
-        let result = self.blocking_epoch_with(&wakers);
-        self.wakers = wakers;
-        result
-    }
-
-    /// Adds the listeners of new memories and forgets those of dropped ones.
-    fn merge_wakers(&mut self) {
-        self.wakers.append(&mut self.new_wakers);
-        let memories = &self.memories;
-        self.wakers.retain(|w| {
-            w.owner
-                .as_ref()
-                .is_none_or(|o| memories.iter().any(|m| &m.name == o))
-        });
-    }
-
-    fn blocking_epoch_with(&mut self, wakers: &[Waker]) -> Result<(), DaemonError> {
+    /// Serves the control service until SIGTERM/SIGINT. The memories are served by their
+    /// own threads; this one sleeps in a WaitSet on the control service's wake listener
+    /// whatever the poll mode, because status, list, create and drop need no microseconds.
+    fn main_loop(&mut self, control_wake: &Listener<ipc::Service>) -> Result<(), DaemonError> {
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| ipc_error("waitset", e))?;
-        let mut guards = Vec::with_capacity(wakers.len());
-        for w in wakers {
-            guards.push(
-                waitset
-                    .attach_notification(&w.listener)
-                    .map_err(|e| ipc_error("waitset attachment", e))?,
-            );
-        }
-        self.rewire = false;
-        loop {
+        let _guard = waitset
+            .attach_notification(control_wake)
+            .map_err(|e| ipc_error("waitset attachment", e))?;
+        while !self.signals.stop.load(Ordering::Relaxed) {
             let timeout = self.next_timeout();
             let outcome = waitset
                 .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
             if let Err(e) = outcome {
                 tracing::warn!(error = ?e, "waiting for work failed");
             }
-            for w in wakers {
-                drain(&w.listener);
-            }
-            // A controller asks again within a control period: stay awake a little after
-            // work, so that the next request does not pay for a wake-up (costs at most
-            // LINGER of CPU per request; an idle daemon sleeps).
-            let mut last_work = Instant::now();
-            while last_work.elapsed() < LINGER {
-                if self.cycle()? {
-                    last_work = Instant::now();
-                }
-                if self.rewire || self.signals.stop.load(Ordering::Relaxed) {
-                    return Ok(());
-                }
-                std::hint::spin_loop();
-            }
+            drain(control_wake);
+            self.cycle()?;
         }
-    }
-
-    /// Busy-polls every port: the lowest latency at the price of one core.
-    fn spin_epoch(&mut self) -> Result<(), DaemonError> {
-        self.merge_wakers();
-        let mut last_drain = Instant::now();
-        self.rewire = false;
-        loop {
-            let busy = self.cycle()?;
-            if last_drain.elapsed() > Duration::from_millis(50) {
-                // Clients still notify; keep their events from piling up.
-                for w in &self.wakers {
-                    drain(&w.listener);
-                }
-                last_drain = Instant::now();
-            }
-            if self.rewire || self.signals.stop.load(Ordering::Relaxed) {
-                return Ok(());
-            }
-            if !busy {
-                std::hint::spin_loop();
-            }
-        }
+        Ok(())
     }
 
     /// How long the loop may sleep: until the next timer, at most [`TICK`].
     fn next_timeout(&self) -> Duration {
         let mut t = TICK;
-        if self.memories.iter().any(Hosted::has_parked) {
-            // A barrier waits for samples: look at its deadline often.
-            t = t.min(Duration::from_millis(2));
-        }
         if let Some(w) = self.watchdog {
             t = t.min((w / 2).saturating_sub(self.last_watchdog.elapsed()));
-        }
-        if self.config.durability.fsync == FsyncMode::Batch {
-            let window = self.config.durability.batch_window();
-            t = t.min(window.saturating_sub(self.last_sync.elapsed()));
         }
         t.max(Duration::from_micros(100))
     }
 
-    /// One pass over every service and timer. Returns whether any request or sample was seen.
-    fn cycle(&mut self) -> Result<bool, DaemonError> {
+    /// Serves the control requests waiting, then the timers.
+    fn cycle(&mut self) -> Result<(), DaemonError> {
         if self.signals.reload.swap(false, Ordering::Relaxed) {
             self.reload();
         }
-        let mut busy = self.serve_control()?;
-        let sync_due = match self.config.durability.fsync {
-            // Always: acknowledgements sync themselves; streamed samples at least every window.
-            FsyncMode::Always | FsyncMode::Batch => {
-                self.last_sync.elapsed() >= self.config.durability.batch_window()
-            }
-        };
-        for m in &mut self.memories {
-            busy |= m.serve(&self.facts, sync_due);
-        }
-        if sync_due {
-            self.last_sync = Instant::now();
-        }
-        self.timers()?;
-        Ok(busy)
+        self.serve_control()?;
+        self.timers();
+        Ok(())
     }
 
-    fn timers(&mut self) -> Result<(), DaemonError> {
+    fn timers(&mut self) {
         let now = Instant::now();
         if now.duration_since(self.last_facts) >= TICK {
-            self.facts = self.facts();
-            self.last_facts = now;
+            self.refresh_facts();
+            for m in &self.memories {
+                if m.thread_lost() && !self.lost_logged.contains(&m.name) {
+                    tracing::error!(memory = %m.name, "the memory's thread ended unexpectedly; it is failed until sdmd restarts (the other memories keep serving)");
+                    self.lost_logged.push(m.name.clone());
+                }
+            }
         }
         if let Some(w) = self.watchdog
             && now.duration_since(self.last_watchdog) >= w / 2
         {
-            notify(&[NotifyState::Watchdog]);
+            // A memory whose thread is stuck for a whole watchdog period stops the pings, so
+            // that systemd restarts the daemon rather than leaving the memory unanswered.
+            let stuck: Vec<&str> = self
+                .memories
+                .iter()
+                .filter(|m| !m.alive_within(w))
+                .map(|m| m.name.as_str())
+                .collect();
+            if stuck.is_empty() {
+                notify(&[NotifyState::Watchdog]);
+            } else {
+                tracing::error!(memories = ?stuck, "a memory's thread has not gone round its loop within the watchdog period; not pinging systemd");
+            }
             self.last_watchdog = now;
         }
         if now.duration_since(self.last_cleanup) >= CLEANUP_EVERY {
@@ -613,30 +533,6 @@ impl Daemon {
             }
             self.last_cleanup = now;
         }
-        let d = &self.config.durability;
-        for m in &mut self.memories {
-            if m.failed.is_some() {
-                continue;
-            }
-            let pending = m.store.applied_seq().saturating_sub(m.store.snapshot_seq());
-            let due = match m.snapshot_retry {
-                Some((at, _)) => now >= at,
-                None => {
-                    let by_time = d.snapshot_interval_s > 0
-                        && m.last_snapshot.elapsed() >= Duration::from_secs(d.snapshot_interval_s);
-                    let by_count = d.snapshot_after_ops > 0 && pending >= d.snapshot_after_ops;
-                    (by_time && pending > 0) || by_count
-                }
-            };
-            if due {
-                m.sync();
-                // A failure is counted, logged and retried by the memory itself.
-                if m.snapshot().is_ok() {
-                    tracing::info!(memory = %m.name, covered = pending, "snapshot written");
-                }
-            }
-        }
-        Ok(())
     }
 
     fn serve_control(&mut self) -> Result<bool, DaemonError> {
@@ -698,7 +594,7 @@ impl Daemon {
                             code: ErrorCode::UnknownMemory,
                             message: format!("no memory named {name:?} on this daemon"),
                         })?;
-                    response.stats = m.stats();
+                    response.stats = m.shared.stats();
                 }
             }
             Op::ListMemories => {
@@ -751,7 +647,7 @@ impl Daemon {
                     message: format!("serving memory {name:?}: {e:#}"),
                 })?;
                 if let Some(m) = self.memories.last() {
-                    response.stats = m.stats();
+                    response.stats = m.shared.stats();
                 }
                 self.save_manifest();
                 tracing::info!(memory = %name, "memory created");
@@ -769,17 +665,14 @@ impl Daemon {
                         code: ErrorCode::UnknownMemory,
                         message: format!("no memory named {name:?} on this daemon"),
                     })?;
-                let mut hosted = self.memories.remove(index);
-                hosted.refuse_parked(
-                    ErrorCode::UnknownMemory,
-                    &format!("memory {name:?} was dropped"),
-                );
-                let dir = hosted.store.dir().to_path_buf();
-                // Dropping the ports ends the memory's services; its wake listeners go with
-                // the next WaitSet.
-                drop(hosted);
-                self.rewire = true;
-                self.facts = self.facts();
+                let mut worker = self.memories.remove(index);
+                // The thread answers its waiting barriers `unknown-memory`; its ports, and
+                // with them the memory's services, end with it.
+                worker.request_stop(Stop::Drop);
+                worker.join();
+                let dir = worker.dir.clone();
+                drop(worker);
+                self.refresh_facts();
                 self.save_manifest();
                 std::fs::remove_dir_all(&dir).map_err(|e| Refusal {
                     code: ErrorCode::StorageFailure,
@@ -835,7 +728,7 @@ impl Daemon {
             return;
         };
         match self.memories.iter().find(|m| m.name == spec.name) {
-            Some(m) if m.store.memory().config() != &wanted => tracing::warn!(
+            Some(m) if m.config != wanted => tracing::warn!(
                 memory = %spec.name,
                 "the configuration of an existing memory changes only with a new memory; kept the stored one"
             ),
@@ -850,54 +743,40 @@ impl Daemon {
 
     /// Answers what is in flight, tells every listening client that the daemon stops
     /// (`SHUTDOWN`), syncs and snapshots every memory, and answers what arrives meanwhile
-    /// with `shutting-down`, for at least the configured grace period.
+    /// with `shutting-down`, for at least the configured grace period. The memories' threads
+    /// do their part at the same time.
     fn shutdown(&mut self, clean: bool) {
         let stopping = Instant::now();
         self.state = DaemonState::ShuttingDown;
         notify(&[NotifyState::Stopping, NotifyState::Status("stopping")]);
+        let why = if clean { Stop::Shutdown } else { Stop::Abort };
+        for m in &self.memories {
+            m.request_stop(why);
+        }
         if clean {
             // Requests that arrived before the signal still get their answers.
-            if let Err(e) = self.cycle() {
+            if let Err(e) = self.serve_control() {
                 tracing::error!(error = %format!("{e:#}"), "answering the last requests failed");
             }
         }
         self.control.notify_shutdown();
-        for m in &mut self.memories {
-            m.rpc.notify_shutdown();
-            m.refuse_parked(ErrorCode::ShuttingDown, "the daemon is stopping");
-        }
-        if clean {
-            for m in &mut self.memories {
-                let pending = m.store.applied_seq().saturating_sub(m.store.snapshot_seq());
-                m.sync();
-                if pending > 0
-                    && let Err(e) = m.snapshot()
-                {
-                    tracing::error!(error = %e, "final snapshot failed; the log still holds every acknowledged write");
-                }
-            }
-        }
-        let grace = Duration::from_millis(self.config.shutdown_grace_ms);
+        let grace = self.settings.shutdown_grace;
         loop {
-            self.refuse_everything();
+            while let Ok(Some(incoming)) = self.control.server.receive() {
+                let r = incoming
+                    .payload()
+                    .refuse(ErrorCode::ShuttingDown, "the daemon is stopping");
+                self.control.answer(incoming, &r);
+            }
             if stopping.elapsed() >= grace {
                 break;
             }
             std::thread::sleep(Duration::from_millis(1));
         }
-        tracing::info!("stopped");
-    }
-
-    /// Answers every waiting request on every service with `shutting-down`.
-    fn refuse_everything(&mut self) {
-        const MESSAGE: &str = "the daemon is stopping";
-        while let Ok(Some(incoming)) = self.control.server.receive() {
-            let r = incoming.payload().refuse(ErrorCode::ShuttingDown, MESSAGE);
-            self.control.answer(incoming, &r);
-        }
         for m in &mut self.memories {
-            m.refuse_all(MESSAGE);
+            m.join();
         }
+        tracing::info!("stopped");
     }
 }
 

@@ -1,0 +1,502 @@
+//! One thread per memory: each memory is served by its own thread, with its own iceoryx2
+//! node, ports and WaitSet, so that a slow memory (a snapshot of a million locations, a large
+//! neighbourhood) never delays status, list, create or another memory's predictions.
+//!
+//! The control thread keeps a [`Worker`] per memory: the memory's immutable facts, the
+//! thread's handle and the [`Shared`] state through which the thread publishes what status
+//! and list report (counters, state, statistics) and through which it is told to stop. The
+//! predict path takes no lock: statistics are published after a burst of work, and the
+//! daemon's own facts are refreshed into the thread at most every [`TICK`].
+
+use std::sync::atomic::{AtomicU8, AtomicU32, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock, PoisonError, mpsc};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeBuilder;
+use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder, ipc};
+use sdm_proto::prelude::*;
+
+use super::config::{DurabilityConfig, FsyncMode, Poll};
+use super::hosted::{DaemonFacts, Hosted, Wakers};
+use super::ports::{PortError, drain, ipc_error};
+use crate::durability::{DurableMemory, FsStorage};
+use crate::engine::MemoryConfig;
+
+/// The longest a memory's thread sleeps, so that a stop, a timer or new daemon facts are
+/// seen promptly while nobody asks (one wake-up per tick: well under 1 % CPU).
+pub(crate) const TICK: Duration = Duration::from_millis(100);
+/// How long a thread keeps polling after its last request before it sleeps again: a
+/// controller asks again within its control period, and the next request then does not pay
+/// for a wake-up (at most LINGER of CPU per request; an idle memory sleeps).
+const LINGER: Duration = Duration::from_micros(50);
+/// How long statistics may lag behind a memory that is busy without a pause.
+const PUBLISH_EVERY: Duration = Duration::from_millis(5);
+/// How long a new memory's thread may take to open its ports.
+const START_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// What the control thread asks of a memory's thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub(crate) enum Stop {
+    /// Keep serving.
+    Run = 0,
+    /// The memory is dropped: answer waiting barriers `unknown-memory` and end.
+    Drop = 1,
+    /// The daemon stops after a signal: answer what is in flight, sync, snapshot, then
+    /// answer `shutting-down` for the grace period.
+    Shutdown = 2,
+    /// The daemon stops after an error: no final cycle, no snapshot.
+    Abort = 3,
+}
+
+impl Stop {
+    fn from_u8(v: u8) -> Self {
+        match v {
+            1 => Stop::Drop,
+            2 => Stop::Shutdown,
+            3 => Stop::Abort,
+            _ => Stop::Run,
+        }
+    }
+}
+
+/// Milliseconds since the first call in this process: a clock that fits an atomic.
+fn now_ms() -> u64 {
+    static BASE: OnceLock<Instant> = OnceLock::new();
+    u64::try_from(BASE.get_or_init(Instant::now).elapsed().as_millis()).unwrap_or(u64::MAX)
+}
+
+/// What a memory's thread and the control thread share.
+#[derive(Debug)]
+pub(crate) struct Shared {
+    stop: AtomicU8,
+    /// Requests served by the memory.
+    pub(crate) requests: AtomicU64,
+    /// Requests and samples refused by the memory.
+    pub(crate) errors_refused: AtomicU64,
+    /// Client ports connected to the memory's service.
+    pub(crate) clients: AtomicU32,
+    /// The memory's state code on the wire ([`MemoryState`]).
+    pub(crate) state: AtomicU32,
+    /// When the thread last went round its loop ([`now_ms`]).
+    heartbeat_ms: AtomicU64,
+    /// The statistics as of the last publication.
+    stats: Mutex<WireStats>,
+}
+
+impl Shared {
+    fn new() -> Self {
+        Self {
+            stop: AtomicU8::new(Stop::Run as u8),
+            requests: AtomicU64::new(0),
+            errors_refused: AtomicU64::new(0),
+            clients: AtomicU32::new(0),
+            state: AtomicU32::new(MemoryState::Serving.code()),
+            heartbeat_ms: AtomicU64::new(now_ms()),
+            stats: Mutex::new(WireStats::zeroed()),
+        }
+    }
+
+    fn stop(&self) -> Stop {
+        Stop::from_u8(self.stop.load(Ordering::Acquire))
+    }
+
+    /// The statistics as last published by the memory's thread.
+    pub(crate) fn stats(&self) -> WireStats {
+        *self.stats.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn publish(&self, hosted: &Hosted) {
+        self.requests
+            .store(hosted.counters.requests, Ordering::Relaxed);
+        self.errors_refused
+            .store(hosted.counters.errors_refused, Ordering::Relaxed);
+        self.state.store(hosted.state_code(), Ordering::Relaxed);
+        let stats = hosted.stats();
+        self.clients.store(stats.clients, Ordering::Relaxed);
+        *self.stats.lock().unwrap_or_else(PoisonError::into_inner) = stats;
+    }
+}
+
+/// The daemon's settings that every memory's thread needs.
+#[derive(Debug, Clone)]
+pub(crate) struct Settings {
+    /// The domain's iceoryx2 configuration (each thread opens its own node with it).
+    pub(crate) ipc: iceoryx2::config::Config,
+    pub(crate) durability: DurabilityConfig,
+    pub(crate) poll: Poll,
+    pub(crate) shutdown_grace: Duration,
+}
+
+/// The daemon's facts as the control thread last computed them, for `Hello` on a memory.
+pub(crate) type SharedFacts = Arc<Mutex<DaemonFacts>>;
+
+/// A memory as the control thread sees it.
+pub(crate) struct Worker {
+    pub(crate) name: String,
+    pub(crate) wire_name: WireName,
+    /// The memory's configuration (it never changes while the memory lives).
+    pub(crate) config: MemoryConfig,
+    pub(crate) dir: std::path::PathBuf,
+    pub(crate) shared: Arc<Shared>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the thread that serves `store`; returns once its ports are open, so that a
+    /// client may connect as soon as create is answered.
+    pub(crate) fn spawn(
+        name: &str,
+        store: DurableMemory<FsStorage>,
+        settings: &Settings,
+        facts: &SharedFacts,
+    ) -> Result<Self, PortError> {
+        let config = store.memory().config().clone();
+        let dir = store.dir().to_path_buf();
+        let shared = Arc::new(Shared::new());
+        let (ready_tx, ready_rx) = mpsc::sync_channel(1);
+        let thread = {
+            let (name, settings, facts, shared) = (
+                name.to_owned(),
+                settings.clone(),
+                Arc::clone(facts),
+                Arc::clone(&shared),
+            );
+            std::thread::Builder::new()
+                .name(format!("sdm:{name}"))
+                .spawn(move || serve_memory(&name, store, &settings, &facts, &shared, &ready_tx))
+                .map_err(|e| ipc_error("a memory's thread", e))?
+        };
+        let ready = ready_rx.recv_timeout(START_TIMEOUT);
+        let wire_name = match ready {
+            Ok(Ok(wire_name)) => wire_name,
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                return Err(e);
+            }
+            Err(e) => {
+                return Err(ipc_error(
+                    format!("memory {name}"),
+                    format!("its thread did not open its ports: {e}"),
+                ));
+            }
+        };
+        Ok(Self {
+            name: name.to_owned(),
+            wire_name,
+            config,
+            dir,
+            shared,
+            thread: Some(thread),
+        })
+    }
+
+    /// The memory's state code, `failed` as well when its thread ended on its own.
+    pub(crate) fn state_code(&self) -> u32 {
+        if self.thread_lost() {
+            MemoryState::Failed.code()
+        } else {
+            self.shared.state.load(Ordering::Relaxed)
+        }
+    }
+
+    /// Whether the memory's thread ended without being asked to (it panicked).
+    pub(crate) fn thread_lost(&self) -> bool {
+        self.shared.stop() == Stop::Run && self.thread.as_ref().is_none_or(JoinHandle::is_finished)
+    }
+
+    /// Whether the thread went round its loop within `within` (for the systemd watchdog).
+    pub(crate) fn alive_within(&self, within: Duration) -> bool {
+        let last = self.shared.heartbeat_ms.load(Ordering::Relaxed);
+        !self.thread_lost()
+            && now_ms().saturating_sub(last)
+                <= u64::try_from(within.as_millis()).unwrap_or(u64::MAX)
+    }
+
+    /// Asks the thread to stop; [`Worker::join`] waits for it.
+    pub(crate) fn request_stop(&self, why: Stop) {
+        self.shared.stop.store(why as u8, Ordering::Release);
+    }
+
+    /// Waits for the thread to end (it sees a stop within one [`TICK`]).
+    pub(crate) fn join(&mut self) {
+        if let Some(t) = self.thread.take()
+            && t.join().is_err()
+        {
+            tracing::error!(memory = %self.name, "the memory's thread panicked");
+        }
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            if self.shared.stop() == Stop::Run {
+                self.request_stop(Stop::Abort);
+            }
+            self.join();
+        }
+    }
+}
+
+/// The body of a memory's thread.
+fn serve_memory(
+    name: &str,
+    store: DurableMemory<FsStorage>,
+    settings: &Settings,
+    facts: &SharedFacts,
+    shared: &Shared,
+    ready: &mpsc::SyncSender<Result<WireName, PortError>>,
+) {
+    let _span = tracing::info_span!("memory", memory = name).entered();
+    let node = match NodeBuilder::new()
+        .config(&settings.ipc)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+    {
+        Ok(node) => node,
+        Err(e) => {
+            let _ = ready.send(Err(ipc_error(format!("node of memory {name}"), e)));
+            return;
+        }
+    };
+    let fsync = settings.durability.fsync;
+    let (hosted, wakers) = match Hosted::new(&node, name, store, fsync) {
+        Ok(h) => h,
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    let mut serving = Serving {
+        facts: *facts.lock().unwrap_or_else(PoisonError::into_inner),
+        hosted,
+        settings,
+        shared_facts: facts,
+        shared,
+        last_sync: Instant::now(),
+        last_facts: Instant::now(),
+        last_publish: Instant::now(),
+        dirty: false,
+    };
+    shared.publish(&serving.hosted);
+    if ready.send(Ok(serving.hosted.wire_name)).is_err() {
+        // The control thread gave up waiting; nobody will ever ask this memory anything.
+        return;
+    }
+    match settings.poll {
+        Poll::Blocking => serving.run_blocking(&wakers),
+        Poll::Spin => serving.run_spin(&wakers),
+    }
+    serving.finish(shared.stop());
+}
+
+struct Serving<'a> {
+    hosted: Hosted,
+    settings: &'a Settings,
+    shared_facts: &'a SharedFacts,
+    shared: &'a Shared,
+    /// The daemon's facts as last copied from the control thread.
+    facts: DaemonFacts,
+    last_sync: Instant,
+    last_facts: Instant,
+    last_publish: Instant,
+    /// Work was done since the statistics were last published.
+    dirty: bool,
+}
+
+impl Serving<'_> {
+    fn stopping(&self) -> bool {
+        self.shared.stop() != Stop::Run
+    }
+
+    /// Sleeps in a WaitSet on the memory's two wake listeners until a client signals, then
+    /// serves until the memory has been quiet for [`LINGER`].
+    fn run_blocking(&mut self, wakers: &Wakers) {
+        let waitset = match WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+        {
+            Ok(w) => w,
+            Err(e) => {
+                tracing::error!(error = ?e, "no WaitSet for the memory; it polls every millisecond instead");
+                return self.run_polling();
+            }
+        };
+        let mut guards = Vec::with_capacity(2);
+        for listener in [&wakers.rpc, &wakers.stream] {
+            match waitset.attach_notification(listener) {
+                Ok(g) => guards.push(g),
+                Err(e) => {
+                    tracing::error!(error = ?e, "a wake listener could not be attached; the memory polls every millisecond instead");
+                    drop(guards);
+                    return self.run_polling();
+                }
+            }
+        }
+        while !self.stopping() {
+            let timeout = self.next_timeout();
+            if let Err(e) = waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+            {
+                tracing::warn!(error = ?e, "waiting for work failed");
+            }
+            drain(&wakers.rpc);
+            drain(&wakers.stream);
+            let mut last_work = Instant::now();
+            loop {
+                if self.cycle() {
+                    last_work = Instant::now();
+                }
+                if self.stopping() || last_work.elapsed() >= LINGER {
+                    break;
+                }
+                std::hint::spin_loop();
+            }
+        }
+    }
+
+    /// The fallback when no WaitSet can be had: serve, then sleep a millisecond.
+    fn run_polling(&mut self) {
+        while !self.stopping() {
+            if !self.cycle() {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+    }
+
+    /// Busy-polls the memory's ports: the lowest latency at the price of one core.
+    fn run_spin(&mut self, wakers: &Wakers) {
+        let mut last_drain = Instant::now();
+        while !self.stopping() {
+            let busy = self.cycle();
+            if last_drain.elapsed() > Duration::from_millis(50) {
+                // Clients still notify; keep their events from piling up.
+                drain(&wakers.rpc);
+                drain(&wakers.stream);
+                last_drain = Instant::now();
+            }
+            if !busy {
+                std::hint::spin_loop();
+            }
+        }
+    }
+
+    /// How long the thread may sleep: until its next timer, at most [`TICK`].
+    fn next_timeout(&self) -> Duration {
+        let mut t = TICK;
+        if self.hosted.has_parked() {
+            // A barrier waits for samples: look at its deadline often.
+            t = t.min(Duration::from_millis(2));
+        }
+        if self.settings.durability.fsync == FsyncMode::Batch {
+            let window = self.settings.durability.batch_window();
+            t = t.min(window.saturating_sub(self.last_sync.elapsed()));
+        }
+        t.max(Duration::from_micros(100))
+    }
+
+    /// One round of requests and samples, then the timers. Returns whether work was done.
+    fn cycle(&mut self) -> bool {
+        let sync_due = self.last_sync.elapsed() >= self.settings.durability.batch_window();
+        let busy = self.hosted.serve(&self.facts, sync_due);
+        if sync_due {
+            self.last_sync = Instant::now();
+        }
+        self.dirty |= busy;
+        self.timers(busy);
+        busy
+    }
+
+    fn timers(&mut self, busy: bool) {
+        let now = Instant::now();
+        self.shared.heartbeat_ms.store(now_ms(), Ordering::Relaxed);
+        if self.dirty && (!busy || now.duration_since(self.last_publish) >= PUBLISH_EVERY) {
+            self.shared.publish(&self.hosted);
+            self.dirty = false;
+            self.last_publish = now;
+        }
+        if now.duration_since(self.last_facts) >= TICK {
+            if let Ok(f) = self.shared_facts.try_lock() {
+                self.facts = *f;
+            }
+            self.last_facts = now;
+            // Clients come and go without a request: keep their count fresh for status.
+            self.dirty = true;
+        }
+        let m = &mut self.hosted;
+        if m.failed.is_some() {
+            return;
+        }
+        let d = &self.settings.durability;
+        let pending = m.store.applied_seq().saturating_sub(m.store.snapshot_seq());
+        let due = match m.snapshot_retry {
+            Some((at, _)) => now >= at,
+            None => {
+                let by_time = d.snapshot_interval_s > 0
+                    && m.last_snapshot.elapsed() >= Duration::from_secs(d.snapshot_interval_s);
+                let by_count = d.snapshot_after_ops > 0 && pending >= d.snapshot_after_ops;
+                (by_time && pending > 0) || by_count
+            }
+        };
+        if due {
+            m.sync();
+            // A failure is counted, logged and retried by the memory itself.
+            if m.snapshot().is_ok() {
+                tracing::info!(covered = pending, "snapshot written");
+            }
+            self.dirty = true;
+        }
+    }
+
+    /// The thread's last work, by why it stops.
+    fn finish(&mut self, why: Stop) {
+        match why {
+            Stop::Run => {}
+            Stop::Abort => {
+                self.hosted.rpc.notify_shutdown();
+                self.hosted
+                    .refuse_parked(ErrorCode::ShuttingDown, "the daemon is stopping");
+                self.hosted.sync();
+            }
+            Stop::Drop => {
+                let message = format!("memory {:?} was dropped", self.hosted.name);
+                self.hosted
+                    .refuse_parked(ErrorCode::UnknownMemory, &message);
+                self.hosted
+                    .refuse_all_with(ErrorCode::UnknownMemory, &message);
+            }
+            Stop::Shutdown => self.shut_down(),
+        }
+        self.shared.publish(&self.hosted);
+    }
+
+    /// Answers what is in flight, tells the memory's listening clients that the daemon stops
+    /// (`SHUTDOWN`), syncs and snapshots, and answers what arrives meanwhile with
+    /// `shutting-down` for the grace period.
+    fn shut_down(&mut self) {
+        let stopping = Instant::now();
+        // Requests that arrived before the signal still get their answers.
+        while self.hosted.serve(&self.facts, true) {}
+        self.hosted.rpc.notify_shutdown();
+        self.hosted
+            .refuse_parked(ErrorCode::ShuttingDown, "the daemon is stopping");
+        let m = &mut self.hosted;
+        let pending = m.store.applied_seq().saturating_sub(m.store.snapshot_seq());
+        m.sync();
+        if pending > 0
+            && let Err(e) = m.snapshot()
+        {
+            tracing::error!(error = %e, "final snapshot failed; the log still holds every acknowledged write");
+        }
+        loop {
+            self.hosted
+                .refuse_all_with(ErrorCode::ShuttingDown, "the daemon is stopping");
+            if stopping.elapsed() >= self.settings.shutdown_grace {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}
