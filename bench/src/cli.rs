@@ -8,6 +8,7 @@ use crate::fuzz::FuzzArgs;
 use crate::ipc::IpcArgs;
 use crate::kanerva::KanervaArgs;
 use crate::load::{LoadArgs, WorkerArgs};
+use crate::timeouts::TimeoutArgs;
 
 /// Exit status: success.
 pub const EXIT_OK: u8 = 0;
@@ -50,6 +51,9 @@ pub enum Command {
     /// Many client processes predicting at full rate plus a streaming writer: fairness,
     /// status latency and leaks; or connect/disconnect cycles (--cycles).
     Load(LoadArgs),
+    /// How far past its timeout a call returns when the daemon is paused, dead or absent,
+    /// in both wait modes.
+    Timeouts(TimeoutArgs),
     /// One predicting client of `load` (spawned by it).
     #[command(hide = true)]
     LoadWorker(WorkerArgs),
@@ -64,6 +68,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Kanerva(a) => crate::kanerva::run(a),
         Command::Fuzz(a) => crate::fuzz::run(a),
         Command::Load(a) => crate::load::run(a),
+        Command::Timeouts(a) => crate::timeouts::run(a),
         Command::LoadWorker(a) => crate::load::worker(a),
     }
 }

@@ -77,6 +77,16 @@ impl Daemon {
         self.inner.log()
     }
 
+    /// Sends `signal` to the daemon (SIGSTOP to pause it, SIGCONT to resume).
+    pub fn signal(&self, signal: i32) {
+        self.inner.signal(signal);
+    }
+
+    /// SIGKILL, and waits for the exit: a daemon that dies without a word.
+    pub fn kill(&mut self) {
+        self.inner.kill();
+    }
+
     /// SIGTERM, wait for the exit, remove the domain's shared-memory files. Returns the exit
     /// status; an unclean exit is an error.
     pub fn stop(mut self) -> anyhow::Result<ExitStatus> {

@@ -33,4 +33,5 @@ pub mod load;
 pub mod raw;
 pub mod report;
 pub mod stats;
+pub mod timeouts;
 pub mod workload;

@@ -148,7 +148,9 @@ impl ClientBuilder {
                     | ConnectError::DaemonNotRunning
                     | ConnectError::UnknownMemory { .. },
                 ) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(20));
+                    // Never past the deadline: wait_for_daemon(1 ms) returns after one try.
+                    let left = deadline.saturating_duration_since(Instant::now());
+                    std::thread::sleep(left.min(Duration::from_millis(20)));
                 }
                 result => return result,
             }

@@ -8,7 +8,9 @@ use iceoryx2::port::client::Client as IpcClient;
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::{FileName, SemanticString, SignalHandlingMode, ipc_threadsafe};
+use iceoryx2::prelude::{
+    FileDescriptorBased as _, FileName, SemanticString, SignalHandlingMode, ipc_threadsafe,
+};
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::request_response::PortFactory;
 use sdm_proto::prelude::*;
@@ -88,6 +90,8 @@ pub(crate) struct RpcClient {
     reply: Listener<ipc_threadsafe::Service>,
     poll: Poll,
     next_id: u64,
+    /// Blocking calls in a row whose answer did not come within [`SPIN_FIRST`].
+    slow_streak: u32,
 }
 
 /// How often a blocked wait looks at the connection even without a wake-up (a restarted
@@ -95,6 +99,12 @@ pub(crate) struct RpcClient {
 const RECHECK: Duration = Duration::from_millis(20);
 /// How long a blocking call busy-polls for its answer before it sleeps on the reply event.
 const SPIN_FIRST: Duration = Duration::from_micros(30);
+/// After this many answers in a row that did not come within [`SPIN_FIRST`], a blocking
+/// call sleeps at once: a daemon that is busy with other clients answers in hundreds of
+/// microseconds, and sixteen clients spinning on two cores would take the CPU it needs.
+const SLOW_STREAK: u32 = 3;
+/// Every so many calls, a client that stopped spinning tries again (the load may be gone).
+const SPIN_PROBE_EVERY: u64 = 16;
 
 impl RpcClient {
     pub(crate) fn open(
@@ -142,7 +152,43 @@ impl RpcClient {
             reply,
             poll,
             next_id: 1,
+            slow_streak: 0,
         })
+    }
+
+    /// Sleeps until the daemon wakes us or `wait` has passed, to within microseconds.
+    ///
+    /// Not `Listener::timed_wait`: iceoryx2 0.10 implements it with a socket receive
+    /// timeout (`SO_RCVTIMEO`), which the kernel counts in scheduler ticks — a 1 ms wait
+    /// took 7–11 ms here. `ppoll(2)` on the listener's descriptor uses a high-resolution
+    /// timer.
+    fn wait_for_wake(&self, wait: Duration) {
+        // SAFETY: the descriptor belongs to `self.reply`, which outlives this call; it is
+        // neither stored nor closed here.
+        let fd = unsafe { self.reply.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: libc::time_t::try_from(wait.as_secs()).unwrap_or(libc::time_t::MAX),
+            tv_nsec: libc::c_long::from(wait.subsec_nanos()),
+        };
+        // SAFETY: one valid pollfd, a valid timespec, and no signal mask to install.
+        let ready = unsafe { libc::ppoll(&raw mut pfd, 1, &raw const ts, std::ptr::null()) };
+        if ready > 0 {
+            // Consume the wake-ups, so that the next wait sleeps until a new one.
+            if let Err(e) = self.reply.try_wait(|_| {}) {
+                tracing::debug!(error = ?e, "reading a wake-up failed");
+            }
+        } else if ready < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.kind() != std::io::ErrorKind::Interrupted {
+                tracing::debug!(error = %e, "waiting for a wake-up failed");
+                std::thread::sleep(wait.min(Duration::from_micros(200)));
+            }
+        }
     }
 
     fn servers(&self) -> usize {
@@ -228,9 +274,19 @@ impl RpcClient {
                 tracing::debug!(error = ?e, "waking the daemon failed");
             }
             let sent = Instant::now();
+            let spin = self.slow_streak < SLOW_STREAK
+                || request.request_id.is_multiple_of(SPIN_PROBE_EVERY);
+            let mut slept = false;
             loop {
                 match pending.receive() {
-                    Ok(Some(response)) => return Ok(*response.payload()),
+                    Ok(Some(response)) => {
+                        if !slept {
+                            self.slow_streak = 0;
+                        } else if spin {
+                            self.slow_streak = self.slow_streak.saturating_add(1);
+                        }
+                        return Ok(*response.payload());
+                    }
                     Ok(None) => {}
                     Err(e) => return Err(RequestError::Protocol(format!("receiving: {e:?}"))),
                 }
@@ -251,13 +307,12 @@ impl RpcClient {
                 match self.poll {
                     // A fast answer comes within microseconds: look for it a little before
                     // paying for a sleep and a wake-up.
-                    Poll::Blocking if sent.elapsed() < SPIN_FIRST => std::hint::spin_loop(),
+                    Poll::Blocking if spin && sent.elapsed() < SPIN_FIRST => {
+                        std::hint::spin_loop();
+                    }
                     Poll::Blocking => {
-                        let wait = (deadline - now).min(RECHECK);
-                        if let Err(e) = self.reply.timed_wait(|_| {}, wait) {
-                            tracing::debug!(error = ?e, "waiting for a wake-up failed");
-                            std::thread::sleep(Duration::from_micros(200));
-                        }
+                        slept = true;
+                        self.wait_for_wake((deadline - now).min(RECHECK));
                     }
                     Poll::Spin => std::hint::spin_loop(),
                 }

@@ -72,7 +72,7 @@ fn a_short_fuzz_run_leaves_the_daemon_alive_with_every_answer_well_formed() {
 /// `seq + 1` in the daemon's stream tracking (service/src/daemon/streams.rs): a panic that
 /// kills the daemon in a build with overflow checks, a wrapped counter without.
 #[test]
-fn a_stream_seq_at_the_top_of_u64_leaves_the_daemon_serving() {
+fn stream_seqs_at_the_top_of_u64_leave_the_daemon_serving() {
     let domain = Domain::new("seqmax");
     let dir = tempfile::tempdir().unwrap();
     let mut daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
@@ -99,12 +99,22 @@ fn a_stream_seq_at_the_top_of_u64_leaves_the_daemon_serving() {
         .unwrap();
     publisher.update_connections().unwrap();
     let state = wire::WireState::six(1, 1, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0], [0.0; 6]);
-    for (seq, index) in [(u64::MAX, 1), (0, 2)] {
+    // Also found by the fuzzer: two gaps of nearly 2^64 samples each overflowed the count of
+    // lost samples.
+    let sends = [
+        (0x5eed, u64::MAX, 1),
+        (0x5eed, 0, 2),
+        (0x5eee, 0, 3),
+        (0x5eee, u64::MAX - 1, 4),
+        (0x5eef, 0, 5),
+        (0x5eef, u64::MAX - 1, 6),
+    ];
+    for (stream, seq, index) in sends {
         let mut s = state;
         s.index = index;
         assert_eq!(
             publisher
-                .send_copy(wire::StreamSample::new(0x5eed, seq, s))
+                .send_copy(wire::StreamSample::new(stream, seq, s))
                 .unwrap(),
             1
         );

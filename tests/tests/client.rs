@@ -7,7 +7,7 @@
 use std::time::{Duration, Instant};
 
 use sdm_client::{Client, ConnectError, MemorySettings, Poll, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain};
+use sdm_tests::{Daemon, DaemonOptions, Domain, eventually};
 
 fn state(seq_id: u32, i: u32) -> State {
     let t = f64::from(i);
@@ -41,34 +41,83 @@ fn a_client_built_in_main_works_in_the_control_thread() {
     assert_eq!(joined.state.map(|s| s.index), Some(1));
 }
 
+/// The state letter of a process (`T`: stopped), from /proc.
+fn process_state(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // "pid (comm) S ...": the comm may hold spaces, the state follows its last ')'.
+    stat.rsplit_once(')')?.1.trim_start().chars().next()
+}
+
+/// How far past a 1 ms timeout each of `n` predicts returns (all must time out).
+fn overruns(c: &mut Client, n: usize, what: &str) -> Vec<Duration> {
+    let timeout = Duration::from_millis(1);
+    c.set_timeout(timeout);
+    let mut over: Vec<Duration> = (0..n)
+        .map(|_| {
+            let started = Instant::now();
+            let r = c.predict(&state(1, 0).joints);
+            let took = started.elapsed();
+            assert!(matches!(r, Err(RequestError::Timeout(_))), "{what}: {r:?}");
+            took.saturating_sub(timeout)
+        })
+        .collect();
+    over.sort();
+    over
+}
+
+/// The bounds are generous on purpose: this machine is shared (the distribution is a
+/// benchmark, `sdm-bench timeouts`). What is tested is that the wait is not made of
+/// scheduler ticks: iceoryx2's own timed wait overran a 1 ms timeout by 7–11 ms here.
+fn assert_bounded(over: &[Duration], what: &str) {
+    let median = over[over.len() / 2];
+    let worst = over[over.len() - 1];
+    assert!(
+        median < Duration::from_millis(3),
+        "{what}: median overrun {median:?} ({over:?})"
+    );
+    assert!(
+        worst < Duration::from_millis(50),
+        "{what}: worst overrun {worst:?}"
+    );
+}
+
 #[test]
-fn a_paused_daemon_cannot_hold_a_call_past_its_timeout() {
-    let domain = Domain::new("pause");
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+fn a_paused_dead_or_stopped_daemon_cannot_hold_a_call_past_its_timeout() {
     for poll in [Poll::Blocking, Poll::Spin] {
-        let mut c = Client::builder()
-            .domain(daemon.domain())
-            .poll(poll)
-            .connect()
-            .unwrap();
-        c.predict(&state(1, 0).joints).unwrap();
-        c.set_timeout(Duration::from_millis(1));
+        let connect = |d: &Daemon| {
+            let mut c = Client::builder()
+                .domain(d.domain())
+                .poll(poll)
+                .connect()
+                .unwrap();
+            c.predict(&state(1, 0).joints).unwrap();
+            c
+        };
+        let domain = Domain::new("pause");
+        let dir = tempfile::tempdir().unwrap();
+        let mut daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+        let mut c = connect(&daemon);
         daemon.signal(libc::SIGSTOP);
-        let started = Instant::now();
-        let r = c.predict(&state(1, 0).joints);
-        let took = started.elapsed();
+        // The signal is asynchronous: a request sent at once may still be answered.
+        assert!(eventually(Duration::from_secs(5), || process_state(
+            daemon.pid()
+        ) == Some('T')));
+        let over = overruns(&mut c, 21, "paused");
         daemon.signal(libc::SIGCONT);
-        assert!(
-            matches!(r, Err(RequestError::Timeout(_))),
-            "{poll:?}: {r:?}"
-        );
-        // The bound is generous on purpose: this machine is shared (the distribution is a
-        // benchmark, `sdm-bench ipc`); what is tested is that the wait is not 5–20 ms
-        // sleeps long.
-        assert!(took < Duration::from_millis(50), "{poll:?}: {took:?}");
+        assert_bounded(&over, &format!("{poll:?}, paused"));
         c.set_timeout(Duration::from_secs(5));
         c.predict(&state(1, 0).joints).unwrap();
+        assert!(daemon.stop().success(), "{}", daemon.log());
+        let over = overruns(&mut c, 21, "stopped");
+        assert_bounded(&over, &format!("{poll:?}, stopped"));
+        drop(c);
+
+        let domain = Domain::new("killed");
+        let mut daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+        let mut c = connect(&daemon);
+        daemon.kill();
+        let over = overruns(&mut c, 21, "killed");
+        assert_bounded(&over, &format!("{poll:?}, killed"));
     }
 }
 

@@ -18,7 +18,8 @@ pub enum Poll {
     /// Sleep in a WaitSet until a client signals (≈ 0 % CPU when idle).
     #[default]
     Blocking,
-    /// Busy-poll every port: the lowest latency, one core at 100 %.
+    /// Each memory's thread busy-polls its ports: the lowest latency, one core at 100 % per
+    /// memory (control requests are still served by a sleeping thread).
     Spin,
 }
 

@@ -543,7 +543,7 @@ impl Hosted {
             Arrival::InOrder => {}
             Arrival::AfterGap { lost } => {
                 self.counters.stream_gaps += 1;
-                self.counters.stream_lost += lost;
+                self.counters.stream_lost = self.counters.stream_lost.saturating_add(lost);
                 tracing::warn!(memory = %self.name, stream = stream_id, lost, "stream gap: samples were lost");
                 // No write spans the gap: the sequence starts a new pairing here.
                 if self.streams.owner(state.seq_id) == Some(stream_id) {

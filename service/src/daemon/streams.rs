@@ -106,7 +106,7 @@ impl Streams {
             return Arrival::InOrder;
         }
         let p = &mut track.pending;
-        p.missing += lost;
+        p.missing = p.missing.saturating_add(lost);
         if p.ranges.len() < REPORT_RANGES {
             p.ranges.push([seq - lost, seq - 1]);
         }
