@@ -8,6 +8,7 @@ use crate::fuzz::FuzzArgs;
 use crate::ipc::IpcArgs;
 use crate::kanerva::KanervaArgs;
 use crate::load::{LoadArgs, WorkerArgs};
+use crate::looprate::LoopArgs;
 use crate::timeouts::TimeoutArgs;
 
 /// Exit status: success.
@@ -51,6 +52,9 @@ pub enum Command {
     /// Many client processes predicting at full rate plus a streaming writer: fairness,
     /// status latency and leaks; or connect/disconnect cycles (--cycles).
     Load(LoadArgs),
+    /// A controller's pattern: one predict per tick at a fixed rate, idle in between,
+    /// beside the back-to-back round trip of the same run.
+    Loop(LoopArgs),
     /// How far past its timeout a call returns when the daemon is paused, dead or absent,
     /// in both wait modes.
     Timeouts(TimeoutArgs),
@@ -68,6 +72,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Kanerva(a) => crate::kanerva::run(a),
         Command::Fuzz(a) => crate::fuzz::run(a),
         Command::Load(a) => crate::load::run(a),
+        Command::Loop(a) => crate::looprate::run(a),
         Command::Timeouts(a) => crate::timeouts::run(a),
         Command::LoadWorker(a) => crate::load::worker(a),
     }

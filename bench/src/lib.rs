@@ -30,6 +30,7 @@ pub mod fuzz;
 pub mod ipc;
 pub mod kanerva;
 pub mod load;
+pub mod looprate;
 pub mod raw;
 pub mod report;
 pub mod stats;

@@ -90,15 +90,21 @@ pub(crate) struct RpcClient {
     reply: Listener<ipc_threadsafe::Service>,
     poll: Poll,
     next_id: u64,
-    /// Blocking calls in a row whose answer did not come within [`SPIN_FIRST`].
+    /// Blocking calls in a row whose answer did not come while spinning.
     slow_streak: u32,
+    /// Recent round trips (exponentially weighted): how long spinning is worth it.
+    recent_rtt: Duration,
 }
 
 /// How often a blocked wait looks at the connection even without a wake-up (a restarted
 /// daemon does not know our listener until our request reaches it).
 const RECHECK: Duration = Duration::from_millis(20);
-/// How long a blocking call busy-polls for its answer before it sleeps on the reply event.
+/// How long a blocking call busy-polls for its answer before it sleeps on the reply event,
+/// at least; twice the recent round trip when that is longer, up to [`SPIN_MAX`] (an
+/// answer that comes after 35 µs should not pay for a 50 µs wake-up).
 const SPIN_FIRST: Duration = Duration::from_micros(30);
+/// The longest a blocking call busy-polls.
+const SPIN_MAX: Duration = Duration::from_micros(100);
 /// After this many answers in a row that did not come within [`SPIN_FIRST`], a blocking
 /// call sleeps at once: a daemon that is busy with other clients answers in hundreds of
 /// microseconds, and sixteen clients spinning on two cores would take the CPU it needs.
@@ -153,6 +159,7 @@ impl RpcClient {
             poll,
             next_id: 1,
             slow_streak: 0,
+            recent_rtt: Duration::ZERO,
         })
     }
 
@@ -276,10 +283,13 @@ impl RpcClient {
             let sent = Instant::now();
             let spin = self.slow_streak < SLOW_STREAK
                 || request.request_id.is_multiple_of(SPIN_PROBE_EVERY);
+            let spin_for = (2 * self.recent_rtt).clamp(SPIN_FIRST, SPIN_MAX);
             let mut slept = false;
             loop {
                 match pending.receive() {
                     Ok(Some(response)) => {
+                        let rtt = sent.elapsed();
+                        self.recent_rtt = (self.recent_rtt * 7 + rtt) / 8;
                         if !slept {
                             self.slow_streak = 0;
                         } else if spin {
@@ -307,7 +317,7 @@ impl RpcClient {
                 match self.poll {
                     // A fast answer comes within microseconds: look for it a little before
                     // paying for a sleep and a wake-up.
-                    Poll::Blocking if spin && sent.elapsed() < SPIN_FIRST => {
+                    Poll::Blocking if spin && sent.elapsed() < spin_for => {
                         std::hint::spin_loop();
                     }
                     Poll::Blocking => {

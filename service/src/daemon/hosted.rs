@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use iceoryx2::identifiers::UniquePublisherId;
+use iceoryx2::identifiers::{UniqueClientId, UniquePublisherId};
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, ipc};
@@ -18,6 +18,7 @@ use super::convert::{
     config_to_spec, history_from_wire, predict_refusal, prediction_to_wire, state_from_wire,
     write_refusal,
 };
+use super::pacer::Pacer;
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
 use super::streams::{Arrival, Streams};
 use crate::durability::{DurableMemory, FsStorage, ObserveError, SnapshotWriteError};
@@ -96,6 +97,8 @@ pub(crate) struct Hosted {
     parked: Vec<Parked>,
     /// The requests of the current round (kept to reuse its allocation).
     batch: Vec<Incoming>,
+    /// The clients' request rhythms: when the next request of a controller is due.
+    pub(crate) pacer: Pacer<UniqueClientId>,
     /// Why the memory failed; `None` while it serves.
     pub(crate) failed: Option<String>,
     /// The highest sequence id handed out by `NewSequence` in this process.
@@ -146,6 +149,7 @@ impl Hosted {
                 deferred: Vec::new(),
                 parked: Vec::new(),
                 batch: Vec::with_capacity(MAX_BATCH),
+                pacer: Pacer::default(),
                 failed: None,
                 handed_out: None,
                 loaded: now,
@@ -184,6 +188,12 @@ impl Hosted {
             }
         }
         busy |= !batch.is_empty();
+        if !batch.is_empty() {
+            let now = Instant::now();
+            for incoming in &batch {
+                self.pacer.arrived(incoming.origin(), now);
+            }
+        }
         for incoming in batch.drain(..) {
             self.handle(incoming, facts);
         }

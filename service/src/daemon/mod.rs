@@ -11,6 +11,7 @@ mod convert;
 mod datadir;
 mod hosted;
 mod logging;
+mod pacer;
 mod ports;
 mod server;
 mod streams;

@@ -1,6 +1,7 @@
 //! The iceoryx2 ports of one request-response service and its wake events.
 
 use std::collections::HashMap;
+use std::time::Duration;
 
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::identifiers::UniquePublisherId;
@@ -229,5 +230,36 @@ impl StreamPorts {
 pub(crate) fn drain(listener: &Listener<ipc::Service>) {
     if let Err(e) = listener.try_wait(|_| {}) {
         tracing::debug!(error = ?e, "draining a wake listener failed");
+    }
+}
+
+/// Sleeps until one of `listeners` has an event or `wait` has passed, to within
+/// microseconds — for the short sleeps before a controller's next request. A WaitSet cannot:
+/// iceoryx2 0.10 rounds its timeout up to whole milliseconds (`epoll_wait`).
+pub(crate) fn wait_precisely(listeners: &[&Listener<ipc::Service>], wait: Duration) {
+    use iceoryx2::prelude::FileDescriptorBased as _;
+    let mut fds: Vec<libc::pollfd> = listeners
+        .iter()
+        .map(|l| libc::pollfd {
+            // SAFETY: the descriptor belongs to the listener, which outlives this call; it is
+            // neither stored nor closed here.
+            fd: unsafe { l.file_descriptor().native_handle() },
+            events: libc::POLLIN,
+            revents: 0,
+        })
+        .collect();
+    let ts = libc::timespec {
+        tv_sec: libc::time_t::try_from(wait.as_secs()).unwrap_or(libc::time_t::MAX),
+        tv_nsec: libc::c_long::from(wait.subsec_nanos()),
+    };
+    let n = libc::nfds_t::try_from(fds.len()).unwrap_or(0);
+    // SAFETY: `fds` holds `n` valid pollfds, `ts` is a valid timespec, no signal mask.
+    let r = unsafe { libc::ppoll(fds.as_mut_ptr(), n, &raw const ts, std::ptr::null()) };
+    if r < 0 {
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            tracing::debug!(error = %e, "waiting on the wake listeners failed");
+            std::thread::sleep(wait.min(Duration::from_micros(200)));
+        }
     }
 }

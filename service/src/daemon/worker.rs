@@ -19,7 +19,7 @@ use sdm_proto::prelude::*;
 
 use super::config::{DurabilityConfig, FsyncMode, Poll};
 use super::hosted::{DaemonFacts, Hosted, Wakers};
-use super::ports::{PortError, drain, ipc_error};
+use super::ports::{PortError, drain, ipc_error, wait_precisely};
 use crate::durability::{DurableMemory, FsStorage};
 use crate::engine::MemoryConfig;
 
@@ -337,10 +337,25 @@ impl Serving<'_> {
         }
         while !self.stopping() {
             let timeout = self.next_timeout();
-            if let Err(e) = waitset
-                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
-            {
-                tracing::warn!(error = ?e, "waiting for work failed");
+            match self.hosted.pacer.sleep_limit(Instant::now()) {
+                // A controller's request is due: be awake for it (see `pacer`), with a
+                // sleep that keeps microseconds.
+                Some(limit) if limit < timeout => {
+                    let slept = Instant::now();
+                    wait_precisely(&[&wakers.rpc, &wakers.stream], limit);
+                    let woke = slept.elapsed();
+                    if woke >= limit {
+                        self.hosted.pacer.overslept(woke - limit);
+                    }
+                }
+                _ => {
+                    if let Err(e) = waitset.wait_and_process_once_with_timeout(
+                        |_| CallbackProgression::Continue,
+                        timeout,
+                    ) {
+                        tracing::warn!(error = ?e, "waiting for work failed");
+                    }
+                }
             }
             drain(&wakers.rpc);
             drain(&wakers.stream);
@@ -349,7 +364,10 @@ impl Serving<'_> {
                 if self.cycle() {
                     last_work = Instant::now();
                 }
-                if self.stopping() || last_work.elapsed() >= LINGER {
+                if self.stopping() {
+                    break;
+                }
+                if last_work.elapsed() >= LINGER && !self.hosted.pacer.expecting(Instant::now()) {
                     break;
                 }
                 std::hint::spin_loop();
