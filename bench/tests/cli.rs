@@ -326,3 +326,84 @@ fn load_cycles_report_the_leak_counters() {
     assert_eq!(r["leaked"], false, "{r}");
     assert!(r["fds_start"].as_u64().unwrap() > 0, "{r}");
 }
+
+#[test]
+fn timeouts_reports_every_condition_and_every_call_times_out() {
+    let d = sdmd();
+    let out = ok_stdout(&[
+        "timeouts",
+        "--calls",
+        "20",
+        "--json",
+        "--sdmd",
+        d.to_str().unwrap(),
+    ]);
+    let rows = json_lines(&out);
+    assert_eq!(rows.len(), 8, "{out}");
+    for r in &rows {
+        has_keys(
+            r,
+            &[
+                "daemon",
+                "poll",
+                "timeout_us",
+                "calls",
+                "timed_out",
+                "other",
+                "overrun_p50_us",
+                "overrun_p99_us",
+                "overrun_p999_us",
+                "overrun_max_us",
+                "within_1ms",
+            ],
+        );
+        assert_eq!(r["other"], 0, "{r}");
+        assert_eq!(r["timed_out"], r["calls"], "{r}");
+    }
+    let conditions: Vec<&str> = rows.iter().filter_map(|r| r["daemon"].as_str()).collect();
+    for c in ["paused", "absent", "dead", "connect"] {
+        assert_eq!(
+            conditions.iter().filter(|&&x| x == c).count(),
+            2,
+            "{c}: {out}"
+        );
+    }
+}
+
+#[test]
+fn loop_runs_ticks_at_a_rate_and_reports_the_back_to_back_figure_beside() {
+    let d = sdmd();
+    let out = ok_stdout(&[
+        "loop",
+        "--rate-hz",
+        "500",
+        "--seconds",
+        "0.5",
+        "--locations",
+        "500",
+        "--json",
+        "--sdmd",
+        d.to_str().unwrap(),
+    ]);
+    let rows = json_lines(&out);
+    assert_eq!(rows.len(), 1, "{out}");
+    let r = &rows[0];
+    has_keys(
+        r,
+        &[
+            "ticks",
+            "misses",
+            "p50_us",
+            "p99_us",
+            "p999_us",
+            "max_us",
+            "back_to_back_p50_us",
+            "ratio_p50",
+            "sdmd_cpu_share",
+            "sdmd_idle_cpu_share",
+        ],
+    );
+    assert_eq!(r["ticks"], 250, "{r}");
+    assert!(r["p50_us"].as_f64().unwrap() > 0.0, "{r}");
+    assert!(r["back_to_back_p50_us"].as_f64().unwrap() > 0.0, "{r}");
+}
