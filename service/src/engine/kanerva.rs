@@ -65,6 +65,14 @@ pub enum BitsError {
         /// The vector's width.
         bits: u32,
     },
+    /// A batch of addresses is not a whole number of `words`-word addresses.
+    #[error("a batch of {words}-word addresses cannot have {got} words")]
+    Batch {
+        /// Words per address.
+        words: usize,
+        /// Words given.
+        got: usize,
+    },
 }
 
 /// Kanerva's memory: N random n-bit hard locations, `i8` saturating counters per data bit.
@@ -101,6 +109,9 @@ pub struct KanervaMemory {
     helper: Option<Arc<parallel::Helper>>,
     active: Vec<u32>,
     sums: Vec<i32>,
+    /// The activations of a [`KanervaMemory::read_many`] batch, one list per cue (kept to
+    /// reuse their allocations).
+    batch: Vec<Vec<u32>>,
 }
 
 impl Clone for KanervaMemory {
@@ -117,6 +128,7 @@ impl Clone for KanervaMemory {
             helper: None,
             active: Vec::new(),
             sums: Vec::new(),
+            batch: Vec::new(),
         }
     }
 }
@@ -183,6 +195,50 @@ pub struct KanervaRead {
     pub activated: u32,
 }
 
+/// The results of [`KanervaMemory::read_many`], in the order of its addresses: kept by the
+/// caller and passed again, so that a stream of batches allocates nothing after the first.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct KanervaReads {
+    data_words: usize,
+    data: Vec<u64>,
+    activated: Vec<u32>,
+}
+
+impl KanervaReads {
+    /// No reads yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Reads held.
+    pub fn len(&self) -> usize {
+        self.activated.len()
+    }
+
+    /// Whether no read is held.
+    pub fn is_empty(&self) -> bool {
+        self.activated.is_empty()
+    }
+
+    /// The data of read `i` (as [`KanervaRead::data`]).
+    pub fn data(&self, i: usize) -> Option<&[u64]> {
+        let w = self.data_words;
+        self.data.get(i * w..(i + 1) * w).filter(|_| i < self.len())
+    }
+
+    /// The number of locations read `i` activated.
+    pub fn activated(&self, i: usize) -> Option<u32> {
+        self.activated.get(i).copied()
+    }
+
+    /// Every read as (data, activated locations).
+    pub fn iter(&self) -> impl Iterator<Item = (&[u64], u32)> {
+        self.data
+            .chunks_exact(self.data_words.max(1))
+            .zip(self.activated.iter().copied())
+    }
+}
+
 fn words(bits: u32) -> usize {
     bits.div_ceil(64) as usize
 }
@@ -234,6 +290,7 @@ impl KanervaMemory {
             helper: None,
             active: Vec::new(),
             sums: Vec::new(),
+            batch: Vec::new(),
         })
     }
 
@@ -254,6 +311,17 @@ impl KanervaMemory {
     /// The memory's configuration.
     pub fn config(&self) -> &KanervaConfig {
         &self.config
+    }
+
+    /// The address of hard location `location` (packed as the addresses given to
+    /// [`KanervaMemory::read`]), for checking a memory against another implementation.
+    pub fn address(&self, location: u32) -> Option<Vec<u64>> {
+        let loc = location as usize;
+        (loc < self.config.locations as usize).then(|| {
+            (0..self.address_words)
+                .map(|w| self.addresses[popcount::block_index(loc, w, self.address_words)])
+                .collect()
+        })
     }
 
     /// Adds the datum to the counters of every location within the radius of `address`
@@ -278,20 +346,110 @@ impl KanervaMemory {
 
     /// Reads at `address`: the sign of the summed counters of the active locations.
     pub fn read(&mut self, address: &[u64]) -> Result<KanervaRead, BitsError> {
-        check(address, self.config.address_bits)?;
-        self.activate(address);
         let mut data = vec![0u64; self.data_words];
-        popcount::read_counters(
-            &self.counters,
-            self.config.data_bits as usize,
-            &self.active,
-            &mut self.sums,
-            &mut data,
-        );
-        Ok(KanervaRead {
-            data,
-            activated: self.active.len() as u32,
-        })
+        let activated = self.read_into(address, &mut data)?;
+        Ok(KanervaRead { data, activated })
+    }
+
+    /// [`KanervaMemory::read`] into the caller's `data` (`ceil(data_bits / 64)` words, all
+    /// overwritten), allocating nothing. Returns the number of active locations.
+    pub fn read_into(&mut self, address: &[u64], data: &mut [u64]) -> Result<u32, BitsError> {
+        check(address, self.config.address_bits)?;
+        if data.len() != self.data_words {
+            return Err(BitsError::WrongLength {
+                expected: self.data_words,
+                got: data.len(),
+            });
+        }
+        let m = self.config.data_bits as usize;
+        if self.scan_threads == 2 && self.config.locations >= 1024 {
+            self.activate(address);
+            popcount::prefetch_rows(&self.counters, m, &self.active);
+        } else {
+            self.active.clear();
+            popcount::blocks_within_many(
+                &self.addresses,
+                self.config.locations as usize,
+                self.address_words,
+                address,
+                self.config.radius,
+                std::slice::from_mut(&mut self.active),
+                (&self.counters, m),
+            );
+        }
+        popcount::read_counters(&self.counters, m, &self.active, &mut self.sums, data);
+        Ok(self.active.len() as u32)
+    }
+
+    /// Reads at each of `addresses` (one address after the other, `ceil(address_bits / 64)`
+    /// words each) into `out`, replacing what it held: read `i` of `out` is exactly what
+    /// [`KanervaMemory::read`] returns for address `i`. Faster per read than one call each on
+    /// one thread: the scan is bound by loading the hard-location addresses, and a batch loads
+    /// each block of them once for several cues. (With two scan threads the reads are made
+    /// one by one, each split between the threads.) Nothing is read when an address is bad.
+    pub fn read_many(
+        &mut self,
+        addresses: &[u64],
+        out: &mut KanervaReads,
+    ) -> Result<(), BitsError> {
+        let words = self.address_words;
+        if !addresses.len().is_multiple_of(words) {
+            return Err(BitsError::Batch {
+                words,
+                got: addresses.len(),
+            });
+        }
+        for address in addresses.chunks_exact(words) {
+            check(address, self.config.address_bits)?;
+        }
+        let k = addresses.len() / words;
+        out.data_words = self.data_words;
+        out.data.clear();
+        out.data.resize(k * self.data_words, 0);
+        out.activated.clear();
+        let m = self.config.data_bits as usize;
+        if self.scan_threads == 2 && self.config.locations >= 1024 {
+            for (address, data) in addresses
+                .chunks_exact(words)
+                .zip(out.data.chunks_exact_mut(self.data_words))
+            {
+                self.activate(address);
+                popcount::prefetch_rows(&self.counters, m, &self.active);
+                popcount::read_counters(&self.counters, m, &self.active, &mut self.sums, data);
+                out.activated.push(self.active.len() as u32);
+            }
+            return Ok(());
+        }
+        // One pass over the addresses per group of cues, then the sums (of rows prefetched
+        // while the scan went on).
+        let mut batch = std::mem::take(&mut self.batch);
+        let group = popcount::CUES_PER_PASS;
+        for (cues, data) in addresses
+            .chunks(group * words)
+            .zip(out.data.chunks_mut(group * self.data_words))
+        {
+            let c = cues.len() / words;
+            batch.resize_with(c.max(batch.len()), Vec::new);
+            let lists = &mut batch[..c];
+            for list in lists.iter_mut() {
+                list.clear();
+            }
+            popcount::blocks_within_many(
+                &self.addresses,
+                self.config.locations as usize,
+                words,
+                cues,
+                self.config.radius,
+                lists,
+                (&self.counters, m),
+            );
+            for (list, d) in lists.iter().zip(data.chunks_exact_mut(self.data_words)) {
+                popcount::read_counters(&self.counters, m, list, &mut self.sums, d);
+                out.activated.push(list.len() as u32);
+            }
+        }
+        self.batch = batch;
+        Ok(())
     }
 
     fn activate(&mut self, address: &[u64]) {

@@ -26,9 +26,9 @@ fn detect() -> bool {
     false
 }
 
-/// Whether this CPU counts the bits of several words per instruction (AVX-512 VPOPCNTDQ
-/// with 256-bit vectors). Kanerva's scans over long addresses are popcount-bound until they
-/// reach the L2 cache's bandwidth; this is worth about 2.5×.
+/// Whether this CPU counts the bits of several words per instruction (AVX-512 VPOPCNTDQ).
+/// Kanerva's scans over long addresses are popcount-bound without it; with it, a scan of one
+/// cue is bound by the L2 cache's bandwidth, a scan of several by the vector ports.
 #[cfg(target_arch = "x86_64")]
 pub(crate) fn has_avx512_popcnt() -> bool {
     static DETECTED: OnceLock<bool> = OnceLock::new();
@@ -125,7 +125,17 @@ pub(crate) fn blocks_within(
     if has_avx512_popcnt() {
         // SAFETY: `blocks_within_avx512` requires avx512f and avx512vpopcntdq, which
         // `has_avx512_popcnt` has just confirmed; the lengths were checked above.
-        unsafe { blocks_within_avx512(blocks, n, words, q, r, out) };
+        unsafe {
+            blocks_within_avx512::<1>(
+                blocks,
+                n,
+                words,
+                &q[..words],
+                r,
+                std::slice::from_mut(out),
+                (&[], 0),
+            );
+        }
         return;
     }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
@@ -190,55 +200,129 @@ fn blocks_within_body(
     }
 }
 
-/// [`blocks_within`] with AVX-512 VPOPCNTQ on 256-bit vectors: two loads hold word `w` of
-/// the block's eight locations; XOR with the broadcast query word, count, add — no
-/// horizontal sums, one compare per four locations. (256-bit vectors measured faster than
-/// 512-bit ones here: the scan is bound by L2 bandwidth, and narrower vectors keep the clock.)
+/// Kanerva's activation of several cues in one pass over the addresses: `cues` holds
+/// `outs.len()` queries of `words` words each, one after the other; `outs[c]` receives, in
+/// location order, every location `< n` within Hamming distance `r` of cue `c` (what
+/// [`blocks_within`] would push for it). A pass is bound by the cache's bandwidth for one cue
+/// (each address word is used once per load) and by the vector units for several: cues taken
+/// [`CUES_PER_PASS`] at a time load every address block once for all of them.
 ///
-/// # Safety
-/// The CPU must support avx512f, avx512vl and avx512vpopcntdq; `blocks.len()` is a multiple
-/// of `8 · words` and `q.len() ≥ words`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq,popcnt")]
-unsafe fn blocks_within_avx512(
+/// `rows` is the caller's counter array with its row length (or an empty one): the row of
+/// each location found is prefetched as soon as it is found (see [`prefetch_rows`]), so that
+/// its sum after the scan finds it in the cache.
+pub(crate) fn blocks_within_many(
     blocks: &[u64],
     n: usize,
     words: usize,
-    q: &[u64],
+    cues: &[u64],
     r: u32,
-    out: &mut Vec<u32>,
+    outs: &mut [Vec<u32>],
+    rows: (&[i8], usize),
+) {
+    if words == 0 || blocks.len() != n.div_ceil(8) * 8 * words || cues.len() != outs.len() * words {
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512_popcnt() {
+        for (group, out) in cues
+            .chunks(CUES_PER_PASS * words)
+            .zip(outs.chunks_mut(CUES_PER_PASS))
+        {
+            // SAFETY: the AVX-512 features were confirmed at run time; the lengths were
+            // checked above (each group holds `out.len()` whole cues).
+            unsafe {
+                match out.len() {
+                    4 => blocks_within_avx512::<4>(blocks, n, words, group, r, out, rows),
+                    3 => blocks_within_avx512::<3>(blocks, n, words, group, r, out, rows),
+                    2 => blocks_within_avx512::<2>(blocks, n, words, group, r, out, rows),
+                    _ => blocks_within_avx512::<1>(blocks, n, words, group, r, out, rows),
+                }
+            }
+        }
+        return;
+    }
+    for (q, out) in cues.chunks_exact(words).zip(outs.iter_mut()) {
+        blocks_within(blocks, n, words, q, r, out);
+        prefetch_rows(rows.0, rows.1, out);
+    }
+}
+
+/// Cues a pass of [`blocks_within_many`] takes at once: four per address load saturate the
+/// two 512-bit vector ports (measured: 2.7× the per-cue cost of one cue at a time on this
+/// Sapphire Rapids VM, against about 2.9× for six and worse for eight, which spill registers).
+pub(crate) const CUES_PER_PASS: usize = 4;
+
+/// [`blocks_within`] for `C` cues with AVX-512 VPOPCNTQ on 512-bit vectors: one load holds
+/// word `w` of the block's eight locations; for each cue XOR it with the broadcast cue word,
+/// count, add — no horizontal sums, one compare per cue and block. (The 256-bit version this
+/// replaces was bound by the one port that counts 256-bit vectors; 512-bit vectors count
+/// eight words per instruction and are bound by the L2 cache for one cue.)
+///
+/// # Safety
+/// The CPU must support avx512f, avx512vl and avx512vpopcntdq; `blocks.len()` is a multiple
+/// of `8 · words`, `cues.len() = C · words` and `outs.len() = C`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq,popcnt")]
+unsafe fn blocks_within_avx512<const C: usize>(
+    blocks: &[u64],
+    n: usize,
+    words: usize,
+    cues: &[u64],
+    r: u32,
+    outs: &mut [Vec<u32>],
+    rows: (&[i8], usize),
 ) {
     use std::arch::x86_64::{
-        __m256i, _mm256_add_epi64, _mm256_cmple_epu64_mask, _mm256_loadu_si256,
-        _mm256_popcnt_epi64, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_xor_si256,
+        __m512i, _mm512_add_epi64, _mm512_cmple_epu64_mask, _mm512_loadu_si512,
+        _mm512_popcnt_epi64, _mm512_set1_epi64, _mm512_setzero_si512, _mm512_xor_si512,
     };
-    let limit = _mm256_set1_epi64x(i64::from(r));
+    let limit = _mm512_set1_epi64(i64::from(r));
     for (b, block) in blocks.chunks_exact(8 * words).enumerate() {
-        let mut lo = _mm256_setzero_si256();
-        let mut hi = _mm256_setzero_si256();
-        for (lanes, &qw) in block.chunks_exact(8).zip(&q[..words]) {
-            let qq = _mm256_set1_epi64x(qw as i64);
-            // SAFETY: `lanes` is a slice of exactly eight u64: the loads read its first and
-            // second four words; unaligned loads are allowed.
-            let (x, y) = unsafe {
-                (
-                    _mm256_loadu_si256(lanes.as_ptr().cast::<__m256i>()),
-                    _mm256_loadu_si256(lanes.as_ptr().add(4).cast::<__m256i>()),
-                )
-            };
-            lo = _mm256_add_epi64(lo, _mm256_popcnt_epi64(_mm256_xor_si256(x, qq)));
-            hi = _mm256_add_epi64(hi, _mm256_popcnt_epi64(_mm256_xor_si256(y, qq)));
-        }
-        let mut hits = u32::from(_mm256_cmple_epu64_mask(lo, limit))
-            | (u32::from(_mm256_cmple_epu64_mask(hi, limit)) << 4);
-        while hits != 0 {
-            let loc = b * 8 + hits.trailing_zeros() as usize;
-            if loc < n {
-                out.push(loc as u32);
+        let mut acc = [_mm512_setzero_si512(); C];
+        for (w, lanes) in block.chunks_exact(8).enumerate() {
+            // SAFETY: `lanes` is a slice of exactly eight u64; unaligned loads are allowed.
+            let x = unsafe { _mm512_loadu_si512(lanes.as_ptr().cast::<__m512i>()) };
+            for (c, a) in acc.iter_mut().enumerate() {
+                let qq = _mm512_set1_epi64(cues[c * words + w] as i64);
+                *a = _mm512_add_epi64(*a, _mm512_popcnt_epi64(_mm512_xor_si512(x, qq)));
             }
-            hits &= hits - 1;
+        }
+        for (a, out) in acc.iter().zip(outs.iter_mut()) {
+            let mut hits = _mm512_cmple_epu64_mask(*a, limit);
+            while hits != 0 {
+                let loc = b * 8 + hits.trailing_zeros() as usize;
+                if loc < n {
+                    out.push(loc as u32);
+                    prefetch_rows(rows.0, rows.1, &[loc as u32]);
+                }
+                hits &= hits - 1;
+            }
         }
     }
+}
+
+/// Asks the CPU to bring the counter rows of `rows` into the cache, so that a read's sums
+/// find them there: the rows of random locations lie far apart, and each would otherwise be
+/// a cache miss the sum waits for.
+#[inline]
+pub(crate) fn prefetch_rows(counters: &[i8], m: usize, rows: &[u32]) {
+    #[cfg(target_arch = "x86_64")]
+    for &loc in rows {
+        let start = loc as usize * m;
+        if let Some(row) = counters.get(start..start + m) {
+            for line in row.chunks(64) {
+                // SAFETY: prefetching is only a hint and never faults; the pointer lies
+                // inside `counters`. SSE is part of the x86-64 baseline.
+                unsafe {
+                    std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                        line.as_ptr(),
+                    );
+                }
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (counters, m, rows);
 }
 
 /// Kanerva's read after the activation: sums the counters of the active locations and sets
@@ -250,6 +334,19 @@ pub(crate) fn read_counters(
     sums: &mut Vec<i32>,
     data: &mut [u64],
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if m > 0
+        && active.len() <= MAX_I16_ROWS
+        && has_avx512bw()
+        && counters.len() >= m
+        && data.len() == m.div_ceil(64)
+        && active.iter().all(|&l| (l as usize) < counters.len() / m)
+    {
+        // SAFETY: avx512f/bw/vl were confirmed at run time; every active row lies inside
+        // `counters` and `data` has one bit per counter of a row, both checked just above.
+        unsafe { read_counters_avx512(counters, m, active, data) };
+        return;
+    }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     if has_avx2() {
         // SAFETY: `read_counters_avx2` only requires avx2, confirmed at run time.
@@ -257,6 +354,67 @@ pub(crate) fn read_counters(
         return;
     }
     read_counters_body(counters, m, active, sums, data);
+}
+
+/// The most rows whose `i8` counters an `i16` sum holds without overflow: 255 · 128 < 2¹⁵.
+const MAX_I16_ROWS: usize = 255;
+
+/// Whether this CPU has the AVX-512 byte and word instructions (detected once).
+#[cfg(target_arch = "x86_64")]
+fn has_avx512bw() -> bool {
+    static DETECTED: OnceLock<bool> = OnceLock::new();
+    *DETECTED.get_or_init(|| {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+    })
+}
+
+/// [`read_counters`] column by column: 32 counters of every active row are widened to `i16`
+/// and summed in one register, whose signs become 32 bits of `data` at once. No sum is
+/// stored, and each row is read in order, all rows side by side — the rows of a read lie far
+/// apart in memory, and walking them together keeps a cache miss of each in flight at once.
+///
+/// # Safety
+/// The CPU must support avx512f, avx512bw and avx512vl; every `active` row lies inside
+/// `counters` (`(l + 1) · m ≤ counters.len()`), `data.len() = ceil(m / 64)` and
+/// `active.len() ≤ MAX_I16_ROWS`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl")]
+unsafe fn read_counters_avx512(counters: &[i8], m: usize, active: &[u32], data: &mut [u64]) {
+    use std::arch::x86_64::{
+        __m256i, _mm256_loadu_si256, _mm256_maskz_loadu_epi8, _mm512_add_epi16,
+        _mm512_cmpgt_epi16_mask, _mm512_cvtepi8_epi16, _mm512_setzero_si512,
+    };
+    data.fill(0);
+    let base = counters.as_ptr();
+    let mut col = 0;
+    while col < m {
+        let width = (m - col).min(32);
+        let tail = if width == 32 {
+            u32::MAX
+        } else {
+            (1u32 << width) - 1
+        };
+        let mut sum = _mm512_setzero_si512();
+        for &loc in active {
+            // SAFETY: row `loc` spans `loc · m .. loc · m + m` inside `counters` (the
+            // caller's promise); this reads columns `col .. col + width` of it, `width`
+            // bytes, the masked load touching no byte beyond them.
+            let bytes = unsafe {
+                let p = base.add(loc as usize * m + col);
+                if width == 32 {
+                    _mm256_loadu_si256(p.cast::<__m256i>())
+                } else {
+                    _mm256_maskz_loadu_epi8(tail, p)
+                }
+            };
+            sum = _mm512_add_epi16(sum, _mm512_cvtepi8_epi16(bytes));
+        }
+        let bits = u64::from(_mm512_cmpgt_epi16_mask(sum, _mm512_setzero_si512()) & tail);
+        data[col / 64] |= bits << (col % 64);
+        col += 32;
+    }
 }
 
 /// Whether this CPU has AVX2 (detected once).
@@ -410,18 +568,50 @@ mod tests {
             prop_assert_eq!(&fast, &naive);
             prop_assert_eq!(&slow, &naive);
         }
+
+        /// Several cues in one pass (every group size up to and past `CUES_PER_PASS`, with
+        /// and without prefetched rows) find, cue by cue, what one scan per cue finds.
+        #[test]
+        fn a_pass_over_several_cues_finds_what_one_scan_per_cue_finds(
+            words in 1usize..20,
+            n in 1usize..60,
+            cues in 0usize..11,
+            seed in any::<u64>(),
+            r in 0u32..=1280,
+            prefetch in any::<bool>(),
+        ) {
+            let mut x = seed | 1;
+            let mut next = || { x ^= x << 13; x ^= x >> 7; x ^= x << 17; x };
+            let cols: Vec<u64> = (0..n.div_ceil(8) * 8 * words).map(|_| next()).collect();
+            // Cues near the first location, so that small radii find some locations too.
+            let first: Vec<u64> = (0..words).map(|w| cols[block_index(0, w, words)]).collect();
+            let flat: Vec<u64> = (0..cues * words)
+                .map(|i| first[i % words] ^ (next() & next() & next()))
+                .collect();
+            let counters = vec![1i8; if prefetch { n * 3 } else { 0 }];
+            let rows = (&counters[..], if prefetch { 3 } else { 0 });
+            let mut many = vec![Vec::new(); cues];
+            blocks_within_many(&cols, n, words, &flat, r, &mut many, rows);
+            for (c, found) in many.iter().enumerate() {
+                let mut one = Vec::new();
+                blocks_within_portable(&cols, n, words, &flat[c * words..(c + 1) * words], r, &mut one);
+                prop_assert_eq!(found, &one, "cue {}", c);
+            }
+        }
     }
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
 
-        /// The read's sums and sign bits, dispatched and portable, against a plain loop.
+        /// The read's sums and sign bits, dispatched (column-wise `i16` sums with AVX-512,
+        /// `i32` rows otherwise) and portable, against a plain loop.
         #[test]
         fn counter_reads_equal_a_plain_sum(
             m in 1usize..200,
             locations in 1usize..12,
             seed in any::<u64>(),
-            pick in proptest::collection::vec(any::<u8>(), 0..12),
+            // Past 255 rows an i16 sum could overflow: those reads take the i32 path.
+            pick in proptest::collection::vec(any::<u8>(), 0..300),
         ) {
             let mut x = seed | 1;
             let counters: Vec<i8> = (0..m * locations)
@@ -440,6 +630,38 @@ mod tests {
             read_counters_portable(&counters, m, &active, &mut sums, &mut slow);
             prop_assert_eq!(&fast, &want);
             prop_assert_eq!(&slow, &want);
+        }
+    }
+
+    /// The most rows the `i16` sums take, at the counters' extremes, and one row more (the
+    /// `i32` path): the same bits as a plain sum.
+    #[test]
+    fn column_sums_hold_the_most_rows_at_the_extreme_counters() {
+        let m = 70;
+        let mut counters = vec![-128i8; m];
+        counters.extend(std::iter::repeat_n(127i8, m));
+        for k in 0..m {
+            counters.push(if k % 3 == 0 { -128 } else { 127 });
+        }
+        for rows in [MAX_I16_ROWS, MAX_I16_ROWS + 1] {
+            for (low, high) in [(rows, 0), (0, rows), (rows / 2, rows - rows / 2)] {
+                let mut active = vec![0u32; low];
+                active.extend(std::iter::repeat_n(1u32, high));
+                active.push(2);
+                let mut want = vec![0u64; 2];
+                for k in 0..m {
+                    let s: i32 = active
+                        .iter()
+                        .map(|&l| i32::from(counters[l as usize * m + k]))
+                        .sum();
+                    if s > 0 {
+                        want[k / 64] |= 1 << (k % 64);
+                    }
+                }
+                let (mut sums, mut got) = (Vec::new(), vec![0u64; 2]);
+                read_counters(&counters, m, &active, &mut sums, &mut got);
+                assert_eq!(got, want, "{low} rows of -128, {high} of 127");
+            }
         }
     }
 
