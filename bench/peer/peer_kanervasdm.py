@@ -59,12 +59,15 @@ def main():
         sdm.read(reads[k % len(reads)][1])
 
     read_ns = []
+    read_cpu_ns = []
     correct = 0
     perfect = 0
     for p, cue in reads:
+        c = time.thread_time_ns()
         t = time.perf_counter_ns()
         out = sdm.read(cue)
         read_ns.append(time.perf_counter_ns() - t)
+        read_cpu_ns.append(time.thread_time_ns() - c)
         ok = sum(1 for a, b in zip(out, patterns[p]) if a == b)
         correct += ok
         perfect += ok == n
@@ -92,6 +95,9 @@ def main():
         "read_mean_us": us(read_ns),
         "read_p50_us": us(read_ns, 0.5),
         "read_p99_us": us(read_ns, 0.99),
+        # CPU time of this thread per read: without the waits of a descheduled read.
+        "read_cpu_p50_us": us(read_cpu_ns, 0.5),
+        "read_cpu_mean_us": us(read_cpu_ns),
         "bit_accuracy": correct / (max(len(reads), 1) * n),
         "perfect_recalls": perfect,
         "read_rule": "float counters; a bit reads 1 when its sum is >= 0 (a tie reads 1); "

@@ -113,21 +113,30 @@ def main():
     ap.add_argument("--reads", type=int, default=200)
     ap.add_argument("--noise", type=float, default=0.1)
     ap.add_argument("--warmup", type=int, default=10)
+    ap.add_argument("--batch", type=int, default=8,
+                    help="also run ours on one thread with the reads made B at a time (read_many); 0 or 1: not")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     args = ap.parse_args()
 
     py = ensure_venv(Path(args.venv), quiet=True)
     bench = find_sdm_bench(args.sdm_bench, build=not args.no_build)
-    threads = [1, 2] if (os.cpu_count() or 1) >= 2 else [1]
+    # (key, threads, reads per call): each read on its own on one and two threads, and the
+    # reads B at a time on one thread.
+    configs = [("1", 1, 1)]
+    if args.batch > 1:
+        configs.append((f"1x{args.batch}", 1, args.batch))
+    if (os.cpu_count() or 1) >= 2:
+        configs.append(("2", 2, 1))
     with tempfile.TemporaryDirectory(prefix="sdm-peer-") as tmp:
         workload = Path(tmp) / "workload.json"
         ours = {}
-        for t in threads:
-            ours[t] = run_json([
+        for key, t, b in configs:
+            ours[key] = run_json([
                 str(bench), "kanerva", "--json", "--workload-out", str(workload),
                 "--seed", str(args.seed), "--locations", str(args.locations), "--bits", str(args.bits),
                 "--radius", str(args.radius), "--writes", str(args.writes), "--reads", str(args.reads),
                 "--noise", str(args.noise), "--warmup", str(args.warmup), "--threads", str(t),
+                "--batch", str(b),
             ])
         peer = run_json([str(py), str(HERE / "peer_kanervasdm.py"), str(workload)])
 
@@ -135,6 +144,7 @@ def main():
         return {
             "read_speed_ratio_mean": ratio(peer["read_mean_us"], o["read_mean_us"]),
             "read_speed_ratio_p50": ratio(peer["read_p50_us"], o["read_p50_us"]),
+            "read_speed_ratio_cpu_p50": ratio(peer["read_cpu_p50_us"], o["read_cpu_p50_us"]),
             "write_speed_ratio_mean": ratio(peer["write_mean_us"], o["write_mean_us"]),
             "write_speed_ratio_p50": ratio(peer["write_p50_us"], o["write_p50_us"]),
             "bit_accuracy_difference": o["bit_accuracy"] - peer["bit_accuracy"],
@@ -142,20 +152,28 @@ def main():
 
     summary = {
         "peer": peer,
-        "ours": {str(t): dict(ours[t], **ratios(ours[t])) for t in threads},
+        "ours": {key: dict(ours[key], **ratios(ours[key])) for key, _, _ in configs},
         "target_read_ratio": TARGET_RATIO,
     }
-    best = max(threads, key=lambda t: summary["ours"][str(t)]["read_speed_ratio_p50"])
-    summary["target_met_single_thread"] = summary["ours"]["1"]["read_speed_ratio_p50"] >= TARGET_RATIO
-    summary["target_met"] = summary["ours"][str(best)]["read_speed_ratio_p50"] >= TARGET_RATIO
+    one_thread = [key for key, t, _ in configs if t == 1]
+    best = max(summary["ours"], key=lambda k: summary["ours"][k]["read_speed_ratio_p50"])
+    summary["target_met_single_read_single_thread"] = summary["ours"]["1"]["read_speed_ratio_p50"] >= TARGET_RATIO
+    summary["target_met_single_thread"] = any(
+        summary["ours"][k]["read_speed_ratio_p50"] >= TARGET_RATIO for k in one_thread)
+    summary["target_met"] = summary["ours"][best]["read_speed_ratio_p50"] >= TARGET_RATIO
     if args.json:
         print(json.dumps(summary))
         return
 
-    head = [""] + [f"sdm, {t} thread{'s' if t > 1 else ''}" for t in threads] + [peer["implementation"]] + [f"ratio {t}t" for t in threads]
-    def row(label, key, fmt="{:.1f}", ratio_key=None):
-        cells = [label] + [fmt.format(ours[t][key]) for t in threads] + [fmt.format(peer[key])]
-        cells += [f"{summary['ours'][str(t)][ratio_key]:.0f}x" if ratio_key else "" for t in threads]
+    def label(key, t, b):
+        name = f"sdm, {t} thread{'s' if t > 1 else ''}"
+        return name + (f", {b} reads/call" if b > 1 else "")
+
+    keys = [key for key, _, _ in configs]
+    head = [""] + [label(*c) for c in configs] + [peer["implementation"]] + [f"ratio {k}" for k in keys]
+    def row(name, key, fmt="{:.1f}", ratio_key=None):
+        cells = [name] + [fmt.format(ours[k][key]) for k in keys] + [fmt.format(peer[key])]
+        cells += [f"{summary['ours'][k][ratio_key]:.0f}x" if ratio_key else "" for k in keys]
         return cells
     rows = [
         head,
@@ -164,25 +182,30 @@ def main():
         row("read µs, mean", "read_mean_us", ratio_key="read_speed_ratio_mean"),
         row("read µs, median", "read_p50_us", ratio_key="read_speed_ratio_p50"),
         row("read µs, p99", "read_p99_us"),
+        row("read CPU µs, median", "read_cpu_p50_us", ratio_key="read_speed_ratio_cpu_p50"),
         row("bit accuracy", "bit_accuracy", fmt="{:.4f}"),
-        ["perfect recalls"] + [f"{ours[t]['perfect_recalls']}/{ours[t]['reads']}" for t in threads]
-        + [f"{peer['perfect_recalls']}/{peer['reads']}"] + ["" for _ in threads],
+        ["perfect recalls"] + [f"{ours[k]['perfect_recalls']}/{ours[k]['reads']}" for k in keys]
+        + [f"{peer['perfect_recalls']}/{peer['reads']}"] + ["" for _ in keys],
     ]
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     for r in rows:
         print("  ".join([r[0].ljust(widths[0])] + [c.rjust(widths[i + 1]) for i, c in enumerate(r[1:])]).rstrip())
-    o = ours[1]
+    o = ours["1"]
     print(
         f"\nN = {o['locations']}, n = {o['bits']} bits, r = {o['radius']}, "
         f"{o['writes']} auto-associative writes, {o['reads']} reads with "
         f"{o['noise_bits']} bits flipped (cue accuracy {o['cue_accuracy']:.3f}); "
         f"seed {o['seed']}; same patterns and cues on both sides, each library's own hard locations. "
-        f"kanervasdm runs on one thread; 'sdm, 2 threads' splits each scan between two cores."
+        f"kanervasdm runs on one thread; 'sdm, 2 threads' splits each scan between two cores; "
+        f"'B reads/call' makes the reads B at a time (read_many: one pass over the addresses per "
+        f"four cues), each read counted at its call's time / B."
     )
-    for t in threads:
-        r = summary["ours"][str(t)]["read_speed_ratio_p50"]
+    for key, t, b in configs:
+        r = summary["ours"][key]["read_speed_ratio_p50"]
+        rc = summary["ours"][key]["read_speed_ratio_cpu_p50"]
         verdict = "met" if r >= TARGET_RATIO else "NOT met"
-        print(f"read speed ratio (median), {t} thread(s): {r:.0f}x — the >= {TARGET_RATIO:.0f}x target is {verdict}.")
+        print(f"read speed ratio (median), {label(key, t, b)}: {r:.0f}x wall clock, {rc:.0f}x CPU time "
+              f"— the >= {TARGET_RATIO:.0f}x target (wall clock) is {verdict}.")
 
 
 if __name__ == "__main__":

@@ -100,6 +100,13 @@ pub struct KanervaRow {
     pub read_p50_us: f64,
     /// 99th percentile per read, µs.
     pub read_p99_us: f64,
+    /// Median CPU time of this thread per read, µs: the time a read takes when it is not
+    /// waiting for a core (on a loaded machine the wall-clock figures also hold the waits
+    /// of reads that were descheduled; the peer's reads, 100× longer, are hit far more often).
+    /// Includes reading the thread clock itself, a system call (under a microsecond).
+    pub read_cpu_p50_us: f64,
+    /// Mean CPU time per read, µs.
+    pub read_cpu_mean_us: f64,
     /// Mean fraction of correct bits over the reads.
     pub bit_accuracy: f64,
     /// The cues' own accuracy (1 − noise): what a memory must beat to clean a cue up.
@@ -188,6 +195,19 @@ pub fn bit_string(v: &[u64], bits: u32) -> String {
         .collect()
 }
 
+/// The CPU time this thread has used (`CLOCK_THREAD_CPUTIME_ID`), if the clock can be read.
+fn thread_cpu() -> Option<std::time::Duration> {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; clock_gettime only writes to it.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    let secs = u64::try_from(ts.tv_sec).ok()?;
+    let nanos = u32::try_from(ts.tv_nsec).ok()?;
+    (rc == 0).then(|| std::time::Duration::new(secs, nanos))
+}
+
 fn matching_bits(a: &[u64], b: &[u64]) -> u32 {
     // Counts the padding bits of the last word too (they are zero in both).
     a.iter().zip(b).map(|(x, y)| (x ^ y).count_zeros()).sum()
@@ -236,6 +256,7 @@ pub fn measure(args: &KanervaArgs) -> anyhow::Result<(KanervaRow, Workload)> {
         black_box(memory.read(cue)?);
     }
     let mut read = Latency::new();
+    let mut read_cpu = Latency::new();
     let mut activated_r = 0u64;
     let mut correct = 0u64;
     let mut perfect = 0usize;
@@ -249,9 +270,13 @@ pub fn measure(args: &KanervaArgs) -> anyhow::Result<(KanervaRow, Workload)> {
     };
     if args.batch == 1 {
         for (p, cue) in &cues {
+            let c = thread_cpu();
             let t = Instant::now();
             let r = memory.read(cue)?;
             read.record(t.elapsed());
+            if let (Some(c0), Some(c1)) = (c, thread_cpu()) {
+                read_cpu.record(c1.saturating_sub(c0));
+            }
             score(&r.data, r.activated, *p);
             black_box(r);
         }
@@ -266,11 +291,18 @@ pub fn measure(args: &KanervaArgs) -> anyhow::Result<(KanervaRow, Workload)> {
             .collect();
         let mut out = KanervaReads::new();
         for (flat, ps) in &batches {
+            let c = thread_cpu();
             let t = Instant::now();
             memory.read_many(flat, &mut out)?;
             let per_read = t.elapsed() / ps.len() as u32;
+            let cpu = c
+                .zip(thread_cpu())
+                .map(|(c0, c1)| c1.saturating_sub(c0) / ps.len() as u32);
             for ((data, activated), &p) in out.iter().zip(ps) {
                 read.record(per_read);
+                if let Some(cpu) = cpu {
+                    read_cpu.record(cpu);
+                }
                 score(data, activated, p);
             }
             black_box(&out);
@@ -297,6 +329,8 @@ pub fn measure(args: &KanervaArgs) -> anyhow::Result<(KanervaRow, Workload)> {
         read_mean_us: r.mean_us,
         read_p50_us: r.p50_us,
         read_p99_us: r.p99_us,
+        read_cpu_p50_us: read_cpu.percentile_us(50.0),
+        read_cpu_mean_us: read_cpu.mean_us(),
         bit_accuracy: correct as f64 / (reads * f64::from(args.bits)),
         cue_accuracy: round3(1.0 - noise_bits as f64 / f64::from(args.bits)),
         perfect_recalls: perfect,
@@ -363,6 +397,10 @@ pub fn run(args: &KanervaArgs) -> anyhow::Result<()> {
                 us(row.read_p50_us),
                 us(row.read_p99_us)
             ),
+        ]);
+        t.push([
+            "read CPU µs (mean, p50)".to_owned(),
+            format!("{}, {}", us(row.read_cpu_mean_us), us(row.read_cpu_p50_us)),
         ]);
         t.push([
             "bit accuracy".to_owned(),
@@ -452,5 +490,6 @@ mod tests {
         assert_eq!(batched.perfect_recalls, single.perfect_recalls);
         assert_eq!(batched.mean_activated_read, single.mean_activated_read);
         assert_eq!((batched.batch, batched.reads), (5, 23));
+        assert!(single.read_cpu_p50_us > 0.0 && batched.read_cpu_p50_us > 0.0);
     }
 }
