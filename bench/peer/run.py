@@ -113,30 +113,24 @@ def main():
     ap.add_argument("--reads", type=int, default=200)
     ap.add_argument("--noise", type=float, default=0.1)
     ap.add_argument("--warmup", type=int, default=10)
-    ap.add_argument("--batch", type=int, default=8,
-                    help="also run ours on one thread with the reads made B at a time (read_many); 0 or 1: not")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     args = ap.parse_args()
 
     py = ensure_venv(Path(args.venv), quiet=True)
     bench = find_sdm_bench(args.sdm_bench, build=not args.no_build)
-    # (key, threads, reads per call): each read on its own on one and two threads, and the
-    # reads B at a time on one thread.
-    configs = [("1", 1, 1)]
-    if args.batch > 1:
-        configs.append((f"1x{args.batch}", 1, args.batch))
+    # (key, threads): each read on its own, its scan on one thread and on two.
+    configs = [("1", 1)]
     if (os.cpu_count() or 1) >= 2:
-        configs.append(("2", 2, 1))
+        configs.append(("2", 2))
     with tempfile.TemporaryDirectory(prefix="sdm-peer-") as tmp:
         workload = Path(tmp) / "workload.json"
         ours = {}
-        for key, t, b in configs:
+        for key, t in configs:
             ours[key] = run_json([
                 str(bench), "kanerva", "--json", "--workload-out", str(workload),
                 "--seed", str(args.seed), "--locations", str(args.locations), "--bits", str(args.bits),
                 "--radius", str(args.radius), "--writes", str(args.writes), "--reads", str(args.reads),
                 "--noise", str(args.noise), "--warmup", str(args.warmup), "--threads", str(t),
-                "--batch", str(b),
             ])
         peer = run_json([str(py), str(HERE / "peer_kanervasdm.py"), str(workload)])
 
@@ -152,24 +146,20 @@ def main():
 
     summary = {
         "peer": peer,
-        "ours": {key: dict(ours[key], **ratios(ours[key])) for key, _, _ in configs},
+        "ours": {key: dict(ours[key], **ratios(ours[key])) for key, _ in configs},
         "target_read_ratio": TARGET_RATIO,
     }
-    one_thread = [key for key, t, _ in configs if t == 1]
     best = max(summary["ours"], key=lambda k: summary["ours"][k]["read_speed_ratio_p50"])
-    summary["target_met_single_read_single_thread"] = summary["ours"]["1"]["read_speed_ratio_p50"] >= TARGET_RATIO
-    summary["target_met_single_thread"] = any(
-        summary["ours"][k]["read_speed_ratio_p50"] >= TARGET_RATIO for k in one_thread)
+    summary["target_met_single_thread"] = summary["ours"]["1"]["read_speed_ratio_p50"] >= TARGET_RATIO
     summary["target_met"] = summary["ours"][best]["read_speed_ratio_p50"] >= TARGET_RATIO
     if args.json:
         print(json.dumps(summary))
         return
 
-    def label(key, t, b):
-        name = f"sdm, {t} thread{'s' if t > 1 else ''}"
-        return name + (f", {b} reads/call" if b > 1 else "")
+    def label(key, t):
+        return f"sdm, {t} thread{'s' if t > 1 else ''}"
 
-    keys = [key for key, _, _ in configs]
+    keys = [key for key, _ in configs]
     head = [""] + [label(*c) for c in configs] + [peer["implementation"]] + [f"ratio {k}" for k in keys]
     def row(name, key, fmt="{:.1f}", ratio_key=None):
         cells = [name] + [fmt.format(ours[k][key]) for k in keys] + [fmt.format(peer[key])]
@@ -196,15 +186,14 @@ def main():
         f"{o['writes']} auto-associative writes, {o['reads']} reads with "
         f"{o['noise_bits']} bits flipped (cue accuracy {o['cue_accuracy']:.3f}); "
         f"seed {o['seed']}; same patterns and cues on both sides, each library's own hard locations. "
-        f"kanervasdm runs on one thread; 'sdm, 2 threads' splits each scan between two cores; "
-        f"'B reads/call' makes the reads B at a time (read_many: one pass over the addresses per "
-        f"four cues), each read counted at its call's time / B."
+        f"kanervasdm runs on one thread; 'sdm, 2 threads' splits each scan between two cores. "
+        f"CPU time: of the reading thread only, without the waits of a descheduled read."
     )
-    for key, t, b in configs:
+    for key, t in configs:
         r = summary["ours"][key]["read_speed_ratio_p50"]
         rc = summary["ours"][key]["read_speed_ratio_cpu_p50"]
         verdict = "met" if r >= TARGET_RATIO else "NOT met"
-        print(f"read speed ratio (median), {label(key, t, b)}: {r:.0f}x wall clock, {rc:.0f}x CPU time "
+        print(f"read speed ratio (median), {label(key, t)}: {r:.0f}x wall clock, {rc:.0f}x CPU time "
               f"— the >= {TARGET_RATIO:.0f}x target (wall clock) is {verdict}.")
 
 

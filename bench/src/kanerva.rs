@@ -19,7 +19,7 @@ use std::time::Instant;
 use anyhow::Context as _;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sdm_service::engine::{KanervaConfig, KanervaMemory, KanervaReads, theory};
+use sdm_service::engine::{KanervaConfig, KanervaMemory, theory};
 use serde::Serialize;
 
 use crate::report::{Table, us};
@@ -62,11 +62,6 @@ pub struct KanervaArgs {
     /// Threads per scan (1 or 2; see `KanervaMemory::set_scan_threads`).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
-    /// Reads per call: 1 times each `KanervaMemory::read` on its own; B > 1 makes the reads
-    /// in consecutive groups of B through `KanervaMemory::read_many` and counts each group's
-    /// time divided by B as the time of each of its reads.
-    #[arg(long, default_value_t = 1)]
-    pub batch: usize,
 }
 
 /// The result `sdm-bench kanerva --json` prints (one object on one line).
@@ -123,8 +118,6 @@ pub struct KanervaRow {
     pub read_rule: &'static str,
     /// Threads per scan.
     pub threads: usize,
-    /// Reads per call (1: `read`, more: `read_many`, each read counted at its call's time / B).
-    pub batch: usize,
 }
 
 /// The patterns and cues of one run, as `--workload-out` writes them. A bit vector is a
@@ -216,7 +209,6 @@ fn matching_bits(a: &[u64], b: &[u64]) -> u32 {
 /// Runs the workload; returns the result and the workload.
 pub fn measure(args: &KanervaArgs) -> anyhow::Result<(KanervaRow, Workload)> {
     anyhow::ensure!(args.writes > 0, "--writes must be at least 1");
-    anyhow::ensure!(args.batch > 0, "--batch must be at least 1");
     anyhow::ensure!(
         (0.0..=1.0).contains(&args.noise),
         "--noise must lie in [0, 1]"
@@ -262,51 +254,19 @@ pub fn measure(args: &KanervaArgs) -> anyhow::Result<(KanervaRow, Workload)> {
     let mut perfect = 0usize;
     // The tail word's padding bits always match; count only the n real bits.
     let padding = u64::from(args.bits.div_ceil(64) * 64 - args.bits);
-    let mut score = |data: &[u64], activated: u32, p: usize| {
-        activated_r += u64::from(activated);
-        let ok = u64::from(matching_bits(data, &patterns[p])) - padding;
+    for (p, cue) in &cues {
+        let c = thread_cpu();
+        let t = Instant::now();
+        let r = memory.read(cue)?;
+        read.record(t.elapsed());
+        if let (Some(c0), Some(c1)) = (c, thread_cpu()) {
+            read_cpu.record(c1.saturating_sub(c0));
+        }
+        activated_r += u64::from(r.activated);
+        let ok = u64::from(matching_bits(&r.data, &patterns[*p])) - padding;
         correct += ok;
         perfect += usize::from(ok == u64::from(args.bits));
-    };
-    if args.batch == 1 {
-        for (p, cue) in &cues {
-            let c = thread_cpu();
-            let t = Instant::now();
-            let r = memory.read(cue)?;
-            read.record(t.elapsed());
-            if let (Some(c0), Some(c1)) = (c, thread_cpu()) {
-                read_cpu.record(c1.saturating_sub(c0));
-            }
-            score(&r.data, r.activated, *p);
-            black_box(r);
-        }
-    } else {
-        // The batches' addresses are laid out before the clock starts, as the cues are.
-        let batches: Vec<(Vec<u64>, Vec<usize>)> = cues
-            .chunks(args.batch)
-            .map(|group| {
-                let flat = group.iter().flat_map(|(_, c)| c.iter().copied()).collect();
-                (flat, group.iter().map(|(p, _)| *p).collect())
-            })
-            .collect();
-        let mut out = KanervaReads::new();
-        for (flat, ps) in &batches {
-            let c = thread_cpu();
-            let t = Instant::now();
-            memory.read_many(flat, &mut out)?;
-            let per_read = t.elapsed() / ps.len() as u32;
-            let cpu = c
-                .zip(thread_cpu())
-                .map(|(c0, c1)| c1.saturating_sub(c0) / ps.len() as u32);
-            for ((data, activated), &p) in out.iter().zip(ps) {
-                read.record(per_read);
-                if let Some(cpu) = cpu {
-                    read_cpu.record(cpu);
-                }
-                score(data, activated, p);
-            }
-            black_box(&out);
-        }
+        black_box(r);
     }
     let w = write.summary();
     let r = read.summary();
@@ -314,7 +274,6 @@ pub fn measure(args: &KanervaArgs) -> anyhow::Result<(KanervaRow, Workload)> {
     let p_act = theory::activation_probability(args.bits, args.radius);
     let row = KanervaRow {
         threads: args.threads,
-        batch: args.batch,
         implementation: "sdm-engine KanervaMemory",
         locations: args.locations,
         bits: args.bits,
@@ -377,10 +336,7 @@ pub fn run(args: &KanervaArgs) -> anyhow::Result<()> {
             "writes, reads".to_owned(),
             format!("{}, {}", row.writes, row.reads),
         ]);
-        t.push([
-            "threads, reads per call".to_owned(),
-            format!("{}, {}", row.threads, row.batch),
-        ]);
+        t.push(["threads".to_owned(), row.threads.to_string()]);
         t.push([
             "bits flipped per cue".to_owned(),
             row.noise_bits.to_string(),
@@ -453,43 +409,13 @@ mod tests {
             workload_out: None,
             json: true,
             threads: 1,
-            batch: 1,
         };
         let (row, workload) = measure(&args).unwrap();
         assert!(row.mean_activated_write > 0.0, "{row:?}");
         assert_eq!(row.perfect_recalls, 3, "{row:?}");
         assert!((row.bit_accuracy - 1.0).abs() < 1e-12);
         assert_eq!(workload.reads.len(), 3);
+        assert!(row.read_cpu_p50_us > 0.0, "{row:?}");
         assert_eq!(workload.reads[0].cue, workload.patterns[0]);
-    }
-
-    #[test]
-    fn batched_reads_score_exactly_as_single_reads() {
-        let args = KanervaArgs {
-            locations: 3000,
-            bits: 300,
-            radius: 130,
-            writes: 20,
-            reads: 23,
-            warmup: 0,
-            noise: 0.1,
-            seed: 5,
-            workload_out: None,
-            json: true,
-            threads: 1,
-            batch: 1,
-        };
-        let (single, _) = measure(&args).unwrap();
-        let (batched, _) = measure(&KanervaArgs {
-            batch: 5,
-            ..args.clone()
-        })
-        .unwrap();
-        assert!(single.perfect_recalls < single.reads, "{single:?}");
-        assert_eq!(batched.bit_accuracy, single.bit_accuracy);
-        assert_eq!(batched.perfect_recalls, single.perfect_recalls);
-        assert_eq!(batched.mean_activated_read, single.mean_activated_read);
-        assert_eq!((batched.batch, batched.reads), (5, 23));
-        assert!(single.read_cpu_p50_us > 0.0 && batched.read_cpu_p50_us > 0.0);
     }
 }

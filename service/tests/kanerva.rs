@@ -186,9 +186,21 @@ fn a_stored_classical_memory_round_trips_and_a_damaged_one_is_refused() {
     let mut m = KanervaMemory::new(config).unwrap();
     m.write(&[5, 6], &[7, 8]).unwrap();
     let bytes = bincode::serde::encode_to_vec(&m, bincode::config::standard()).unwrap();
-    let (back, _): (KanervaMemory, usize) =
+    let (mut back, _): (KanervaMemory, usize) =
         bincode::serde::decode_from_slice(&bytes, bincode::config::standard()).unwrap();
     assert_eq!(back, m);
+    // The scan's derived layout is rebuilt on loading: reads agree, and find locations.
+    let mut found = 0;
+    for l in 0..300 {
+        let a = m.address(l).unwrap();
+        let read = m.read(&a).unwrap();
+        assert_eq!(back.read(&a).unwrap(), read, "location {l}");
+        found += read.activated;
+    }
+    assert!(
+        found >= 300,
+        "each address activates at least its own location"
+    );
     // The same bytes with a shorter counter array: refused, not a memory that panics later.
     let other = KanervaConfig {
         locations: 299,

@@ -2,13 +2,14 @@
 //! hard location the Hamming distance is counted bit by bit, a location within the radius is
 //! active, a write adds ±1 to each counter of every active location (saturating at the `i8`
 //! bounds, as documented), and a read sets a bit where the active counters sum to more than
-//! zero. Every read path — `read`, `read_into`, `read_many` in batches of any size, and a
-//! two-thread scan — must give exactly the reference's bits and activation counts.
+//! zero. Every read path — `read`, `read_into`, one or two scan threads, whichever scan this
+//! CPU runs (bit-sliced with AVX-512, word by word otherwise) — must give exactly the
+//! reference's bits and activation counts.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use proptest::prelude::*;
-use sdm_service::engine::{KanervaConfig, KanervaMemory, KanervaReads};
+use sdm_service::engine::{BitsError, KanervaConfig, KanervaMemory};
 
 /// The textbook memory, as slow and plain as it can be written.
 struct Reference {
@@ -118,7 +119,6 @@ proptest! {
         radius_frac in 0.0f64..0.6,
         seed in any::<u64>(),
         ops in proptest::collection::vec((any::<bool>(), any::<u32>(), proptest::collection::vec(any::<u64>(), 1..4), any::<u64>()), 1..40),
-        batch in 1usize..11,
         two_threads in any::<bool>(),
     ) {
         let radius = (f64::from(address_bits) * radius_frac) as u32;
@@ -128,8 +128,6 @@ proptest! {
             memory.set_scan_threads(2).unwrap();
         }
         let mut reference = Reference::of(&memory);
-        let mut cues = Vec::new();
-        let mut wants = Vec::new();
         for (k, (is_write, at, flips, d)) in ops.iter().enumerate() {
             // Sparse flips (three draws ANDed) keep the address near the location.
             let sparse: Vec<u64> = flips.iter().map(|f| f & f.rotate_left(17) & f.rotate_left(41)).collect();
@@ -145,29 +143,12 @@ proptest! {
             let mut into = vec![u64::MAX; want.0.len()];
             prop_assert_eq!(memory.read_into(&address, &mut into).unwrap(), want.1);
             prop_assert_eq!(&into, &want.0);
-            cues.push(address);
-            wants.push(want);
-        }
-        // All reads again, in batches (the memory has not changed since the last write only
-        // for the reads after it: so compare against a fresh reference read of each).
-        let wants: Vec<(Vec<u64>, u32)> = cues.iter().map(|c| reference.read(c, data_bits_n as usize)).collect();
-        let mut out = KanervaReads::new();
-        for (group, want) in cues.chunks(batch).zip(wants.chunks(batch)) {
-            let flat: Vec<u64> = group.concat();
-            memory.read_many(&flat, &mut out).unwrap();
-            prop_assert_eq!(out.len(), group.len());
-            for (i, (data, activated)) in out.iter().enumerate() {
-                prop_assert_eq!((data, activated), (&want[i].0[..], want[i].1), "batched read {}", i);
-                prop_assert_eq!(out.data(i), Some(data));
-                prop_assert_eq!(out.activated(i), Some(activated));
-            }
-            prop_assert_eq!(out.data(group.len()), None);
         }
     }
 }
 
 #[test]
-fn a_bad_batch_is_refused_and_reads_nothing() {
+fn bad_read_buffers_and_locations_are_refused() {
     let config = KanervaConfig {
         locations: 100,
         address_bits: 100,
@@ -176,24 +157,9 @@ fn a_bad_batch_is_refused_and_reads_nothing() {
         seed: 1,
     };
     let mut memory = KanervaMemory::new(config).unwrap();
-    let mut out = KanervaReads::new();
-    memory.read_many(&[1, 2, 3, 4], &mut out).unwrap();
-    assert_eq!(out.len(), 2);
-    assert_eq!(
-        memory.read_many(&[1, 2, 3], &mut out),
-        Err(sdm_service::engine::BitsError::Batch { words: 2, got: 3 })
-    );
-    assert_eq!(
-        memory.read_many(&[1, 2, 3, 1 << 40], &mut out),
-        Err(sdm_service::engine::BitsError::StrayBits { bits: 100 })
-    );
-    // A failed batch leaves the previous results alone.
-    assert_eq!(out.len(), 2);
-    memory.read_many(&[], &mut out).unwrap();
-    assert!(out.is_empty());
     assert_eq!(
         memory.read_into(&[1, 2], &mut [0u64; 3]),
-        Err(sdm_service::engine::BitsError::WrongLength {
+        Err(BitsError::WrongLength {
             expected: 2,
             got: 3
         })

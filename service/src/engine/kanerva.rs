@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use super::popcount;
 
+mod sliced;
+
 /// Size and radius of a classical memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -65,14 +67,6 @@ pub enum BitsError {
         /// The vector's width.
         bits: u32,
     },
-    /// A batch of addresses is not a whole number of `words`-word addresses.
-    #[error("a batch of {words}-word addresses cannot have {got} words")]
-    Batch {
-        /// Words per address.
-        words: usize,
-        /// Words given.
-        got: usize,
-    },
 }
 
 /// Kanerva's memory: N random n-bit hard locations, `i8` saturating counters per data bit.
@@ -109,9 +103,12 @@ pub struct KanervaMemory {
     helper: Option<Arc<parallel::Helper>>,
     active: Vec<u32>,
     sums: Vec<i32>,
-    /// The activations of a [`KanervaMemory::read_many`] batch, one list per cue (kept to
-    /// reuse their allocations).
-    batch: Vec<Vec<u32>>,
+    /// The addresses again, bit-sliced, for the one-thread scans of a CPU with AVX-512
+    /// (see `sliced`: they load at most half of the addresses' bytes per scan). Derived
+    /// from `addresses`, never stored.
+    sliced: Option<Arc<sliced::Sliced>>,
+    /// Scratch of the bit-sliced scan: the cue positions it counts.
+    positions: Vec<u32>,
 }
 
 impl Clone for KanervaMemory {
@@ -128,7 +125,8 @@ impl Clone for KanervaMemory {
             helper: None,
             active: Vec::new(),
             sums: Vec::new(),
-            batch: Vec::new(),
+            sliced: self.sliced.clone(),
+            positions: Vec::new(),
         }
     }
 }
@@ -181,6 +179,7 @@ impl TryFrom<Stored> for KanervaMemory {
         }
         m.addresses = s.addresses.into();
         m.counters = s.counters;
+        m.slice();
         Ok(m)
     }
 }
@@ -193,50 +192,6 @@ pub struct KanervaRead {
     pub data: Vec<u64>,
     /// Number of activated locations.
     pub activated: u32,
-}
-
-/// The results of [`KanervaMemory::read_many`], in the order of its addresses: kept by the
-/// caller and passed again, so that a stream of batches allocates nothing after the first.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct KanervaReads {
-    data_words: usize,
-    data: Vec<u64>,
-    activated: Vec<u32>,
-}
-
-impl KanervaReads {
-    /// No reads yet.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Reads held.
-    pub fn len(&self) -> usize {
-        self.activated.len()
-    }
-
-    /// Whether no read is held.
-    pub fn is_empty(&self) -> bool {
-        self.activated.is_empty()
-    }
-
-    /// The data of read `i` (as [`KanervaRead::data`]).
-    pub fn data(&self, i: usize) -> Option<&[u64]> {
-        let w = self.data_words;
-        self.data.get(i * w..(i + 1) * w).filter(|_| i < self.len())
-    }
-
-    /// The number of locations read `i` activated.
-    pub fn activated(&self, i: usize) -> Option<u32> {
-        self.activated.get(i).copied()
-    }
-
-    /// Every read as (data, activated locations).
-    pub fn iter(&self) -> impl Iterator<Item = (&[u64], u32)> {
-        self.data
-            .chunks_exact(self.data_words.max(1))
-            .zip(self.activated.iter().copied())
-    }
 }
 
 fn words(bits: u32) -> usize {
@@ -261,7 +216,21 @@ impl KanervaMemory {
             }
         }
         m.addresses = addresses.into();
+        m.slice();
         Ok(m)
+    }
+
+    /// Builds the bit-sliced copy of the addresses where the CPU can scan it.
+    fn slice(&mut self) {
+        if !sliced::available() {
+            return;
+        }
+        let (addresses, words) = (&self.addresses, self.address_words);
+        self.sliced = Some(Arc::new(sliced::Sliced::new(
+            self.config.locations as usize,
+            self.config.address_bits as usize,
+            |l, w| addresses[popcount::block_index(l, w, words)],
+        )));
     }
 
     /// A memory of this shape with all-zero addresses and counters.
@@ -290,7 +259,8 @@ impl KanervaMemory {
             helper: None,
             active: Vec::new(),
             sums: Vec::new(),
-            batch: Vec::new(),
+            sliced: None,
+            positions: Vec::new(),
         })
     }
 
@@ -329,7 +299,7 @@ impl KanervaMemory {
     pub fn write(&mut self, address: &[u64], data: &[u64]) -> Result<u32, BitsError> {
         check(address, self.config.address_bits)?;
         check(data, self.config.data_bits)?;
-        self.activate(address);
+        self.activate(address, true);
         let m = self.config.data_bits as usize;
         for &loc in &self.active {
             let row = &mut self.counters[loc as usize * m..(loc as usize + 1) * m];
@@ -362,98 +332,22 @@ impl KanervaMemory {
             });
         }
         let m = self.config.data_bits as usize;
-        if self.scan_threads == 2 && self.config.locations >= 1024 {
-            self.activate(address);
-            popcount::prefetch_rows(&self.counters, m, &self.active);
-        } else {
-            self.active.clear();
-            popcount::blocks_within_many(
-                &self.addresses,
-                self.config.locations as usize,
-                self.address_words,
-                address,
-                self.config.radius,
-                std::slice::from_mut(&mut self.active),
-                (&self.counters, m),
-            );
-        }
+        // No prefetch here: measured slower for reads (their sums walk the rows side by
+        // side, which keeps the misses in flight anyway), faster for writes.
+        self.activate(address, false);
         popcount::read_counters(&self.counters, m, &self.active, &mut self.sums, data);
         Ok(self.active.len() as u32)
     }
 
-    /// Reads at each of `addresses` (one address after the other, `ceil(address_bits / 64)`
-    /// words each) into `out`, replacing what it held: read `i` of `out` is exactly what
-    /// [`KanervaMemory::read`] returns for address `i`. Faster per read than one call each on
-    /// one thread: the scan is bound by loading the hard-location addresses, and a batch loads
-    /// each block of them once for several cues. (With two scan threads the reads are made
-    /// one by one, each split between the threads.) Nothing is read when an address is bad.
-    pub fn read_many(
-        &mut self,
-        addresses: &[u64],
-        out: &mut KanervaReads,
-    ) -> Result<(), BitsError> {
-        let words = self.address_words;
-        if !addresses.len().is_multiple_of(words) {
-            return Err(BitsError::Batch {
-                words,
-                got: addresses.len(),
-            });
-        }
-        for address in addresses.chunks_exact(words) {
-            check(address, self.config.address_bits)?;
-        }
-        let k = addresses.len() / words;
-        out.data_words = self.data_words;
-        out.data.clear();
-        out.data.resize(k * self.data_words, 0);
-        out.activated.clear();
-        let m = self.config.data_bits as usize;
-        if self.scan_threads == 2 && self.config.locations >= 1024 {
-            for (address, data) in addresses
-                .chunks_exact(words)
-                .zip(out.data.chunks_exact_mut(self.data_words))
-            {
-                self.activate(address);
-                popcount::prefetch_rows(&self.counters, m, &self.active);
-                popcount::read_counters(&self.counters, m, &self.active, &mut self.sums, data);
-                out.activated.push(self.active.len() as u32);
-            }
-            return Ok(());
-        }
-        // One pass over the addresses per group of cues, then the sums (of rows prefetched
-        // while the scan went on).
-        let mut batch = std::mem::take(&mut self.batch);
-        let group = popcount::CUES_PER_PASS;
-        for (cues, data) in addresses
-            .chunks(group * words)
-            .zip(out.data.chunks_mut(group * self.data_words))
-        {
-            let c = cues.len() / words;
-            batch.resize_with(c.max(batch.len()), Vec::new);
-            let lists = &mut batch[..c];
-            for list in lists.iter_mut() {
-                list.clear();
-            }
-            popcount::blocks_within_many(
-                &self.addresses,
-                self.config.locations as usize,
-                words,
-                cues,
-                self.config.radius,
-                lists,
-                (&self.counters, m),
-            );
-            for (list, d) in lists.iter().zip(data.chunks_exact_mut(self.data_words)) {
-                popcount::read_counters(&self.counters, m, list, &mut self.sums, d);
-                out.activated.push(list.len() as u32);
-            }
-        }
-        self.batch = batch;
-        Ok(())
-    }
-
-    fn activate(&mut self, address: &[u64]) {
+    /// Finds the active locations of `address` into `self.active`, prefetching their counter
+    /// rows when `prefetch` is set.
+    fn activate(&mut self, address: &[u64], prefetch: bool) {
         self.active.clear();
+        let rows = if prefetch {
+            (&self.counters[..], self.config.data_bits as usize)
+        } else {
+            (&[][..], 0)
+        };
         let n = self.config.locations as usize;
         let (words, r) = (self.address_words, self.config.radius);
         if self.scan_threads == 2 && n >= 1024 {
@@ -470,10 +364,16 @@ impl KanervaMemory {
                 }
             };
             helper.scan(address, r, &mut self.active);
+            popcount::prefetch_rows(rows.0, rows.1, &self.active);
+            return;
+        }
+        if let Some(s) = &self.sliced {
+            s.within(address, r, &mut self.active, &mut self.positions, rows);
             return;
         }
         // One pass over the N × words addresses, with the CPU's popcount where it has one.
         popcount::blocks_within(&self.addresses, n, words, address, r, &mut self.active);
+        popcount::prefetch_rows(rows.0, rows.1, &self.active);
     }
 }
 

@@ -42,7 +42,7 @@ pub use config::{
     MemoryConfigBuilder, Mode, Read, Reallocation, Storage,
 };
 pub use kanerva::{
-    BitsError, KanervaConfig, KanervaConfigError, KanervaMemory, KanervaRead, KanervaReads, theory,
+    BitsError, KanervaConfig, KanervaConfigError, KanervaMemory, KanervaRead, theory,
 };
 pub use memory::{
     Diagnostics, History, Jump, Memory, Observed, PredictError, PredictOptions, Prediction,

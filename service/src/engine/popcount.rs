@@ -125,17 +125,7 @@ pub(crate) fn blocks_within(
     if has_avx512_popcnt() {
         // SAFETY: `blocks_within_avx512` requires avx512f and avx512vpopcntdq, which
         // `has_avx512_popcnt` has just confirmed; the lengths were checked above.
-        unsafe {
-            blocks_within_avx512::<1>(
-                blocks,
-                n,
-                words,
-                &q[..words],
-                r,
-                std::slice::from_mut(out),
-                (&[], 0),
-            );
-        }
+        unsafe { blocks_within_avx512(blocks, n, words, q, r, out) };
         return;
     }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
@@ -200,77 +190,24 @@ fn blocks_within_body(
     }
 }
 
-/// Kanerva's activation of several cues in one pass over the addresses: `cues` holds
-/// `outs.len()` queries of `words` words each, one after the other; `outs[c]` receives, in
-/// location order, every location `< n` within Hamming distance `r` of cue `c` (what
-/// [`blocks_within`] would push for it). A pass is bound by the cache's bandwidth for one cue
-/// (each address word is used once per load) and by the vector units for several: cues taken
-/// [`CUES_PER_PASS`] at a time load every address block once for all of them.
-///
-/// `rows` is the caller's counter array with its row length (or an empty one): the row of
-/// each location found is prefetched as soon as it is found (see [`prefetch_rows`]), so that
-/// its sum after the scan finds it in the cache.
-pub(crate) fn blocks_within_many(
-    blocks: &[u64],
-    n: usize,
-    words: usize,
-    cues: &[u64],
-    r: u32,
-    outs: &mut [Vec<u32>],
-    rows: (&[i8], usize),
-) {
-    if words == 0 || blocks.len() != n.div_ceil(8) * 8 * words || cues.len() != outs.len() * words {
-        return;
-    }
-    #[cfg(target_arch = "x86_64")]
-    if has_avx512_popcnt() {
-        for (group, out) in cues
-            .chunks(CUES_PER_PASS * words)
-            .zip(outs.chunks_mut(CUES_PER_PASS))
-        {
-            // SAFETY: the AVX-512 features were confirmed at run time; the lengths were
-            // checked above (each group holds `out.len()` whole cues).
-            unsafe {
-                match out.len() {
-                    4 => blocks_within_avx512::<4>(blocks, n, words, group, r, out, rows),
-                    3 => blocks_within_avx512::<3>(blocks, n, words, group, r, out, rows),
-                    2 => blocks_within_avx512::<2>(blocks, n, words, group, r, out, rows),
-                    _ => blocks_within_avx512::<1>(blocks, n, words, group, r, out, rows),
-                }
-            }
-        }
-        return;
-    }
-    for (q, out) in cues.chunks_exact(words).zip(outs.iter_mut()) {
-        blocks_within(blocks, n, words, q, r, out);
-        prefetch_rows(rows.0, rows.1, out);
-    }
-}
-
-/// Cues a pass of [`blocks_within_many`] takes at once: four per address load saturate the
-/// two 512-bit vector ports (measured: 2.7× the per-cue cost of one cue at a time on this
-/// Sapphire Rapids VM, against about 2.9× for six and worse for eight, which spill registers).
-pub(crate) const CUES_PER_PASS: usize = 4;
-
-/// [`blocks_within`] for `C` cues with AVX-512 VPOPCNTQ on 512-bit vectors: one load holds
-/// word `w` of the block's eight locations; for each cue XOR it with the broadcast cue word,
-/// count, add — no horizontal sums, one compare per cue and block. (The 256-bit version this
-/// replaces was bound by the one port that counts 256-bit vectors; 512-bit vectors count
-/// eight words per instruction and are bound by the L2 cache for one cue.)
+/// [`blocks_within`] with AVX-512 VPOPCNTQ on 512-bit vectors: one load holds word `w` of
+/// the block's eight locations; XOR it with the broadcast query word, count, add — no
+/// horizontal sums, one compare per block. (The 256-bit version this replaces was bound by
+/// the one port that counts 256-bit vectors; 512-bit vectors count eight words per
+/// instruction, and the scan is bound by the L2 cache's bandwidth.)
 ///
 /// # Safety
 /// The CPU must support avx512f, avx512vl and avx512vpopcntdq; `blocks.len()` is a multiple
-/// of `8 · words`, `cues.len() = C · words` and `outs.len() = C`.
+/// of `8 · words` and `q.len() ≥ words`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq,popcnt")]
-unsafe fn blocks_within_avx512<const C: usize>(
+unsafe fn blocks_within_avx512(
     blocks: &[u64],
     n: usize,
     words: usize,
-    cues: &[u64],
+    q: &[u64],
     r: u32,
-    outs: &mut [Vec<u32>],
-    rows: (&[i8], usize),
+    out: &mut Vec<u32>,
 ) {
     use std::arch::x86_64::{
         __m512i, _mm512_add_epi64, _mm512_cmple_epu64_mask, _mm512_loadu_si512,
@@ -278,25 +215,40 @@ unsafe fn blocks_within_avx512<const C: usize>(
     };
     let limit = _mm512_set1_epi64(i64::from(r));
     for (b, block) in blocks.chunks_exact(8 * words).enumerate() {
-        let mut acc = [_mm512_setzero_si512(); C];
-        for (w, lanes) in block.chunks_exact(8).enumerate() {
-            // SAFETY: `lanes` is a slice of exactly eight u64; unaligned loads are allowed.
-            let x = unsafe { _mm512_loadu_si512(lanes.as_ptr().cast::<__m512i>()) };
-            for (c, a) in acc.iter_mut().enumerate() {
-                let qq = _mm512_set1_epi64(cues[c * words + w] as i64);
-                *a = _mm512_add_epi64(*a, _mm512_popcnt_epi64(_mm512_xor_si512(x, qq)));
-            }
+        // Two sums, so that consecutive words do not wait on one another's add.
+        let (mut even, mut odd) = (_mm512_setzero_si512(), _mm512_setzero_si512());
+        let mut pairs = block.chunks_exact(16);
+        for (pair, qw) in pairs.by_ref().zip(q.chunks_exact(2)) {
+            // SAFETY: `pair` is a slice of exactly sixteen u64: the loads read its two
+            // halves; unaligned loads are allowed.
+            let (x, y) = unsafe {
+                (
+                    _mm512_loadu_si512(pair.as_ptr().cast::<__m512i>()),
+                    _mm512_loadu_si512(pair.as_ptr().add(8).cast::<__m512i>()),
+                )
+            };
+            let (qx, qy) = (
+                _mm512_set1_epi64(qw[0] as i64),
+                _mm512_set1_epi64(qw[1] as i64),
+            );
+            even = _mm512_add_epi64(even, _mm512_popcnt_epi64(_mm512_xor_si512(x, qx)));
+            odd = _mm512_add_epi64(odd, _mm512_popcnt_epi64(_mm512_xor_si512(y, qy)));
         }
-        for (a, out) in acc.iter().zip(outs.iter_mut()) {
-            let mut hits = _mm512_cmple_epu64_mask(*a, limit);
-            while hits != 0 {
-                let loc = b * 8 + hits.trailing_zeros() as usize;
-                if loc < n {
-                    out.push(loc as u32);
-                    prefetch_rows(rows.0, rows.1, &[loc as u32]);
-                }
-                hits &= hits - 1;
+        // An odd word count leaves the last word's eight lanes.
+        let rest = pairs.remainder();
+        if let (8, Some(&qw)) = (rest.len(), q.get(words - 1)) {
+            // SAFETY: `rest` holds exactly eight u64.
+            let x = unsafe { _mm512_loadu_si512(rest.as_ptr().cast::<__m512i>()) };
+            let qx = _mm512_set1_epi64(qw as i64);
+            even = _mm512_add_epi64(even, _mm512_popcnt_epi64(_mm512_xor_si512(x, qx)));
+        }
+        let mut hits = _mm512_cmple_epu64_mask(_mm512_add_epi64(even, odd), limit);
+        while hits != 0 {
+            let loc = b * 8 + hits.trailing_zeros() as usize;
+            if loc < n {
+                out.push(loc as u32);
             }
+            hits &= hits - 1;
         }
     }
 }
@@ -569,35 +521,6 @@ mod tests {
             prop_assert_eq!(&slow, &naive);
         }
 
-        /// Several cues in one pass (every group size up to and past `CUES_PER_PASS`, with
-        /// and without prefetched rows) find, cue by cue, what one scan per cue finds.
-        #[test]
-        fn a_pass_over_several_cues_finds_what_one_scan_per_cue_finds(
-            words in 1usize..20,
-            n in 1usize..60,
-            cues in 0usize..11,
-            seed in any::<u64>(),
-            r in 0u32..=1280,
-            prefetch in any::<bool>(),
-        ) {
-            let mut x = seed | 1;
-            let mut next = || { x ^= x << 13; x ^= x >> 7; x ^= x << 17; x };
-            let cols: Vec<u64> = (0..n.div_ceil(8) * 8 * words).map(|_| next()).collect();
-            // Cues near the first location, so that small radii find some locations too.
-            let first: Vec<u64> = (0..words).map(|w| cols[block_index(0, w, words)]).collect();
-            let flat: Vec<u64> = (0..cues * words)
-                .map(|i| first[i % words] ^ (next() & next() & next()))
-                .collect();
-            let counters = vec![1i8; if prefetch { n * 3 } else { 0 }];
-            let rows = (&counters[..], if prefetch { 3 } else { 0 });
-            let mut many = vec![Vec::new(); cues];
-            blocks_within_many(&cols, n, words, &flat, r, &mut many, rows);
-            for (c, found) in many.iter().enumerate() {
-                let mut one = Vec::new();
-                blocks_within_portable(&cols, n, words, &flat[c * words..(c + 1) * words], r, &mut one);
-                prop_assert_eq!(found, &one, "cue {}", c);
-            }
-        }
     }
 
     proptest! {
