@@ -354,16 +354,16 @@ impl KanervaMemory {
             let helper = match &self.helper {
                 Some(h) => Arc::clone(h),
                 None => {
-                    let h = Arc::new(parallel::Helper::start(
-                        Arc::clone(&self.addresses),
-                        n,
-                        words,
-                    ));
+                    let layout = match &self.sliced {
+                        Some(sl) => parallel::Layout::sliced(Arc::clone(sl)),
+                        None => parallel::Layout::blocked(Arc::clone(&self.addresses), n, words),
+                    };
+                    let h = Arc::new(parallel::Helper::start(layout));
                     self.helper = Some(Arc::clone(&h));
                     h
                 }
             };
-            helper.scan(address, r, &mut self.active);
+            helper.scan(address, r, &mut self.active, &mut self.positions);
             popcount::prefetch_rows(rows.0, rows.1, &self.active);
             return;
         }
@@ -460,188 +460,4 @@ pub mod theory {
 }
 
 /// The second thread of a two-thread scan.
-mod parallel {
-    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-    use std::sync::{Arc, Condvar, Mutex, PoisonError};
-    use std::thread::JoinHandle;
-    use std::time::{Duration, Instant};
-
-    use super::popcount;
-
-    /// How long the helper busy-waits for the next scan before it sleeps.
-    const SPIN: Duration = Duration::from_millis(1);
-
-    /// One scan's query, posted by the caller.
-    #[derive(Default)]
-    struct Query {
-        words: Vec<u64>,
-        radius: u32,
-    }
-
-    struct Shared {
-        addresses: Arc<[u64]>,
-        n: usize,
-        words: usize,
-        /// The helper scans the locations from here on (a multiple of 8).
-        split: usize,
-        query: Mutex<Query>,
-        hits: Mutex<Vec<u32>>,
-        posted: AtomicU64,
-        finished: AtomicU64,
-        asleep: Mutex<bool>,
-        wake: Condvar,
-        stop: AtomicBool,
-    }
-
-    /// A thread that scans the upper half of the addresses while the caller scans the lower.
-    pub(super) struct Helper {
-        shared: Arc<Shared>,
-        thread: Mutex<Option<JoinHandle<()>>>,
-    }
-
-    impl std::fmt::Debug for Helper {
-        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            f.debug_struct("Helper")
-                .field("split", &self.shared.split)
-                .finish_non_exhaustive()
-        }
-    }
-
-    impl Helper {
-        pub(super) fn start(addresses: Arc<[u64]>, n: usize, words: usize) -> Self {
-            let shared = Arc::new(Shared {
-                addresses,
-                n,
-                words,
-                split: (n / 16) * 8,
-                query: Mutex::new(Query::default()),
-                hits: Mutex::new(Vec::new()),
-                posted: AtomicU64::new(0),
-                finished: AtomicU64::new(0),
-                // Until the thread runs, scans do not wait for it.
-                asleep: Mutex::new(true),
-                wake: Condvar::new(),
-                stop: AtomicBool::new(false),
-            });
-            let worker = Arc::clone(&shared);
-            let thread = std::thread::Builder::new()
-                .name("sdm-kanerva-scan".into())
-                .spawn(move || run(&worker))
-                .ok();
-            Self {
-                shared,
-                thread: Mutex::new(thread),
-            }
-        }
-
-        /// Scans all locations: the lower part here, the upper part on the helper.
-        pub(super) fn scan(&self, q: &[u64], r: u32, out: &mut Vec<u32>) {
-            let s = &*self.shared;
-            let helper_alive = self
-                .thread
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .is_some();
-            if !helper_alive {
-                popcount::blocks_within(&s.addresses, s.n, s.words, q, r, out);
-                return;
-            }
-            {
-                let mut query = s.query.lock().unwrap_or_else(PoisonError::into_inner);
-                query.words.clear();
-                query.words.extend_from_slice(q);
-                query.radius = r;
-            }
-            {
-                // A sleeping helper takes longer to wake than the whole scan takes: scan
-                // alone this time and wake it for the scans that follow.
-                let asleep = s.asleep.lock().unwrap_or_else(PoisonError::into_inner);
-                if *asleep {
-                    s.wake.notify_one();
-                    drop(asleep);
-                    popcount::blocks_within(&s.addresses, s.n, s.words, q, r, out);
-                    return;
-                }
-            }
-            let job = s.posted.fetch_add(1, Ordering::AcqRel) + 1;
-            let lower = &s.addresses[..s.split * s.words];
-            popcount::blocks_within(lower, s.split, s.words, q, r, out);
-            while s.finished.load(Ordering::Acquire) < job {
-                std::hint::spin_loop();
-            }
-            let hits = s.hits.lock().unwrap_or_else(PoisonError::into_inner);
-            out.extend(hits.iter().map(|&h| h + s.split as u32));
-        }
-    }
-
-    impl Drop for Helper {
-        fn drop(&mut self) {
-            self.shared.stop.store(true, Ordering::Release);
-            {
-                let _asleep = self
-                    .shared
-                    .asleep
-                    .lock()
-                    .unwrap_or_else(PoisonError::into_inner);
-                self.shared.wake.notify_one();
-            }
-            if let Some(t) = self
-                .thread
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .take()
-            {
-                let _ = t.join();
-            }
-        }
-    }
-
-    fn run(s: &Shared) {
-        let upper = &s.addresses[s.split * s.words..];
-        let (mut seen, mut words, mut local) = (0u64, Vec::new(), Vec::new());
-        *s.asleep.lock().unwrap_or_else(PoisonError::into_inner) = false;
-        loop {
-            let mut idle = Instant::now();
-            let mut spins = 0u32;
-            loop {
-                if s.stop.load(Ordering::Acquire) {
-                    return;
-                }
-                if s.posted.load(Ordering::Acquire) > seen {
-                    break;
-                }
-                // Reading the clock costs more than a spin: look at it every 256 spins.
-                spins = spins.wrapping_add(1);
-                if !spins.is_multiple_of(256) || idle.elapsed() < SPIN {
-                    std::hint::spin_loop();
-                    continue;
-                }
-                // Sleep. A caller that finds `asleep` set scans alone and only wakes us; one
-                // that posted just before we took the lock is seen by the check below.
-                let mut asleep = s.asleep.lock().unwrap_or_else(PoisonError::into_inner);
-                if s.posted.load(Ordering::Acquire) > seen {
-                    break;
-                }
-                *asleep = true;
-                asleep = s.wake.wait(asleep).unwrap_or_else(PoisonError::into_inner);
-                *asleep = false;
-                drop(asleep);
-                idle = Instant::now();
-            }
-            seen = s.posted.load(Ordering::Acquire);
-            let radius = {
-                let q = s.query.lock().unwrap_or_else(PoisonError::into_inner);
-                words.clear();
-                words.extend_from_slice(&q.words);
-                q.radius
-            };
-            local.clear();
-            popcount::blocks_within(upper, s.n - s.split, s.words, &words, radius, &mut local);
-            std::mem::swap(
-                &mut *s.hits.lock().unwrap_or_else(PoisonError::into_inner),
-                &mut local,
-            );
-            s.finished.store(seen, Ordering::Release);
-        }
-    }
-}
+mod parallel;

@@ -38,6 +38,19 @@ pub(super) fn available() -> bool {
     })
 }
 
+/// A cue prepared for [`Sliced::within_avx512`].
+#[derive(Clone, Copy)]
+struct Cue<'a> {
+    /// The lanes to count, padded with the zero lane to whole rounds.
+    positions: &'a [u32],
+    /// Whether they are the cue's ones (else its zeros).
+    at_ones: bool,
+    /// Bits of the sum whose sign tests d ≤ r.
+    width: usize,
+    /// (|q| − r) mod 2^width.
+    c: u64,
+}
+
 /// Bits needed to write `x` in binary.
 fn bit_len(x: usize) -> usize {
     (usize::BITS - x.leading_zeros()) as usize
@@ -107,6 +120,25 @@ impl Sliced {
         positions: &mut Vec<u32>,
         rows: (&[i8], usize),
     ) {
+        self.within_groups(q, r, out, positions, rows, 0..self.groups);
+    }
+
+    /// Groups of 512 locations (the last one partly padding).
+    pub(super) fn groups(&self) -> usize {
+        self.groups
+    }
+
+    /// [`Sliced::within`] over the locations of `groups` only (ranges past the last group
+    /// are cut there).
+    pub(super) fn within_groups(
+        &self,
+        q: &[u64],
+        r: u32,
+        out: &mut Vec<u32>,
+        positions: &mut Vec<u32>,
+        rows: (&[i8], usize),
+        groups: std::ops::Range<usize>,
+    ) {
         let words = self.bits.div_ceil(64);
         if q.len() < words || !available() {
             return;
@@ -144,15 +176,22 @@ impl Sliced {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `available` confirmed avx512f; every position is < bits + 1 ≤ stride.
         unsafe {
-            self.within_avx512(positions, at_ones, width, c, out, rows);
+            let cue = Cue {
+                positions,
+                at_ones,
+                width,
+                c,
+            };
+            self.within_avx512(&cue, out, rows, groups);
         }
         #[cfg(not(target_arch = "x86_64"))]
-        let _ = (c, width, at_ones, out, rows);
+        let _ = (c, width, at_ones, out, rows, groups);
     }
 
-    /// The scan. Per group: P (or M) = the number of ones among the lanes at `positions`,
-    /// bit-sliced, by carry-save rounds of 16 lanes (ones, twos, fours, eights and a ripple
-    /// counter of sixteens); then, with A = |a| and `c` = (|q| − r) mod 2^width,
+    /// The scan. Per group: P (or M) = the number of ones among the lanes at the cue's
+    /// positions, bit-sliced, by carry-save rounds of 16 lanes (bits 0–3), rounds over 16
+    /// of their carries (bits 4–7) and a ripple counter above; then, with A = |a| and
+    /// `c` = (|q| − r) mod 2^width,
     /// Z = 2P + ¬A + c = d − r − 1 (counted at zeros) or Z = A + ¬(2M) + c = d − r − 1
     /// (at ones), whose sign bit marks the locations within the radius.
     ///
@@ -162,12 +201,10 @@ impl Sliced {
     #[target_feature(enable = "avx512f")]
     unsafe fn within_avx512(
         &self,
-        positions: &[u32],
-        at_ones: bool,
-        width: usize,
-        c: u64,
+        cue: &Cue<'_>,
         out: &mut Vec<u32>,
         rows: (&[i8], usize),
+        groups: std::ops::Range<usize>,
     ) {
         use std::arch::x86_64::{
             __m512i, _mm512_and_si512, _mm512_load_si512, _mm512_set1_epi64, _mm512_setzero_si512,
@@ -182,53 +219,79 @@ impl Sliced {
                 _mm512_ternarylogic_epi64::<0x96>(a, b, c),
             )
         }
+        /// One carry-save round: adds the 16 lanes `x` (weight 1) to the counter `c` (ones,
+        /// twos, fours, eights) and returns the lane of sixteens it carries out.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        fn round(c: &mut [__m512i; 4], x: [__m512i; ROUND]) -> __m512i {
+            let (twos_a, o) = csa(c[0], x[0], x[1]);
+            let (twos_b, o) = csa(o, x[2], x[3]);
+            let (fours_a, t) = csa(c[1], twos_a, twos_b);
+            let (twos_a, o) = csa(o, x[4], x[5]);
+            let (twos_b, o) = csa(o, x[6], x[7]);
+            let (fours_b, t) = csa(t, twos_a, twos_b);
+            let (eights_a, f) = csa(c[2], fours_a, fours_b);
+            let (twos_a, o) = csa(o, x[8], x[9]);
+            let (twos_b, o) = csa(o, x[10], x[11]);
+            let (fours_a, t) = csa(t, twos_a, twos_b);
+            let (twos_a, o) = csa(o, x[12], x[13]);
+            let (twos_b, o) = csa(o, x[14], x[15]);
+            let (fours_b, t) = csa(t, twos_a, twos_b);
+            let (eights_b, f) = csa(f, fours_a, fours_b);
+            let (sixteens, e) = csa(c[3], eights_a, eights_b);
+            *c = [o, t, f, e];
+            sixteens
+        }
+        let Cue {
+            positions,
+            at_ones,
+            width,
+            c,
+        } = *cue;
         let zero = _mm512_setzero_si512();
         let all = _mm512_set1_epi64(-1);
         let rounds = positions.len() / ROUND;
-        let high_width = bit_len(rounds);
+        // Bits 0–3 of the count come from the rounds over the lanes, bits 4–7 from rounds
+        // over 16 of their sixteens at a time, bits 8 and up from a ripple counter of what
+        // those carry out (one every 256 lanes: rare, so its cost does not matter).
+        let high_width = bit_len(rounds / ROUND);
         let mut high = [zero; usize::BITS as usize];
-        for g in 0..self.groups {
+        for g in groups.start..groups.end.min(self.groups) {
             let base = &self.lanes[g * self.stride..(g + 1) * self.stride];
             let lane = |i: u32| -> __m512i {
                 // SAFETY: every position is ≤ bits < stride (the caller's promise), and a
                 // Lane is 64-byte aligned.
                 unsafe { _mm512_load_si512(base.as_ptr().add(i as usize).cast()) }
             };
-            let (mut ones, mut twos, mut fours, mut eights) = (zero, zero, zero, zero);
+            let (mut low, mut mid) = ([zero; 4], [zero; 4]);
+            let mut sixteens = [zero; ROUND];
             high[..high_width].fill(zero);
-            for p in positions.chunks_exact(ROUND) {
-                let (twos_a, o) = csa(ones, lane(p[0]), lane(p[1]));
-                let (twos_b, o) = csa(o, lane(p[2]), lane(p[3]));
-                let (fours_a, t) = csa(twos, twos_a, twos_b);
-                let (twos_a, o) = csa(o, lane(p[4]), lane(p[5]));
-                let (twos_b, o) = csa(o, lane(p[6]), lane(p[7]));
-                let (fours_b, t) = csa(t, twos_a, twos_b);
-                let (eights_a, f) = csa(fours, fours_a, fours_b);
-                let (twos_a, o) = csa(o, lane(p[8]), lane(p[9]));
-                let (twos_b, o) = csa(o, lane(p[10]), lane(p[11]));
-                let (fours_a, t) = csa(t, twos_a, twos_b);
-                let (twos_a, o) = csa(o, lane(p[12]), lane(p[13]));
-                let (twos_b, o) = csa(o, lane(p[14]), lane(p[15]));
-                let (fours_b, t) = csa(t, twos_a, twos_b);
-                let (eights_b, f) = csa(f, fours_a, fours_b);
-                let (sixteens, e) = csa(eights, eights_a, eights_b);
-                (ones, twos, fours, eights) = (o, t, f, e);
-                let mut carry = sixteens;
+            let mut carry_mid = |mid: &mut [__m512i; 4], sixteens: &[__m512i; ROUND]| {
+                let mut carry = round(mid, *sixteens);
                 for h in &mut high[..high_width] {
                     let next = _mm512_and_si512(*h, carry);
                     *h = _mm512_xor_si512(*h, carry);
                     carry = next;
                 }
+            };
+            for (k, p) in positions.chunks_exact(ROUND).enumerate() {
+                let x = std::array::from_fn(|i| lane(p[i]));
+                sixteens[k % ROUND] = round(&mut low, x);
+                if k % ROUND == ROUND - 1 {
+                    carry_mid(&mut mid, &sixteens);
+                }
+            }
+            if !rounds.is_multiple_of(ROUND) {
+                sixteens[rounds % ROUND..].fill(zero);
+                carry_mid(&mut mid, &sixteens);
             }
             // Bit j of the count.
             let count = |j: usize| match j {
-                0 => ones,
-                1 => twos,
-                2 => fours,
-                3 => eights,
+                0..4 => low[j],
+                4..8 => mid[j - 4],
                 _ => high
-                    .get(j - 4)
-                    .filter(|_| j - 4 < high_width)
+                    .get(j - 8)
+                    .filter(|_| j - 8 < high_width)
                     .copied()
                     .unwrap_or(zero),
             };
@@ -284,11 +347,11 @@ mod tests {
 
         /// Against a bit-by-bit count: every width (one word or many, a partial last word),
         /// location counts around the group size, cues mostly ones or mostly zeros (both
-        /// counting sides), any radius.
+        /// counting sides), any radius; and the two halves of a two-thread scan together.
         #[test]
         fn sliced_scans_equal_the_naive_count(
-            bits in 1usize..300,
-            n in 1usize..1100,
+            // Past 512 bits a count can pass 256, the ripple counter's first bit.
+            (bits, n) in prop_oneof![(1usize..300, 1usize..1100), (300usize..2200, 1usize..300)],
             seed in any::<u64>(),
             density in 0u32..4,
             r_frac in 0.0f64..=1.0,
@@ -316,7 +379,12 @@ mod tests {
             let (mut got, mut scratch) = (Vec::new(), Vec::new());
             let counters = vec![0i8; n * 2];
             sliced.within(&q, r, &mut got, &mut scratch, (&counters, 2));
-            prop_assert_eq!(got, naive);
+            prop_assert_eq!(&got, &naive);
+            let split = sliced.groups() / 2;
+            let mut halves = Vec::new();
+            sliced.within_groups(&q, r, &mut halves, &mut scratch, (&[], 0), 0..split);
+            sliced.within_groups(&q, r, &mut halves, &mut scratch, (&[], 0), split..usize::MAX);
+            prop_assert_eq!(&halves, &naive);
         }
     }
 }
