@@ -103,7 +103,7 @@ pub struct KanervaMemory {
     helper: Option<Arc<parallel::Helper>>,
     active: Vec<u32>,
     sums: Vec<i32>,
-    /// The addresses again, bit-sliced, for the one-thread scans of a CPU with AVX-512
+    /// The addresses again, bit-sliced, for the scans of a CPU with AVX-512
     /// (see `sliced`: they load at most half of the addresses' bytes per scan). Derived
     /// from `addresses`, never stored.
     sliced: Option<Arc<sliced::Sliced>>,

@@ -26,19 +26,6 @@ fn detect() -> bool {
     false
 }
 
-/// Whether this CPU counts the bits of several words per instruction (AVX-512 VPOPCNTDQ).
-/// Kanerva's scans over long addresses are popcount-bound without it; with it, a scan of one
-/// cue is bound by the L2 cache's bandwidth, a scan of several by the vector ports.
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn has_avx512_popcnt() -> bool {
-    static DETECTED: OnceLock<bool> = OnceLock::new();
-    *DETECTED.get_or_init(|| {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
-    })
-}
-
 /// Receives the locations a scan finds within its current threshold.
 pub(crate) trait Visit {
     /// Distances above this are not reported.
@@ -121,13 +108,6 @@ pub(crate) fn blocks_within(
     if words == 0 || blocks.len() != n.div_ceil(8) * 8 * words || q.len() < words {
         return;
     }
-    #[cfg(target_arch = "x86_64")]
-    if has_avx512_popcnt() {
-        // SAFETY: `blocks_within_avx512` requires avx512f and avx512vpopcntdq, which
-        // `has_avx512_popcnt` has just confirmed; the lengths were checked above.
-        unsafe { blocks_within_avx512(blocks, n, words, q, r, out) };
-        return;
-    }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     if has_popcnt() {
         // SAFETY: `blocks_within_popcnt` only requires `popcnt`, confirmed at run time.
@@ -186,69 +166,6 @@ fn blocks_within_body(
             if dj <= r && loc < n {
                 out.push(loc as u32);
             }
-        }
-    }
-}
-
-/// [`blocks_within`] with AVX-512 VPOPCNTQ on 512-bit vectors: one load holds word `w` of
-/// the block's eight locations; XOR it with the broadcast query word, count, add — no
-/// horizontal sums, one compare per block. (The 256-bit version this replaces was bound by
-/// the one port that counts 256-bit vectors; 512-bit vectors count eight words per
-/// instruction, and the scan is bound by the L2 cache's bandwidth.)
-///
-/// # Safety
-/// The CPU must support avx512f, avx512vl and avx512vpopcntdq; `blocks.len()` is a multiple
-/// of `8 · words` and `q.len() ≥ words`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq,popcnt")]
-unsafe fn blocks_within_avx512(
-    blocks: &[u64],
-    n: usize,
-    words: usize,
-    q: &[u64],
-    r: u32,
-    out: &mut Vec<u32>,
-) {
-    use std::arch::x86_64::{
-        __m512i, _mm512_add_epi64, _mm512_cmple_epu64_mask, _mm512_loadu_si512,
-        _mm512_popcnt_epi64, _mm512_set1_epi64, _mm512_setzero_si512, _mm512_xor_si512,
-    };
-    let limit = _mm512_set1_epi64(i64::from(r));
-    for (b, block) in blocks.chunks_exact(8 * words).enumerate() {
-        // Two sums, so that consecutive words do not wait on one another's add.
-        let (mut even, mut odd) = (_mm512_setzero_si512(), _mm512_setzero_si512());
-        let mut pairs = block.chunks_exact(16);
-        for (pair, qw) in pairs.by_ref().zip(q.chunks_exact(2)) {
-            // SAFETY: `pair` is a slice of exactly sixteen u64: the loads read its two
-            // halves; unaligned loads are allowed.
-            let (x, y) = unsafe {
-                (
-                    _mm512_loadu_si512(pair.as_ptr().cast::<__m512i>()),
-                    _mm512_loadu_si512(pair.as_ptr().add(8).cast::<__m512i>()),
-                )
-            };
-            let (qx, qy) = (
-                _mm512_set1_epi64(qw[0] as i64),
-                _mm512_set1_epi64(qw[1] as i64),
-            );
-            even = _mm512_add_epi64(even, _mm512_popcnt_epi64(_mm512_xor_si512(x, qx)));
-            odd = _mm512_add_epi64(odd, _mm512_popcnt_epi64(_mm512_xor_si512(y, qy)));
-        }
-        // An odd word count leaves the last word's eight lanes.
-        let rest = pairs.remainder();
-        if let (8, Some(&qw)) = (rest.len(), q.get(words - 1)) {
-            // SAFETY: `rest` holds exactly eight u64.
-            let x = unsafe { _mm512_loadu_si512(rest.as_ptr().cast::<__m512i>()) };
-            let qx = _mm512_set1_epi64(qw as i64);
-            even = _mm512_add_epi64(even, _mm512_popcnt_epi64(_mm512_xor_si512(x, qx)));
-        }
-        let mut hits = _mm512_cmple_epu64_mask(_mm512_add_epi64(even, odd), limit);
-        while hits != 0 {
-            let loc = b * 8 + hits.trailing_zeros() as usize;
-            if loc < n {
-                out.push(loc as u32);
-            }
-            hits &= hits - 1;
         }
     }
 }
@@ -482,7 +399,7 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
-        /// Blocked scans (AVX-512, popcnt or portable, whichever this CPU runs, and the
+        /// Blocked scans (popcnt or portable, whichever this CPU runs, and the
         /// portable one) against a bit-by-bit count, for every width and partial last block
         /// (whose zero padding must never be reported, even at a radius that would take it).
         #[test]
