@@ -6,8 +6,9 @@
 //! cue's ones (or, counting at the cue's zeros, d = 2·P + |q| − |a|). |a| is stored with the
 //! lanes, so a scan needs only the lanes of the positions where the cue holds its rarer value
 //! — at most half of them, so half the bytes a word-by-word scan loads — and it counts them
-//! with carry-save adders (Harley–Seal) on all 512 locations at once: about 2.6 instructions
-//! per lane, where XOR, count and add cost 3 per 64 bits of 8 locations. The distance never
+//! with carry-save adders (Harley–Seal, two `vpternlogq` per lane and a little more for the
+//! carries) on all 512 locations at once, where XOR, count and add take three instructions
+//! per 512 address bits (64 bits of 8 locations) and must load every bit. The distance never
 //! appears as a number: the test d ≤ r is the sign of a bit-sliced sum.
 
 use std::sync::OnceLock;
