@@ -118,12 +118,15 @@ def main():
 
     py = ensure_venv(Path(args.venv), quiet=True)
     bench = find_sdm_bench(args.sdm_bench, build=not args.no_build)
-    threads = [1, 2] if (os.cpu_count() or 1) >= 2 else [1]
+    # (key, threads): each read on its own, its scan on one thread and on two.
+    configs = [("1", 1)]
+    if (os.cpu_count() or 1) >= 2:
+        configs.append(("2", 2))
     with tempfile.TemporaryDirectory(prefix="sdm-peer-") as tmp:
         workload = Path(tmp) / "workload.json"
         ours = {}
-        for t in threads:
-            ours[t] = run_json([
+        for key, t in configs:
+            ours[key] = run_json([
                 str(bench), "kanerva", "--json", "--workload-out", str(workload),
                 "--seed", str(args.seed), "--locations", str(args.locations), "--bits", str(args.bits),
                 "--radius", str(args.radius), "--writes", str(args.writes), "--reads", str(args.reads),
@@ -135,6 +138,7 @@ def main():
         return {
             "read_speed_ratio_mean": ratio(peer["read_mean_us"], o["read_mean_us"]),
             "read_speed_ratio_p50": ratio(peer["read_p50_us"], o["read_p50_us"]),
+            "read_speed_ratio_cpu_p50": ratio(peer["read_cpu_p50_us"], o["read_cpu_p50_us"]),
             "write_speed_ratio_mean": ratio(peer["write_mean_us"], o["write_mean_us"]),
             "write_speed_ratio_p50": ratio(peer["write_p50_us"], o["write_p50_us"]),
             "bit_accuracy_difference": o["bit_accuracy"] - peer["bit_accuracy"],
@@ -142,20 +146,24 @@ def main():
 
     summary = {
         "peer": peer,
-        "ours": {str(t): dict(ours[t], **ratios(ours[t])) for t in threads},
+        "ours": {key: dict(ours[key], **ratios(ours[key])) for key, _ in configs},
         "target_read_ratio": TARGET_RATIO,
     }
-    best = max(threads, key=lambda t: summary["ours"][str(t)]["read_speed_ratio_p50"])
+    best = max(summary["ours"], key=lambda k: summary["ours"][k]["read_speed_ratio_p50"])
     summary["target_met_single_thread"] = summary["ours"]["1"]["read_speed_ratio_p50"] >= TARGET_RATIO
-    summary["target_met"] = summary["ours"][str(best)]["read_speed_ratio_p50"] >= TARGET_RATIO
+    summary["target_met"] = summary["ours"][best]["read_speed_ratio_p50"] >= TARGET_RATIO
     if args.json:
         print(json.dumps(summary))
         return
 
-    head = [""] + [f"sdm, {t} thread{'s' if t > 1 else ''}" for t in threads] + [peer["implementation"]] + [f"ratio {t}t" for t in threads]
-    def row(label, key, fmt="{:.1f}", ratio_key=None):
-        cells = [label] + [fmt.format(ours[t][key]) for t in threads] + [fmt.format(peer[key])]
-        cells += [f"{summary['ours'][str(t)][ratio_key]:.0f}x" if ratio_key else "" for t in threads]
+    def label(key, t):
+        return f"sdm, {t} thread{'s' if t > 1 else ''}"
+
+    keys = [key for key, _ in configs]
+    head = [""] + [label(*c) for c in configs] + [peer["implementation"]] + [f"ratio {k}" for k in keys]
+    def row(name, key, fmt="{:.1f}", ratio_key=None):
+        cells = [name] + [fmt.format(ours[k][key]) for k in keys] + [fmt.format(peer[key])]
+        cells += [f"{summary['ours'][k][ratio_key]:.0f}x" if ratio_key else "" for k in keys]
         return cells
     rows = [
         head,
@@ -164,25 +172,29 @@ def main():
         row("read µs, mean", "read_mean_us", ratio_key="read_speed_ratio_mean"),
         row("read µs, median", "read_p50_us", ratio_key="read_speed_ratio_p50"),
         row("read µs, p99", "read_p99_us"),
+        row("read CPU µs, median", "read_cpu_p50_us", ratio_key="read_speed_ratio_cpu_p50"),
         row("bit accuracy", "bit_accuracy", fmt="{:.4f}"),
-        ["perfect recalls"] + [f"{ours[t]['perfect_recalls']}/{ours[t]['reads']}" for t in threads]
-        + [f"{peer['perfect_recalls']}/{peer['reads']}"] + ["" for _ in threads],
+        ["perfect recalls"] + [f"{ours[k]['perfect_recalls']}/{ours[k]['reads']}" for k in keys]
+        + [f"{peer['perfect_recalls']}/{peer['reads']}"] + ["" for _ in keys],
     ]
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     for r in rows:
         print("  ".join([r[0].ljust(widths[0])] + [c.rjust(widths[i + 1]) for i, c in enumerate(r[1:])]).rstrip())
-    o = ours[1]
+    o = ours["1"]
     print(
         f"\nN = {o['locations']}, n = {o['bits']} bits, r = {o['radius']}, "
         f"{o['writes']} auto-associative writes, {o['reads']} reads with "
         f"{o['noise_bits']} bits flipped (cue accuracy {o['cue_accuracy']:.3f}); "
         f"seed {o['seed']}; same patterns and cues on both sides, each library's own hard locations. "
-        f"kanervasdm runs on one thread; 'sdm, 2 threads' splits each scan between two cores."
+        f"kanervasdm runs on one thread; 'sdm, 2 threads' splits each scan between two cores. "
+        f"CPU time: of the reading thread only, without the waits of a descheduled read."
     )
-    for t in threads:
-        r = summary["ours"][str(t)]["read_speed_ratio_p50"]
+    for key, t in configs:
+        r = summary["ours"][key]["read_speed_ratio_p50"]
+        rc = summary["ours"][key]["read_speed_ratio_cpu_p50"]
         verdict = "met" if r >= TARGET_RATIO else "NOT met"
-        print(f"read speed ratio (median), {t} thread(s): {r:.0f}x — the >= {TARGET_RATIO:.0f}x target is {verdict}.")
+        print(f"read speed ratio (median), {label(key, t)}: {r:.0f}x wall clock, {rc:.0f}x CPU time "
+              f"— the >= {TARGET_RATIO:.0f}x target (wall clock) is {verdict}.")
 
 
 if __name__ == "__main__":

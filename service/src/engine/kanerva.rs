@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use super::popcount;
 
+mod sliced;
+
 /// Size and radius of a classical memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -101,6 +103,12 @@ pub struct KanervaMemory {
     helper: Option<Arc<parallel::Helper>>,
     active: Vec<u32>,
     sums: Vec<i32>,
+    /// The addresses again, bit-sliced, for the scans of a CPU with AVX-512
+    /// (see `sliced`: they load at most half of the addresses' bytes per scan). Derived
+    /// from `addresses`, never stored.
+    sliced: Option<Arc<sliced::Sliced>>,
+    /// Scratch of the bit-sliced scan: the cue positions it counts.
+    positions: Vec<u32>,
 }
 
 impl Clone for KanervaMemory {
@@ -117,6 +125,8 @@ impl Clone for KanervaMemory {
             helper: None,
             active: Vec::new(),
             sums: Vec::new(),
+            sliced: self.sliced.clone(),
+            positions: Vec::new(),
         }
     }
 }
@@ -169,6 +179,7 @@ impl TryFrom<Stored> for KanervaMemory {
         }
         m.addresses = s.addresses.into();
         m.counters = s.counters;
+        m.slice();
         Ok(m)
     }
 }
@@ -205,7 +216,21 @@ impl KanervaMemory {
             }
         }
         m.addresses = addresses.into();
+        m.slice();
         Ok(m)
+    }
+
+    /// Builds the bit-sliced copy of the addresses where the CPU can scan it.
+    fn slice(&mut self) {
+        if !sliced::available() {
+            return;
+        }
+        let (addresses, words) = (&self.addresses, self.address_words);
+        self.sliced = Some(Arc::new(sliced::Sliced::new(
+            self.config.locations as usize,
+            self.config.address_bits as usize,
+            |l, w| addresses[popcount::block_index(l, w, words)],
+        )));
     }
 
     /// A memory of this shape with all-zero addresses and counters.
@@ -234,6 +259,8 @@ impl KanervaMemory {
             helper: None,
             active: Vec::new(),
             sums: Vec::new(),
+            sliced: None,
+            positions: Vec::new(),
         })
     }
 
@@ -256,12 +283,23 @@ impl KanervaMemory {
         &self.config
     }
 
+    /// The address of hard location `location` (packed as the addresses given to
+    /// [`KanervaMemory::read`]), for checking a memory against another implementation.
+    pub fn address(&self, location: u32) -> Option<Vec<u64>> {
+        let loc = location as usize;
+        (loc < self.config.locations as usize).then(|| {
+            (0..self.address_words)
+                .map(|w| self.addresses[popcount::block_index(loc, w, self.address_words)])
+                .collect()
+        })
+    }
+
     /// Adds the datum to the counters of every location within the radius of `address`
     /// (+1 for a one, −1 for a zero, saturating). Returns the number of active locations.
     pub fn write(&mut self, address: &[u64], data: &[u64]) -> Result<u32, BitsError> {
         check(address, self.config.address_bits)?;
         check(data, self.config.data_bits)?;
-        self.activate(address);
+        self.activate(address, true);
         let m = self.config.data_bits as usize;
         for &loc in &self.active {
             let row = &mut self.counters[loc as usize * m..(loc as usize + 1) * m];
@@ -278,44 +316,64 @@ impl KanervaMemory {
 
     /// Reads at `address`: the sign of the summed counters of the active locations.
     pub fn read(&mut self, address: &[u64]) -> Result<KanervaRead, BitsError> {
-        check(address, self.config.address_bits)?;
-        self.activate(address);
         let mut data = vec![0u64; self.data_words];
-        popcount::read_counters(
-            &self.counters,
-            self.config.data_bits as usize,
-            &self.active,
-            &mut self.sums,
-            &mut data,
-        );
-        Ok(KanervaRead {
-            data,
-            activated: self.active.len() as u32,
-        })
+        let activated = self.read_into(address, &mut data)?;
+        Ok(KanervaRead { data, activated })
     }
 
-    fn activate(&mut self, address: &[u64]) {
+    /// [`KanervaMemory::read`] into the caller's `data` (`ceil(data_bits / 64)` words, all
+    /// overwritten), allocating nothing. Returns the number of active locations.
+    pub fn read_into(&mut self, address: &[u64], data: &mut [u64]) -> Result<u32, BitsError> {
+        check(address, self.config.address_bits)?;
+        if data.len() != self.data_words {
+            return Err(BitsError::WrongLength {
+                expected: self.data_words,
+                got: data.len(),
+            });
+        }
+        let m = self.config.data_bits as usize;
+        // No prefetch here: measured slower for reads (their sums walk the rows side by
+        // side, which keeps the misses in flight anyway), faster for writes.
+        self.activate(address, false);
+        popcount::read_counters(&self.counters, m, &self.active, &mut self.sums, data);
+        Ok(self.active.len() as u32)
+    }
+
+    /// Finds the active locations of `address` into `self.active`, prefetching their counter
+    /// rows when `prefetch` is set.
+    fn activate(&mut self, address: &[u64], prefetch: bool) {
         self.active.clear();
+        let rows = if prefetch {
+            (&self.counters[..], self.config.data_bits as usize)
+        } else {
+            (&[][..], 0)
+        };
         let n = self.config.locations as usize;
         let (words, r) = (self.address_words, self.config.radius);
         if self.scan_threads == 2 && n >= 1024 {
             let helper = match &self.helper {
                 Some(h) => Arc::clone(h),
                 None => {
-                    let h = Arc::new(parallel::Helper::start(
-                        Arc::clone(&self.addresses),
-                        n,
-                        words,
-                    ));
+                    let layout = match &self.sliced {
+                        Some(sl) => parallel::Layout::sliced(Arc::clone(sl)),
+                        None => parallel::Layout::blocked(Arc::clone(&self.addresses), n, words),
+                    };
+                    let h = Arc::new(parallel::Helper::start(layout));
                     self.helper = Some(Arc::clone(&h));
                     h
                 }
             };
-            helper.scan(address, r, &mut self.active);
+            helper.scan(address, r, &mut self.active, &mut self.positions);
+            popcount::prefetch_rows(rows.0, rows.1, &self.active);
+            return;
+        }
+        if let Some(s) = &self.sliced {
+            s.within(address, r, &mut self.active, &mut self.positions, rows);
             return;
         }
         // One pass over the N × words addresses, with the CPU's popcount where it has one.
         popcount::blocks_within(&self.addresses, n, words, address, r, &mut self.active);
+        popcount::prefetch_rows(rows.0, rows.1, &self.active);
     }
 }
 
@@ -402,188 +460,4 @@ pub mod theory {
 }
 
 /// The second thread of a two-thread scan.
-mod parallel {
-    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-    use std::sync::{Arc, Condvar, Mutex, PoisonError};
-    use std::thread::JoinHandle;
-    use std::time::{Duration, Instant};
-
-    use super::popcount;
-
-    /// How long the helper busy-waits for the next scan before it sleeps.
-    const SPIN: Duration = Duration::from_millis(1);
-
-    /// One scan's query, posted by the caller.
-    #[derive(Default)]
-    struct Query {
-        words: Vec<u64>,
-        radius: u32,
-    }
-
-    struct Shared {
-        addresses: Arc<[u64]>,
-        n: usize,
-        words: usize,
-        /// The helper scans the locations from here on (a multiple of 8).
-        split: usize,
-        query: Mutex<Query>,
-        hits: Mutex<Vec<u32>>,
-        posted: AtomicU64,
-        finished: AtomicU64,
-        asleep: Mutex<bool>,
-        wake: Condvar,
-        stop: AtomicBool,
-    }
-
-    /// A thread that scans the upper half of the addresses while the caller scans the lower.
-    pub(super) struct Helper {
-        shared: Arc<Shared>,
-        thread: Mutex<Option<JoinHandle<()>>>,
-    }
-
-    impl std::fmt::Debug for Helper {
-        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            f.debug_struct("Helper")
-                .field("split", &self.shared.split)
-                .finish_non_exhaustive()
-        }
-    }
-
-    impl Helper {
-        pub(super) fn start(addresses: Arc<[u64]>, n: usize, words: usize) -> Self {
-            let shared = Arc::new(Shared {
-                addresses,
-                n,
-                words,
-                split: (n / 16) * 8,
-                query: Mutex::new(Query::default()),
-                hits: Mutex::new(Vec::new()),
-                posted: AtomicU64::new(0),
-                finished: AtomicU64::new(0),
-                // Until the thread runs, scans do not wait for it.
-                asleep: Mutex::new(true),
-                wake: Condvar::new(),
-                stop: AtomicBool::new(false),
-            });
-            let worker = Arc::clone(&shared);
-            let thread = std::thread::Builder::new()
-                .name("sdm-kanerva-scan".into())
-                .spawn(move || run(&worker))
-                .ok();
-            Self {
-                shared,
-                thread: Mutex::new(thread),
-            }
-        }
-
-        /// Scans all locations: the lower part here, the upper part on the helper.
-        pub(super) fn scan(&self, q: &[u64], r: u32, out: &mut Vec<u32>) {
-            let s = &*self.shared;
-            let helper_alive = self
-                .thread
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .is_some();
-            if !helper_alive {
-                popcount::blocks_within(&s.addresses, s.n, s.words, q, r, out);
-                return;
-            }
-            {
-                let mut query = s.query.lock().unwrap_or_else(PoisonError::into_inner);
-                query.words.clear();
-                query.words.extend_from_slice(q);
-                query.radius = r;
-            }
-            {
-                // A sleeping helper takes longer to wake than the whole scan takes: scan
-                // alone this time and wake it for the scans that follow.
-                let asleep = s.asleep.lock().unwrap_or_else(PoisonError::into_inner);
-                if *asleep {
-                    s.wake.notify_one();
-                    drop(asleep);
-                    popcount::blocks_within(&s.addresses, s.n, s.words, q, r, out);
-                    return;
-                }
-            }
-            let job = s.posted.fetch_add(1, Ordering::AcqRel) + 1;
-            let lower = &s.addresses[..s.split * s.words];
-            popcount::blocks_within(lower, s.split, s.words, q, r, out);
-            while s.finished.load(Ordering::Acquire) < job {
-                std::hint::spin_loop();
-            }
-            let hits = s.hits.lock().unwrap_or_else(PoisonError::into_inner);
-            out.extend(hits.iter().map(|&h| h + s.split as u32));
-        }
-    }
-
-    impl Drop for Helper {
-        fn drop(&mut self) {
-            self.shared.stop.store(true, Ordering::Release);
-            {
-                let _asleep = self
-                    .shared
-                    .asleep
-                    .lock()
-                    .unwrap_or_else(PoisonError::into_inner);
-                self.shared.wake.notify_one();
-            }
-            if let Some(t) = self
-                .thread
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .take()
-            {
-                let _ = t.join();
-            }
-        }
-    }
-
-    fn run(s: &Shared) {
-        let upper = &s.addresses[s.split * s.words..];
-        let (mut seen, mut words, mut local) = (0u64, Vec::new(), Vec::new());
-        *s.asleep.lock().unwrap_or_else(PoisonError::into_inner) = false;
-        loop {
-            let mut idle = Instant::now();
-            let mut spins = 0u32;
-            loop {
-                if s.stop.load(Ordering::Acquire) {
-                    return;
-                }
-                if s.posted.load(Ordering::Acquire) > seen {
-                    break;
-                }
-                // Reading the clock costs more than a spin: look at it every 256 spins.
-                spins = spins.wrapping_add(1);
-                if !spins.is_multiple_of(256) || idle.elapsed() < SPIN {
-                    std::hint::spin_loop();
-                    continue;
-                }
-                // Sleep. A caller that finds `asleep` set scans alone and only wakes us; one
-                // that posted just before we took the lock is seen by the check below.
-                let mut asleep = s.asleep.lock().unwrap_or_else(PoisonError::into_inner);
-                if s.posted.load(Ordering::Acquire) > seen {
-                    break;
-                }
-                *asleep = true;
-                asleep = s.wake.wait(asleep).unwrap_or_else(PoisonError::into_inner);
-                *asleep = false;
-                drop(asleep);
-                idle = Instant::now();
-            }
-            seen = s.posted.load(Ordering::Acquire);
-            let radius = {
-                let q = s.query.lock().unwrap_or_else(PoisonError::into_inner);
-                words.clear();
-                words.extend_from_slice(&q.words);
-                q.radius
-            };
-            local.clear();
-            popcount::blocks_within(upper, s.n - s.split, s.words, &words, radius, &mut local);
-            std::mem::swap(
-                &mut *s.hits.lock().unwrap_or_else(PoisonError::into_inner),
-                &mut local,
-            );
-            s.finished.store(seen, Ordering::Release);
-        }
-    }
-}
+mod parallel;

@@ -26,19 +26,6 @@ fn detect() -> bool {
     false
 }
 
-/// Whether this CPU counts the bits of several words per instruction (AVX-512 VPOPCNTDQ
-/// with 256-bit vectors). Kanerva's scans over long addresses are popcount-bound until they
-/// reach the L2 cache's bandwidth; this is worth about 2.5×.
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn has_avx512_popcnt() -> bool {
-    static DETECTED: OnceLock<bool> = OnceLock::new();
-    *DETECTED.get_or_init(|| {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
-    })
-}
-
 /// Receives the locations a scan finds within its current threshold.
 pub(crate) trait Visit {
     /// Distances above this are not reported.
@@ -121,13 +108,6 @@ pub(crate) fn blocks_within(
     if words == 0 || blocks.len() != n.div_ceil(8) * 8 * words || q.len() < words {
         return;
     }
-    #[cfg(target_arch = "x86_64")]
-    if has_avx512_popcnt() {
-        // SAFETY: `blocks_within_avx512` requires avx512f and avx512vpopcntdq, which
-        // `has_avx512_popcnt` has just confirmed; the lengths were checked above.
-        unsafe { blocks_within_avx512(blocks, n, words, q, r, out) };
-        return;
-    }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     if has_popcnt() {
         // SAFETY: `blocks_within_popcnt` only requires `popcnt`, confirmed at run time.
@@ -190,55 +170,28 @@ fn blocks_within_body(
     }
 }
 
-/// [`blocks_within`] with AVX-512 VPOPCNTQ on 256-bit vectors: two loads hold word `w` of
-/// the block's eight locations; XOR with the broadcast query word, count, add — no
-/// horizontal sums, one compare per four locations. (256-bit vectors measured faster than
-/// 512-bit ones here: the scan is bound by L2 bandwidth, and narrower vectors keep the clock.)
-///
-/// # Safety
-/// The CPU must support avx512f, avx512vl and avx512vpopcntdq; `blocks.len()` is a multiple
-/// of `8 · words` and `q.len() ≥ words`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512vpopcntdq,popcnt")]
-unsafe fn blocks_within_avx512(
-    blocks: &[u64],
-    n: usize,
-    words: usize,
-    q: &[u64],
-    r: u32,
-    out: &mut Vec<u32>,
-) {
-    use std::arch::x86_64::{
-        __m256i, _mm256_add_epi64, _mm256_cmple_epu64_mask, _mm256_loadu_si256,
-        _mm256_popcnt_epi64, _mm256_set1_epi64x, _mm256_setzero_si256, _mm256_xor_si256,
-    };
-    let limit = _mm256_set1_epi64x(i64::from(r));
-    for (b, block) in blocks.chunks_exact(8 * words).enumerate() {
-        let mut lo = _mm256_setzero_si256();
-        let mut hi = _mm256_setzero_si256();
-        for (lanes, &qw) in block.chunks_exact(8).zip(&q[..words]) {
-            let qq = _mm256_set1_epi64x(qw as i64);
-            // SAFETY: `lanes` is a slice of exactly eight u64: the loads read its first and
-            // second four words; unaligned loads are allowed.
-            let (x, y) = unsafe {
-                (
-                    _mm256_loadu_si256(lanes.as_ptr().cast::<__m256i>()),
-                    _mm256_loadu_si256(lanes.as_ptr().add(4).cast::<__m256i>()),
-                )
-            };
-            lo = _mm256_add_epi64(lo, _mm256_popcnt_epi64(_mm256_xor_si256(x, qq)));
-            hi = _mm256_add_epi64(hi, _mm256_popcnt_epi64(_mm256_xor_si256(y, qq)));
-        }
-        let mut hits = u32::from(_mm256_cmple_epu64_mask(lo, limit))
-            | (u32::from(_mm256_cmple_epu64_mask(hi, limit)) << 4);
-        while hits != 0 {
-            let loc = b * 8 + hits.trailing_zeros() as usize;
-            if loc < n {
-                out.push(loc as u32);
+/// Asks the CPU to bring the counter rows of `rows` into the cache, so that a read's sums
+/// find them there: the rows of random locations lie far apart, and each would otherwise be
+/// a cache miss the sum waits for.
+#[inline]
+pub(crate) fn prefetch_rows(counters: &[i8], m: usize, rows: &[u32]) {
+    #[cfg(target_arch = "x86_64")]
+    for &loc in rows {
+        let start = loc as usize * m;
+        if let Some(row) = counters.get(start..start + m) {
+            for line in row.chunks(64) {
+                // SAFETY: prefetching is only a hint and never faults; the pointer lies
+                // inside `counters`. SSE is part of the x86-64 baseline.
+                unsafe {
+                    std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                        line.as_ptr(),
+                    );
+                }
             }
-            hits &= hits - 1;
         }
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (counters, m, rows);
 }
 
 /// Kanerva's read after the activation: sums the counters of the active locations and sets
@@ -250,6 +203,19 @@ pub(crate) fn read_counters(
     sums: &mut Vec<i32>,
     data: &mut [u64],
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if m > 0
+        && active.len() <= MAX_I16_ROWS
+        && has_avx512bw()
+        && counters.len() >= m
+        && data.len() == m.div_ceil(64)
+        && active.iter().all(|&l| (l as usize) < counters.len() / m)
+    {
+        // SAFETY: avx512f/bw/vl were confirmed at run time; every active row lies inside
+        // `counters` and `data` has one bit per counter of a row, both checked just above.
+        unsafe { read_counters_avx512(counters, m, active, data) };
+        return;
+    }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     if has_avx2() {
         // SAFETY: `read_counters_avx2` only requires avx2, confirmed at run time.
@@ -257,6 +223,67 @@ pub(crate) fn read_counters(
         return;
     }
     read_counters_body(counters, m, active, sums, data);
+}
+
+/// The most rows whose `i8` counters an `i16` sum holds without overflow: 255 · 128 < 2¹⁵.
+const MAX_I16_ROWS: usize = 255;
+
+/// Whether this CPU has the AVX-512 byte and word instructions (detected once).
+#[cfg(target_arch = "x86_64")]
+fn has_avx512bw() -> bool {
+    static DETECTED: OnceLock<bool> = OnceLock::new();
+    *DETECTED.get_or_init(|| {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+    })
+}
+
+/// [`read_counters`] column by column: 32 counters of every active row are widened to `i16`
+/// and summed in one register, whose signs become 32 bits of `data` at once. No sum is
+/// stored, and each row is read in order, all rows side by side — the rows of a read lie far
+/// apart in memory, and walking them together keeps a cache miss of each in flight at once.
+///
+/// # Safety
+/// The CPU must support avx512f, avx512bw and avx512vl; every `active` row lies inside
+/// `counters` (`(l + 1) · m ≤ counters.len()`), `data.len() = ceil(m / 64)` and
+/// `active.len() ≤ MAX_I16_ROWS`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl")]
+unsafe fn read_counters_avx512(counters: &[i8], m: usize, active: &[u32], data: &mut [u64]) {
+    use std::arch::x86_64::{
+        __m256i, _mm256_loadu_si256, _mm256_maskz_loadu_epi8, _mm512_add_epi16,
+        _mm512_cmpgt_epi16_mask, _mm512_cvtepi8_epi16, _mm512_setzero_si512,
+    };
+    data.fill(0);
+    let base = counters.as_ptr();
+    let mut col = 0;
+    while col < m {
+        let width = (m - col).min(32);
+        let tail = if width == 32 {
+            u32::MAX
+        } else {
+            (1u32 << width) - 1
+        };
+        let mut sum = _mm512_setzero_si512();
+        for &loc in active {
+            // SAFETY: row `loc` spans `loc · m .. loc · m + m` inside `counters` (the
+            // caller's promise); this reads columns `col .. col + width` of it, `width`
+            // bytes, the masked load touching no byte beyond them.
+            let bytes = unsafe {
+                let p = base.add(loc as usize * m + col);
+                if width == 32 {
+                    _mm256_loadu_si256(p.cast::<__m256i>())
+                } else {
+                    _mm256_maskz_loadu_epi8(tail, p)
+                }
+            };
+            sum = _mm512_add_epi16(sum, _mm512_cvtepi8_epi16(bytes));
+        }
+        let bits = u64::from(_mm512_cmpgt_epi16_mask(sum, _mm512_setzero_si512()) & tail);
+        data[col / 64] |= bits << (col % 64);
+        col += 32;
+    }
 }
 
 /// Whether this CPU has AVX2 (detected once).
@@ -372,7 +399,7 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
-        /// Blocked scans (AVX-512, popcnt or portable, whichever this CPU runs, and the
+        /// Blocked scans (popcnt or portable, whichever this CPU runs, and the
         /// portable one) against a bit-by-bit count, for every width and partial last block
         /// (whose zero padding must never be reported, even at a radius that would take it).
         #[test]
@@ -410,18 +437,21 @@ mod tests {
             prop_assert_eq!(&fast, &naive);
             prop_assert_eq!(&slow, &naive);
         }
+
     }
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
 
-        /// The read's sums and sign bits, dispatched and portable, against a plain loop.
+        /// The read's sums and sign bits, dispatched (column-wise `i16` sums with AVX-512,
+        /// `i32` rows otherwise) and portable, against a plain loop.
         #[test]
         fn counter_reads_equal_a_plain_sum(
             m in 1usize..200,
             locations in 1usize..12,
             seed in any::<u64>(),
-            pick in proptest::collection::vec(any::<u8>(), 0..12),
+            // Past 255 rows an i16 sum could overflow: those reads take the i32 path.
+            pick in proptest::collection::vec(any::<u8>(), 0..300),
         ) {
             let mut x = seed | 1;
             let counters: Vec<i8> = (0..m * locations)
@@ -440,6 +470,38 @@ mod tests {
             read_counters_portable(&counters, m, &active, &mut sums, &mut slow);
             prop_assert_eq!(&fast, &want);
             prop_assert_eq!(&slow, &want);
+        }
+    }
+
+    /// The most rows the `i16` sums take, at the counters' extremes, and one row more (the
+    /// `i32` path): the same bits as a plain sum.
+    #[test]
+    fn column_sums_hold_the_most_rows_at_the_extreme_counters() {
+        let m = 70;
+        let mut counters = vec![-128i8; m];
+        counters.extend(std::iter::repeat_n(127i8, m));
+        for k in 0..m {
+            counters.push(if k % 3 == 0 { -128 } else { 127 });
+        }
+        for rows in [MAX_I16_ROWS, MAX_I16_ROWS + 1] {
+            for (low, high) in [(rows, 0), (0, rows), (rows / 2, rows - rows / 2)] {
+                let mut active = vec![0u32; low];
+                active.extend(std::iter::repeat_n(1u32, high));
+                active.push(2);
+                let mut want = vec![0u64; 2];
+                for k in 0..m {
+                    let s: i32 = active
+                        .iter()
+                        .map(|&l| i32::from(counters[l as usize * m + k]))
+                        .sum();
+                    if s > 0 {
+                        want[k / 64] |= 1 << (k % 64);
+                    }
+                }
+                let (mut sums, mut got) = (Vec::new(), vec![0u64; 2]);
+                read_counters(&counters, m, &active, &mut sums, &mut got);
+                assert_eq!(got, want, "{low} rows of -128, {high} of 127");
+            }
         }
     }
 
