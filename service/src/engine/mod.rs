@@ -25,6 +25,7 @@ pub mod follow;
 mod index;
 mod kanerva;
 mod memory;
+mod modes;
 mod popcount;
 mod quant;
 mod read;

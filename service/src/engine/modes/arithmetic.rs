@@ -1,0 +1,247 @@
+//! Arithmetic mode: addresses and data are real values, the distance is Euclidean over the
+//! joints, the read is the mean of the neighbourhood's data, and active locations move
+//! toward a written datum by the learning rate (paper §III-A).
+
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+
+use super::{Buffers, Ctx, Datum, LANES, Lanes, Query, Representation};
+use crate::engine::config::MemoryConfig;
+use crate::engine::index::{Euclid, KdTree, TwoNearest};
+use crate::engine::quant::{Codec, ValueError};
+use crate::engine::state::{DATUM_FIELDS, JOINTS, joint_distance};
+use crate::engine::store::{Addresses, Data};
+
+/// Arithmetic mode with its k-d tree over the joint coordinates.
+#[derive(Debug, Clone)]
+pub(crate) struct Arithmetic {
+    /// `None` while some stored address lies outside the configured joint range (only a
+    /// damaged snapshot holds one): every query then scans, with the same answers.
+    tree: Option<KdTree<Euclid>>,
+    lo: [f64; JOINTS],
+    hi: [f64; JOINTS],
+}
+
+impl Arithmetic {
+    pub(super) fn new(config: &MemoryConfig) -> Self {
+        let joints = &config.fields[..JOINTS];
+        let lo = std::array::from_fn(|f| joints[f].min);
+        let hi = std::array::from_fn(|f| joints[f].max);
+        Self {
+            tree: Some(KdTree::new(lo, hi)),
+            lo,
+            hi,
+        }
+    }
+}
+
+fn cols<'a>(ctx: &Ctx<'a>) -> Option<&'a [Vec<f64>; JOINTS]> {
+    match &ctx.store.addr {
+        Addresses::Real(cols) => Some(cols),
+        Addresses::Levels(_) => None,
+    }
+}
+
+impl Representation for Arithmetic {
+    fn encode(&self, codec: &Codec, joints: &[f64; JOINTS]) -> Result<Query, ValueError> {
+        for (f, &v) in joints.iter().enumerate() {
+            codec.check(f, v)?;
+        }
+        Ok(Query::Real(*joints))
+    }
+
+    fn position(&self, ctx: Ctx<'_>, i: usize) -> Query {
+        match cols(&ctx) {
+            Some(cols) => Query::Real(std::array::from_fn(|f| cols[f][i])),
+            None => Query::Real([0.0; JOINTS]),
+        }
+    }
+
+    #[inline]
+    fn distance(&self, ctx: Ctx<'_>, query: &Query, i: usize) -> f64 {
+        match (query, cols(&ctx)) {
+            (Query::Real(q), Some(cols)) => {
+                let mut s = 0.0;
+                for f in 0..JOINTS {
+                    let d = cols[f][i] - q[f];
+                    s += d * d;
+                }
+                s.sqrt()
+            }
+            // A query is always built in the representation of the memory's mode.
+            _ => f64::INFINITY,
+        }
+    }
+
+    fn step_distance(&self, _codec: &Codec, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+        joint_distance(a, b)
+    }
+
+    fn search(
+        &self,
+        ctx: Ctx<'_>,
+        query: &Query,
+        nb: &mut Vec<(u32, f64)>,
+        two: Option<&mut TwoNearest>,
+        with_sum: bool,
+    ) -> Option<f64> {
+        let (Some(tree), Query::Real(q), Some(cols)) = (&self.tree, query, cols(&ctx)) else {
+            return None;
+        };
+        tree.search(q, ctx.config.radius, nb, two);
+        Some(if with_sum {
+            sum_distances(cols, ctx.store.len(), q)
+        } else {
+            0.0
+        })
+    }
+
+    fn rebuild(&mut self, ctx: Ctx<'_>) {
+        let mut tree = KdTree::<Euclid>::new(self.lo, self.hi);
+        self.tree = None;
+        for i in 0..ctx.store.len() {
+            let Query::Real(p) = self.position(ctx, i) else {
+                return;
+            };
+            // A snapshot may hold addresses outside the range (or not finite): those
+            // memories keep scanning, with the same answers.
+            if !tree.contains(&p) {
+                return;
+            }
+            tree.insert(i as u32, p);
+        }
+        self.tree = Some(tree);
+    }
+
+    fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {
+        let (Some(tree), Query::Real(p)) = (&mut self.tree, position) else {
+            return;
+        };
+        let id = i as u32;
+        let mut lost = false;
+        if let Some(Query::Real(o)) = old {
+            lost |= !tree.remove(id, o);
+        }
+        if tree.contains(p) {
+            tree.insert(id, *p);
+        } else {
+            lost = true;
+        }
+        if lost {
+            // Not reachable with validated positions; if it were, scanning stays exact.
+            self.tree = None;
+        }
+    }
+
+    fn combine(
+        &self,
+        ctx: Ctx<'_>,
+        nb: &[(u32, f64)],
+        _buffers: Buffers<'_>,
+    ) -> [f64; DATUM_FIELDS] {
+        let mut out = [0.0; DATUM_FIELDS];
+        let Data::Real(rows) = &ctx.store.data else {
+            return out;
+        };
+        for &(i, _) in nb {
+            for (o, v) in out.iter_mut().zip(&rows[i as usize]) {
+                *o += v;
+            }
+        }
+        for o in &mut out {
+            *o /= nb.len() as f64;
+        }
+        out
+    }
+
+    fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query {
+        const TRIES: usize = 64;
+        let Query::Real(q) = *query else {
+            return *query;
+        };
+        let r = ctx.config.radius;
+        for _ in 0..TRIES {
+            let mut v = [0.0; JOINTS];
+            for x in &mut v {
+                *x = rng.random_range(-1.0..=1.0);
+            }
+            let norm2: f64 = v.iter().map(|x| x * x).sum();
+            if norm2 > 1.0 {
+                continue;
+            }
+            // A hair inside the radius so that rounding never puts it outside.
+            let scale = r * (1.0 - 1e-9);
+            let p: [f64; JOINTS] = std::array::from_fn(|f| q[f] + scale * v[f]);
+            if p.iter()
+                .enumerate()
+                .all(|(f, &x)| ctx.codec.check(f, x).is_ok())
+            {
+                return Query::Real(p);
+            }
+        }
+        *query
+    }
+
+    fn update_datum(
+        &self,
+        config: &MemoryConfig,
+        _codec: &Codec,
+        data: &mut Data,
+        i: usize,
+        is_new: bool,
+        datum: Datum<'_>,
+    ) -> bool {
+        if let Data::Real(rows) = data {
+            let h = &mut rows[i];
+            if is_new {
+                *h = *datum.values;
+            } else {
+                let alpha = config.learning_rate;
+                for (h, x) in h.iter_mut().zip(datum.values) {
+                    *h += alpha * (x - *h);
+                }
+            }
+        }
+        // An existing location keeps the sequence it was placed for.
+        is_new
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.tree.as_ref().map_or(0, KdTree::heap_bytes)
+    }
+}
+
+/// The sum of the distances from `q` to the first `n` locations of `cols`, computed exactly
+/// as the scan does (same distance operations, same [`Lanes`] order of summation). Eight
+/// locations at a time, so that the distances and square roots vectorise and overlap: the
+/// loop runs at about the throughput of the square-root unit. Not inlined, so that it is
+/// compiled on its own, with its lanes in registers.
+#[inline(never)]
+fn sum_distances(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+    let split: [(&[[f64; LANES]], &[f64]); JOINTS] =
+        std::array::from_fn(|f| cols[f][..n].as_chunks::<LANES>());
+    let mut lanes = Lanes::default();
+    for j in 0..n / LANES {
+        let mut s = [0.0f64; LANES];
+        for (f, (chunks, _)) in split.iter().enumerate() {
+            let (c, qf) = (&chunks[j], q[f]);
+            for k in 0..LANES {
+                let x = c[k] - qf;
+                s[k] += x * x;
+            }
+        }
+        for (l, s) in lanes.0.iter_mut().zip(s) {
+            *l += s.sqrt();
+        }
+    }
+    // The last n % 8 locations: location i = 8⌊n/8⌋ + k goes to lane k.
+    for k in 0..n % LANES {
+        let mut s = 0.0;
+        for (f, (_, tail)) in split.iter().enumerate() {
+            let x = tail[k] - q[f];
+            s += x * x;
+        }
+        lanes.0[k] += s.sqrt();
+    }
+    lanes.total()
+}
