@@ -224,7 +224,7 @@ pub struct Memory {
     pub(super) store: Store,
     /// The mode's implementation with its derived search structure (see the type's
     /// documentation).
-    mode: Modes,
+    pub(super) mode: Modes,
     /// `LeastRecentlyUsed` reallocation: the locations in (last use, location) order.
     recency: Option<Recency>,
     /// Use the brute-force scans (the oracles) instead of the derived structures.
@@ -395,6 +395,18 @@ impl Memory {
     /// stay maintained while it is on.
     pub fn set_exhaustive(&mut self, exhaustive: bool) {
         self.exhaustive = exhaustive;
+    }
+
+    /// Binary memories (and their folds) answer every search from their index, however
+    /// small the memory or large the radius: the tests of the index inside a memory.
+    #[cfg(test)]
+    pub(crate) fn always_index(&mut self) {
+        if let Modes::Binary(b) = &mut self.mode {
+            b.always_index();
+        }
+        for f in &mut self.folds {
+            f.always_index();
+        }
     }
 
     /// Whether [`Memory::set_exhaustive`] is on.

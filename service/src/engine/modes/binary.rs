@@ -1,10 +1,18 @@
 //! Binary mode: each value is quantised to a level and written in natural binary at a fixed
 //! width, the distance is Hamming over the packed joint codes, and the read is the per-bit
 //! majority of the neighbourhood (a tie reads 0), decoded.
+//!
+//! The neighbourhood comes from a multi-index hash of the packed codes ([`Mih`]) when that
+//! visits fewer buckets than a popcount scan of every location would cost, and from the
+//! scan otherwise: a small memory, or a radius so large that the pigeonhole bound leaves
+//! most of the code space to probe (see [`Binary::uses_index`]). Both give the same
+//! answers, bit for bit; the average distance to all locations comes from per-bit counts
+//! with the index and from the scan's sum without.
 
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
+use super::mih::{Mih, Outcome};
 use super::{
     Buffers, Ctx, Datum, Query, Representation, level_step, levels_at, update_levels_datum,
 };
@@ -23,13 +31,61 @@ pub(crate) struct Binary {
     packed: [Vec<u64>; 2],
     /// Whether addresses are wider than 64 bits.
     wide: bool,
+    /// The multi-index over the packed codes; `None` if it lost a location (not reachable:
+    /// every location is filed once), and the scan answers.
+    mih: Option<Mih>,
+    width: u32,
+    capacity: u32,
+    /// Use the index whatever it costs (for the tests of the index inside a memory).
+    always_index: bool,
 }
 
+/// Cost of visiting one bucket of the index, in units of one location of the popcount scan
+/// (about 0.7 ns here): a probe is a dependent random memory access.
+const PROBE_COST: f64 = 24.0;
+/// Cost of verifying one candidate from a bucket, in the same units.
+const CANDIDATE_COST: f64 = 12.0;
+
 impl Binary {
-    pub(super) fn new(_config: &MemoryConfig, codec: &Codec) -> Self {
+    pub(super) fn new(config: &MemoryConfig, codec: &Codec) -> Self {
+        let width = codec.address_width();
         Self {
             packed: Default::default(),
-            wide: codec.address_width() > 64,
+            wide: width > 64,
+            mih: Some(Mih::new(width, config.capacity)),
+            width,
+            capacity: config.capacity,
+            always_index: false,
+        }
+    }
+
+    /// Answers every search from the index, however small the memory or large the radius.
+    #[cfg(test)]
+    pub(crate) fn always_index(&mut self) {
+        self.always_index = true;
+    }
+
+    /// Whether a search of radius `r` over `n` locations is cheaper in the index than in the
+    /// scan: the buckets probes `0..=r` visit, and about as many candidates per bucket as
+    /// the memory holds per bucket, against one unit per location. At the default fields
+    /// (72-bit codes) and a full memory of a million locations the index wins up to a
+    /// radius of about 14 bits; beyond, or with fewer locations, the scan is the faster
+    /// exact answer.
+    pub(crate) fn uses_index(&self, mih: &Mih, n: usize, r: u32) -> bool {
+        if self.always_index {
+            return true;
+        }
+        let probes = mih.probes_within(r) as f64;
+        probes * (PROBE_COST + CANDIDATE_COST * mih.mean_bucket()) < n as f64
+    }
+
+    #[inline]
+    fn code(&self, id: u32) -> u128 {
+        let i = id as usize;
+        let lo = u128::from(self.packed[0][i]);
+        match self.packed[1].get(i) {
+            Some(&hi) => lo | u128::from(hi) << 64,
+            None => lo,
         }
     }
 
@@ -84,13 +140,42 @@ impl Representation for Binary {
         ctx: Ctx<'_>,
         query: &Query,
         nb: &mut Vec<(u32, f64)>,
-        two: Option<&mut TwoNearest>,
-        _with_sum: bool,
+        mut two: Option<&mut TwoNearest>,
+        with_sum: bool,
     ) -> Option<f64> {
-        let Query::Levels(_, word) = query else {
+        let Query::Levels(_, word) = *query else {
             return None;
         };
-        Some(self.scan(ctx.config.radius, *word, nb, two) as f64)
+        let n = ctx.store.len();
+        // Distances are integers: d ≤ r ⟺ d ≤ ⌊r⌋ (saturating for huge radii).
+        let r = ctx.config.radius.floor() as u32;
+        if let Some(mih) = &self.mih
+            && self.uses_index(mih, n, r)
+        {
+            // The search for the two nearest beyond the radius stops where it would cost
+            // more than the scan.
+            let budget = if self.always_index {
+                u64::MAX
+            } else {
+                (n as f64 / PROBE_COST) as u64
+            };
+            match mih.search(word, r, |id| self.code(id), nb, two.as_deref_mut(), budget) {
+                Outcome::Done => {
+                    return Some(if with_sum {
+                        mih.distance_sum(word) as f64
+                    } else {
+                        0.0
+                    });
+                }
+                Outcome::OverBudget => {
+                    nb.clear();
+                    if let Some(t) = two.as_deref_mut() {
+                        *t = TwoNearest::default();
+                    }
+                }
+            }
+        }
+        Some(self.scan(ctx.config.radius, word, nb, two) as f64)
     }
 
     fn rebuild(&mut self, ctx: Ctx<'_>) {
@@ -105,12 +190,29 @@ impl Representation for Binary {
             }
         }
         self.packed = [lo, hi];
+        let mut mih = Mih::new(self.width, self.capacity);
+        for i in 0..n {
+            mih.insert(i as u32, self.code(i as u32));
+        }
+        self.mih = Some(mih);
     }
 
-    fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, _old: Option<&Query>) {
+    fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {
         let Query::Levels(_, word) = *position else {
             return;
         };
+        if let Some(mih) = &mut self.mih {
+            let kept = match old {
+                Some(&Query::Levels(_, was)) => mih.remove(i as u32, was),
+                _ => true,
+            };
+            if kept {
+                mih.insert(i as u32, word);
+            } else {
+                // Not reachable: every location is filed once. The scan stays exact.
+                self.mih = None;
+            }
+        }
         let words = [word as u64, (word >> 64) as u64];
         let columns = if self.wide { 2 } else { 1 };
         for (col, w) in self.packed.iter_mut().zip(words).take(columns) {
@@ -216,7 +318,8 @@ impl Representation for Binary {
     }
 
     fn heap_bytes(&self) -> usize {
-        self.packed.iter().map(|c| c.len() * 8).sum()
+        self.packed.iter().map(|c| c.len() * 8).sum::<usize>()
+            + self.mih.as_ref().map_or(0, Mih::heap_bytes)
     }
 }
 
@@ -247,5 +350,170 @@ impl Visit for BinaryVisit<'_> {
             two.consider(i as u32, df);
         }
         self.threshold()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+
+    use proptest::prelude::*;
+
+    use crate::engine::{
+        DEFAULT_JOINT_RANGE, Fallback, FieldRange, Memory, MemoryConfig, Mode, PredictOptions,
+        Prediction, Reallocation, State, Storage,
+    };
+
+    fn key(p: &Prediction) -> Prediction {
+        let mut p = *p;
+        p.diagnostics.engine_time = Default::default();
+        p
+    }
+
+    fn datum(i: usize, joints: [f64; 6]) -> State {
+        let t = (i % 100) as f64 / 100.0;
+        State::new(
+            (i % 3) as u32,
+            i as u32,
+            joints,
+            [0.5 * t, -0.3, 1.0 - t, 90.0 * t, -45.0, 10.0],
+        )
+    }
+
+    /// Every prediction (with and without the average distance and the fallback) and every
+    /// neighbourhood of the index equal the oracle scan's.
+    fn assert_same(fast: &mut Memory, oracle: &mut Memory, queries: &[[f64; 6]], at: &str) {
+        let options = [
+            PredictOptions::default(),
+            PredictOptions {
+                mean_distance: false,
+                fallback: None,
+            },
+            PredictOptions {
+                mean_distance: true,
+                fallback: Some(Fallback::None),
+            },
+            PredictOptions {
+                mean_distance: true,
+                fallback: Some(Fallback::Nearest),
+            },
+        ];
+        for q in queries {
+            for o in options {
+                let a = fast.predict_with(q, o).unwrap();
+                let b = oracle.predict_with(q, o).unwrap();
+                assert_eq!(key(&a), key(&b), "{at}: {q:?} {o:?}");
+            }
+            assert_eq!(
+                fast.neighbourhood_of(q).unwrap(),
+                oracle.neighbourhood_of(q).unwrap(),
+                "{at}: {q:?}"
+            );
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+        /// A binary memory answering from its multi-index equals the exhaustive scan, bit for
+        /// bit, through allocation, random placement, reallocation at capacity (eviction),
+        /// snapshot reload and cloning, with single bits or counters, one fold or two.
+        #[test]
+        fn the_index_answers_like_the_scan_through_eviction_and_reload(
+            walk in proptest::collection::vec(proptest::array::uniform6(-3i32..=3), 1..200),
+            start in proptest::array::uniform6(-100i32..=100),
+            uniform in proptest::collection::vec(proptest::array::uniform6(-185.0f64..=185.0), 0..40),
+            capacity in prop_oneof![5u32..60, Just(1000u32)],
+            min_active in 1u32..4,
+            radius in 0u32..20,
+            counters in any::<bool>(),
+            lru in any::<bool>(),
+            small in any::<bool>(),
+            folds in 1u32..3,
+            seed in any::<u64>(),
+        ) {
+            let range = if small { FieldRange::new(-64.0, 64.0, 0.5) } else { DEFAULT_JOINT_RANGE };
+            let clamp = |a: [f64; 6]| a.map(|x| x.clamp(range.min, range.max));
+            let mut p = start.map(|x| f64::from(x) * 0.5);
+            let mut addresses = Vec::new();
+            for s in &walk {
+                for f in 0..6 {
+                    p[f] += f64::from(s[f]) * 0.3;
+                }
+                p = clamp(p);
+                addresses.push(p);
+            }
+            addresses.extend(uniform.iter().map(|&a| clamp(a)));
+            let config = MemoryConfig::builder(Mode::Binary)
+                .joint_range(range)
+                .radius(f64::from(radius))
+                .capacity(capacity)
+                .min_active(min_active.min(capacity))
+                .reallocation(if lru { Reallocation::LeastRecentlyUsed } else { Reallocation::Random })
+                .storage(if counters { Storage::Counters } else { Storage::SingleBit })
+                .folds(folds)
+                .seed(seed)
+                .build()
+                .unwrap();
+            let mut fast = Memory::new(config.clone()).unwrap();
+            fast.always_index();
+            let mut oracle = Memory::new(config).unwrap();
+            oracle.set_exhaustive(true);
+            let queries: Vec<[f64; 6]> = addresses
+                .iter()
+                .step_by(7)
+                .flat_map(|a| [*a, clamp(a.map(|x| x + 0.7)), clamp(a.map(|x| -x))])
+                .collect();
+            for (i, a) in addresses.iter().enumerate() {
+                let d = datum(i, *a);
+                prop_assert_eq!(fast.write(a, &d).unwrap(), oracle.write(a, &d).unwrap());
+                if i % 25 == 0 {
+                    assert_same(&mut fast, &mut oracle, &queries, &format!("write {i}"));
+                }
+            }
+            assert_same(&mut fast, &mut oracle, &queries, "filled");
+            let bytes = fast.to_bytes().unwrap();
+            prop_assert_eq!(&bytes, &oracle.to_bytes().unwrap());
+            let mut reloaded = Memory::from_bytes(&bytes).unwrap();
+            reloaded.always_index();
+            let mut cloned = fast.clone();
+            for (i, a) in addresses.iter().rev().enumerate() {
+                let shifted = clamp(a.map(|x| x + 1.1));
+                let d = datum(i + 1000, shifted);
+                let want = oracle.write(&shifted, &d).unwrap();
+                prop_assert_eq!(reloaded.write(&shifted, &d).unwrap(), want);
+                prop_assert_eq!(cloned.write(&shifted, &d).unwrap(), want);
+            }
+            assert_same(&mut reloaded, &mut oracle, &queries, "reloaded");
+            assert_same(&mut cloned, &mut oracle, &queries, "cloned");
+            prop_assert_eq!(reloaded.to_bytes().unwrap(), oracle.to_bytes().unwrap());
+        }
+    }
+
+    /// Without the test switch, a large memory at a small radius uses the index and a radius
+    /// that spans most codes falls back to the scan; both answer like the oracle.
+    #[test]
+    fn the_cost_model_picks_the_index_for_large_memories_and_small_radii() {
+        let config = MemoryConfig::builder(Mode::Binary)
+            .capacity(1 << 20)
+            .build()
+            .unwrap();
+        let memory = Memory::new(config).unwrap();
+        let crate::engine::modes::Modes::Binary(b) = &memory.mode else {
+            panic!("a binary memory");
+        };
+        let Some(mih) = &b.mih else {
+            panic!("an index")
+        };
+        assert!(!b.uses_index(mih, 100, 10), "100 locations: scan");
+        let full = 1 << 20;
+        assert!(
+            b.uses_index(mih, full, 10),
+            "a million locations at 10 bits: index"
+        );
+        assert!(
+            !b.uses_index(mih, full, 40),
+            "a million locations at 40 bits: scan"
+        );
     }
 }

@@ -13,6 +13,7 @@
 
 mod arithmetic;
 mod binary;
+mod mih;
 mod sumcode;
 
 use rand_chacha::ChaCha8Rng;

@@ -1,0 +1,447 @@
+//! Multi-index hashing (Norouzi, Punjani & Fleet, "Fast exact search in Hamming space with
+//! multi-index hashing", 2014): an exact index for Hamming-radius search over the binary
+//! mode's packed codes.
+//!
+//! The W-bit code is cut into `m` contiguous substrings, and every location is filed in one
+//! table per substring under the value of its substring (a direct table of `2^b` buckets).
+//! Let `d_j` be the Hamming distance of substring `j` of a location to the query's. Probe
+//! `k` (table `j = k mod m`, substring distance `w = k div m`) visits every bucket whose
+//! key differs from the query's substring in exactly `w` bits. A location with total
+//! distance `d ≤ R` is visited by some probe `k ≤ R`: were `m·d_j + j > R` for every `j`,
+//! then `d_j ≥ ⌊(R − j)/m⌋ + 1` and `d = Σ d_j ≥ Σ_j (⌊(R − j)/m⌋ + 1) = R + 1` (pigeonhole,
+//! with the thresholds spread over the tables so that their sum is as small as possible).
+//! So probes `0..=R` find the whole neighbourhood, and every candidate is verified with its
+//! exact distance. A location is visited by one probe per table; it is taken only at its
+//! first, the probe `min_j (m·d_j + j)`, so no location is reported twice and no "seen"
+//! set is needed.
+//!
+//! The two nearest locations (Table I's diagnostics) continue with probes `R + 1, R + 2, …`
+//! until the second smallest distance found is at most the probe number (every location
+//! that could be nearer has been visited) or every location has been seen.
+
+use super::super::index::TwoNearest;
+
+/// Substring widths of at most this many bits: a table has at most 2^20 buckets.
+const MAX_SUBSTRING_BITS: u32 = 20;
+/// Substring widths of at least this many bits (unless the code is narrower).
+const MIN_SUBSTRING_BITS: u32 = 8;
+
+/// The multi-index over the packed codes of the locations (kept beside them).
+#[derive(Debug, Clone)]
+pub(crate) struct Mih {
+    /// Substring `j` is bits `offsets[j] .. offsets[j] + bits[j]` of the code.
+    offsets: Vec<u32>,
+    bits: Vec<u32>,
+    /// `tables[j][key]`: the locations whose substring `j` equals `key`.
+    tables: Vec<Vec<Vec<u32>>>,
+    /// `ones[b]`: how many locations have bit `b` set (the exact sum of the distances to
+    /// all locations, bit by bit).
+    ones: Vec<u64>,
+    len: u64,
+    /// `probes[k]`: buckets visited by probes `0..=k` together (saturating).
+    probes: Vec<u64>,
+}
+
+/// What a search did, besides reporting what it found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Outcome {
+    /// The neighbourhood and (if asked) the two nearest are complete.
+    Done,
+    /// The search for the two nearest would have visited more buckets than the budget
+    /// allowed: the caller must scan instead (what was reported is incomplete).
+    OverBudget,
+}
+
+impl Mih {
+    /// An empty index for codes of `width` bits (1..=128), with substrings sized for about
+    /// `capacity` locations: about log2(capacity) bits each, so that a bucket holds about
+    /// one location when the memory is full and the codes are spread.
+    pub(crate) fn new(width: u32, capacity: u32) -> Self {
+        let width = width.clamp(1, 128);
+        let target = (32 - capacity.max(1).leading_zeros())
+            .saturating_sub(1)
+            .clamp(MIN_SUBSTRING_BITS, MAX_SUBSTRING_BITS)
+            .min(width);
+        let m = width.div_ceil(target);
+        Self::with_substrings(width, m)
+    }
+
+    /// An empty index with `m` substrings (as even as possible, each at most
+    /// [`MAX_SUBSTRING_BITS`]).
+    pub(crate) fn with_substrings(width: u32, m: u32) -> Self {
+        let width = width.clamp(1, 128);
+        let m = m.clamp(width.div_ceil(MAX_SUBSTRING_BITS), width);
+        let (base, extra) = (width / m, width % m);
+        let bits: Vec<u32> = (0..m).map(|j| base + u32::from(j < extra)).collect();
+        let mut offsets = Vec::with_capacity(bits.len());
+        let mut at = 0;
+        for &b in &bits {
+            offsets.push(at);
+            at += b;
+        }
+        let tables = bits.iter().map(|&b| vec![Vec::new(); 1 << b]).collect();
+        // Probes beyond m · (widest substring + 1) find nothing new.
+        let last = m * (base + 2);
+        let mut probes = Vec::with_capacity(last as usize);
+        let mut total = 0u64;
+        for k in 0..last {
+            let (j, w) = ((k % m) as usize, k / m);
+            total = total.saturating_add(binomial(bits[j], w));
+            probes.push(total);
+        }
+        Self {
+            offsets,
+            bits,
+            tables,
+            ones: vec![0; width as usize],
+            len: 0,
+            probes,
+        }
+    }
+
+    /// Number of substrings.
+    #[cfg(test)]
+    pub(crate) fn substrings(&self) -> usize {
+        self.bits.len()
+    }
+
+    /// Buckets visited by a search of radius `r` (saturating).
+    pub(crate) fn probes_within(&self, r: u32) -> u64 {
+        let k = (r as usize).min(self.probes.len() - 1);
+        self.probes[k]
+    }
+
+    /// Average locations per bucket of the narrowest table.
+    pub(crate) fn mean_bucket(&self) -> f64 {
+        let narrowest = self.bits.iter().copied().min().unwrap_or(0);
+        self.len as f64 / (1u64 << narrowest) as f64
+    }
+
+    /// Heap bytes held.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        let buckets: usize = self
+            .tables
+            .iter()
+            .map(|t| {
+                t.capacity() * std::mem::size_of::<Vec<u32>>()
+                    + t.iter().map(|b| b.capacity() * 4).sum::<usize>()
+            })
+            .sum();
+        buckets + self.ones.capacity() * 8 + self.probes.capacity() * 8
+    }
+
+    #[inline]
+    fn key(&self, j: usize, code: u128) -> usize {
+        ((code >> self.offsets[j]) & ((1u128 << self.bits[j]) - 1)) as usize
+    }
+
+    /// Files location `id` under `code`.
+    pub(crate) fn insert(&mut self, id: u32, code: u128) {
+        for j in 0..self.bits.len() {
+            let key = self.key(j, code);
+            self.tables[j][key].push(id);
+        }
+        for (b, ones) in self.ones.iter_mut().enumerate() {
+            *ones += (code >> b & 1) as u64;
+        }
+        self.len += 1;
+    }
+
+    /// Removes location `id`, filed under `code`. Returns whether it was there.
+    pub(crate) fn remove(&mut self, id: u32, code: u128) -> bool {
+        let mut found = true;
+        for j in 0..self.bits.len() {
+            let key = self.key(j, code);
+            let bucket = &mut self.tables[j][key];
+            match bucket.iter().position(|&x| x == id) {
+                Some(k) => {
+                    bucket.swap_remove(k);
+                }
+                None => found = false,
+            }
+        }
+        if found {
+            for (b, ones) in self.ones.iter_mut().enumerate() {
+                *ones -= (code >> b & 1) as u64;
+            }
+            self.len -= 1;
+        }
+        found
+    }
+
+    /// The sum of the Hamming distances from `q` to every location, exactly.
+    pub(crate) fn distance_sum(&self, q: u128) -> u64 {
+        self.ones
+            .iter()
+            .enumerate()
+            .map(|(b, &ones)| {
+                if q >> b & 1 == 1 {
+                    self.len - ones
+                } else {
+                    ones
+                }
+            })
+            .sum()
+    }
+
+    /// Reports to `nb` every location within `r` of `q` (in no particular order) and, if
+    /// `two` is given, finds the two nearest locations. `code(id)` is a location's packed
+    /// code. Gives up with [`Outcome::OverBudget`] once the two-nearest search would visit
+    /// more than `budget` buckets.
+    pub(crate) fn search(
+        &self,
+        q: u128,
+        r: u32,
+        code: impl Fn(u32) -> u128,
+        nb: &mut Vec<(u32, f64)>,
+        mut two: Option<&mut TwoNearest>,
+        budget: u64,
+    ) -> Outcome {
+        let m = self.bits.len() as u32;
+        let last = self.probes.len() as u32;
+        let mut k = 0u32;
+        loop {
+            if k >= last {
+                // Every location has been visited.
+                return Outcome::Done;
+            }
+            if k > r {
+                match two.as_deref() {
+                    None => return Outcome::Done,
+                    Some(t) => {
+                        if t.result().second.is_some_and(|s| s <= f64::from(k - 1)) {
+                            return Outcome::Done;
+                        }
+                        if self.probes[k as usize] > budget {
+                            return Outcome::OverBudget;
+                        }
+                    }
+                }
+            }
+            let (j, w) = ((k % m) as usize, k / m);
+            let b = self.bits[j];
+            if w <= b {
+                let base = self.key(j, q);
+                let table = &self.tables[j];
+                for_each_mask(b, w, |mask| {
+                    for &id in &table[base ^ mask] {
+                        let x = code(id) ^ q;
+                        // Taken at its first probe only: min over the tables of m·d_j + j.
+                        let first = (0..m as usize).all(|i| {
+                            let d_i = self.masked(i, x).count_ones();
+                            i == j || m * d_i + i as u32 > k
+                        });
+                        if !first {
+                            continue;
+                        }
+                        let d = x.count_ones();
+                        let df = f64::from(d);
+                        if d <= r {
+                            nb.push((id, df));
+                        }
+                        if let Some(t) = two.as_deref_mut() {
+                            t.consider(id, df);
+                        }
+                    }
+                });
+            }
+            k += 1;
+        }
+    }
+
+    #[inline]
+    fn masked(&self, j: usize, x: u128) -> u128 {
+        (x >> self.offsets[j]) & ((1u128 << self.bits[j]) - 1)
+    }
+}
+
+/// Calls `f` with every `b`-bit mask of exactly `w` ones (Gosper's hack), `w ≤ b ≤ 32`.
+#[inline]
+fn for_each_mask(b: u32, w: u32, mut f: impl FnMut(usize)) {
+    if w == 0 {
+        f(0);
+        return;
+    }
+    let limit = 1u64 << b;
+    let mut x = (1u64 << w) - 1;
+    while x < limit {
+        f(x as usize);
+        let c = x & x.wrapping_neg();
+        let r = x + c;
+        x = (((r ^ x) >> 2) / c) | r;
+    }
+}
+
+/// C(n, k), saturating.
+fn binomial(n: u32, k: u32) -> u64 {
+    if k > n {
+        return 0;
+    }
+    let k = k.min(n - k);
+    let mut c = 1u64;
+    for i in 0..k {
+        c = c.saturating_mul(u64::from(n - i)) / u64::from(i + 1);
+    }
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn masks_of_each_weight_are_all_and_distinct() {
+        for b in 0..=10u32 {
+            for w in 0..=b {
+                let mut seen = Vec::new();
+                for_each_mask(b, w, |m| seen.push(m));
+                assert_eq!(seen.len() as u64, binomial(b, w), "b {b} w {w}");
+                assert!(seen.iter().all(|&m| m < 1 << b && m.count_ones() == w));
+                seen.sort_unstable();
+                seen.dedup();
+                assert_eq!(seen.len() as u64, binomial(b, w));
+            }
+        }
+    }
+
+    fn brute(codes: &[(u32, u128)], q: u128, r: u32) -> (Vec<(u32, f64)>, TwoNearest) {
+        let mut two = TwoNearest::default();
+        let mut nb = Vec::new();
+        for &(id, c) in codes {
+            let d = (c ^ q).count_ones();
+            if d <= r {
+                nb.push((id, f64::from(d)));
+            }
+            two.consider(id, f64::from(d));
+        }
+        nb.sort_by_key(|e| e.0);
+        (nb, two)
+    }
+
+    fn codes() -> impl Strategy<Value = (u32, Vec<u128>)> {
+        (1u32..=128).prop_flat_map(|width| {
+            let mask = if width == 128 {
+                u128::MAX
+            } else {
+                (1u128 << width) - 1
+            };
+            // Clustered: a few centres and codes a few bits from them, so that buckets
+            // fill up and many distances tie; plus uniform codes.
+            let centres = proptest::collection::vec(any::<u128>(), 1..6);
+            let flips = proptest::collection::vec(
+                (any::<prop::sample::Index>(), any::<u128>(), 0u32..4),
+                0..300,
+            );
+            (Just(width), centres, flips).prop_map(move |(w, centres, flips)| {
+                let codes = flips
+                    .into_iter()
+                    .map(|(c, noise, k)| {
+                        let mut x = centres[c.index(centres.len())];
+                        let mut n = noise;
+                        for _ in 0..k {
+                            x ^= 1u128 << (n % u128::from(w)) as u32;
+                            n /= 131;
+                        }
+                        x & mask
+                    })
+                    .collect();
+                (w, codes)
+            })
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        /// The neighbourhood and the two nearest equal brute force's for any width, number
+        /// of substrings and radius, through insertions, moves and removals.
+        #[test]
+        fn search_equals_brute_force_through_inserts_moves_and_removals(
+            (width, raw) in codes(),
+            m in 1u32..12,
+            moves in proptest::collection::vec((any::<prop::sample::Index>(), any::<prop::sample::Index>()), 0..60),
+            removals in 0usize..20,
+            queries in proptest::collection::vec(any::<prop::sample::Index>(), 1..8),
+            noise in any::<u128>(),
+            r in 0u32..40,
+        ) {
+            let mut index = Mih::with_substrings(width, m);
+            let mut codes: Vec<(u32, u128)> = raw.iter().enumerate().map(|(i, &c)| (i as u32, c)).collect();
+            for &(id, c) in &codes {
+                index.insert(id, c);
+            }
+            for (a, b) in &moves {
+                if codes.is_empty() { break; }
+                let (k, to) = (a.index(codes.len()), b.index(codes.len()));
+                let (id, old) = codes[k];
+                let new = codes[to].1 ^ (noise & 0b101);
+                let new = if width == 128 { new } else { new & ((1u128 << width) - 1) };
+                prop_assert!(index.remove(id, old));
+                index.insert(id, new);
+                codes[k].1 = new;
+            }
+            for _ in 0..removals.min(codes.len()) {
+                let (id, c) = codes.pop().unwrap();
+                prop_assert!(index.remove(id, c));
+                prop_assert!(!index.remove(id, c));
+            }
+            let lookup: std::collections::HashMap<u32, u128> = codes.iter().copied().collect();
+            for qi in &queries {
+                let q = if codes.is_empty() { noise } else { codes[qi.index(codes.len())].1 ^ (noise >> 64 & 0xff) };
+                let q = if width == 128 { q } else { q & ((1u128 << width) - 1) };
+                let (want_nb, want_two) = brute(&codes, q, r);
+                let mut nb = Vec::new();
+                let mut two = TwoNearest::default();
+                let outcome = index.search(q, r, |id| lookup[&id], &mut nb, Some(&mut two), u64::MAX);
+                prop_assert_eq!(outcome, Outcome::Done);
+                nb.sort_by_key(|e| e.0);
+                prop_assert_eq!(&nb, &want_nb);
+                prop_assert_eq!(two.result(), want_two.result());
+                let mut only = Vec::new();
+                index.search(q, r, |id| lookup[&id], &mut only, None, 0);
+                only.sort_by_key(|e| e.0);
+                prop_assert_eq!(&only, &want_nb);
+                let sum: u64 = codes.iter().map(|&(_, c)| u64::from((c ^ q).count_ones())).sum();
+                prop_assert_eq!(index.distance_sum(q), sum);
+            }
+        }
+    }
+
+    #[test]
+    fn a_small_budget_gives_up_the_nearest_search_but_not_the_neighbourhood() {
+        let mut index = Mih::with_substrings(64, 4);
+        index.insert(0, 0);
+        index.insert(1, u128::from(u64::MAX));
+        let mut nb = Vec::new();
+        let mut two = TwoNearest::default();
+        let outcome = index.search(
+            0,
+            2,
+            |id| if id == 0 { 0 } else { u128::from(u64::MAX) },
+            &mut nb,
+            Some(&mut two),
+            10,
+        );
+        assert_eq!(outcome, Outcome::OverBudget);
+        let outcome = index.search(
+            0,
+            2,
+            |id| if id == 0 { 0 } else { u128::from(u64::MAX) },
+            &mut nb,
+            None,
+            10,
+        );
+        assert_eq!(outcome, Outcome::Done);
+    }
+
+    #[test]
+    fn substrings_follow_the_capacity() {
+        assert_eq!(Mih::new(72, 1_000_000).substrings(), 4);
+        assert_eq!(Mih::new(72, 10_000).substrings(), 6);
+        assert_eq!(Mih::new(12, 10).substrings(), 2);
+        assert_eq!(Mih::new(128, 1 << 16).substrings(), 8);
+    }
+}
