@@ -41,10 +41,15 @@ pub(crate) struct Binary {
 }
 
 /// Cost of visiting one bucket of the index, in units of one location of the popcount scan
-/// (about 0.7 ns here): a probe is a dependent random memory access.
-const PROBE_COST: f64 = 24.0;
-/// Cost of verifying one candidate from a bucket, in the same units.
-const CANDIDATE_COST: f64 = 12.0;
+/// (about 0.7 ns on the machine of BENCHMARKS.md): the bucket's header and its entries are
+/// two cache misses once the memory outgrows the cache. Calibrated there with the
+/// `sdm-bench engine` workload at 10k and 100k locations.
+const PROBE_COST: f64 = 90.0;
+/// Cost of verifying one entry of a bucket, in the same units.
+const CANDIDATE_COST: f64 = 15.0;
+/// A search that also needs the two nearest locations continues beyond the radius until
+/// the second nearest is found: its cost is taken as this many times the radius search's.
+const NEAREST_FACTOR: f64 = 4.0;
 
 impl Binary {
     pub(super) fn new(config: &MemoryConfig, codec: &Codec) -> Self {
@@ -65,18 +70,24 @@ impl Binary {
         self.always_index = true;
     }
 
-    /// Whether a search of radius `r` over `n` locations is cheaper in the index than in the
-    /// scan: the buckets probes `0..=r` visit, and about as many candidates per bucket as
-    /// the memory holds per bucket, against one unit per location. At the default fields
-    /// (72-bit codes) and a full memory of a million locations the index wins up to a
-    /// radius of about 14 bits; beyond, or with fewer locations, the scan is the faster
-    /// exact answer.
-    pub(crate) fn uses_index(&self, mih: &Mih, n: usize, r: u32) -> bool {
+    /// Whether a search of radius `r` over `n` locations (with the two nearest when
+    /// `nearest`) is cheaper in the index than in the scan: the buckets probes `0..=r`
+    /// visit, each with about as many entries as the memory holds per bucket, against one
+    /// unit per location. With the default fields (72-bit codes) at a radius of 10 bits the
+    /// index answers writes from about 10 000 locations and predictions from about 200 000;
+    /// at a million locations up to a radius of about 13 bits. Beyond, the scan is the
+    /// faster exact answer.
+    pub(crate) fn uses_index(&self, mih: &Mih, n: usize, r: u32, nearest: bool) -> bool {
         if self.always_index {
             return true;
         }
-        let probes = mih.probes_within(r) as f64;
-        probes * (PROBE_COST + CANDIDATE_COST * mih.mean_bucket()) < n as f64
+        let factor = if nearest { NEAREST_FACTOR } else { 1.0 };
+        factor * mih.probes_within(r) as f64 * self.bucket_cost(mih) < n as f64
+    }
+
+    /// The cost of one bucket visit, in scan units per location.
+    fn bucket_cost(&self, mih: &Mih) -> f64 {
+        PROBE_COST + CANDIDATE_COST * mih.mean_bucket()
     }
 
     #[inline]
@@ -150,16 +161,16 @@ impl Representation for Binary {
         // Distances are integers: d ≤ r ⟺ d ≤ ⌊r⌋ (saturating for huge radii).
         let r = ctx.config.radius.floor() as u32;
         if let Some(mih) = &self.mih
-            && self.uses_index(mih, n, r)
+            && self.uses_index(mih, n, r, two.is_some())
         {
             // The search for the two nearest beyond the radius stops where it would cost
-            // more than the scan.
+            // more than the scan (which then answers: at worst twice the scan's time).
             let budget = if self.always_index {
                 u64::MAX
             } else {
-                (n as f64 / PROBE_COST) as u64
+                (n as f64 / self.bucket_cost(mih)) as u64
             };
-            match mih.search(word, r, |id| self.code(id), nb, two.as_deref_mut(), budget) {
+            match mih.search(word, r, nb, two.as_deref_mut(), budget) {
                 Outcome::Done => {
                     return Some(if with_sum {
                         mih.distance_sum(word) as f64
@@ -505,14 +516,14 @@ mod tests {
         let Some(mih) = &b.mih else {
             panic!("an index")
         };
-        assert!(!b.uses_index(mih, 100, 10), "100 locations: scan");
+        assert!(!b.uses_index(mih, 100, 10, false), "100 locations: scan");
         let full = 1 << 20;
         assert!(
-            b.uses_index(mih, full, 10),
+            b.uses_index(mih, full, 10, false),
             "a million locations at 10 bits: index"
         );
         assert!(
-            !b.uses_index(mih, full, 40),
+            !b.uses_index(mih, full, 40, false),
             "a million locations at 40 bits: scan"
         );
     }

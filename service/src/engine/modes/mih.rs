@@ -20,6 +20,8 @@
 //! that could be nearer has been visited) or every location has been seen.
 
 use super::super::index::TwoNearest;
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+use super::super::popcount::has_popcnt;
 
 /// Substring widths of at most this many bits: a table has at most 2^20 buckets.
 const MAX_SUBSTRING_BITS: u32 = 20;
@@ -32,8 +34,9 @@ pub(crate) struct Mih {
     /// Substring `j` is bits `offsets[j] .. offsets[j] + bits[j]` of the code.
     offsets: Vec<u32>,
     bits: Vec<u32>,
-    /// `tables[j][key]`: the locations whose substring `j` equals `key`.
-    tables: Vec<Vec<Vec<u32>>>,
+    /// `tables[j][key]`: the locations whose substring `j` equals `key`, each with its
+    /// code, so that verifying a candidate reads the bucket and nothing else.
+    tables: Vec<Vec<Vec<Entry>>>,
     /// `ones[b]`: how many locations have bit `b` set (the exact sum of the distances to
     /// all locations, bit by bit).
     ones: Vec<u64>,
@@ -41,6 +44,26 @@ pub(crate) struct Mih {
     /// `probes[k]`: buckets visited by probes `0..=k` together (saturating).
     probes: Vec<u64>,
 }
+
+/// A location filed in a bucket: its number and its code (low and high 64 bits).
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    lo: u64,
+    hi: u64,
+    id: u32,
+}
+
+impl Entry {
+    #[inline(always)]
+    fn code(&self) -> u128 {
+        u128::from(self.lo) | u128::from(self.hi) << 64
+    }
+}
+
+/// Buckets of one probe handled together: their headers, then their contents, are
+/// prefetched before any is read, so that the cache misses of a probe overlap instead of
+/// following one another.
+const BATCH: usize = 32;
 
 /// What a search did, besides reporting what it found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -123,8 +146,10 @@ impl Mih {
             .tables
             .iter()
             .map(|t| {
-                t.capacity() * std::mem::size_of::<Vec<u32>>()
-                    + t.iter().map(|b| b.capacity() * 4).sum::<usize>()
+                t.capacity() * std::mem::size_of::<Vec<Entry>>()
+                    + t.iter()
+                        .map(|b| b.capacity() * std::mem::size_of::<Entry>())
+                        .sum::<usize>()
             })
             .sum();
         buckets + self.ones.capacity() * 8 + self.probes.capacity() * 8
@@ -139,7 +164,11 @@ impl Mih {
     pub(crate) fn insert(&mut self, id: u32, code: u128) {
         for j in 0..self.bits.len() {
             let key = self.key(j, code);
-            self.tables[j][key].push(id);
+            self.tables[j][key].push(Entry {
+                lo: code as u64,
+                hi: (code >> 64) as u64,
+                id,
+            });
         }
         for (b, ones) in self.ones.iter_mut().enumerate() {
             *ones += (code >> b & 1) as u64;
@@ -153,7 +182,7 @@ impl Mih {
         for j in 0..self.bits.len() {
             let key = self.key(j, code);
             let bucket = &mut self.tables[j][key];
-            match bucket.iter().position(|&x| x == id) {
+            match bucket.iter().position(|e| e.id == id) {
                 Some(k) => {
                     bucket.swap_remove(k);
                 }
@@ -185,14 +214,45 @@ impl Mih {
     }
 
     /// Reports to `nb` every location within `r` of `q` (in no particular order) and, if
-    /// `two` is given, finds the two nearest locations. `code(id)` is a location's packed
-    /// code. Gives up with [`Outcome::OverBudget`] once the two-nearest search would visit
+    /// `two` is given, finds the two nearest locations. Gives up with [`Outcome::OverBudget`] once the two-nearest search would visit
     /// more than `budget` buckets.
     pub(crate) fn search(
         &self,
         q: u128,
         r: u32,
-        code: impl Fn(u32) -> u128,
+        nb: &mut Vec<(u32, f64)>,
+        two: Option<&mut TwoNearest>,
+        budget: u64,
+    ) -> Outcome {
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        if has_popcnt() {
+            // SAFETY: `search_popcnt` only requires the `popcnt` target feature, which
+            // `has_popcnt` has just confirmed at run time.
+            return unsafe { self.search_popcnt(q, r, nb, two, budget) };
+        }
+        self.search_body(q, r, nb, two, budget)
+    }
+
+    /// [`Mih::search`] compiled with `popcnt`: every candidate costs m + 1 popcounts of a
+    /// 128-bit word, which without the instruction are a dozen operations each.
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[target_feature(enable = "popcnt")]
+    fn search_popcnt(
+        &self,
+        q: u128,
+        r: u32,
+        nb: &mut Vec<(u32, f64)>,
+        two: Option<&mut TwoNearest>,
+        budget: u64,
+    ) -> Outcome {
+        self.search_body(q, r, nb, two, budget)
+    }
+
+    #[inline(always)]
+    fn search_body(
+        &self,
+        q: u128,
+        r: u32,
         nb: &mut Vec<(u32, f64)>,
         mut two: Option<&mut TwoNearest>,
         budget: u64,
@@ -223,29 +283,74 @@ impl Mih {
             if w <= b {
                 let base = self.key(j, q);
                 let table = &self.tables[j];
-                for_each_mask(b, w, |mask| {
-                    for &id in &table[base ^ mask] {
-                        let x = code(id) ^ q;
-                        // Taken at its first probe only: min over the tables of m·d_j + j.
-                        let first = (0..m as usize).all(|i| {
-                            let d_i = self.masked(i, x).count_ones();
-                            i == j || m * d_i + i as u32 > k
-                        });
-                        if !first {
-                            continue;
-                        }
-                        let d = x.count_ones();
-                        let df = f64::from(d);
-                        if d <= r {
-                            nb.push((id, df));
-                        }
-                        if let Some(t) = two.as_deref_mut() {
-                            t.consider(id, df);
+                let mut masks = Masks::new(b, w);
+                let mut keys = [0usize; BATCH];
+                loop {
+                    let mut len = 0;
+                    for (slot, mask) in keys.iter_mut().zip(masks.by_ref()) {
+                        *slot = base ^ mask;
+                        len += 1;
+                    }
+                    if len == 0 {
+                        break;
+                    }
+                    let keys = &keys[..len];
+                    for &key in keys {
+                        prefetch(std::ptr::from_ref(&table[key]));
+                    }
+                    for &key in keys {
+                        if let Some(e) = table[key].first() {
+                            prefetch(std::ptr::from_ref(e));
                         }
                     }
-                });
+                    for &key in keys {
+                        for e in &table[key] {
+                            self.verify(e, q, r, j, k, nb, two.as_deref_mut());
+                        }
+                    }
+                }
             }
             k += 1;
+        }
+    }
+
+    /// Reports entry `e`, visited by probe `k` of table `j`, unless an earlier probe has
+    /// visited it (the probe `min_i (m·d_i + i)` takes it).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn verify(
+        &self,
+        e: &Entry,
+        q: u128,
+        r: u32,
+        j: usize,
+        k: u32,
+        nb: &mut Vec<(u32, f64)>,
+        two: Option<&mut TwoNearest>,
+    ) {
+        let x = e.code() ^ q;
+        let d = x.count_ones();
+        // Most entries lie beyond both the radius and the second nearest found so far: they
+        // change nothing, wherever else they are visited.
+        let threshold = match &two {
+            Some(t) => r.max(t.bound_bits()),
+            None => r,
+        };
+        if d > threshold {
+            return;
+        }
+        let m = self.bits.len();
+        for i in 0..m {
+            if i != j && m as u32 * self.masked(i, x).count_ones() + (i as u32) < k {
+                return;
+            }
+        }
+        let df = f64::from(d);
+        if d <= r {
+            nb.push((e.id, df));
+        }
+        if let Some(t) = two {
+            t.consider(e.id, df);
         }
     }
 
@@ -255,21 +360,57 @@ impl Mih {
     }
 }
 
-/// Calls `f` with every `b`-bit mask of exactly `w` ones (Gosper's hack), `w ≤ b ≤ 32`.
-#[inline]
-fn for_each_mask(b: u32, w: u32, mut f: impl FnMut(usize)) {
-    if w == 0 {
-        f(0);
-        return;
+/// Every `b`-bit mask of exactly `w` ones (Gosper's hack), `w ≤ b ≤ 32`, in increasing
+/// order. An iterator rather than a callback, so that it inlines into the `popcnt` build of
+/// the search (a closure would be compiled without the feature).
+struct Masks {
+    next: u64,
+    limit: u64,
+    done: bool,
+}
+
+impl Masks {
+    #[inline(always)]
+    fn new(b: u32, w: u32) -> Self {
+        Self {
+            next: (1u64 << w) - 1,
+            limit: 1u64 << b,
+            done: w > b,
+        }
     }
-    let limit = 1u64 << b;
-    let mut x = (1u64 << w) - 1;
-    while x < limit {
-        f(x as usize);
-        let c = x & x.wrapping_neg();
-        let r = x + c;
-        x = (((r ^ x) >> 2) / c) | r;
+}
+
+impl Iterator for Masks {
+    type Item = usize;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<usize> {
+        if self.done || self.next >= self.limit {
+            return None;
+        }
+        let x = self.next;
+        if x == 0 {
+            self.done = true;
+        } else {
+            // c is the lowest set bit: dividing by it is a shift.
+            let c = x & x.wrapping_neg();
+            let r = x + c;
+            self.next = ((r ^ x) >> (2 + c.trailing_zeros())) | r;
+        }
+        Some(x as usize)
     }
+}
+
+/// Asks the CPU to bring the cache line at `p` closer (a hint: never faults).
+#[inline(always)]
+fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is a hint that never dereferences or faults, whatever the address.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// C(n, k), saturating.
@@ -296,8 +437,7 @@ mod tests {
     fn masks_of_each_weight_are_all_and_distinct() {
         for b in 0..=10u32 {
             for w in 0..=b {
-                let mut seen = Vec::new();
-                for_each_mask(b, w, |m| seen.push(m));
+                let mut seen: Vec<usize> = Masks::new(b, w).collect();
                 assert_eq!(seen.len() as u64, binomial(b, w), "b {b} w {w}");
                 assert!(seen.iter().all(|&m| m < 1 << b && m.count_ones() == w));
                 seen.sort_unstable();
@@ -388,20 +528,19 @@ mod tests {
                 prop_assert!(index.remove(id, c));
                 prop_assert!(!index.remove(id, c));
             }
-            let lookup: std::collections::HashMap<u32, u128> = codes.iter().copied().collect();
             for qi in &queries {
                 let q = if codes.is_empty() { noise } else { codes[qi.index(codes.len())].1 ^ (noise >> 64 & 0xff) };
                 let q = if width == 128 { q } else { q & ((1u128 << width) - 1) };
                 let (want_nb, want_two) = brute(&codes, q, r);
                 let mut nb = Vec::new();
                 let mut two = TwoNearest::default();
-                let outcome = index.search(q, r, |id| lookup[&id], &mut nb, Some(&mut two), u64::MAX);
+                let outcome = index.search(q, r, &mut nb, Some(&mut two), u64::MAX);
                 prop_assert_eq!(outcome, Outcome::Done);
                 nb.sort_by_key(|e| e.0);
                 prop_assert_eq!(&nb, &want_nb);
                 prop_assert_eq!(two.result(), want_two.result());
                 let mut only = Vec::new();
-                index.search(q, r, |id| lookup[&id], &mut only, None, 0);
+                index.search(q, r, &mut only, None, 0);
                 only.sort_by_key(|e| e.0);
                 prop_assert_eq!(&only, &want_nb);
                 let sum: u64 = codes.iter().map(|&(_, c)| u64::from((c ^ q).count_ones())).sum();
@@ -417,23 +556,9 @@ mod tests {
         index.insert(1, u128::from(u64::MAX));
         let mut nb = Vec::new();
         let mut two = TwoNearest::default();
-        let outcome = index.search(
-            0,
-            2,
-            |id| if id == 0 { 0 } else { u128::from(u64::MAX) },
-            &mut nb,
-            Some(&mut two),
-            10,
-        );
+        let outcome = index.search(0, 2, &mut nb, Some(&mut two), 10);
         assert_eq!(outcome, Outcome::OverBudget);
-        let outcome = index.search(
-            0,
-            2,
-            |id| if id == 0 { 0 } else { u128::from(u64::MAX) },
-            &mut nb,
-            None,
-            10,
-        );
+        let outcome = index.search(0, 2, &mut nb, None, 10);
         assert_eq!(outcome, Outcome::Done);
     }
 
