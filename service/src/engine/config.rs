@@ -430,7 +430,8 @@ impl MemoryConfig {
 
     /// An upper estimate of the heap bytes this memory holds when every fold is at capacity:
     /// the stored columns, the derived search structures (k-d tree leaves and nodes with
-    /// their copies of the addresses, packed binary words, the recency order), the sum-code
+    /// their copies of the addresses, packed binary words and their multi-index, the recency
+    /// order), the sum-code
     /// level sums and the bounded per-sequence tables. The daemon checks it against its
     /// budget before creating a memory, so it errs high (the tree is counted at twice its
     /// points, for leaves half full after removals).
@@ -444,7 +445,15 @@ impl MemoryConfig {
                     Storage::Counters => u64::from(self.datum_bits()),
                 };
                 let words = if self.address_bits() > 64 { 16 } else { 8 };
-                (joints * 2, data, words, 0)
+                // The multi-index over the codes, spread over the locations.
+                let index = super::modes::mih_max_bytes(self.address_bits(), self.capacity)
+                    .div_ceil(u64::from(self.capacity.max(1)));
+                let index = if self.capacity >= super::modes::INDEX_MIN_CAPACITY {
+                    index
+                } else {
+                    0
+                };
+                (joints * 2, data, words + index, 0)
             }
             Mode::SumCode => {
                 let data = match self.storage {

@@ -84,8 +84,8 @@ pub enum SnapshotError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PredictOptions {
     /// Compute the average distance to all locations (Table I). Binary and sum-code memories
-    /// compute it exactly without extra cost (the binary scan sums as it goes; sum-code keeps
-    /// per-joint level sums). Arithmetic memories have no exact shortcut for a sum of
+    /// compute it exactly without extra cost (binary memories from per-bit counts of their
+    /// index, or the scan's running sum; sum-code memories from per-joint level sums). Arithmetic memories have no exact shortcut for a sum of
     /// Euclidean distances and scan every location for it: `false` skips that scan, which
     /// at a million locations is most of the prediction's time.
     pub mean_distance: bool,
@@ -211,9 +211,12 @@ pub struct History {
 /// - arithmetic and sum-code: a k-d tree over the joint coordinates answers the
 ///   neighbourhood and the two nearest locations without scanning every location;
 /// - sum-code: per-joint level sums give the exact average distance;
-/// - binary: the packed address words, scanned with the CPU's `popcnt` where it has one;
-///   (each mode's structure is its module's: `modes/{arithmetic,binary,sumcode}.rs`);
+/// - binary: a multi-index hash of the packed address words (exact Hamming-radius search,
+///   per-bit counts for the average distance), or a scan of the words with the CPU's
+///   `popcnt` where that is cheaper (a small memory, a radius spanning most codes);
 /// - least-recently-used reallocation: the locations in order of last use.
+///
+/// Each mode's structure belongs to its module (`modes/{arithmetic,binary,sumcode}.rs`).
 ///
 /// Every answer is exactly the brute-force scan's, which is kept as the oracle
 /// ([`Memory::set_exhaustive`]).
@@ -407,6 +410,7 @@ impl Memory {
         for f in &mut self.folds {
             f.always_index();
         }
+        self.rebuild_derived();
     }
 
     /// Whether [`Memory::set_exhaustive`] is on.

@@ -13,10 +13,15 @@
 //! memory reads with the recent path ([`Memory::predict_history`]), so that crossings and
 //! several tasks in one memory are followed. [`MemoryConfig::paper`] is the paper's set-up.
 //!
+//! Each of the three modes is one module behind one trait (`modes/`: encode, distance,
+//! search over the mode's own index, combine, placement, datum update); [`Memory`] keeps
+//! what they share and dispatches once per call.
+//!
 //! A prediction does not scan every location: arithmetic and sum-code memories keep a k-d
 //! tree over the joint coordinates (and sum-code memories per-joint level sums for the
-//! average distance), binary and Kanerva memories scan packed words with the CPU's `popcnt`
-//! when it has one. These structures are derived state — never in a snapshot, rebuilt on
+//! average distance), binary memories a multi-index hash of their codes (with a scan of
+//! packed words with the CPU's `popcnt` where that is cheaper: small memories, large radii),
+//! Kanerva memories scan packed words. These structures are derived state — never in a snapshot, rebuilt on
 //! load — and every answer equals the brute-force scan's, which stays available as the
 //! oracle ([`Memory::set_exhaustive`]).
 

@@ -31,8 +31,8 @@ pub(crate) struct Binary {
     packed: [Vec<u64>; 2],
     /// Whether addresses are wider than 64 bits.
     wide: bool,
-    /// The multi-index over the packed codes; `None` if it lost a location (not reachable:
-    /// every location is filed once), and the scan answers.
+    /// The multi-index over the packed codes; `None` below [`INDEX_MIN_CAPACITY`] or if it
+    /// lost a location (not reachable: every location is filed once), and the scan answers.
     mih: Option<Mih>,
     width: u32,
     capacity: u32,
@@ -40,16 +40,21 @@ pub(crate) struct Binary {
     always_index: bool,
 }
 
+/// Memories of a smaller capacity keep no index: the scan of a full one is faster.
+pub(crate) const INDEX_MIN_CAPACITY: u32 = 2048;
+
 /// Cost of visiting one bucket of the index, in units of one location of the popcount scan
-/// (about 0.7 ns on the machine of BENCHMARKS.md): the bucket's header and its entries are
-/// two cache misses once the memory outgrows the cache. Calibrated there with the
-/// `sdm-bench engine` workload at 10k and 100k locations.
-const PROBE_COST: f64 = 90.0;
-/// Cost of verifying one entry of a bucket, in the same units.
-const CANDIDATE_COST: f64 = 15.0;
+/// (about 0.7 ns on the machine of BENCHMARKS.md): its header and its entries are two
+/// cache misses once the memory outgrows the cache, prefetched a batch at a time.
+/// Calibrated there with the `sdm-bench engine` workload from 10k to 300k locations (the
+/// index answers a write faster than the scan from a few thousand locations, a prediction
+/// from about 15 000).
+const PROBE_COST: f64 = 30.0;
+/// Cost of an entry of a visited bucket, in the same units (one 128-bit popcount, mostly).
+const CANDIDATE_COST: f64 = 6.0;
 /// A search that also needs the two nearest locations continues beyond the radius until
 /// the second nearest is found: its cost is taken as this many times the radius search's.
-const NEAREST_FACTOR: f64 = 4.0;
+const NEAREST_FACTOR: f64 = 5.0;
 
 impl Binary {
     pub(super) fn new(config: &MemoryConfig, codec: &Codec) -> Self {
@@ -57,26 +62,32 @@ impl Binary {
         Self {
             packed: Default::default(),
             wide: width > 64,
-            mih: Some(Mih::new(width, config.capacity)),
+            mih: (config.capacity >= INDEX_MIN_CAPACITY).then(|| Mih::new(width, config.capacity)),
             width,
             capacity: config.capacity,
             always_index: false,
         }
     }
 
-    /// Answers every search from the index, however small the memory or large the radius.
+    /// Answers every search from the index, however small the memory or large the radius
+    /// (the index is built by the next rebuild).
     #[cfg(test)]
     pub(crate) fn always_index(&mut self) {
         self.always_index = true;
+    }
+
+    /// Whether this memory keeps an index.
+    fn indexed(&self) -> bool {
+        self.capacity >= INDEX_MIN_CAPACITY || self.always_index
     }
 
     /// Whether a search of radius `r` over `n` locations (with the two nearest when
     /// `nearest`) is cheaper in the index than in the scan: the buckets probes `0..=r`
     /// visit, each with about as many entries as the memory holds per bucket, against one
     /// unit per location. With the default fields (72-bit codes) at a radius of 10 bits the
-    /// index answers writes from about 10 000 locations and predictions from about 200 000;
-    /// at a million locations up to a radius of about 13 bits. Beyond, the scan is the
-    /// faster exact answer.
+    /// index answers writes from about 2 500 locations and predictions from about 20 000;
+    /// a full memory of a million locations answers writes from it up to a radius of 19
+    /// bits and predictions up to 14. Beyond, the scan is the faster exact answer.
     pub(crate) fn uses_index(&self, mih: &Mih, n: usize, r: u32, nearest: bool) -> bool {
         if self.always_index {
             return true;
@@ -201,11 +212,13 @@ impl Representation for Binary {
             }
         }
         self.packed = [lo, hi];
-        let mut mih = Mih::new(self.width, self.capacity);
-        for i in 0..n {
-            mih.insert(i as u32, self.code(i as u32));
-        }
-        self.mih = Some(mih);
+        self.mih = self.indexed().then(|| {
+            let mut mih = Mih::new(self.width, self.capacity);
+            for i in 0..n {
+                mih.insert(i as u32, self.code(i as u32));
+            }
+            mih
+        });
     }
 
     fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {

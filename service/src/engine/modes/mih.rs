@@ -15,9 +15,10 @@
 //! first, the probe `min_j (m·d_j + j)`, so no location is reported twice and no "seen"
 //! set is needed.
 //!
-//! The two nearest locations (Table I's diagnostics) continue with probes `R + 1, R + 2, …`
-//! until the second smallest distance found is at most the probe number (every location
-//! that could be nearer has been visited) or every location has been seen.
+//! The two nearest locations (Table I's diagnostics) continue with probes `R + 1, R + 2, …`:
+//! before probe `k` every location not yet visited lies at `k` or farther, so the search
+//! ends once the second smallest distance found is below `k` (or at `k`, with the nearest
+//! below), or every location has been seen.
 
 use super::super::index::TwoNearest;
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
@@ -80,13 +81,32 @@ impl Mih {
     /// `capacity` locations: about log2(capacity) bits each, so that a bucket holds about
     /// one location when the memory is full and the codes are spread.
     pub(crate) fn new(width: u32, capacity: u32) -> Self {
+        let (width, m) = Self::plan(width, capacity);
+        Self::with_substrings(width, m)
+    }
+
+    /// The code width and the number of substrings of [`Mih::new`].
+    fn plan(width: u32, capacity: u32) -> (u32, u32) {
         let width = width.clamp(1, 128);
         let target = (32 - capacity.max(1).leading_zeros())
             .saturating_sub(1)
             .clamp(MIN_SUBSTRING_BITS, MAX_SUBSTRING_BITS)
             .min(width);
-        let m = width.div_ceil(target);
-        Self::with_substrings(width, m)
+        (width, width.div_ceil(target))
+    }
+
+    /// An upper estimate of the heap bytes of [`Mih::new`]`(width, capacity)` holding
+    /// `capacity` locations: the bucket headers of every table, and per location one entry
+    /// per table counted twice (a bucket's vector may have twice the room it uses).
+    pub(crate) fn max_bytes(width: u32, capacity: u32) -> u64 {
+        let (width, m) = Self::plan(width, capacity);
+        let base = width / m;
+        let buckets: u64 = (0..m)
+            .map(|j| 1u64 << (base + u32::from(j < width % m)))
+            .sum();
+        let header = std::mem::size_of::<Vec<Entry>>() as u64;
+        let entry = std::mem::size_of::<Entry>() as u64;
+        buckets * header + u64::from(capacity) * u64::from(m) * 2 * entry + u64::from(width) * 8
     }
 
     /// An empty index with `m` substrings (as even as possible, each at most
@@ -269,7 +289,16 @@ impl Mih {
                 match two.as_deref() {
                     None => return Outcome::Done,
                     Some(t) => {
-                        if t.result().second.is_some_and(|s| s <= f64::from(k - 1)) {
+                        // Every location not visited yet lies at k or farther: the two
+                        // nearest are known once the second is nearer than k, or at k with
+                        // the nearest nearer (a location at k could only tie the second,
+                        // which keeps its distance; a tie with the nearest could change
+                        // which location is nearest).
+                        let found = t.result();
+                        let kf = f64::from(k);
+                        if let (Some((_, d1)), Some(d2)) = (found.nearest, found.second)
+                            && (d2 < kf || (d2 == kf && d1 < kf))
+                        {
                             return Outcome::Done;
                         }
                         if self.probes[k as usize] > budget {

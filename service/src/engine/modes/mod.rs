@@ -19,8 +19,13 @@ mod sumcode;
 use rand_chacha::ChaCha8Rng;
 
 pub(super) use arithmetic::Arithmetic;
-pub(super) use binary::Binary;
+pub(super) use binary::{Binary, INDEX_MIN_CAPACITY};
 pub(super) use sumcode::SumCode;
+
+/// An upper estimate of the heap bytes of a binary memory's multi-index at capacity.
+pub(super) fn mih_max_bytes(width: u32, capacity: u32) -> u64 {
+    mih::Mih::max_bytes(width, capacity)
+}
 
 use super::config::{MemoryConfig, Mode, Storage};
 use super::index::TwoNearest;
