@@ -12,7 +12,7 @@
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-use super::mih::{Mih, Outcome};
+use super::mih::{MAX_WIDTH, Mih, Outcome};
 use super::{
     Buffers, Ctx, Datum, Query, Representation, level_step, levels_at, update_levels_datum,
 };
@@ -62,7 +62,8 @@ impl Binary {
         Self {
             packed: Default::default(),
             wide: width > 64,
-            mih: (config.capacity >= INDEX_MIN_CAPACITY).then(|| Mih::new(width, config.capacity)),
+            mih: (config.capacity >= INDEX_MIN_CAPACITY && width <= MAX_WIDTH)
+                .then(|| Mih::new(width, config.capacity)),
             width,
             capacity: config.capacity,
             always_index: false,
@@ -78,7 +79,8 @@ impl Binary {
 
     /// Whether this memory keeps an index.
     fn indexed(&self) -> bool {
-        self.capacity >= INDEX_MIN_CAPACITY || self.always_index
+        // Validated fields have at most 65 535 levels: codes are never wider than the index.
+        (self.capacity >= INDEX_MIN_CAPACITY || self.always_index) && self.width <= MAX_WIDTH
     }
 
     /// Whether a search of radius `r` over `n` locations (with the two nearest when

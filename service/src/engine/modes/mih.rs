@@ -24,6 +24,8 @@ use super::super::index::TwoNearest;
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 use super::super::popcount::has_popcnt;
 
+/// The widest code: six fields of at most 65 536 levels, 16 bits each.
+pub(crate) const MAX_WIDTH: u32 = 96;
 /// Substring widths of at most this many bits: a table has at most 2^20 buckets.
 const MAX_SUBSTRING_BITS: u32 = 20;
 /// Substring widths of at least this many bits (unless the code is narrower).
@@ -46,11 +48,13 @@ pub(crate) struct Mih {
     probes: Vec<u64>,
 }
 
-/// A location filed in a bucket: its number and its code (low and high 64 bits).
+/// A location filed in a bucket: its number and its code (low 64 bits, then the rest: a
+/// binary address is at most 6 × 16 = 96 bits wide, as a field has at most 65 536 levels).
+/// 16 bytes, so that four fit a cache line.
 #[derive(Debug, Clone, Copy)]
 struct Entry {
     lo: u64,
-    hi: u64,
+    hi: u32,
     id: u32,
 }
 
@@ -77,7 +81,7 @@ pub(crate) enum Outcome {
 }
 
 impl Mih {
-    /// An empty index for codes of `width` bits (1..=128), with substrings sized for about
+    /// An empty index for codes of `width` bits (1..=96), with substrings sized for about
     /// `capacity` locations: about log2(capacity) bits each, so that a bucket holds about
     /// one location when the memory is full and the codes are spread.
     pub(crate) fn new(width: u32, capacity: u32) -> Self {
@@ -87,7 +91,7 @@ impl Mih {
 
     /// The code width and the number of substrings of [`Mih::new`].
     fn plan(width: u32, capacity: u32) -> (u32, u32) {
-        let width = width.clamp(1, 128);
+        let width = width.clamp(1, MAX_WIDTH);
         let target = (32 - capacity.max(1).leading_zeros())
             .saturating_sub(1)
             .clamp(MIN_SUBSTRING_BITS, MAX_SUBSTRING_BITS)
@@ -112,7 +116,7 @@ impl Mih {
     /// An empty index with `m` substrings (as even as possible, each at most
     /// [`MAX_SUBSTRING_BITS`]).
     pub(crate) fn with_substrings(width: u32, m: u32) -> Self {
-        let width = width.clamp(1, 128);
+        let width = width.clamp(1, MAX_WIDTH);
         let m = m.clamp(width.div_ceil(MAX_SUBSTRING_BITS), width);
         let (base, extra) = (width / m, width % m);
         let bits: Vec<u32> = (0..m).map(|j| base + u32::from(j < extra)).collect();
@@ -186,7 +190,7 @@ impl Mih {
             let key = self.key(j, code);
             self.tables[j][key].push(Entry {
                 lo: code as u64,
-                hi: (code >> 64) as u64,
+                hi: (code >> 64) as u32,
                 id,
             });
         }
@@ -491,12 +495,8 @@ mod tests {
     }
 
     fn codes() -> impl Strategy<Value = (u32, Vec<u128>)> {
-        (1u32..=128).prop_flat_map(|width| {
-            let mask = if width == 128 {
-                u128::MAX
-            } else {
-                (1u128 << width) - 1
-            };
+        (1u32..=MAX_WIDTH).prop_flat_map(|width| {
+            let mask = (1u128 << width) - 1;
             // Clustered: a few centres and codes a few bits from them, so that buckets
             // fill up and many distances tie; plus uniform codes.
             let centres = proptest::collection::vec(any::<u128>(), 1..6);
@@ -547,7 +547,7 @@ mod tests {
                 let (k, to) = (a.index(codes.len()), b.index(codes.len()));
                 let (id, old) = codes[k];
                 let new = codes[to].1 ^ (noise & 0b101);
-                let new = if width == 128 { new } else { new & ((1u128 << width) - 1) };
+                let new = new & ((1u128 << width) - 1);
                 prop_assert!(index.remove(id, old));
                 index.insert(id, new);
                 codes[k].1 = new;
@@ -559,7 +559,7 @@ mod tests {
             }
             for qi in &queries {
                 let q = if codes.is_empty() { noise } else { codes[qi.index(codes.len())].1 ^ (noise >> 64 & 0xff) };
-                let q = if width == 128 { q } else { q & ((1u128 << width) - 1) };
+                let q = q & ((1u128 << width) - 1);
                 let (want_nb, want_two) = brute(&codes, q, r);
                 let mut nb = Vec::new();
                 let mut two = TwoNearest::default();
@@ -596,6 +596,6 @@ mod tests {
         assert_eq!(Mih::new(72, 1_000_000).substrings(), 4);
         assert_eq!(Mih::new(72, 10_000).substrings(), 6);
         assert_eq!(Mih::new(12, 10).substrings(), 2);
-        assert_eq!(Mih::new(128, 1 << 16).substrings(), 8);
+        assert_eq!(Mih::new(96, 1 << 16).substrings(), 6);
     }
 }
