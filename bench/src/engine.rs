@@ -101,6 +101,10 @@ pub struct EngineArgs {
         value_name = "K[,K…]"
     )]
     pub folds: Vec<u32>,
+    /// Also time a snapshot of each filled memory: `Memory::to_bytes` and
+    /// `Memory::from_bytes` (which rebuilds the search structures), in memory, no disk.
+    #[arg(long)]
+    pub snapshot: bool,
     /// Print JSON Lines (one object per mode and size) instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -170,6 +174,16 @@ pub struct EngineRow {
     pub mean_neighbours: f64,
     /// Fraction of the timed predictions that fell back to the nearest location.
     pub fell_back_fraction: f64,
+    /// With `--snapshot`: bytes of the snapshot.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub snapshot_bytes: Option<u64>,
+    /// With `--snapshot`: milliseconds to encode it (`Memory::to_bytes`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub snapshot_write_ms: Option<f64>,
+    /// With `--snapshot`: milliseconds to decode it and rebuild the search structures
+    /// (`Memory::from_bytes`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub snapshot_load_ms: Option<f64>,
 }
 
 /// Runs `sdm-bench engine`.
@@ -452,6 +466,18 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         black_box(o);
         Ok(())
     })?;
+    let snapshot = if args.snapshot {
+        let t = Instant::now();
+        let bytes = memory.to_bytes()?;
+        let write_ms = t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        let loaded = Memory::from_bytes(&bytes)?;
+        let load_ms = t.elapsed().as_secs_f64() * 1e3;
+        anyhow::ensure!(loaded == memory, "the reloaded memory differs");
+        Some((bytes.len() as u64, round3(write_ms), round3(load_ms)))
+    } else {
+        None
+    };
     let p = predict.summary();
     let pn = predict_nomean.summary();
     let w = write.summary();
@@ -479,6 +505,9 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         write_mean_us: w.mean_us,
         mean_neighbours: round3(neighbours as f64 / p.count.max(1) as f64),
         fell_back_fraction: round3(fell_back as f64 / p.count.max(1) as f64),
+        snapshot_bytes: snapshot.map(|s| s.0),
+        snapshot_write_ms: snapshot.map(|s| s.1),
+        snapshot_load_ms: snapshot.map(|s| s.2),
     })
 }
 
