@@ -1,0 +1,545 @@
+//! Binary mode: each value is quantised to a level and written in natural binary at a fixed
+//! width, the distance is Hamming over the packed joint codes, and the read is the per-bit
+//! majority of the neighbourhood (a tie reads 0), decoded.
+//!
+//! The neighbourhood comes from a multi-index hash of the packed codes ([`Mih`]) when that
+//! visits fewer buckets than a popcount scan of every location would cost, and from the
+//! scan otherwise: a small memory, or a radius so large that the pigeonhole bound leaves
+//! most of the code space to probe (see [`Binary::uses_index`]). Both give the same
+//! answers, bit for bit; the average distance to all locations comes from per-bit counts
+//! with the index and from the scan's sum without.
+
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+
+use super::mih::{MAX_WIDTH, Mih, Outcome};
+use super::{
+    Buffers, Ctx, Datum, Query, Representation, level_step, levels_at, update_levels_datum,
+};
+use crate::engine::config::MemoryConfig;
+use crate::engine::index::TwoNearest;
+use crate::engine::popcount::{self, Visit};
+use crate::engine::quant::{Codec, ValueError};
+use crate::engine::state::{DATUM_FIELDS, JOINTS};
+use crate::engine::store::Data;
+
+/// Binary mode with the packed natural-binary address of every location.
+#[derive(Debug, Clone)]
+pub(crate) struct Binary {
+    /// The packed address of each location, low and high 64 bits as two columns (the second
+    /// empty for addresses of at most 64 bits). Derived from the stored levels.
+    packed: [Vec<u64>; 2],
+    /// Whether addresses are wider than 64 bits.
+    wide: bool,
+    /// The multi-index over the packed codes; `None` below [`INDEX_MIN_CAPACITY`] or if it
+    /// lost a location (not reachable: every location is filed once), and the scan answers.
+    mih: Option<Mih>,
+    width: u32,
+    capacity: u32,
+    /// Use the index whatever it costs (for the tests of the index inside a memory).
+    always_index: bool,
+}
+
+/// Memories of a smaller capacity keep no index: the scan of a full one is faster.
+pub(crate) const INDEX_MIN_CAPACITY: u32 = 2048;
+
+/// Cost of visiting one bucket of the index, in units of one location of the popcount scan
+/// (about 0.7 ns on the machine of BENCHMARKS.md): its header and its entries are two
+/// cache misses once the memory outgrows the cache, prefetched a batch at a time.
+/// Calibrated there with the `sdm-bench engine` workload from 10k to 300k locations (the
+/// index answers a write faster than the scan from a few thousand locations, a prediction
+/// from about 15 000).
+const PROBE_COST: f64 = 30.0;
+/// Cost of an entry of a visited bucket, in the same units (one 128-bit popcount, mostly).
+const CANDIDATE_COST: f64 = 6.0;
+/// A search that also needs the two nearest locations continues beyond the radius until
+/// the second nearest is found: its cost is taken as this many times the radius search's.
+const NEAREST_FACTOR: f64 = 5.0;
+
+impl Binary {
+    pub(super) fn new(config: &MemoryConfig, codec: &Codec) -> Self {
+        let width = codec.address_width();
+        Self {
+            packed: Default::default(),
+            wide: width > 64,
+            mih: (config.capacity >= INDEX_MIN_CAPACITY && width <= MAX_WIDTH)
+                .then(|| Mih::new(width, config.capacity)),
+            width,
+            capacity: config.capacity,
+            always_index: false,
+        }
+    }
+
+    /// Answers every search from the index, however small the memory or large the radius
+    /// (the index is built by the next rebuild).
+    #[cfg(test)]
+    pub(crate) fn always_index(&mut self) {
+        self.always_index = true;
+    }
+
+    /// Whether this memory keeps an index.
+    fn indexed(&self) -> bool {
+        // Validated fields have at most 65 535 levels: codes are never wider than the index.
+        (self.capacity >= INDEX_MIN_CAPACITY || self.always_index) && self.width <= MAX_WIDTH
+    }
+
+    /// Whether a search of radius `r` over `n` locations (with the two nearest when
+    /// `nearest`) is cheaper in the index than in the scan: the buckets probes `0..=r`
+    /// visit, each with about as many entries as the memory holds per bucket, against one
+    /// unit per location. With the default fields (72-bit codes) at a radius of 10 bits the
+    /// index answers writes from about 2 500 locations and predictions from about 20 000;
+    /// a full memory of a million locations answers writes from it up to a radius of 19
+    /// bits and predictions up to 14. Beyond, the scan is the faster exact answer.
+    pub(crate) fn uses_index(&self, mih: &Mih, n: usize, r: u32, nearest: bool) -> bool {
+        if self.always_index {
+            return true;
+        }
+        let factor = if nearest { NEAREST_FACTOR } else { 1.0 };
+        factor * mih.probes_within(r) as f64 * self.bucket_cost(mih) < n as f64
+    }
+
+    /// The cost of one bucket visit, in scan units per location.
+    fn bucket_cost(&self, mih: &Mih) -> f64 {
+        PROBE_COST + CANDIDATE_COST * mih.mean_bucket()
+    }
+
+    #[inline]
+    fn code(&self, id: u32) -> u128 {
+        let i = id as usize;
+        let lo = u128::from(self.packed[0][i]);
+        match self.packed[1].get(i) {
+            Some(&hi) => lo | u128::from(hi) << 64,
+            None => lo,
+        }
+    }
+
+    /// One pass over the packed words with the popcount kernel. Returns the sum of all
+    /// distances (exact integers).
+    fn scan(
+        &self,
+        radius: f64,
+        word: u128,
+        nb: &mut Vec<(u32, f64)>,
+        two: Option<&mut TwoNearest>,
+    ) -> u64 {
+        let mut v = BinaryVisit {
+            // Distances are integers: d ≤ r ⟺ d ≤ ⌊r⌋ (saturating for huge radii).
+            r: radius.floor() as u32,
+            nb,
+            two,
+        };
+        let [lo, hi] = &self.packed;
+        popcount::scan_packed(lo, hi, [word as u64, (word >> 64) as u64], &mut v)
+    }
+}
+
+impl Representation for Binary {
+    fn encode(&self, codec: &Codec, joints: &[f64; JOINTS]) -> Result<Query, ValueError> {
+        let q = codec.joint_levels(joints)?;
+        Ok(Query::Levels(q, codec.pack(&q)))
+    }
+
+    fn position(&self, ctx: Ctx<'_>, i: usize) -> Query {
+        let q = levels_at(ctx.store, i);
+        Query::Levels(q, ctx.codec.pack(&q))
+    }
+
+    /// The oracle packs the stored levels afresh: independent of the packed cache.
+    #[inline]
+    fn distance(&self, ctx: Ctx<'_>, query: &Query, i: usize) -> f64 {
+        let Query::Levels(_, word) = query else {
+            // A query is always built in the representation of the memory's mode.
+            return f64::INFINITY;
+        };
+        let levels = levels_at(ctx.store, i);
+        f64::from((ctx.codec.pack(&levels) ^ word).count_ones())
+    }
+
+    fn step_distance(&self, codec: &Codec, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+        level_step(codec, a, b)
+    }
+
+    fn search(
+        &self,
+        ctx: Ctx<'_>,
+        query: &Query,
+        nb: &mut Vec<(u32, f64)>,
+        mut two: Option<&mut TwoNearest>,
+        with_sum: bool,
+    ) -> Option<f64> {
+        let Query::Levels(_, word) = *query else {
+            return None;
+        };
+        let n = ctx.store.len();
+        // Distances are integers: d ≤ r ⟺ d ≤ ⌊r⌋ (saturating for huge radii).
+        let r = ctx.config.radius.floor() as u32;
+        if let Some(mih) = &self.mih
+            && self.uses_index(mih, n, r, two.is_some())
+        {
+            // The search for the two nearest beyond the radius stops where it would cost
+            // more than the scan (which then answers: at worst twice the scan's time).
+            let budget = if self.always_index {
+                u64::MAX
+            } else {
+                (n as f64 / self.bucket_cost(mih)) as u64
+            };
+            match mih.search(word, r, nb, two.as_deref_mut(), budget) {
+                Outcome::Done => {
+                    return Some(if with_sum {
+                        mih.distance_sum(word) as f64
+                    } else {
+                        0.0
+                    });
+                }
+                Outcome::OverBudget => {
+                    nb.clear();
+                    if let Some(t) = two.as_deref_mut() {
+                        *t = TwoNearest::default();
+                    }
+                }
+            }
+        }
+        Some(self.scan(ctx.config.radius, word, nb, two) as f64)
+    }
+
+    fn rebuild(&mut self, ctx: Ctx<'_>) {
+        let n = ctx.store.len();
+        let mut lo = Vec::with_capacity(n);
+        let mut hi = Vec::with_capacity(if self.wide { n } else { 0 });
+        for i in 0..n {
+            let word = ctx.codec.pack(&levels_at(ctx.store, i));
+            lo.push(word as u64);
+            if self.wide {
+                hi.push((word >> 64) as u64);
+            }
+        }
+        self.packed = [lo, hi];
+        self.mih = self.indexed().then(|| {
+            let mut mih = Mih::new(self.width, self.capacity);
+            for i in 0..n {
+                mih.insert(i as u32, self.code(i as u32));
+            }
+            mih
+        });
+    }
+
+    fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {
+        let Query::Levels(_, word) = *position else {
+            return;
+        };
+        if let Some(mih) = &mut self.mih {
+            let kept = match old {
+                Some(&Query::Levels(_, was)) => mih.remove(i as u32, was),
+                _ => true,
+            };
+            if kept {
+                mih.insert(i as u32, word);
+            } else {
+                // Not reachable: every location is filed once. The scan stays exact.
+                self.mih = None;
+            }
+        }
+        let words = [word as u64, (word >> 64) as u64];
+        let columns = if self.wide { 2 } else { 1 };
+        for (col, w) in self.packed.iter_mut().zip(words).take(columns) {
+            if let Some(x) = col.get_mut(i) {
+                *x = w;
+            } else {
+                col.push(w);
+            }
+        }
+    }
+
+    fn combine(
+        &self,
+        ctx: Ctx<'_>,
+        nb: &[(u32, f64)],
+        _buffers: Buffers<'_>,
+    ) -> [f64; DATUM_FIELDS] {
+        let n = nb.len();
+        let codec = ctx.codec;
+        let mut out = [0.0; DATUM_FIELDS];
+        match &ctx.store.data {
+            Data::Levels(rows) => {
+                for (f, o) in out.iter_mut().enumerate() {
+                    let w = codec.widths[f];
+                    let mut level = 0u32;
+                    for b in 0..w {
+                        let ones = nb
+                            .iter()
+                            .filter(|&&(i, _)| rows[i as usize][f] >> b & 1 == 1)
+                            .count();
+                        if 2 * ones > n {
+                            level |= 1 << b;
+                        }
+                    }
+                    *o = codec.value(f, f64::from(level.min(codec.levels[f] - 1)));
+                }
+            }
+            Data::Counters { stride, counters } => {
+                let mut offset = 0;
+                for (f, o) in out.iter_mut().enumerate() {
+                    let w = codec.widths[f] as usize;
+                    let mut level = 0u32;
+                    for b in 0..w {
+                        let sum: i32 = nb
+                            .iter()
+                            .map(|&(i, _)| i32::from(counters[i as usize * stride + offset + b]))
+                            .sum();
+                        if sum > 0 {
+                            level |= 1 << b;
+                        }
+                    }
+                    offset += w;
+                    *o = codec.value(f, f64::from(level.min(codec.levels[f] - 1)));
+                }
+            }
+            // A levels mode never stores reals.
+            Data::Real(_) => {}
+        }
+        out
+    }
+
+    fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query {
+        const TRIES: usize = 64;
+        let Query::Levels(_, word) = *query else {
+            return *query;
+        };
+        let width = ctx.codec.address_width();
+        let max_flips = (ctx.config.radius.floor() as u32).min(width);
+        if max_flips == 0 {
+            return *query;
+        }
+        for _ in 0..TRIES {
+            let flips = rng.random_range(1..=max_flips);
+            let mut mask = 0u128;
+            while mask.count_ones() < flips {
+                mask |= 1u128 << rng.random_range(0..width);
+            }
+            if let Some(levels) = ctx.codec.unpack(word ^ mask) {
+                return Query::Levels(levels, word ^ mask);
+            }
+        }
+        *query
+    }
+
+    fn update_datum(
+        &self,
+        _config: &MemoryConfig,
+        codec: &Codec,
+        data: &mut Data,
+        i: usize,
+        _is_new: bool,
+        datum: Datum<'_>,
+    ) -> bool {
+        update_levels_datum(
+            data,
+            i,
+            datum.levels,
+            |f| codec.widths[f] as usize,
+            |_, q, b| q >> b & 1 == 1,
+        );
+        // The datum overwrites (or is counted into) every active location.
+        true
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.packed.iter().map(|c| c.len() * 8).sum::<usize>()
+            + self.mih.as_ref().map_or(0, Mih::heap_bytes)
+    }
+}
+
+/// Collects the scan's finds: the neighbourhood and the two nearest locations.
+struct BinaryVisit<'a> {
+    r: u32,
+    nb: &'a mut Vec<(u32, f64)>,
+    two: Option<&'a mut TwoNearest>,
+}
+
+impl Visit for BinaryVisit<'_> {
+    #[inline]
+    fn threshold(&self) -> u32 {
+        match &self.two {
+            // A location farther than both the radius and the second nearest changes nothing.
+            Some(two) => self.r.max(two.bound_bits()),
+            None => self.r,
+        }
+    }
+
+    #[inline]
+    fn visit(&mut self, i: usize, d: u32) -> u32 {
+        let df = f64::from(d);
+        if d <= self.r {
+            self.nb.push((i as u32, df));
+        }
+        if let Some(two) = &mut self.two {
+            two.consider(i as u32, df);
+        }
+        self.threshold()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+
+    use proptest::prelude::*;
+
+    use crate::engine::{
+        DEFAULT_JOINT_RANGE, Fallback, FieldRange, Memory, MemoryConfig, Mode, PredictOptions,
+        Prediction, Reallocation, State, Storage,
+    };
+
+    fn key(p: &Prediction) -> Prediction {
+        let mut p = *p;
+        p.diagnostics.engine_time = Default::default();
+        p
+    }
+
+    fn datum(i: usize, joints: [f64; 6]) -> State {
+        let t = (i % 100) as f64 / 100.0;
+        State::new(
+            (i % 3) as u32,
+            i as u32,
+            joints,
+            [0.5 * t, -0.3, 1.0 - t, 90.0 * t, -45.0, 10.0],
+        )
+    }
+
+    /// Every prediction (with and without the average distance and the fallback) and every
+    /// neighbourhood of the index equal the oracle scan's.
+    fn assert_same(fast: &mut Memory, oracle: &mut Memory, queries: &[[f64; 6]], at: &str) {
+        let options = [
+            PredictOptions::default(),
+            PredictOptions {
+                mean_distance: false,
+                fallback: None,
+            },
+            PredictOptions {
+                mean_distance: true,
+                fallback: Some(Fallback::None),
+            },
+            PredictOptions {
+                mean_distance: true,
+                fallback: Some(Fallback::Nearest),
+            },
+        ];
+        for q in queries {
+            for o in options {
+                let a = fast.predict_with(q, o).unwrap();
+                let b = oracle.predict_with(q, o).unwrap();
+                assert_eq!(key(&a), key(&b), "{at}: {q:?} {o:?}");
+            }
+            assert_eq!(
+                fast.neighbourhood_of(q).unwrap(),
+                oracle.neighbourhood_of(q).unwrap(),
+                "{at}: {q:?}"
+            );
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+        /// A binary memory answering from its multi-index equals the exhaustive scan, bit for
+        /// bit, through allocation, random placement, reallocation at capacity (eviction),
+        /// snapshot reload and cloning, with single bits or counters, one fold or two.
+        #[test]
+        fn the_index_answers_like_the_scan_through_eviction_and_reload(
+            walk in proptest::collection::vec(proptest::array::uniform6(-3i32..=3), 1..200),
+            start in proptest::array::uniform6(-100i32..=100),
+            uniform in proptest::collection::vec(proptest::array::uniform6(-185.0f64..=185.0), 0..40),
+            capacity in prop_oneof![5u32..60, Just(1000u32)],
+            min_active in 1u32..4,
+            radius in 0u32..20,
+            counters in any::<bool>(),
+            lru in any::<bool>(),
+            small in any::<bool>(),
+            folds in 1u32..3,
+            seed in any::<u64>(),
+        ) {
+            let range = if small { FieldRange::new(-64.0, 64.0, 0.5) } else { DEFAULT_JOINT_RANGE };
+            let clamp = |a: [f64; 6]| a.map(|x| x.clamp(range.min, range.max));
+            let mut p = start.map(|x| f64::from(x) * 0.5);
+            let mut addresses = Vec::new();
+            for s in &walk {
+                for f in 0..6 {
+                    p[f] += f64::from(s[f]) * 0.3;
+                }
+                p = clamp(p);
+                addresses.push(p);
+            }
+            addresses.extend(uniform.iter().map(|&a| clamp(a)));
+            let config = MemoryConfig::builder(Mode::Binary)
+                .joint_range(range)
+                .radius(f64::from(radius))
+                .capacity(capacity)
+                .min_active(min_active.min(capacity))
+                .reallocation(if lru { Reallocation::LeastRecentlyUsed } else { Reallocation::Random })
+                .storage(if counters { Storage::Counters } else { Storage::SingleBit })
+                .folds(folds)
+                .seed(seed)
+                .build()
+                .unwrap();
+            let mut fast = Memory::new(config.clone()).unwrap();
+            fast.always_index();
+            let mut oracle = Memory::new(config).unwrap();
+            oracle.set_exhaustive(true);
+            let queries: Vec<[f64; 6]> = addresses
+                .iter()
+                .step_by(7)
+                .flat_map(|a| [*a, clamp(a.map(|x| x + 0.7)), clamp(a.map(|x| -x))])
+                .collect();
+            for (i, a) in addresses.iter().enumerate() {
+                let d = datum(i, *a);
+                prop_assert_eq!(fast.write(a, &d).unwrap(), oracle.write(a, &d).unwrap());
+                if i % 25 == 0 {
+                    assert_same(&mut fast, &mut oracle, &queries, &format!("write {i}"));
+                }
+            }
+            assert_same(&mut fast, &mut oracle, &queries, "filled");
+            let bytes = fast.to_bytes().unwrap();
+            prop_assert_eq!(&bytes, &oracle.to_bytes().unwrap());
+            let mut reloaded = Memory::from_bytes(&bytes).unwrap();
+            reloaded.always_index();
+            let mut cloned = fast.clone();
+            for (i, a) in addresses.iter().rev().enumerate() {
+                let shifted = clamp(a.map(|x| x + 1.1));
+                let d = datum(i + 1000, shifted);
+                let want = oracle.write(&shifted, &d).unwrap();
+                prop_assert_eq!(reloaded.write(&shifted, &d).unwrap(), want);
+                prop_assert_eq!(cloned.write(&shifted, &d).unwrap(), want);
+            }
+            assert_same(&mut reloaded, &mut oracle, &queries, "reloaded");
+            assert_same(&mut cloned, &mut oracle, &queries, "cloned");
+            prop_assert_eq!(reloaded.to_bytes().unwrap(), oracle.to_bytes().unwrap());
+        }
+    }
+
+    /// Without the test switch, a large memory at a small radius uses the index and a radius
+    /// that spans most codes falls back to the scan; both answer like the oracle.
+    #[test]
+    fn the_cost_model_picks_the_index_for_large_memories_and_small_radii() {
+        let config = MemoryConfig::builder(Mode::Binary)
+            .capacity(1 << 20)
+            .build()
+            .unwrap();
+        let memory = Memory::new(config).unwrap();
+        let crate::engine::modes::Modes::Binary(b) = &memory.mode else {
+            panic!("a binary memory");
+        };
+        let Some(mih) = &b.mih else {
+            panic!("an index")
+        };
+        assert!(!b.uses_index(mih, 100, 10, false), "100 locations: scan");
+        let full = 1 << 20;
+        assert!(
+            b.uses_index(mih, full, 10, false),
+            "a million locations at 10 bits: index"
+        );
+        assert!(
+            !b.uses_index(mih, full, 40, false),
+            "a million locations at 40 bits: scan"
+        );
+    }
+}
