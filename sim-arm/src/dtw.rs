@@ -53,6 +53,39 @@ pub fn resample_by_arc(path: &[[f64; JOINTS]], n: usize) -> Vec<[f64; JOINTS]> {
     out
 }
 
+/// The spacing [`dtw_per_point`] thins every path to before resampling it, degrees.
+///
+/// Arc length is measured along the recorded samples, and sensor noise lengthens it: at
+/// 1000 Hz consecutive samples of a PA10 task lie about 0.09° apart while 0.02° of noise per
+/// joint moves each by about 0.05°, so that the slow stretches (the start, corners, the
+/// approach to the goal, where the arm decelerates and samples crowd) gain most of their
+/// length from noise. Resampled by that length, a dense recording puts most of its 100
+/// points where the arm was slow, and a path scored against it is judged mostly there: the
+/// same take thinned to 6° scored 1.0° against itself at 1000 Hz (0.2° at 10 Hz). Half a
+/// degree is ten times the noise and below the paper rate's 2° recording dead-band, so that
+/// thinning leaves a path sampled at 6–10 Hz as it is.
+pub const THIN_SPACING_DEG: f64 = 0.5;
+
+/// The points of `path` that lie at least `spacing` (joint distance, degrees) from the
+/// previous point kept and from the last point; the first and the last point are always
+/// kept.
+pub fn thin(path: &[[f64; JOINTS]], spacing: f64) -> Vec<[f64; JOINTS]> {
+    let Some((last, rest)) = path.split_last() else {
+        return Vec::new();
+    };
+    let mut out: Vec<[f64; JOINTS]> = Vec::with_capacity(path.len());
+    for p in rest {
+        let apart = out
+            .last()
+            .is_none_or(|q| joint_distance(q, p) >= spacing && joint_distance(p, last) >= spacing);
+        if apart {
+            out.push(*p);
+        }
+    }
+    out.push(*last);
+    out
+}
+
 /// The dynamic time warping cost of aligning `a` with `b`: the least sum of Euclidean joint
 /// distances over monotone alignments that match first with first and last with last (each
 /// step advances in `a`, in `b`, or in both). `None` when either path is empty.
@@ -90,8 +123,8 @@ pub fn dtw(a: &[[f64; JOINTS]], b: &[[f64; JOINTS]]) -> Option<f64> {
 /// point of one path to the point of the other it is aligned with. 0 for the same path at
 /// any speed or sampling rate. `None` when either path is empty.
 pub fn dtw_per_point(path: &[[f64; JOINTS]], reference: &[[f64; JOINTS]]) -> Option<f64> {
-    let a = resample_by_arc(path, RESAMPLE_POINTS);
-    let b = resample_by_arc(reference, RESAMPLE_POINTS);
+    let a = resample_by_arc(&thin(path, THIN_SPACING_DEG), RESAMPLE_POINTS);
+    let b = resample_by_arc(&thin(reference, THIN_SPACING_DEG), RESAMPLE_POINTS);
     dtw(&a, &b).map(|c| c / RESAMPLE_POINTS as f64)
 }
 

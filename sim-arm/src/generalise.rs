@@ -14,11 +14,25 @@
 //! DTW cost per point, degrees) and by the final error (joint distance of the last followed
 //! state to h's last sample, degrees).
 //!
-//! Two baselines are computed in the same run on the same N − 1 demonstrations:
+//! The run is judged against h thinned to [`THIN_SPACING_DEG`] (its samples at least that
+//! far apart, the last kept, renumbered): at 1000 Hz h's last half degree of joint arc —
+//! the end zone — is mostly sensor noise around the goal, and an arm that comes to rest a
+//! tenth of a degree from h's goal (the demonstrations' mean goal) would never be nearest to
+//! it, while one that overshoots past the goal would. The DTW score thins both paths the
+//! same way (see [`dtw_per_point`]).
+//!
+//! Three baselines are computed in the same run on the same N − 1 demonstrations:
 //! - **nearest-demonstration replay**: the demonstration whose first sample is nearest to
-//!   h's start, replayed as it was recorded — what a memory that only recalls does;
+//!   h's start, replayed as it was recorded — what a memory that only recalls does. The
+//!   bar a memory must meet;
+//! - **arc-aligned mean**: every demonstration thinned and resampled to 100 points evenly
+//!   along its joint arc, averaged point by point — the average take, aligned by phase;
 //! - **time-aligned mean**: every demonstration resampled to 100 points evenly in time
 //!   (its own duration; sample index where the time is unknown), averaged point by point.
+//!   The takes differ in speed (±25 %) and in their time warp (±20 %), so at equal
+//!   fractions of time they are at different phases, and the mean cuts across them: it
+//!   scores worse than replay (2.1° against 1.4°) for that reason alone. Kept because the
+//!   issue names it; the arc-aligned mean is the fair average.
 
 use std::fmt::Write as _;
 
@@ -27,10 +41,10 @@ use sdm_service::engine::Mode;
 use serde::Serialize;
 
 use crate::arm::{ArmModel, JOINTS};
-use crate::dtw::{RESAMPLE_POINTS, dtw_per_point};
+use crate::dtw::{RESAMPLE_POINTS, THIN_SPACING_DEG, dtw_per_point, resample_by_arc, thin};
 use crate::eval::{Backend, BackendFactory, MemorySpec, RunOptions, evaluate, learn};
 use crate::tasks::{TaskId, TaskSpec};
-use crate::trajectory::{Trajectory, joint_distance};
+use crate::trajectory::{Sample, Trajectory, joint_distance};
 
 /// What to run.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +70,8 @@ pub enum Method {
     Memory(Mode),
     /// Replaying the demonstration whose start is nearest to the held-out start.
     NearestReplay,
+    /// The arc-length-aligned mean of the demonstrations.
+    ArcAlignedMean,
     /// The time-aligned mean of the demonstrations.
     TimeAlignedMean,
 }
@@ -66,6 +82,7 @@ impl Method {
         match self {
             Method::Memory(m) => m.as_str().to_owned(),
             Method::NearestReplay => "nearest replay".to_owned(),
+            Method::ArcAlignedMean => "arc-aligned mean".to_owned(),
             Method::TimeAlignedMean => "time-aligned mean".to_owned(),
         }
     }
@@ -128,6 +145,7 @@ pub fn run_generalise<F: BackendFactory>(
             let Some(start) = held.samples.first().map(|s| s.joints_deg) else {
                 continue;
             };
+            let judged = thinned(held);
             for &mode in &plan.modes {
                 let spec = MemorySpec {
                     mode,
@@ -144,9 +162,9 @@ pub fn run_generalise<F: BackendFactory>(
                 backend.begin_run();
                 // Judged against a take the memory never saw, at its own speed: progress
                 // along its path, not its sample indices, tells stuck from moving on.
-                let mut options = RunOptions::for_demo(held);
+                let mut options = RunOptions::for_demo(&judged);
                 options.follow.progress_on_path = true;
-                let report = evaluate(arm, held, start, &options, |q| backend.predict(q))
+                let report = evaluate(arm, &judged, start, &options, |q| backend.predict(q))
                     .with_context(|| {
                         format!("following task {task} from seq_id {}", held.seq_id)
                     })?;
@@ -168,6 +186,7 @@ pub fn run_generalise<F: BackendFactory>(
                     Method::NearestReplay,
                     nearest.map(joints_of).unwrap_or_default(),
                 ),
+                (Method::ArcAlignedMean, arc_aligned_mean(&train)),
                 (Method::TimeAlignedMean, time_aligned_mean(&train)),
             ];
             for (method, path) in baselines {
@@ -220,6 +239,55 @@ fn nearest_start<'a>(demos: &[&'a Trajectory], start: &[f64; JOINTS]) -> Option<
         }
     }
     best.map(|(t, _)| t)
+}
+
+/// `t` with only the samples [`thin`] keeps at [`THIN_SPACING_DEG`], renumbered from 0 (the
+/// evaluation measures advances in samples of what it judges against).
+fn thinned(t: &Trajectory) -> Trajectory {
+    let Some(end) = t.samples.last().map(|s| s.joints_deg) else {
+        return t.clone();
+    };
+    let mut samples: Vec<Sample> = Vec::with_capacity(t.samples.len());
+    for (k, s) in t.samples.iter().enumerate() {
+        let last = k + 1 == t.samples.len();
+        let apart = samples.last().is_none_or(|p| {
+            joint_distance(&p.joints_deg, &s.joints_deg) >= THIN_SPACING_DEG
+                && joint_distance(&end, &s.joints_deg) >= THIN_SPACING_DEG
+        });
+        if last || apart {
+            samples.push(Sample {
+                index: samples.len() as u32,
+                ..*s
+            });
+        }
+    }
+    Trajectory {
+        seq_id: t.seq_id,
+        samples,
+    }
+}
+
+/// The demonstrations thinned and resampled to [`RESAMPLE_POINTS`] points evenly along
+/// their joint arc (as [`dtw_per_point`] does) and averaged point by point.
+pub fn arc_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
+    let mut sum = vec![[0.0; JOINTS]; RESAMPLE_POINTS];
+    let mut n = 0.0;
+    for d in demos {
+        let path = resample_by_arc(&thin(&joints_of(d), THIN_SPACING_DEG), RESAMPLE_POINTS);
+        if path.len() != RESAMPLE_POINTS {
+            continue;
+        }
+        for (acc, q) in sum.iter_mut().zip(&path) {
+            for j in 0..JOINTS {
+                acc[j] += q[j];
+            }
+        }
+        n += 1.0;
+    }
+    if n == 0.0 {
+        return Vec::new();
+    }
+    sum.into_iter().map(|q| q.map(|v| v / n)).collect()
 }
 
 /// The demonstrations resampled to [`RESAMPLE_POINTS`] points evenly in time and averaged
@@ -470,14 +538,14 @@ mod tests {
         )
         .unwrap();
         assert_eq!(calls, 3);
-        assert_eq!(runs.len(), 3 * 3);
+        assert_eq!(runs.len(), 3 * 4);
         assert!(
             runs.iter()
                 .all(|r| r.dtw_deg.is_finite() && r.dtw_deg >= 0.0)
         );
         let s = summarise(&runs);
-        assert_eq!(s.len(), 3);
+        assert_eq!(s.len(), 4);
         assert!(render_markdown(&s).contains("| C | sum-code | 3 |"));
-        assert_eq!(render_csv(&s).lines().count(), 4);
+        assert_eq!(render_csv(&s).lines().count(), 5);
     }
 }

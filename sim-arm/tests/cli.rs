@@ -494,6 +494,7 @@ fn generalise_scores_every_mode_beside_the_baselines() {
         "binary",
         "sum-code",
         "nearest replay",
+        "arc-aligned mean",
         "time-aligned mean",
     ] {
         assert!(
@@ -516,8 +517,8 @@ fn generalise_scores_every_mode_beside_the_baselines() {
         lines[0].starts_with("task,method,runs,dtw_mean_deg"),
         "{csv}"
     );
-    // C and A, then all: three methods each.
-    assert_eq!(lines.len(), 1 + 3 * 3, "{csv}");
+    // C and A, then all: four methods each (sum-code and three baselines).
+    assert_eq!(lines.len(), 1 + 3 * 4, "{csv}");
     assert!(
         lines.iter().any(|l| l.starts_with("all,sum-code,6,")),
         "{csv}"

@@ -182,18 +182,41 @@ impl Memory {
             (&mut self.folds[fold - 2], context[fold - 2].clone())
         };
         let store = &memory.store;
-        let kept: Vec<(u32, f64)> = members
+        let mut kept: Vec<(u32, f64)> = members
             .into_iter()
             .filter(|&(i, _)| {
                 let tag = (store.seq[i as usize], store.index[i as usize]);
                 winners.binary_search(&tag).is_ok()
             })
             .collect();
+        if memory.config.per_sequence {
+            memory.nearest_per_sequence(&mut kept);
+        }
         let read = memory.read_members(&queries[fold - 1], &kept);
         if fold == 1 {
             self.scratch.nb = kept;
         }
         read
+    }
+
+    /// Keeps of `members` only each sequence's member nearest to the query (ties: the
+    /// lowest location), in location order (see [`MemoryConfig::per_sequence`]): the sample
+    /// where each demonstration is at the query's phase.
+    ///
+    /// [`MemoryConfig::per_sequence`]: super::config::MemoryConfig::per_sequence
+    fn nearest_per_sequence(&self, members: &mut Vec<(u32, f64)>) {
+        if members.len() < 2 {
+            return;
+        }
+        let seq = &self.store.seq;
+        members.sort_unstable_by(|a, b| {
+            seq[a.0 as usize]
+                .cmp(&seq[b.0 as usize])
+                .then(a.1.total_cmp(&b.1))
+                .then(a.0.cmp(&b.0))
+        });
+        members.dedup_by(|later, kept| seq[later.0 as usize] == seq[kept.0 as usize]);
+        members.sort_unstable_by_key(|m| m.0);
     }
 
     /// The combined datum of `members` (a neighbourhood, or the nearest location), with the
@@ -254,6 +277,9 @@ impl Memory {
             fell_back = true;
         }
         self.scratch.fell_back_member = fell_back;
+        if self.config.per_sequence {
+            self.nearest_per_sequence(&mut nb);
+        }
         let read = carrier.map(|c| {
             let mut values = self.combine(&nb);
             if self.config.read_gain != 0.0 {

@@ -82,14 +82,27 @@ impl Memory {
         let Some(stream) = self.streams.remove(&seq_id) else {
             return false;
         };
+        let mut kept = stream.kept;
         if let Some(pending) = stream.pending {
             // Validated when it was observed, so the write cannot be refused; were it
             // refused, the memory would be unchanged and the sample lost like a merged one.
-            if self.write_kept(&stream.kept, &pending).is_err() {
+            if self.write_kept(&kept, &pending).is_err() {
                 self.history.merged += 1;
             }
+            kept.insert(0, pending);
+            kept.truncate(self.config.folds as usize);
         }
-        if let Some(last) = stream.last() {
+        if self.config.min_step > 0.0
+            && let Some(&last) = kept.first()
+        {
+            // A conditioned sequence ends at rest: its last state is written as its own
+            // successor. Without it the end is only ever a datum, never an address; a query
+            // that reaches it reads the last transition, whose read gain carries the arm on
+            // past the end (κ·(q − a) with q beyond a), farther at every step. As an address
+            // it holds the arm there: p = end + κ·(q − end). Validated like the pending one.
+            let _ = self.write_kept(&kept, &last);
+        }
+        if let Some(last) = kept.first() {
             self.ended.record(seq_id, last.index);
         }
         true
