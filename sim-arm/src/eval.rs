@@ -414,6 +414,7 @@ impl RunOptions {
                 max_jump_deg: None,
                 progress_on_path: false,
                 end_arc_deg: 0.0,
+                monotone: false,
             },
             table1_predictions: predictions,
             stop_at_end: false,

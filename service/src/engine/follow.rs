@@ -32,6 +32,21 @@ pub struct FollowOptions {
     /// more than sensor noise while the arm comes to rest; an arm at the goal can be nearest
     /// to any of them.
     pub end_arc_deg: f64,
+    /// Match progress monotonically: the demonstrated sample a state is at is the earliest
+    /// sample, from [`FollowOptions::max_advance`] samples before the previous match on,
+    /// whose distance is within a small tolerance (a tenth of the demonstration's median
+    /// step, at most [`MATCH_TOLERANCE_DEG`]) of the nearest such sample's — not the nearest sample
+    /// of the whole demonstration.
+    ///
+    /// Why: a demonstration that recurs (task E repeats one stroke four times; a figure 8
+    /// passes its centre twice) holds the same states at several indices. Matched globally,
+    /// an arm that really traverses stroke 2 is nearest to stroke 1's samples (ties go to the
+    /// earlier one; sensor noise decides otherwise) and is judged stuck or, on reaching a
+    /// sample of stroke 3, a skip. Matched from its progress on, it is where it is along
+    /// the demonstration. A real skip (landing beyond the window's equivalents, e.g. on the
+    /// ending after one stroke) still lands far ahead, and a step back still lands before the
+    /// previous match. Off: the paper's nearest sample (Table I).
+    pub monotone: bool,
 }
 
 impl FollowOptions {
@@ -63,10 +78,12 @@ impl FollowOptions {
             max_jump_deg: None,
             progress_on_path: false,
             end_arc_deg: 0.0,
+            monotone: false,
         }
     }
 
-    /// As [`Self::for_demo`], with a skip limit scaled to the demonstration's density so
+    /// As [`Self::for_demo`], with progress matched monotonically ([`Self::monotone`]) and
+    /// a skip limit scaled to the demonstration's density so
     /// that the same motion recorded at 10, 100 or 1000 Hz is judged alike: the number of
     /// samples that [`Self::SKIP_ARC_DEG`] of joint arc spans at the demonstration's median
     /// step, and never fewer than [`Self::DEFAULT_MAX_ADVANCE`].
@@ -91,6 +108,7 @@ impl FollowOptions {
         Self {
             max_advance,
             end_arc_deg: Self::END_ARC_DEG,
+            monotone: true,
             ..Self::for_demo(demo.len())
         }
     }
@@ -165,6 +183,54 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
         }
     }
     best.map(|(_, i)| i)
+}
+
+/// The sample `joints` is at when progress is matched monotonically (see
+/// [`FollowOptions::monotone`]): among the samples from index `from − back` on, the earliest
+/// whose distance is at most `tolerance` above the least distance among them. `None` when no
+/// sample qualifies (an empty demonstration, or NaN joints).
+pub fn monotone_index(
+    demo: &[State],
+    joints: &[f64; JOINTS],
+    from: u32,
+    back: u32,
+    tolerance: f64,
+) -> Option<u32> {
+    let floor = from.saturating_sub(back);
+    let candidates = || {
+        demo.iter()
+            .filter(move |s| s.index >= floor)
+            .map(|s| (joint_distance(&s.joints, joints), s.index))
+    };
+    let least = candidates()
+        .map(|(d, _)| d)
+        .filter(|d| !d.is_nan())
+        .fold(f64::INFINITY, f64::min);
+    candidates()
+        .filter(|&(d, _)| d <= least + tolerance)
+        .map(|(_, i)| i)
+        .min()
+}
+
+/// The largest tolerance of [`monotone_index`] in a closed loop, degrees: ten times the
+/// simulated sensor noise per joint, so that a repetition of the path that lies a little
+/// nearer only by noise does not win, and small against a step at the paper's rate, so
+/// that the match does not trail behind the arm (an arm closing in on the goal would be
+/// judged stuck at the sample before it).
+pub const MATCH_TOLERANCE_DEG: f64 = 0.25;
+
+/// The tolerance of [`monotone_index`] in a closed loop: a tenth of the median distance
+/// between consecutive samples, at most [`MATCH_TOLERANCE_DEG`].
+fn match_tolerance(demo: &[State]) -> f64 {
+    let mut steps: Vec<f64> = demo
+        .windows(2)
+        .map(|w| joint_distance(&w[0].joints, &w[1].joints))
+        .filter(|d| d.is_finite())
+        .collect();
+    steps.sort_by(f64::total_cmp);
+    steps
+        .get(steps.len() / 2)
+        .map_or(0.0, |m| (m / 10.0).min(MATCH_TOLERANCE_DEG))
 }
 
 /// Where along the demonstrated joint path (consecutive samples joined linearly) the point
@@ -263,17 +329,28 @@ pub fn follow_answers<P, E>(
         return Ok(report);
     };
     let end_zone = end_zone(demo, options.end_arc_deg).unwrap_or(last);
+    let tolerance = match_tolerance(demo);
+    let back = options.max_advance;
+    let at = |joints: &[f64; JOINTS], progress: u32| {
+        if options.monotone {
+            monotone_index(demo, joints, progress, back, tolerance)
+        } else {
+            nearest_index(demo, joints)
+        }
+    };
     let mut query = *start;
+    let mut progress = 0;
     let mut streak = 0;
     for _ in 0..options.max_steps {
-        let current_index = nearest_index(demo, &query).unwrap_or(0);
+        let current_index = at(&query, progress).unwrap_or(0);
+        progress = current_index;
         if current_index >= end_zone {
             report.arrived = true;
             break;
         }
         let answer = predict(&query)?;
         let predicted = answer.state;
-        let predicted_index = predicted.and_then(|s| nearest_index(demo, &s.joints));
+        let predicted_index = predicted.and_then(|s| at(&s.joints, current_index));
         let stuck = if options.progress_on_path {
             let now = path_progress(demo, &query);
             let next = predicted.and_then(|s| path_progress(demo, &s.joints));
@@ -323,7 +400,7 @@ pub fn follow_answers<P, E>(
         query = next.joints;
     }
     if !report.arrived {
-        report.arrived = nearest_index(demo, &query).is_some_and(|i| i >= end_zone);
+        report.arrived = at(&query, progress).is_some_and(|i| i >= end_zone);
     }
     report.reached_end = report.arrived && report.jumps == 0 && report.skips == 0;
     Ok(report)
@@ -355,6 +432,76 @@ mod tests {
                 extra: (),
             })
         }
+    }
+
+    /// A loop traversed twice, then a way out: samples 0..12 and 12..24 pass the same
+    /// twelve points of a circle in j1–j2, 24..30 leave along j3.
+    fn recurring() -> Vec<State> {
+        (0..30u32)
+            .map(|i| {
+                let mut j = [0.0; JOINTS];
+                if i < 24 {
+                    let phi = std::f64::consts::TAU * f64::from(i % 12) / 12.0;
+                    j[0] = 20.0 * phi.cos();
+                    j[1] = 20.0 * phi.sin();
+                } else {
+                    j[0] = 20.0;
+                    j[2] = 8.0 * f64::from(i - 23);
+                }
+                State::new(1, i, j, [0.0; 6])
+            })
+            .collect()
+    }
+
+    /// A predictor that walks the demonstration sample by sample, whatever it is asked.
+    fn walker(demo: &[State], then: u32) -> impl FnMut(&[f64; JOINTS]) -> Result<Answer<()>, ()> {
+        let mut next = 0usize;
+        let order: Vec<State> = demo
+            .iter()
+            .take(12)
+            .chain(demo.iter().skip(then as usize))
+            .copied()
+            .collect();
+        move |_| {
+            next = (next + 1).min(order.len() - 1);
+            Ok(Answer {
+                state: Some(order[next]),
+                jump: false,
+                extra: (),
+            })
+        }
+    }
+
+    #[test]
+    fn a_recurring_path_traversed_in_full_is_followed_when_matched_monotonically() {
+        let demo = recurring();
+        let opts = FollowOptions::for_states(&demo);
+        assert!(opts.monotone);
+        let r = follow_answers(&demo, &demo[0].joints, opts, walker(&demo, 12)).unwrap();
+        assert!(r.reached_end, "{:?}", r.steps);
+        assert_eq!((r.errors, r.skips, r.skipped), (0, 0, 0));
+        // Matched globally, the second lap is the first lap again: stuck.
+        let global = FollowOptions {
+            monotone: false,
+            ..opts
+        };
+        let r = follow_answers(&demo, &demo[0].joints, global, walker(&demo, 12)).unwrap();
+        assert!(!r.reached_end);
+        assert!(r.errors >= 1);
+    }
+
+    #[test]
+    fn leaving_a_recurring_path_a_lap_early_is_a_skip_when_matched_monotonically() {
+        let demo = recurring();
+        let opts = FollowOptions {
+            max_advance: 3,
+            ..FollowOptions::for_states(&demo)
+        };
+        // One lap, then straight to the way out: the second lap is skipped.
+        let r = follow_answers(&demo, &demo[0].joints, opts, walker(&demo, 24)).unwrap();
+        assert!(!r.reached_end);
+        assert_eq!(r.skips, 1);
+        assert_eq!(r.skipped, 24 - 11 - 1);
     }
 
     #[test]
