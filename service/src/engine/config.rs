@@ -256,6 +256,20 @@ pub struct MemoryConfig {
     /// applies the neighbourhood's mean displacement at the query instead of at the
     /// neighbourhood's centre, which removes the mean's lag. Joints only (an address has no
     /// pose); binary and sum-code compute it in quantisation levels and decode after.
+    ///
+    /// With κ > 0 the read is taken over each sequence's member nearest to the query (the
+    /// datum's seq_id names the sequence), not over every member; κ = 0 reads every member,
+    /// as the paper does. Why: a neighbourhood of several demonstrations holds a few
+    /// consecutive samples of each, and their mean blends phases of the motion — it lags
+    /// and cuts corners by about the radius, which κ can only partly undo. Each
+    /// demonstration's nearest sample is where it is at the query's phase, so the read is
+    /// the demonstrations' mean flow there, what a new start should converge onto (with one
+    /// demonstration: its nearest sample). Measured on `sim-arm generalise` (tasks A–C, 6
+    /// takes, 10/100/1000 Hz, DTW per point): arithmetic at κ 0.5 over every member 1.65 /
+    /// 1.72 / 1.74°, over each sequence's nearest 1.52 / 1.33 / 1.53°, at κ 0.8 1.37 / 1.22
+    /// / 1.14° against 1.41 / 1.38 / 1.39° for nearest-demonstration replay. It is not a
+    /// setting of its own because a memory is created over the wire with κ and the other
+    /// settings of the contract, and the paper's read over the wire must stay κ = 0.
     pub read_gain: f64,
     /// Stream conditioning, `0..=MAX_RADIUS` in the step metric of
     /// [`Mode::step_unit`]: a streamed sample is kept only once the arm has moved at least
@@ -269,19 +283,6 @@ pub struct MemoryConfig {
     pub max_step: Option<f64>,
     /// What a jump does.
     pub jump: JumpPolicy,
-    /// The read takes from each sequence (the datum's seq_id) in the neighbourhood only its
-    /// member nearest to the query, instead of every member (the paper's read, `false`).
-    ///
-    /// Why: a neighbourhood of several demonstrations holds a few consecutive samples of
-    /// each, and their mean blends phases of the motion — it lags behind the query and cuts
-    /// corners by about the radius. Its nearest sample is where each demonstration is at the
-    /// query's phase, so the read is the mean of the demonstrations' next states there: the
-    /// demonstrated flow, which is what a new start should converge onto. Measured on
-    /// `sim-arm generalise` (tasks A–C, 6 takes, 10/100/1000 Hz): arithmetic at the
-    /// defaults from 1.65/1.72/1.74° to 1.38/1.22/1.14° DTW per point, against 1.41/1.38/1.39°
-    /// for nearest-demonstration replay. With one demonstration it is that
-    /// demonstration's nearest sample, with the read gain.
-    pub per_sequence: bool,
 }
 
 impl MemoryConfig {
@@ -292,13 +293,17 @@ impl MemoryConfig {
     /// `tests/real_recordings.rs`) — the read and conditioning that follow any of those
     /// recordings to the end:
     ///
-    /// - arithmetic: κ = 0.5, `min_step` 6° (a little over half the radius: a neighbourhood
-    ///   spans one to three kept samples, and κ removes half the lag of their mean — enough
-    ///   to reach the end; κ = 1 removes all of it but also keeps any offset of the query
-    ///   from the path for ever, where 0.5 halves it at every step: from a start 3° off task
-    ///   B, κ = 1 follows 3° off the path, κ = 0.5 0.3° on average. Measured: κ 0.6–0.75
-    ///   or `min_step` 5° leave two or three stuck steps on task C at 10 Hz);
-    /// - sum-code: κ = 0.5, `min_step` 20 levels (2° of joint travel, L1, at 0.1° levels);
+    /// - arithmetic: κ = 0.8, `min_step` 6° (a little over half the radius). κ is also how
+    ///   fast a start off the demonstrations converges onto their flow: the offset shrinks to
+    ///   κ of itself per step. A person's takes start a few degrees apart and their offsets
+    ///   fade over about a third of the path, so a held-out take keeps its own offset that
+    ///   long; κ 0.5 (the earlier default) converged within two steps and scored 1.52 /
+    ///   1.33 / 1.53° DTW per point on `sim-arm generalise` at 10 / 100 / 1000 Hz, κ 0.8
+    ///   scores 1.37 / 1.22 / 1.14°, κ 0.9 1.49 / 1.36 / 1.27° (replay: 1.41 / 1.38 / 1.39°);
+    ///   κ 1 keeps an offset for ever. The read over each sequence's nearest member has no
+    ///   lag of a neighbourhood's mean to undo, so a κ below 1 does not stall;
+    /// - sum-code: κ = 0.8, `min_step` 20 levels (2° of joint travel, L1, at 0.1° levels);
+    ///   κ 0.5 scored 1.47 / 1.44 / 1.44° on the same benchmark, κ 0.8 1.31 / 1.31 / 1.33°;
     /// - binary: κ = 0, `min_step` 100 levels (10°, L1): a Hamming neighbourhood holds
     ///   addresses whose levels lie far apart, so the mean address level is no position to
     ///   correct by, and only samples spaced like the paper's keep the radius of 10 bits
@@ -335,12 +340,11 @@ impl MemoryConfig {
             },
             max_step: None,
             jump: JumpPolicy::Flag,
-            per_sequence: true,
         }
     }
 
     /// The paper's memory (Jockel et al.): the defaults with one fold, the paper's read
-    /// (κ = 0, every member of the neighbourhood) and no stream conditioning — the set-up of Table I, stated explicitly so that
+    /// (κ = 0) and no stream conditioning — the set-up of Table I, stated explicitly so that
     /// a change of the defaults does not change it.
     pub fn paper(mode: Mode) -> Self {
         Self {
@@ -349,7 +353,6 @@ impl MemoryConfig {
             min_step: 0.0,
             max_step: None,
             jump: JumpPolicy::Flag,
-            per_sequence: false,
             ..Self::defaults(mode)
         }
     }
@@ -618,11 +621,6 @@ impl MemoryConfigBuilder {
     /// What a jump does.
     pub fn jump(mut self, policy: JumpPolicy) -> Self {
         self.config.jump = policy;
-        self
-    }
-    /// The per-sequence read ([`MemoryConfig::per_sequence`]).
-    pub fn per_sequence(mut self, on: bool) -> Self {
-        self.config.per_sequence = on;
         self
     }
     /// The validated configuration.

@@ -32,11 +32,10 @@ pub struct FollowOptions {
     /// more than sensor noise while the arm comes to rest; an arm at the goal can be nearest
     /// to any of them.
     pub end_arc_deg: f64,
-    /// Match progress monotonically: the demonstrated sample a state is at is the earliest
-    /// sample, from [`FollowOptions::max_advance`] samples before the previous match on,
-    /// whose distance is within a small tolerance (a tenth of the demonstration's median
-    /// step, at most [`MATCH_TOLERANCE_DEG`]) of the nearest such sample's — not the nearest sample
-    /// of the whole demonstration.
+    /// Match progress monotonically: the demonstrated sample a state is at is found on the
+    /// earliest repetition, from [`FollowOptions::max_advance`] samples before the previous
+    /// match on, of the path the arm is nearest to (see [`monotone_index`]) — not as the
+    /// nearest sample of the whole demonstration.
     ///
     /// Why: a demonstration that recurs (task E repeats one stroke four times; a figure 8
     /// passes its centre twice) holds the same states at several indices. Matched globally,
@@ -186,9 +185,18 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
 }
 
 /// The sample `joints` is at when progress is matched monotonically (see
-/// [`FollowOptions::monotone`]): among the samples from index `from − back` on, the earliest
-/// whose distance is at most `tolerance` above the least distance among them. `None` when no
-/// sample qualifies (an empty demonstration, or NaN joints).
+/// [`FollowOptions::monotone`]). The demonstration is taken as a path (consecutive samples
+/// joined linearly, from index `from − back` on): the earliest segment whose distance from
+/// `joints` is at most `tolerance` above the least segment distance is where the arm is, and
+/// the answer is that segment's sample nearer to `joints`. Segments rather than samples,
+/// because the repetitions of a recurring path are sampled at different points of it (a
+/// recorder's clock does not divide a stroke): an arm on stroke 1 between two of its samples
+/// can be nearer to a sample of stroke 3 than to either. The chords of sparse samples still
+/// differ between repetitions by up to a degree or two, so the tolerance is a fraction of a
+/// step, and of the segments within it only the first stretch of consecutive ones counts (the
+/// repetition the arm is on), where the nearest segment decides — an earlier segment merely
+/// within the tolerance would make the match trail behind the arm.
+/// `None` when nothing qualifies (an empty demonstration, or NaN joints).
 pub fn monotone_index(
     demo: &[State],
     joints: &[f64; JOINTS],
@@ -197,30 +205,55 @@ pub fn monotone_index(
     tolerance: f64,
 ) -> Option<u32> {
     let floor = from.saturating_sub(back);
-    let candidates = || {
-        demo.iter()
-            .filter(move |s| s.index >= floor)
-            .map(|s| (joint_distance(&s.joints, joints), s.index))
-    };
-    let least = candidates()
-        .map(|(d, _)| d)
+    let tail: Vec<&State> = demo.iter().filter(|s| s.index >= floor).collect();
+    if let [only] = tail.as_slice() {
+        return (!joint_distance(&only.joints, joints).is_nan()).then_some(only.index);
+    }
+    // (distance to the segment, the segment's nearer sample), in path order.
+    let segments: Vec<(f64, u32)> = tail
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (&w[0].joints, &w[1].joints);
+            let ab: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+            let len2: f64 = ab.iter().map(|x| x * x).sum();
+            let f = if len2 > 0.0 {
+                let t: f64 = (0..JOINTS).map(|j| (joints[j] - a[j]) * ab[j]).sum::<f64>() / len2;
+                t.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let p: [f64; JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
+            let nearer = if joint_distance(a, joints) <= joint_distance(b, joints) {
+                w[0].index
+            } else {
+                w[1].index
+            };
+            (joint_distance(&p, joints), nearer)
+        })
+        .collect();
+    let least = segments
+        .iter()
+        .map(|&(d, _)| d)
         .filter(|d| !d.is_nan())
         .fold(f64::INFINITY, f64::min);
-    candidates()
-        .filter(|&(d, _)| d <= least + tolerance)
-        .map(|(_, i)| i)
-        .min()
+    // The earliest stretch of consecutive segments within the tolerance is the repetition
+    // the arm is on; within it, the nearest segment says where.
+    let near = |d: f64| d <= least + tolerance;
+    let first = segments.iter().position(|&(d, _)| near(d))?;
+    segments[first..]
+        .iter()
+        .take_while(|&&(d, _)| near(d))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|&(_, i)| i)
 }
 
-/// The largest tolerance of [`monotone_index`] in a closed loop, degrees: ten times the
-/// simulated sensor noise per joint, so that a repetition of the path that lies a little
-/// nearer only by noise does not win, and small against a step at the paper's rate, so
-/// that the match does not trail behind the arm (an arm closing in on the goal would be
-/// judged stuck at the sample before it).
-pub const MATCH_TOLERANCE_DEG: f64 = 0.25;
+/// The largest tolerance of [`monotone_index`] in a closed loop, degrees: about the largest
+/// difference between the chords of two repetitions of task E's stroke at the paper's rate.
+pub const MATCH_TOLERANCE_DEG: f64 = 2.0;
 
-/// The tolerance of [`monotone_index`] in a closed loop: a tenth of the median distance
-/// between consecutive samples, at most [`MATCH_TOLERANCE_DEG`].
+/// The tolerance of [`monotone_index`] in a closed loop: half the median distance between
+/// consecutive samples (the chords of two repetitions differ by less), at most
+/// [`MATCH_TOLERANCE_DEG`].
 fn match_tolerance(demo: &[State]) -> f64 {
     let mut steps: Vec<f64> = demo
         .windows(2)
@@ -230,7 +263,7 @@ fn match_tolerance(demo: &[State]) -> f64 {
     steps.sort_by(f64::total_cmp);
     steps
         .get(steps.len() / 2)
-        .map_or(0.0, |m| (m / 10.0).min(MATCH_TOLERANCE_DEG))
+        .map_or(0.0, |m| (m / 2.0).min(MATCH_TOLERANCE_DEG))
 }
 
 /// Where along the demonstrated joint path (consecutive samples joined linearly) the point

@@ -189,7 +189,7 @@ impl Memory {
                 winners.binary_search(&tag).is_ok()
             })
             .collect();
-        if memory.config.per_sequence {
+        if memory.config.read_gain != 0.0 {
             memory.nearest_per_sequence(&mut kept);
         }
         let read = memory.read_members(&queries[fold - 1], &kept);
@@ -200,10 +200,11 @@ impl Memory {
     }
 
     /// Keeps of `members` only each sequence's member nearest to the query (ties: the
-    /// lowest location), in location order (see [`MemoryConfig::per_sequence`]): the sample
-    /// where each demonstration is at the query's phase.
+    /// lowest location), in location order: the sample where each demonstration is at the
+    /// query's phase. The read with a gain (κ > 0) is taken over these (see
+    /// [`MemoryConfig::read_gain`]).
     ///
-    /// [`MemoryConfig::per_sequence`]: super::config::MemoryConfig::per_sequence
+    /// [`MemoryConfig::read_gain`]: super::config::MemoryConfig::read_gain
     fn nearest_per_sequence(&self, members: &mut Vec<(u32, f64)>) {
         if members.len() < 2 {
             return;
@@ -277,7 +278,7 @@ impl Memory {
             fell_back = true;
         }
         self.scratch.fell_back_member = fell_back;
-        if self.config.per_sequence {
+        if self.config.read_gain != 0.0 {
             self.nearest_per_sequence(&mut nb);
         }
         let read = carrier.map(|c| {

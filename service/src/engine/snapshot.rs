@@ -1,5 +1,5 @@
-//! The memory as bytes: the current snapshot format (3) and the earlier ones (2 and 1),
-//! which still load as the memories they were.
+//! The memory as bytes: the current snapshot format (2) and the first one (1), which still
+//! loads as the memory it was.
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -13,11 +13,9 @@ use super::store::{Addresses, Data, Store};
 use super::stream::{Ended, Steps, Stream};
 
 const SNAPSHOT_MAGIC: u32 = 0x5344_4d31; // "SDM1"
-/// Format 3: format 2 with the per-sequence read in the configuration.
-const SNAPSHOT_FORMAT: u32 = 3;
 /// Format 2: folds, conditioning state, the ended-sequence table and the transition-length
 /// histogram, and a configuration with the settings of DESIGN §8–9.
-const SNAPSHOT_FORMAT_V2: u32 = 2;
+const SNAPSHOT_FORMAT: u32 = 2;
 /// The format of the first engine (one fold, no conditioning).
 const SNAPSHOT_FORMAT_V1: u32 = 1;
 
@@ -39,7 +37,7 @@ struct FoldImage {
 }
 
 #[derive(Serialize, Deserialize)]
-struct Snapshot {
+struct SnapshotV2 {
     magic: u32,
     format: u32,
     config: MemoryConfig,
@@ -47,74 +45,6 @@ struct Snapshot {
     folds: Vec<FoldImage>,
     streams: Vec<(u32, Stream)>,
     ended: Vec<(u32, u32)>,
-}
-
-/// The configuration as format 2 stored it: frozen, never to change.
-#[derive(Serialize, Deserialize)]
-struct ConfigV2 {
-    mode: Mode,
-    radius: f64,
-    capacity: u32,
-    min_active: u32,
-    novelty: Option<f64>,
-    reallocation: Reallocation,
-    learning_rate: f64,
-    storage: Storage,
-    read: Read,
-    fallback: Fallback,
-    fields: [FieldRange; DATUM_FIELDS],
-    seed: u64,
-    folds: u32,
-    read_gain: f64,
-    min_step: f64,
-    max_step: Option<f64>,
-    jump: JumpPolicy,
-}
-
-/// Format 2: the current layout with the format-2 configuration.
-#[derive(Serialize, Deserialize)]
-struct SnapshotV2 {
-    magic: u32,
-    format: u32,
-    config: ConfigV2,
-    folds: Vec<FoldImage>,
-    streams: Vec<(u32, Stream)>,
-    ended: Vec<(u32, u32)>,
-}
-
-impl SnapshotV2 {
-    /// The same memory in format 3: the read every member of the neighbourhood, as format 2
-    /// had.
-    fn upgrade(self) -> Snapshot {
-        let c = self.config;
-        Snapshot {
-            magic: SNAPSHOT_MAGIC,
-            format: SNAPSHOT_FORMAT,
-            config: MemoryConfig {
-                mode: c.mode,
-                radius: c.radius,
-                capacity: c.capacity,
-                min_active: c.min_active,
-                novelty: c.novelty,
-                reallocation: c.reallocation,
-                learning_rate: c.learning_rate,
-                storage: c.storage,
-                read: c.read,
-                fallback: c.fallback,
-                fields: c.fields,
-                seed: c.seed,
-                folds: c.folds,
-                read_gain: c.read_gain,
-                min_step: c.min_step,
-                max_step: c.max_step,
-                jump: c.jump,
-                per_sequence: false,
-            },
-            folds: self.folds,
-            streams: self.streams,
-            ended: self.ended,
-        }
-    }
 }
 
 /// The configuration as format 1 stored it: frozen, never to change. (Serialize only so
@@ -157,11 +87,11 @@ struct SnapshotV1 {
 }
 
 impl SnapshotV1 {
-    /// The same memory in format 3: one fold, no conditioning, the paper's read, a jump
+    /// The same memory in format 2: one fold, no conditioning, the paper's read, a jump
     /// limit derived from the data and only flagged — the behaviour it had (a format-1
     /// memory never flagged; its histogram starts empty, so it flags nothing until it
     /// learns again).
-    fn upgrade(self) -> Snapshot {
+    fn upgrade(self) -> SnapshotV2 {
         let c = self.config;
         let config = MemoryConfig {
             mode: c.mode,
@@ -181,9 +111,8 @@ impl SnapshotV1 {
             min_step: 0.0,
             max_step: None,
             jump: JumpPolicy::Flag,
-            per_sequence: false,
         };
-        Snapshot {
+        SnapshotV2 {
             magic: SNAPSHOT_MAGIC,
             format: SNAPSHOT_FORMAT,
             config,
@@ -221,7 +150,7 @@ impl Memory {
             history: m.history,
             steps: m.steps.clone(),
         };
-        let snapshot = Snapshot {
+        let snapshot = SnapshotV2 {
             magic: SNAPSHOT_MAGIC,
             format: SNAPSHOT_FORMAT,
             config: self.config.clone(),
@@ -242,8 +171,8 @@ impl Memory {
         )?)
     }
 
-    /// A memory from [`Memory::to_bytes`] (format 3) or from earlier engines' snapshots
-    /// (formats 2 and 1, loaded with the settings that reproduce their behaviour); damaged or
+    /// A memory from [`Memory::to_bytes`] (format 2) or from the first engine's snapshots
+    /// (format 1, loaded with the settings that reproduce its behaviour); damaged or
     /// inconsistent bytes give an error.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
         let standard = bincode::config::standard();
@@ -252,11 +181,8 @@ impl Memory {
             return Err(SnapshotError::Format(header.format));
         }
         let s = match header.format {
-            SNAPSHOT_FORMAT => bincode::serde::decode_from_slice::<Snapshot, _>(bytes, standard)?.0,
-            SNAPSHOT_FORMAT_V2 => {
-                bincode::serde::decode_from_slice::<SnapshotV2, _>(bytes, standard)?
-                    .0
-                    .upgrade()
+            SNAPSHOT_FORMAT => {
+                bincode::serde::decode_from_slice::<SnapshotV2, _>(bytes, standard)?.0
             }
             SNAPSHOT_FORMAT_V1 => {
                 bincode::serde::decode_from_slice::<SnapshotV1, _>(bytes, standard)?
@@ -487,72 +413,12 @@ mod tests {
     fn an_unknown_format_is_refused() {
         let m = Memory::new(MemoryConfig::paper(Mode::SumCode)).unwrap_or_else(|e| panic!("{e}"));
         let mut bytes = m.to_bytes().unwrap_or_else(|e| panic!("{e}"));
-        // The format is the second varint: 3 → 4.
-        assert_eq!(bytes[5], 3);
-        bytes[5] = 4;
+        // The format is the second varint: 2 → 3.
+        assert_eq!(bytes[5], 2);
+        bytes[5] = 3;
         assert!(matches!(
             Memory::from_bytes(&bytes),
-            Err(SnapshotError::Format(4))
+            Err(SnapshotError::Format(3))
         ));
-    }
-
-    #[test]
-    fn a_format_2_snapshot_loads_with_the_read_of_every_member() {
-        for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
-            let config = MemoryConfig::builder(mode)
-                .folds(2)
-                .build()
-                .unwrap_or_else(|e| panic!("{e}"));
-            let mut m = Memory::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
-            for i in 0..30 {
-                let t = f64::from(i) * 3.0;
-                let st = State::new(1, i, [t, -t / 2.0, 30.0, 0.0, 10.0 + t, 5.0], [0.1; 6]);
-                m.observe(&st).unwrap_or_else(|e| panic!("{e}"));
-            }
-            m.end_sequence(1);
-            let bytes = m.to_bytes().unwrap_or_else(|e| panic!("{e}"));
-            let (image, _): (Snapshot, usize) =
-                bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
-                    .unwrap_or_else(|e| panic!("{e}"));
-            let c = config.clone();
-            let v2 = SnapshotV2 {
-                magic: SNAPSHOT_MAGIC,
-                format: SNAPSHOT_FORMAT_V2,
-                config: ConfigV2 {
-                    mode: c.mode,
-                    radius: c.radius,
-                    capacity: c.capacity,
-                    min_active: c.min_active,
-                    novelty: c.novelty,
-                    reallocation: c.reallocation,
-                    learning_rate: c.learning_rate,
-                    storage: c.storage,
-                    read: c.read,
-                    fallback: c.fallback,
-                    fields: c.fields,
-                    seed: c.seed,
-                    folds: c.folds,
-                    read_gain: c.read_gain,
-                    min_step: c.min_step,
-                    max_step: c.max_step,
-                    jump: c.jump,
-                },
-                folds: image.folds,
-                streams: image.streams,
-                ended: image.ended,
-            };
-            let v2 = bincode::serde::encode_to_vec(&v2, bincode::config::standard())
-                .unwrap_or_else(|e| panic!("{e}"));
-            let loaded = Memory::from_bytes(&v2).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(
-                loaded.config,
-                MemoryConfig {
-                    per_sequence: false,
-                    ..config
-                }
-            );
-            assert_eq!(loaded.store, m.store);
-            assert_eq!(loaded.fold_lens(), m.fold_lens());
-        }
     }
 }
