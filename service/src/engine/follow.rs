@@ -33,18 +33,17 @@ pub struct FollowOptions {
     /// to any of them.
     pub end_arc_deg: f64,
     /// Match progress monotonically: the demonstrated sample a state is at is found on the
-    /// earliest repetition, from [`FollowOptions::max_advance`] samples before the previous
-    /// match on, of the path the arm is nearest to (see [`monotone_index`]) — not as the
-    /// nearest sample of the whole demonstration.
+    /// earliest repetition, from the previous match on, of the path the arm is nearest to
+    /// (see [`monotone_index`]) — not as the nearest sample of the whole demonstration.
     ///
     /// Why: a demonstration that recurs (task E repeats one stroke four times; a figure 8
     /// passes its centre twice) holds the same states at several indices. Matched globally,
     /// an arm that really traverses stroke 2 is nearest to stroke 1's samples (ties go to the
     /// earlier one; sensor noise decides otherwise) and is judged stuck or, on reaching a
     /// sample of stroke 3, a skip. Matched from its progress on, it is where it is along
-    /// the demonstration. A real skip (landing beyond the window's equivalents, e.g. on the
-    /// ending after one stroke) still lands far ahead, and a step back still lands before the
-    /// previous match. Off: the paper's nearest sample (Table I).
+    /// the demonstration. A real skip (e.g. onto the ending after one stroke) still lands
+    /// far ahead, and a step back lands on the previous match: stuck. Off: the paper's
+    /// nearest sample (Table I).
     pub monotone: bool,
 }
 
@@ -186,7 +185,7 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
 
 /// The sample `joints` is at when progress is matched monotonically (see
 /// [`FollowOptions::monotone`]). The demonstration is taken as a path (consecutive samples
-/// joined linearly, from index `from − back` on): the earliest segment whose distance from
+/// joined linearly, from index `from` on): the earliest segment whose distance from
 /// `joints` is at most `tolerance` above the least segment distance is where the arm is, and
 /// the answer is that segment's sample nearer to `joints`. Segments rather than samples,
 /// because the repetitions of a recurring path are sampled at different points of it (a
@@ -201,11 +200,9 @@ pub fn monotone_index(
     demo: &[State],
     joints: &[f64; JOINTS],
     from: u32,
-    back: u32,
     tolerance: f64,
 ) -> Option<u32> {
-    let floor = from.saturating_sub(back);
-    let tail: Vec<&State> = demo.iter().filter(|s| s.index >= floor).collect();
+    let tail: Vec<&State> = demo.iter().filter(|s| s.index >= from).collect();
     if let [only] = tail.as_slice() {
         return (!joint_distance(&only.joints, joints).is_nan()).then_some(only.index);
     }
@@ -363,10 +360,9 @@ pub fn follow_answers<P, E>(
     };
     let end_zone = end_zone(demo, options.end_arc_deg).unwrap_or(last);
     let tolerance = match_tolerance(demo);
-    let back = options.max_advance;
     let at = |joints: &[f64; JOINTS], progress: u32| {
         if options.monotone {
-            monotone_index(demo, joints, progress, back, tolerance)
+            monotone_index(demo, joints, progress, tolerance)
         } else {
             nearest_index(demo, joints)
         }

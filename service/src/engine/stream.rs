@@ -8,7 +8,8 @@ use std::collections::{BTreeMap, VecDeque};
 use serde::{Deserialize, Serialize};
 
 use super::memory::{Memory, Observed, WriteError, WriteOutcome};
-use super::state::State;
+use super::state::{DATUM_FIELDS, State};
+use super::store::{Addresses, Data};
 
 impl Memory {
     /// Streams one state: pairs it with the previous kept state of its sequence and writes
@@ -67,7 +68,7 @@ impl Memory {
         total.allocated += o.allocated;
         total.reallocated += o.reallocated;
         for (fold, address) in self.folds.iter_mut().zip(&kept[1..]) {
-            let o = fold.write(&address.joints, datum)?;
+            let o = fold.write_context(&address.joints, datum)?;
             total.active += o.active;
             total.allocated += o.allocated;
             total.reallocated += o.reallocated;
@@ -111,6 +112,66 @@ impl Memory {
     /// The last state streamed for a sequence (kept or held back), if it is open.
     pub fn last_state(&self, seq_id: u32) -> Option<&State> {
         self.streams.get(&seq_id).and_then(Stream::last)
+    }
+}
+
+impl Memory {
+    /// A context fold's write (fold j ≥ 2, see [`Memory::predict_history`]). A fold beyond
+    /// the first exists to tell transitions apart by where the arm came from. With
+    /// single-bit storage a write overwrites the datum of every active location, so where a
+    /// path passes near itself (the figure 8's second pass through its centre, one step
+    /// before the crossing) the second pass would erase the first pass's context — the very
+    /// thing the fold is for — and both passes' context would name the second's
+    /// continuation. So a context fold's single-bit write stores its datum only at the
+    /// location at its address (found there or allocated there); its other active locations
+    /// keep theirs. Arithmetic data and counters superimpose rather than overwrite and are
+    /// written as in fold 1.
+    fn write_context(
+        &mut self,
+        address: &[f64; 6],
+        datum: &State,
+    ) -> Result<WriteOutcome, WriteError> {
+        if !matches!(self.store.data, Data::Levels(_)) {
+            return self.write(address, datum);
+        }
+        let query = self.query(address)?;
+        let mut nb = Vec::new();
+        self.within(&query, &mut nb);
+        let address_of = |store: &super::store::Store, i: usize| match &store.addr {
+            Addresses::Levels(cols) => Some(std::array::from_fn::<u16, 6, _>(|f| cols[f][i])),
+            Addresses::Real(_) => None,
+        };
+        let kept: Vec<(usize, [u16; DATUM_FIELDS], u32, u32, Option<[u16; 6]>)> = nb
+            .iter()
+            .filter(|&&(_, d)| d > 0.0)
+            .filter_map(|&(i, _)| {
+                let i = i as usize;
+                match &self.store.data {
+                    Data::Levels(rows) => Some((
+                        i,
+                        rows[i],
+                        self.store.seq[i],
+                        self.store.index[i],
+                        address_of(&self.store, i),
+                    )),
+                    _ => None,
+                }
+            })
+            .collect();
+        let outcome = self.write(address, datum)?;
+        for (i, row, seq, index, at) in kept {
+            // A location reallocated to the address by this write (a full memory) is the
+            // write's own now.
+            if address_of(&self.store, i) != at {
+                continue;
+            }
+            if let Data::Levels(rows) = &mut self.store.data {
+                rows[i] = row;
+            }
+            self.store.seq[i] = seq;
+            self.store.index[i] = index;
+        }
+        Ok(outcome)
     }
 }
 
