@@ -2,7 +2,9 @@
 //! through its crossings (task D, the figure 8), several tasks learnt into one memory are
 //! each followed to their own end, and what an exact recurrence (task E) does.
 //!
-//! All at the engine's defaults except the number of folds, recorded at the paper's rate.
+//! All at the engine's defaults except the number of folds, recorded at the paper's rate,
+//! judged as DESIGN §8's evaluation judges (skips and jumps are errors, progress matched
+//! monotonically so that a recurring path is judged where the arm is along it).
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
@@ -58,99 +60,111 @@ fn followed_through(r: &RunReport) -> bool {
     r.errors == 0 && r.reached_end && r.skipped == 0 && r.tracking.max_path_err_deg <= 5.0
 }
 
-/// The folds each mode needs for the figure 8. Two suffice in arithmetic and sum-code
-/// mode. Binary mode needs three: with single-bit storage a write overwrites the datum of
-/// every location within 10 bits, and the figure's second pass through its centre lies
-/// within 10 bits of the first pass not only at the crossing but also one step before it,
-/// so fold 2's locations there hold the second pass's continuation too; the state two steps
-/// back is the first context the passes do not share.
-fn folds_for_crossings(mode: Mode) -> u32 {
-    match mode {
-        Mode::Arithmetic | Mode::SumCode => 2,
-        Mode::Binary => 3,
-    }
-}
-
-/// Task D crosses its centre twice. With enough folds (see [`folds_for_crossings`]) every
-/// mode follows it through from its start.
+/// Task D crosses its centre twice. With two folds every mode follows it through from its
+/// start. (Binary mode needed three until a context fold's single-bit write stopped
+/// overwriting the data of its other active locations: the second pass through the centre
+/// lies within 10 bits of the first one step before the crossing, and overwrote fold 2's
+/// context there.)
 #[test]
-fn the_figure_8_is_followed_through_its_crossings_with_folds() {
+fn the_figure_8_is_followed_through_its_crossings_with_two_folds() {
     let d = demo(TaskId::D, 1);
     for mode in MODES {
-        let k = folds_for_crossings(mode);
-        let r = run(&mut memory(mode, k, std::slice::from_ref(&d)), &d);
-        let l = line(TaskId::D, mode, k, &r);
+        let r = run(&mut memory(mode, 2, std::slice::from_ref(&d)), &d);
+        let l = line(TaskId::D, mode, 2, &r);
         println!("{l}");
         assert!(followed_through(&r), "{l}\n{}", r.trace_text());
     }
 }
 
-/// Without folds the same memory loses the figure 8 at its centre in arithmetic mode (the
-/// neighbourhood's mean blends both branches and the loop skips to the second pass) and in
-/// binary mode (the first pass's locations at the centre were overwritten by the second
-/// pass): the folds are what makes the test above pass. (Sum-code follows it with one fold:
-/// its radius of 10 levels, 1° of L1, never holds both branches.)
+/// Without folds the same memory loses the figure 8 at its centre in binary mode (the
+/// first pass's locations at the centre were overwritten by the second pass, and the loop
+/// skips to it): the folds are what makes the test above pass. (Arithmetic and sum-code
+/// follow it alone with one fold: their read at the centre is each demonstration's nearest
+/// sample, on the branch the arm is on; in one memory with other tasks arithmetic loses it
+/// without folds, see below.)
 #[test]
 fn without_folds_the_figure_8_is_lost_at_its_crossing() {
     let d = demo(TaskId::D, 1);
-    for mode in [Mode::Arithmetic, Mode::Binary] {
-        let r = run(&mut memory(mode, 1, std::slice::from_ref(&d)), &d);
-        let l = line(TaskId::D, mode, 1, &r);
-        println!("{l}");
-        assert!(!followed_through(&r), "{l}");
-        assert!(r.skips >= 1, "{l}");
-    }
+    let r = run(&mut memory(Mode::Binary, 1, std::slice::from_ref(&d)), &d);
+    let l = line(TaskId::D, Mode::Binary, 1, &r);
+    println!("{l}");
+    assert!(!followed_through(&r), "{l}");
+    assert!(r.skips >= 1, "{l}");
 }
 
-/// Issue 10 item 4, for tasks A–D: learnt into one memory (own seq_ids) with k = 3, each
-/// followed from its own start reaches its own end and stays within 5° of its own
-/// demonstration — no crossing over to another task. (Task E, the exact recurrence, is
-/// the next test's.) With k = 1 arithmetic mode loses task C in the same memory.
+/// Issue 10 item 4: tasks A–E learnt into one memory (own seq_ids) with k = 2. Each of A–D
+/// followed from its own start reaches its own end without an error or a skip and stays
+/// within 5° of its own demonstration — no crossing over to another task. Task E stays
+/// within 5° of its own path too, but leaves its strokes early (the next test). With k = 1
+/// arithmetic mode loses tasks C and D in the same memory (C crosses over, D stalls at its
+/// centre).
 #[test]
-fn tasks_a_to_d_in_one_memory_are_each_followed_to_their_own_end() {
-    let tasks = [TaskId::A, TaskId::B, TaskId::C, TaskId::D];
+fn tasks_a_to_e_in_one_memory_are_each_followed_on_their_own_path() {
+    let tasks = [TaskId::A, TaskId::B, TaskId::C, TaskId::D, TaskId::E];
     let demos: Vec<Trajectory> = tasks
         .iter()
         .zip(1u32..)
         .map(|(&t, seq)| demo(t, seq))
         .collect();
     for mode in MODES {
-        let mut m = memory(mode, 3, &demos);
+        let mut m = memory(mode, 2, &demos);
         for (task, d) in tasks.iter().zip(&demos) {
             let r = run(&mut m, d);
-            let l = line(*task, mode, 3, &r);
+            let l = line(*task, mode, 2, &r);
             println!("all {l}");
-            assert!(followed_through(&r), "{l}\n{}", r.trace_text());
+            assert!(
+                r.tracking.max_path_err_deg <= 5.0,
+                "{l}\n{}",
+                r.trace_text()
+            );
+            assert_eq!(r.jumps, 0, "{l}");
+            if *task != TaskId::E {
+                assert!(followed_through(&r), "{l}\n{}", r.trace_text());
+            }
         }
     }
     let mut flat = memory(Mode::Arithmetic, 1, &demos);
-    let r = run(&mut flat, &demos[2]);
-    assert!(
-        !followed_through(&r),
-        "{}",
-        line(TaskId::C, Mode::Arithmetic, 1, &r)
-    );
+    for d in &demos[2..4] {
+        let r = run(&mut flat, d);
+        assert!(
+            !followed_through(&r),
+            "{}",
+            line(TaskId::C, Mode::Arithmetic, 1, &r)
+        );
+    }
 }
 
 /// What an exact recurrence does. Task E repeats the same stroke four times, then lowers
 /// the hand: the same states with different continuations (another stroke, or the
-/// ending). No context shorter than a stroke tells the repetitions apart, so every fold
-/// holds all four strokes' data near the same addresses and votes for all of them (see
-/// `Memory::predict_history`): the memory predicts the stroke's shape faithfully — the
-/// followed path stays within 5° of the demonstration in every mode — but which repetition
-/// it is in is not determined, and the evaluation, which places the arm at the nearest
-/// demonstrated sample, sees it jump between repetitions (skips). Issue 10's "≤ 15 % of E
-/// skipped" is not met by folds over joint states; it needs context that counts strokes
-/// (e.g. the sample index carried with the history), which the contract does not have.
+/// ending). No context shorter than a stroke tells the repetitions apart: at the stroke's
+/// end every fold holds the next strokes' starts and the ending's first step near the same
+/// addresses, votes for all of them and reads them together (see
+/// `Memory::predict_history`). Measured with two folds, progress matched monotonically
+/// (the evaluation's [`FollowOptions::monotone`]: a stroke really traversed is not a
+/// skip): every mode traces the stroke faithfully (within 5° of the demonstration, no
+/// jump) but none counts to four. Arithmetic leaves after the second stroke (29 of 71
+/// samples skipped), sum-code after the third (15), binary skips about a stroke (27) and
+/// stalls between its strokes' kept samples. Issue 10's "at most 15 % of E skipped" is not
+/// met: it needs a context that counts strokes (e.g. the sample index carried with the
+/// history), which the contract's joint-only history does not have.
+///
+/// [`FollowOptions::monotone`]: sdm_service::engine::follow::FollowOptions::monotone
 #[test]
 fn an_exact_recurrence_keeps_the_strokes_shape_but_not_their_count() {
     let e = demo(TaskId::E, 1);
+    // One stroke of the recording: the samples between two returns to the raised pose.
+    let stroke = 14;
     for mode in MODES {
-        let r = run(&mut memory(mode, 3, std::slice::from_ref(&e)), &e);
-        let l = line(TaskId::E, mode, 3, &r);
+        let r = run(&mut memory(mode, 2, std::slice::from_ref(&e)), &e);
+        let l = line(TaskId::E, mode, 2, &r);
         println!("{l}");
         assert!(r.tracking.max_path_err_deg <= 5.0, "{l}");
-        assert!(r.skips >= 1, "{l}");
         assert_eq!(r.jumps, 0, "{l}");
+        assert!(
+            r.skips >= 1 && r.skipped >= stroke,
+            "{l}\n{}",
+            r.trace_text()
+        );
+        assert!(!r.reached_end, "{l}");
     }
 }

@@ -42,8 +42,8 @@ pub struct FollowOptions {
     /// earlier one; sensor noise decides otherwise) and is judged stuck or, on reaching a
     /// sample of stroke 3, a skip. Matched from its progress on, it is where it is along
     /// the demonstration. A real skip (e.g. onto the ending after one stroke) still lands
-    /// far ahead, and a step back lands on the previous match: stuck. Off: the paper's
-    /// nearest sample (Table I).
+    /// far ahead, a step back lands on the previous match (stuck), and a leap back to an
+    /// earlier part of the path lands there. Off: the paper's nearest sample (Table I).
     pub monotone: bool,
 }
 
@@ -185,29 +185,34 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
 
 /// The sample `joints` is at when progress is matched monotonically (see
 /// [`FollowOptions::monotone`]). The demonstration is taken as a path (consecutive samples
-/// joined linearly, from index `from` on): the earliest segment whose distance from
-/// `joints` is at most `tolerance` above the least segment distance is where the arm is, and
-/// the answer is that segment's sample nearer to `joints`. Segments rather than samples,
-/// because the repetitions of a recurring path are sampled at different points of it (a
-/// recorder's clock does not divide a stroke): an arm on stroke 1 between two of its samples
-/// can be nearer to a sample of stroke 3 than to either. The chords of sparse samples still
-/// differ between repetitions by up to a degree or two, so the tolerance is a fraction of a
-/// step, and of the segments within it only the first stretch of consecutive ones counts (the
+/// joined linearly): the earliest segment from index `from` on whose distance from `joints`
+/// is at most `tolerance` above the least such distance is where the arm is, and the answer
+/// is that segment's sample nearer to `joints`. Segments rather than samples, because the
+/// repetitions of a recurring path are sampled at different points of it (a recorder's
+/// clock does not divide a stroke): an arm on stroke 1 between two of its samples can be
+/// nearer to a sample of stroke 3 than to either. The chords of sparse samples still differ
+/// between repetitions by a degree or so, so the tolerance is a fraction of a step, and of
+/// the segments within it only the first stretch of consecutive ones counts (the
 /// repetition the arm is on), where the nearest segment decides — an earlier segment merely
 /// within the tolerance would make the match trail behind the arm.
-/// `None` when nothing qualifies (an empty demonstration, or NaN joints).
+///
+/// An arm that left the path from `from` on — it is nearer, by more than the tolerance, to
+/// the path before `from` — is matched on the whole path the same way: it went back (a
+/// memory that jumps back to an earlier part of the task is judged there, not stuck at its
+/// old progress until it returns). `None` when nothing qualifies (an empty demonstration,
+/// or NaN joints).
 pub fn monotone_index(
     demo: &[State],
     joints: &[f64; JOINTS],
     from: u32,
     tolerance: f64,
 ) -> Option<u32> {
-    let tail: Vec<&State> = demo.iter().filter(|s| s.index >= from).collect();
-    if let [only] = tail.as_slice() {
+    if let [only] = demo {
         return (!joint_distance(&only.joints, joints).is_nan()).then_some(only.index);
     }
-    // (distance to the segment, the segment's nearer sample), in path order.
-    let segments: Vec<(f64, u32)> = tail
+    // (first sample's index, distance to the segment, the segment's nearer sample), in
+    // path order.
+    let segments: Vec<(u32, f64, u32)> = demo
         .windows(2)
         .map(|w| {
             let (a, b) = (&w[0].joints, &w[1].joints);
@@ -225,23 +230,32 @@ pub fn monotone_index(
             } else {
                 w[1].index
             };
-            (joint_distance(&p, joints), nearer)
+            (w[0].index, joint_distance(&p, joints), nearer)
         })
         .collect();
-    let least = segments
+    let least = |segs: &[(u32, f64, u32)]| {
+        segs.iter()
+            .map(|&(_, d, _)| d)
+            .filter(|d| !d.is_nan())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let ahead = segments
         .iter()
-        .map(|&(d, _)| d)
-        .filter(|d| !d.is_nan())
-        .fold(f64::INFINITY, f64::min);
+        .position(|&(i, _, _)| i >= from)
+        .map_or(&segments[segments.len()..], |k| &segments[k..]);
+    let (on, least_on) = match (least(&segments), least(ahead)) {
+        (all, fwd) if all + tolerance < fwd => (&segments[..], all),
+        (_, fwd) => (ahead, fwd),
+    };
     // The earliest stretch of consecutive segments within the tolerance is the repetition
     // the arm is on; within it, the nearest segment says where.
-    let near = |d: f64| d <= least + tolerance;
-    let first = segments.iter().position(|&(d, _)| near(d))?;
-    segments[first..]
+    let near = |d: f64| d <= least_on + tolerance;
+    let first = on.iter().position(|&(_, d, _)| near(d))?;
+    on[first..]
         .iter()
-        .take_while(|&&(d, _)| near(d))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|&(_, i)| i)
+        .take_while(|&&(_, d, _)| near(d))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|&(_, _, i)| i)
 }
 
 /// The largest tolerance of [`monotone_index`] in a closed loop, degrees: about the largest
