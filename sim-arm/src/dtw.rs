@@ -197,6 +197,48 @@ mod tests {
     }
 
     #[test]
+    fn thinning_keeps_both_ends_and_drops_points_closer_than_the_spacing() {
+        let path = [p(0.0), p(0.2), p(0.6), p(0.7), p(1.4), p(1.5)];
+        assert_eq!(thin(&path, 0.5), vec![p(0.0), p(0.6), p(1.5)]);
+        assert_eq!(thin(&[p(3.0)], 0.5), vec![p(3.0)]);
+        assert!(thin(&[], 0.5).is_empty());
+    }
+
+    /// A dense recording that is slow for its first 10° (0.01° a sample) and fast for the
+    /// next 10° (0.5° a sample), with ±0.05° of noise on a second joint: the noise makes
+    /// most of its measured arc length in the slow half.
+    fn slow_then_fast_with_noise() -> Vec<[f64; JOINTS]> {
+        let mut out = Vec::new();
+        let mut x = 0.0;
+        let mut k = 0u32;
+        while x < 20.0 {
+            let noise = if k % 2 == 0 { 0.05 } else { -0.05 };
+            out.push([x, noise, 0.0, 0.0, 0.0, 0.0]);
+            x += if x < 10.0 { 0.01 } else { 0.5 };
+            k += 1;
+        }
+        out
+    }
+
+    #[test]
+    fn sensor_noise_does_not_decide_where_a_dense_path_is_scored() {
+        let dense = slow_then_fast_with_noise();
+        let clean: Vec<_> = (0..=20).map(|k| p(f64::from(k))).collect();
+        // Thinned, the score is about the noise (0.05°).
+        let s = dtw_per_point(&clean, &dense).unwrap();
+        assert!(s < 0.08, "{s}");
+        // Without thinning, 90 of the 100 points fall in the slow half, and the fast half
+        // is scored on the spacing of its ten: almost three times as much.
+        let unthinned = dtw(
+            &resample_by_arc(&clean, RESAMPLE_POINTS),
+            &resample_by_arc(&dense, RESAMPLE_POINTS),
+        )
+        .unwrap()
+            / RESAMPLE_POINTS as f64;
+        assert!(unthinned > 0.15, "{unthinned}");
+    }
+
+    #[test]
     fn the_score_is_the_offset_of_a_parallel_path() {
         let a: Vec<_> = (0..50).map(|k| p(f64::from(k))).collect();
         let b: Vec<_> = a.iter().map(|q| [q[0], 2.0, 0.0, 0.0, 0.0, 0.0]).collect();
