@@ -26,7 +26,7 @@ def test_a_default_memory_merges_states_closer_than_min_step(daemon):
     with sdm.Control(domain=daemon.domain) as control:
         created = control.create("conditioned")
         assert created["settings"]["min_step"] == 6.0
-        assert created["settings"]["read_gain"] == 0.5
+        assert created["settings"]["read_gain"] == 0.8
         control.create("unconditioned", min_step=0.0)
     with sdm.Client(domain=daemon.domain, memory="conditioned") as c:
         stats = teach(c, demonstration(n=80))
@@ -35,8 +35,9 @@ def test_a_default_memory_merges_states_closer_than_min_step(daemon):
         assert (stats["writes"], stats["merged"]) == (19, 59)
         c.end_sequence(1)
         stats = c.stats()
-        # The held-back state 79 is the sequence's last: written, not merged.
-        assert (stats["writes"], stats["merged"]) == (20, 59)
+        # The held-back state 79 is the sequence's last: written, not merged, and written
+        # once more as its own successor (a conditioned sequence ends at rest).
+        assert (stats["writes"], stats["merged"]) == (21, 59)
     with sdm.Client(domain=daemon.domain, memory="unconditioned") as c:
         stats = teach(c, demonstration(n=80))
         assert (stats["writes"], stats["merged"]) == (79, 0)
