@@ -85,10 +85,10 @@ fn follow(demo: &Trajectory, spec: &MemorySpec) -> (RunReport, Memory) {
 /// Path bounds (degrees from the nearest point of the demonstrated joint path):
 /// - binary and sum-code answer stored data decoded at the centre of 0.1° bins, ≤ 0.05° per
 ///   joint off a recorded sample (≤ 0.12° Euclidean) plus its sensor noise: max ≤ 0.25°.
-/// - arithmetic answers the mean of one to three kept samples (≥ 6° apart), moved half way
-///   (κ = 0.5) by their offset from the query: on a curve it cuts inside by up to the
-///   sagitta of a chord of two steps, and half of any offset carries to the next step.
-///   Measured at most 0.5° mean and 2.8° max; bounds mean ≤ 1.5°, max ≤ 4.5°.
+/// - arithmetic answers the nearest kept sample's successor (≥ 6° apart), moved by κ = 0.8
+///   of the query's offset from that sample: on a curve it cuts inside by up to the sagitta
+///   of a chord, and 0.8 of any offset carries to the next step. Bounds mean ≤ 1.5°,
+///   max ≤ 4.5°.
 ///
 /// The conditioning is visible and counted: at 100 Hz and above most samples are merged
 /// (`History::merged`), and every sample is either written or counted as merged.
@@ -117,8 +117,10 @@ fn tasks_a_to_c_at_10_100_and_1000_hz_are_followed_to_the_end_at_the_default_set
                     t.max_path_err_deg,
                 );
                 println!("{line}");
-                // One write per sample after the first, or a merge: nothing disappears.
-                assert_eq!(h.writes + h.merged + 1, demo.samples.len() as u64, "{line}");
+                // One write per sample after the first, or a merge: nothing disappears. And
+                // one more write: the conditioned sequence ends at rest (its last state is
+                // written as its own successor).
+                assert_eq!(h.writes + h.merged, demo.samples.len() as u64, "{line}");
                 if hz >= 100.0 {
                     assert!(h.merged > h.writes, "{line}");
                 }

@@ -53,9 +53,11 @@ impl Memory {
     /// E's four identical strokes, then a different ending) — cannot be told apart by any
     /// context shorter than the repetition: every fold holds all repetitions' data near the
     /// same addresses and votes for all of them, so the read combines the repetitions'
-    /// continuations (the same states while the strokes repeat) and may leave a repetition
-    /// out or go round once more; where the context differs (the ending's first step after
-    /// the last stroke's shape), the longer context decides as at a crossing.
+    /// continuations (the same states while the strokes repeat) and, at the stroke's end,
+    /// the ending's first step with the next strokes' starts: measured on task E with two
+    /// folds, every mode traces the stroke faithfully but leaves for the ending a stroke or
+    /// two early (sim-arm `tests/sequences.rs`). Counting repetitions needs a context as
+    /// long as a stroke, which a history of joints a few steps back is not.
     pub fn predict_history(
         &mut self,
         history: &[[f64; JOINTS]],

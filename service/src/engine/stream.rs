@@ -8,8 +8,8 @@ use std::collections::{BTreeMap, VecDeque};
 use serde::{Deserialize, Serialize};
 
 use super::memory::{Memory, Observed, WriteError, WriteOutcome};
-use super::state::{DATUM_FIELDS, State};
-use super::store::{Addresses, Data};
+use super::state::{DATUM_FIELDS, JOINTS, State};
+use super::store::{Addresses, Data, Store};
 
 impl Memory {
     /// Streams one state: pairs it with the previous kept state of its sequence and writes
@@ -128,7 +128,7 @@ impl Memory {
     /// written as in fold 1.
     fn write_context(
         &mut self,
-        address: &[f64; 6],
+        address: &[f64; JOINTS],
         datum: &State,
     ) -> Result<WriteOutcome, WriteError> {
         if !matches!(self.store.data, Data::Levels(_)) {
@@ -137,41 +137,56 @@ impl Memory {
         let query = self.query(address)?;
         let mut nb = Vec::new();
         self.within(&query, &mut nb);
-        let address_of = |store: &super::store::Store, i: usize| match &store.addr {
-            Addresses::Levels(cols) => Some(std::array::from_fn::<u16, 6, _>(|f| cols[f][i])),
-            Addresses::Real(_) => None,
-        };
-        let kept: Vec<(usize, [u16; DATUM_FIELDS], u32, u32, Option<[u16; 6]>)> = nb
+        let kept: Vec<Held> = nb
             .iter()
             .filter(|&&(_, d)| d > 0.0)
-            .filter_map(|&(i, _)| {
-                let i = i as usize;
-                match &self.store.data {
-                    Data::Levels(rows) => Some((
-                        i,
-                        rows[i],
-                        self.store.seq[i],
-                        self.store.index[i],
-                        address_of(&self.store, i),
-                    )),
-                    _ => None,
-                }
-            })
+            .filter_map(|&(i, _)| Held::of(&self.store, i as usize))
             .collect();
         let outcome = self.write(address, datum)?;
-        for (i, row, seq, index, at) in kept {
-            // A location reallocated to the address by this write (a full memory) is the
-            // write's own now.
-            if address_of(&self.store, i) != at {
-                continue;
-            }
-            if let Data::Levels(rows) = &mut self.store.data {
-                rows[i] = row;
-            }
-            self.store.seq[i] = seq;
-            self.store.index[i] = index;
+        for held in kept {
+            held.restore(&mut self.store);
         }
         Ok(outcome)
+    }
+}
+
+/// A context fold's location as it was before a write (see `Memory::write_context`).
+struct Held {
+    location: usize,
+    address: [u16; JOINTS],
+    datum: [u16; DATUM_FIELDS],
+    seq: u32,
+    index: u32,
+}
+
+impl Held {
+    /// Location `i` of a single-bit store (`None` for other stores).
+    fn of(store: &Store, i: usize) -> Option<Self> {
+        let (Addresses::Levels(cols), Data::Levels(rows)) = (&store.addr, &store.data) else {
+            return None;
+        };
+        Some(Self {
+            location: i,
+            address: std::array::from_fn(|f| cols[f][i]),
+            datum: rows[i],
+            seq: store.seq[i],
+            index: store.index[i],
+        })
+    }
+
+    /// Puts the datum back — unless the write reallocated the location to its own address
+    /// (a full memory), which makes it the write's own.
+    fn restore(&self, store: &mut Store) {
+        let i = self.location;
+        let (Addresses::Levels(cols), Data::Levels(rows)) = (&store.addr, &mut store.data) else {
+            return;
+        };
+        if (0..JOINTS).any(|f| cols[f][i] != self.address[f]) {
+            return;
+        }
+        rows[i] = self.datum;
+        store.seq[i] = self.seq;
+        store.index[i] = self.index;
     }
 }
 
@@ -353,6 +368,47 @@ mod tests {
         s.record(0.0);
         s.record(f64::MAX);
         assert!(s.is_valid());
+    }
+
+    use super::super::config::{MemoryConfig, Mode};
+
+    fn state(seq: u32, i: u32, j1: f64) -> State {
+        State::new(seq, i, [j1, 10.0, 90.0, 0.0, 40.0, 0.0], [0.0; 6])
+    }
+
+    /// Two sequences whose first two states lie 0.2° apart (within the radius of 10
+    /// levels) and whose third states differ: fold 2 (addressed one state back) keeps each
+    /// sequence's continuation at its own location, while fold 1 — the paper's single-bit
+    /// write — lets the second sequence overwrite the first.
+    #[test]
+    fn a_context_folds_single_bit_write_keeps_its_neighbours_data() {
+        let config = MemoryConfig::builder(Mode::SumCode)
+            .folds(2)
+            .min_step(0.0)
+            .build()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut m = Memory::new(config).unwrap_or_else(|e| panic!("{e}"));
+        for (seq, base, end) in [(1, 0.0, 20.0), (2, 0.2, -20.0)] {
+            for (i, j1) in [(0, base - 5.0), (1, base), (2, end)] {
+                m.observe(&state(seq, i, j1))
+                    .unwrap_or_else(|e| panic!("{e}"));
+            }
+            m.end_sequence(seq);
+        }
+        // Fold 2's location at sequence 1's first state keeps sequence 1's third state;
+        // sequence 2's, 0.2° away, holds sequence 2's third.
+        let fold = &m.folds[0];
+        let tags: Vec<(u32, u32)> = (0..fold.store.len())
+            .map(|i| (fold.store.seq[i], fold.store.index[i]))
+            .collect();
+        assert!(tags.contains(&(1, 2)), "{tags:?}");
+        assert!(tags.contains(&(2, 2)), "{tags:?}");
+        // In fold 1 the location at sequence 1's second state (0.2° from sequence 2's)
+        // was overwritten by sequence 2's third state.
+        let fold1: Vec<(u32, u32)> = (0..m.store.len())
+            .map(|i| (m.store.seq[i], m.store.index[i]))
+            .collect();
+        assert!(!fold1.contains(&(1, 2)), "{fold1:?}");
     }
 
     #[test]
