@@ -86,7 +86,11 @@ proptest! {
     ) {
         let base = MemoryConfig::paper_builder(mode).folds(folds).min_active(2).seed(5);
         let mut conditioned = Memory::new(base.clone().min_step(min_step).build().unwrap()).unwrap();
-        let mut plain = Memory::new(base.build().unwrap()).unwrap();
+        // A conditioned sequence also ends at rest (its last state written as its own
+        // successor): the plain memory conditions at the least positive step, which keeps
+        // every sample it is fed, so that it ends at rest too.
+        let plain_step = if min_step > 0.0 { f64::MIN_POSITIVE } else { 0.0 };
+        let mut plain = Memory::new(base.min_step(plain_step).build().unwrap()).unwrap();
         let (ka, ha) = kept(&plain, &a, min_step);
         let (kb, hb) = kept(&plain, &b, min_step);
         // The last sample is kept: as it came, or held back and written at the end.
@@ -197,8 +201,10 @@ proptest! {
         prop_assert_eq!(m.to_bytes().unwrap(), r.to_bytes().unwrap());
     }
 
-    /// The κ read in arithmetic mode is the paper's read moved by κ·(q − mean(a)), a the
-    /// addresses of the neighbourhood (joints only; the pose is the paper's read).
+    /// The κ read in arithmetic mode takes each sequence's member nearest to the query and
+    /// moves its datum by κ·(q − a), a that member's address (joints only; the pose is the
+    /// datum's). One sequence here, so the read is its nearest member's: the same memory
+    /// asked at that member's own address reads the datum itself (κ·0).
     #[test]
     fn the_read_gain_moves_the_read_by_kappa_times_the_query_offset(
         kappa in 0.05f64..2.0,
@@ -206,35 +212,29 @@ proptest! {
         offset in proptest::array::uniform6(-3.0f64..3.0),
     ) {
         let base = MemoryConfig::paper_builder(Mode::Arithmetic).radius(8.0).min_active(2).seed(3);
-        let mut paper = Memory::new(base.clone().build().unwrap()).unwrap();
         let mut gain = Memory::new(base.read_gain(kappa).build().unwrap()).unwrap();
         for s in &a {
-            paper.observe(s).unwrap();
             gain.observe(s).unwrap();
         }
         for s in &a {
             let q: [f64; 6] = std::array::from_fn(|f| s.joints[f] + offset[f]);
-            let nb = paper.neighbourhood_of(&q).unwrap();
-            if nb.is_empty() {
+            let nb = gain.neighbourhood_of(&q).unwrap();
+            let Some(&(nearest, _)) = nb
+                .iter()
+                .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
+            else {
                 continue;
-            }
-            let p0 = paper.predict(&q).unwrap().state.unwrap();
-            let pk = gain.predict(&q).unwrap().state.unwrap();
-            let mean = |f: usize| {
-                nb.iter().map(|&(i, _)| paper_address(&paper, i, f)).sum::<f64>() / nb.len() as f64
             };
+            let at = gain.location_address(nearest as usize).unwrap();
+            let datum = gain.predict(&at).unwrap().state.unwrap();
+            let pk = gain.predict(&q).unwrap().state.unwrap();
             for (f, &qf) in q.iter().enumerate() {
-                let want = (p0.joints[f] + kappa * (qf - mean(f))).clamp(-185.0, 185.0);
+                let want = (datum.joints[f] + kappa * (qf - at[f])).clamp(-185.0, 185.0);
                 prop_assert!((pk.joints[f] - want).abs() < 1e-9, "{} vs {}", pk.joints[f], want);
             }
-            prop_assert_eq!(pk.pose, p0.pose);
+            prop_assert_eq!(pk.pose, datum.pose);
         }
     }
-}
-
-/// Joint `f` of the address of location `i`.
-fn paper_address(memory: &Memory, i: u32, f: usize) -> f64 {
-    memory.location_address(i as usize).unwrap()[f]
 }
 
 #[test]

@@ -196,8 +196,10 @@ fn at(q: u32) -> f64 {
 
 /// Two locations whose data differ in one field, both within the radius of a third point.
 fn tie(mode: Mode, storage: Storage, j2_levels: (u32, u32)) -> Option<State> {
+    // κ 0: the read combines every member (a read with a gain takes one per sequence).
     let cfg = MemoryConfig::builder(mode)
         .radius(1.0)
+        .read_gain(0.0)
         .read(Read::Majority)
         .storage(storage)
         .build()

@@ -280,13 +280,17 @@ impl Memory {
             fell_back = true;
         }
         self.scratch.fell_back_member = fell_back;
-        if self.config.read_gain != 0.0 {
-            self.nearest_per_sequence(&mut nb);
-        }
         let read = carrier.map(|c| {
-            let mut values = self.combine(&nb);
+            let mut values;
             if self.config.read_gain != 0.0 {
-                self.apply_gain(query, &nb, &mut values);
+                // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
+                // one member per sequence.
+                let mut members = nb.clone();
+                self.nearest_per_sequence(&mut members);
+                values = self.combine(&members);
+                self.apply_gain(query, &members, &mut values);
+            } else {
+                values = self.combine(&nb);
             }
             let c = c as usize;
             Read1 {
