@@ -212,7 +212,7 @@ mod tests {
         let mut x = 0.0;
         let mut k = 0u32;
         while x < 20.0 {
-            let noise = if k % 2 == 0 { 0.05 } else { -0.05 };
+            let noise = if k.is_multiple_of(2) { 0.05 } else { -0.05 };
             out.push([x, noise, 0.0, 0.0, 0.0, 0.0]);
             x += if x < 10.0 { 0.01 } else { 0.5 };
             k += 1;
