@@ -75,7 +75,8 @@ proptest! {
 
     /// Conditioning keeps what the model above keeps — so never a sequence's last sample —
     /// and accounts for every other one as merged: the conditioned memory answers exactly
-    /// like a memory without conditioning fed only the kept samples.
+    /// like one conditioned alike but fed only the kept samples (the merged ones change
+    /// nothing).
     #[test]
     fn conditioning_never_drops_a_sequences_last_sample(
         mode in mode(),
@@ -86,11 +87,9 @@ proptest! {
     ) {
         let base = MemoryConfig::paper_builder(mode).folds(folds).min_active(2).seed(5);
         let mut conditioned = Memory::new(base.clone().min_step(min_step).build().unwrap()).unwrap();
-        // A conditioned sequence also ends at rest (its last state written as its own
-        // successor): the plain memory conditions at the least positive step, which keeps
-        // every sample it is fed, so that it ends at rest too.
-        let plain_step = if min_step > 0.0 { f64::MIN_POSITIVE } else { 0.0 };
-        let mut plain = Memory::new(base.min_step(plain_step).build().unwrap()).unwrap();
+        // Conditioned alike, so that a sequence whose last sample was held back ends at
+        // rest in both; fed only the kept samples, it keeps every one of them.
+        let mut plain = Memory::new(base.min_step(min_step).build().unwrap()).unwrap();
         let (ka, ha) = kept(&plain, &a, min_step);
         let (kb, hb) = kept(&plain, &b, min_step);
         // The last sample is kept: as it came, or held back and written at the end.

@@ -89,19 +89,19 @@ impl Memory {
             // refused, the memory would be unchanged and the sample lost like a merged one.
             if self.write_kept(&kept, &pending).is_err() {
                 self.history.merged += 1;
+            } else {
+                kept.insert(0, pending);
+                kept.truncate(self.config.folds as usize);
+                // The sequence came to rest: its last sample was held back, closer than
+                // `min_step` to the last one kept. It is also written as its own successor.
+                // Without that the end is only ever a datum, never an address: a query that
+                // reaches it reads the last transition, whose read gain carries the arm on
+                // past the end (κ·(q − a) with q beyond a), farther at every step. As an
+                // address it holds the arm there: p = end + κ·(q − end). (A stream cut off
+                // while the arm still moved a full step — its last sample kept — does not
+                // end at rest.)
+                let _ = self.write_kept(&kept, &pending);
             }
-            kept.insert(0, pending);
-            kept.truncate(self.config.folds as usize);
-        }
-        if self.config.min_step > 0.0
-            && let Some(&last) = kept.first()
-        {
-            // A conditioned sequence ends at rest: its last state is written as its own
-            // successor. Without it the end is only ever a datum, never an address; a query
-            // that reaches it reads the last transition, whose read gain carries the arm on
-            // past the end (κ·(q − a) with q beyond a), farther at every step. As an address
-            // it holds the arm there: p = end + κ·(q − end). Validated like the pending one.
-            let _ = self.write_kept(&kept, &last);
         }
         if let Some(last) = kept.first() {
             self.ended.record(seq_id, last.index);
