@@ -118,9 +118,23 @@ fn tasks_a_to_c_at_10_100_and_1000_hz_are_followed_to_the_end_at_the_default_set
                 );
                 println!("{line}");
                 // One write per sample after the first, or a merge: nothing disappears. And
-                // one more write: the conditioned sequence ends at rest (its last state is
-                // written as its own successor).
-                assert_eq!(h.writes + h.merged, demo.samples.len() as u64, "{line}");
+                // one more write when the last sample was held back (closer than min_step to
+                // the last kept one): the sequence came to rest, and its last state is
+                // written as its own successor.
+                let states = trajectory_states(&demo);
+                let mut last_kept = states[0].joints;
+                let mut held = false;
+                for st in &states[1..] {
+                    held = memory.step_distance(&last_kept, &st.joints) < memory.config().min_step;
+                    if !held {
+                        last_kept = st.joints;
+                    }
+                }
+                assert_eq!(
+                    h.writes + h.merged + 1,
+                    demo.samples.len() as u64 + u64::from(held),
+                    "{line}"
+                );
                 if hz >= 100.0 {
                     assert!(h.merged > h.writes, "{line}");
                 }

@@ -266,7 +266,7 @@ pub struct MemoryConfig {
     /// the demonstrations' mean flow there, what a new start should converge onto (with one
     /// demonstration: its nearest sample). Measured on `sim-arm generalise` (tasks A–C, 6
     /// takes, 10/100/1000 Hz, DTW per point): arithmetic at κ 0.5 over every member 1.65 /
-    /// 1.72 / 1.74°, over each sequence's nearest 1.52 / 1.33 / 1.53°, at κ 0.8 1.37 / 1.22
+    /// 1.72 / 1.74°, over each sequence's nearest 1.52 / 1.33 / 1.53°, at κ 0.8 1.39 / 1.22
     /// / 1.14° against 1.41 / 1.38 / 1.39° for nearest-demonstration replay. It is not a
     /// setting of its own because a memory is created over the wire with κ and the other
     /// settings of the contract, and the paper's read over the wire must stay κ = 0.
@@ -299,7 +299,7 @@ impl MemoryConfig {
     ///   fade over about a third of the path, so a held-out take keeps its own offset that
     ///   long; κ 0.5 (the earlier default) converged within two steps and scored 1.52 /
     ///   1.33 / 1.53° DTW per point on `sim-arm generalise` at 10 / 100 / 1000 Hz, κ 0.8
-    ///   scores 1.37 / 1.22 / 1.14°, κ 0.9 1.49 / 1.36 / 1.27° (replay: 1.41 / 1.38 / 1.39°);
+    ///   scores 1.39 / 1.22 / 1.14°, κ 0.9 1.49 / 1.36 / 1.27° (replay: 1.41 / 1.38 / 1.39°);
     ///   κ 1 keeps an offset for ever. The read over each sequence's nearest member has no
     ///   lag of a neighbourhood's mean to undo, so a κ below 1 does not stall;
     /// - sum-code: κ = 0.8, `min_step` 20 levels (2° of joint travel, L1, at 0.1° levels);
