@@ -173,7 +173,7 @@ pub(crate) fn bits_for(levels: u32) -> u32 {
 }
 
 /// Default κ of arithmetic and sum-code memories (see [`MemoryConfig::defaults`]).
-pub const DEFAULT_READ_GAIN: f64 = 0.5;
+pub const DEFAULT_READ_GAIN: f64 = 0.8;
 /// Default `min_step` of an arithmetic memory, degrees (see [`MemoryConfig::defaults`]).
 pub const DEFAULT_MIN_STEP_ARITHMETIC: f64 = 6.0;
 /// Default `min_step` of a binary memory, quantisation levels.
@@ -256,6 +256,20 @@ pub struct MemoryConfig {
     /// applies the neighbourhood's mean displacement at the query instead of at the
     /// neighbourhood's centre, which removes the mean's lag. Joints only (an address has no
     /// pose); binary and sum-code compute it in quantisation levels and decode after.
+    ///
+    /// With κ > 0 the read is taken over each sequence's member nearest to the query (the
+    /// datum's seq_id names the sequence), not over every member; κ = 0 reads every member,
+    /// as the paper does. Why: a neighbourhood of several demonstrations holds a few
+    /// consecutive samples of each, and their mean blends phases of the motion — it lags
+    /// and cuts corners by about the radius, which κ can only partly undo. Each
+    /// demonstration's nearest sample is where it is at the query's phase, so the read is
+    /// the demonstrations' mean flow there, what a new start should converge onto (with one
+    /// demonstration: its nearest sample). Measured on `sim-arm generalise` (tasks A–C, 6
+    /// takes, 10/100/1000 Hz, DTW per point): arithmetic at κ 0.5 over every member 1.65 /
+    /// 1.72 / 1.74°, over each sequence's nearest 1.52 / 1.33 / 1.53°, at κ 0.8 1.39 / 1.22
+    /// / 1.14° against 1.41 / 1.38 / 1.39° for nearest-demonstration replay. It is not a
+    /// setting of its own because a memory is created over the wire with κ and the other
+    /// settings of the contract, and the paper's read over the wire must stay κ = 0.
     pub read_gain: f64,
     /// Stream conditioning, `0..=MAX_RADIUS` in the step metric of
     /// [`Mode::step_unit`]: a streamed sample is kept only once the arm has moved at least
@@ -279,13 +293,17 @@ impl MemoryConfig {
     /// `tests/real_recordings.rs`) — the read and conditioning that follow any of those
     /// recordings to the end:
     ///
-    /// - arithmetic: κ = 0.5, `min_step` 6° (a little over half the radius: a neighbourhood
-    ///   spans one to three kept samples, and κ removes half the lag of their mean — enough
-    ///   to reach the end; κ = 1 removes all of it but also keeps any offset of the query
-    ///   from the path for ever, where 0.5 halves it at every step: from a start 3° off task
-    ///   B, κ = 1 follows 3° off the path, κ = 0.5 0.3° on average. Measured: κ 0.6–0.75
-    ///   or `min_step` 5° leave two or three stuck steps on task C at 10 Hz);
-    /// - sum-code: κ = 0.5, `min_step` 20 levels (2° of joint travel, L1, at 0.1° levels);
+    /// - arithmetic: κ = 0.8, `min_step` 6° (a little over half the radius). κ is also how
+    ///   fast a start off the demonstrations converges onto their flow: the offset shrinks to
+    ///   κ of itself per step. A person's takes start a few degrees apart and their offsets
+    ///   fade over about a third of the path, so a held-out take keeps its own offset that
+    ///   long; κ 0.5 (the earlier default) converged within two steps and scored 1.52 /
+    ///   1.33 / 1.53° DTW per point on `sim-arm generalise` at 10 / 100 / 1000 Hz, κ 0.8
+    ///   scores 1.39 / 1.22 / 1.14°, κ 0.9 1.49 / 1.36 / 1.27° (replay: 1.41 / 1.38 / 1.39°);
+    ///   κ 1 keeps an offset for ever. The read over each sequence's nearest member has no
+    ///   lag of a neighbourhood's mean to undo, so a κ below 1 does not stall;
+    /// - sum-code: κ = 0.8, `min_step` 20 levels (2° of joint travel, L1, at 0.1° levels);
+    ///   κ 0.5 scored 1.47 / 1.44 / 1.44° on the same benchmark, κ 0.8 1.31 / 1.31 / 1.33°;
     /// - binary: κ = 0, `min_step` 100 levels (10°, L1): a Hamming neighbourhood holds
     ///   addresses whose levels lie far apart, so the mean address level is no position to
     ///   correct by, and only samples spaced like the paper's keep the radius of 10 bits

@@ -32,6 +32,19 @@ pub struct FollowOptions {
     /// more than sensor noise while the arm comes to rest; an arm at the goal can be nearest
     /// to any of them.
     pub end_arc_deg: f64,
+    /// Match progress monotonically: the demonstrated sample a state is at is found on the
+    /// earliest repetition, from the previous match on, of the path the arm is nearest to
+    /// (see [`monotone_index`]) — not as the nearest sample of the whole demonstration.
+    ///
+    /// Why: a demonstration that recurs (task E repeats one stroke four times; a figure 8
+    /// passes its centre twice) holds the same states at several indices. Matched globally,
+    /// an arm that really traverses stroke 2 is nearest to stroke 1's samples (ties go to the
+    /// earlier one; sensor noise decides otherwise) and is judged stuck or, on reaching a
+    /// sample of stroke 3, a skip. Matched from its progress on, it is where it is along
+    /// the demonstration. A real skip (e.g. onto the ending after one stroke) still lands
+    /// far ahead, a step back lands on the previous match (stuck), and a leap back to an
+    /// earlier part of the path lands there. Off: the paper's nearest sample (Table I).
+    pub monotone: bool,
 }
 
 impl FollowOptions {
@@ -63,10 +76,12 @@ impl FollowOptions {
             max_jump_deg: None,
             progress_on_path: false,
             end_arc_deg: 0.0,
+            monotone: false,
         }
     }
 
-    /// As [`Self::for_demo`], with a skip limit scaled to the demonstration's density so
+    /// As [`Self::for_demo`], with progress matched monotonically ([`Self::monotone`]) and
+    /// a skip limit scaled to the demonstration's density so
     /// that the same motion recorded at 10, 100 or 1000 Hz is judged alike: the number of
     /// samples that [`Self::SKIP_ARC_DEG`] of joint arc spans at the demonstration's median
     /// step, and never fewer than [`Self::DEFAULT_MAX_ADVANCE`].
@@ -91,6 +106,7 @@ impl FollowOptions {
         Self {
             max_advance,
             end_arc_deg: Self::END_ARC_DEG,
+            monotone: true,
             ..Self::for_demo(demo.len())
         }
     }
@@ -165,6 +181,100 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
         }
     }
     best.map(|(_, i)| i)
+}
+
+/// The sample `joints` is at when progress is matched monotonically (see
+/// [`FollowOptions::monotone`]). The demonstration is taken as a path (consecutive samples
+/// joined linearly): the earliest segment from index `from` on whose distance from `joints`
+/// is at most `tolerance` above the least such distance is where the arm is, and the answer
+/// is that segment's sample nearer to `joints`. Segments rather than samples, because the
+/// repetitions of a recurring path are sampled at different points of it (a recorder's
+/// clock does not divide a stroke): an arm on stroke 1 between two of its samples can be
+/// nearer to a sample of stroke 3 than to either. The chords of sparse samples still differ
+/// between repetitions by a degree or so, so the tolerance is a fraction of a step, and of
+/// the segments within it only the first stretch of consecutive ones counts (the
+/// repetition the arm is on), where the nearest segment decides — an earlier segment merely
+/// within the tolerance would make the match trail behind the arm.
+///
+/// An arm that left the path from `from` on — it is nearer, by more than the tolerance, to
+/// the path before `from` — is matched on the whole path the same way: it went back (a
+/// memory that jumps back to an earlier part of the task is judged there, not stuck at its
+/// old progress until it returns). `None` when nothing qualifies (an empty demonstration,
+/// or NaN joints).
+pub fn monotone_index(
+    demo: &[State],
+    joints: &[f64; JOINTS],
+    from: u32,
+    tolerance: f64,
+) -> Option<u32> {
+    if let [only] = demo {
+        return (!joint_distance(&only.joints, joints).is_nan()).then_some(only.index);
+    }
+    // (first sample's index, distance to the segment, the segment's nearer sample), in
+    // path order.
+    let segments: Vec<(u32, f64, u32)> = demo
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (&w[0].joints, &w[1].joints);
+            let ab: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+            let len2: f64 = ab.iter().map(|x| x * x).sum();
+            let f = if len2 > 0.0 {
+                let t: f64 = (0..JOINTS).map(|j| (joints[j] - a[j]) * ab[j]).sum::<f64>() / len2;
+                t.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let p: [f64; JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
+            let nearer = if joint_distance(a, joints) <= joint_distance(b, joints) {
+                w[0].index
+            } else {
+                w[1].index
+            };
+            (w[0].index, joint_distance(&p, joints), nearer)
+        })
+        .collect();
+    let least = |segs: &[(u32, f64, u32)]| {
+        segs.iter()
+            .map(|&(_, d, _)| d)
+            .filter(|d| !d.is_nan())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let ahead = segments
+        .iter()
+        .position(|&(i, _, _)| i >= from)
+        .map_or(&segments[segments.len()..], |k| &segments[k..]);
+    let (on, least_on) = match (least(&segments), least(ahead)) {
+        (all, fwd) if all + tolerance < fwd => (&segments[..], all),
+        (_, fwd) => (ahead, fwd),
+    };
+    // The earliest stretch of consecutive segments within the tolerance is the repetition
+    // the arm is on; within it, the nearest segment says where.
+    let near = |d: f64| d <= least_on + tolerance;
+    let first = on.iter().position(|&(_, d, _)| near(d))?;
+    on[first..]
+        .iter()
+        .take_while(|&&(_, d, _)| near(d))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|&(_, _, i)| i)
+}
+
+/// The largest tolerance of [`monotone_index`] in a closed loop, degrees: about the largest
+/// difference between the chords of two repetitions of task E's stroke at the paper's rate.
+pub const MATCH_TOLERANCE_DEG: f64 = 2.0;
+
+/// The tolerance of [`monotone_index`] in a closed loop: half the median distance between
+/// consecutive samples (the chords of two repetitions differ by less), at most
+/// [`MATCH_TOLERANCE_DEG`].
+fn match_tolerance(demo: &[State]) -> f64 {
+    let mut steps: Vec<f64> = demo
+        .windows(2)
+        .map(|w| joint_distance(&w[0].joints, &w[1].joints))
+        .filter(|d| d.is_finite())
+        .collect();
+    steps.sort_by(f64::total_cmp);
+    steps
+        .get(steps.len() / 2)
+        .map_or(0.0, |m| (m / 2.0).min(MATCH_TOLERANCE_DEG))
 }
 
 /// Where along the demonstrated joint path (consecutive samples joined linearly) the point
@@ -263,17 +373,27 @@ pub fn follow_answers<P, E>(
         return Ok(report);
     };
     let end_zone = end_zone(demo, options.end_arc_deg).unwrap_or(last);
+    let tolerance = match_tolerance(demo);
+    let at = |joints: &[f64; JOINTS], progress: u32| {
+        if options.monotone {
+            monotone_index(demo, joints, progress, tolerance)
+        } else {
+            nearest_index(demo, joints)
+        }
+    };
     let mut query = *start;
+    let mut progress = 0;
     let mut streak = 0;
     for _ in 0..options.max_steps {
-        let current_index = nearest_index(demo, &query).unwrap_or(0);
+        let current_index = at(&query, progress).unwrap_or(0);
+        progress = current_index;
         if current_index >= end_zone {
             report.arrived = true;
             break;
         }
         let answer = predict(&query)?;
         let predicted = answer.state;
-        let predicted_index = predicted.and_then(|s| nearest_index(demo, &s.joints));
+        let predicted_index = predicted.and_then(|s| at(&s.joints, current_index));
         let stuck = if options.progress_on_path {
             let now = path_progress(demo, &query);
             let next = predicted.and_then(|s| path_progress(demo, &s.joints));
@@ -323,7 +443,7 @@ pub fn follow_answers<P, E>(
         query = next.joints;
     }
     if !report.arrived {
-        report.arrived = nearest_index(demo, &query).is_some_and(|i| i >= end_zone);
+        report.arrived = at(&query, progress).is_some_and(|i| i >= end_zone);
     }
     report.reached_end = report.arrived && report.jumps == 0 && report.skips == 0;
     Ok(report)
@@ -355,6 +475,76 @@ mod tests {
                 extra: (),
             })
         }
+    }
+
+    /// A loop traversed twice, then a way out: samples 0..12 and 12..24 pass the same
+    /// twelve points of a circle in j1–j2, 24..30 leave along j3.
+    fn recurring() -> Vec<State> {
+        (0..30u32)
+            .map(|i| {
+                let mut j = [0.0; JOINTS];
+                if i < 24 {
+                    let phi = std::f64::consts::TAU * f64::from(i % 12) / 12.0;
+                    j[0] = 20.0 * phi.cos();
+                    j[1] = 20.0 * phi.sin();
+                } else {
+                    j[0] = 20.0;
+                    j[2] = 8.0 * f64::from(i - 23);
+                }
+                State::new(1, i, j, [0.0; 6])
+            })
+            .collect()
+    }
+
+    /// A predictor that walks the demonstration sample by sample, whatever it is asked.
+    fn walker(demo: &[State], then: u32) -> impl FnMut(&[f64; JOINTS]) -> Result<Answer<()>, ()> {
+        let mut next = 0usize;
+        let order: Vec<State> = demo
+            .iter()
+            .take(12)
+            .chain(demo.iter().skip(then as usize))
+            .copied()
+            .collect();
+        move |_| {
+            next = (next + 1).min(order.len() - 1);
+            Ok(Answer {
+                state: Some(order[next]),
+                jump: false,
+                extra: (),
+            })
+        }
+    }
+
+    #[test]
+    fn a_recurring_path_traversed_in_full_is_followed_when_matched_monotonically() {
+        let demo = recurring();
+        let opts = FollowOptions::for_states(&demo);
+        assert!(opts.monotone);
+        let r = follow_answers(&demo, &demo[0].joints, opts, walker(&demo, 12)).unwrap();
+        assert!(r.reached_end, "{:?}", r.steps);
+        assert_eq!((r.errors, r.skips, r.skipped), (0, 0, 0));
+        // Matched globally, the second lap is the first lap again: stuck.
+        let global = FollowOptions {
+            monotone: false,
+            ..opts
+        };
+        let r = follow_answers(&demo, &demo[0].joints, global, walker(&demo, 12)).unwrap();
+        assert!(!r.reached_end);
+        assert!(r.errors >= 1);
+    }
+
+    #[test]
+    fn leaving_a_recurring_path_a_lap_early_is_a_skip_when_matched_monotonically() {
+        let demo = recurring();
+        let opts = FollowOptions {
+            max_advance: 3,
+            ..FollowOptions::for_states(&demo)
+        };
+        // One lap, then straight to the way out: the second lap is skipped.
+        let r = follow_answers(&demo, &demo[0].joints, opts, walker(&demo, 24)).unwrap();
+        assert!(!r.reached_end);
+        assert_eq!(r.skips, 1);
+        assert_eq!(r.skipped, 24 - 11 - 1);
     }
 
     #[test]

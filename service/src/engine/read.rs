@@ -53,9 +53,11 @@ impl Memory {
     /// E's four identical strokes, then a different ending) — cannot be told apart by any
     /// context shorter than the repetition: every fold holds all repetitions' data near the
     /// same addresses and votes for all of them, so the read combines the repetitions'
-    /// continuations (the same states while the strokes repeat) and may leave a repetition
-    /// out or go round once more; where the context differs (the ending's first step after
-    /// the last stroke's shape), the longer context decides as at a crossing.
+    /// continuations (the same states while the strokes repeat) and, at the stroke's end,
+    /// the ending's first step with the next strokes' starts: measured on task E with two
+    /// folds, every mode traces the stroke faithfully but leaves for the ending a stroke or
+    /// two early (sim-arm `tests/sequences.rs`). Counting repetitions needs a context as
+    /// long as a stroke, which a history of joints a few steps back is not.
     pub fn predict_history(
         &mut self,
         history: &[[f64; JOINTS]],
@@ -182,18 +184,42 @@ impl Memory {
             (&mut self.folds[fold - 2], context[fold - 2].clone())
         };
         let store = &memory.store;
-        let kept: Vec<(u32, f64)> = members
+        let mut kept: Vec<(u32, f64)> = members
             .into_iter()
             .filter(|&(i, _)| {
                 let tag = (store.seq[i as usize], store.index[i as usize]);
                 winners.binary_search(&tag).is_ok()
             })
             .collect();
+        if memory.config.read_gain != 0.0 {
+            memory.nearest_per_sequence(&mut kept);
+        }
         let read = memory.read_members(&queries[fold - 1], &kept);
         if fold == 1 {
             self.scratch.nb = kept;
         }
         read
+    }
+
+    /// Keeps of `members` only each sequence's member nearest to the query (ties: the
+    /// lowest location), in location order: the sample where each demonstration is at the
+    /// query's phase. The read with a gain (κ > 0) is taken over these (see
+    /// [`MemoryConfig::read_gain`]).
+    ///
+    /// [`MemoryConfig::read_gain`]: super::config::MemoryConfig::read_gain
+    fn nearest_per_sequence(&self, members: &mut Vec<(u32, f64)>) {
+        if members.len() < 2 {
+            return;
+        }
+        let seq = &self.store.seq;
+        members.sort_unstable_by(|a, b| {
+            seq[a.0 as usize]
+                .cmp(&seq[b.0 as usize])
+                .then(a.1.total_cmp(&b.1))
+                .then(a.0.cmp(&b.0))
+        });
+        members.dedup_by(|later, kept| seq[later.0 as usize] == seq[kept.0 as usize]);
+        members.sort_unstable_by_key(|m| m.0);
     }
 
     /// The combined datum of `members` (a neighbourhood, or the nearest location), with the
@@ -255,9 +281,16 @@ impl Memory {
         }
         self.scratch.fell_back_member = fell_back;
         let read = carrier.map(|c| {
-            let mut values = self.combine(&nb);
+            let mut values;
             if self.config.read_gain != 0.0 {
-                self.apply_gain(query, &nb, &mut values);
+                // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
+                // one member per sequence.
+                let mut members = nb.clone();
+                self.nearest_per_sequence(&mut members);
+                values = self.combine(&members);
+                self.apply_gain(query, &members, &mut values);
+            } else {
+                values = self.combine(&nb);
             }
             let c = c as usize;
             Read1 {

@@ -8,7 +8,8 @@ use std::collections::{BTreeMap, VecDeque};
 use serde::{Deserialize, Serialize};
 
 use super::memory::{Memory, Observed, WriteError, WriteOutcome};
-use super::state::State;
+use super::state::{DATUM_FIELDS, JOINTS, State};
+use super::store::{Addresses, Data, Store};
 
 impl Memory {
     /// Streams one state: pairs it with the previous kept state of its sequence and writes
@@ -67,7 +68,7 @@ impl Memory {
         total.allocated += o.allocated;
         total.reallocated += o.reallocated;
         for (fold, address) in self.folds.iter_mut().zip(&kept[1..]) {
-            let o = fold.write(&address.joints, datum)?;
+            let o = fold.write_context(&address.joints, datum)?;
             total.active += o.active;
             total.allocated += o.allocated;
             total.reallocated += o.reallocated;
@@ -82,14 +83,27 @@ impl Memory {
         let Some(stream) = self.streams.remove(&seq_id) else {
             return false;
         };
+        let mut kept = stream.kept;
         if let Some(pending) = stream.pending {
             // Validated when it was observed, so the write cannot be refused; were it
             // refused, the memory would be unchanged and the sample lost like a merged one.
-            if self.write_kept(&stream.kept, &pending).is_err() {
+            if self.write_kept(&kept, &pending).is_err() {
                 self.history.merged += 1;
+            } else {
+                kept.insert(0, pending);
+                kept.truncate(self.config.folds as usize);
+                // The sequence came to rest: its last sample was held back, closer than
+                // `min_step` to the last one kept. It is also written as its own successor.
+                // Without that the end is only ever a datum, never an address: a query that
+                // reaches it reads the last transition, whose read gain carries the arm on
+                // past the end (κ·(q − a) with q beyond a), farther at every step. As an
+                // address it holds the arm there: p = end + κ·(q − end). (A stream cut off
+                // while the arm still moved a full step — its last sample kept — does not
+                // end at rest.)
+                let _ = self.write_kept(&kept, &pending);
             }
         }
-        if let Some(last) = stream.last() {
+        if let Some(last) = kept.first() {
             self.ended.record(seq_id, last.index);
         }
         true
@@ -98,6 +112,81 @@ impl Memory {
     /// The last state streamed for a sequence (kept or held back), if it is open.
     pub fn last_state(&self, seq_id: u32) -> Option<&State> {
         self.streams.get(&seq_id).and_then(Stream::last)
+    }
+}
+
+impl Memory {
+    /// A context fold's write (fold j ≥ 2, see [`Memory::predict_history`]). A fold beyond
+    /// the first exists to tell transitions apart by where the arm came from. With
+    /// single-bit storage a write overwrites the datum of every active location, so where a
+    /// path passes near itself (the figure 8's second pass through its centre, one step
+    /// before the crossing) the second pass would erase the first pass's context — the very
+    /// thing the fold is for — and both passes' context would name the second's
+    /// continuation. So a context fold's single-bit write stores its datum only at the
+    /// location at its address (found there or allocated there); its other active locations
+    /// keep theirs. Arithmetic data and counters superimpose rather than overwrite and are
+    /// written as in fold 1.
+    fn write_context(
+        &mut self,
+        address: &[f64; JOINTS],
+        datum: &State,
+    ) -> Result<WriteOutcome, WriteError> {
+        if !matches!(self.store.data, Data::Levels(_)) {
+            return self.write(address, datum);
+        }
+        let query = self.query(address)?;
+        let mut nb = Vec::new();
+        self.within(&query, &mut nb);
+        let kept: Vec<Held> = nb
+            .iter()
+            .filter(|&&(_, d)| d > 0.0)
+            .filter_map(|&(i, _)| Held::of(&self.store, i as usize))
+            .collect();
+        let outcome = self.write(address, datum)?;
+        for held in kept {
+            held.restore(&mut self.store);
+        }
+        Ok(outcome)
+    }
+}
+
+/// A context fold's location as it was before a write (see `Memory::write_context`).
+struct Held {
+    location: usize,
+    address: [u16; JOINTS],
+    datum: [u16; DATUM_FIELDS],
+    seq: u32,
+    index: u32,
+}
+
+impl Held {
+    /// Location `i` of a single-bit store (`None` for other stores).
+    fn of(store: &Store, i: usize) -> Option<Self> {
+        let (Addresses::Levels(cols), Data::Levels(rows)) = (&store.addr, &store.data) else {
+            return None;
+        };
+        Some(Self {
+            location: i,
+            address: std::array::from_fn(|f| cols[f][i]),
+            datum: rows[i],
+            seq: store.seq[i],
+            index: store.index[i],
+        })
+    }
+
+    /// Puts the datum back — unless the write reallocated the location to its own address
+    /// (a full memory), which makes it the write's own.
+    fn restore(&self, store: &mut Store) {
+        let i = self.location;
+        let (Addresses::Levels(cols), Data::Levels(rows)) = (&store.addr, &mut store.data) else {
+            return;
+        };
+        if (0..JOINTS).any(|f| cols[f][i] != self.address[f]) {
+            return;
+        }
+        rows[i] = self.datum;
+        store.seq[i] = self.seq;
+        store.index[i] = self.index;
     }
 }
 
@@ -279,6 +368,47 @@ mod tests {
         s.record(0.0);
         s.record(f64::MAX);
         assert!(s.is_valid());
+    }
+
+    use super::super::config::{MemoryConfig, Mode};
+
+    fn state(seq: u32, i: u32, j1: f64) -> State {
+        State::new(seq, i, [j1, 10.0, 90.0, 0.0, 40.0, 0.0], [0.0; 6])
+    }
+
+    /// Two sequences whose first two states lie 0.2° apart (within the radius of 10
+    /// levels) and whose third states differ: fold 2 (addressed one state back) keeps each
+    /// sequence's continuation at its own location, while fold 1 — the paper's single-bit
+    /// write — lets the second sequence overwrite the first.
+    #[test]
+    fn a_context_folds_single_bit_write_keeps_its_neighbours_data() {
+        let config = MemoryConfig::builder(Mode::SumCode)
+            .folds(2)
+            .min_step(0.0)
+            .build()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut m = Memory::new(config).unwrap_or_else(|e| panic!("{e}"));
+        for (seq, base, end) in [(1, 0.0, 20.0), (2, 0.2, -20.0)] {
+            for (i, j1) in [(0, base - 5.0), (1, base), (2, end)] {
+                m.observe(&state(seq, i, j1))
+                    .unwrap_or_else(|e| panic!("{e}"));
+            }
+            m.end_sequence(seq);
+        }
+        // Fold 2's location at sequence 1's first state keeps sequence 1's third state;
+        // sequence 2's, 0.2° away, holds sequence 2's third.
+        let fold = &m.folds[0];
+        let tags: Vec<(u32, u32)> = (0..fold.store.len())
+            .map(|i| (fold.store.seq[i], fold.store.index[i]))
+            .collect();
+        assert!(tags.contains(&(1, 2)), "{tags:?}");
+        assert!(tags.contains(&(2, 2)), "{tags:?}");
+        // In fold 1 the location at sequence 1's second state (0.2° from sequence 2's)
+        // was overwritten by sequence 2's third state.
+        let fold1: Vec<(u32, u32)> = (0..m.store.len())
+            .map(|i| (m.store.seq[i], m.store.index[i]))
+            .collect();
+        assert!(!fold1.contains(&(1, 2)), "{fold1:?}");
     }
 
     #[test]
