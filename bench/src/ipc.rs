@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use clap::ValueEnum;
-use sdm_client::{Client, ErrorCode, Poll, State};
+use sdm_client::{Client, ErrorCode, Poll, PredictOptions, State};
 use serde::Serialize;
 
 use crate::daemon::{Daemon, DaemonOptions, available_cpus, find_sdmd, pin_current_thread};
@@ -68,6 +68,10 @@ pub struct IpcArgs {
     /// The memory's mode.
     #[arg(long, value_enum, default_value = "arithmetic")]
     pub mode: ModeArg,
+    /// Folds of the memory (1–8). With k > 1 every predict carries the k − 1 earlier states
+    /// of its query's path (the request's history), as a closed loop on a k-fold memory does.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub folds: u32,
     /// States streamed for the throughput figure.
     #[arg(long, default_value_t = 20_000)]
     pub stream: usize,
@@ -112,6 +116,8 @@ pub struct IpcRow {
     pub poll: &'static str,
     /// Mode of the daemon's memory.
     pub mode: &'static str,
+    /// Folds of the memory; each predict carried `folds − 1` earlier states.
+    pub folds: u32,
     /// Locations in the memory while timing.
     pub locations: u64,
     /// Round trips timed.
@@ -193,6 +199,7 @@ pub fn run(args: &IpcArgs) -> anyhow::Result<()> {
 pub fn table(rows: &[IpcRow]) -> Table {
     let mut t = Table::new([
         "poll",
+        "folds",
         "locations",
         "rt p50",
         "p99",
@@ -207,6 +214,7 @@ pub fn table(rows: &[IpcRow]) -> Table {
     for r in rows {
         t.push([
             r.poll.to_owned(),
+            r.folds.to_string(),
             r.locations.to_string(),
             us(r.rt_p50_us),
             us(r.rt_p99_us),
@@ -224,10 +232,15 @@ pub fn table(rows: &[IpcRow]) -> Table {
 
 /// The daemon configuration of the benchmarks: one memory `arm` of `mode` and `capacity`.
 pub fn memory_config_toml(mode: ModeArg, capacity: usize) -> String {
+    memory_config_toml_folds(mode, capacity, 1)
+}
+
+/// [`memory_config_toml`] with `folds` folds (each of `capacity` locations).
+pub fn memory_config_toml_folds(mode: ModeArg, capacity: usize, folds: u32) -> String {
     let mode: sdm_service::engine::Mode = mode.into();
     format!(
         "# written by sdm-bench\n[durability]\nsnapshot_interval_s = 0\nsnapshot_after_ops = 0\n\n\
-         [[memory]]\nname = \"arm\"\nmode = \"{}\"\ncapacity = {capacity}\n",
+         [[memory]]\nname = \"arm\"\nmode = \"{}\"\ncapacity = {capacity}\nfolds = {folds}\n",
         mode.as_str()
     )
 }
@@ -315,7 +328,7 @@ fn measure(
         ],
         cpu: pinned.then_some(args.daemon_cpu),
         data_parent: args.data_parent.clone(),
-        config: memory_config_toml(args.mode, args.locations),
+        config: memory_config_toml_folds(args.mode, args.locations, args.folds),
     })?;
     let result = measure_with(args, &daemon, poll, pinned);
     let stopped = daemon.stop();
@@ -359,24 +372,37 @@ fn measure_with(
         stats.stream_gaps
     );
 
-    // Queries near the learnt paths.
+    // Queries near the learnt paths, each with the earlier states of its path (most recent
+    // first) that a k-fold memory's closed loop would send along.
+    let near = |s: &sdm_service::engine::State| -> [f64; 6] {
+        std::array::from_fn(|j| (s.joints[j] + 0.3).clamp(-180.0, 180.0))
+    };
+    let depth = args.folds as usize - 1;
     let stride = (fill_states.len() / args.samples.max(1)).max(1);
-    let queries: Vec<[f64; 6]> = fill_states
-        .iter()
+    let queries: Vec<([f64; 6], Vec<[f64; 6]>)> = (depth..fill_states.len())
         .step_by(stride)
-        .map(|s| std::array::from_fn(|j| (s.joints[j] + 0.3).clamp(-180.0, 180.0)))
+        .map(|i| {
+            let earlier = (1..=depth)
+                .map(|back| near(&fill_states[i - back]))
+                .collect();
+            (near(&fill_states[i]), earlier)
+        })
         .collect();
     anyhow::ensure!(!queries.is_empty(), "no states to query");
+    let options = PredictOptions::default();
     for k in 0..args.warmup {
-        black_box(client.predict(&queries[k % queries.len()])?);
+        let (q, earlier) = &queries[k % queries.len()];
+        black_box(client.predict_with_history(q, earlier, options)?);
     }
     let mut rt = Latency::new();
     let mut engine = Latency::new();
     let mut overhead = Latency::new();
     for k in 0..args.samples {
-        let q = &queries[k % queries.len()];
+        let (q, earlier) = &queries[k % queries.len()];
         let t = Instant::now();
-        let p = client.predict(q).context("predict")?;
+        let p = client
+            .predict_with_history(q, earlier, options)
+            .context("predict")?;
         let elapsed = t.elapsed();
         rt.record(elapsed);
         engine.record(p.engine_time);
@@ -412,6 +438,7 @@ fn measure_with(
     Ok(IpcRow {
         poll: poll.as_str(),
         mode: sdm_service::engine::Mode::from(args.mode).as_str(),
+        folds: args.folds,
         locations: stats.locations,
         samples: r.count,
         rt_p50_us: r.p50_us,

@@ -150,6 +150,39 @@ fn ipc_runs_end_to_end_against_a_real_daemon() {
 }
 
 #[test]
+fn ipc_times_predicts_that_carry_history_on_a_k_fold_memory() {
+    let sdmd = sdmd();
+    let out = ok_stdout(&[
+        "ipc",
+        "--samples",
+        "100",
+        "--warmup",
+        "10",
+        "--locations",
+        "500",
+        "--stream",
+        "300",
+        "--folds",
+        "3",
+        "--poll",
+        "blocking",
+        "--json",
+        "--sdmd",
+        sdmd.to_str().unwrap(),
+    ]);
+    let rows = json_lines(&out);
+    assert_eq!(rows.len(), 1, "{out}");
+    assert_eq!(rows[0]["folds"], 3, "{out}");
+    assert_eq!(rows[0]["samples"], 100, "{out}");
+    assert!(rows[0]["engine_p50_us"].as_f64().unwrap() > 0.0, "{out}");
+
+    // More folds than a request's history can address are refused by the parser.
+    let out = sdm_bench(&["ipc", "--folds", "9"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--folds"));
+}
+
+#[test]
 fn durability_writes_and_recovery_run_on_a_small_memory() {
     let sdmd = sdmd();
     let out = ok_stdout(&[
