@@ -10,8 +10,10 @@
 //! [`MAX_PERIOD`], is not anticipated; with no client at all the thread sleeps as before.
 //!
 //! The price is the window of busy-polling per expected request (about [`EARLY`] +
-//! [`LATE`] at most, far less when the request comes on time): at 1 kHz about a tenth of a
-//! core while the controller runs, nothing when it stops.
+//! [`LATE`] at most, less when the request comes on time, plus whatever the early window has
+//! grown to on a machine whose sleeps overrun): with one controller at 1 kHz the daemon used
+//! 35–41 % of a core (`sdmd_cpu_share` of `sdm-bench loop`, this project's 2-core VM), and
+//! nothing measurable once the controller stops.
 
 use std::time::{Duration, Instant};
 
