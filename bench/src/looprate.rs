@@ -82,6 +82,10 @@ pub struct LoopRow {
     pub ticks: u64,
     /// Ticks whose predict ended past the tick's deadline.
     pub misses: u64,
+    /// Of the misses, those whose predict began more than half a period after its tick: the
+    /// loop's own wake-up (or a preemption of it) came late, and the memory had less than
+    /// half the period left.
+    pub late_start_misses: u64,
     /// Predict round trip at the rate, µs.
     pub p50_us: f64,
     /// 99th percentile.
@@ -154,8 +158,22 @@ pub fn run(args: &LoopArgs) -> anyhow::Result<()> {
         return print_json_lines(&[row]);
     }
     let mut t = Table::new([
-        "mode", "poll", "idle", "fifo", "rate Hz", "ticks", "misses", "p50", "p99", "p99.9", "max",
-        "b2b p50", "ratio", "sdmd cpu", "idle cpu",
+        "mode",
+        "poll",
+        "idle",
+        "fifo",
+        "rate Hz",
+        "ticks",
+        "misses",
+        "late start",
+        "p50",
+        "p99",
+        "p99.9",
+        "max",
+        "b2b p50",
+        "ratio",
+        "sdmd cpu",
+        "idle cpu",
     ]);
     t.push([
         row.mode.to_owned(),
@@ -165,6 +183,7 @@ pub fn run(args: &LoopArgs) -> anyhow::Result<()> {
         format!("{}", row.rate_hz),
         row.ticks.to_string(),
         row.misses.to_string(),
+        row.late_start_misses.to_string(),
         us(row.p50_us),
         us(row.p99_us),
         us(row.p999_us),
@@ -239,6 +258,7 @@ fn measure(args: &LoopArgs, daemon: &Daemon) -> anyhow::Result<LoopRow> {
     let ticks = (args.seconds * args.rate_hz).round().max(1.0) as u64;
     let mut at_rate = Latency::new();
     let mut misses = 0;
+    let mut late_start_misses = 0;
     let cpu_before = cpu_time(daemon.pid());
     let start = Instant::now() + period;
     for k in 0..ticks {
@@ -263,6 +283,9 @@ fn measure(args: &LoopArgs, daemon: &Daemon) -> anyhow::Result<LoopRow> {
         at_rate.record(done - t);
         if done > deadline {
             misses += 1;
+            if t > tick + period / 2 {
+                late_start_misses += 1;
+            }
         }
     }
     let loop_s = start.elapsed().as_secs_f64();
@@ -283,6 +306,7 @@ fn measure(args: &LoopArgs, daemon: &Daemon) -> anyhow::Result<LoopRow> {
         rate_hz: args.rate_hz,
         ticks,
         misses,
+        late_start_misses,
         p50_us: round3(s.p50_us),
         p99_us: round3(s.p99_us),
         p999_us: round3(s.p999_us),

@@ -426,6 +426,7 @@ fn loop_runs_ticks_at_a_rate_and_reports_the_back_to_back_figure_beside() {
         &[
             "ticks",
             "misses",
+            "late_start_misses",
             "p50_us",
             "p99_us",
             "p999_us",
@@ -437,6 +438,10 @@ fn loop_runs_ticks_at_a_rate_and_reports_the_back_to_back_figure_beside() {
         ],
     );
     assert_eq!(r["ticks"], 250, "{r}");
+    assert!(
+        r["late_start_misses"].as_u64().unwrap() <= r["misses"].as_u64().unwrap(),
+        "{r}"
+    );
     assert!(r["p50_us"].as_f64().unwrap() > 0.0, "{r}");
     assert!(r["back_to_back_p50_us"].as_f64().unwrap() > 0.0, "{r}");
 }
