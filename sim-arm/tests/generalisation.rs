@@ -42,20 +42,19 @@ fn mean_dtw(runs: &[GeneraliseRun], method: Method) -> f64 {
     of.iter().sum::<f64>() / of.len() as f64
 }
 
-/// Leave-one-out over six takes of each of tasks A–C at 10, 100 and 1000 Hz: every
-/// arithmetic and sum-code run reaches the held-out take's goal without a skip or a jump,
-/// and their mean DTW per point is at most nearest-demonstration replay's, computed in the
-/// same run on the same takes.
+/// Leave-one-out over six takes of each of tasks A–C at 10, 100 and 1000 Hz: every run of
+/// every mode reaches the held-out take's goal without a skip or a jump, and each mode's
+/// mean DTW per point is at most nearest-demonstration replay's, computed in the same run
+/// on the same takes.
 ///
-/// Binary mode does not meet it (1.62 / 1.99 / 1.75° against 1.41 / 1.38 / 1.39°, 13–17 of
-/// 18 goals reached): its read is one stored datum (κ 0, a neighbourhood of about one
-/// location), so it replays whichever take its first Hamming-nearest location belongs to,
-/// from wherever on that take the location lies — and the Hamming distance of natural
-/// binary codes does not follow the joint distance (1023 and 1024 levels are 11 bits
-/// apart), so from a start off every take the nearest code can lie far along the path.
+/// Binary mode meets it with its read over each take's member nearest in levels, of the
+/// locations holding their own continuation (see `MemoryConfig::defaults`); with the
+/// paper's read (κ 0, a Hamming neighbourhood of about one location) it replayed whichever
+/// take its Hamming-nearest location belonged to, from wherever on that take the location
+/// lay, and scored 1.62 / 1.99 / 1.75° with 13–17 of 18 goals reached.
 #[test]
 fn a_memory_of_several_takes_is_closer_to_a_new_one_than_replay() {
-    let modes = [Mode::Arithmetic, Mode::SumCode];
+    let modes = [Mode::Arithmetic, Mode::Binary, Mode::SumCode];
     for hz in [10.0, 100.0, 1000.0] {
         let runs = runs(hz, modes.to_vec());
         let replay = mean_dtw(&runs, Method::NearestReplay);

@@ -172,12 +172,12 @@ pub(crate) fn bits_for(levels: u32) -> u32 {
     u32::BITS - (levels.saturating_sub(1)).leading_zeros()
 }
 
-/// Default κ of arithmetic and sum-code memories (see [`MemoryConfig::defaults`]).
+/// Default κ of every mode (see [`MemoryConfig::defaults`]).
 pub const DEFAULT_READ_GAIN: f64 = 0.8;
 /// Default `min_step` of an arithmetic memory, degrees (see [`MemoryConfig::defaults`]).
 pub const DEFAULT_MIN_STEP_ARITHMETIC: f64 = 6.0;
-/// Default `min_step` of a binary memory, quantisation levels.
-pub const DEFAULT_MIN_STEP_BINARY: f64 = 100.0;
+/// Default `min_step` of a binary memory, quantisation levels (see [`MemoryConfig::defaults`]).
+pub const DEFAULT_MIN_STEP_BINARY: f64 = 150.0;
 /// Default `min_step` of a sum-code memory, quantisation levels.
 pub const DEFAULT_MIN_STEP_SUM_CODE: f64 = 20.0;
 
@@ -329,10 +329,7 @@ impl MemoryConfig {
             fields: DEFAULT_FIELDS,
             seed: 0,
             folds: 1,
-            read_gain: match mode {
-                Mode::Binary => 0.0,
-                Mode::Arithmetic | Mode::SumCode => DEFAULT_READ_GAIN,
-            },
+            read_gain: DEFAULT_READ_GAIN,
             min_step: match mode {
                 Mode::Arithmetic => DEFAULT_MIN_STEP_ARITHMETIC,
                 Mode::Binary => DEFAULT_MIN_STEP_BINARY,

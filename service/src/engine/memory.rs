@@ -557,7 +557,7 @@ impl Memory {
     }
 
     /// The read-only parts the mode works on.
-    fn ctx(&self) -> Ctx<'_> {
+    pub(super) fn ctx(&self) -> Ctx<'_> {
         Ctx {
             config: &self.config,
             codec: &self.codec,

@@ -5,8 +5,10 @@ use std::time::{Duration, Instant};
 
 use super::config::{Fallback, JumpPolicy, MAX_FOLDS};
 use super::memory::{Diagnostics, Jump, Memory, PredictError, PredictOptions, Prediction, Query};
+use super::modes::{Buffers, Ctx, Representation, dispatch};
 use super::state::{DATUM_FIELDS, JOINTS, State};
 use super::store::Addresses;
+use super::stream::JUMP_QUANTILE;
 
 impl Memory {
     /// Predicts the next state from six joint angles (paper eqs. 6–7): a history of one.
@@ -178,6 +180,7 @@ impl Memory {
             .filter(|(t, _, _)| winners.binary_search(t).is_ok())
             .map(|&(_, j, _)| j)
             .min()?;
+        let intact = self.intact_limit(fold);
         let (memory, members) = if fold == 1 {
             (&mut *self, nb)
         } else {
@@ -192,7 +195,10 @@ impl Memory {
             })
             .collect();
         if memory.config.read_gain != 0.0 {
-            memory.nearest_per_sequence(&mut kept);
+            if let Some(limit) = intact {
+                memory.retain_intact(&mut kept, limit);
+            }
+            memory.nearest_per_sequence(&queries[fold - 1], &mut kept);
         }
         let read = memory.read_members(&queries[fold - 1], &kept);
         if fold == 1 {
@@ -201,37 +207,100 @@ impl Memory {
         read
     }
 
-    /// Keeps of `members` only each sequence's member nearest to the query (ties: the
-    /// lowest location), in location order: the sample where each demonstration is at the
-    /// query's phase. The read with a gain (κ > 0) is taken over these (see
-    /// [`MemoryConfig::read_gain`]).
+    /// Keeps of `members` only each sequence's member nearest to the query along the joints
+    /// (the mode's phase distance — binary: L1 of the levels; ties: the lowest location),
+    /// in location order: the sample where each demonstration is at the query's phase. The
+    /// read with a gain (κ > 0) is taken over these (see [`MemoryConfig::read_gain`]).
     ///
     /// [`MemoryConfig::read_gain`]: super::config::MemoryConfig::read_gain
-    fn nearest_per_sequence(&self, members: &mut Vec<(u32, f64)>) {
+    fn nearest_per_sequence(&self, query: &Query, members: &mut Vec<(u32, f64)>) {
         if members.len() < 2 {
             return;
         }
         let seq = &self.store.seq;
-        members.sort_unstable_by(|a, b| {
-            seq[a.0 as usize]
-                .cmp(&seq[b.0 as usize])
+        let mut keyed: Vec<(u32, f64, (u32, f64))> = members
+            .iter()
+            .map(|&m| (seq[m.0 as usize], self.phase_distance(query, m), m))
+            .collect();
+        keyed.sort_unstable_by(|a, b| {
+            a.0.cmp(&b.0)
                 .then(a.1.total_cmp(&b.1))
-                .then(a.0.cmp(&b.0))
+                .then(a.2.0.cmp(&b.2.0))
         });
-        members.dedup_by(|later, kept| seq[later.0 as usize] == seq[kept.0 as usize]);
+        keyed.dedup_by(|later, kept| later.0 == kept.0);
+        members.clear();
+        members.extend(keyed.iter().map(|k| k.2));
         members.sort_unstable_by_key(|m| m.0);
+    }
+
+    /// The phase distance of member `m` = (location, distance) from the query.
+    fn phase_distance(&self, query: &Query, m: (u32, f64)) -> f64 {
+        dispatch!(&self.mode, r => r.phase_distance(self.ctx(), query, m.0 as usize, m.1))
+    }
+
+    /// The longest step an intact location of fold `fold` (1: this memory) holds, where the
+    /// mode's writes can leave foreign data (binary, [`held_step`]): fold j's address lies
+    /// j − 1 transitions before the state fold 1 is addressed by, so its datum lies j
+    /// transitions on, each at most the 99th percentile of the transitions written. A
+    /// location holding a longer step was overwritten by a write elsewhere on the path; its
+    /// datum is not the continuation at its address. `None`: nothing to screen.
+    ///
+    /// [`held_step`]: super::modes::Representation::held_step
+    fn intact_limit(&self, fold: usize) -> Option<f64> {
+        let screens = dispatch!(&self.mode, r => r.screens_foreign_data());
+        if !screens {
+            return None;
+        }
+        self.steps.quantile(JUMP_QUANTILE).map(|q| q * fold as f64)
+    }
+
+    /// Whether location `i` holds a step of at most `limit` (see [`Memory::intact_limit`]).
+    fn is_intact(&self, i: u32, limit: f64) -> bool {
+        dispatch!(&self.mode, r => r.held_step(self.ctx(), i as usize)) <= limit
+    }
+
+    /// Keeps of `members` the intact ones, unless none is: then all (the read is over what
+    /// was activated). Returns whether any is intact.
+    fn retain_intact(&self, members: &mut Vec<(u32, f64)>, limit: f64) -> bool {
+        if !members.iter().any(|&(i, _)| self.is_intact(i, limit)) {
+            return false;
+        }
+        members.retain(|&(i, _)| self.is_intact(i, limit));
+        true
+    }
+
+    /// The intact location nearest to the query by phase distance (ties: the lowest), with
+    /// its distance in the mode's metric: one pass over every location.
+    fn nearest_intact(&self, query: &Query, limit: f64) -> Option<(u32, f64)> {
+        dispatch!(&self.mode, r => nearest_intact_in(r, self.ctx(), query, limit))
     }
 
     /// The combined datum of `members` (a neighbourhood, or the nearest location), with the
     /// read gain applied at `query`, carried by the nearest member (ties: the lowest).
     fn read_members(&mut self, query: &Query, members: &[(u32, f64)]) -> Option<Read1> {
+        // The paper's read is carried by the member nearest in the mode's distance; the read
+        // with a gain by the one nearest along the joints, which it is taken from.
+        let gain = self.config.read_gain != 0.0;
         let carrier = members
             .iter()
-            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))?
-            .0 as usize;
-        let mut values = self.combine(members);
-        if self.config.read_gain != 0.0 {
+            .map(|&m| {
+                (
+                    if gain {
+                        self.phase_distance(query, m)
+                    } else {
+                        m.1
+                    },
+                    m.0,
+                )
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))?
+            .1 as usize;
+        let mut values;
+        if gain {
+            values = self.combine_gain(members);
             self.apply_gain(query, members, &mut values);
+        } else {
+            values = self.combine(members);
         }
         Some(Read1 {
             carrier: (self.store.seq[carrier], self.store.index[carrier]),
@@ -280,26 +349,35 @@ impl Memory {
             fell_back = true;
         }
         self.scratch.fell_back_member = fell_back;
-        let read = carrier.map(|c| {
-            let mut values;
-            if self.config.read_gain != 0.0 {
-                // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
-                // one member per sequence.
-                let mut members = nb.clone();
-                self.nearest_per_sequence(&mut members);
-                values = self.combine(&members);
-                self.apply_gain(query, &members, &mut values);
-            } else {
-                values = self.combine(&nb);
-            }
-            let c = c as usize;
-            Read1 {
-                carrier: (self.store.seq[c], self.store.index[c]),
-                values,
-            }
-        });
-        let n = self.store.len();
         let neighbours = if fell_back { 0 } else { nb.len() as u32 };
+        let read = if self.config.read_gain != 0.0 {
+            // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
+            // one member per sequence, of those holding their own continuation. When none
+            // does, the fallback answers from the nearest location that does.
+            let mut members = nb.clone();
+            if let Some(limit) = self.intact_limit(1) {
+                let intact = !fell_back && self.retain_intact(&mut members, limit);
+                if !intact
+                    && fallback == Fallback::Nearest
+                    && let Some(m) = self.nearest_intact(query, limit)
+                {
+                    members.clear();
+                    members.push(m);
+                    fell_back = true;
+                }
+            }
+            self.nearest_per_sequence(query, &mut members);
+            self.read_members(query, &members)
+        } else {
+            carrier.map(|c| {
+                let c = c as usize;
+                Read1 {
+                    carrier: (self.store.seq[c], self.store.index[c]),
+                    values: self.combine(&nb),
+                }
+            })
+        };
+        let n = self.store.len();
         let read = FoldRead {
             read,
             fell_back,
@@ -348,6 +426,45 @@ impl Memory {
             _ => {}
         }
     }
+}
+
+impl Memory {
+    /// The combined datum of `nb` for the read with a gain (see
+    /// [`Representation::combine_gain`]).
+    fn combine_gain(&mut self, nb: &[(u32, f64)]) -> [f64; DATUM_FIELDS] {
+        let ctx = Ctx {
+            config: &self.config,
+            codec: &self.codec,
+            store: &self.store,
+        };
+        let buffers = Buffers {
+            levels: &mut self.scratch.levels,
+            sums: &mut self.scratch.sums,
+        };
+        dispatch!(&self.mode, m => m.combine_gain(ctx, nb, buffers))
+    }
+}
+
+/// [`Memory::nearest_intact`] for one mode, compiled for it.
+fn nearest_intact_in<R: Representation>(
+    mode: &R,
+    ctx: Ctx<'_>,
+    query: &Query,
+    limit: f64,
+) -> Option<(u32, f64)> {
+    let mut best: Option<(f64, usize)> = None;
+    for i in 0..ctx.store.len() {
+        if mode.held_step(ctx, i) > limit {
+            continue;
+        }
+        // Only modes that screen are asked, and their phase distance is their own (binary:
+        // L1 of the levels), not a function of the mode's distance.
+        let p = mode.phase_distance(ctx, query, i, 0.0);
+        if best.is_none_or(|(b, _)| p < b) {
+            best = Some((p, i));
+        }
+    }
+    best.map(|(_, i)| (i as u32, mode.distance(ctx, query, i)))
 }
 
 /// A continuation is read in a k-fold read when its score is at least this fraction of the

@@ -300,6 +300,57 @@ impl Representation for Binary {
         out
     }
 
+    /// The mean of the members' datum levels, decoded: a per-bit majority of different
+    /// natural-binary codes is no value between them (of two members it is their bitwise
+    /// AND — 3027 and 3032 read 3024 and, across a power of two, 1023 and 1024 read 0), so
+    /// the read that combines one member per sequence averages what they hold.
+    fn combine_gain(
+        &self,
+        ctx: Ctx<'_>,
+        nb: &[(u32, f64)],
+        _buffers: Buffers<'_>,
+    ) -> [f64; DATUM_FIELDS] {
+        let n = nb.len().max(1) as f64;
+        std::array::from_fn(|f| {
+            let sum: u32 = nb
+                .iter()
+                .map(|&(i, _)| datum_level(ctx, i as usize, f))
+                .sum();
+            ctx.codec.value(f, f64::from(sum) / n)
+        })
+    }
+
+    /// The L1 distance of the levels: Hamming over natural binary says nothing about how
+    /// far along the joints a location lies (one level can flip every bit of a field, a
+    /// single high bit is hundreds of levels).
+    fn phase_distance(&self, ctx: Ctx<'_>, query: &Query, i: usize, d: f64) -> f64 {
+        let Query::Levels(q, _) = query else {
+            return d;
+        };
+        let a = levels_at(ctx.store, i);
+        f64::from(
+            (0..JOINTS)
+                .map(|f| u32::from(q[f].abs_diff(a[f])))
+                .sum::<u32>(),
+        )
+    }
+
+    /// A write overwrites (or counts into) every location within the radius, and a Hamming
+    /// ball holds codes hundreds of levels apart: a location can hold the datum of a
+    /// transition elsewhere on the path.
+    fn screens_foreign_data(&self) -> bool {
+        true
+    }
+
+    fn held_step(&self, ctx: Ctx<'_>, i: usize) -> f64 {
+        let a = levels_at(ctx.store, i);
+        f64::from(
+            (0..JOINTS)
+                .map(|f| datum_level(ctx, i, f).abs_diff(u32::from(a[f])))
+                .sum::<u32>(),
+        )
+    }
+
     fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query {
         const TRIES: usize = 64;
         let Query::Levels(_, word) = *query else {
@@ -347,6 +398,25 @@ impl Representation for Binary {
         self.packed.iter().map(|c| c.len() * 8).sum::<usize>()
             + self.mih.as_ref().map_or(0, Mih::heap_bytes)
     }
+}
+
+/// The level location `i` holds in datum field `f` (with counters: the bits whose counter
+/// is positive, as the majority read of that location alone), within the field's levels.
+fn datum_level(ctx: Ctx<'_>, i: usize, f: usize) -> u32 {
+    let codec = ctx.codec;
+    let level = match &ctx.store.data {
+        Data::Levels(rows) => u32::from(rows[i][f]),
+        Data::Counters { stride, counters } => {
+            let offset: usize = codec.widths[..f].iter().map(|&w| w as usize).sum();
+            let row = &counters[i * stride + offset..];
+            (0..codec.widths[f] as usize)
+                .filter(|&b| row[b] > 0)
+                .fold(0u32, |level, b| level | 1 << b)
+        }
+        // A levels mode never stores reals.
+        Data::Real(_) => 0,
+    };
+    level.min(codec.levels[f] - 1)
 }
 
 /// Collects the scan's finds: the neighbourhood and the two nearest locations.

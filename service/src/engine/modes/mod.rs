@@ -102,6 +102,39 @@ pub(super) trait Representation {
     fn combine(&self, ctx: Ctx<'_>, nb: &[(u32, f64)], buffers: Buffers<'_>)
     -> [f64; DATUM_FIELDS];
 
+    /// The combined datum of `nb` for the read with a gain (κ > 0, one member per
+    /// sequence): [`Representation::combine`] unless that is no value between the members'.
+    fn combine_gain(
+        &self,
+        ctx: Ctx<'_>,
+        nb: &[(u32, f64)],
+        buffers: Buffers<'_>,
+    ) -> [f64; DATUM_FIELDS] {
+        self.combine(ctx, nb, buffers)
+    }
+
+    /// How far location `i`, at distance `d` from the query, lies from it along the joints:
+    /// the distance by which the read with a gain picks each sequence's nearest member. The
+    /// mode's own distance unless that does not follow the joints.
+    fn phase_distance(&self, _ctx: Ctx<'_>, _query: &Query, _i: usize, d: f64) -> f64 {
+        d
+    }
+
+    /// Whether a write can leave a location holding the datum of a place far from it along
+    /// the joints (an active location that is near in the mode's distance but not in the
+    /// joints), so that the read with a gain must screen out such locations (see
+    /// [`Representation::held_step`]).
+    fn screens_foreign_data(&self) -> bool {
+        false
+    }
+
+    /// The step location `i` holds, from its address to its datum's joints, in the step
+    /// metric of [`Mode::step_unit`]. Only asked where
+    /// [`Representation::screens_foreign_data`].
+    fn held_step(&self, _ctx: Ctx<'_>, _i: usize) -> f64 {
+        0.0
+    }
+
     /// A position within the radius of `query`, drawn from `rng`.
     fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query;
 
