@@ -402,3 +402,127 @@ fn the_step_metric_is_degrees_or_levels_per_mode() {
         assert!((m.step_distance(&a, &b) - 20.0).abs() < 1e-9);
     }
 }
+
+/// A joint vector at the centre of the given levels of the default 0.1° fields.
+fn at_levels(levels: [u16; 6]) -> [f64; 6] {
+    levels.map(|l| -185.0 + (f64::from(l) + 0.5) * 0.1)
+}
+
+/// Hamming distance of two joint vectors' natural-binary codes (12 bits per joint).
+fn code_distance(a: [u16; 6], b: [u16; 6]) -> u32 {
+    a.iter().zip(&b).map(|(x, y)| (x ^ y).count_ones()).sum()
+}
+
+/// Binary mode at its defaults (κ 0.8): take 1 moves 30 levels per joint per sample; take 2
+/// is take 1's samples 1 and 2 with joint 1's top bit flipped — one bit from them, 204.8°
+/// away. Its write at the flipped sample 1 overwrites take 1's location at sample 1 with
+/// take 2's continuation (the paper's write), so a query at take 1's sample 1 activates
+/// only that location and take 2's. The paper's read answers take 2's continuation, a
+/// jump; the read with a gain screens out both (one holds another place's continuation,
+/// the other lies beyond the jump limit along the joints) and falls back to the intact
+/// location nearest in levels, a step along take 1.
+#[test]
+fn a_binary_read_with_a_gain_screens_out_data_from_elsewhere_on_the_path() {
+    let take1: Vec<[u16; 6]> = (0..5u16).map(|k| [1000 + 30 * k; 6]).collect();
+    let flip = |mut l: [u16; 6]| {
+        l[0] ^= 2048;
+        l
+    };
+    let take2 = [flip(take1[1]), flip(take1[2])];
+    for (i, a) in take1.iter().enumerate() {
+        for b in &take1[i + 1..] {
+            assert!(
+                code_distance(*a, *b) > 10,
+                "take 1's samples activate only themselves"
+            );
+        }
+    }
+    let learn = |config: MemoryConfig| {
+        let mut m = Memory::new(config).unwrap();
+        for (seq, take) in [(1u32, take1.as_slice()), (2, take2.as_slice())] {
+            for (k, l) in take.iter().enumerate() {
+                let s = State::new(seq, k as u32, at_levels(*l), [0.0; 6]);
+                m.observe(&s).unwrap();
+            }
+            m.end_sequence(seq);
+        }
+        m
+    };
+    let q = at_levels(take1[1]);
+    let mut paper = learn(MemoryConfig::paper(Mode::Binary));
+    let mut gain = learn(MemoryConfig::defaults(Mode::Binary));
+    assert_eq!(gain.neighbourhood_of(&q).unwrap().len(), 2);
+
+    let p = paper.predict(&q).unwrap();
+    assert!(p.jump.is_some(), "the paper's read answers take 2: {p:?}");
+
+    let g = gain.predict(&q).unwrap();
+    assert!(g.jump.is_none() && g.fell_back, "{g:?}");
+    let s = g.state.unwrap();
+    assert_eq!(
+        (s.seq_id, s.index),
+        (1, 1),
+        "take 1's intact transition carries it"
+    );
+    let step = gain.step_distance(&q, &s.joints);
+    assert!(
+        step <= 6.0 * 30.0 * 1.8,
+        "a step along take 1, not a jump: {step}"
+    );
+    for f in 0..6 {
+        assert!(
+            s.joints[f] > q[f],
+            "onwards along take 1 in joint {f}: {s:?}"
+        );
+    }
+}
+
+/// The read with a gain in binary mode averages the members' datum levels: two takes whose
+/// first samples are 8 bits apart (neither write reaches the other's location at a radius
+/// of 6) and the query 4 bits from each, continuing to 2047 and 2048 levels (12 bits apart
+/// across a power of two), read their mean, where a per-bit majority of the two codes
+/// (their bitwise AND) would read level 0.
+#[test]
+fn a_binary_read_with_a_gain_averages_the_takes_levels() {
+    let config = MemoryConfig::builder(Mode::Binary)
+        .radius(6.0)
+        .build()
+        .unwrap();
+    let mut m = Memory::new(config).unwrap();
+    let a = [2020u16; 6];
+    let b = [2023, 2023, 2023, 2023, 2020, 2020];
+    let q = [2021, 2021, 2021, 2021, 2020, 2020];
+    assert_eq!(
+        (
+            code_distance(a, b),
+            code_distance(q, a),
+            code_distance(q, b)
+        ),
+        (8, 4, 4)
+    );
+    for (seq, (start, end)) in (1u32..).zip([(a, [2047u16; 6]), (b, [2048; 6])]) {
+        m.observe(&State::new(seq, 0, at_levels(start), [0.0; 6]))
+            .unwrap();
+        m.observe(&State::new(seq, 1, at_levels(end), [0.0; 6]))
+            .unwrap();
+        m.end_sequence(seq);
+    }
+    let q = at_levels(q);
+    assert_eq!(
+        m.neighbourhood_of(&q).unwrap().len(),
+        2,
+        "both takes' first samples"
+    );
+    let s = m.predict(&q).unwrap().state.unwrap();
+    for f in 0..6 {
+        // Mean datum level 2047.5, moved by κ·(q − mean address): 0.8 × (2021 − 2021.5)
+        // in joints 1–4, 0 in joints 5 and 6.
+        let level = if f < 4 { 2047.1 } else { 2047.5 };
+        let want = -185.0 + (level + 0.5) * 0.1;
+        assert!(
+            (s.joints[f] - want).abs() < 1e-9,
+            "joint {f}: {} vs {want}",
+            s.joints[f]
+        );
+    }
+}

@@ -270,6 +270,20 @@ pub struct MemoryConfig {
     /// / 1.14° against 1.41 / 1.38 / 1.39° for nearest-demonstration replay. It is not a
     /// setting of its own because a memory is created over the wire with κ and the other
     /// settings of the contract, and the paper's read over the wire must stay κ = 0.
+    ///
+    /// In binary mode the read with a gain differs in three ways, because Hamming distance
+    /// over natural binary does not follow the joints (1023 and 1024 levels are 11 bits
+    /// apart, 0 and 512 one bit) and the paper's write overwrites the datum of every
+    /// location within the radius, near in bits but possibly far along the path: each
+    /// sequence's member is the one nearest in levels (L1); a location holding a step from
+    /// its address to its datum longer than the 99th percentile of the transitions written
+    /// (fold j: j times that) holds another place's continuation and is left out, as is
+    /// one farther from the query in levels than the jump limit (near in bits only),
+    /// unless every member is such a location; and the members' datum levels are averaged (a
+    /// per-bit majority of two different codes is their bitwise AND). When the
+    /// neighbourhood holds no intact location and the fallback is `nearest`, the read is
+    /// that of the intact location nearest in levels, found by one pass over the
+    /// locations, and the prediction is flagged as a fallback.
     pub read_gain: f64,
     /// Stream conditioning, `0..=MAX_RADIUS` in the step metric of
     /// [`Mode::step_unit`]: a streamed sample is kept only once the arm has moved at least
@@ -287,7 +301,7 @@ pub struct MemoryConfig {
 
 impl MemoryConfig {
     /// The defaults for a mode: radius 10, capacity 10000, `min_active` 1, novelty 0,
-    /// α = 0.02, single-bit storage, mean read (binary: majority), nearest-location fallback,
+    /// α = 0.02, single-bit storage, mean read (binary: majority at κ 0), nearest-location fallback,
     /// the arm's default fields, one fold, a jump limit derived from the data and only
     /// flagged, and — measured on tasks A–C recorded at 10, 100 and 1000 Hz (sim-arm
     /// `tests/real_recordings.rs`) — the read and conditioning that follow any of those
@@ -304,10 +318,21 @@ impl MemoryConfig {
     ///   lag of a neighbourhood's mean to undo, so a κ below 1 does not stall;
     /// - sum-code: κ = 0.8, `min_step` 20 levels (2° of joint travel, L1, at 0.1° levels);
     ///   κ 0.5 scored 1.47 / 1.44 / 1.44° on the same benchmark, κ 0.8 1.31 / 1.31 / 1.33°;
-    /// - binary: κ = 0, `min_step` 100 levels (10°, L1): a Hamming neighbourhood holds
-    ///   addresses whose levels lie far apart, so the mean address level is no position to
-    ///   correct by, and only samples spaced like the paper's keep the radius of 10 bits
-    ///   from reaching codes elsewhere on the path.
+    /// - binary: κ = 0.8, `min_step` 150 levels (15° of joint travel, L1). A Hamming ball
+    ///   over natural binary holds codes hundreds of levels apart (one high bit), and the
+    ///   paper's write overwrites every location in it, so the read with a gain is taken
+    ///   in levels: each take's member nearest by L1, of the locations that still hold
+    ///   their own continuation, their data levels averaged, and the nearest such location
+    ///   in levels when the ball holds none (see [`MemoryConfig::read_gain`]). The wide
+    ///   spacing keeps a write's 10 bits from reaching the previous sample of its own take,
+    ///   whose continuation it would otherwise overwrite with its own, a skip. On `sim-arm
+    ///   generalise` (10 / 100 / 1000 Hz, against replay's 1.41 / 1.38 / 1.39°): κ 0 with
+    ///   100 levels (the earlier default) scored 1.62 / 1.99 / 1.75° with 13–17 of 18
+    ///   goals; the read in levels at κ 0.8 1.42 / 1.32 / 1.34° with 100 levels, 1.36 /
+    ///   1.30 / 1.34° with 150, 1.38 / 1.37 / 1.35° with 200; κ 0.7 1.34 / 1.37 / 1.39°,
+    ///   κ 0.9 1.51 / 1.40 / 1.30° (150 levels). Every goal is reached at 150 levels with
+    ///   κ 0.8 on variation seeds 0–3. κ 0.8 over the Hamming-nearest member with the
+    ///   bitwise majority (100 levels) jumped: 9.9 / 10.5 / 6.3°, 7–12 of 18 goals.
     ///
     /// The paper's own set-up is [`MemoryConfig::paper`].
     pub fn defaults(mode: Mode) -> Self {

@@ -180,7 +180,7 @@ impl Memory {
             .filter(|(t, _, _)| winners.binary_search(t).is_ok())
             .map(|&(_, j, _)| j)
             .min()?;
-        let intact = self.intact_limit(fold);
+        let screen = self.screen(fold);
         let (memory, members) = if fold == 1 {
             (&mut *self, nb)
         } else {
@@ -195,8 +195,8 @@ impl Memory {
             })
             .collect();
         if memory.config.read_gain != 0.0 {
-            if let Some(limit) = intact {
-                memory.retain_intact(&mut kept, limit);
+            if let Some(s) = screen {
+                memory.retain_screened(&queries[fold - 1], &mut kept, s);
             }
             memory.nearest_per_sequence(&queries[fold - 1], &mut kept);
         }
@@ -238,34 +238,46 @@ impl Memory {
         dispatch!(&self.mode, r => r.phase_distance(self.ctx(), query, m.0 as usize, m.1))
     }
 
-    /// The longest step an intact location of fold `fold` (1: this memory) holds, where the
-    /// mode's writes can leave foreign data (binary, [`held_step`]): fold j's address lies
-    /// j − 1 transitions before the state fold 1 is addressed by, so its datum lies j
-    /// transitions on, each at most the 99th percentile of the transitions written. A
-    /// location holding a longer step was overwritten by a write elsewhere on the path; its
-    /// datum is not the continuation at its address. `None`: nothing to screen.
+    /// What a member of fold `fold` (1: this memory) must satisfy to be read with a gain,
+    /// where the mode's writes can leave foreign data (binary, [`held_step`]); `None`:
+    /// nothing to screen.
+    ///
+    /// It must be intact: fold j's address lies j − 1 transitions before the state fold 1
+    /// is addressed by, so its datum lies j transitions on, each at most the 99th
+    /// percentile of the transitions written; a location holding a longer step was
+    /// overwritten by a write elsewhere on the path, and its datum is not the continuation
+    /// at its address. And it must lie within the jump limit of the query along the joints:
+    /// one farther (near in bits only) is not where any take is at the query's phase, and
+    /// reading it would be a jump.
     ///
     /// [`held_step`]: super::modes::Representation::held_step
-    fn intact_limit(&self, fold: usize) -> Option<f64> {
+    fn screen(&self, fold: usize) -> Option<Screen> {
         let screens = dispatch!(&self.mode, r => r.screens_foreign_data());
         if !screens {
             return None;
         }
-        self.steps.quantile(JUMP_QUANTILE).map(|q| q * fold as f64)
+        let p99 = self.steps.quantile(JUMP_QUANTILE)?;
+        Some(Screen {
+            held: p99 * fold as f64,
+            reach: self.max_step_limit().unwrap_or(f64::INFINITY),
+        })
     }
 
-    /// Whether location `i` holds a step of at most `limit` (see [`Memory::intact_limit`]).
+    /// Whether location `i` holds a step of at most `limit` (see [`Memory::screen`]).
     fn is_intact(&self, i: u32, limit: f64) -> bool {
         dispatch!(&self.mode, r => r.held_step(self.ctx(), i as usize)) <= limit
     }
 
-    /// Keeps of `members` the intact ones, unless none is: then all (the read is over what
-    /// was activated). Returns whether any is intact.
-    fn retain_intact(&self, members: &mut Vec<(u32, f64)>, limit: f64) -> bool {
-        if !members.iter().any(|&(i, _)| self.is_intact(i, limit)) {
+    /// Keeps of `members` those that pass the screen, unless none does: then all (the read
+    /// is over what was activated). Returns whether any passes.
+    fn retain_screened(&self, query: &Query, members: &mut Vec<(u32, f64)>, s: Screen) -> bool {
+        let pass = |m: &(u32, f64)| {
+            self.is_intact(m.0, s.held) && self.phase_distance(query, *m) <= s.reach
+        };
+        if !members.iter().any(pass) {
             return false;
         }
-        members.retain(|&(i, _)| self.is_intact(i, limit));
+        members.retain(pass);
         true
     }
 
@@ -352,14 +364,14 @@ impl Memory {
         let neighbours = if fell_back { 0 } else { nb.len() as u32 };
         let read = if self.config.read_gain != 0.0 {
             // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
-            // one member per sequence, of those holding their own continuation. When none
-            // does, the fallback answers from the nearest location that does.
+            // one member per sequence, of those that pass the screen. When none does, the
+            // fallback answers from the nearest intact location.
             let mut members = nb.clone();
-            if let Some(limit) = self.intact_limit(1) {
-                let intact = !fell_back && self.retain_intact(&mut members, limit);
-                if !intact
+            if let Some(s) = self.screen(1) {
+                let passed = !fell_back && self.retain_screened(query, &mut members, s);
+                if !passed
                     && fallback == Fallback::Nearest
-                    && let Some(m) = self.nearest_intact(query, limit)
+                    && let Some(m) = self.nearest_intact(query, s.held)
                 {
                     members.clear();
                     members.push(m);
@@ -470,6 +482,15 @@ fn nearest_intact_in<R: Representation>(
 /// A continuation is read in a k-fold read when its score is at least this fraction of the
 /// best (see [`Memory::predict_history`]).
 const WIN_FRACTION: f64 = 0.75;
+
+/// The screen of the read with a gain (see [`Memory::screen`]), in the step metric.
+#[derive(Debug, Clone, Copy)]
+struct Screen {
+    /// The longest step an intact location holds.
+    held: f64,
+    /// The farthest a member may lie from the query along the joints.
+    reach: f64,
+}
 
 /// What one fold read.
 #[derive(Debug, Clone, Copy)]
