@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use super::config::{Fallback, JumpPolicy, MAX_FOLDS};
 use super::memory::{Diagnostics, Jump, Memory, PredictError, PredictOptions, Prediction, Query};
-use super::modes::{Buffers, Ctx, Representation, dispatch};
+use super::modes::{Buffers, Ctx, Representation as _, dispatch};
 use super::state::{DATUM_FIELDS, JOINTS, State};
 use super::store::Addresses;
 use super::stream::JUMP_QUANTILE;
@@ -284,7 +284,7 @@ impl Memory {
     /// The intact location nearest to the query by phase distance (ties: the lowest), with
     /// its distance in the mode's metric: one pass over every location.
     fn nearest_intact(&self, query: &Query, limit: f64) -> Option<(u32, f64)> {
-        dispatch!(&self.mode, r => nearest_intact_in(r, self.ctx(), query, limit))
+        dispatch!(&self.mode, r => r.nearest_intact(self.ctx(), query, limit))
     }
 
     /// The combined datum of `members` (a neighbourhood, or the nearest location), with the
@@ -455,28 +455,6 @@ impl Memory {
         };
         dispatch!(&self.mode, m => m.combine_gain(ctx, nb, buffers))
     }
-}
-
-/// [`Memory::nearest_intact`] for one mode, compiled for it.
-fn nearest_intact_in<R: Representation>(
-    mode: &R,
-    ctx: Ctx<'_>,
-    query: &Query,
-    limit: f64,
-) -> Option<(u32, f64)> {
-    let mut best: Option<(f64, usize)> = None;
-    for i in 0..ctx.store.len() {
-        if mode.held_step(ctx, i) > limit {
-            continue;
-        }
-        // Only modes that screen are asked, and their phase distance is their own (binary:
-        // L1 of the levels), not a function of the mode's distance.
-        let p = mode.phase_distance(ctx, query, i, 0.0);
-        if best.is_none_or(|(b, _)| p < b) {
-            best = Some((p, i));
-        }
-    }
-    best.map(|(_, i)| (i as u32, mode.distance(ctx, query, i)))
 }
 
 /// A continuation is read in a k-fold read when its score is at least this fraction of the

@@ -21,7 +21,7 @@ use crate::engine::index::TwoNearest;
 use crate::engine::popcount::{self, Visit};
 use crate::engine::quant::{Codec, ValueError};
 use crate::engine::state::{DATUM_FIELDS, JOINTS};
-use crate::engine::store::Data;
+use crate::engine::store::{Addresses, Data};
 
 /// Binary mode with the packed natural-binary address of every location.
 #[derive(Debug, Clone)]
@@ -349,6 +349,34 @@ impl Representation for Binary {
                 .map(|f| datum_level(ctx, i, f).abs_diff(u32::from(a[f])))
                 .sum::<u32>(),
         )
+    }
+
+    /// Over the level columns a block at a time (the L1 sums vectorise), the step held
+    /// computed only for a location nearer than the best so far.
+    fn nearest_intact(&self, ctx: Ctx<'_>, query: &Query, limit: f64) -> Option<(u32, f64)> {
+        const BLOCK: usize = 256;
+        let (Query::Levels(q, _), Addresses::Levels(cols)) = (query, &ctx.store.addr) else {
+            return None;
+        };
+        let n = ctx.store.len();
+        let mut best: Option<(u32, usize)> = None;
+        let mut phase = [0u32; BLOCK];
+        for start in (0..n).step_by(BLOCK) {
+            let len = BLOCK.min(n - start);
+            let block = &mut phase[..len];
+            block.fill(0);
+            for (col, &qf) in cols.iter().zip(q) {
+                for (p, &a) in block.iter_mut().zip(&col[start..start + len]) {
+                    *p += u32::from(a.abs_diff(qf));
+                }
+            }
+            for (k, &p) in block.iter().enumerate() {
+                if best.is_none_or(|(b, _)| p < b) && self.held_step(ctx, start + k) <= limit {
+                    best = Some((p, start + k));
+                }
+            }
+        }
+        best.map(|(_, i)| (i as u32, self.distance(ctx, query, i)))
     }
 
     fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query {

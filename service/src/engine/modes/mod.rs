@@ -135,6 +135,14 @@ pub(super) trait Representation {
         0.0
     }
 
+    /// The location nearest to the query by phase distance (ties: the lowest) of those
+    /// holding a step of at most `limit` ([`Representation::held_step`]), with its
+    /// distance in the mode's metric: one pass over every location. `None` where the
+    /// mode does not screen or no location qualifies.
+    fn nearest_intact(&self, _ctx: Ctx<'_>, _query: &Query, _limit: f64) -> Option<(u32, f64)> {
+        None
+    }
+
     /// A position within the radius of `query`, drawn from `rng`.
     fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query;
 
