@@ -243,10 +243,12 @@ fn following_holds_for_other_recordings() {
     }
 }
 
-/// A memory built to jump — binary at r = 30, whose per-bit majority over many codes lands
-/// far along the path — is flagged by the engine, and the evaluation counts every flagged
-/// prediction as an error and never calls the end reached; clamping keeps the arm within the
-/// jump limit, refusing stops the run at the first jump.
+/// A memory built to jump — binary at r = 30 with the paper's read, whose per-bit majority
+/// over many codes lands far along the path — is flagged by the engine, and the evaluation
+/// counts every flagged prediction as an error and never calls the end reached; clamping
+/// keeps the arm within the jump limit, refusing stops the run at the first jump. (At the
+/// default read, with a gain, the same memory does not jump: it leaves out members farther
+/// along the joints than the jump limit.)
 #[test]
 fn the_evaluation_counts_a_memory_that_jumps() {
     use sdm_service::engine::JumpPolicy;
@@ -256,7 +258,7 @@ fn the_evaluation_counts_a_memory_that_jumps() {
     let run = |policy: JumpPolicy| {
         let spec = MemorySpec {
             jump: Some(policy),
-            ..MemorySpec::new(Mode::Binary, 30.0)
+            ..MemorySpec::paper(Mode::Binary, 30.0)
         };
         let mut memory = InProcess::new(&spec).unwrap();
         learn(&mut memory, &demo).unwrap();
@@ -295,4 +297,16 @@ fn the_evaluation_counts_a_memory_that_jumps() {
     let (clamp, _) = run(JumpPolicy::Clamp);
     assert!(clamp.jumps >= 1, "{}", clamp.trace_text());
     assert!(!clamp.reached_end);
+
+    let mut screened = InProcess::new(&MemorySpec::new(Mode::Binary, 30.0)).unwrap();
+    learn(&mut screened, &demo).unwrap();
+    let rep = run_from(
+        &mut screened,
+        &arm,
+        &demo,
+        &Placement::EXACT_START,
+        &options,
+    )
+    .unwrap();
+    assert_eq!(rep.jumps, 0, "{}", rep.trace_text());
 }
