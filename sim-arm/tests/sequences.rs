@@ -143,8 +143,11 @@ fn tasks_a_to_e_in_one_memory_are_each_followed_on_their_own_path() {
 /// (the evaluation's [`FollowOptions::monotone`]: a stroke really traversed is not a
 /// skip): every mode traces the stroke faithfully (within 5° of the demonstration, no
 /// jump) but none counts to four. Arithmetic leaves after the second stroke (29 of 71
-/// samples skipped), sum-code after the third (15), binary skips about a stroke (27) and
-/// stalls between its strokes' kept samples. Issue 10's "at most 15 % of E skipped" is not
+/// samples skipped), sum-code after the third (15), binary at its third prediction, from
+/// sample 3 to the last one (66; at κ 0 and 100 levels, its earlier defaults, it skipped
+/// about a stroke, 27, and stalled between its strokes' kept samples; why it now leaves
+/// that early is not analysed — its read with a gain keeps one member per sequence, and
+/// the four strokes are one sequence). Issue 10's "at most 15 % of E skipped" is not
 /// met: it needs a context that counts strokes (e.g. the sample index carried with the
 /// history), which the contract's joint-only history does not have.
 ///
