@@ -469,11 +469,8 @@ fn a_binary_read_with_a_gain_screens_out_data_from_elsewhere_on_the_path() {
         step <= 6.0 * 30.0 * 1.8,
         "a step along take 1, not a jump: {step}"
     );
-    for f in 0..6 {
-        assert!(
-            s.joints[f] > q[f],
-            "onwards along take 1 in joint {f}: {s:?}"
-        );
+    for (f, (&got, &from)) in s.joints.iter().zip(&q).enumerate() {
+        assert!(got > from, "onwards along take 1 in joint {f}: {s:?}");
     }
 }
 
