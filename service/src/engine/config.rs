@@ -328,7 +328,7 @@ impl MemoryConfig {
     ///   whose continuation it would otherwise overwrite with its own, a skip. On `sim-arm
     ///   generalise` (10 / 100 / 1000 Hz, against replay's 1.41 / 1.38 / 1.39°): κ 0 with
     ///   100 levels (the earlier default) scored 1.62 / 1.99 / 1.75° with 13–17 of 18
-    ///   goals; the read in levels at κ 0.8 1.42 / 1.32 / 1.34° with 100 levels, 1.36 /
+    ///   goals; the read in levels at κ 0.8 1.42 / 1.32 / 1.35° with 100 levels, 1.36 /
     ///   1.30 / 1.34° with 150, 1.38 / 1.37 / 1.35° with 200; κ 0.7 1.34 / 1.37 / 1.39°,
     ///   κ 0.9 1.51 / 1.40 / 1.30° (150 levels). Every goal is reached at 150 levels with
     ///   κ 0.8 on variation seeds 0–3. κ 0.8 over the Hamming-nearest member with the
