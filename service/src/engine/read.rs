@@ -438,9 +438,7 @@ impl Memory {
             _ => {}
         }
     }
-}
 
-impl Memory {
     /// The combined datum of `nb` for the read with a gain (see
     /// [`Representation::combine_gain`]).
     fn combine_gain(&mut self, nb: &[(u32, f64)]) -> [f64; DATUM_FIELDS] {
