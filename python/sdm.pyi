@@ -13,6 +13,7 @@ DEFAULT_MEMORY: str
 MAX_JOINTS: int
 #: States a client streams without a flush before ``stream`` raises BacklogError.
 UNCONFIRMED_LIMIT: int
+MEAN_DISTANCE_EXACT_LIMIT: int
 
 #: Six (or, for a query, up to MAX_JOINTS) numbers: a list, tuple or 1-D numpy array.
 Vector = Union[Sequence[float], npt.NDArray[Any]]
@@ -174,7 +175,7 @@ class Client:
         self, seq_id: int, index: int, joints: Vector, pose: Optional[Vector] = None
     ) -> None: ...
     def predict(
-        self, joints: Vector, *, mean_distance: bool = True, fallback: bool = True
+        self, joints: Vector, *, mean_distance: Optional[bool] = None, fallback: bool = True
     ) -> Prediction: ...
     def new_sequence(self) -> int: ...
     def predict_with_history(
@@ -182,7 +183,7 @@ class Client:
         joints: Vector,
         earlier: Sequence[Vector],
         *,
-        mean_distance: bool = True,
+        mean_distance: Optional[bool] = None,
         fallback: bool = True,
     ) -> Prediction: ...
     def predict_next(self, joints: Vector) -> Prediction: ...

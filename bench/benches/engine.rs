@@ -23,7 +23,7 @@ use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, BenchmarkId, Criterion, criterion_group, criterion_main};
 use sdm_bench::engine::{ALL_MODES, Filled, default_radius, filled};
 use sdm_bench::workload::Trajectories;
-use sdm_service::engine::{KanervaConfig, KanervaMemory, Mode, PredictOptions};
+use sdm_service::engine::{KanervaConfig, KanervaMemory, MeanDistance, Mode, PredictOptions};
 
 const DEFAULT_SIZES: &[usize] = &[1000, 10_000, 100_000];
 
@@ -103,7 +103,7 @@ fn engine(c: &mut Criterion) {
                 });
             });
             let no_mean = PredictOptions {
-                mean_distance: false,
+                mean_distance: MeanDistance::Skip,
                 fallback: None,
             };
             group.bench_function(BenchmarkId::new("predict_no_mean", mode.as_str()), |b| {

@@ -3,7 +3,9 @@
 //! For each mode and size N: a memory with capacity N is filled through its public API
 //! (streamed demonstrations, [`workload`](crate::workload)) until it holds N locations; then
 //! predictions are timed one by one at points near the learnt paths (every k-th filled state,
-//! ±0.5° per joint), with and without the mean-distance diagnostic, and then writes of new
+//! ±0.5° per joint) with the default options, without the mean-distance diagnostic and with
+//! it whatever it costs ([`MeanDistance`]: the default skips it in arithmetic memories above
+//! [`MEAN_DISTANCE_EXACT_LIMIT`] locations), and then writes of new
 //! demonstrations elsewhere in the space (the memory is full, so each write also reallocates).
 //! Each operation is timed on its own into an HdrHistogram.
 
@@ -14,7 +16,9 @@ use anyhow::Context as _;
 use clap::ValueEnum;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions};
+use sdm_service::engine::{
+    MEAN_DISTANCE_EXACT_LIMIT, MeanDistance, Memory, MemoryConfig, Mode, PredictOptions,
+};
 use serde::Serialize;
 
 use crate::report::{Table, print_json_lines, us};
@@ -69,7 +73,8 @@ pub struct EngineArgs {
     /// Only this mode (default: all three).
     #[arg(long, value_enum)]
     pub mode: Option<ModeArg>,
-    /// Operations timed per measurement (predict, predict without the mean distance, write).
+    /// Operations timed per measurement (predict, predict without the mean distance, with
+    /// it, write).
     #[arg(long, default_value_t = 5000)]
     pub samples: usize,
     /// A measurement stops after this many seconds even with fewer samples (but never
@@ -148,7 +153,10 @@ pub struct EngineRow {
     pub fill_states: u64,
     /// Writes per second while filling (the memory grows from 0 to N).
     pub fill_writes_per_s: f64,
-    /// Predictions timed (with the mean-distance diagnostic, the default).
+    /// Whether the default predictions computed the mean-distance diagnostic
+    /// (`Memory::mean_distance_by_default`).
+    pub mean_distance_by_default: bool,
+    /// Predictions timed (with the default options).
     pub predict_samples: u64,
     /// Median predict latency, µs.
     pub predict_p50_us: f64,
@@ -162,6 +170,11 @@ pub struct EngineRow {
     pub predict_nomean_p50_us: f64,
     /// 99th percentile without the mean-distance diagnostic, µs.
     pub predict_nomean_p99_us: f64,
+    /// Median predict latency with the exact mean distance whatever it costs
+    /// (`MeanDistance::Always`), µs.
+    pub predict_mean_p50_us: f64,
+    /// 99th percentile with the exact mean distance, µs.
+    pub predict_mean_p99_us: f64,
     /// Writes timed (on the full memory: each may reallocate).
     pub write_samples: u64,
     /// Median write latency, µs.
@@ -242,9 +255,11 @@ pub fn run(args: &EngineArgs) -> anyhow::Result<()> {
     } else {
         print!("{}", table(&rows).render());
         println!(
-            "µs per operation, each timed on its own (HdrHistogram). predict = with the mean-distance \
-             diagnostic (default); no-mean = without it; write = on the full memory (reallocating). \
-             B/loc = Memory::bytes_per_location()."
+            "µs per operation, each timed on its own (HdrHistogram). predict = the default options \
+             (the mean-distance diagnostic where cheap: not in arithmetic memories above {} \
+             locations, mean = \"no\"); no-mean = without it; with-mean = with it whatever it \
+             costs; write = on the full memory (reallocating). B/loc = Memory::bytes_per_location().",
+            MEAN_DISTANCE_EXACT_LIMIT
         );
         Ok(())
     }
@@ -262,7 +277,10 @@ pub fn table(rows: &[EngineRow]) -> Table {
         "predict p50",
         "p99",
         "p99.9",
+        "mean",
         "no-mean p50",
+        "p99",
+        "with-mean p50",
         "p99",
         "write p50",
         "p99",
@@ -279,8 +297,16 @@ pub fn table(rows: &[EngineRow]) -> Table {
             us(r.predict_p50_us),
             us(r.predict_p99_us),
             us(r.predict_p999_us),
+            if r.mean_distance_by_default {
+                "yes"
+            } else {
+                "no"
+            }
+            .to_owned(),
             us(r.predict_nomean_p50_us),
             us(r.predict_nomean_p99_us),
+            us(r.predict_mean_p50_us),
+            us(r.predict_mean_p99_us),
             us(r.write_p50_us),
             us(r.write_p99_us),
             format!("{:.1}", r.mean_neighbours),
@@ -442,19 +468,24 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         black_box(p);
         Ok(())
     })?;
-    let no_mean = PredictOptions {
-        mean_distance: false,
-        fallback: None,
+    let mut timed_with = |mean_distance| -> anyhow::Result<Latency> {
+        let options = PredictOptions {
+            mean_distance,
+            fallback: None,
+        };
+        let mut latency = Latency::new();
+        timed(args.samples, budget, |k| {
+            let q = &queries[k % queries.len()];
+            let t = Instant::now();
+            let p = memory.predict_history(q, options)?;
+            latency.record(t.elapsed());
+            black_box(p);
+            Ok(())
+        })?;
+        Ok(latency)
     };
-    let mut predict_nomean = Latency::new();
-    timed(args.samples, budget, |k| {
-        let q = &queries[k % queries.len()];
-        let t = Instant::now();
-        let p = memory.predict_history(q, no_mean)?;
-        predict_nomean.record(t.elapsed());
-        black_box(p);
-        Ok(())
-    })?;
+    let predict_nomean = timed_with(MeanDistance::Skip)?;
+    let predict_mean = timed_with(MeanDistance::Always)?;
     // New demonstrations elsewhere: the full memory reallocates.
     let pairs = Trajectories::new(args.seed.wrapping_add(1000), 1_000_000).take_pairs(args.samples);
     let mut write = Latency::new();
@@ -480,6 +511,7 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
     };
     let p = predict.summary();
     let pn = predict_nomean.summary();
+    let pm = predict_mean.summary();
     let w = write.summary();
     let fill_s = fill.duration.as_secs_f64();
     Ok(EngineRow {
@@ -492,6 +524,7 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         fill_s: round3(fill_s),
         fill_states: fill.states,
         fill_writes_per_s: round3(fill.writes as f64 / fill_s.max(1e-9)),
+        mean_distance_by_default: memory.mean_distance_by_default(),
         predict_samples: p.count,
         predict_p50_us: p.p50_us,
         predict_p99_us: p.p99_us,
@@ -499,6 +532,8 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         predict_mean_us: p.mean_us,
         predict_nomean_p50_us: pn.p50_us,
         predict_nomean_p99_us: pn.p99_us,
+        predict_mean_p50_us: pm.p50_us,
+        predict_mean_p99_us: pm.p99_us,
         write_samples: w.count,
         write_p50_us: w.p50_us,
         write_p99_us: w.p99_us,

@@ -54,9 +54,9 @@ mod types;
 
 pub use control::Control;
 pub use error::{ConnectError, RequestError, StreamError};
-pub use sdm_proto::ErrorCode;
+pub use sdm_proto::{ErrorCode, MEAN_DISTANCE_EXACT_LIMIT};
 pub use types::{
-    DaemonInfo, Fallback, Jump, JumpPolicy, MemorySettings, MemoryState, Mode, Poll,
+    DaemonInfo, Fallback, Jump, JumpPolicy, MeanDistance, MemorySettings, MemoryState, Mode, Poll,
     PredictOptions, Prediction, ReadRule, Reallocation, State, Stats, Storage, StreamReport,
 };
 

@@ -59,11 +59,25 @@ pub(crate) fn query(joints: &[f64]) -> Result<WireState, RequestError> {
     WireState::new(0, 0, joints, [0.0; 6]).map_err(|e| RequestError::InvalidInput(e.to_string()))
 }
 
+/// Whether a prediction computes the average distance to all locations (`mean_distance`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MeanDistance {
+    /// Where it is cheap (the daemon's default): in binary and sum-code memories always, in
+    /// arithmetic memories (where it is a scan of every location) while they hold at most
+    /// [`MEAN_DISTANCE_EXACT_LIMIT`](sdm_proto::MEAN_DISTANCE_EXACT_LIMIT) locations.
+    #[default]
+    Auto,
+    /// Always, exactly, whatever it costs.
+    Always,
+    /// Never.
+    Skip,
+}
+
 /// Options of one prediction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PredictOptions {
-    /// Compute the average distance to all locations (a full scan in arithmetic mode).
-    pub mean_distance: bool,
+    /// Whether to compute the average distance to all locations (see [`MeanDistance`]).
+    pub mean_distance: MeanDistance,
     /// Allow the memory's configured fallback to the nearest location.
     pub fallback: bool,
 }
@@ -71,7 +85,7 @@ pub struct PredictOptions {
 impl Default for PredictOptions {
     fn default() -> Self {
         Self {
-            mean_distance: true,
+            mean_distance: MeanDistance::Auto,
             fallback: true,
         }
     }
@@ -80,8 +94,10 @@ impl Default for PredictOptions {
 /// The request flags of a prediction's options.
 pub(crate) fn predict_flags(options: PredictOptions) -> u32 {
     let mut flags = 0;
-    if !options.mean_distance {
-        flags |= REQUEST_FLAG_SKIP_MEAN_DISTANCE;
+    match options.mean_distance {
+        MeanDistance::Auto => {}
+        MeanDistance::Always => flags |= REQUEST_FLAG_MEAN_DISTANCE,
+        MeanDistance::Skip => flags |= REQUEST_FLAG_SKIP_MEAN_DISTANCE,
     }
     if !options.fallback {
         flags |= REQUEST_FLAG_NO_FALLBACK;
@@ -109,7 +125,8 @@ pub struct Prediction {
     pub nearest: Option<f64>,
     /// Distance to the second closest location.
     pub second_nearest: Option<f64>,
-    /// Average distance to all locations (`None` if empty or not asked for).
+    /// Average distance to all locations (`None` if empty or not computed: see
+    /// [`MeanDistance`]).
     pub mean_distance: Option<f64>,
     /// Time the daemon's engine spent.
     pub engine_time: Duration,
@@ -325,6 +342,15 @@ pub struct Stats {
 }
 
 impl Stats {
+    /// Whether a prediction with [`MeanDistance::Auto`] (the default) gets the average
+    /// distance: always in binary and sum-code memories, in arithmetic memories while they
+    /// hold at most [`MEAN_DISTANCE_EXACT_LIMIT`](sdm_proto::MEAN_DISTANCE_EXACT_LIMIT)
+    /// locations (beyond, only with [`MeanDistance::Always`]).
+    pub fn mean_distance_by_default(&self) -> bool {
+        self.settings.mode != Some(Mode::Arithmetic)
+            || self.locations <= sdm_proto::MEAN_DISTANCE_EXACT_LIMIT
+    }
+
     pub(crate) fn from_wire(s: &WireStats) -> Self {
         Self {
             locations: s.locations,

@@ -38,8 +38,11 @@ pub struct WirePrediction {
     pub nearest: f64,
     /// Distance to the second closest location; NaN with fewer than two locations.
     pub second_nearest: f64,
-    /// Average distance to all locations; NaN for an empty memory or when
-    /// [`REQUEST_FLAG_SKIP_MEAN_DISTANCE`](crate::REQUEST_FLAG_SKIP_MEAN_DISTANCE) was set.
+    /// Average distance to all locations; NaN for an empty memory, when
+    /// [`REQUEST_FLAG_SKIP_MEAN_DISTANCE`](crate::REQUEST_FLAG_SKIP_MEAN_DISTANCE) was set, or
+    /// in an arithmetic memory of more than
+    /// [`MEAN_DISTANCE_EXACT_LIMIT`](crate::MEAN_DISTANCE_EXACT_LIMIT) locations unless
+    /// [`REQUEST_FLAG_MEAN_DISTANCE`](crate::REQUEST_FLAG_MEAN_DISTANCE) was set.
     pub mean_distance: f64,
     /// Time spent in the engine, in nanoseconds.
     pub engine_ns: u64,

@@ -74,10 +74,10 @@ pub use codes::{
 };
 pub use messages::{
     DAEMON_VERSION_CAPACITY, DEFAULT_JOINT_COUNT, FIELD_COUNT, MAX_HISTORY, MAX_JOINTS,
-    MAX_MEMORIES, MAX_NAMES, MESSAGE_CAPACITY, POSE_LEN, REQUEST_FLAG_NO_FALLBACK,
-    REQUEST_FLAG_SKIP_MEAN_DISTANCE, REQUEST_FLAGS_KNOWN, Refusal, Request, Response,
-    STREAM_FLAG_END_OF_SEQUENCE, STREAM_FLAG_RESENT, STREAM_FLAGS_KNOWN, StreamSample,
-    TooManyJoints, WireState, truncate_utf8,
+    MAX_MEMORIES, MAX_NAMES, MEAN_DISTANCE_EXACT_LIMIT, MESSAGE_CAPACITY, POSE_LEN,
+    REQUEST_FLAG_MEAN_DISTANCE, REQUEST_FLAG_NO_FALLBACK, REQUEST_FLAG_SKIP_MEAN_DISTANCE,
+    REQUEST_FLAGS_KNOWN, Refusal, Request, Response, STREAM_FLAG_END_OF_SEQUENCE,
+    STREAM_FLAG_RESENT, STREAM_FLAGS_KNOWN, StreamSample, TooManyJoints, WireState, truncate_utf8,
 };
 pub use name::{NAME_CAPACITY, NAME_MAX_LEN, NameError, WireName, validate_name};
 pub use spec::{
@@ -97,14 +97,14 @@ pub mod prelude {
     pub use crate::qos::{self, wake_id};
     pub use crate::{
         Allocation, CONTRACT_VERSION, DaemonState, ErrorCode, FIELD_COUNT, Fallback, JumpPolicy,
-        MAX_HISTORY, MAX_JOINTS, MAX_MEMORIES, MAX_NAMES, MESSAGE_CAPACITY, MemoryState, Mode,
-        NAME_MAX_LEN, NameError, Op, OpScope, POSE_LEN, PREDICTION_FLAG_CLAMPED,
-        PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, REQUEST_FLAG_NO_FALLBACK,
-        REQUEST_FLAG_SKIP_MEAN_DISTANCE, ReadRule, Reallocation, Refusal, Request, Response,
-        SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP,
-        SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED,
-        STREAM_FLAG_END_OF_SEQUENCE, STREAM_FLAG_RESENT, Storage, StreamSample, UnknownCode,
-        WireField, WireInfo, WireMemorySpec, WireName, WirePrediction, WireState, WireStats,
-        WireStreamReport, field,
+        MAX_HISTORY, MAX_JOINTS, MAX_MEMORIES, MAX_NAMES, MEAN_DISTANCE_EXACT_LIMIT,
+        MESSAGE_CAPACITY, MemoryState, Mode, NAME_MAX_LEN, NameError, Op, OpScope, POSE_LEN,
+        PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED,
+        REQUEST_FLAG_MEAN_DISTANCE, REQUEST_FLAG_NO_FALLBACK, REQUEST_FLAG_SKIP_MEAN_DISTANCE,
+        ReadRule, Reallocation, Refusal, Request, Response, SPEC_CAPACITY, SPEC_FOLDS,
+        SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP, SPEC_MIN_ACTIVE, SPEC_MIN_STEP,
+        SPEC_NOVELTY, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED, STREAM_FLAG_END_OF_SEQUENCE,
+        STREAM_FLAG_RESENT, Storage, StreamSample, UnknownCode, WireField, WireInfo,
+        WireMemorySpec, WireName, WirePrediction, WireState, WireStats, WireStreamReport, field,
     };
 }

@@ -47,7 +47,21 @@ pub const MAX_MEMORIES: usize = MAX_NAMES;
 
 /// `Request::flags` bit 0: skip the average-distance diagnostic (`mean_distance` is NaN). In
 /// arithmetic mode it costs a scan of every location, which a search index otherwise avoids.
+/// Without this bit or [`REQUEST_FLAG_MEAN_DISTANCE`] the daemon computes it where it is
+/// cheap: in binary and sum-code memories always, in arithmetic memories while they hold at
+/// most [`MEAN_DISTANCE_EXACT_LIMIT`] locations (beyond, NaN).
 pub const REQUEST_FLAG_SKIP_MEAN_DISTANCE: u32 = 1 << 0;
+
+/// `Request::flags` bit 2: compute the exact average distance whatever it costs, also in an
+/// arithmetic memory holding more than [`MEAN_DISTANCE_EXACT_LIMIT`] locations (a scan of
+/// every location: about 1 ns each). Refused with [`ErrorCode::InvalidRequest`] together
+/// with [`REQUEST_FLAG_SKIP_MEAN_DISTANCE`].
+pub const REQUEST_FLAG_MEAN_DISTANCE: u32 = 1 << 2;
+
+/// Arithmetic memories holding more locations than this answer `mean_distance` NaN unless
+/// the request sets [`REQUEST_FLAG_MEAN_DISTANCE`]: beyond, the exact average distance costs
+/// more than the rest of a prediction several times over (BENCHMARKS.md).
+pub const MEAN_DISTANCE_EXACT_LIMIT: u64 = 16_384;
 
 /// `Request::flags` bit 1: no nearest-location fallback for this prediction, whatever the
 /// memory's [`Fallback`] setting.
@@ -55,7 +69,8 @@ pub const REQUEST_FLAG_NO_FALLBACK: u32 = 1 << 1;
 
 /// Every `Request::flags` bit this contract version defines; any other bit is refused with
 /// [`ErrorCode::InvalidRequest`].
-pub const REQUEST_FLAGS_KNOWN: u32 = REQUEST_FLAG_SKIP_MEAN_DISTANCE | REQUEST_FLAG_NO_FALLBACK;
+pub const REQUEST_FLAGS_KNOWN: u32 =
+    REQUEST_FLAG_SKIP_MEAN_DISTANCE | REQUEST_FLAG_NO_FALLBACK | REQUEST_FLAG_MEAN_DISTANCE;
 
 /// `StreamSample::flags` bit 0: this is the last state of its `seq_id`; after applying it the
 /// daemon forgets the sequence's last state (like [`Op::EndSequence`], but in order with the
@@ -569,6 +584,13 @@ impl Request {
                     "unknown request flags {:#x}",
                     self.flags & !REQUEST_FLAGS_KNOWN
                 ),
+            ));
+        }
+        let both = REQUEST_FLAG_SKIP_MEAN_DISTANCE | REQUEST_FLAG_MEAN_DISTANCE;
+        if self.flags & both == both {
+            return Err(Refusal::new(
+                ErrorCode::InvalidRequest,
+                "request flags 0x1 (skip the mean distance) and 0x4 (compute it) contradict",
             ));
         }
         check_reserved("_reserved", self._reserved)?;

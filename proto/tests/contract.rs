@@ -109,6 +109,8 @@ fn documented_code_values() {
     assert_eq!(Allocation::Fixed.code(), 2);
     assert_eq!(REQUEST_FLAG_SKIP_MEAN_DISTANCE, 1);
     assert_eq!(REQUEST_FLAG_NO_FALLBACK, 2);
+    assert_eq!(REQUEST_FLAG_MEAN_DISTANCE, 4);
+    assert_eq!(MEAN_DISTANCE_EXACT_LIMIT, 16_384);
     assert_eq!(STREAM_FLAG_END_OF_SEQUENCE, 1);
 }
 
@@ -459,10 +461,17 @@ fn request_builders_and_envelope() {
         refuse(Request { op: 99, ..good }),
         ErrorCode::InvalidRequest
     );
-    assert_eq!(refuse(good.with_flags(4)), ErrorCode::InvalidRequest);
+    assert_eq!(refuse(good.with_flags(8)), ErrorCode::InvalidRequest);
+    for flags in [
+        REQUEST_FLAG_SKIP_MEAN_DISTANCE | REQUEST_FLAG_NO_FALLBACK,
+        REQUEST_FLAG_MEAN_DISTANCE | REQUEST_FLAG_NO_FALLBACK,
+    ] {
+        assert_eq!(good.with_flags(flags).validate_envelope(), Ok(Op::Predict));
+    }
+    // Skipping the mean distance and asking for it contradict.
     assert_eq!(
-        good.with_flags(REQUEST_FLAGS_KNOWN).validate_envelope(),
-        Ok(Op::Predict)
+        refuse(good.with_flags(REQUEST_FLAGS_KNOWN)),
+        ErrorCode::InvalidRequest
     );
     assert_eq!(
         refuse(Request {

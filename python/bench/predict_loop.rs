@@ -13,7 +13,7 @@
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use sdm_client::{Client, Poll, PredictOptions};
+use sdm_client::{Client, MeanDistance, Poll, PredictOptions};
 
 struct Args {
     domain: String,
@@ -97,7 +97,7 @@ fn run(a: &Args) -> Result<String, String> {
         .connect()
         .map_err(|e| e.to_string())?;
     let options = PredictOptions {
-        mean_distance: false,
+        mean_distance: MeanDistance::Skip,
         fallback: true,
     };
     let mut wall = Vec::with_capacity(a.samples);

@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyType};
-use sdm_client::{ErrorCode, Poll, PredictOptions, State};
+use sdm_client::{ErrorCode, MeanDistance, Poll, PredictOptions, State};
 
 use crate::input::{pose, values};
 use crate::owned::{Owned, connect_detached, detached};
@@ -274,21 +274,24 @@ impl Client {
     /// Predicts the next state from the arm's current joint angles (degrees).
     ///
     /// Returns a :class:`Prediction`; its ``joints`` is None when no location is within the
-    /// radius and the memory has no fallback (or ``fallback=False``). ``mean_distance=False``
-    /// skips the average distance to all locations (a full scan in arithmetic mode).
+    /// radius and the memory has no fallback (or ``fallback=False``). The average distance to
+    /// all locations (a full scan in arithmetic mode) is computed where it is cheap by
+    /// default (``mean_distance=None``: always in binary and sum-code memories, in arithmetic
+    /// memories up to ``sdm.MEAN_DISTANCE_EXACT_LIMIT`` = 16384 locations),
+    /// ``mean_distance=True`` computes it whatever it costs, ``False`` skips it.
     /// A query the daemon refuses (wrong number of joints, NaN, out of range) raises
     /// ``sdm.RefusedError`` with the contract's code.
-    #[pyo3(signature = (joints, *, mean_distance = true, fallback = true))]
+    #[pyo3(signature = (joints, *, mean_distance = None, fallback = true))]
     fn predict(
         &mut self,
         py: Python<'_>,
         joints: &Bound<'_, PyAny>,
-        mean_distance: bool,
+        mean_distance: Option<bool>,
         fallback: bool,
     ) -> PyResult<Prediction> {
         let query = values(py, joints, "joints")?;
         let options = PredictOptions {
-            mean_distance,
+            mean_distance: mean_distance_option(mean_distance),
             fallback,
         };
         let client = self.inner(py)?;
@@ -308,19 +311,19 @@ impl Client {
     /// Predicts from ``joints`` and the joints of earlier states (``earlier[0]`` one step
     /// back), for a memory with ``folds`` > 1: fold j is addressed by the state j − 1 steps
     /// back. At most 7 earlier states are sent; a memory of k folds uses k − 1.
-    #[pyo3(signature = (joints, earlier, *, mean_distance = true, fallback = true))]
+    #[pyo3(signature = (joints, earlier, *, mean_distance = None, fallback = true))]
     fn predict_with_history(
         &mut self,
         py: Python<'_>,
         joints: &Bound<'_, PyAny>,
         earlier: &Bound<'_, PyAny>,
-        mean_distance: bool,
+        mean_distance: Option<bool>,
         fallback: bool,
     ) -> PyResult<Prediction> {
         let query = values(py, joints, "joints")?;
         let earlier = history(py, earlier)?;
         let options = PredictOptions {
-            mean_distance,
+            mean_distance: mean_distance_option(mean_distance),
             fallback,
         };
         let client = self.inner(py)?;
@@ -410,5 +413,14 @@ impl Client {
                 ""
             }
         )
+    }
+}
+
+/// The keyword ``mean_distance``: None (where cheap), True (always), False (never).
+fn mean_distance_option(asked: Option<bool>) -> MeanDistance {
+    match asked {
+        None => MeanDistance::Auto,
+        Some(true) => MeanDistance::Always,
+        Some(false) => MeanDistance::Skip,
     }
 }

@@ -59,6 +59,11 @@ pub(crate) fn stats<'py>(py: Python<'py>, memory: &str, s: &Stats) -> PyResult<B
     d.set_item("stream_refused", s.stream_refused)?;
     d.set_item("snapshot_failures", s.snapshot_failures)?;
     d.set_item("max_step_limit", s.max_step_limit)?;
+    d.set_item("mean_distance_by_default", s.mean_distance_by_default())?;
+    d.set_item(
+        "mean_distance_exact_limit",
+        sdm_client::MEAN_DISTANCE_EXACT_LIMIT,
+    )?;
     d.set_item("settings", settings(py, &s.settings)?)?;
     Ok(d)
 }

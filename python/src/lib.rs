@@ -26,6 +26,10 @@ fn sdm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_MEMORY", sdm_client::DEFAULT_MEMORY)?;
     m.add("MAX_JOINTS", input::MAX_JOINTS)?;
     m.add("UNCONFIRMED_LIMIT", sdm_client::UNCONFIRMED_LIMIT)?;
+    m.add(
+        "MEAN_DISTANCE_EXACT_LIMIT",
+        sdm_client::MEAN_DISTANCE_EXACT_LIMIT,
+    )?;
     m.add_class::<client::Client>()?;
     m.add_class::<control::Control>()?;
     m.add_class::<prediction::Prediction>()?;

@@ -8,8 +8,8 @@ mod common;
 
 use proptest::prelude::*;
 use sdm_service::engine::{
-    DEFAULT_JOINT_RANGE, Fallback, FieldRange, Memory, MemoryConfig, Mode, PredictOptions,
-    Prediction, Read, Reallocation, State, Storage, joint_distance,
+    DEFAULT_JOINT_RANGE, Fallback, FieldRange, MeanDistance, Memory, MemoryConfig, Mode,
+    PredictOptions, Prediction, Read, Reallocation, State, Storage, joint_distance,
 };
 
 /// Every prediction field but the engine time.
@@ -21,19 +21,19 @@ fn key(p: &Prediction) -> Prediction {
 
 const OPTIONS: [PredictOptions; 4] = [
     PredictOptions {
-        mean_distance: true,
+        mean_distance: MeanDistance::Always,
         fallback: None,
     },
     PredictOptions {
-        mean_distance: false,
+        mean_distance: MeanDistance::Skip,
         fallback: None,
     },
     PredictOptions {
-        mean_distance: true,
+        mean_distance: MeanDistance::Always,
         fallback: Some(Fallback::None),
     },
     PredictOptions {
-        mean_distance: true,
+        mean_distance: MeanDistance::Always,
         fallback: Some(Fallback::Nearest),
     },
 ];

@@ -129,7 +129,7 @@ proptest! {
         let reference = ReferenceMemory::from_memory(&memory).unwrap();
         for q in &case.queries {
             for fallback in [Fallback::None, Fallback::Nearest] {
-                let options = sdm_service::engine::PredictOptions { mean_distance: true, fallback: Some(fallback) };
+                let options = sdm_service::engine::PredictOptions { mean_distance: sdm_service::engine::MeanDistance::Always, fallback: Some(fallback) };
                 let fast = memory.predict_with(q, options).unwrap();
                 let nb = memory.neighbourhood_of(q).unwrap();
                 let slow = reference.predict(q, fallback).unwrap();

@@ -5,8 +5,9 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use sdm_client::{
-    Client, ConnectError, Control, DaemonInfo, Fallback, JumpPolicy, MemorySettings, MemoryState,
-    Mode, Poll, Prediction, ReadRule, Reallocation, RequestError, Stats, Storage,
+    Client, ConnectError, Control, DaemonInfo, Fallback, JumpPolicy, MEAN_DISTANCE_EXACT_LIMIT,
+    MeanDistance, MemorySettings, MemoryState, Mode, Poll, Prediction, ReadRule, Reallocation,
+    RequestError, Stats, Storage,
 };
 use serde_json::{Value, json};
 
@@ -56,8 +57,12 @@ enum Command {
         )]
         joints: Vec<f64>,
         /// Skip the average-distance diagnostic.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "mean_distance")]
         no_mean_distance: bool,
+        /// Compute the exact average distance whatever it costs: an arithmetic memory of
+        /// more than 16384 locations skips it otherwise (a scan of every location).
+        #[arg(long)]
+        mean_distance: bool,
         /// Answer "no neighbours" instead of falling back to the nearest location.
         #[arg(long)]
         no_fallback: bool,
@@ -363,11 +368,18 @@ fn run(cli: &Cli) -> Result<(), Failure> {
             memory,
             joints,
             no_mean_distance,
+            mean_distance,
             no_fallback,
         } => {
             let mut c = client(cli, memory)?;
             let options = sdm_client::PredictOptions {
-                mean_distance: !no_mean_distance,
+                mean_distance: if *no_mean_distance {
+                    MeanDistance::Skip
+                } else if *mean_distance {
+                    MeanDistance::Always
+                } else {
+                    MeanDistance::Auto
+                },
                 fallback: !no_fallback,
             };
             let p = c.predict_with(joints, options)?;
@@ -521,6 +533,8 @@ fn stats_json(memory: &str, s: &Stats) -> Value {
         "stream_refused": s.stream_refused,
         "snapshot_failures": s.snapshot_failures,
         "max_step_limit": s.max_step_limit,
+        "mean_distance_by_default": s.mean_distance_by_default(),
+        "mean_distance_exact_limit": MEAN_DISTANCE_EXACT_LIMIT,
         "settings": settings_json(&s.settings),
     })
 }
@@ -573,6 +587,16 @@ fn print_stats(as_json: bool, memory: &str, s: &Stats) {
         "  memory          {:.1} KiB",
         s.memory_bytes as f64 / 1024.0
     );
+    if st.mode == Some(Mode::Arithmetic) {
+        let now = if s.mean_distance_by_default() {
+            "computed"
+        } else {
+            "skipped unless asked (--mean-distance)"
+        };
+        outln!(
+            "  mean distance   {now}: exact by default up to {MEAN_DISTANCE_EXACT_LIMIT} locations"
+        );
+    }
 }
 
 fn opt(x: Option<f64>) -> String {

@@ -385,6 +385,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_daemon_serves_the_engines_mean_distance_limit() {
+        assert_eq!(
+            u64::from(crate::engine::MEAN_DISTANCE_EXACT_LIMIT),
+            sdm_proto::MEAN_DISTANCE_EXACT_LIMIT
+        );
+    }
+
+    #[test]
     fn a_zeroed_spec_is_the_default_memory() {
         let c = spec_to_config(&WireMemorySpec::zeroed()).unwrap();
         assert_eq!(c, MemoryConfig::defaults(Mode::Arithmetic));

@@ -22,7 +22,7 @@ use super::pacer::Pacer;
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
 use super::streams::{Arrival, Streams};
 use crate::durability::{DurableMemory, FsStorage, ObserveError, SnapshotWriteError};
-use crate::engine::{Fallback, PredictOptions};
+use crate::engine::{Fallback, MeanDistance, PredictOptions};
 
 /// Counters that are not part of the memory itself.
 #[derive(Debug, Default, Clone, Copy)]
@@ -370,7 +370,14 @@ impl Hosted {
     fn predict(&mut self, request: &Request) -> Result<WirePrediction, Refusal> {
         let history = history_from_wire(request)?;
         let options = PredictOptions {
-            mean_distance: request.flags & REQUEST_FLAG_SKIP_MEAN_DISTANCE == 0,
+            // validate_envelope has refused both bits together.
+            mean_distance: if request.flags & REQUEST_FLAG_SKIP_MEAN_DISTANCE != 0 {
+                MeanDistance::Skip
+            } else if request.flags & REQUEST_FLAG_MEAN_DISTANCE != 0 {
+                MeanDistance::Always
+            } else {
+                MeanDistance::Auto
+            },
             fallback: (request.flags & REQUEST_FLAG_NO_FALLBACK != 0).then_some(Fallback::None),
         };
         let p = self

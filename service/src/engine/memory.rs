@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{ConfigError, Fallback, JumpPolicy, MemoryConfig, Reallocation};
+use super::config::{ConfigError, Fallback, JumpPolicy, MemoryConfig, Mode, Reallocation};
 use super::index::{Recency, TwoNearest};
 pub(super) use super::modes::Query;
 use super::modes::{
@@ -80,26 +80,42 @@ pub enum SnapshotError {
     Encode(#[from] bincode::error::EncodeError),
 }
 
-/// Options of one prediction.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct PredictOptions {
-    /// Compute the average distance to all locations (Table I). Binary and sum-code memories
-    /// compute it exactly without extra cost (binary memories from per-bit counts of their
-    /// index, or the scan's running sum; sum-code memories from per-joint level sums). Arithmetic memories have no exact shortcut for a sum of
-    /// Euclidean distances and scan every location for it: `false` skips that scan, which
-    /// at a million locations is most of the prediction's time.
-    pub mean_distance: bool,
-    /// Override the memory's configured fallback for this prediction.
-    pub fallback: Option<Fallback>,
+/// Arithmetic memories holding more locations than this compute the exact average distance
+/// (the `mean_distance` diagnostic) only when asked ([`MeanDistance::Always`]).
+///
+/// Arithmetic mode has no exact shortcut for a sum of Euclidean distances: the diagnostic is
+/// a scan of every location, about 1 ns per location on the machine of BENCHMARKS.md, while
+/// the rest of a prediction searches a k-d tree (1–2 µs up to 10 000 locations, 6 µs at a
+/// million). Up to this size the scan costs at most ~16 µs, within the 20 µs a prediction
+/// may take; beyond, it soon dwarfs the prediction (100 000 locations: 164 µs against 2.4,
+/// ten million: 70 ms against 12). Binary and sum-code memories compute it exactly at any
+/// size without extra cost. The daemon serves the same limit (`sdm_proto`'s
+/// `MEAN_DISTANCE_EXACT_LIMIT`).
+pub const MEAN_DISTANCE_EXACT_LIMIT: u32 = 16_384;
+
+/// Whether a prediction computes the average distance to all locations (Table I).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MeanDistance {
+    /// Where it is cheap: in binary and sum-code memories always (from per-bit counts of
+    /// the index or the scan's running sum, from per-joint level sums), in arithmetic
+    /// memories while they hold at most [`MEAN_DISTANCE_EXACT_LIMIT`] locations (see
+    /// [`Memory::mean_distance_by_default`]). Otherwise the diagnostic is `None`.
+    #[default]
+    Auto,
+    /// Always, exactly, whatever it costs (in a large arithmetic memory, most of the
+    /// prediction's time).
+    Always,
+    /// Never: the diagnostic is `None`.
+    Skip,
 }
 
-impl Default for PredictOptions {
-    fn default() -> Self {
-        Self {
-            mean_distance: true,
-            fallback: None,
-        }
-    }
+/// Options of one prediction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PredictOptions {
+    /// Whether to compute the average distance to all locations (see [`MeanDistance`]).
+    pub mean_distance: MeanDistance,
+    /// Override the memory's configured fallback for this prediction.
+    pub fallback: Option<Fallback>,
 }
 
 /// The diagnostics of paper Table I, reported with every prediction.
@@ -113,7 +129,8 @@ pub struct Diagnostics {
     pub nearest: Option<f64>,
     /// Distance to the second closest location (`None` with fewer than two).
     pub second_nearest: Option<f64>,
-    /// Average distance to all locations (`None` if empty or not requested).
+    /// Average distance to all locations (`None` if empty or not computed: see
+    /// [`MeanDistance`]).
     pub mean_distance: Option<f64>,
     /// Time spent in the engine.
     pub engine_time: Duration,
@@ -306,6 +323,14 @@ impl Memory {
     /// The memory's configuration.
     pub fn config(&self) -> &MemoryConfig {
         &self.config
+    }
+
+    /// Whether a prediction with [`MeanDistance::Auto`] (the default) computes the average
+    /// distance now: always in binary and sum-code mode, in arithmetic mode while the memory
+    /// holds at most [`MEAN_DISTANCE_EXACT_LIMIT`] locations ([`Memory::len`], all folds, as
+    /// the daemon's stats count them; the diagnostic itself is the first fold's).
+    pub fn mean_distance_by_default(&self) -> bool {
+        self.config.mode != Mode::Arithmetic || self.len() <= MEAN_DISTANCE_EXACT_LIMIT as usize
     }
 
     /// Number of hard locations, summed over the folds.

@@ -52,8 +52,8 @@ pub use kanerva::{
     BitsError, KanervaConfig, KanervaConfigError, KanervaMemory, KanervaRead, theory,
 };
 pub use memory::{
-    Diagnostics, History, Jump, Memory, Observed, PredictError, PredictOptions, Prediction,
-    SnapshotError, WriteError, WriteOutcome,
+    Diagnostics, History, Jump, MEAN_DISTANCE_EXACT_LIMIT, MeanDistance, Memory, Observed,
+    PredictError, PredictOptions, Prediction, SnapshotError, WriteError, WriteOutcome,
 };
 pub use quant::ValueError;
 pub use state::{DATUM_FIELDS, FIELD_NAMES, JOINTS, State, joint_distance};

@@ -4,7 +4,9 @@
 use std::time::{Duration, Instant};
 
 use super::config::{Fallback, JumpPolicy, MAX_FOLDS};
-use super::memory::{Diagnostics, Jump, Memory, PredictError, PredictOptions, Prediction, Query};
+use super::memory::{
+    Diagnostics, Jump, MeanDistance, Memory, PredictError, PredictOptions, Prediction, Query,
+};
 use super::state::{DATUM_FIELDS, JOINTS, State};
 use super::store::Addresses;
 
@@ -265,9 +267,14 @@ impl Memory {
     fn read_fold(
         &mut self,
         query: &Query,
-        mean_distance: bool,
+        mean_distance: MeanDistance,
         fallback: Fallback,
     ) -> (FoldRead, Vec<(u32, f64)>) {
+        let mean_distance = match mean_distance {
+            MeanDistance::Auto => self.mean_distance_by_default(),
+            MeanDistance::Always => true,
+            MeanDistance::Skip => false,
+        };
         let mut nb = std::mem::take(&mut self.scratch.nb);
         let scan = self.neighbourhood(query, &mut nb, mean_distance);
         let mut fell_back = false;

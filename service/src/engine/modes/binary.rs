@@ -386,8 +386,8 @@ mod tests {
     use proptest::prelude::*;
 
     use crate::engine::{
-        DEFAULT_JOINT_RANGE, Fallback, FieldRange, Memory, MemoryConfig, Mode, PredictOptions,
-        Prediction, Reallocation, State, Storage,
+        DEFAULT_JOINT_RANGE, Fallback, FieldRange, MeanDistance, Memory, MemoryConfig, Mode,
+        PredictOptions, Prediction, Reallocation, State, Storage,
     };
 
     fn key(p: &Prediction) -> Prediction {
@@ -412,15 +412,15 @@ mod tests {
         let options = [
             PredictOptions::default(),
             PredictOptions {
-                mean_distance: false,
+                mean_distance: MeanDistance::Skip,
                 fallback: None,
             },
             PredictOptions {
-                mean_distance: true,
+                mean_distance: MeanDistance::Always,
                 fallback: Some(Fallback::None),
             },
             PredictOptions {
-                mean_distance: true,
+                mean_distance: MeanDistance::Always,
                 fallback: Some(Fallback::Nearest),
             },
         ];
