@@ -69,6 +69,10 @@ impl Entry {
 /// prefetched before any is read, so that the cache misses of a probe overlap instead of
 /// following one another.
 const BATCH: usize = 32;
+/// Entries in a cache line of 64 bytes.
+const ENTRIES_PER_LINE: usize = 64 / std::mem::size_of::<Entry>();
+/// Lines of each bucket of a probe's batch prefetched ahead of reading it.
+const PREFETCH_LINES: usize = 4;
 
 /// What a search did, besides reporting what it found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -332,7 +336,14 @@ impl Mih {
                         prefetch(std::ptr::from_ref(&table[key]));
                     }
                     for &key in keys {
-                        if let Some(e) = table[key].first() {
+                        // The first lines of every bucket: a bucket of a large memory spans
+                        // several (four entries each), and the hardware prefetcher only
+                        // follows a bucket once its first misses have been paid one by one.
+                        for e in table[key]
+                            .iter()
+                            .step_by(ENTRIES_PER_LINE)
+                            .take(PREFETCH_LINES)
+                        {
                             prefetch(std::ptr::from_ref(e));
                         }
                     }
@@ -594,6 +605,10 @@ mod tests {
     #[test]
     fn substrings_follow_the_capacity() {
         assert_eq!(Mih::new(72, 1_000_000).substrings(), 4);
+        // Ten million 72-bit codes stay in four 18-bit substrings: three of 24 bits would
+        // probe 4 951 buckets at a radius of 10 instead of 535 (~40 locations each) and hold
+        // 1.2 GB of bucket headers, for about the same search cost.
+        assert_eq!(Mih::new(72, 10_000_000).substrings(), 4);
         assert_eq!(Mih::new(72, 10_000).substrings(), 6);
         assert_eq!(Mih::new(12, 10).substrings(), 2);
         assert_eq!(Mih::new(96, 1 << 16).substrings(), 6);
