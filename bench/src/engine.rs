@@ -187,6 +187,11 @@ pub struct EngineRow {
     pub mean_neighbours: f64,
     /// Fraction of the timed predictions that fell back to the nearest location.
     pub fell_back_fraction: f64,
+    /// Peak resident memory of the process so far (Linux `VmHWM`), MB, read after the
+    /// timings and before any snapshot: with one mode and size per run, what filling and
+    /// using that memory took. `None` where `/proc/self/status` does not say.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_rss_mb: Option<f64>,
     /// With `--snapshot`: bytes of the snapshot.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub snapshot_bytes: Option<u64>,
@@ -285,6 +290,7 @@ pub fn table(rows: &[EngineRow]) -> Table {
         "write p50",
         "p99",
         "|NB|",
+        "RSS MB",
     ]);
     for r in rows {
         t.push([
@@ -310,6 +316,8 @@ pub fn table(rows: &[EngineRow]) -> Table {
             us(r.write_p50_us),
             us(r.write_p99_us),
             format!("{:.1}", r.mean_neighbours),
+            r.peak_rss_mb
+                .map_or_else(|| "-".to_owned(), |m| format!("{m:.0}")),
         ]);
     }
     t
@@ -497,6 +505,7 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         black_box(o);
         Ok(())
     })?;
+    let peak_rss_mb = peak_rss_mb();
     let snapshot = if args.snapshot {
         let t = Instant::now();
         let bytes = memory.to_bytes()?;
@@ -540,10 +549,25 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         write_mean_us: w.mean_us,
         mean_neighbours: round3(neighbours as f64 / p.count.max(1) as f64),
         fell_back_fraction: round3(fell_back as f64 / p.count.max(1) as f64),
+        peak_rss_mb,
         snapshot_bytes: snapshot.map(|s| s.0),
         snapshot_write_ms: snapshot.map(|s| s.1),
         snapshot_load_ms: snapshot.map(|s| s.2),
     })
+}
+
+/// The process's peak resident set so far, MB (`VmHWM` of `/proc/self/status`).
+fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line
+        .trim_start_matches("VmHWM:")
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(round3(kb / 1024.0))
 }
 
 /// Calls `op(k)` for k = 0, 1, … until `samples` calls were made or `budget` has passed

@@ -557,3 +557,91 @@ fn the_shipped_unit_file_and_example_configuration_are_valid() {
     assert!(status.success(), "{err}");
     assert!(out.contains("name = \"arm-sumcode\""));
 }
+
+/// The `i`-th point of a grid 2° apart: distinct, never within another's radius of 0.5°.
+fn grid(seq_id: u32, i: u32) -> State {
+    let mut joints = [0.0; 6];
+    let mut k = i;
+    for x in &mut joints[..4] {
+        *x = -150.0 + 2.0 * f64::from(k % 150);
+        k /= 150;
+    }
+    State::new(seq_id, i, joints, [0.0; 6])
+}
+
+#[test]
+fn an_arithmetic_memory_above_the_limit_answers_the_mean_distance_only_when_asked() {
+    let domain = Domain::new("meandist");
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let mut control = sdm_client::Control::connect(daemon.domain()).unwrap();
+    let limit = wire::MEAN_DISTANCE_EXACT_LIMIT as u32;
+    let settings = sdm_client::MemorySettings {
+        mode: Some(sdm_client::Mode::Arithmetic),
+        capacity: Some(limit + 100),
+        radius: Some(0.5),
+        min_step: Some(0.0),
+        ..sdm_client::MemorySettings::default()
+    };
+    control.create("big", &settings).unwrap();
+    let mut client = connect(&daemon, "big");
+    // The same memory in process, fed the same stream.
+    let config = MemoryConfig::builder(Mode::Arithmetic)
+        .capacity(limit + 100)
+        .radius(0.5)
+        .min_step(0.0)
+        .build()
+        .unwrap();
+    let mut engine = Memory::new(config).unwrap();
+    let query = [3.3, -7.1, 20.0, 1.0, 0.5, -0.5];
+    let ask = |mean_distance| sdm_client::PredictOptions {
+        mean_distance,
+        ..sdm_client::PredictOptions::default()
+    };
+    let feed = |client: &mut Client, engine: &mut Memory, from: u32, to: u32| {
+        for i in from..to {
+            let s = grid(1, i);
+            client.stream(&s).unwrap();
+            engine
+                .observe(&sdm_service::engine::State::new(
+                    s.seq_id, s.index, s.joints, s.pose,
+                ))
+                .unwrap();
+        }
+        client.flush().unwrap()
+    };
+    // limit + 1 states: limit writes, one location each.
+    let stats = feed(&mut client, &mut engine, 0, limit + 1);
+    assert_eq!(stats.locations, u64::from(limit));
+    assert!(stats.mean_distance_by_default());
+    let local = engine
+        .predict_with(&query, EngineOptions::default())
+        .unwrap()
+        .diagnostics
+        .mean_distance;
+    assert!(local.is_some());
+    assert_eq!(client.predict(&query).unwrap().mean_distance, local);
+
+    let stats = feed(&mut client, &mut engine, limit + 1, limit + 2);
+    assert_eq!(stats.locations, u64::from(limit) + 1);
+    assert!(!stats.mean_distance_by_default());
+    assert_eq!(client.predict(&query).unwrap().mean_distance, None);
+    let skipped = client
+        .predict_with(&query, ask(sdm_client::MeanDistance::Skip))
+        .unwrap();
+    assert_eq!(skipped.mean_distance, None);
+    let asked = client
+        .predict_with(&query, ask(sdm_client::MeanDistance::Always))
+        .unwrap();
+    let local = engine
+        .predict_with(
+            &query,
+            EngineOptions {
+                mean_distance: sdm_service::engine::MeanDistance::Always,
+                fallback: None,
+            },
+        )
+        .unwrap();
+    assert!(asked.mean_distance.is_some());
+    assert_eq!(asked.mean_distance, local.diagnostics.mean_distance);
+}
