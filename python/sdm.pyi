@@ -118,7 +118,9 @@ class Prediction:
         """Distance to the second closest location."""
     @property
     def mean_distance(self) -> Optional[float]:
-        """Average distance to all locations (None if empty or not asked for)."""
+        """Average distance to all locations (None if empty or not computed: with
+        mean_distance=False, or in an arithmetic memory above MEAN_DISTANCE_EXACT_LIMIT
+        locations unless mean_distance=True)."""
     @property
     def fell_back(self) -> bool:
         """The neighbourhood was empty; the state is the nearest location's datum."""

@@ -13,7 +13,8 @@ use pyo3::types::{PyDict, PyTuple};
 ///
 /// Diagnostics (paper, Table I): ``neighbours`` (locations within the radius),
 /// ``nearest``, ``second_nearest`` and ``mean_distance`` (in the memory's unit: degrees in
-/// arithmetic mode, bits in binary and sum-code; None when undefined or not asked for),
+/// arithmetic mode, bits in binary and sum-code; None when undefined or not computed: see
+/// ``Client.predict``),
 /// ``fell_back`` (the state is the nearest location's datum), ``engine_time`` (seconds the
 /// daemon's engine spent) and ``round_trip`` (seconds the call took, as the Rust client
 /// measured it, without Python's own overhead). ``jump`` is None, or a dict ``{"step",
@@ -115,7 +116,9 @@ impl Prediction {
         self.second_nearest
     }
 
-    /// Average distance to all locations; None if empty or `mean_distance=False`.
+    /// Average distance to all locations; None if empty, with `mean_distance=False`, or in an
+    /// arithmetic memory above `sdm.MEAN_DISTANCE_EXACT_LIMIT` locations unless
+    /// `mean_distance=True`.
     #[getter]
     fn mean_distance(&self) -> Option<f64> {
         self.mean_distance
