@@ -13,6 +13,7 @@ DEFAULT_MEMORY: str
 MAX_JOINTS: int
 #: States a client streams without a flush before ``stream`` raises BacklogError.
 UNCONFIRMED_LIMIT: int
+MEAN_DISTANCE_EXACT_LIMIT: int
 
 #: Six (or, for a query, up to MAX_JOINTS) numbers: a list, tuple or 1-D numpy array.
 Vector = Union[Sequence[float], npt.NDArray[Any]]
@@ -117,7 +118,9 @@ class Prediction:
         """Distance to the second closest location."""
     @property
     def mean_distance(self) -> Optional[float]:
-        """Average distance to all locations (None if empty or not asked for)."""
+        """Average distance to all locations (None if empty or not computed: with
+        mean_distance=False, or in an arithmetic memory above MEAN_DISTANCE_EXACT_LIMIT
+        locations unless mean_distance=True)."""
     @property
     def fell_back(self) -> bool:
         """The neighbourhood was empty; the state is the nearest location's datum."""
@@ -174,7 +177,7 @@ class Client:
         self, seq_id: int, index: int, joints: Vector, pose: Optional[Vector] = None
     ) -> None: ...
     def predict(
-        self, joints: Vector, *, mean_distance: bool = True, fallback: bool = True
+        self, joints: Vector, *, mean_distance: Optional[bool] = None, fallback: bool = True
     ) -> Prediction: ...
     def new_sequence(self) -> int: ...
     def predict_with_history(
@@ -182,7 +185,7 @@ class Client:
         joints: Vector,
         earlier: Sequence[Vector],
         *,
-        mean_distance: bool = True,
+        mean_distance: Optional[bool] = None,
         fallback: bool = True,
     ) -> Prediction: ...
     def predict_next(self, joints: Vector) -> Prediction: ...
