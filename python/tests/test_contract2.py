@@ -79,7 +79,11 @@ def test_new_sequence_hands_out_ids_no_demonstration_uses(client):
 
 def test_predict_next_keeps_the_history_of_a_k_fold_memory(daemon):
     with sdm.Control(domain=daemon.domain) as control:
-        control.create("folded", folds=2, min_step=0.0)
+        # The paper's read (κ 0): its answer is the mean of the neighbourhood's members that
+        # hold the continuation the folds voted for, so a history that reaches fold 2 changes
+        # it. The default read (κ 0.8) of one demonstration is its nearest member's
+        # continuation, which fold 2 only confirms: the same answer with or without it.
+        control.create("folded", folds=2, min_step=0.0, read_gain=0.0)
     states = [s[2] for s in demonstration(n=40)]
     # A history that is not where the arm came from: fold 2 is addressed far from the path.
     elsewhere = [v + 30.0 for v in states[10]]
