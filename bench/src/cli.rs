@@ -9,6 +9,7 @@ use crate::ipc::IpcArgs;
 use crate::kanerva::KanervaArgs;
 use crate::load::{LoadArgs, WorkerArgs};
 use crate::looprate::LoopArgs;
+use crate::remote::RemoteArgs;
 use crate::timeouts::TimeoutArgs;
 
 /// Exit status: success.
@@ -42,6 +43,9 @@ pub enum Command {
     Engine(EngineArgs),
     /// Predict round trips and streamed-write throughput through a private sdmd.
     Ipc(IpcArgs),
+    /// Predict round trip and stream throughput over Zenoh on loopback beside shared memory,
+    /// in the same run against the same daemon.
+    Remote(RemoteArgs),
     /// Durable write throughput (daemon and DurableMemory) and recovery time.
     Durability(DurabilityArgs),
     /// Kanerva's textbook workload on KanervaMemory (our side of bench/peer).
@@ -68,6 +72,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
     match &cli.command {
         Command::Engine(a) => crate::engine::run(a),
         Command::Ipc(a) => crate::ipc::run(a),
+        Command::Remote(a) => crate::remote::run(a),
         Command::Durability(a) => crate::durability::run(a),
         Command::Kanerva(a) => crate::kanerva::run(a),
         Command::Fuzz(a) => crate::fuzz::run(a),

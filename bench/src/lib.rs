@@ -5,6 +5,8 @@
 //! - [`engine`]: predict and write latency of the in-process engine per mode and size.
 //! - [`ipc`]: predict round trips (blocking and spin) and streamed-write throughput through a
 //!   private `sdmd` ([`daemon`]), daemon and client pinned to their own CPUs.
+//! - [`remote`]: the predict round trip over Zenoh on loopback beside shared memory, in one
+//!   run against one daemon.
 //! - [`durability`]: acknowledged durable writes per second (through the daemon and directly
 //!   on `DurableMemory<FsStorage>`), recovery time and sizes on disk.
 //! - [`kanerva`]: Kanerva's textbook workload on `KanervaMemory`, compared with the
@@ -32,6 +34,7 @@ pub mod kanerva;
 pub mod load;
 pub mod looprate;
 pub mod raw;
+pub mod remote;
 pub mod report;
 pub mod stats;
 pub mod timeouts;

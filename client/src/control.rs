@@ -8,7 +8,7 @@ use sdm_proto::prelude::*;
 
 use crate::DEFAULT_TIMEOUT;
 use crate::error::{ConnectError, RequestError};
-use crate::rpc::{RpcClient, node};
+use crate::rpc::{Rpc, RpcClient, node};
 use crate::types::{DaemonInfo, MemorySettings, MemoryState, Poll, Stats};
 
 /// A connection to a daemon's control service, for operators and tools.
@@ -25,9 +25,18 @@ use crate::types::{DaemonInfo, MemorySettings, MemoryState, Poll, Stats};
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub struct Control {
-    node: Node<ipc_threadsafe::Service>,
-    rpc: RpcClient,
+    link: Link,
+    rpc: Rpc,
     timeout: Duration,
+}
+
+/// How a [`Control`] and its clients reach the daemon.
+pub(crate) enum Link {
+    /// Shared memory on this host.
+    Shm(Node<ipc_threadsafe::Service>),
+    /// A Zenoh session to the daemon's endpoints.
+    #[cfg(feature = "zenoh")]
+    Zenoh(crate::remote::Remote),
 }
 
 impl std::fmt::Debug for Control {
@@ -68,7 +77,46 @@ impl Control {
             }
             e => e,
         })?;
-        Ok(Self { node, rpc, timeout })
+        Ok(Self {
+            link: Link::Shm(node),
+            rpc: Rpc::Shm(rpc),
+            timeout,
+        })
+    }
+
+    /// Connects to the daemon of `domain` over Zenoh at `endpoint` (e.g.
+    /// `tcp/192.0.2.7:7447`, its `--zenoh-listen`) and checks the contract version. Behaves
+    /// as over shared memory; no daemon answering within `timeout` is
+    /// [`ConnectError::NoDaemon`].
+    #[cfg(feature = "zenoh")]
+    pub fn connect_zenoh(
+        endpoint: &str,
+        domain: &str,
+        timeout: Duration,
+    ) -> Result<Self, ConnectError> {
+        let mut c = Self::with_zenoh(&[endpoint.to_owned()], domain, timeout)?;
+        c.hello(None)?;
+        Ok(c)
+    }
+
+    #[cfg(feature = "zenoh")]
+    pub(crate) fn with_zenoh(
+        endpoints: &[String],
+        domain: &str,
+        timeout: Duration,
+    ) -> Result<Self, ConnectError> {
+        if !names::valid_domain(domain) {
+            return Err(ConnectError::InvalidName {
+                name: domain.to_owned(),
+                reason: "a domain is 1 to 32 of A-Z a-z 0-9 _ -".into(),
+            });
+        }
+        let remote = crate::remote::Remote::open(endpoints, domain)?;
+        Ok(Self {
+            rpc: Rpc::Zenoh(remote.control()),
+            link: Link::Zenoh(remote),
+            timeout,
+        })
     }
 
     /// Sets how long each call waits for its answer from now on.
@@ -76,8 +124,8 @@ impl Control {
         self.timeout = timeout;
     }
 
-    pub(crate) fn node(&self) -> &Node<ipc_threadsafe::Service> {
-        &self.node
+    pub(crate) fn link(&self) -> &Link {
+        &self.link
     }
 
     /// Checks the contract version and, if `memory` is given, that the daemon serves it.
@@ -107,7 +155,23 @@ impl Control {
             Err(RequestError::VersionMismatch { ours, theirs }) => {
                 Err(ConnectError::VersionMismatch { ours, theirs })
             }
+            // Over shared memory a missing daemon is seen before any request; over Zenoh it
+            // is the handshake that nobody answers.
+            #[cfg(feature = "zenoh")]
+            Err(RequestError::Timeout(_)) if matches!(self.link, Link::Zenoh(_)) => {
+                Err(ConnectError::NoDaemon {
+                    domain: self.domain_name(),
+                })
+            }
             Err(e) => Err(ConnectError::Request(e)),
+        }
+    }
+
+    #[cfg(feature = "zenoh")]
+    fn domain_name(&self) -> String {
+        match &self.link {
+            Link::Zenoh(r) => r.domain().to_owned(),
+            Link::Shm(_) => String::new(),
         }
     }
 

@@ -18,7 +18,8 @@ pub enum ConnectError {
         /// What is wrong with it.
         reason: String,
     },
-    /// No daemon serves this domain (its control service does not exist).
+    /// No daemon serves this domain: its control service does not exist or, over Zenoh, no
+    /// daemon answered the handshake within the timeout.
     #[error("no sdmd is running on domain {domain:?}")]
     NoDaemon {
         /// The domain.
@@ -57,6 +58,9 @@ pub enum ConnectError {
     /// The handshake request failed.
     #[error("the handshake failed")]
     Request(#[source] RequestError),
+    /// The Zenoh session could not be set up (an unusable endpoint, a refused setting).
+    #[error("zenoh: {0}")]
+    Zenoh(String),
     /// iceoryx2 could not set up a node or port.
     #[error("shared-memory IPC: {0}")]
     Ipc(String),

@@ -49,6 +49,8 @@
 
 mod control;
 mod error;
+#[cfg(feature = "zenoh")]
+mod remote;
 mod rpc;
 mod types;
 
@@ -74,7 +76,8 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFactory;
 use sdm_proto::prelude::*;
 
-use rpc::{RpcClient, node};
+use control::Link;
+use rpc::{Rpc, RpcClient, node};
 
 /// The domain used when none is given (the daemon's default too).
 pub const DEFAULT_DOMAIN: &str = "sdm";
@@ -92,6 +95,8 @@ pub struct ClientBuilder {
     timeout: Duration,
     poll: Poll,
     wait: Duration,
+    /// Zenoh endpoints of the daemon; empty: shared memory.
+    zenoh: Vec<String>,
 }
 
 impl Default for ClientBuilder {
@@ -102,6 +107,7 @@ impl Default for ClientBuilder {
             timeout: DEFAULT_TIMEOUT,
             poll: Poll::Blocking,
             wait: Duration::ZERO,
+            zenoh: Vec::new(),
         }
     }
 }
@@ -125,6 +131,16 @@ impl ClientBuilder {
     /// Sleep until the answer arrives (default) or busy-poll for the lowest latency.
     pub fn poll(mut self, poll: Poll) -> Self {
         self.poll = poll;
+        self
+    }
+
+    /// Reach the daemon over Zenoh at `endpoint` (its `--zenoh-listen`, e.g.
+    /// `tcp/192.0.2.7:7447`; repeatable) instead of shared memory. Every call behaves as
+    /// over shared memory: the same requests and answers, errors, timeout and flush
+    /// semantics. [`poll`](Self::poll) does not apply.
+    #[cfg(feature = "zenoh")]
+    pub fn zenoh_connect(mut self, endpoint: impl Into<String>) -> Self {
+        self.zenoh.push(endpoint.into());
         self
     }
 
@@ -162,15 +178,18 @@ impl ClientBuilder {
             name: self.memory.clone(),
             reason: e.to_string(),
         })?;
-        let node = node(&self.domain)?;
-        let mut control = Control::with_node(node, &self.domain, self.timeout, self.poll)?;
+        let mut control = self.control()?;
         let hello = control.hello(Some(&self.memory))?;
         let services =
             MemoryServices::new(&self.memory).map_err(|e| ConnectError::InvalidName {
                 name: self.memory.clone(),
                 reason: e.to_string(),
             })?;
-        let rpc = RpcClient::open(control.node(), &services.rpc, self.poll)?;
+        let rpc = match control.link() {
+            Link::Shm(node) => Rpc::Shm(RpcClient::open(node, &services.rpc, self.poll)?),
+            #[cfg(feature = "zenoh")]
+            Link::Zenoh(remote) => Rpc::Zenoh(remote.memory(&self.memory)),
+        };
         Ok(Client {
             memory,
             name: self.memory,
@@ -186,6 +205,17 @@ impl ClientBuilder {
     }
 }
 
+impl ClientBuilder {
+    fn control(&self) -> Result<Control, ConnectError> {
+        #[cfg(feature = "zenoh")]
+        if !self.zenoh.is_empty() {
+            return Control::with_zenoh(&self.zenoh, &self.domain, self.timeout);
+        }
+        let node = node(&self.domain)?;
+        Control::with_node(node, &self.domain, self.timeout, self.poll)
+    }
+}
+
 /// Samples a client keeps for re-sending until a flush confirms them.
 pub const UNCONFIRMED_LIMIT: usize = 1 << 16;
 
@@ -198,6 +228,9 @@ struct Stream {
     /// Samples since the last successful flush, oldest first: what a daemon restart may have
     /// taken, sent again (flagged as resent) to the daemon that comes back.
     unconfirmed: VecDeque<StreamSample>,
+    /// The stream's publisher over Zenoh, created on the first sample.
+    #[cfg(feature = "zenoh")]
+    remote: Option<remote::RemoteStream>,
 }
 
 struct StreamPorts {
@@ -225,7 +258,7 @@ pub struct Client {
     memory: WireName,
     name: String,
     control: Control,
-    rpc: RpcClient,
+    rpc: Rpc,
     stream: Option<Stream>,
     services: MemoryServices,
     timeout: Duration,
@@ -308,6 +341,8 @@ impl Client {
             id: rpc::random_stream_id(),
             next: 0,
             unconfirmed: VecDeque::new(),
+            #[cfg(feature = "zenoh")]
+            remote: None,
         });
         if stream.unconfirmed.len() >= UNCONFIRMED_LIMIT {
             return Err(StreamError::Backlog {
@@ -505,6 +540,14 @@ fn deliver(
     sample: StreamSample,
     deadline: Instant,
 ) -> Result<(), StreamError> {
+    #[cfg(feature = "zenoh")]
+    if let Link::Zenoh(r) = control.link() {
+        // Zenoh delivers in order and blocks rather than drops (congestion control
+        // `Block`); a daemon that restarted in between says so at the next barrier, which
+        // then re-sends (see `Client::barrier`).
+        let _ = deadline;
+        return remote_stream(r, services, &mut stream.remote)?.send(&sample);
+    }
     loop {
         if stream.ports.is_none() {
             stream.ports = Some(open_stream(control, services)?);
@@ -555,6 +598,16 @@ fn resend(
     stream: &mut Stream,
     deadline: Instant,
 ) -> Result<(), StreamError> {
+    #[cfg(feature = "zenoh")]
+    if let Link::Zenoh(r) = control.link() {
+        let publisher = remote_stream(r, services, &mut stream.remote)?;
+        for s in &stream.unconfirmed {
+            let mut again = *s;
+            again.flags |= STREAM_FLAG_RESENT;
+            publisher.send(&again)?;
+        }
+        return Ok(());
+    }
     let ports = match stream.ports.take() {
         Some(p) => p,
         None => open_stream(control, services)?,
@@ -601,8 +654,34 @@ const _: () = {
     assert_send::<Control>();
 };
 
+/// The stream's Zenoh publisher, declared on first use.
+#[cfg(feature = "zenoh")]
+fn remote_stream<'a>(
+    remote: &remote::Remote,
+    services: &MemoryServices,
+    slot: &'a mut Option<remote::RemoteStream>,
+) -> Result<&'a remote::RemoteStream, StreamError> {
+    if slot.is_none() {
+        let name = services
+            .memory
+            .as_str()
+            .map_err(|e| StreamError::Ipc(e.to_string()))?;
+        *slot = Some(remote.stream(name)?);
+    }
+    slot.as_ref()
+        .ok_or_else(|| StreamError::Ipc("zenoh publisher".into()))
+}
+
 fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPorts, StreamError> {
-    let node = control.node();
+    let node = match control.link() {
+        Link::Shm(node) => node,
+        #[cfg(feature = "zenoh")]
+        Link::Zenoh(_) => {
+            return Err(StreamError::Ipc(
+                "no shared-memory stream over zenoh".into(),
+            ));
+        }
+    };
     let factory = qos::stream(
         node.service_builder(&services.stream)
             .publish_subscribe::<StreamSample>(),

@@ -217,36 +217,7 @@ impl RpcClient {
         request = request.with_timeout(timeout);
         let deadline = Instant::now() + timeout;
         let response = self.exchange(&request, deadline, timeout)?;
-        if response.version != CONTRACT_VERSION {
-            return Err(RequestError::VersionMismatch {
-                ours: CONTRACT_VERSION,
-                theirs: response.version,
-            });
-        }
-        match response.status_code() {
-            Ok(ErrorCode::Ok) => Ok(response),
-            Ok(ErrorCode::VersionMismatch) => Err(RequestError::VersionMismatch {
-                ours: CONTRACT_VERSION,
-                theirs: response.version,
-            }),
-            Ok(ErrorCode::ShuttingDown) => Err(RequestError::ShuttingDown(
-                response.message_str().into_owned(),
-            )),
-            Ok(code @ (ErrorCode::StreamGap | ErrorCode::SamplesRefused)) => {
-                Err(RequestError::Stream {
-                    code,
-                    report: StreamReport::from_wire(
-                        &response.report,
-                        response.message_str().into_owned(),
-                    ),
-                })
-            }
-            Ok(code) => Err(RequestError::Refused {
-                code,
-                message: response.message_str().into_owned(),
-            }),
-            Err(e) => Err(RequestError::Protocol(format!("unknown status: {e}"))),
-        }
+        check(response)
     }
 
     fn exchange(
@@ -327,6 +298,64 @@ impl RpcClient {
                     Poll::Spin => std::hint::spin_loop(),
                 }
             }
+        }
+    }
+}
+
+/// The daemon's answer as a result: an error status becomes the matching [`RequestError`].
+/// The same over shared memory and over Zenoh.
+pub(crate) fn check(response: Response) -> Result<Response, RequestError> {
+    if response.version != CONTRACT_VERSION {
+        return Err(RequestError::VersionMismatch {
+            ours: CONTRACT_VERSION,
+            theirs: response.version,
+        });
+    }
+    match response.status_code() {
+        Ok(ErrorCode::Ok) => Ok(response),
+        Ok(ErrorCode::VersionMismatch) => Err(RequestError::VersionMismatch {
+            ours: CONTRACT_VERSION,
+            theirs: response.version,
+        }),
+        Ok(ErrorCode::ShuttingDown) => Err(RequestError::ShuttingDown(
+            response.message_str().into_owned(),
+        )),
+        Ok(code @ (ErrorCode::StreamGap | ErrorCode::SamplesRefused)) => {
+            Err(RequestError::Stream {
+                code,
+                report: StreamReport::from_wire(
+                    &response.report,
+                    response.message_str().into_owned(),
+                ),
+            })
+        }
+        Ok(code) => Err(RequestError::Refused {
+            code,
+            message: response.message_str().into_owned(),
+        }),
+        Err(e) => Err(RequestError::Protocol(format!("unknown status: {e}"))),
+    }
+}
+
+/// One request-response connection, over shared memory or over Zenoh.
+pub(crate) enum Rpc {
+    Shm(RpcClient),
+    #[cfg(feature = "zenoh")]
+    Zenoh(crate::remote::RemoteRpc),
+}
+
+impl Rpc {
+    /// Sends `request` (its id is assigned here) and returns the daemon's one answer. An
+    /// error status becomes [`RequestError::Refused`] and its kin.
+    pub(crate) fn call(
+        &mut self,
+        request: Request,
+        timeout: Duration,
+    ) -> Result<Response, RequestError> {
+        match self {
+            Rpc::Shm(c) => c.call(request, timeout),
+            #[cfg(feature = "zenoh")]
+            Rpc::Zenoh(c) => check(c.exchange(request, timeout)?),
         }
     }
 }

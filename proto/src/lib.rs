@@ -55,6 +55,7 @@
 //! ```
 
 mod answers;
+mod bytes;
 mod codes;
 #[doc = include_str!("../LAYOUT.md")]
 pub mod layout {}
@@ -68,6 +69,7 @@ pub use answers::{
     PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, REPORT_RANGES,
     REPORT_REFUSED, WireInfo, WirePrediction, WireStats, WireStreamReport,
 };
+pub use bytes::{WireBytes, WrongSize};
 pub use codes::{
     Allocation, DaemonState, ErrorCode, Fallback, JumpPolicy, MemoryState, Mode, Op, OpScope,
     ReadRule, Reallocation, Storage, UnknownCode, decode_or_default,
@@ -104,7 +106,7 @@ pub mod prelude {
         SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP,
         SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED,
         STREAM_FLAG_END_OF_SEQUENCE, STREAM_FLAG_RESENT, Storage, StreamSample, UnknownCode,
-        WireField, WireInfo, WireMemorySpec, WireName, WirePrediction, WireState, WireStats,
-        WireStreamReport, field,
+        WireBytes, WireField, WireInfo, WireMemorySpec, WireName, WirePrediction, WireState,
+        WireStats, WireStreamReport, WrongSize, field,
     };
 }

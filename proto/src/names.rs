@@ -49,6 +49,26 @@ pub fn valid_domain(domain: &str) -> bool {
             .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
+/// Zenoh key expression of a domain's control operations between hosts (DESIGN.md §12):
+/// `"sdm/<domain>/control"`, a queryable whose query payload is a [`Request`](crate::Request)
+/// and whose one reply is its [`Response`](crate::Response), the same bytes as on
+/// [`CONTROL`].
+pub fn zenoh_control(domain: &str) -> String {
+    format!("{ROOT}/{domain}/control")
+}
+
+/// Zenoh key expression of a memory's request-response operations: `"sdm/<domain>/<memory>/rpc"`
+/// (the same bytes as on [`rpc`]).
+pub fn zenoh_rpc(domain: &str, memory: &str) -> String {
+    format!("{ROOT}/{domain}/{memory}/rpc")
+}
+
+/// Zenoh key expression of a memory's stream: `"sdm/<domain>/<memory>/stream"`, each put one
+/// [`StreamSample`](crate::StreamSample) (the same bytes as on [`stream`]).
+pub fn zenoh_stream(domain: &str, memory: &str) -> String {
+    format!("{ROOT}/{domain}/{memory}/stream")
+}
+
 fn memory_service(memory: &str, kind: &str) -> String {
     format!("{ROOT}/{memory}/{kind}")
 }

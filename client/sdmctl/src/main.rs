@@ -15,12 +15,21 @@ use serde_json::{Value, json};
     name = "sdmctl",
     version,
     about = "Operate a running sdmd: status, statistics, predictions, snapshots, creating and dropping memories.",
-    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, no answer in time, or it runs as another user)\n\nEnvironment: SDM_DOMAIN sets --domain (sdmd reads SDMD_DOMAIN: SDMD_* configure the daemon, SDM_* the clients)."
+    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, no answer in time, or it runs as another user)\n\nEnvironment: SDM_DOMAIN sets --domain, SDM_ZENOH_CONNECT --zenoh-connect (sdmd reads SDMD_DOMAIN: SDMD_* configure the daemon, SDM_* the clients)."
 )]
 struct Cli {
     /// The daemon's domain (its --domain).
     #[arg(long, global = true, env = "SDM_DOMAIN", default_value = sdm_client::DEFAULT_DOMAIN)]
     domain: String,
+    /// Reach the daemon over Zenoh at this endpoint (its --zenoh-listen, e.g.
+    /// tcp/192.0.2.7:7447) instead of shared memory.
+    #[arg(
+        long,
+        global = true,
+        env = "SDM_ZENOH_CONNECT",
+        value_name = "ENDPOINT"
+    )]
+    zenoh_connect: Option<String>,
     /// Print JSON instead of text.
     #[arg(long, global = true)]
     json: bool,
@@ -262,14 +271,24 @@ fn main() -> ExitCode {
 }
 
 fn client(cli: &Cli, memory: &str) -> Result<Client, Failure> {
-    Ok(Client::builder()
+    let mut b = Client::builder()
         .domain(&cli.domain)
         .memory(memory)
-        .timeout(Duration::from_millis(cli.timeout_ms))
-        .connect()?)
+        .timeout(Duration::from_millis(cli.timeout_ms));
+    if let Some(e) = &cli.zenoh_connect {
+        b = b.zenoh_connect(e);
+    }
+    Ok(b.connect()?)
 }
 
 fn control(cli: &Cli) -> Result<Control, Failure> {
+    if let Some(e) = &cli.zenoh_connect {
+        return Ok(Control::connect_zenoh(
+            e,
+            &cli.domain,
+            Duration::from_millis(cli.timeout_ms),
+        )?);
+    }
     Ok(Control::connect_with(
         &cli.domain,
         Duration::from_millis(cli.timeout_ms),

@@ -67,6 +67,56 @@ impl DurabilityConfig {
     }
 }
 
+/// The Zenoh session's role (Zenoh's `mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ZenohMode {
+    /// Talks to other peers directly (Zenoh's default).
+    #[default]
+    Peer,
+    /// Connects to one router (or peer) given by `connect`.
+    Client,
+    /// Routes for other sessions.
+    Router,
+}
+
+impl ZenohMode {
+    /// The value of Zenoh's `mode` key.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ZenohMode::Peer => "peer",
+            ZenohMode::Client => "client",
+            ZenohMode::Router => "router",
+        }
+    }
+}
+
+/// The `[zenoh]` table: serving the memories between hosts (DESIGN.md §12). Off unless
+/// `listen` or `connect` names an endpoint; nothing listens on a network by default.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohConfig {
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints (routers or peers) to connect to.
+    pub connect: Vec<String>,
+    /// The session's role.
+    pub mode: ZenohMode,
+    /// Zenoh's multicast scouting (discovering peers on the LAN); off by default.
+    pub multicast_scouting: bool,
+    /// A Zenoh configuration file (JSON5) read first, for TLS, access control and anything
+    /// else of Zenoh's; `listen`, `connect`, `mode` and `multicast_scouting` override it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub config: Option<PathBuf>,
+}
+
+impl ZenohConfig {
+    /// Whether the daemon serves over Zenoh at all.
+    pub fn enabled(&self) -> bool {
+        !self.listen.is_empty() || !self.connect.is_empty() || self.config.is_some()
+    }
+}
+
 /// Quantisation overrides of a memory; a field left out keeps its default.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -263,6 +313,8 @@ pub struct DaemonConfig {
     /// How long a stopping daemon keeps answering new requests with `shutting-down`
     /// (0..=10000 ms), so that clients learn at once rather than at their timeout.
     pub shutdown_grace_ms: u64,
+    /// Serving between hosts over Zenoh.
+    pub zenoh: ZenohConfig,
     /// Memories to host; when none is configured, the daemon hosts the default `arm`.
     #[serde(rename = "memory")]
     pub memories: Vec<MemorySpec>,
@@ -277,6 +329,7 @@ impl Default for DaemonConfig {
             log_filter: "info".to_owned(),
             durability: DurabilityConfig::default(),
             shutdown_grace_ms: 100,
+            zenoh: ZenohConfig::default(),
             memories: Vec::new(),
         }
     }
@@ -290,9 +343,13 @@ pub const DEFAULT_DOMAIN: &str = "sdm";
 #[command(
     name = "sdmd",
     version,
-    about = "The sdm daemon: sparse distributed memories for robot arms, served over iceoryx2 shared memory.",
+    about = "The sdm daemon: sparse distributed memories for robot arms, served over iceoryx2 shared memory (and, with --zenoh-listen, over Zenoh to other hosts).",
     after_help = "Settings: defaults < config file < SDMD_* environment < command line.\n\
 Config file: --config, else $XDG_CONFIG_HOME/sdmd/sdmd.toml, else /etc/sdmd/sdmd.toml.\n\
+\n\
+Zenoh: nothing listens unless --zenoh-listen (or [zenoh] listen/connect) is given; multicast\n\
+scouting is off. Keys: sdm/<domain>/control, sdm/<domain>/<memory>/rpc, sdm/<domain>/<memory>/stream.\n\
+Restrict access (Zenoh access control, TLS via [zenoh] config) before exposing an endpoint.\n\
 \n\
 Signals: SIGTERM/SIGINT stop cleanly (exit 0); SIGHUP reloads the configuration.\n\
 \n\
@@ -328,6 +385,29 @@ pub struct Cli {
     /// How long a stopping daemon answers new requests with `shutting-down`.
     #[arg(long, env = "SDMD_SHUTDOWN_GRACE_MS", value_name = "MS")]
     pub shutdown_grace_ms: Option<u64>,
+    /// Serve every memory and the control operations over Zenoh on this endpoint, e.g.
+    /// `tcp/127.0.0.1:7447` (repeatable; replaces `[zenoh] listen`). Key expressions under
+    /// `sdm/<domain>/…` (see proto/LAYOUT.md). Anyone who reaches the endpoint can use
+    /// the memories: restrict it first (README, "Over Zenoh").
+    #[arg(
+        long,
+        env = "SDMD_ZENOH_LISTEN",
+        value_name = "ENDPOINT",
+        value_delimiter = ','
+    )]
+    pub zenoh_listen: Vec<String>,
+    /// Connect the daemon's Zenoh session to this router or peer (repeatable; replaces
+    /// `[zenoh] connect`).
+    #[arg(
+        long,
+        env = "SDMD_ZENOH_CONNECT",
+        value_name = "ENDPOINT",
+        value_delimiter = ','
+    )]
+    pub zenoh_connect: Vec<String>,
+    /// The Zenoh session's role.
+    #[arg(long, env = "SDMD_ZENOH_MODE", value_enum)]
+    pub zenoh_mode: Option<ZenohMode>,
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -425,6 +505,15 @@ pub fn load(cli: &Cli) -> Result<DaemonConfig, LoadError> {
     if let Some(g) = cli.shutdown_grace_ms {
         config.shutdown_grace_ms = g;
     }
+    if !cli.zenoh_listen.is_empty() {
+        config.zenoh.listen.clone_from(&cli.zenoh_listen);
+    }
+    if !cli.zenoh_connect.is_empty() {
+        config.zenoh.connect.clone_from(&cli.zenoh_connect);
+    }
+    if let Some(m) = cli.zenoh_mode {
+        config.zenoh.mode = m;
+    }
     if config.memories.is_empty() {
         config.memories.push(MemorySpec::default_arm());
     }
@@ -454,6 +543,17 @@ pub fn validate(config: &DaemonConfig) -> Result<(), LoadError> {
     if config.durability.fsync == FsyncMode::Batch && config.durability.batch_window_ms == 0 {
         return Err(LoadError::Invalid(
             "batch_window_ms must be at least 1".into(),
+        ));
+    }
+    for e in config.zenoh.listen.iter().chain(&config.zenoh.connect) {
+        // Zenoh parses endpoints itself; this keeps them out of the JSON5 they are put in.
+        if e.is_empty() || e.chars().any(|c| c.is_control() || c == '"' || c == '\\') {
+            return Err(LoadError::Invalid(format!("zenoh endpoint {e:?}")));
+        }
+    }
+    if config.zenoh.enabled() && !cfg!(feature = "zenoh") {
+        return Err(LoadError::Invalid(
+            "[zenoh] is set, but this sdmd was built without the `zenoh` feature".into(),
         ));
     }
     tracing_subscriber::EnvFilter::try_new(&config.log_filter)

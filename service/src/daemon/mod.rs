@@ -13,10 +13,14 @@ mod hosted;
 mod logging;
 mod pacer;
 mod ports;
+#[cfg(feature = "zenoh")]
+mod remote;
 mod server;
 mod streams;
 mod worker;
 
 pub use logging::{LogError, LogHandle, init as init_logging};
 pub use ports::PortError;
+#[cfg(feature = "zenoh")]
+pub use remote::ZenohError;
 pub use server::{DaemonError, ipc_config, run};

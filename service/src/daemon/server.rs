@@ -72,6 +72,11 @@ pub enum DaemonError {
         /// ", pid N" when the other daemon answered a status request.
         holder: String,
     },
+    /// Serving over Zenoh could not start: a refused `[zenoh]` setting (exit 2) or a session
+    /// that could not open, e.g. a listen endpoint in use (exit 1).
+    #[cfg(feature = "zenoh")]
+    #[error("zenoh")]
+    Zenoh(#[from] super::remote::ZenohError),
     /// The data directory could not be prepared (exit 1).
     #[error("data directory {}", path.display())]
     DataDir {
@@ -90,6 +95,10 @@ impl DaemonError {
             DaemonError::Config(_) => 2,
             DaemonError::Stored { .. } => 3,
             DaemonError::DataDirInUse { .. } | DaemonError::DomainInUse { .. } => 4,
+            #[cfg(feature = "zenoh")]
+            DaemonError::Zenoh(super::remote::ZenohError::Config(_)) => 2,
+            #[cfg(feature = "zenoh")]
+            DaemonError::Zenoh(_) => 1,
             DaemonError::Ipc(_)
             | DaemonError::StorageUnavailable { .. }
             | DaemonError::DataDir { .. } => 1,
@@ -242,6 +251,17 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         config,
     };
     daemon.load_memories()?;
+    // After the memories: a remote request finds its memory's service from the start.
+    #[cfg(feature = "zenoh")]
+    let bridge = if daemon.config.zenoh.enabled() {
+        Some(super::remote::start(
+            &daemon.config.zenoh,
+            &daemon.config.domain,
+            &daemon.settings.ipc,
+        )?)
+    } else {
+        None
+    };
     let status = format!(
         "serving {} memor{} on domain {}",
         daemon.memories.len(),
@@ -256,6 +276,8 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     notify(&[NotifyState::Ready, NotifyState::Status(&status)]);
     let result = daemon.main_loop(&control_wake);
     daemon.shutdown(result.is_ok());
+    #[cfg(feature = "zenoh")]
+    drop(bridge);
     result
 }
 

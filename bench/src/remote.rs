@@ -1,0 +1,229 @@
+//! `sdm-bench remote`: the predict round trip over Zenoh on loopback beside shared memory, in
+//! the same run, against one private `sdmd` serving both (DESIGN.md §12).
+//!
+//! The daemon (`--zenoh-listen tcp/127.0.0.1:<free port>`, pinned to `--daemon-cpu`) gets one
+//! memory of `--locations` locations, filled by streaming over shared memory. Then the same
+//! queries are timed through a shared-memory client and a Zenoh client in alternating blocks
+//! of 500, so that both see the same machine load. Finally `--stream` states are streamed
+//! through each client, `--window` per flush: states applied and durable per second.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use sdm_client::{Client, PredictOptions};
+use serde::Serialize;
+
+use crate::daemon::{Daemon, DaemonOptions, available_cpus, find_sdmd, pin_current_thread};
+use crate::engine::ModeArg;
+use crate::ipc::{memory_config_toml, stream_windows};
+use crate::report::{Table, count, print_json_lines, us};
+use crate::stats::Latency;
+use crate::workload::Trajectories;
+
+/// Options of `sdm-bench remote`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RemoteArgs {
+    /// Predict round trips timed per transport.
+    #[arg(long, default_value_t = 10_000)]
+    pub samples: usize,
+    /// Untimed round trips per transport before timing starts.
+    #[arg(long, default_value_t = 500)]
+    pub warmup: usize,
+    /// Fill the memory to this many locations (its capacity) before timing.
+    #[arg(long, default_value_t = 2000)]
+    pub locations: usize,
+    /// States streamed per transport for the throughput figure.
+    #[arg(long, default_value_t = 10_000)]
+    pub stream: usize,
+    /// States per `flush` while streaming (1–255).
+    #[arg(long, default_value_t = 200)]
+    pub window: usize,
+    /// The sdmd binary (default: $SDM_BENCH_SDMD, else next to this executable).
+    #[arg(long, value_name = "PATH")]
+    pub sdmd: Option<PathBuf>,
+    /// CPU the daemon is pinned to.
+    #[arg(long, default_value_t = 0)]
+    pub daemon_cpu: usize,
+    /// CPU this process (both clients) is pinned to.
+    #[arg(long, default_value_t = 1)]
+    pub client_cpu: usize,
+    /// Do not pin either process.
+    #[arg(long)]
+    pub no_pin: bool,
+    /// Seed of the data.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print JSON Lines (one object per transport) instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One transport: the row `sdm-bench remote --json` prints.
+#[derive(Debug, Clone, Serialize)]
+pub struct RemoteRow {
+    /// `shm` (iceoryx2 shared memory) or `zenoh` (loopback TCP).
+    pub transport: &'static str,
+    /// Locations in the memory while timing.
+    pub locations: u64,
+    /// Round trips timed.
+    pub samples: u64,
+    /// Median predict round trip (client call → answer decoded), µs.
+    pub rt_p50_us: f64,
+    /// 99th percentile, µs.
+    pub rt_p99_us: f64,
+    /// 99.9th percentile, µs.
+    pub rt_p999_us: f64,
+    /// Slowest, µs.
+    pub rt_max_us: f64,
+    /// Mean, µs.
+    pub rt_mean_us: f64,
+    /// Streamed states applied and durable per second.
+    pub stream_states_per_s: f64,
+    /// Whether the daemon and the client were pinned to their CPUs.
+    pub pinned: bool,
+}
+
+/// Block of consecutive round trips per transport before switching to the other.
+const BLOCK: usize = 500;
+
+/// Runs `sdm-bench remote`.
+pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.samples > 0, "--samples must be at least 1");
+    anyhow::ensure!(
+        (1..256).contains(&args.window),
+        "--window must lie in 1..=255"
+    );
+    let sdmd = find_sdmd(args.sdmd.as_deref())?;
+    let pin = !args.no_pin && available_cpus() >= 2 && args.daemon_cpu != args.client_cpu;
+    let pinned = pin && pin_current_thread(args.client_cpu);
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .context("finding a free loopback port")?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let daemon = Daemon::start(&DaemonOptions {
+        sdmd,
+        args: vec!["--zenoh-listen".into(), endpoint.clone()],
+        cpu: pinned.then_some(args.daemon_cpu),
+        data_parent: None,
+        config: memory_config_toml(ModeArg::Arithmetic, args.locations),
+    })?;
+    let result = measure(args, &daemon, &endpoint, pinned);
+    let stopped = daemon.stop();
+    let rows = result?;
+    stopped.context("stopping the daemon")?;
+    if args.json {
+        print_json_lines(&rows)
+    } else {
+        let mut t = Table::new([
+            "transport",
+            "locations",
+            "rt p50",
+            "p99",
+            "p99.9",
+            "max",
+            "stream states/s",
+            "pinned",
+        ]);
+        for r in &rows {
+            t.push([
+                r.transport.to_owned(),
+                r.locations.to_string(),
+                us(r.rt_p50_us),
+                us(r.rt_p99_us),
+                us(r.rt_p999_us),
+                us(r.rt_max_us),
+                count(r.stream_states_per_s),
+                r.pinned.to_string(),
+            ]);
+        }
+        print!("{}", t.render());
+        println!(
+            "predict round trip in µs over {} samples per transport, alternating blocks of \
+             {BLOCK}; zenoh = loopback TCP to the same daemon.",
+            args.samples
+        );
+        Ok(())
+    }
+}
+
+fn measure(
+    args: &RemoteArgs,
+    daemon: &Daemon,
+    endpoint: &str,
+    pinned: bool,
+) -> anyhow::Result<Vec<RemoteRow>> {
+    let builder = Client::builder()
+        .domain(daemon.domain())
+        .memory("arm")
+        .timeout(Duration::from_secs(30));
+    let mut shm = builder
+        .clone()
+        .connect()
+        .context("connecting over shared memory")?;
+    let mut zenoh = builder
+        .zenoh_connect(endpoint)
+        .connect()
+        .context("connecting over zenoh")?;
+
+    let mut data = Trajectories::new(args.seed, 1);
+    let mut fill = Vec::new();
+    let mut stats = shm.stats()?;
+    while (stats.locations as usize) < args.locations && fill.len() < args.locations * 4 + 10_000 {
+        let chunk = data.take_states(args.window);
+        stats = stream_windows(&mut shm, &chunk, args.window)?.stats;
+        fill.extend(chunk);
+    }
+    anyhow::ensure!(!fill.is_empty(), "no states to query");
+    let queries: Vec<[f64; 6]> = fill
+        .iter()
+        .map(|s| std::array::from_fn(|j| (s.joints[j] + 0.3).clamp(-180.0, 180.0)))
+        .collect();
+    let options = PredictOptions::default();
+    for k in 0..args.warmup {
+        let q = &queries[k % queries.len()];
+        black_box(shm.predict_with(q, options)?);
+        black_box(zenoh.predict_with(q, options)?);
+    }
+    let mut lat = [Latency::new(), Latency::new()];
+    let mut done = 0;
+    while done < args.samples {
+        let n = BLOCK.min(args.samples - done);
+        for (i, c) in [&mut shm, &mut zenoh].into_iter().enumerate() {
+            for k in done..done + n {
+                let q = &queries[k % queries.len()];
+                let t = Instant::now();
+                black_box(c.predict_with(q, options)?);
+                lat[i].record(t.elapsed());
+            }
+        }
+        done += n;
+    }
+    let mut rows = Vec::new();
+    for (i, (name, c)) in [("shm", &mut shm), ("zenoh", &mut zenoh)]
+        .into_iter()
+        .enumerate()
+    {
+        let states = data.take_states(args.stream);
+        let t = Instant::now();
+        stream_windows(c, &states, args.window)
+            .with_context(|| format!("streaming over {name}"))?;
+        let per_s = states.len() as f64 / t.elapsed().as_secs_f64();
+        let l = &lat[i];
+        rows.push(RemoteRow {
+            transport: name,
+            locations: stats.locations,
+            samples: l.count(),
+            rt_p50_us: l.percentile_us(50.0),
+            rt_p99_us: l.percentile_us(99.0),
+            rt_p999_us: l.percentile_us(99.9),
+            rt_max_us: l.max_us(),
+            rt_mean_us: l.mean_us(),
+            stream_states_per_s: per_s.round(),
+            pinned,
+        });
+    }
+    Ok(rows)
+}

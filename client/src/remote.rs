@@ -1,0 +1,174 @@
+//! The daemon over Zenoh (feature `zenoh`, DESIGN.md §12): the same requests, responses and
+//! stream samples as over shared memory, as the payloads of Zenoh queries and puts on
+//! `sdm/<domain>/…` (see `proto/LAYOUT.md`).
+//!
+//! The session is a Zenoh peer that listens nowhere, connects to the given endpoints and
+//! does no multicast scouting: it reaches exactly the daemons it is told about.
+
+use std::time::{Duration, Instant};
+
+use sdm_proto::prelude::*;
+use zenoh::Wait as _;
+use zenoh::query::ConsolidationMode;
+
+use crate::error::{ConnectError, RequestError, StreamError};
+
+/// How long a call waits before it asks again when no daemon answered (none is connected
+/// yet, or it is restarting).
+const RETRY: Duration = Duration::from_millis(5);
+
+/// A session connected to a daemon's endpoints, shared by a [`Control`](crate::Control) and
+/// its [`Client`](crate::Client).
+#[derive(Clone)]
+pub(crate) struct Remote {
+    session: zenoh::Session,
+    domain: String,
+}
+
+impl Remote {
+    pub(crate) fn open(endpoints: &[String], domain: &str) -> Result<Self, ConnectError> {
+        if endpoints.is_empty()
+            || endpoints
+                .iter()
+                .any(|e| e.is_empty() || e.chars().any(|c| c.is_control() || c == '"' || c == '\\'))
+        {
+            return Err(ConnectError::Zenoh(format!(
+                "unusable endpoints {endpoints:?} (e.g. tcp/192.0.2.7:7447)"
+            )));
+        }
+        let quoted: Vec<String> = endpoints.iter().map(|e| format!("\"{e}\"")).collect();
+        let mut config = zenoh::Config::default();
+        for (key, value) in [
+            ("mode", "\"peer\"".to_owned()),
+            ("listen/endpoints", "[]".to_owned()),
+            ("connect/endpoints", format!("[{}]", quoted.join(","))),
+            ("scouting/multicast/enabled", "false".to_owned()),
+            // Find a restarted daemon again within a fraction of a second, not Zenoh's
+            // default backoff of seconds.
+            (
+                "connect/retry",
+                "{ period_init_ms: 50, period_max_ms: 500 }".to_owned(),
+            ),
+        ] {
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| ConnectError::Zenoh(format!("{key} = {value}: {e}")))?;
+        }
+        let session = zenoh::open(config)
+            .wait()
+            .map_err(|e| ConnectError::Zenoh(format!("opening the session: {e}")))?;
+        Ok(Self {
+            session,
+            domain: domain.to_owned(),
+        })
+    }
+
+    pub(crate) fn domain(&self) -> &str {
+        &self.domain
+    }
+
+    pub(crate) fn rpc(&self, key: String) -> RemoteRpc {
+        RemoteRpc {
+            session: self.session.clone(),
+            key,
+            next_id: 1,
+        }
+    }
+
+    pub(crate) fn control(&self) -> RemoteRpc {
+        self.rpc(names::zenoh_control(&self.domain))
+    }
+
+    pub(crate) fn memory(&self, memory: &str) -> RemoteRpc {
+        self.rpc(names::zenoh_rpc(&self.domain, memory))
+    }
+
+    /// The publisher of a memory's stream. Congestion control `Block`: a sample is never
+    /// dropped by Zenoh under load; a slow daemon slows the publisher instead.
+    pub(crate) fn stream(&self, memory: &str) -> Result<RemoteStream, StreamError> {
+        let key = names::zenoh_stream(&self.domain, memory);
+        let publisher = self
+            .session
+            .declare_publisher(key.clone())
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(|e| StreamError::Ipc(format!("zenoh publisher on {key}: {e}")))?;
+        Ok(RemoteStream { publisher })
+    }
+}
+
+/// Request-response with one key expression.
+pub(crate) struct RemoteRpc {
+    session: zenoh::Session,
+    key: String,
+    next_id: u64,
+}
+
+impl RemoteRpc {
+    /// Sends `request` and returns the one answer; the caller checks its status. No answer
+    /// (no daemon is connected, or it is restarting) is asked again until `timeout`, like a
+    /// shared-memory client waiting for a server.
+    pub(crate) fn exchange(
+        &mut self,
+        mut request: Request,
+        timeout: Duration,
+    ) -> Result<Response, RequestError> {
+        request.request_id = self.next_id;
+        self.next_id += 1;
+        // No listener of ours exists in the daemon's process; the bridge sets its own.
+        request = request.with_reply_listener(0).with_timeout(timeout);
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(RequestError::Timeout(timeout));
+            }
+            let replies = self
+                .session
+                .get(self.key.as_str())
+                .payload(request.as_bytes().to_vec())
+                .consolidation(ConsolidationMode::None)
+                .timeout(left)
+                .wait()
+                .map_err(|e| RequestError::Protocol(format!("zenoh get on {}: {e}", self.key)))?;
+            // One daemon serves a domain: its first reply is the answer.
+            if let Ok(reply) = replies.recv() {
+                match reply.result() {
+                    Ok(sample) => {
+                        return Response::from_bytes(&sample.payload().to_bytes()).map_err(|e| {
+                            RequestError::Protocol(format!("zenoh reply on {}: {e}", self.key))
+                        });
+                    }
+                    Err(e) => {
+                        let text = e.payload().to_bytes();
+                        let text = String::from_utf8_lossy(&text);
+                        if Instant::now() >= deadline || text.contains("Timeout") {
+                            return Err(RequestError::Timeout(timeout));
+                        }
+                        return Err(RequestError::Protocol(format!(
+                            "zenoh reply on {}: {text}",
+                            self.key
+                        )));
+                    }
+                }
+            }
+            std::thread::sleep(RETRY.min(deadline.saturating_duration_since(Instant::now())));
+        }
+    }
+}
+
+/// A memory's stream over Zenoh.
+pub(crate) struct RemoteStream {
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+impl RemoteStream {
+    pub(crate) fn send(&self, sample: &StreamSample) -> Result<(), StreamError> {
+        self.publisher
+            .put(sample.as_bytes().to_vec())
+            .wait()
+            .map_err(|_| StreamError::NotDelivered {
+                stream_seq: sample.stream_seq,
+            })
+    }
+}

@@ -1,0 +1,551 @@
+//! Serving the memories between hosts over Zenoh (DESIGN.md §12, `sdmd --zenoh-listen`).
+//!
+//! A bridge inside the daemon: each Zenoh query's payload is a [`Request`], forwarded
+//! unchanged (but for the reply listener, which names a listener of this process) to the
+//! daemon's own iceoryx2 service as a local client, and the daemon's [`Response`] is the
+//! reply's payload. Each stream put is a [`StreamSample`], republished on the memory's
+//! local stream. So the memories' threads serve remote and local clients through one code
+//! path, with the same validation, gap detection, barriers and error codes; the price is a
+//! local hop of a few microseconds.
+//!
+//! Zenoh's receive threads only queue: queries and samples are taken from Zenoh's channels
+//! by threads of this module. Each target (the control service, each memory) has its own
+//! forwarding thread, so a barrier waiting for samples on one memory does not hold up
+//! another memory's predictions.
+//!
+//! Key expressions (`names::zenoh_*`): `sdm/<domain>/control`, `sdm/<domain>/<memory>/rpc`
+//! (queryables) and `sdm/<domain>/<memory>/stream` (subscriber).
+
+use std::collections::HashMap;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::{Node, NodeBuilder};
+use iceoryx2::port::client::Client as IpcClient;
+use iceoryx2::port::event_id::EventId;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::{FileDescriptorBased as _, SignalHandlingMode, ipc};
+use sdm_proto::prelude::*;
+use zenoh::Wait as _;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
+use zenoh::query::{Query, Queryable};
+use zenoh::sample::Sample;
+
+use super::config::ZenohConfig;
+
+/// Why the daemon could not serve over Zenoh.
+#[derive(Debug, thiserror::Error)]
+pub enum ZenohError {
+    /// The `[zenoh]` settings (or the Zenoh configuration file) were refused by Zenoh.
+    #[error("zenoh configuration: {0}")]
+    Config(String),
+    /// The session could not be opened (e.g. the listen endpoint is in use).
+    #[error("opening the zenoh session: {0}")]
+    Open(String),
+    /// A queryable or subscriber could not be declared.
+    #[error("declaring {key} on zenoh: {detail}")]
+    Declare {
+        /// The key expression.
+        key: String,
+        /// Zenoh's error.
+        detail: String,
+    },
+    /// A thread of the bridge could not be started.
+    #[error("starting the zenoh bridge's thread: {0}")]
+    Thread(#[source] std::io::Error),
+}
+
+/// The longest a forwarded request waits for the daemon's answer when it names no timeout.
+const DEFAULT_WAIT: Duration = Duration::from_secs(60);
+/// Beyond the request's own timeout: a barrier is answered `stream-gap` at that timeout, so
+/// the answer comes within this margin.
+const WAIT_MARGIN: Duration = Duration::from_millis(200);
+/// How long a forwarder busy-polls for the daemon's answer before it sleeps on the wake
+/// event: a predict is answered in tens of microseconds.
+const SPIN: Duration = Duration::from_micros(50);
+/// How long a sample waits for room in the memory's stream buffer before it is dropped
+/// (the daemon then reports it missing at the next barrier, as over shared memory).
+const STREAM_PATIENCE: Duration = Duration::from_secs(2);
+
+/// The running bridge. Dropping it closes the session and joins its threads.
+pub(crate) struct Bridge {
+    session: zenoh::Session,
+    threads: Vec<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Bridge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bridge").finish_non_exhaustive()
+    }
+}
+
+fn session_config(z: &ZenohConfig) -> Result<zenoh::Config, ZenohError> {
+    let mut c = match &z.config {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| ZenohError::Config(format!("{}: {e}", path.display())))?,
+        None => zenoh::Config::default(),
+    };
+    let list = |v: &[String]| {
+        let quoted: Vec<String> = v.iter().map(|e| format!("\"{e}\"")).collect();
+        format!("[{}]", quoted.join(","))
+    };
+    let mut set = |key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(|e| ZenohError::Config(format!("{key} = {value}: {e}")))
+    };
+    set("mode", format!("\"{}\"", z.mode.as_str()))?;
+    // Always set: a peer without listen endpoints would listen on every interface.
+    set("listen/endpoints", list(&z.listen))?;
+    set("connect/endpoints", list(&z.connect))?;
+    set(
+        "scouting/multicast/enabled",
+        z.multicast_scouting.to_string(),
+    )?;
+    Ok(c)
+}
+
+/// Opens the session and declares the queryables and the stream subscriber of `domain`.
+pub(crate) fn start(
+    z: &ZenohConfig,
+    domain: &str,
+    ipc_config: &iceoryx2::config::Config,
+) -> Result<Bridge, ZenohError> {
+    let session = zenoh::open(session_config(z)?)
+        .wait()
+        .map_err(|e| ZenohError::Open(e.to_string()))?;
+    let declare = |key: String, e: zenoh::Error| ZenohError::Declare {
+        key,
+        detail: e.to_string(),
+    };
+    let prefix = format!("{}/{domain}/", names::ROOT);
+    let control_key = names::zenoh_control(domain);
+    let rpc_key = names::zenoh_rpc(domain, "*");
+    let stream_key = names::zenoh_stream(domain, "*");
+    let control = session
+        .declare_queryable(control_key.as_str())
+        .wait()
+        .map_err(|e| declare(control_key.clone(), e))?;
+    let rpc = session
+        .declare_queryable(rpc_key.as_str())
+        .wait()
+        .map_err(|e| declare(rpc_key.clone(), e))?;
+    let stream = session
+        .declare_subscriber(stream_key.as_str())
+        .wait()
+        .map_err(|e| declare(stream_key.clone(), e))?;
+    let mut threads = Vec::new();
+    for (name, queryable) in [("sdm-zenoh-control", control), ("sdm-zenoh-rpc", rpc)] {
+        let prefix = prefix.clone();
+        let ipc_config = ipc_config.clone();
+        threads.push(
+            std::thread::Builder::new()
+                .name(name.into())
+                .spawn(move || dispatch(&queryable, &prefix, &ipc_config))
+                .map_err(ZenohError::Thread)?,
+        );
+    }
+    let ipc_config = ipc_config.clone();
+    let stream_prefix = prefix.clone();
+    threads.push(
+        std::thread::Builder::new()
+            .name("sdm-zenoh-stream".into())
+            .spawn(move || republish(&stream, &stream_prefix, &ipc_config))
+            .map_err(ZenohError::Thread)?,
+    );
+    tracing::info!(listen = ?z.listen, connect = ?z.connect, mode = z.mode.as_str(),
+        "serving over zenoh on {prefix}…");
+    Ok(Bridge { session, threads })
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        // Closing undeclares the queryables and the subscriber: their channels end, and
+        // with them the threads.
+        if let Err(e) = self.session.close().wait() {
+            tracing::warn!(error = %e, "closing the zenoh session failed");
+        }
+        for t in self.threads.drain(..) {
+            if t.join().is_err() {
+                tracing::warn!("a zenoh bridge thread panicked");
+            }
+        }
+    }
+}
+
+/// Where a query goes: the control service or one memory's rpc service.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum Target {
+    Control,
+    Memory(String),
+}
+
+impl Target {
+    /// The target of a key expression under `prefix` (`sdm/<domain>/`).
+    fn of(key: &str, prefix: &str) -> Option<Self> {
+        let rest = key.strip_prefix(prefix)?;
+        if rest == "control" {
+            return Some(Target::Control);
+        }
+        let memory = rest.strip_suffix("/rpc")?;
+        names::validate_name(memory).ok()?;
+        Some(Target::Memory(memory.to_owned()))
+    }
+
+    fn services(&self) -> Result<RpcServices, NameError> {
+        match self {
+            Target::Control => RpcServices::control(),
+            Target::Memory(m) => RpcServices::memory(m),
+        }
+    }
+}
+
+/// Hands each query to its target's forwarding thread (started on the first query).
+fn dispatch(
+    queryable: &Queryable<FifoChannelHandler<Query>>,
+    prefix: &str,
+    ipc_config: &iceoryx2::config::Config,
+) {
+    let mut forwarders: HashMap<Target, (mpsc::Sender<Query>, JoinHandle<()>)> = HashMap::new();
+    while let Ok(query) = queryable.recv() {
+        let Some(target) = Target::of(query.key_expr().as_str(), prefix) else {
+            reply_error(&query, "no sdm service on this key expression");
+            continue;
+        };
+        let query = match forwarders.get(&target) {
+            Some((tx, _)) => match tx.send(query) {
+                Ok(()) => continue,
+                Err(mpsc::SendError(q)) => {
+                    // The forwarder ended (it had no iceoryx2 node): start another.
+                    forwarders.remove(&target);
+                    q
+                }
+            },
+            None => query,
+        };
+        let (tx, rx) = mpsc::channel();
+        let cfg = ipc_config.clone();
+        let t = target.clone();
+        let spawned = std::thread::Builder::new()
+            .name("sdm-zenoh-fwd".into())
+            .spawn(move || forward(&t, &rx, &cfg));
+        match spawned {
+            Ok(handle) => {
+                if tx.send(query).is_ok() {
+                    forwarders.insert(target, (tx, handle));
+                }
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "starting a zenoh forwarder failed");
+                reply_error(
+                    &query,
+                    "the daemon could not start a thread for this request",
+                );
+            }
+        }
+    }
+    for (_, (tx, handle)) in forwarders {
+        drop(tx);
+        if handle.join().is_err() {
+            tracing::warn!("a zenoh forwarder panicked");
+        }
+    }
+}
+
+fn reply_error(query: &Query, message: &str) {
+    if let Err(e) = query.reply_err(message.to_owned()).wait() {
+        tracing::debug!(error = %e, "replying an error over zenoh failed");
+    }
+}
+
+/// A local client of one of the daemon's request-response services.
+struct Local {
+    client: IpcClient<ipc::Service, Request, (), Response, ()>,
+    wake: Notifier<ipc::Service>,
+    reply: Listener<ipc::Service>,
+}
+
+impl Local {
+    fn open(node: &Node<ipc::Service>, services: &RpcServices) -> Result<Self, String> {
+        let factory = qos::rpc(
+            node.service_builder(&services.rpc)
+                .request_response::<Request, Response>(),
+        )
+        .open()
+        .map_err(|e| format!("{}: {e:?}", services.rpc.as_str()))?;
+        let client = factory
+            .client_builder()
+            .create()
+            .map_err(|e| format!("client port: {e:?}"))?;
+        let wake = qos::wake(node.service_builder(&services.rpc_wake).event())
+            .open_or_create()
+            .map_err(|e| format!("{}: {e:?}", services.rpc_wake.as_str()))?
+            .notifier_builder()
+            .default_event_id(EventId::new(wake_id::REQUEST))
+            .create()
+            .map_err(|e| format!("request notifier: {e:?}"))?;
+        let reply = qos::wake(node.service_builder(&services.reply_wake).event())
+            .open_or_create()
+            .map_err(|e| format!("{}: {e:?}", services.reply_wake.as_str()))?
+            .listener_builder()
+            .create()
+            .map_err(|e| format!("reply listener: {e:?}"))?;
+        Ok(Self {
+            client,
+            wake,
+            reply,
+        })
+    }
+
+    /// Sends `request` to the daemon and waits for its one answer. `None`: the service went
+    /// away (the memory was dropped) or did not answer in time.
+    fn exchange(&self, request: Request) -> Option<Response> {
+        let wait = match request.timeout_ms {
+            0 => DEFAULT_WAIT,
+            ms => Duration::from_millis(u64::from(ms)).min(DEFAULT_WAIT),
+        };
+        let deadline = Instant::now() + wait + WAIT_MARGIN;
+        let _ = self.reply.try_wait(|_| {});
+        let request = request.with_reply_listener(self.reply.id().value());
+        let pending = match self.client.send_copy(request) {
+            Ok(p) => p,
+            Err(e) => {
+                tracing::debug!(error = ?e, "forwarding a zenoh request failed");
+                return None;
+            }
+        };
+        if let Err(e) = self.wake.notify() {
+            tracing::debug!(error = ?e, "waking the daemon failed");
+        }
+        let sent = Instant::now();
+        loop {
+            match pending.receive() {
+                Ok(Some(response)) => return Some(*response.payload()),
+                Ok(None) => {}
+                Err(e) => {
+                    tracing::debug!(error = ?e, "receiving a forwarded answer failed");
+                    return None;
+                }
+            }
+            if !pending.is_connected() || pending.number_of_server_connections() == 0 {
+                return None;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return None;
+            }
+            if sent.elapsed() < SPIN {
+                std::hint::spin_loop();
+            } else {
+                self.sleep_for_wake((deadline - now).min(Duration::from_millis(20)));
+            }
+        }
+    }
+
+    /// Sleeps until the daemon wakes us or `wait` has passed (`ppoll`, not
+    /// `Listener::timed_wait`, whose resolution is the scheduler tick: see the client).
+    fn sleep_for_wake(&self, wait: Duration) {
+        // SAFETY: the descriptor belongs to `self.reply`, which outlives this call; it is
+        // neither stored nor closed here.
+        let fd = unsafe { self.reply.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: libc::time_t::try_from(wait.as_secs()).unwrap_or(libc::time_t::MAX),
+            tv_nsec: libc::c_long::from(wait.subsec_nanos()),
+        };
+        // SAFETY: one valid pollfd, a valid timespec, and no signal mask to install.
+        let ready = unsafe { libc::ppoll(&raw mut pfd, 1, &raw const ts, std::ptr::null()) };
+        if ready > 0 {
+            let _ = self.reply.try_wait(|_| {});
+        }
+    }
+}
+
+fn local_node(ipc_config: &iceoryx2::config::Config) -> Option<Node<ipc::Service>> {
+    match NodeBuilder::new()
+        .config(ipc_config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+    {
+        Ok(n) => Some(n),
+        Err(e) => {
+            tracing::warn!(error = ?e, "the zenoh bridge could not create its iceoryx2 node");
+            None
+        }
+    }
+}
+
+/// Serves one target's queries in order, each through the daemon's own service.
+fn forward(
+    target: &Target,
+    queries: &mpsc::Receiver<Query>,
+    ipc_config: &iceoryx2::config::Config,
+) {
+    let Some(node) = local_node(ipc_config) else {
+        for q in queries {
+            reply_error(&q, "the daemon's zenoh bridge has no iceoryx2 node");
+        }
+        return;
+    };
+    let mut local: Option<Local> = None;
+    for query in queries {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned());
+        let request = match Request::from_bytes(bytes.as_deref().unwrap_or_default()) {
+            Ok(r) => r,
+            Err(e) => {
+                reply_error(&query, &format!("the payload is not an sdm request: {e}"));
+                continue;
+            }
+        };
+        if local.is_none() {
+            local = match target.services().map_err(|e| e.to_string()) {
+                Ok(s) => Local::open(&node, &s).ok(),
+                Err(e) => {
+                    reply_error(&query, &e);
+                    continue;
+                }
+            };
+        }
+        let response = match &local {
+            Some(l) => l.exchange(request),
+            None => {
+                // Over shared memory a client of a memory that is not served cannot even
+                // open it; remotely the answer says so with the contract's code.
+                let what = match target {
+                    Target::Memory(m) => format!("no memory {m} is served"),
+                    Target::Control => "the daemon's control service is not there".into(),
+                };
+                Some(request.refuse(ErrorCode::UnknownMemory, &what))
+            }
+        };
+        match response {
+            Some(r) => {
+                if let Err(e) = query
+                    .reply(query.key_expr().clone(), r.as_bytes().to_vec())
+                    .wait()
+                {
+                    tracing::debug!(error = %e, "replying over zenoh failed");
+                }
+            }
+            // No reply: the remote caller sees no answer and tries again until its own
+            // timeout, as a shared-memory client does across a daemon restart.
+            None => local = None,
+        }
+    }
+}
+
+/// One memory's local stream publisher and its wake notifier.
+struct LocalStream {
+    publisher: Publisher<ipc::Service, StreamSample, ()>,
+    wake: Notifier<ipc::Service>,
+}
+
+impl LocalStream {
+    fn open(node: &Node<ipc::Service>, services: &MemoryServices) -> Result<Self, String> {
+        let factory = qos::stream(
+            node.service_builder(&services.stream)
+                .publish_subscribe::<StreamSample>(),
+        )
+        .open()
+        .map_err(|e| format!("{}: {e:?}", services.stream.as_str()))?;
+        let publisher = factory
+            .publisher_builder()
+            .backpressure_strategy(qos::STREAM_PUBLISHER_BACKPRESSURE)
+            .create()
+            .map_err(|e| format!("publisher: {e:?}"))?;
+        let wake = qos::wake(node.service_builder(&services.stream_wake).event())
+            .open_or_create()
+            .map_err(|e| format!("{}: {e:?}", services.stream_wake.as_str()))?
+            .notifier_builder()
+            .default_event_id(EventId::new(wake_id::SAMPLE))
+            .create()
+            .map_err(|e| format!("stream notifier: {e:?}"))?;
+        Ok(Self { publisher, wake })
+    }
+
+    /// Publishes one sample, waiting while the memory's buffer is full. Whether it was
+    /// taken.
+    fn send(&self, sample: StreamSample) -> bool {
+        use iceoryx2::port::update_connections::UpdateConnections as _;
+        let deadline = Instant::now() + STREAM_PATIENCE;
+        loop {
+            match self.publisher.send_copy(sample) {
+                Ok(n) if n > 0 => {
+                    if let Err(e) = self.wake.notify() {
+                        tracing::debug!(error = ?e, "waking the memory failed");
+                    }
+                    return true;
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    tracing::debug!(error = ?e, "republishing a zenoh sample failed");
+                    return false;
+                }
+            }
+            if let Err(e) = self.publisher.update_connections() {
+                tracing::debug!(error = ?e, "connecting the publisher failed");
+            }
+            if Instant::now() >= deadline {
+                return false;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+}
+
+/// Republishes every remote stream sample on its memory's local stream, in arrival order.
+fn republish(
+    subscriber: &Subscriber<FifoChannelHandler<Sample>>,
+    prefix: &str,
+    ipc_config: &iceoryx2::config::Config,
+) {
+    let Some(node) = local_node(ipc_config) else {
+        return;
+    };
+    let mut streams: HashMap<String, LocalStream> = HashMap::new();
+    while let Ok(sample) = subscriber.recv() {
+        let key = sample.key_expr().as_str();
+        let Some(memory) = key
+            .strip_prefix(prefix)
+            .and_then(|r| r.strip_suffix("/stream"))
+        else {
+            continue;
+        };
+        let payload = sample.payload().to_bytes();
+        let Ok(wire) = StreamSample::from_bytes(&payload) else {
+            tracing::debug!(
+                key,
+                len = payload.len(),
+                "a zenoh stream put is not a sample"
+            );
+            continue;
+        };
+        if !streams.contains_key(memory) {
+            let opened = MemoryServices::new(memory)
+                .map_err(|e| e.to_string())
+                .and_then(|s| LocalStream::open(&node, &s));
+            match opened {
+                Ok(s) => {
+                    streams.insert(memory.to_owned(), s);
+                }
+                Err(e) => {
+                    // The next barrier reports the sample missing.
+                    tracing::debug!(memory, error = %e, "no local stream for a zenoh sample");
+                    continue;
+                }
+            }
+        }
+        let taken = streams.get(memory).is_some_and(|s| s.send(wire));
+        if !taken {
+            // A dropped memory's publisher is stale: open it afresh next time.
+            streams.remove(memory);
+        }
+    }
+}

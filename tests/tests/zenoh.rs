@@ -1,0 +1,229 @@
+//! The memory over Zenoh (DESIGN.md §12): real sdmd processes serving on loopback TCP, with
+//! multicast scouting off, a fresh port and domain per test.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::time::{Duration, Instant};
+
+use sdm_client::{Client, ConnectError, Control, Prediction, RequestError, State};
+use sdm_tests::{Daemon, DaemonOptions, Domain};
+
+/// A loopback endpoint nothing listens on now (the port the kernel just handed out).
+fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = l.local_addr().unwrap().port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+fn serving(domain: &str, dir: &std::path::Path, endpoint: &str) -> Daemon {
+    Daemon::start(
+        domain,
+        dir,
+        &DaemonOptions {
+            args: vec!["--zenoh-listen".into(), endpoint.into()],
+            ..DaemonOptions::default()
+        },
+    )
+}
+
+fn local(domain: &str, memory: &str) -> Client {
+    Client::builder()
+        .domain(domain)
+        .memory(memory)
+        .timeout(Duration::from_secs(10))
+        .connect()
+        .unwrap()
+}
+
+fn remote(endpoint: &str, domain: &str, memory: &str) -> Client {
+    Client::builder()
+        .zenoh_connect(endpoint)
+        .domain(domain)
+        .memory(memory)
+        .timeout(Duration::from_secs(10))
+        .connect()
+        .unwrap()
+}
+
+fn demo(seq_id: u32, n: u32) -> Vec<State> {
+    (0..n)
+        .map(|i| {
+            let t = f64::from(i);
+            State::new(
+                seq_id,
+                i,
+                [
+                    -40.0 + 2.5 * t,
+                    20.0 + 1.5 * t,
+                    60.0 - t,
+                    5.0,
+                    45.0 + 0.5 * t,
+                    -10.0,
+                ],
+                [0.3, -0.4 + 0.01 * t, 0.5, 10.0, 20.0, 30.0],
+            )
+        })
+        .collect()
+}
+
+fn teach(c: &mut Client, states: &[State]) {
+    for (i, s) in states.iter().enumerate() {
+        if i + 1 == states.len() {
+            c.stream_last(s).unwrap();
+        } else {
+            c.stream(s).unwrap();
+        }
+    }
+    c.flush().unwrap();
+}
+
+/// Everything of a prediction the daemon computed, as bits (not the timings).
+fn bits(p: &Prediction) -> Vec<u64> {
+    let mut v = vec![
+        u64::from(p.fell_back),
+        u64::from(p.neighbours),
+        p.nearest.map_or(u64::MAX, f64::to_bits),
+        p.second_nearest.map_or(u64::MAX, f64::to_bits),
+        p.mean_distance.map_or(u64::MAX, f64::to_bits),
+        u64::from(p.jump.is_some()),
+    ];
+    if let Some(s) = &p.state {
+        v.extend([u64::from(s.seq_id), u64::from(s.index)]);
+        v.extend(s.joints.iter().chain(&s.pose).map(|x| x.to_bits()));
+    }
+    v
+}
+
+#[test]
+fn remote_status_create_learn_and_predict_equal_shared_memory() {
+    let domain = Domain::new("zsame");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let _d = serving(domain.name(), dir.path(), &endpoint);
+
+    // Control: the same daemon answers on both transports.
+    let mut over_zenoh =
+        Control::connect_zenoh(&endpoint, domain.name(), Duration::from_secs(10)).unwrap();
+    let mut over_shm = Control::connect(domain.name()).unwrap();
+    let (a, b) = (over_zenoh.status().unwrap(), over_shm.status().unwrap());
+    assert_eq!(
+        (a.pid, &a.version, a.memories),
+        (b.pid, &b.version, b.memories)
+    );
+
+    // A memory created remotely, with the settings of the default one, is a twin of it.
+    let settings = local(domain.name(), "arm").settings().clone();
+    over_zenoh.create("twin", &settings).unwrap();
+    assert_eq!(over_shm.list().unwrap(), vec!["arm", "twin"]);
+
+    // The same demonstration, taught over Zenoh to one and over shared memory to the other.
+    let states = demo(1, 60);
+    let mut r_arm = remote(&endpoint, domain.name(), "arm");
+    let mut l_twin = local(domain.name(), "twin");
+    teach(&mut r_arm, &states);
+    teach(&mut l_twin, &states);
+    let mut l_arm = local(domain.name(), "arm");
+    let mut r_twin = remote(&endpoint, domain.name(), "twin");
+    let (ra, lt) = (r_arm.stats().unwrap(), l_twin.stats().unwrap());
+    let learned = |s: &sdm_client::Stats| {
+        (
+            s.locations,
+            s.writes,
+            s.stream_samples,
+            s.stream_gaps,
+            s.stream_lost,
+            s.wal_records,
+        )
+    };
+    assert_eq!(learned(&ra), learned(&lt));
+    let writes = l_arm.stats().unwrap().writes;
+    assert!(
+        writes > 10,
+        "the demonstration was learned: {writes} writes"
+    );
+
+    for q in &states {
+        let expected = bits(&l_arm.predict(&q.joints).unwrap());
+        assert_eq!(bits(&r_arm.predict(&q.joints).unwrap()), expected);
+        assert_eq!(bits(&l_twin.predict(&q.joints).unwrap()), expected);
+        assert_eq!(bits(&r_twin.predict(&q.joints).unwrap()), expected);
+    }
+}
+
+#[test]
+fn remote_refusals_carry_the_shared_memory_codes() {
+    let domain = Domain::new("zcode");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let _d = serving(domain.name(), dir.path(), &endpoint);
+
+    let unknown = Client::builder()
+        .zenoh_connect(&endpoint)
+        .domain(domain.name())
+        .memory("nowhere")
+        .timeout(Duration::from_secs(10))
+        .connect();
+    assert!(
+        matches!(unknown, Err(ConnectError::UnknownMemory { ref memory }) if memory == "nowhere"),
+        "{unknown:?}"
+    );
+    let mut r = remote(&endpoint, domain.name(), "arm");
+    let mut l = local(domain.name(), "arm");
+    let nan = [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let (re, le) = (r.predict(&nan).unwrap_err(), l.predict(&nan).unwrap_err());
+    assert_eq!(format!("{re:?}"), format!("{le:?}"));
+}
+
+#[test]
+fn a_remote_client_without_a_daemon_fails_with_no_daemon_after_its_timeout() {
+    let endpoint = free_endpoint();
+    let timeout = Duration::from_millis(300);
+    let started = Instant::now();
+    let r = Client::builder()
+        .zenoh_connect(&endpoint)
+        .domain("zabsent")
+        .timeout(timeout)
+        .connect();
+    assert!(
+        matches!(r, Err(ConnectError::NoDaemon { ref domain }) if domain == "zabsent"),
+        "{r:?}"
+    );
+    assert!(started.elapsed() >= timeout);
+}
+
+#[test]
+fn a_remote_call_after_the_daemon_stopped_times_out() {
+    let domain = Domain::new("zgone");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let mut d = serving(domain.name(), dir.path(), &endpoint);
+    let mut r = remote(&endpoint, domain.name(), "arm");
+    r.predict(&[0.0; 6]).unwrap();
+    d.stop();
+    let timeout = Duration::from_millis(300);
+    r.set_timeout(timeout);
+    let e = r.predict(&[0.0; 6]).unwrap_err();
+    assert!(
+        matches!(e, RequestError::Timeout(t) if t == timeout),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn a_remote_client_carries_on_across_a_daemon_restart() {
+    let domain = Domain::new("zrestart");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let mut d = serving(domain.name(), dir.path(), &endpoint);
+    let mut r = remote(&endpoint, domain.name(), "arm");
+    let states = demo(3, 40);
+    teach(&mut r, &states);
+    let before = bits(&r.predict(&states[5].joints).unwrap());
+    d.stop();
+    let _d = serving(domain.name(), dir.path(), &endpoint);
+    // The same client, not reconnected: its next call reaches the new daemon, which
+    // recovered the memory from its log.
+    let after = bits(&r.predict(&states[5].joints).unwrap());
+    assert_eq!(after, before);
+    teach(&mut r, &demo(4, 20));
+}
