@@ -206,7 +206,10 @@ fn measure(
         .into_iter()
         .enumerate()
     {
-        let states = data.take_states(args.stream);
+        // Fresh sequences per transport: a sequence left open by one stream is refused on
+        // another.
+        let first_seq = 1_000_000 * (u32::try_from(i).unwrap_or(0) + 1);
+        let states = Trajectories::new(args.seed + 1, first_seq).take_states(args.stream);
         let t = Instant::now();
         stream_windows(c, &states, args.window)
             .with_context(|| format!("streaming over {name}"))?;

@@ -96,6 +96,7 @@ pub struct ClientBuilder {
     poll: Poll,
     wait: Duration,
     /// Zenoh endpoints of the daemon; empty: shared memory.
+    #[cfg(feature = "zenoh")]
     zenoh: Vec<String>,
 }
 
@@ -107,6 +108,7 @@ impl Default for ClientBuilder {
             timeout: DEFAULT_TIMEOUT,
             poll: Poll::Blocking,
             wait: Duration::ZERO,
+            #[cfg(feature = "zenoh")]
             zenoh: Vec::new(),
         }
     }
@@ -673,6 +675,8 @@ fn remote_stream<'a>(
 }
 
 fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPorts, StreamError> {
+    // A single arm without the `zenoh` feature.
+    #[allow(clippy::infallible_destructuring_match)]
     let node = match control.link() {
         Link::Shm(node) => node,
         #[cfg(feature = "zenoh")]

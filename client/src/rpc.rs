@@ -338,6 +338,9 @@ pub(crate) fn check(response: Response) -> Result<Response, RequestError> {
 }
 
 /// One request-response connection, over shared memory or over Zenoh.
+// One per connection, made once and never moved on a call's path: boxing the shared-memory
+// client would only add an indirection to the fast transport.
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum Rpc {
     Shm(RpcClient),
     #[cfg(feature = "zenoh")]

@@ -8,8 +8,8 @@
 //! path, with the same validation, gap detection, barriers and error codes; the price is a
 //! local hop of a few microseconds.
 //!
-//! Zenoh's receive threads only queue: queries and samples are taken from Zenoh's channels
-//! by threads of this module. Each target (the control service, each memory) has its own
+//! Zenoh's receive threads only queue: a query is put on its target's channel by a callback,
+//! samples are taken from Zenoh's channel by a thread of this module. Each target (the control service, each memory) has its own
 //! forwarding thread, so a barrier waiting for samples on one memory does not hold up
 //! another memory's predictions.
 //!
@@ -17,7 +17,7 @@
 //! (queryables) and `sdm/<domain>/<memory>/stream` (subscriber).
 
 use std::collections::HashMap;
-use std::sync::mpsc;
+use std::sync::{Arc, Mutex, PoisonError, mpsc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -74,6 +74,9 @@ const STREAM_PATIENCE: Duration = Duration::from_secs(2);
 /// The running bridge. Dropping it closes the session and joins its threads.
 pub(crate) struct Bridge {
     session: zenoh::Session,
+    /// Kept: dropping a queryable undeclares it.
+    _queryables: Vec<Queryable<()>>,
+    router: Arc<Router>,
     threads: Vec<JoinHandle<()>>,
 }
 
@@ -125,29 +128,27 @@ pub(crate) fn start(
     let control_key = names::zenoh_control(domain);
     let rpc_key = names::zenoh_rpc(domain, "*");
     let stream_key = names::zenoh_stream(domain, "*");
-    let control = session
-        .declare_queryable(control_key.as_str())
-        .wait()
-        .map_err(|e| declare(control_key.clone(), e))?;
-    let rpc = session
-        .declare_queryable(rpc_key.as_str())
-        .wait()
-        .map_err(|e| declare(rpc_key.clone(), e))?;
+    let router = Arc::new(Router {
+        prefix: prefix.clone(),
+        ipc_config: ipc_config.clone(),
+        forwarders: Mutex::new(HashMap::new()),
+    });
+    let mut queryables = Vec::new();
+    for key in [&control_key, &rpc_key] {
+        let r = Arc::clone(&router);
+        queryables.push(
+            session
+                .declare_queryable(key.as_str())
+                .callback(move |query| r.route(query))
+                .wait()
+                .map_err(|e| declare(key.clone(), e))?,
+        );
+    }
     let stream = session
         .declare_subscriber(stream_key.as_str())
         .wait()
         .map_err(|e| declare(stream_key.clone(), e))?;
     let mut threads = Vec::new();
-    for (name, queryable) in [("sdm-zenoh-control", control), ("sdm-zenoh-rpc", rpc)] {
-        let prefix = prefix.clone();
-        let ipc_config = ipc_config.clone();
-        threads.push(
-            std::thread::Builder::new()
-                .name(name.into())
-                .spawn(move || dispatch(&queryable, &prefix, &ipc_config))
-                .map_err(ZenohError::Thread)?,
-        );
-    }
     let ipc_config = ipc_config.clone();
     let stream_prefix = prefix.clone();
     threads.push(
@@ -158,7 +159,12 @@ pub(crate) fn start(
     );
     tracing::info!(listen = ?z.listen, connect = ?z.connect, mode = z.mode.as_str(),
         "serving over zenoh on {prefix}…");
-    Ok(Bridge { session, threads })
+    Ok(Bridge {
+        session,
+        _queryables: queryables,
+        router,
+        threads,
+    })
 }
 
 impl Drop for Bridge {
@@ -171,6 +177,20 @@ impl Drop for Bridge {
         for t in self.threads.drain(..) {
             if t.join().is_err() {
                 tracing::warn!("a zenoh bridge thread panicked");
+            }
+        }
+        // No query comes any more: ending the channels ends the forwarders after their queue.
+        let forwarders = std::mem::take(
+            &mut *self
+                .router
+                .forwarders
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner),
+        );
+        for (_, (tx, handle)) in forwarders {
+            drop(tx);
+            if handle.join().is_err() {
+                tracing::warn!("a zenoh forwarder panicked");
             }
         }
     }
@@ -203,21 +223,29 @@ impl Target {
     }
 }
 
-/// Hands each query to its target's forwarding thread (started on the first query).
-fn dispatch(
-    queryable: &Queryable<FifoChannelHandler<Query>>,
-    prefix: &str,
-    ipc_config: &iceoryx2::config::Config,
-) {
-    let mut forwarders: HashMap<Target, (mpsc::Sender<Query>, JoinHandle<()>)> = HashMap::new();
-    while let Ok(query) = queryable.recv() {
-        let Some(target) = Target::of(query.key_expr().as_str(), prefix) else {
+/// Hands each query, on Zenoh's receive thread, to its target's forwarding thread (started
+/// on the first query). Only queues: never waits for the daemon.
+struct Router {
+    prefix: String,
+    ipc_config: iceoryx2::config::Config,
+    forwarders: Mutex<HashMap<Target, Forwarder>>,
+}
+
+type Forwarder = (mpsc::Sender<Query>, JoinHandle<()>);
+
+impl Router {
+    fn route(&self, query: Query) {
+        let Some(target) = Target::of(query.key_expr().as_str(), &self.prefix) else {
             reply_error(&query, "no sdm service on this key expression");
-            continue;
+            return;
         };
+        let mut forwarders = self
+            .forwarders
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
         let query = match forwarders.get(&target) {
             Some((tx, _)) => match tx.send(query) {
-                Ok(()) => continue,
+                Ok(()) => return,
                 Err(mpsc::SendError(q)) => {
                     // The forwarder ended (it had no iceoryx2 node): start another.
                     forwarders.remove(&target);
@@ -227,7 +255,7 @@ fn dispatch(
             None => query,
         };
         let (tx, rx) = mpsc::channel();
-        let cfg = ipc_config.clone();
+        let cfg = self.ipc_config.clone();
         let t = target.clone();
         let spawned = std::thread::Builder::new()
             .name("sdm-zenoh-fwd".into())
@@ -245,12 +273,6 @@ fn dispatch(
                     "the daemon could not start a thread for this request",
                 );
             }
-        }
-    }
-    for (_, (tx, handle)) in forwarders {
-        drop(tx);
-        if handle.join().is_err() {
-            tracing::warn!("a zenoh forwarder panicked");
         }
     }
 }
