@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use sdm_client::{Client, ConnectError, Control, Prediction, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain};
+use sdm_tests::{Daemon, DaemonOptions, Domain, bin, run};
 
 /// A loopback endpoint nothing listens on now (the port the kernel just handed out).
 fn free_endpoint() -> String {
@@ -226,4 +226,46 @@ fn a_remote_client_carries_on_across_a_daemon_restart() {
     let after = bits(&r.predict(&states[5].joints).unwrap());
     assert_eq!(after, before);
     teach(&mut r, &demo(4, 20));
+}
+
+#[test]
+fn zenoh_settings_come_from_the_command_line_and_a_taken_endpoint_is_exit_1() {
+    let endpoint = free_endpoint();
+    let (status, out, err) = run(
+        &bin("sdmd"),
+        &[
+            "--print-config",
+            "--zenoh-listen",
+            &endpoint,
+            "--zenoh-mode",
+            "client",
+        ],
+    );
+    assert!(status.success(), "{err}");
+    assert!(out.contains("[zenoh]"), "{out}");
+    assert!(out.contains(&format!("listen = [\"{endpoint}\"]")), "{out}");
+    assert!(out.contains("mode = \"client\""), "{out}");
+
+    let (status, _, err) = run(&bin("sdmd"), &["--print-config", "--zenoh-listen", "a\"b"]);
+    assert_eq!(status.code(), Some(2), "{err}");
+
+    // A second daemon (its own domain and data) cannot listen where the first does.
+    let domain = Domain::new("ztaken");
+    let dir = tempfile::tempdir().unwrap();
+    let _first = serving(domain.name(), dir.path(), &endpoint);
+    let other = Domain::new("ztaken2");
+    let other_dir = tempfile::tempdir().unwrap();
+    let (status, _, err) = run(
+        &bin("sdmd"),
+        &[
+            "--domain",
+            other.name(),
+            "--data-dir",
+            other_dir.path().to_str().unwrap(),
+            "--zenoh-listen",
+            &endpoint,
+        ],
+    );
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("zenoh"), "{err}");
 }
