@@ -62,12 +62,26 @@ pub struct DaemonBackend {
 impl DaemonBackend {
     /// Connects to `memory` on `domain`.
     pub fn connect(domain: &str, memory: &str, timeout: Duration) -> Result<Self, DaemonError> {
-        let client = Client::builder()
+        Self::connect_via(domain, None, memory, timeout)
+    }
+
+    /// Connects to `memory` on `domain`, over Zenoh at `zenoh` (the daemon's
+    /// `--zenoh-listen`) when given, else over shared memory.
+    pub fn connect_via(
+        domain: &str,
+        zenoh: Option<&str>,
+        memory: &str,
+        timeout: Duration,
+    ) -> Result<Self, DaemonError> {
+        let mut b = Client::builder()
             .domain(domain)
             .memory(memory)
             .timeout(timeout)
-            .poll(Poll::Blocking)
-            .connect()?;
+            .poll(Poll::Blocking);
+        if let Some(e) = zenoh {
+            b = b.zenoh_connect(e);
+        }
+        let client = b.connect()?;
         Ok(Self {
             client,
             streamed: 0,
@@ -174,6 +188,18 @@ pub fn spec_of(s: &MemorySettings) -> MemorySpec {
             _ => JumpPolicy::Flag,
         }),
         ..MemorySpec::new(mode, s.radius.unwrap_or(10.0))
+    }
+}
+
+/// The control connection of `domain`'s daemon, over Zenoh at `zenoh` when given.
+pub fn control(
+    domain: &str,
+    zenoh: Option<&str>,
+    timeout: Duration,
+) -> Result<Control, sdm_client::ConnectError> {
+    match zenoh {
+        Some(e) => Control::connect_zenoh(e, domain, timeout),
+        None => Control::connect_with(domain, timeout, Poll::Blocking),
     }
 }
 

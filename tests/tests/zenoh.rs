@@ -269,3 +269,43 @@ fn zenoh_settings_come_from_the_command_line_and_a_taken_endpoint_is_exit_1() {
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(err.contains("zenoh"), "{err}");
 }
+
+/// `sim-arm learn` and `run` over Zenoh give what they give over shared memory: the same
+/// memory learnt (one over each transport, on one daemon) and the same followed path.
+#[test]
+fn sim_arm_learns_and_follows_over_zenoh_as_over_shared_memory() {
+    let domain = Domain::new("zsim");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let _d = serving(domain.name(), dir.path(), &endpoint);
+    let d = domain.name();
+    let over = |args: &[&str], zenoh: bool| {
+        let mut all: Vec<&str> = args.to_vec();
+        all.extend(["--domain", d]);
+        if zenoh {
+            all.extend(["--zenoh-connect", &endpoint]);
+        }
+        let (s, out, err) = run(&bin("sim-arm"), &all);
+        assert!(s.success(), "{all:?}: {out}{err}");
+        out
+    };
+    over(&["learn", "--task", "A", "--memory", "viaz"], true);
+    over(&["learn", "--task", "A", "--memory", "vias"], false);
+    let (z, s) = (
+        local(d, "viaz").stats().unwrap(),
+        local(d, "vias").stats().unwrap(),
+    );
+    assert_eq!((z.writes, z.locations), (s.writes, s.locations));
+    assert!(z.writes > 0);
+    let followed = |memory: &str, zenoh: bool| {
+        let out = over(&["run", "--task", "A", "--memory", memory, "--json"], zenoh);
+        let mut v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        // The one timing in the report.
+        v["report"]["table1"]
+            .as_object_mut()
+            .unwrap()
+            .remove("predict_us");
+        v["report"].clone()
+    };
+    assert_eq!(followed("viaz", true), followed("vias", false));
+}

@@ -227,9 +227,9 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
     check_rows(&arm, &DEFAULT_FIELDS, &demos)?;
 
     // The memory: created when missing, else checked against the settings given.
-    let mut control =
-        sdm_client::Control::connect_with(&domain, a.daemon.timeout(), sdm_client::Poll::Blocking)
-            .map_err(|e| daemon_failure(e.into()))?;
+    let zenoh = a.daemon.zenoh_connect.as_deref();
+    let mut control = sim_arm::daemon::control(&domain, zenoh, a.daemon.timeout())
+        .map_err(|e| daemon_failure(e.into()))?;
     let exists = control
         .list()
         .map_err(|e| daemon_failure(e.into()))?
@@ -246,8 +246,8 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
             spec.radius
         );
     }
-    let mut backend =
-        DaemonBackend::connect(&domain, &a.memory, a.daemon.timeout()).map_err(daemon_failure)?;
+    let mut backend = DaemonBackend::connect_via(&domain, zenoh, &a.memory, a.daemon.timeout())
+        .map_err(daemon_failure)?;
     let settings = backend.client().settings().clone();
     if exists {
         check_settings(&a.memory, &settings, &given, &spec)?;

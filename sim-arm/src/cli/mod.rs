@@ -100,6 +100,10 @@ struct DaemonArgs {
     /// How long to wait for each answer of the daemon, in milliseconds.
     #[arg(long, value_name = "MS", default_value_t = 10_000)]
     timeout_ms: u64,
+    /// learn and run: reach the daemon over Zenoh at this endpoint (its --zenoh-listen,
+    /// e.g. tcp/192.0.2.7:7447) instead of shared memory; give its --domain too.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh_connect: Option<String>,
 }
 
 impl DaemonArgs {

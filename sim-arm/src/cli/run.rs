@@ -247,9 +247,13 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
         }
         follow_with(&mut memory, &arm, demo, start, &options).map_err(Failure::classify)?
     } else {
-        let mut backend =
-            DaemonBackend::connect(&a.daemon.domain_or_default(), &a.memory, a.daemon.timeout())
-                .map_err(daemon_failure)?;
+        let mut backend = DaemonBackend::connect_via(
+            &a.daemon.domain_or_default(),
+            a.daemon.zenoh_connect.as_deref(),
+            &a.memory,
+            a.daemon.timeout(),
+        )
+        .map_err(daemon_failure)?;
         spec = sim_arm::daemon::spec_of(backend.client().settings());
         follow_with(&mut backend, &arm, demo, start, &options).map_err(daemon_or_classify)?
     };
