@@ -184,6 +184,9 @@ pub fn run(args: &TimeoutArgs) -> anyhow::Result<()> {
         let daemon = start()?;
         let mut client = connect(&daemon)?;
         daemon.signal(libc::SIGSTOP);
+        // The signal is delivered asynchronously: a call made before the daemon has stopped
+        // could still be answered.
+        wait_until_stopped(daemon.pid());
         let paused = calls_against(&mut client, args.calls, timeout);
         daemon.signal(libc::SIGCONT);
         rows.push(paused.row("paused", poll, timeout));
@@ -238,4 +241,27 @@ pub fn run(args: &TimeoutArgs) -> anyhow::Result<()> {
         args.timeout_us
     );
     Ok(())
+}
+
+/// Waits (at most a second) until every thread of `pid` is stopped (state `T` in
+/// `/proc/<pid>/task/*/stat`), so that the calls that follow meet a paused daemon.
+fn wait_until_stopped(pid: u32) {
+    let all_stopped = || -> Option<bool> {
+        let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+        let mut any = false;
+        for task in tasks {
+            let stat = std::fs::read_to_string(task.ok()?.path().join("stat")).ok()?;
+            // The state follows the parenthesised command name, which may hold spaces.
+            let state = stat.rsplit_once(')')?.1.split_whitespace().next()?;
+            if state != "T" && state != "t" {
+                return Some(false);
+            }
+            any = true;
+        }
+        Some(any)
+    };
+    let deadline = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < deadline && all_stopped() != Some(true) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
 }
