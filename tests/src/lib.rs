@@ -249,6 +249,29 @@ pub fn raw_node(domain: &str) -> Node<ipc::Service> {
         .expect("an iceoryx2 node")
 }
 
+/// A straight demonstration of `n` states in joint space (2.5°, 1.5° and 1° per step on
+/// three joints), with a pose, for sequence `seq_id`: what the integration tests teach.
+pub fn demo(seq_id: u32, n: u32) -> Vec<sdm_client::State> {
+    (0..n)
+        .map(|i| {
+            let t = f64::from(i);
+            sdm_client::State::new(
+                seq_id,
+                i,
+                [
+                    -40.0 + 2.5 * t,
+                    20.0 + 1.5 * t,
+                    60.0 - t,
+                    5.0,
+                    45.0 + 0.5 * t,
+                    -10.0,
+                ],
+                [0.3, -0.4 + 0.01 * t, 0.5, 10.0, 20.0, 30.0],
+            )
+        })
+        .collect()
+}
+
 /// Runs a binary to completion and returns (status, stdout, stderr).
 pub fn run(program: &Path, args: &[&str]) -> (ExitStatus, String, String) {
     let out = Command::new(program)

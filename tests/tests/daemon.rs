@@ -8,28 +8,7 @@ use std::time::Duration;
 use sdm_client::{Client, ErrorCode, RequestError, State};
 use sdm_proto::prelude as wire;
 use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions as EngineOptions};
-use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, eventually, run};
-
-fn demo(seq_id: u32, n: u32) -> Vec<State> {
-    (0..n)
-        .map(|i| {
-            let t = f64::from(i);
-            State::new(
-                seq_id,
-                i,
-                [
-                    -40.0 + 2.5 * t,
-                    20.0 + 1.5 * t,
-                    60.0 - t,
-                    5.0,
-                    45.0 + 0.5 * t,
-                    -10.0,
-                ],
-                [0.3, -0.4 + 0.01 * t, 0.5, 10.0, 20.0, 30.0],
-            )
-        })
-        .collect()
-}
+use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, demo, eventually, run};
 
 fn connect(d: &Daemon, memory: &str) -> Client {
     Client::builder()

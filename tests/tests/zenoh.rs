@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use sdm_client::{Client, ConnectError, Control, Prediction, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, run};
+use sdm_tests::{Daemon, DaemonOptions, Domain, bin, demo, run};
 
 /// A loopback endpoint nothing listens on now (the port the kernel just handed out).
 fn free_endpoint() -> String {
@@ -43,27 +43,6 @@ fn remote(endpoint: &str, domain: &str, memory: &str) -> Client {
         .timeout(Duration::from_secs(10))
         .connect()
         .unwrap()
-}
-
-fn demo(seq_id: u32, n: u32) -> Vec<State> {
-    (0..n)
-        .map(|i| {
-            let t = f64::from(i);
-            State::new(
-                seq_id,
-                i,
-                [
-                    -40.0 + 2.5 * t,
-                    20.0 + 1.5 * t,
-                    60.0 - t,
-                    5.0,
-                    45.0 + 0.5 * t,
-                    -10.0,
-                ],
-                [0.3, -0.4 + 0.01 * t, 0.5, 10.0, 20.0, 30.0],
-            )
-        })
-        .collect()
 }
 
 fn teach(c: &mut Client, states: &[State]) {

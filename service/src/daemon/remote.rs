@@ -27,7 +27,7 @@ use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::{FileDescriptorBased as _, SignalHandlingMode, ipc};
+use iceoryx2::prelude::{SignalHandlingMode, ipc};
 use sdm_proto::prelude::*;
 use zenoh::Wait as _;
 use zenoh::handlers::FifoChannelHandler;
@@ -362,26 +362,12 @@ impl Local {
         }
     }
 
-    /// Sleeps until the daemon wakes us or `wait` has passed (`ppoll`, not
-    /// `Listener::timed_wait`, whose resolution is the scheduler tick: see the client).
+    /// Sleeps until the daemon wakes us or `wait` has passed, to within microseconds (the
+    /// pacer's `ppoll`: `Listener::timed_wait` rounds to the scheduler tick), then consumes
+    /// the wake-ups so that the next sleep waits for a new one.
     fn sleep_for_wake(&self, wait: Duration) {
-        // SAFETY: the descriptor belongs to `self.reply`, which outlives this call; it is
-        // neither stored nor closed here.
-        let fd = unsafe { self.reply.file_descriptor().native_handle() };
-        let mut pfd = libc::pollfd {
-            fd,
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let ts = libc::timespec {
-            tv_sec: libc::time_t::try_from(wait.as_secs()).unwrap_or(libc::time_t::MAX),
-            tv_nsec: libc::c_long::from(wait.subsec_nanos()),
-        };
-        // SAFETY: one valid pollfd, a valid timespec, and no signal mask to install.
-        let ready = unsafe { libc::ppoll(&raw mut pfd, 1, &raw const ts, std::ptr::null()) };
-        if ready > 0 {
-            let _ = self.reply.try_wait(|_| {});
-        }
+        super::ports::wait_precisely(&[&self.reply], wait);
+        super::ports::drain(&self.reply);
     }
 }
 
