@@ -181,6 +181,17 @@ impl Control {
         Ok(DaemonInfo::from_wire(&r.info))
     }
 
+    /// One memory's statistics, asked of the control service (a replica's lag, say, without
+    /// connecting to the memory).
+    pub fn memory_stats(&mut self, name: &str) -> Result<Stats, RequestError> {
+        let wire = WireName::new(name)
+            .map_err(|e| RequestError::InvalidInput(format!("memory name {name:?}: {e}")))?;
+        let r = self
+            .rpc
+            .call(Request::hello(0).with_memory(wire), self.timeout)?;
+        Ok(Stats::from_wire(&r.stats))
+    }
+
     /// The names of the memories the daemon serves.
     pub fn list(&mut self) -> Result<Vec<String>, RequestError> {
         let r = self.rpc.call(Request::list_memories(0), self.timeout)?;

@@ -59,7 +59,8 @@ pub use error::{ConnectError, RequestError, StreamError};
 pub use sdm_proto::{ErrorCode, MEAN_DISTANCE_EXACT_LIMIT};
 pub use types::{
     DaemonInfo, Fallback, Jump, JumpPolicy, MeanDistance, MemorySettings, MemoryState, Mode, Poll,
-    PredictOptions, Prediction, ReadRule, Reallocation, State, Stats, Storage, StreamReport,
+    PredictOptions, Prediction, ReadRule, Reallocation, ReplicaStats, State, Stats, Storage,
+    StreamReport,
 };
 
 use std::collections::VecDeque;

@@ -337,8 +337,37 @@ pub struct Stats {
     pub snapshot_failures: u64,
     /// The jump limit in force (`None` before there is data to derive it from).
     pub max_step_limit: Option<f64>,
+    /// `Some` if the memory is a read-only replica of a leader's (`sdmd --follow`).
+    pub replica: Option<ReplicaStats>,
     /// Effective settings.
     pub settings: MemorySettings,
+}
+
+/// How far a replica is behind its leader.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReplicaStats {
+    /// The leader's newest durable log record the replica knows of.
+    pub leader_seq: u64,
+    /// Records the leader has and the replica has not applied yet
+    /// (`leader_seq - applied_seq`).
+    pub behind: u64,
+    /// When the replica last heard from its leader (ms since the Unix epoch); 0 = never.
+    pub leader_unix_ms: u64,
+}
+
+impl ReplicaStats {
+    /// How long ago the replica last heard from its leader (`None`: never).
+    pub fn last_heard(&self) -> Option<Duration> {
+        if self.leader_unix_ms == 0 {
+            return None;
+        }
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX));
+        Some(Duration::from_millis(
+            now.saturating_sub(self.leader_unix_ms),
+        ))
+    }
 }
 
 impl Stats {
@@ -376,6 +405,11 @@ impl Stats {
             stream_refused: s.stream_refused,
             snapshot_failures: s.snapshot_failures,
             max_step_limit: defined(s.max_step_limit),
+            replica: (s.role == sdm_proto::MEMORY_ROLE_REPLICA).then(|| ReplicaStats {
+                leader_seq: s.leader_seq,
+                behind: s.leader_seq.saturating_sub(s.applied_seq),
+                leader_unix_ms: s.leader_unix_ms,
+            }),
             settings: MemorySettings::from_wire(&s.spec),
         }
     }

@@ -88,7 +88,7 @@ impl Default for WirePrediction {
     }
 }
 
-/// Statistics of one memory (624 bytes), for [`Op::Stats`](crate::Op::Stats),
+/// Statistics of one memory (640 bytes), for [`Op::Stats`](crate::Op::Stats),
 /// [`Op::Snapshot`](crate::Op::Snapshot), [`Op::Flush`](crate::Op::Flush) and
 /// [`Op::CreateMemory`](crate::Op::CreateMemory).
 ///
@@ -140,8 +140,9 @@ pub struct WireStats {
     /// [`MemoryState`](crate::MemoryState) code: serving, or failed (its storage failed; every
     /// request is answered with `storage-failure`).
     pub state: u32,
-    /// Padding; zero.
-    pub _reserved: u32,
+    /// [`MEMORY_ROLE_PRIMARY`] (takes writes) or [`MEMORY_ROLE_REPLICA`] (a read-only copy
+    /// of a leader's memory, `sdmd --follow`).
+    pub role: u32,
     /// Streamed states absorbed by stream conditioning (kept back because the arm had not
     /// moved `min_step` since the last kept state); never lost silently, counted here.
     pub merged: u64,
@@ -154,9 +155,20 @@ pub struct WireStats {
     pub snapshot_failures: u64,
     /// The jump limit in force, in the mode's unit; NaN when there is none yet.
     pub max_step_limit: f64,
+    /// A replica: the leader's newest durable log sequence number it knows of (so
+    /// `leader_seq - applied_seq` records are still to come); 0 on a primary.
+    pub leader_seq: u64,
+    /// A replica: when it last heard from its leader (a record or a heartbeat), ms since
+    /// the Unix epoch; 0 on a primary or before the first word.
+    pub leader_unix_ms: u64,
     /// The effective settings, every default resolved.
     pub spec: WireMemorySpec,
 }
+
+/// `WireStats::role`: the memory takes writes.
+pub const MEMORY_ROLE_PRIMARY: u32 = 0;
+/// `WireStats::role`: the memory is a read-only replica of a leader's.
+pub const MEMORY_ROLE_REPLICA: u32 = 1;
 
 impl WireStats {
     /// All zeros.
@@ -182,12 +194,14 @@ impl WireStats {
             clients: 0,
             publishers: 0,
             state: 0,
-            _reserved: 0,
+            role: 0,
             merged: 0,
             duplicates: 0,
             stream_refused: 0,
             snapshot_failures: 0,
             max_step_limit: 0.0,
+            leader_seq: 0,
+            leader_unix_ms: 0,
             spec: WireMemorySpec::zeroed(),
         }
     }

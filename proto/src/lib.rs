@@ -63,11 +63,13 @@ mod messages;
 mod name;
 pub mod names;
 pub mod qos;
+pub mod replication;
 mod spec;
 
 pub use answers::{
-    PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, REPORT_RANGES,
-    REPORT_REFUSED, WireInfo, WirePrediction, WireStats, WireStreamReport,
+    MEMORY_ROLE_PRIMARY, MEMORY_ROLE_REPLICA, PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP,
+    PREDICTION_FLAG_REFUSED, REPORT_RANGES, REPORT_REFUSED, WireInfo, WirePrediction, WireStats,
+    WireStreamReport,
 };
 pub use bytes::{WireBytes, WrongSize};
 pub use codes::{
@@ -100,14 +102,14 @@ pub mod prelude {
     pub use crate::{
         Allocation, CONTRACT_VERSION, DaemonState, ErrorCode, FIELD_COUNT, Fallback, JumpPolicy,
         MAX_HISTORY, MAX_JOINTS, MAX_MEMORIES, MAX_NAMES, MEAN_DISTANCE_EXACT_LIMIT,
-        MESSAGE_CAPACITY, MemoryState, Mode, NAME_MAX_LEN, NameError, Op, OpScope, POSE_LEN,
-        PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED,
-        REQUEST_FLAG_MEAN_DISTANCE, REQUEST_FLAG_NO_FALLBACK, REQUEST_FLAG_SKIP_MEAN_DISTANCE,
-        ReadRule, Reallocation, Refusal, Request, Response, SPEC_CAPACITY, SPEC_FOLDS,
-        SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP, SPEC_MIN_ACTIVE, SPEC_MIN_STEP,
-        SPEC_NOVELTY, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED, STREAM_FLAG_END_OF_SEQUENCE,
-        STREAM_FLAG_RESENT, Storage, StreamSample, UnknownCode, WireBytes, WireField, WireInfo,
-        WireMemorySpec, WireName, WirePrediction, WireState, WireStats, WireStreamReport,
-        WrongSize, field,
+        MEMORY_ROLE_PRIMARY, MEMORY_ROLE_REPLICA, MESSAGE_CAPACITY, MemoryState, Mode,
+        NAME_MAX_LEN, NameError, Op, OpScope, POSE_LEN, PREDICTION_FLAG_CLAMPED,
+        PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, REQUEST_FLAG_MEAN_DISTANCE,
+        REQUEST_FLAG_NO_FALLBACK, REQUEST_FLAG_SKIP_MEAN_DISTANCE, ReadRule, Reallocation, Refusal,
+        Request, Response, SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE,
+        SPEC_MAX_STEP, SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY, SPEC_RADIUS, SPEC_READ_GAIN,
+        SPEC_SEED, STREAM_FLAG_END_OF_SEQUENCE, STREAM_FLAG_RESENT, Storage, StreamSample,
+        UnknownCode, WireBytes, WireField, WireInfo, WireMemorySpec, WireName, WirePrediction,
+        WireState, WireStats, WireStreamReport, WrongSize, field,
     };
 }

@@ -646,7 +646,7 @@ impl Default for Request {
     }
 }
 
-/// A response (2512 bytes): exactly one per request.
+/// A response (2528 bytes): exactly one per request.
 ///
 /// `status` says how to read the rest: on an error `message` is meaningful (and `report` for
 /// a stream's flush); on success the part named by the op ([`Op`] docs) is filled and the

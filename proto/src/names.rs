@@ -69,6 +69,19 @@ pub fn zenoh_stream(domain: &str, memory: &str) -> String {
     format!("{ROOT}/{domain}/{memory}/stream")
 }
 
+/// Zenoh key expression on which a leader publishes a memory's log records once they are
+/// durable: `"sdm/<domain>/<memory>/log"`. Each put is a [`log_batch`](crate::replication)
+/// (records framed as in the write-ahead log), or a heartbeat naming the newest record.
+pub fn zenoh_log(domain: &str, memory: &str) -> String {
+    format!("{ROOT}/{domain}/{memory}/log")
+}
+
+/// Zenoh key expression of the queryable a follower asks for the records it missed:
+/// `"sdm/<domain>/<memory>/catchup"` (see [`replication`](crate::replication)).
+pub fn zenoh_catchup(domain: &str, memory: &str) -> String {
+    format!("{ROOT}/{domain}/{memory}/catchup")
+}
+
 fn memory_service(memory: &str, kind: &str) -> String {
     format!("{ROOT}/{memory}/{kind}")
 }

@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use sdm_client::{
     Client, ConnectError, Control, DaemonInfo, Fallback, JumpPolicy, MEAN_DISTANCE_EXACT_LIMIT,
     MeanDistance, MemorySettings, MemoryState, Mode, Poll, Prediction, ReadRule, Reallocation,
-    RequestError, Stats, Storage,
+    ReplicaStats, RequestError, Stats, Storage,
 };
 use serde_json::{Value, json};
 
@@ -307,6 +307,11 @@ fn run(cli: &Cli) -> Result<(), Failure> {
             let mut c = control(cli)?;
             let info = c.status()?;
             let memories = c.memories()?;
+            // A follower's memories are replicas: their lag is part of the daemon's status.
+            let replicas: Vec<Option<ReplicaStats>> = memories
+                .iter()
+                .map(|(n, _)| c.memory_stats(n).ok().and_then(|s| s.replica))
+                .collect();
             let names: Vec<String> = memories
                 .iter()
                 .map(|(n, st)| match st {
@@ -317,7 +322,14 @@ fn run(cli: &Cli) -> Result<(), Failure> {
             if cli.json {
                 let list: Vec<Value> = memories
                     .iter()
-                    .map(|(n, st)| json!({ "name": n, "state": st.map(|s| s.name()) }))
+                    .zip(&replicas)
+                    .map(|((n, st), r)| {
+                        let mut m = json!({ "name": n, "state": st.map(|s| s.name()) });
+                        if let Some(r) = r {
+                            m["replica"] = replica_json(r);
+                        }
+                        m
+                    })
                     .collect();
                 outln!(
                     "{}",
@@ -339,6 +351,11 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                     info.clients
                 );
                 outln!("memories ({}): {}", names.len(), names.join(", "));
+                for ((n, _), r) in memories.iter().zip(&replicas) {
+                    if let Some(r) = r {
+                        outln!("  {n}: {}", replica_line(r));
+                    }
+                }
             }
         }
         Command::List => {
@@ -488,6 +505,25 @@ fn run(cli: &Cli) -> Result<(), Failure> {
     Ok(())
 }
 
+fn replica_json(r: &ReplicaStats) -> Value {
+    json!({
+        "leader_seq": r.leader_seq,
+        "behind": r.behind,
+        "last_heard_ms": r.last_heard().map(|d| d.as_millis() as u64),
+    })
+}
+
+fn replica_line(r: &ReplicaStats) -> String {
+    let heard = match r.last_heard() {
+        Some(d) => format!("heard {} ms ago", d.as_millis()),
+        None => "not heard from yet".to_owned(),
+    };
+    format!(
+        "read-only replica, {} record(s) behind its leader (leader at {}), {heard}",
+        r.behind, r.leader_seq
+    )
+}
+
 fn info_json(i: &DaemonInfo) -> Value {
     json!({
         "version": i.version,
@@ -552,6 +588,7 @@ fn stats_json(memory: &str, s: &Stats) -> Value {
         "stream_refused": s.stream_refused,
         "snapshot_failures": s.snapshot_failures,
         "max_step_limit": s.max_step_limit,
+        "replica": s.replica.as_ref().map(replica_json),
         "mean_distance_by_default": s.mean_distance_by_default(),
         "mean_distance_exact_limit": MEAN_DISTANCE_EXACT_LIMIT,
         "settings": settings_json(&s.settings),
@@ -572,6 +609,9 @@ fn print_stats(as_json: bool, memory: &str, s: &Stats) {
     );
     if s.state == Some(MemoryState::Failed) {
         outln!("  state           FAILED (its storage failed; restart sdmd to recover it)");
+    }
+    if let Some(r) = &s.replica {
+        outln!("  replica         {}", replica_line(r));
     }
     outln!("  locations       {}", s.locations);
     outln!("  writes          {}", s.writes);

@@ -117,6 +117,26 @@ impl ZenohConfig {
     }
 }
 
+/// The `[follow]` table: keep read-only replicas of a leader daemon's memories (DESIGN.md
+/// §12, `sdmd --follow`). Off unless `leader` names the leader's Zenoh endpoint.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FollowConfig {
+    /// The leader's Zenoh endpoint (its `--zenoh-listen`), e.g. `tcp/10.0.0.2:7447`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leader: Option<String>,
+    /// The leader's domain; this daemon's own domain when unset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leader_domain: Option<String>,
+}
+
+impl FollowConfig {
+    /// Whether this daemon is a follower.
+    pub fn enabled(&self) -> bool {
+        self.leader.is_some()
+    }
+}
+
 /// Quantisation overrides of a memory; a field left out keeps its default.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -315,6 +335,8 @@ pub struct DaemonConfig {
     pub shutdown_grace_ms: u64,
     /// Serving between hosts over Zenoh.
     pub zenoh: ZenohConfig,
+    /// Following a leader: every memory is then a read-only replica of the leader's.
+    pub follow: FollowConfig,
     /// Memories to host; when none is configured, the daemon hosts the default `arm`.
     #[serde(rename = "memory")]
     pub memories: Vec<MemorySpec>,
@@ -330,6 +352,7 @@ impl Default for DaemonConfig {
             durability: DurabilityConfig::default(),
             shutdown_grace_ms: 100,
             zenoh: ZenohConfig::default(),
+            follow: FollowConfig::default(),
             memories: Vec::new(),
         }
     }
@@ -408,6 +431,14 @@ pub struct Cli {
     /// The Zenoh session's role.
     #[arg(long, env = "SDMD_ZENOH_MODE", value_enum)]
     pub zenoh_mode: Option<ZenohMode>,
+    /// Run as a read-only replica of the leader sdmd serving Zenoh on this endpoint: its
+    /// memories appear here, follow its log records, serve predictions over shared memory and
+    /// refuse writes (`read-only`). Replaces `[follow] leader`.
+    #[arg(long, env = "SDMD_FOLLOW", value_name = "ENDPOINT")]
+    pub follow: Option<String>,
+    /// The leader's domain (default: this daemon's). Replaces `[follow] leader_domain`.
+    #[arg(long, env = "SDMD_LEADER_DOMAIN", value_name = "NAME")]
+    pub leader_domain: Option<String>,
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -514,7 +545,19 @@ pub fn load(cli: &Cli) -> Result<DaemonConfig, LoadError> {
     if let Some(m) = cli.zenoh_mode {
         config.zenoh.mode = m;
     }
-    if config.memories.is_empty() {
+    if let Some(e) = &cli.follow {
+        config.follow.leader = Some(e.clone());
+    }
+    if let Some(d) = &cli.leader_domain {
+        config.follow.leader_domain = Some(d.clone());
+    }
+    if config.follow.enabled() && !config.memories.is_empty() {
+        return Err(LoadError::Invalid(
+            "a follower's memories come from its leader: remove the [[memory]] tables or --follow"
+                .into(),
+        ));
+    }
+    if config.memories.is_empty() && !config.follow.enabled() {
         config.memories.push(MemorySpec::default_arm());
     }
     validate(&config)?;
@@ -550,6 +593,23 @@ pub fn validate(config: &DaemonConfig) -> Result<(), LoadError> {
         if e.is_empty() || e.chars().any(|c| c.is_control() || c == '"' || c == '\\') {
             return Err(LoadError::Invalid(format!("zenoh endpoint {e:?}")));
         }
+    }
+    if let Some(d) = &config.follow.leader_domain
+        && !sdm_proto::names::valid_domain(d)
+    {
+        return Err(LoadError::Invalid(format!(
+            "leader_domain {d:?}: use 1 to 32 of A-Z a-z 0-9 _ -"
+        )));
+    }
+    if let Some(e) = &config.follow.leader
+        && (e.is_empty() || e.chars().any(|c| c.is_control() || c == '"' || c == '\\'))
+    {
+        return Err(LoadError::Invalid(format!("follow endpoint {e:?}")));
+    }
+    if config.follow.enabled() && !cfg!(feature = "zenoh") {
+        return Err(LoadError::Invalid(
+            "--follow needs Zenoh, but this sdmd was built without the `zenoh` feature".into(),
+        ));
     }
     if config.zenoh.enabled() && !cfg!(feature = "zenoh") {
         return Err(LoadError::Invalid(

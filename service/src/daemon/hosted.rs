@@ -20,8 +20,9 @@ use super::convert::{
 };
 use super::pacer::Pacer;
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
+use super::replication::{Feed, FeedEvent, ReplicaLink, offer};
 use super::streams::{Arrival, Streams};
-use crate::durability::{DurableMemory, FsStorage, ObserveError, SnapshotWriteError};
+use crate::durability::{ApplyError, DurableMemory, FsStorage, ObserveError, SnapshotWriteError};
 use crate::engine::{Fallback, MeanDistance, PredictOptions};
 
 /// Counters that are not part of the memory itself.
@@ -109,6 +110,12 @@ pub(crate) struct Hosted {
     /// When a failed snapshot is tried again, and the wait after that.
     pub(crate) snapshot_retry: Option<(Instant, Duration)>,
     refused_logged: u64,
+    /// A leader's feed of durable records to its followers (sdmd serving over Zenoh).
+    feed: Option<Feed>,
+    /// A follower's link: the memory is a read-only copy of the leader's.
+    replica: Option<ReplicaLink>,
+    /// Leader records applied but not yet synced.
+    replica_unsynced: bool,
 }
 
 /// The two wake listeners of a memory, owned apart from it (the WaitSet borrows them).
@@ -157,6 +164,9 @@ impl Hosted {
                 snapshot_unix_ms: 0,
                 snapshot_retry: None,
                 refused_logged: 0,
+                feed: None,
+                replica: None,
+                replica_unsynced: false,
             },
             Wakers {
                 rpc: rpc_wake,
@@ -165,12 +175,82 @@ impl Hosted {
         ))
     }
 
+    /// Makes this memory a leader's: every record, once durable, goes to `feed`.
+    pub(crate) fn lead(&mut self, feed: Feed) {
+        self.store.enable_tap();
+        offer(
+            &feed,
+            FeedEvent::Serving {
+                memory: self.name.clone(),
+                dir: self.store.dir().to_path_buf(),
+                head: self.store.durable_seq(),
+            },
+        );
+        self.feed = Some(feed);
+    }
+
+    /// Makes this memory a read-only copy that applies the leader's records from `link`.
+    pub(crate) fn follow(&mut self, link: ReplicaLink) {
+        self.replica = Some(link);
+    }
+
+    /// Tells the feed that the memory is no longer served.
+    pub(crate) fn leave(&mut self) {
+        if let Some(feed) = self.feed.take() {
+            offer(
+                &feed,
+                FeedEvent::Gone {
+                    memory: self.name.clone(),
+                },
+            );
+        }
+    }
+
+    /// Applies the leader's records that arrived. Returns whether any did.
+    fn apply_replicated(&mut self) -> bool {
+        // Taken out for the round: failing the memory needs all of it.
+        let Some(link) = self.replica.take() else {
+            return false;
+        };
+        let mut busy = false;
+        while let Ok(inbound) = link.records.try_recv() {
+            busy = true;
+            if self.failed.is_some() {
+                continue;
+            }
+            match self.store.apply_frames(inbound.first, &inbound.frames) {
+                Ok(done) => {
+                    self.replica_unsynced |= done.applied > 0;
+                    if let Some(next) = done.gap {
+                        tracing::debug!(memory = %self.name, next, first = inbound.first,
+                            "leader records beyond the next one; the replication thread asks for the missing ones");
+                    }
+                }
+                Err(ApplyError::Damaged(d)) => {
+                    tracing::warn!(memory = %self.name, damage = %d, "damaged leader records dropped; they are asked for again");
+                }
+                Err(e @ ApplyError::Diverged { .. }) => {
+                    tracing::error!(memory = %self.name, error = %e, "this copy is seeded again from the leader's snapshot");
+                    link.state
+                        .diverged
+                        .store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+                Err(ApplyError::Poisoned(p)) => {
+                    self.fail(&format!("its storage failed earlier: {}", p.cause()));
+                }
+            }
+        }
+        self.replica = Some(link);
+        busy
+    }
+
     /// Serves one round: first the stream (so that a flush or an end of sequence sees every
     /// sample sent before it), then the requests waiting now, then the barriers whose samples
     /// have arrived. Answers that promise durability are sent after one sync of the log
     /// (group commit). Returns whether anything was done; the caller repeats while it is.
     pub(crate) fn serve(&mut self, facts: &DaemonFacts, sync_now: bool) -> bool {
-        let mut busy = self.drain_stream();
+        let mut busy = self.apply_replicated();
+        busy |= self.drain_stream();
         // Everything waiting is taken first and answered after: a client has at most a few
         // requests in flight, so each round holds every waiting client once. Answering while
         // receiving would let the clients that iceoryx2 looks at first re-ask before the
@@ -204,7 +284,7 @@ impl Hosted {
         if self.failed.is_some() {
             return busy;
         }
-        if !self.deferred.is_empty() || sync_now {
+        if !self.deferred.is_empty() || sync_now || self.replica_unsynced {
             self.sync();
         } else if self.store.buffered_bytes() > 0 {
             // Into the page cache at once: a crash of this process (kill -9) then loses
@@ -224,7 +304,27 @@ impl Hosted {
         let result = self.store.sync();
         let deferred = std::mem::take(&mut self.deferred);
         match result {
-            Ok(_) => {
+            Ok(durable) => {
+                self.replica_unsynced = false;
+                if let Some(link) = &self.replica {
+                    link.state
+                        .applied
+                        .store(durable, std::sync::atomic::Ordering::Relaxed);
+                }
+                if let Some(feed) = &self.feed
+                    && let Some((first, last, frames)) = self.store.take_durable_records()
+                {
+                    let memory = self.name.clone();
+                    offer(
+                        feed,
+                        FeedEvent::Records {
+                            memory,
+                            first,
+                            last,
+                            frames,
+                        },
+                    );
+                }
                 for (incoming, mut response) in deferred {
                     if response.op == Op::Flush.code() {
                         response.stats = self.stats();
@@ -292,6 +392,18 @@ impl Hosted {
         {
             let msg = format!("memory {} failed: {detail}", self.name);
             return self.refuse(incoming, ErrorCode::StorageFailure, &msg);
+        }
+        if self.replica.is_some()
+            && matches!(
+                op,
+                Op::Write | Op::Flush | Op::EndSequence | Op::NewSequence
+            )
+        {
+            let msg = format!(
+                "memory {} is a read-only replica (sdmd --follow); write to its leader",
+                self.name
+            );
+            return self.refuse(incoming, ErrorCode::ReadOnly, &msg);
         }
         let mut response = request.reply();
         match op {
@@ -550,6 +662,9 @@ impl Hosted {
         if self.failed.is_some() {
             return self.refuse_sample(stream_id, seq, "the memory failed");
         }
+        if self.replica.is_some() {
+            return self.refuse_sample(stream_id, seq, "the memory is a read-only replica");
+        }
         let resent = sample.flags & STREAM_FLAG_RESENT != 0;
         let arrival = self.streams.arrive(stream_id, seq, origin);
         let state = match state_from_wire(&sample.state) {
@@ -735,6 +850,9 @@ impl Hosted {
         s.state = self.state_code();
         s.max_step_limit = memory.max_step_limit().unwrap_or(f64::NAN);
         s.spec = config_to_spec(config);
+        if let Some(link) = &self.replica {
+            link.state.fill(&mut s);
+        }
         s
     }
 

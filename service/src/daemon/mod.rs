@@ -9,12 +9,17 @@
 pub mod config;
 mod convert;
 mod datadir;
+#[cfg(feature = "zenoh")]
+mod follow;
 mod hosted;
+#[cfg(feature = "zenoh")]
+mod leader;
 mod logging;
 mod pacer;
 mod ports;
 #[cfg(feature = "zenoh")]
 mod remote;
+mod replication;
 mod server;
 mod streams;
 mod worker;

@@ -70,6 +70,8 @@ const STREAM_PATIENCE: Duration = Duration::from_secs(2);
 
 /// The running bridge. Dropping it closes the session and joins its threads.
 pub(crate) struct Bridge {
+    /// Dropped first: its threads publish on the session.
+    leader: Option<super::leader::Leader>,
     session: zenoh::Session,
     /// Kept: dropping a queryable undeclares it.
     _queryables: Vec<Queryable<()>>,
@@ -83,7 +85,7 @@ impl std::fmt::Debug for Bridge {
     }
 }
 
-fn session_config(z: &ZenohConfig) -> Result<zenoh::Config, ZenohError> {
+pub(crate) fn session_config(z: &ZenohConfig) -> Result<zenoh::Config, ZenohError> {
     let mut c = match &z.config {
         Some(path) => zenoh::Config::from_file(path)
             .map_err(|e| ZenohError::Config(format!("{}: {e}", path.display())))?,
@@ -113,6 +115,7 @@ pub(crate) fn start(
     z: &ZenohConfig,
     domain: &str,
     ipc_config: &iceoryx2::config::Config,
+    feed: mpsc::Receiver<super::replication::FeedEvent>,
 ) -> Result<Bridge, ZenohError> {
     let session = zenoh::open(session_config(z)?)
         .wait()
@@ -154,9 +157,11 @@ pub(crate) fn start(
             .spawn(move || republish(&stream, &stream_prefix, &ipc_config))
             .map_err(ZenohError::Thread)?,
     );
+    let leader = super::leader::start(&session, domain, feed)?;
     tracing::info!(listen = ?z.listen, connect = ?z.connect, mode = z.mode.as_str(),
         "serving over zenoh on {prefix}…");
     Ok(Bridge {
+        leader: Some(leader),
         session,
         _queryables: queryables,
         router,
@@ -166,6 +171,7 @@ pub(crate) fn start(
 
 impl Drop for Bridge {
     fn drop(&mut self) {
+        drop(self.leader.take());
         // Closing undeclares the queryables and the subscriber: their channels end, and
         // with them the threads.
         if let Err(e) = self.session.close().wait() {
@@ -371,7 +377,7 @@ impl Local {
     }
 }
 
-fn local_node(ipc_config: &iceoryx2::config::Config) -> Option<Node<ipc::Service>> {
+pub(crate) fn local_node(ipc_config: &iceoryx2::config::Config) -> Option<Node<ipc::Service>> {
     match NodeBuilder::new()
         .config(ipc_config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -444,6 +450,20 @@ fn forward(
     }
 }
 
+/// A notifier that wakes a memory's thread as a stream sample does.
+pub(crate) fn stream_wake(
+    node: &Node<ipc::Service>,
+    services: &MemoryServices,
+) -> Result<Notifier<ipc::Service>, String> {
+    qos::wake(node.service_builder(&services.stream_wake).event())
+        .open_or_create()
+        .map_err(|e| format!("{}: {e:?}", services.stream_wake.as_str()))?
+        .notifier_builder()
+        .default_event_id(EventId::new(wake_id::SAMPLE))
+        .create()
+        .map_err(|e| format!("stream notifier: {e:?}"))
+}
+
 /// One memory's local stream publisher and its wake notifier.
 struct LocalStream {
     publisher: Publisher<ipc::Service, StreamSample, ()>,
@@ -463,13 +483,7 @@ impl LocalStream {
             .backpressure_strategy(qos::STREAM_PUBLISHER_BACKPRESSURE)
             .create()
             .map_err(|e| format!("publisher: {e:?}"))?;
-        let wake = qos::wake(node.service_builder(&services.stream_wake).event())
-            .open_or_create()
-            .map_err(|e| format!("{}: {e:?}", services.stream_wake.as_str()))?
-            .notifier_builder()
-            .default_event_id(EventId::new(wake_id::SAMPLE))
-            .create()
-            .map_err(|e| format!("stream notifier: {e:?}"))?;
+        let wake = stream_wake(node, services)?;
         Ok(Self { publisher, wake })
     }
 

@@ -12,7 +12,7 @@ use iceoryx2::prelude::{
 };
 use sd_notify::NotifyState;
 use sdm_proto::prelude::*;
-use std::sync::{Mutex, PoisonError};
+use std::sync::{Mutex, PoisonError, mpsc};
 
 use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec};
 use super::convert::spec_to_config;
@@ -20,6 +20,7 @@ use super::datadir::{DataDirLock, LockError, read_manifest, write_manifest};
 use super::hosted::{DaemonFacts, unix_ms};
 use super::logging::LogHandle;
 use super::ports::{Incoming, PortError, RpcPorts, drain, ipc_error};
+use super::replication::{self, Command, Registry};
 use super::worker::{Settings, SharedFacts, Stop, TICK, Worker};
 use crate::durability::{
     CreateError, DurableMemory, FsStorage, FsyncPolicy, OpenError, OpenOrCreateError,
@@ -169,6 +170,16 @@ struct Daemon {
     last_facts: Instant,
     /// Memories whose thread was found ended on its own (logged once).
     lost_logged: Vec<String>,
+    /// A follower (`--follow`): its replicas and the replication thread's requests.
+    follow: Option<FollowSide>,
+}
+
+/// What the control thread of a follower keeps.
+struct FollowSide {
+    registry: Registry,
+    commands: mpsc::Receiver<Command>,
+    /// Kept for the replication thread, which starts after the stored replicas are loaded.
+    commands_tx: mpsc::Sender<Command>,
 }
 
 /// Whether an error opening a memory is the storage's (a retry may cure it: exit 1) rather
@@ -219,11 +230,27 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         Err(e) => return Err(e.into()),
     };
     let now = Instant::now();
+    // Serving over Zenoh, every memory feeds the bridge its durable records, for followers.
+    let (feed, feed_rx) = if config.zenoh.enabled() {
+        let (tx, rx) = mpsc::sync_channel(replication::FEED_CAPACITY);
+        (Some(tx), Some(rx))
+    } else {
+        (None, None)
+    };
+    let follow = config.follow.enabled().then(|| {
+        let (commands_tx, commands) = mpsc::channel();
+        FollowSide {
+            registry: Registry::default(),
+            commands,
+            commands_tx,
+        }
+    });
     let settings = Settings {
         ipc,
         durability: config.durability.clone(),
         poll: config.poll,
         shutdown_grace: Duration::from_millis(config.shutdown_grace_ms),
+        feed,
     };
     let mut daemon = Daemon {
         _lock: lock,
@@ -248,19 +275,32 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         last_cleanup: now,
         last_facts: now,
         lost_logged: Vec::new(),
+        follow,
         config,
     };
     daemon.load_memories()?;
     // After the memories: a remote request finds its memory's service from the start.
     #[cfg(feature = "zenoh")]
-    let bridge = if daemon.config.zenoh.enabled() {
-        Some(super::remote::start(
+    let bridge = match feed_rx {
+        Some(feed) => Some(super::remote::start(
             &daemon.config.zenoh,
             &daemon.config.domain,
             &daemon.settings.ipc,
-        )?)
-    } else {
-        None
+            feed,
+        )?),
+        None => None,
+    };
+    #[cfg(not(feature = "zenoh"))]
+    drop(feed_rx);
+    #[cfg(feature = "zenoh")]
+    let follower = match &daemon.follow {
+        Some(side) => Some(super::follow::start(
+            &daemon.config,
+            &daemon.settings.ipc,
+            Arc::clone(&side.registry),
+            side.commands_tx.clone(),
+        )?),
+        None => None,
     };
     let status = format!(
         "serving {} memor{} on domain {}",
@@ -275,6 +315,8 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     tracing::info!(data_dir = %daemon.data_dir.display(), poll = ?daemon.config.poll, "{status}");
     notify(&[NotifyState::Ready, NotifyState::Status(&status)]);
     let result = daemon.main_loop(&control_wake);
+    #[cfg(feature = "zenoh")]
+    drop(follower);
     daemon.shutdown(result.is_ok());
     #[cfg(feature = "zenoh")]
     drop(bridge);
@@ -419,7 +461,15 @@ impl Daemon {
                 window: self.config.durability.batch_window(),
             },
         });
-        let worker = Worker::spawn(name, store, &self.settings, &self.shared_facts)?;
+        let replica = self.follow.as_ref().map(|side| {
+            let (link, end) = replication::link(store.applied_seq());
+            side.registry
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .insert(name.to_owned(), end);
+            link
+        });
+        let worker = Worker::spawn(name, store, &self.settings, &self.shared_facts, replica)?;
         self.memories.push(worker);
         self.refresh_facts();
         Ok(())
@@ -511,8 +561,94 @@ impl Daemon {
             self.reload();
         }
         self.serve_control()?;
+        self.follow_commands();
         self.timers();
         Ok(())
+    }
+
+    /// Carries out what the replication thread asks: seed a replica from the leader's
+    /// snapshot, or drop one the leader no longer has.
+    fn follow_commands(&mut self) {
+        loop {
+            let Some(side) = &self.follow else { return };
+            let Ok(command) = side.commands.try_recv() else {
+                return;
+            };
+            match command {
+                Command::Seed {
+                    memory,
+                    seq,
+                    payload,
+                } => {
+                    if let Some(i) = self.memories.iter().position(|m| m.name == memory)
+                        && let Err(e) = self.drop_memory(i)
+                    {
+                        tracing::error!(memory = %memory, error = %e, "the old copy could not be removed; not seeding it again");
+                        continue;
+                    }
+                    let dir = self.memory_dir(&memory);
+                    if dir.exists()
+                        && let Err(e) = std::fs::remove_dir_all(&dir)
+                    {
+                        tracing::error!(memory = %memory, dir = %dir.display(), error = %e, "a stale copy could not be removed");
+                        continue;
+                    }
+                    let seeded =
+                        DurableMemory::create_from_snapshot(FsStorage::new(), &dir, &payload, seq)
+                            .map_err(|e| e.to_string())
+                            .and_then(|store| {
+                                self.attach(&memory, store).map_err(|e| format!("{e:#}"))
+                            });
+                    match seeded {
+                        Ok(()) => {
+                            self.save_manifest();
+                            tracing::info!(memory = %memory, seq, bytes = payload.len(), "replica seeded from the leader's snapshot");
+                        }
+                        Err(e) => {
+                            tracing::error!(memory = %memory, error = %e, "the replica could not be seeded; the replication thread tries again")
+                        }
+                    }
+                }
+                Command::Drop { memory } => {
+                    if let Some(i) = self.memories.iter().position(|m| m.name == memory) {
+                        match self.drop_memory(i) {
+                            Ok(()) => {
+                                tracing::info!(memory = %memory, "the leader dropped the memory; so did this replica")
+                            }
+                            Err(e) => {
+                                tracing::error!(memory = %memory, error = %e, "dropping the replica failed")
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Stops serving memory `index` and deletes its data.
+    fn drop_memory(&mut self, index: usize) -> Result<(), String> {
+        let mut worker = self.memories.remove(index);
+        if let Some(side) = &self.follow {
+            side.registry
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .remove(&worker.name);
+        }
+        // The thread answers its waiting barriers `unknown-memory`; its ports, and with
+        // them the memory's services, end with it.
+        worker.request_stop(Stop::Drop);
+        worker.join();
+        let dir = worker.dir.clone();
+        let name = worker.name.clone();
+        drop(worker);
+        self.refresh_facts();
+        self.save_manifest();
+        std::fs::remove_dir_all(&dir).map_err(|e| {
+            format!(
+                "memory {name:?} is no longer served, but {} could not be removed: {e}",
+                dir.display()
+            )
+        })
     }
 
     fn timers(&mut self) {
@@ -626,6 +762,14 @@ impl Daemon {
                     *slot = m.state_code();
                 }
             }
+            Op::CreateMemory | Op::DropMemory if self.follow.is_some() => {
+                return Err(Refusal {
+                    code: ErrorCode::ReadOnly,
+                    message: format!(
+                        "this daemon is a read-only replica (sdmd --follow): {op} on its leader"
+                    ),
+                });
+            }
             Op::CreateMemory => {
                 let name = request.memory.as_str().map_err(|e| Refusal {
                     code: ErrorCode::InvalidRequest,
@@ -687,21 +831,9 @@ impl Daemon {
                         code: ErrorCode::UnknownMemory,
                         message: format!("no memory named {name:?} on this daemon"),
                     })?;
-                let mut worker = self.memories.remove(index);
-                // The thread answers its waiting barriers `unknown-memory`; its ports, and
-                // with them the memory's services, end with it.
-                worker.request_stop(Stop::Drop);
-                worker.join();
-                let dir = worker.dir.clone();
-                drop(worker);
-                self.refresh_facts();
-                self.save_manifest();
-                std::fs::remove_dir_all(&dir).map_err(|e| Refusal {
+                self.drop_memory(index).map_err(|message| Refusal {
                     code: ErrorCode::StorageFailure,
-                    message: format!(
-                        "memory {name:?} is no longer served, but {} could not be removed: {e}",
-                        dir.display()
-                    ),
+                    message,
                 })?;
                 tracing::info!(memory = %name, "memory dropped and its data deleted");
             }

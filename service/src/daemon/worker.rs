@@ -20,6 +20,7 @@ use sdm_proto::prelude::*;
 use super::config::{DurabilityConfig, FsyncMode, Poll};
 use super::hosted::{DaemonFacts, Hosted, Wakers};
 use super::ports::{PortError, drain, ipc_error, wait_precisely};
+use super::replication::{Feed, ReplicaLink};
 use crate::durability::{DurableMemory, FsStorage};
 use crate::engine::MemoryConfig;
 
@@ -127,6 +128,9 @@ pub(crate) struct Settings {
     pub(crate) durability: DurabilityConfig,
     pub(crate) poll: Poll,
     pub(crate) shutdown_grace: Duration,
+    /// Serving over Zenoh: every memory feeds its durable records to the bridge, for
+    /// followers.
+    pub(crate) feed: Option<Feed>,
 }
 
 /// The daemon's facts as the control thread last computed them, for `Hello` on a memory.
@@ -151,6 +155,7 @@ impl Worker {
         store: DurableMemory<FsStorage>,
         settings: &Settings,
         facts: &SharedFacts,
+        replica: Option<ReplicaLink>,
     ) -> Result<Self, PortError> {
         let config = store.memory().config().clone();
         let dir = store.dir().to_path_buf();
@@ -165,7 +170,9 @@ impl Worker {
             );
             std::thread::Builder::new()
                 .name(format!("sdm:{name}"))
-                .spawn(move || serve_memory(&name, store, &settings, &facts, &shared, &ready_tx))
+                .spawn(move || {
+                    serve_memory(&name, store, &settings, &facts, &shared, &ready_tx, replica);
+                })
                 .map_err(|e| ipc_error("a memory's thread", e))?
         };
         let ready = ready_rx.recv_timeout(START_TIMEOUT);
@@ -248,6 +255,7 @@ fn serve_memory(
     facts: &SharedFacts,
     shared: &Shared,
     ready: &mpsc::SyncSender<Result<WireName, PortError>>,
+    replica: Option<ReplicaLink>,
 ) {
     let _span = tracing::info_span!("memory", memory = name).entered();
     let node = match NodeBuilder::new()
@@ -262,13 +270,19 @@ fn serve_memory(
         }
     };
     let fsync = settings.durability.fsync;
-    let (hosted, wakers) = match Hosted::new(&node, name, store, fsync) {
+    let (mut hosted, wakers) = match Hosted::new(&node, name, store, fsync) {
         Ok(h) => h,
         Err(e) => {
             let _ = ready.send(Err(e));
             return;
         }
     };
+    if let Some(feed) = &settings.feed {
+        hosted.lead(feed.clone());
+    }
+    if let Some(link) = replica {
+        hosted.follow(link);
+    }
     let mut serving = Serving {
         facts: *facts.lock().unwrap_or_else(PoisonError::into_inner),
         hosted,
@@ -290,6 +304,7 @@ fn serve_memory(
         Poll::Spin => serving.run_spin(&wakers),
     }
     serving.finish(shared.stop());
+    serving.hosted.leave();
 }
 
 struct Serving<'a> {

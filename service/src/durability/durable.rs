@@ -8,7 +8,7 @@ use std::time::{Duration, Instant, SystemTime};
 use crate::engine::{FIELD_NAMES, Memory, MemoryConfig, Observed, State};
 
 use super::error::{
-    ConfigConflict, ConfigDifference, CreateError, Damage, ObserveError, OpenError,
+    ApplyError, ConfigConflict, ConfigDifference, CreateError, Damage, ObserveError, OpenError,
     OpenOrCreateError, Poisoned, ReplayFailure, SnapshotWriteError, StorageFailure, StorageOp,
     SyncError,
 };
@@ -17,6 +17,7 @@ use super::format::{
     scan_segment, segment_header, segment_name, segment_tmp_name, snapshot_name, snapshot_tmp_name,
 };
 use super::log::{Log, Segment, create_segment};
+use super::replica::Applied;
 use super::storage::Storage;
 
 /// When the write-ahead log is synced, and so what an acknowledgement promises.
@@ -577,8 +578,25 @@ impl<S: Storage> DurableMemory<S> {
         dir: impl Into<PathBuf>,
         config: MemoryConfig,
     ) -> Result<Self, CreateError> {
-        let dir = dir.into();
-        let memory = Memory::new(config)?;
+        Self::create_at(storage, dir.into(), Memory::new(config)?, 0)
+    }
+
+    /// Creates a memory in `dir` from another memory's snapshot payload
+    /// ([`Memory::to_bytes`]) taken after its operation `seq`: a follower's copy of its
+    /// leader's memory. Its log continues at `seq + 1`, so that the follower's sequence
+    /// numbers are the leader's. The same rules as [`create`](Self::create) apply to `dir`.
+    pub fn create_from_snapshot(
+        storage: S,
+        dir: impl Into<PathBuf>,
+        payload: &[u8],
+        seq: u64,
+    ) -> Result<Self, CreateError> {
+        let memory = Memory::from_bytes(payload).map_err(CreateError::Decode)?;
+        Self::create_at(storage, dir.into(), memory, seq)
+    }
+
+    /// Writes `memory` as snapshot `seq` and starts segment `seq + 1`.
+    fn create_at(storage: S, dir: PathBuf, memory: Memory, seq: u64) -> Result<Self, CreateError> {
         let payload = memory.to_bytes()?;
         // Every directory made here is an entry of its parent, durable once the parent is
         // synced.
@@ -622,22 +640,18 @@ impl<S: Storage> DurableMemory<S> {
             at(storage.remove(path), StorageOp::Remove, path)?;
         }
         let unix_ms = now_unix_ms();
-        let file = write_snapshot_file(&storage, &dir, 0, unix_ms, &payload)?;
-        let segment = create_segment(&storage, &dir, 1)?;
+        let file = write_snapshot_file(&storage, &dir, seq, unix_ms, &payload)?;
+        let segment = create_segment(&storage, &dir, seq + 1)?;
         // One directory sync makes the snapshot, the segment and the removals durable.
         at(storage.sync_dir(&dir), StorageOp::SyncDir, &dir)?;
         tracing::info!(dir = %dir.display(), mode = memory.config().mode.as_str(), "created memory");
         Ok(Self {
-            log: Log::new(dir.clone(), vec![segment], 0),
+            log: Log::new(dir.clone(), vec![segment], seq),
             storage,
             dir,
             memory,
             policy: FsyncPolicy::default(),
-            snapshot: SnapshotInfo {
-                seq: 0,
-                unix_ms,
-                file,
-            },
+            snapshot: SnapshotInfo { seq, unix_ms, file },
             other_snapshots: Vec::new(),
             recovery: None,
             poison: None,
@@ -869,6 +883,72 @@ impl<S: Storage> DurableMemory<S> {
         }
         tracing::info!(dir = %self.dir.display(), seq, bytes = payload.len(), "snapshot written");
         Ok(self.snapshot.clone())
+    }
+
+    /// Applies a leader's records, framed as in its log (a follower's copy, see
+    /// [`read_log`](super::read_log)): records this memory has applied already are skipped,
+    /// the next ones are applied and logged under the leader's sequence numbers, and the
+    /// first record beyond the next expected one stops it ([`Applied::gap`]). Durable after
+    /// the next [`sync`](Self::sync).
+    ///
+    /// A record the engine refuses, or an end of a sequence that is not open, means that
+    /// this memory is not a copy of the leader's any more ([`ApplyError::Diverged`]);
+    /// nothing after it is applied.
+    pub fn apply_frames(&mut self, first: u64, frames: &[u8]) -> Result<Applied, ApplyError> {
+        self.check()?;
+        let mut image = segment_header(first).to_vec();
+        image.extend_from_slice(frames);
+        let scan = scan_segment(&image, first);
+        if let End::Torn { damage, .. } | End::Corrupt { damage, .. } = scan.end {
+            return Err(ApplyError::Damaged(damage));
+        }
+        let mut done = Applied::default();
+        for found in scan.records {
+            let next = self.log.applied_seq() + 1;
+            if found.seq < next {
+                done.skipped += 1;
+                continue;
+            }
+            if found.seq > next {
+                done.gap = Some(next);
+                break;
+            }
+            match found.record {
+                Record::Observe(state) => match self.observe(&state) {
+                    Ok(_) => {}
+                    Err(ObserveError::Refused(e)) => {
+                        return Err(ApplyError::Diverged {
+                            seq: found.seq,
+                            why: ReplayFailure::Refused(e),
+                        });
+                    }
+                    Err(ObserveError::Poisoned(p)) => return Err(p.into()),
+                },
+                Record::EndSequence(seq_id) => {
+                    if self.end_sequence(seq_id)?.is_none() {
+                        return Err(ApplyError::Diverged {
+                            seq: found.seq,
+                            why: ReplayFailure::NotOpen(seq_id),
+                        });
+                    }
+                }
+            }
+            done.applied += 1;
+        }
+        Ok(done)
+    }
+
+    /// Keeps a copy of every record written to the log from now on, for
+    /// [`take_durable_records`](Self::take_durable_records): a leader's feed to its followers.
+    pub fn enable_tap(&mut self) {
+        self.log.enable_tap();
+    }
+
+    /// The records written since the last call, framed as in the log, once every one of them
+    /// is durable: `(first seq, last seq, frames)`. `None` while there are none, or while some
+    /// are written but not yet synced (they come with the next call after the sync).
+    pub fn take_durable_records(&mut self) -> Option<(u64, u64, Vec<u8>)> {
+        self.log.take_tap()
     }
 
     /// Syncs and closes the memory; returns the durable sequence number.

@@ -186,6 +186,56 @@ pub enum CreateError {
     /// The empty memory could not be encoded.
     #[error("the memory could not be encoded: {0}")]
     Encode(#[from] SnapshotError),
+    /// The snapshot payload to create it from does not decode
+    /// ([`create_from_snapshot`](super::DurableMemory::create_from_snapshot)).
+    #[error("the snapshot does not decode: {0}")]
+    Decode(SnapshotError),
+}
+
+/// Why [`DurableMemory::apply_frames`](super::DurableMemory::apply_frames) stopped.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ApplyError {
+    /// The frames are damaged (a checksum, a length, a sequence number out of order):
+    /// nothing of them was applied.
+    #[error("the leader's records are damaged: {0}")]
+    Damaged(Damage),
+    /// A record the leader logged cannot be applied here: this memory is no copy of the
+    /// leader's any more (the leader's memory was dropped and created anew, say). The records
+    /// before it were applied.
+    #[error("record {seq} cannot be applied ({why}): this copy has diverged from the leader's")]
+    Diverged {
+        /// The record's sequence number.
+        seq: u64,
+        /// What went wrong.
+        why: ReplayFailure,
+    },
+    /// The memory is poisoned by an earlier storage failure.
+    #[error(transparent)]
+    Poisoned(#[from] Poisoned),
+}
+
+/// Why [`read_log`](super::read_log) failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadLogError {
+    /// A file could not be listed or read.
+    #[error(transparent)]
+    Storage(#[from] StorageFailure),
+    /// A segment is damaged where the records asked for lie.
+    #[error("{} is damaged at byte {offset}: {damage}", file.display())]
+    Corrupt {
+        /// The segment.
+        file: PathBuf,
+        /// Where the damage starts.
+        offset: u64,
+        /// What is wrong.
+        damage: Damage,
+    },
+    /// The directory holds no valid snapshot (no memory, or one being dropped).
+    #[error("{} holds no valid snapshot", dir.display())]
+    NoSnapshot {
+        /// The memory's directory.
+        dir: PathBuf,
+    },
 }
 
 /// How replaying a logged operation failed.

@@ -355,6 +355,14 @@ pub(crate) struct LoadedSnapshot {
 
 /// Decodes a snapshot file whose name says it is at `seq`.
 pub(crate) fn decode_snapshot(data: &[u8], seq: u64) -> Result<LoadedSnapshot, Damage> {
+    let (unix_ms, payload) = check_snapshot(data, seq)?;
+    let memory = Memory::from_bytes(payload).map_err(|e| Damage::Decode(e.to_string()))?;
+    Ok(LoadedSnapshot { memory, unix_ms })
+}
+
+/// Checks a snapshot file's header and checksums without decoding the memory: its time
+/// written and its payload ([`Memory::to_bytes`]).
+pub(crate) fn check_snapshot(data: &[u8], seq: u64) -> Result<(u64, &[u8]), Damage> {
     if data.len() < SNAPSHOT_HEADER_LEN {
         return Err(Damage::IncompleteHeader);
     }
@@ -385,8 +393,7 @@ pub(crate) fn decode_snapshot(data: &[u8], seq: u64) -> Result<LoadedSnapshot, D
     if crc32fast::hash(payload) != u32_at(data, 32) {
         return Err(Damage::PayloadChecksum);
     }
-    let memory = Memory::from_bytes(payload).map_err(|e| Damage::Decode(e.to_string()))?;
-    Ok(LoadedSnapshot { memory, unix_ms })
+    Ok((unix_ms, payload))
 }
 
 #[cfg(test)]

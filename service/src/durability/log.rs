@@ -49,6 +49,10 @@ pub(crate) struct Log {
     durable_seq: u64,
     /// When the oldest record not yet durable was appended.
     unsynced_since: Option<Instant>,
+    /// A copy of the frames written since the tap was last emptied, for followers; `None`
+    /// unless [`enable_tap`](Self::enable_tap) was called. The first number is the first
+    /// frame's sequence number.
+    tap: Option<(u64, Vec<u8>)>,
 }
 
 impl Log {
@@ -62,6 +66,7 @@ impl Log {
             written_seq: last_seq,
             durable_seq: last_seq,
             unsynced_since: None,
+            tap: None,
         }
     }
 
@@ -92,6 +97,12 @@ impl Log {
             .append(&segment.path, &self.buffer)
             .map_err(|e| StorageFailure::new(StorageOp::Append, &segment.path, e))?;
         segment.len += self.buffer.len() as u64;
+        if let Some((first, tap)) = &mut self.tap {
+            if tap.is_empty() {
+                *first = self.written_seq + 1;
+            }
+            tap.extend_from_slice(&self.buffer);
+        }
         self.buffer.clear();
         self.written_seq = self.next_seq - 1;
         Ok(self.written_seq)
@@ -147,6 +158,24 @@ impl Log {
         }
         self.segments.drain(..removed);
         Ok(removed)
+    }
+
+    /// Keeps a copy of every frame written from now on, until taken.
+    pub(crate) fn enable_tap(&mut self) {
+        if self.tap.is_none() {
+            self.tap = Some((self.written_seq + 1, Vec::new()));
+        }
+    }
+
+    /// The frames written since the last call, once all of them are durable: `(first seq,
+    /// last seq, frames)`. `None` if there are none, or some are written but not yet synced.
+    pub(crate) fn take_tap(&mut self) -> Option<(u64, u64, Vec<u8>)> {
+        let (first, tap) = self.tap.as_mut()?;
+        if tap.is_empty() || self.durable_seq < self.written_seq {
+            return None;
+        }
+        let first = *first;
+        Some((first, self.durable_seq, std::mem::take(tap)))
     }
 
     pub(crate) fn applied_seq(&self) -> u64 {

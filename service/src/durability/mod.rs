@@ -157,6 +157,7 @@ mod durable;
 mod error;
 mod format;
 mod log;
+mod replica;
 mod sim;
 mod storage;
 
@@ -164,10 +165,11 @@ pub use durable::{
     DurableMemory, FsyncPolicy, Logged, RecoveryReport, SnapshotInfo, config_differences,
 };
 pub use error::{
-    ConfigConflict, ConfigDifference, CreateError, Damage, ObserveError, OpenError,
-    OpenOrCreateError, Poisoned, ReplayFailure, SnapshotWriteError, StorageFailure, StorageOp,
-    SyncError,
+    ApplyError, ConfigConflict, ConfigDifference, CreateError, Damage, ObserveError, OpenError,
+    OpenOrCreateError, Poisoned, ReadLogError, ReplayFailure, SnapshotWriteError, StorageFailure,
+    StorageOp, SyncError,
 };
 pub use format::Record;
+pub use replica::{Applied, LogRead, read_log};
 pub use sim::{CrashOptions, DiskImage, FaultKind, SimDisk, SimOp, SimStats};
 pub use storage::{DIR_MODE, FILE_MODE, FsStorage, Storage, create_private_dir_all};
