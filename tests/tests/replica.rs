@@ -1,0 +1,260 @@
+//! Read-only replicas (DESIGN.md §12, `sdmd --follow`): a leader sdmd serving over Zenoh on
+//! loopback TCP and a follower sdmd on its own domain and data directory, real processes,
+//! multicast scouting off, a fresh port and domains per test.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::Path;
+use std::time::Duration;
+
+use sdm_client::{Client, Control, ErrorCode, Prediction, State, Stats};
+use sdm_tests::{Daemon, DaemonOptions, Domain, bin, demo, eventually, run};
+
+/// How long a follower may take to catch up here: generous, the machine is shared. The lag
+/// itself is measured by `sdm-bench remote`, not here.
+const PATIENCE: Duration = Duration::from_secs(30);
+
+fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = l.local_addr().unwrap().port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+fn leader(domain: &str, dir: &Path, endpoint: &str) -> Daemon {
+    Daemon::start(
+        domain,
+        dir,
+        &DaemonOptions {
+            args: vec!["--zenoh-listen".into(), endpoint.into()],
+            ..DaemonOptions::default()
+        },
+    )
+}
+
+fn follower(domain: &str, dir: &Path, endpoint: &str, leader_domain: &str) -> Daemon {
+    Daemon::start(
+        domain,
+        dir,
+        &DaemonOptions {
+            args: vec![
+                "--follow".into(),
+                endpoint.into(),
+                "--leader-domain".into(),
+                leader_domain.into(),
+            ],
+            ..DaemonOptions::default()
+        },
+    )
+}
+
+fn client(domain: &str, memory: &str) -> Client {
+    Client::builder()
+        .domain(domain)
+        .memory(memory)
+        .timeout(Duration::from_secs(10))
+        .connect()
+        .unwrap()
+}
+
+fn stats_of(domain: &str, memory: &str) -> Option<Stats> {
+    Control::connect(domain).ok()?.memory_stats(memory).ok()
+}
+
+fn teach(domain: &str, states: &[State]) {
+    let mut c = client(domain, "arm");
+    for (i, s) in states.iter().enumerate() {
+        if i + 1 == states.len() {
+            c.stream_last(s).unwrap();
+        } else {
+            c.stream(s).unwrap();
+        }
+    }
+    c.flush().unwrap();
+}
+
+/// Everything of a prediction the daemon computed, as bits (not the timings).
+fn bits(p: &Prediction) -> Vec<u64> {
+    let mut v = vec![
+        u64::from(p.fell_back),
+        u64::from(p.neighbours),
+        p.nearest.map_or(u64::MAX, f64::to_bits),
+        p.second_nearest.map_or(u64::MAX, f64::to_bits),
+        p.mean_distance.map_or(u64::MAX, f64::to_bits),
+        u64::from(p.jump.is_some()),
+    ];
+    if let Some(s) = &p.state {
+        v.extend([u64::from(s.seq_id), u64::from(s.index)]);
+        v.extend(s.joints.iter().chain(&s.pose).map(|x| x.to_bits()));
+    }
+    v
+}
+
+/// Waits until the follower has applied everything the leader has, then checks that both
+/// hold the same memory: the same counts and the same predictions, bit for bit, at the
+/// taught states and between them.
+fn assert_same_memory(leader: &str, follower: &str, taught: &[State], at: &str) {
+    let want = stats_of(leader, "arm").unwrap();
+    let caught_up = eventually(PATIENCE, || {
+        stats_of(follower, "arm").is_some_and(|s| s.applied_seq == want.applied_seq)
+    });
+    let got = stats_of(follower, "arm");
+    assert!(
+        caught_up,
+        "{at}: the follower did not reach operation {} (it is at {:?})",
+        want.applied_seq,
+        got.map(|s| s.applied_seq)
+    );
+    let got = got.unwrap();
+    assert_eq!(
+        (got.locations, got.writes, got.merged),
+        (want.locations, want.writes, want.merged),
+        "{at}"
+    );
+    let replica = got.replica.expect("a follower's memory is a replica");
+    assert_eq!(replica.behind, 0, "{at}");
+    assert!(
+        want.replica.is_none(),
+        "{at}: the leader's memory is no replica"
+    );
+    let (mut l, mut f) = (client(leader, "arm"), client(follower, "arm"));
+    for s in taught {
+        for offset in [0.0, 0.7, -1.3] {
+            let q: Vec<f64> = s.joints.iter().map(|j| j + offset).collect();
+            assert_eq!(
+                bits(&l.predict(&q).unwrap()),
+                bits(&f.predict(&q).unwrap()),
+                "{at}: prediction at {q:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_follower_reaches_the_leaders_exact_state_after_kill_9_of_either() {
+    let (ld, fd) = (Domain::new("rlead"), Domain::new("rfoll"));
+    let (ldir, fdir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let endpoint = free_endpoint();
+    let mut l = leader(ld.name(), ldir.path(), &endpoint);
+    let mut f = follower(fd.name(), fdir.path(), &endpoint, ld.name());
+    let mut taught = Vec::new();
+
+    // Live: records follow as they become durable.
+    let first = demo(1, 60);
+    teach(ld.name(), &first);
+    taught.extend(first);
+    assert_same_memory(ld.name(), fd.name(), &taught, "live");
+
+    // The follower is killed; the leader learns on; the restarted follower recovers its
+    // copy from its own log and asks for the records after it.
+    f.kill();
+    let second = demo(2, 50);
+    teach(ld.name(), &second);
+    taught.extend(second);
+    let mut f = follower(fd.name(), fdir.path(), &endpoint, ld.name());
+    assert_same_memory(
+        ld.name(),
+        fd.name(),
+        &taught,
+        "after kill -9 of the follower",
+    );
+    assert!(
+        f.log().contains("recovered memory"),
+        "the follower recovered its own copy:\n{}",
+        f.log()
+    );
+
+    // The leader is killed and restarted on the same endpoint; the follower follows on.
+    l.kill();
+    let l = leader(ld.name(), ldir.path(), &endpoint);
+    let third = demo(3, 40);
+    teach(ld.name(), &third);
+    taught.extend(third);
+    assert_same_memory(ld.name(), fd.name(), &taught, "after kill -9 of the leader");
+
+    // The leader's log no longer reaches back: a restarted follower is seeded from the
+    // leader's snapshot.
+    f.kill();
+    let fourth = demo(4, 40);
+    teach(ld.name(), &fourth);
+    taught.extend(fourth);
+    client(ld.name(), "arm").snapshot().unwrap();
+    let f = follower(fd.name(), fdir.path(), &endpoint, ld.name());
+    assert_same_memory(ld.name(), fd.name(), &taught, "seeded from a snapshot");
+    assert!(
+        f.log().contains("seeded from the leader's snapshot"),
+        "the follower was seeded:\n{}",
+        f.log()
+    );
+    drop(l);
+}
+
+#[test]
+fn a_follower_refuses_writes_and_follows_create_and_drop() {
+    let (ld, fd) = (Domain::new("rwlead"), Domain::new("rwfoll"));
+    let (ldir, fdir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let endpoint = free_endpoint();
+    let _l = leader(ld.name(), ldir.path(), &endpoint);
+    let _f = follower(fd.name(), fdir.path(), &endpoint, ld.name());
+    assert!(eventually(PATIENCE, || stats_of(fd.name(), "arm").is_some()));
+
+    // Every write is refused with read-only, and changes nothing.
+    let mut c = client(fd.name(), "arm");
+    let before = c.stats().unwrap();
+    let state = demo(1, 2).remove(1);
+    assert_eq!(
+        c.write(&state).unwrap_err().code(),
+        Some(ErrorCode::ReadOnly)
+    );
+    assert_eq!(
+        c.new_sequence().unwrap_err().code(),
+        Some(ErrorCode::ReadOnly)
+    );
+    c.stream(&state).unwrap();
+    assert_eq!(c.flush().unwrap_err().code(), Some(ErrorCode::ReadOnly));
+    let after = c.stats().unwrap();
+    assert_eq!(
+        (after.applied_seq, after.locations),
+        (before.applied_seq, before.locations)
+    );
+    let mut control = Control::connect(fd.name()).unwrap();
+    let settings = c.settings().clone();
+    assert_eq!(
+        control.create("mine", &settings).unwrap_err().code(),
+        Some(ErrorCode::ReadOnly)
+    );
+    assert_eq!(
+        control.drop_memory("arm").unwrap_err().code(),
+        Some(ErrorCode::ReadOnly)
+    );
+
+    // A memory created on the leader appears on the follower, and goes when dropped there.
+    let mut lc = Control::connect(ld.name()).unwrap();
+    lc.create("second", &settings).unwrap();
+    assert!(eventually(PATIENCE, || {
+        Control::connect(fd.name())
+            .and_then(|mut c| Ok(c.list().unwrap_or_default()))
+            .is_ok_and(|l| l == ["arm", "second"])
+    }));
+    lc.drop_memory("second").unwrap();
+    assert!(eventually(PATIENCE, || {
+        Control::connect(fd.name())
+            .and_then(|mut c| Ok(c.list().unwrap_or_default()))
+            .is_ok_and(|l| l == ["arm"])
+    }));
+
+    // sdmctl shows the lag, in text and JSON.
+    let (status, out, err) = run(&bin("sdmctl"), &["--domain", fd.name(), "status"]);
+    assert!(status.success(), "{err}");
+    assert!(
+        out.contains("arm: read-only replica, 0 record(s) behind"),
+        "{out}"
+    );
+    let (status, out, err) = run(&bin("sdmctl"), &["--domain", fd.name(), "--json", "status"]);
+    assert!(status.success(), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["memories"][0]["replica"]["behind"], 0, "{out}");
+    assert!(
+        v["memories"][0]["replica"]["last_heard_ms"].is_u64(),
+        "{out}"
+    );
+}
