@@ -147,6 +147,7 @@ class Client:
         timeout: float = 5.0,
         *,
         poll: Poll = "blocking",
+        zenoh_connect: Optional[str] = None,
     ) -> None: ...
     @property
     def domain(self) -> str: ...
@@ -205,7 +206,14 @@ class Client:
 class Control:
     """Administration of a running sdmd: list, create and drop memories, status."""
 
-    def __init__(self, domain: str = "sdm", timeout: float = 5.0, *, poll: Poll = "blocking") -> None: ...
+    def __init__(
+        self,
+        domain: str = "sdm",
+        timeout: float = 5.0,
+        *,
+        poll: Poll = "blocking",
+        zenoh_connect: Optional[str] = None,
+    ) -> None: ...
     @property
     def domain(self) -> str: ...
     def status(self) -> Dict[str, Any]: ...

@@ -245,7 +245,7 @@ pub fn memory_config_toml_folds(mode: ModeArg, capacity: usize, folds: u32) -> S
     )
 }
 
-fn to_client(s: &sdm_service::engine::State) -> State {
+pub(crate) fn to_client(s: &sdm_service::engine::State) -> State {
     State::new(s.seq_id, s.index, s.joints, s.pose)
 }
 

@@ -6,6 +6,11 @@
 //! queries are timed through a shared-memory client and a Zenoh client in alternating blocks
 //! of 500, so that both see the same machine load. Finally `--stream` states are streamed
 //! through each client, `--window` per flush: states applied and durable per second.
+//!
+//! Then a follower (`sdmd --follow`, its own domain, pinned with the daemon) replicates the
+//! memory, and `--lag-samples` acknowledged writes are made to the leader one at a time: the
+//! lag is the time from the write's acknowledgement (durable on the leader) until the
+//! follower's statistics show it applied, polled over shared memory.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -17,7 +22,7 @@ use serde::Serialize;
 
 use crate::daemon::{Daemon, DaemonOptions, available_cpus, find_sdmd, pin_current_thread};
 use crate::engine::ModeArg;
-use crate::ipc::{memory_config_toml, stream_windows};
+use crate::ipc::{memory_config_toml, stream_windows, to_client};
 use crate::report::{Table, count, print_json_lines, us};
 use crate::stats::Latency;
 use crate::workload::Trajectories;
@@ -52,6 +57,9 @@ pub struct RemoteArgs {
     /// Do not pin either process.
     #[arg(long)]
     pub no_pin: bool,
+    /// Acknowledged writes whose replication lag is timed (0: no follower).
+    #[arg(long, default_value_t = 1000)]
+    pub lag_samples: usize,
     /// Seed of the data.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -85,6 +93,25 @@ pub struct RemoteRow {
     pub pinned: bool,
 }
 
+/// The replication lag: the row after the transports.
+#[derive(Debug, Clone, Serialize)]
+pub struct LagRow {
+    /// `replica`.
+    pub transport: &'static str,
+    /// Writes timed.
+    pub samples: u64,
+    /// Median time from the leader's acknowledgement to the follower having applied it, µs.
+    pub lag_p50_us: f64,
+    /// 99th percentile, µs.
+    pub lag_p99_us: f64,
+    /// 99.9th percentile, µs.
+    pub lag_p999_us: f64,
+    /// Slowest, µs.
+    pub lag_max_us: f64,
+    /// Whether the daemons and the client were pinned to their CPUs.
+    pub pinned: bool,
+}
+
 /// Block of consecutive round trips per transport before switching to the other.
 const BLOCK: usize = 500;
 
@@ -110,12 +137,20 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
         data_parent: None,
         config: memory_config_toml(ModeArg::Arithmetic, args.locations),
     })?;
-    let result = measure(args, &daemon, &endpoint, pinned);
+    let result = measure(args, &daemon, &endpoint, pinned).and_then(|rows| {
+        let lag = if args.lag_samples > 0 {
+            Some(replication_lag(args, &daemon, &endpoint, pinned)?)
+        } else {
+            None
+        };
+        Ok((rows, lag))
+    });
     let stopped = daemon.stop();
-    let rows = result?;
+    let (rows, lag) = result?;
     stopped.context("stopping the daemon")?;
     if args.json {
-        print_json_lines(&rows)
+        print_json_lines(&rows)?;
+        lag.map_or(Ok(()), |l| print_json_lines(&[l]))
     } else {
         let mut t = Table::new([
             "transport",
@@ -145,8 +180,104 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
              {BLOCK}; zenoh = loopback TCP to the same daemon.",
             args.samples
         );
+        if let Some(l) = lag {
+            println!(
+                "replication lag (leader ack -> follower applied) over {} writes: p50 {}, \
+                 p99 {}, p99.9 {}, max {} µs",
+                l.samples,
+                us(l.lag_p50_us),
+                us(l.lag_p99_us),
+                us(l.lag_p999_us),
+                us(l.lag_max_us)
+            );
+        }
         Ok(())
     }
+}
+
+/// Starts a follower of `leader` and times the replication of single acknowledged writes.
+fn replication_lag(
+    args: &RemoteArgs,
+    leader: &Daemon,
+    endpoint: &str,
+    pinned: bool,
+) -> anyhow::Result<LagRow> {
+    let follower = Daemon::start(&DaemonOptions {
+        sdmd: find_sdmd(args.sdmd.as_deref())?,
+        args: vec![
+            "--follow".into(),
+            endpoint.into(),
+            "--leader-domain".into(),
+            leader.domain().into(),
+        ],
+        cpu: pinned.then_some(args.daemon_cpu),
+        data_parent: None,
+        config: String::new(),
+    })?;
+    let result = time_lag(args, leader, &follower, pinned);
+    let stopped = follower.stop();
+    let row = result?;
+    stopped.context("stopping the follower")?;
+    Ok(row)
+}
+
+fn time_lag(
+    args: &RemoteArgs,
+    leader: &Daemon,
+    follower: &Daemon,
+    pinned: bool,
+) -> anyhow::Result<LagRow> {
+    let builder = Client::builder()
+        .memory("arm")
+        .timeout(Duration::from_secs(30));
+    let mut writer = builder
+        .clone()
+        .domain(leader.domain())
+        .connect()
+        .context("connecting to the leader")?;
+    let target = writer.stats()?.applied_seq;
+    // The follower seeds its copy and catches up before anything is timed.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut reader = loop {
+        if let Ok(mut c) = builder.clone().domain(follower.domain()).connect()
+            && c.stats().is_ok_and(|s| s.applied_seq >= target)
+        {
+            break c;
+        }
+        anyhow::ensure!(
+            Instant::now() < deadline,
+            "the follower did not catch up with the leader within 60 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let states = Trajectories::new(args.seed + 2, 3_000_000).take_states(args.lag_samples);
+    let mut lag = Latency::new();
+    let mut want = target;
+    for state in &states {
+        writer.write(&to_client(state))?;
+        let acked = Instant::now();
+        // A write of a new state is one log record.
+        want += 1;
+        loop {
+            if reader.stats()?.applied_seq >= want {
+                break;
+            }
+            anyhow::ensure!(
+                acked.elapsed() < Duration::from_secs(10),
+                "a write was not replicated within 10 s"
+            );
+        }
+        lag.record(acked.elapsed());
+    }
+    Ok(LagRow {
+        transport: "replica",
+        samples: lag.count(),
+        lag_p50_us: lag.percentile_us(50.0),
+        lag_p99_us: lag.percentile_us(99.0),
+        lag_p999_us: lag.percentile_us(99.9),
+        lag_max_us: lag.max_us(),
+        pinned,
+    })
 }
 
 fn measure(

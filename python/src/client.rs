@@ -55,6 +55,10 @@ pub(crate) fn poll(py: Python<'_>, name: &str) -> PyResult<Poll> {
 /// the daemon restarts while a call waits, the call is sent again to the new daemon within
 /// the same timeout. ``poll="spin"`` busy-waits for the lowest latency (one core at 100 %).
 ///
+/// ``zenoh_connect="tcp/HOST:PORT"`` reaches a daemon on another host, served with ``sdmd
+/// --zenoh-listen``: the same calls, errors and timeouts as over shared memory (a round trip
+/// costs Zenoh's, about 0.1–0.2 ms on loopback instead of a few µs).
+///
 /// A client belongs to the thread that made it (its shared-memory ports do); a call from
 /// another thread raises ``sdm.Error``: give each thread its own client. Use it as a
 /// context manager, or call :meth:`close`, to release its shared-memory ports promptly.
@@ -110,8 +114,8 @@ fn history(py: Python<'_>, earlier: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 6]>
 impl Client {
     #[new]
     #[pyo3(
-        signature = (domain = "sdm".to_owned(), memory = "arm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()),
-        text_signature = "(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking')"
+        signature = (domain = "sdm".to_owned(), memory = "arm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned(), zenoh_connect = None),
+        text_signature = "(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking', zenoh_connect=None)"
     )]
     fn new(
         py: Python<'_>,
@@ -119,12 +123,17 @@ impl Client {
         memory: String,
         timeout: f64,
         poll: String,
+        zenoh_connect: Option<String>,
     ) -> PyResult<Self> {
-        let builder = sdm_client::Client::builder()
+        let mut builder = sdm_client::Client::builder()
             .domain(domain.clone())
             .memory(memory.clone())
             .timeout(self::timeout(py, timeout)?)
             .poll(self::poll(py, &poll)?);
+        if let Some(endpoint) = zenoh_connect {
+            // Over Zenoh: the same calls, errors and timeouts as over shared memory.
+            builder = builder.zenoh_connect(endpoint);
+        }
         let inner = connect_detached(py, move || builder.connect())
             .map_err(|e| errors::connect(py, e, &domain))?;
         Ok(Self {

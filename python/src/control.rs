@@ -16,7 +16,8 @@ const WHAT: &str = "sdm.Control";
 /// Administration of a running sdmd: list, create and drop memories, read its status.
 ///
 /// ``Control(domain="sdm", timeout=5.0)`` connects at once and checks the contract version;
-/// ``sdm.NoDaemonError`` if no daemon serves ``domain``. Like :class:`Client`, it belongs to
+/// ``sdm.NoDaemonError`` if no daemon serves ``domain``; ``zenoh_connect="tcp/HOST:PORT"``
+/// reaches it over Zenoh (``sdmd --zenoh-listen``). Like :class:`Client`, it belongs to
 /// the thread that made it (another thread's call raises ``sdm.Error``), and every call
 /// releases the GIL while it waits.
 #[pyclass(module = "sdm", name = "Control")]
@@ -61,15 +62,22 @@ impl Control {
 impl Control {
     #[new]
     #[pyo3(
-        signature = (domain = "sdm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned()),
-        text_signature = "(domain='sdm', timeout=5.0, *, poll='blocking')"
+        signature = (domain = "sdm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned(), zenoh_connect = None),
+        text_signature = "(domain='sdm', timeout=5.0, *, poll='blocking', zenoh_connect=None)"
     )]
-    fn new(py: Python<'_>, domain: String, timeout: f64, poll: String) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        domain: String,
+        timeout: f64,
+        poll: String,
+        zenoh_connect: Option<String>,
+    ) -> PyResult<Self> {
         let after = self::timeout(py, timeout)?;
         let poll = self::poll(py, &poll)?;
         let name = domain.clone();
-        let inner = connect_detached(py, move || {
-            sdm_client::Control::connect_with(&name, after, poll)
+        let inner = connect_detached(py, move || match zenoh_connect {
+            Some(endpoint) => sdm_client::Control::connect_zenoh(&endpoint, &name, after),
+            None => sdm_client::Control::connect_with(&name, after, poll),
         })
         .map_err(|e| errors::connect(py, e, &domain))?;
         Ok(Self {
