@@ -137,7 +137,8 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
         data_parent: None,
         config: memory_config_toml(ModeArg::Arithmetic, args.locations),
     })?;
-    let result = measure(args, &daemon, &endpoint, pinned).and_then(|rows| {
+    let result = measure(args, &daemon, &endpoint, pinned).and_then(|mut rows| {
+        rows.push(raw_zenoh(args, pinned)?);
         let lag = if args.lag_samples > 0 {
             Some(replication_lag(args, &daemon, &endpoint, pinned)?)
         } else {
@@ -193,6 +194,94 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
         }
         Ok(())
     }
+}
+
+/// Zenoh's own round trip on loopback, in this process: a queryable that answers each query
+/// at once with a `Response`'s bytes, asked with a `Request`'s bytes, as many times as the
+/// transports above. What the daemon's bridge adds is the difference.
+fn raw_zenoh(args: &RemoteArgs, pinned: bool) -> anyhow::Result<RemoteRow> {
+    use zenoh::Wait as _;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .context("finding a free loopback port")?
+        .port();
+    let endpoint = format!("[\"tcp/127.0.0.1:{port}\"]");
+    let config = |listen: &str, connect: &str| -> anyhow::Result<zenoh::Config> {
+        let mut c = zenoh::Config::default();
+        for (k, v) in [
+            ("listen/endpoints", listen),
+            ("connect/endpoints", connect),
+            ("scouting/multicast/enabled", "false"),
+        ] {
+            c.insert_json5(k, v)
+                .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))?;
+        }
+        Ok(c)
+    };
+    let open = |c| {
+        zenoh::open(c)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("opening zenoh: {e}"))
+    };
+    let server = open(config(&endpoint, "[]")?)?;
+    let answer = vec![0u8; std::mem::size_of::<sdm_proto::Response>()];
+    let _queryable = server
+        .declare_queryable("sdm-bench/raw")
+        .callback(move |q| {
+            let _ = q.reply(q.key_expr().clone(), answer.clone()).wait();
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("declaring the queryable: {e}"))?;
+    let client = open(config("[]", &endpoint)?)?;
+    let question = vec![0u8; std::mem::size_of::<sdm_proto::Request>()];
+    let ask = || -> anyhow::Result<()> {
+        let replies = client
+            .get("sdm-bench/raw")
+            .payload(question.clone())
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(Duration::from_secs(10))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("get: {e}"))?;
+        let reply = replies
+            .recv()
+            .map_err(|e| anyhow::anyhow!("no reply: {e}"))?;
+        black_box(
+            reply
+                .result()
+                .map_err(|e| anyhow::anyhow!("error reply: {e:?}"))?,
+        );
+        Ok(())
+    };
+    // The connection is made in the background: wait until a query is answered.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while ask().is_err() {
+        anyhow::ensure!(
+            Instant::now() < deadline,
+            "the raw zenoh queryable never answered"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for _ in 0..args.warmup {
+        ask()?;
+    }
+    let mut l = Latency::new();
+    for _ in 0..args.samples {
+        let t = Instant::now();
+        ask()?;
+        l.record(t.elapsed());
+    }
+    Ok(RemoteRow {
+        transport: "zenoh-raw",
+        locations: 0,
+        samples: l.count(),
+        rt_p50_us: l.percentile_us(50.0),
+        rt_p99_us: l.percentile_us(99.0),
+        rt_p999_us: l.percentile_us(99.9),
+        rt_max_us: l.max_us(),
+        rt_mean_us: l.mean_us(),
+        stream_states_per_s: 0.0,
+        pinned,
+    })
 }
 
 /// Starts a follower of `leader` and times the replication of single acknowledged writes.

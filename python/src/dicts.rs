@@ -59,6 +59,20 @@ pub(crate) fn stats<'py>(py: Python<'py>, memory: &str, s: &Stats) -> PyResult<B
     d.set_item("stream_refused", s.stream_refused)?;
     d.set_item("snapshot_failures", s.snapshot_failures)?;
     d.set_item("max_step_limit", s.max_step_limit)?;
+    // As sdmctl: None on a primary, the lag on a replica (`sdmd --follow`).
+    match &s.replica {
+        Some(r) => {
+            let rd = PyDict::new(py);
+            rd.set_item("leader_seq", r.leader_seq)?;
+            rd.set_item("behind", r.behind)?;
+            rd.set_item(
+                "last_heard_ms",
+                r.last_heard().map(|d| d.as_millis() as u64),
+            )?;
+            d.set_item("replica", rd)?;
+        }
+        None => d.set_item("replica", py.None())?,
+    }
     d.set_item("mean_distance_by_default", s.mean_distance_by_default())?;
     d.set_item(
         "mean_distance_exact_limit",

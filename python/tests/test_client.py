@@ -339,7 +339,10 @@ def test_help_describes_the_api():
     assert 'Client(domain="sdm", memory="arm", timeout=5.0, *, poll="blocking")' in text
     # Under the stable ABI a class carries its text signature only from Python 3.10 on.
     if sys.version_info >= (3, 10):
-        assert "Client(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking')" in text
+        assert (
+            "Client(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking', zenoh_connect=None)"
+            in text
+        )
         client = inspect.signature(sdm.Client).parameters
         assert list(client)[:3] == ["domain", "memory", "timeout"]
         assert client["domain"].default == "sdm" and client["memory"].default == "arm"

@@ -288,3 +288,67 @@ fn sim_arm_learns_and_follows_over_zenoh_as_over_shared_memory() {
     };
     assert_eq!(followed("viaz", true), followed("vias", false));
 }
+
+/// `[zenoh] config` points at a Zenoh JSON5 file, read before the daemon's own settings: here
+/// access control. Denying every message, nothing reaches the memories over Zenoh while
+/// shared-memory clients are unaffected; the same file allowing them, the same call succeeds.
+/// A file Zenoh refuses is a configuration error (exit 2) naming the file.
+#[test]
+fn a_zenoh_configuration_file_is_honoured() {
+    let dir = tempfile::tempdir().unwrap();
+    for permission in ["deny", "allow"] {
+        let domain = Domain::new(&format!("zacl{permission}"));
+        let endpoint = free_endpoint();
+        let acl = dir.path().join(format!("{permission}.json5"));
+        std::fs::write(
+            &acl,
+            format!(
+                r#"{{ access_control: {{ enabled: true, default_permission: "{permission}",
+                     rules: [], subjects: [], policies: [] }} }}"#
+            ),
+        )
+        .unwrap();
+        let config = dir.path().join(format!("{permission}.toml"));
+        std::fs::write(&config, format!("[zenoh]\nconfig = {:?}\n", acl.display())).unwrap();
+        let _d = Daemon::start(
+            domain.name(),
+            &dir.path().join(permission),
+            &DaemonOptions {
+                args: vec![
+                    "--config".into(),
+                    config.display().to_string(),
+                    "--zenoh-listen".into(),
+                    endpoint.clone(),
+                ],
+                ..DaemonOptions::default()
+            },
+        );
+        let remote = Control::connect_zenoh(&endpoint, domain.name(), Duration::from_secs(3));
+        match permission {
+            "deny" => assert!(
+                matches!(remote, Err(ConnectError::NoDaemon { .. })),
+                "{remote:?}"
+            ),
+            _ => assert!(remote.is_ok(), "{remote:?}"),
+        }
+        assert!(Control::connect(domain.name()).unwrap().status().is_ok());
+    }
+
+    let bad = dir.path().join("bad.json5");
+    std::fs::write(&bad, "{ this is not json5").unwrap();
+    let config = dir.path().join("bad.toml");
+    std::fs::write(&config, format!("[zenoh]\nconfig = {:?}\n", bad.display())).unwrap();
+    let (status, out, err) = run(
+        &bin("sdmd"),
+        &[
+            "--config",
+            &config.display().to_string(),
+            "--domain",
+            "zaclbad",
+            "--data-dir",
+            &dir.path().join("bad").display().to_string(),
+        ],
+    );
+    assert_eq!(status.code(), Some(2), "{out}{err}");
+    assert!(err.contains("bad.json5"), "the file is named: {err}");
+}

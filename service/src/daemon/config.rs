@@ -371,8 +371,12 @@ pub const DEFAULT_DOMAIN: &str = "sdm";
 Config file: --config, else $XDG_CONFIG_HOME/sdmd/sdmd.toml, else /etc/sdmd/sdmd.toml.\n\
 \n\
 Zenoh: nothing listens unless --zenoh-listen (or [zenoh] listen/connect) is given; multicast\n\
-scouting is off. Keys: sdm/<domain>/control, sdm/<domain>/<memory>/rpc, sdm/<domain>/<memory>/stream.\n\
+scouting is off. Keys: sdm/<domain>/control, sdm/<domain>/<memory>/rpc, sdm/<domain>/<memory>/stream,\n\
+and for followers sdm/<domain>/<memory>/log and .../catchup.\n\
 Restrict access (Zenoh access control, TLS via [zenoh] config) before exposing an endpoint.\n\
+\n\
+Replicas: --follow ENDPOINT (with --leader-domain) keeps read-only copies of the leader's memories,\n\
+served here over shared memory; writes are refused read-only (code 17), sdmctl status shows the lag.\n\
 \n\
 Signals: SIGTERM/SIGINT stop cleanly (exit 0); SIGHUP reloads the configuration.\n\
 \n\
