@@ -9,7 +9,7 @@ use crate::ipc::IpcArgs;
 use crate::kanerva::KanervaArgs;
 use crate::load::{LoadArgs, WorkerArgs};
 use crate::looprate::LoopArgs;
-use crate::remote::RemoteArgs;
+use crate::remote::{EchoArgs, RemoteArgs};
 use crate::timeouts::TimeoutArgs;
 
 /// Exit status: success.
@@ -65,6 +65,9 @@ pub enum Command {
     /// One predicting client of `load` (spawned by it).
     #[command(hide = true)]
     LoadWorker(WorkerArgs),
+    /// The Zenoh echo queryable of `remote`'s zenoh-raw row (spawned by it).
+    #[command(hide = true)]
+    ZenohEcho(EchoArgs),
 }
 
 /// Runs the parsed command.
@@ -80,5 +83,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Loop(a) => crate::looprate::run(a),
         Command::Timeouts(a) => crate::timeouts::run(a),
         Command::LoadWorker(a) => crate::load::worker(a),
+        Command::ZenohEcho(a) => crate::remote::echo(a),
     }
 }

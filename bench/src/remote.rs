@@ -196,80 +196,115 @@ pub fn run(args: &RemoteArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Zenoh's own round trip on loopback, in this process: a queryable that answers each query
-/// at once with a `Response`'s bytes, asked with a `Request`'s bytes, as many times as the
-/// transports above. What the daemon's bridge adds is the difference.
-fn raw_zenoh(args: &RemoteArgs, pinned: bool) -> anyhow::Result<RemoteRow> {
+/// Options of the hidden `sdm-bench zenoh-echo`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EchoArgs {
+    /// The endpoint to listen on.
+    #[arg(long)]
+    pub listen: String,
+    /// CPU to pin the process to before Zenoh starts its threads.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+}
+
+fn zenoh_config(listen: &str, connect: &str) -> anyhow::Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    for (k, v) in [
+        ("listen/endpoints", listen),
+        ("connect/endpoints", connect),
+        ("scouting/multicast/enabled", "false"),
+    ] {
+        c.insert_json5(k, v)
+            .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))?;
+    }
+    Ok(c)
+}
+
+/// A queryable answering each query at once with a `Response`'s worth of bytes, until
+/// stdin closes (the parent ended).
+pub fn echo(args: &EchoArgs) -> anyhow::Result<()> {
     use zenoh::Wait as _;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .context("finding a free loopback port")?
-        .port();
-    let endpoint = format!("[\"tcp/127.0.0.1:{port}\"]");
-    let config = |listen: &str, connect: &str| -> anyhow::Result<zenoh::Config> {
-        let mut c = zenoh::Config::default();
-        for (k, v) in [
-            ("listen/endpoints", listen),
-            ("connect/endpoints", connect),
-            ("scouting/multicast/enabled", "false"),
-        ] {
-            c.insert_json5(k, v)
-                .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))?;
-        }
-        Ok(c)
-    };
-    let open = |c| {
-        zenoh::open(c)
-            .wait()
-            .map_err(|e| anyhow::anyhow!("opening zenoh: {e}"))
-    };
-    let server = open(config(&endpoint, "[]")?)?;
+    if let Some(cpu) = args.cpu {
+        // Zenoh's runtime threads inherit the affinity of the thread that starts them.
+        pin_current_thread(cpu);
+    }
+    let session = zenoh::open(zenoh_config(&format!("[\"{}\"]", args.listen), "[]")?)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("opening zenoh: {e}"))?;
     let answer = vec![0u8; std::mem::size_of::<sdm_proto::Response>()];
-    let _queryable = server
+    let _queryable = session
         .declare_queryable("sdm-bench/raw")
         .callback(move |q| {
             let _ = q.reply(q.key_expr().clone(), answer.clone()).wait();
         })
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring the queryable: {e}"))?;
-    let client = open(config("[]", &endpoint)?)?;
-    let question = vec![0u8; std::mem::size_of::<sdm_proto::Request>()];
-    let ask = || -> anyhow::Result<()> {
-        let replies = client
-            .get("sdm-bench/raw")
-            .payload(question.clone())
-            .consolidation(zenoh::query::ConsolidationMode::None)
-            .timeout(Duration::from_secs(10))
+    let mut sink = Vec::new();
+    let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut sink);
+    Ok(())
+}
+
+/// Zenoh's own round trip on loopback: an echo queryable in a child process (pinned where
+/// the daemon is), asked with a `Request`'s worth of bytes from this process, as many times
+/// as the transports above. What the daemon's bridge adds is the difference.
+fn raw_zenoh(args: &RemoteArgs, pinned: bool) -> anyhow::Result<RemoteRow> {
+    use zenoh::Wait as _;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .context("finding a free loopback port")?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut cmd =
+        std::process::Command::new(std::env::current_exe().context("finding this executable")?);
+    cmd.args(["zenoh-echo", "--listen", &endpoint])
+        .stdin(std::process::Stdio::piped());
+    if pinned {
+        cmd.args(["--cpu", &args.daemon_cpu.to_string()]);
+    }
+    let mut child = cmd.spawn().context("starting the zenoh echo")?;
+    let result = (|| {
+        let client = zenoh::open(zenoh_config("[]", &format!("[\"{endpoint}\"]"))?)
             .wait()
-            .map_err(|e| anyhow::anyhow!("get: {e}"))?;
-        let reply = replies
-            .recv()
-            .map_err(|e| anyhow::anyhow!("no reply: {e}"))?;
-        black_box(
-            reply
-                .result()
-                .map_err(|e| anyhow::anyhow!("error reply: {e:?}"))?,
-        );
-        Ok(())
-    };
-    // The connection is made in the background: wait until a query is answered.
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while ask().is_err() {
-        anyhow::ensure!(
-            Instant::now() < deadline,
-            "the raw zenoh queryable never answered"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    for _ in 0..args.warmup {
-        ask()?;
-    }
-    let mut l = Latency::new();
-    for _ in 0..args.samples {
-        let t = Instant::now();
-        ask()?;
-        l.record(t.elapsed());
-    }
+            .map_err(|e| anyhow::anyhow!("opening zenoh: {e}"))?;
+        let question = vec![0u8; std::mem::size_of::<sdm_proto::Request>()];
+        let ask = || -> anyhow::Result<()> {
+            let replies = client
+                .get("sdm-bench/raw")
+                .payload(question.clone())
+                .consolidation(zenoh::query::ConsolidationMode::None)
+                .timeout(Duration::from_secs(10))
+                .wait()
+                .map_err(|e| anyhow::anyhow!("get: {e}"))?;
+            let reply = replies
+                .recv()
+                .map_err(|e| anyhow::anyhow!("no reply: {e}"))?;
+            black_box(
+                reply
+                    .result()
+                    .map_err(|e| anyhow::anyhow!("error reply: {e:?}"))?,
+            );
+            Ok(())
+        };
+        // The child starts listening and the connection is made in the background.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while ask().is_err() {
+            anyhow::ensure!(Instant::now() < deadline, "the zenoh echo never answered");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        for _ in 0..args.warmup {
+            ask()?;
+        }
+        let mut l = Latency::new();
+        for _ in 0..args.samples {
+            let t = Instant::now();
+            ask()?;
+            l.record(t.elapsed());
+        }
+        Ok(l)
+    })();
+    drop(child.stdin.take());
+    let _ = child.wait();
+    let l = result?;
     Ok(RemoteRow {
         transport: "zenoh-raw",
         locations: 0,
