@@ -282,8 +282,8 @@ pub struct MemoryConfig {
     /// unless every member is such a location; and the members' datum levels are averaged (a
     /// per-bit majority of two different codes is their bitwise AND). When the
     /// neighbourhood holds no intact location and the fallback is `nearest`, the read is
-    /// that of the intact location nearest in levels, found by one pass over the
-    /// locations, and the prediction is flagged as a fallback.
+    /// that of the intact location nearest in levels (ties: the lowest location), found
+    /// exactly in a k-d tree of the levels, and the prediction is flagged as a fallback.
     pub read_gain: f64,
     /// Stream conditioning, `0..=MAX_RADIUS` in the step metric of
     /// [`Mode::step_unit`]: a streamed sample is kept only once the arm has moved at least
@@ -470,8 +470,8 @@ impl MemoryConfig {
 
     /// An upper estimate of the heap bytes this memory holds when every fold is at capacity:
     /// the stored columns, the derived search structures (k-d tree leaves and nodes with
-    /// their copies of the addresses, packed binary words and their multi-index, the recency
-    /// order), the sum-code
+    /// their copies of the addresses, packed binary words and their multi-index beside
+    /// binary's tree, the recency order), the sum-code
     /// level sums and the bounded per-sequence tables. The daemon checks it against its
     /// budget before creating a memory, so it errs high (the tree is counted at twice its
     /// points, for leaves half full after removals).
@@ -488,12 +488,13 @@ impl MemoryConfig {
                 // The multi-index over the codes, spread over the locations.
                 let index = super::modes::mih_max_bytes(self.address_bits(), self.capacity)
                     .div_ceil(u64::from(self.capacity.max(1)));
-                let index = if self.capacity >= super::modes::INDEX_MIN_CAPACITY {
-                    index
+                // And the k-d tree of the levels, for the fallback of the read with a gain.
+                let (index, tree) = if self.capacity >= super::modes::INDEX_MIN_CAPACITY {
+                    (index, 2 * (joints * 2 + 4))
                 } else {
-                    0
+                    (0, 0)
                 };
-                (joints * 2, data, words + index, 0)
+                (joints * 2, data, words + index, tree)
             }
             Mode::SumCode => {
                 let data = match self.storage {

@@ -564,17 +564,74 @@ impl<S: Space> KdTree<S> {
     /// Whether every point below `node` lies farther from the query than the threshold.
     #[inline]
     fn beyond(&self, node: u32, s: &Search<'_, S>) -> bool {
+        self.box_exceeds(node, &s.q, s.threshold())
+    }
+
+    /// Whether every point below `node` lies farther than `t` from `q`.
+    #[inline]
+    fn box_exceeds(&self, node: u32, q: &[S::C; JOINTS], t: f64) -> bool {
         let b = &self.boxes[node as usize];
         let mut off = [S::Off::default(); JOINTS];
         for (f, o) in off.iter_mut().enumerate() {
-            let q = s.q[f];
+            let q = q[f];
             if q < b.lo[f] {
                 *o = S::offset(q, b.lo[f]);
             } else if q > b.hi[f] {
                 *o = S::offset(b.hi[f], q);
             }
         }
-        S::exceeds(&off, s.threshold())
+        S::exceeds(&off, t)
+    }
+
+    /// The location nearest to `q` (ties: the lowest location) of those that `accept`
+    /// takes, with its distance; `None` when it takes none. The brute-force answer: a box
+    /// is skipped only when all its points lie strictly farther than the best so far, so a
+    /// tie with a lower location is still reached. `accept` is asked only about a location
+    /// that would be the best so far, nearest first along the tree's order, so a cheap
+    /// distance keeps an expensive test rare.
+    pub(crate) fn nearest_where(
+        &self,
+        q: &[S::C; JOINTS],
+        mut accept: impl FnMut(u32) -> bool,
+    ) -> Option<(u32, f64)> {
+        let mut best = None;
+        if self.len > 0 {
+            self.visit_nearest(0, q, &mut accept, &mut best);
+        }
+        best
+    }
+
+    fn visit_nearest(
+        &self,
+        node: u32,
+        q: &[S::C; JOINTS],
+        accept: &mut impl FnMut(u32) -> bool,
+        best: &mut Option<(u32, f64)>,
+    ) {
+        match &self.nodes[node as usize] {
+            Node::Leaf { ids, pts } => {
+                for (&id, p) in ids.iter().zip(pts) {
+                    let d = S::distance(p, q);
+                    let better = best.is_none_or(|(bi, bd)| d < bd || (d == bd && id < bi));
+                    if better && accept(id) {
+                        *best = Some((id, d));
+                    }
+                }
+            }
+            Node::Inner { dim, split, kids } => {
+                let (near, far) = if q[*dim as usize] < *split {
+                    (kids[0], kids[1])
+                } else {
+                    (kids[1], kids[0])
+                };
+                for kid in [near, far] {
+                    let t = best.map_or(f64::INFINITY, |(_, d)| d);
+                    if kid != NIL && !self.box_exceeds(kid, q, t) {
+                        self.visit_nearest(kid, q, accept, best);
+                    }
+                }
+            }
+        }
     }
 
     fn visit(&self, node: u32, s: &mut Search<'_, S>) {
@@ -901,6 +958,45 @@ mod tests {
             let r = f64::from(r);
             for q in &queries {
                 prop_assert_eq!(indexed(&t, q, r), brute::<Manhattan>(&pts, q, r));
+            }
+        }
+
+        /// The nearest accepted location equals the scan's (lowest location among ties),
+        /// with an arbitrary filter, through moves and removals.
+        #[test]
+        fn the_nearest_accepted_location_equals_the_scan(
+            raw in proptest::collection::vec(proptest::array::uniform6(0u16..12), 1..300),
+            moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform6(0u16..12)), 0..60),
+            removals in 0usize..40,
+            queries in proptest::collection::vec(proptest::array::uniform6(0u16..12), 1..20),
+            filter in any::<u64>(),
+        ) {
+            let mut t = KdTree::<Manhattan>::new([0; JOINTS], [12; JOINTS]);
+            let mut pts: Vec<(u32, [u16; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
+            for &(id, p) in &pts {
+                t.insert(id, p);
+            }
+            for (k, p) in &moves {
+                let k = k.index(pts.len());
+                let (id, old) = pts[k];
+                prop_assert!(t.remove(id, &old));
+                t.insert(id, *p);
+                pts[k].1 = *p;
+            }
+            for _ in 0..removals.min(pts.len()) {
+                let k = (filter as usize) % pts.len();
+                let (id, p) = pts.swap_remove(k);
+                prop_assert!(t.remove(id, &p));
+            }
+            // Every fourth to every location accepted, by a hash of its number.
+            let accepts = |id: u32| (u64::from(id).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ filter) % 4 < filter % 5;
+            for q in &queries {
+                let want = pts
+                    .iter()
+                    .filter(|&&(id, _)| accepts(id))
+                    .map(|&(id, p)| (id, Manhattan::distance(&p, q)))
+                    .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                prop_assert_eq!(t.nearest_where(q, accepts), want);
             }
         }
 

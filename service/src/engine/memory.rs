@@ -230,7 +230,9 @@ pub struct History {
 /// - sum-code: per-joint level sums give the exact average distance;
 /// - binary: a multi-index hash of the packed address words (exact Hamming-radius search,
 ///   per-bit counts for the average distance), or a scan of the words with the CPU's
-///   `popcnt` where that is cheaper (a small memory, a radius spanning most codes);
+///   `popcnt` where that is cheaper (a small memory, a radius spanning most codes); and a
+///   k-d tree over the levels for the fallback of the read with a gain (the intact
+///   location nearest in levels);
 /// - least-recently-used reallocation: the locations in order of last use.
 ///
 /// Each mode's structure belongs to its module (`modes/{arithmetic,binary,sumcode}.rs`).
@@ -248,7 +250,7 @@ pub struct Memory {
     /// `LeastRecentlyUsed` reallocation: the locations in (last use, location) order.
     recency: Option<Recency>,
     /// Use the brute-force scans (the oracles) instead of the derived structures.
-    exhaustive: bool,
+    pub(super) exhaustive: bool,
     pub(super) rng: ChaCha8Rng,
     /// Incremented by every write; `last_used` holds the tick of a location's last activation.
     pub(super) tick: u64,

@@ -284,9 +284,10 @@ impl Memory {
     }
 
     /// The intact location nearest to the query by phase distance (ties: the lowest), with
-    /// its distance in the mode's metric: one pass over every location.
+    /// its distance in the mode's metric: from the mode's index, or one pass over every
+    /// location in an exhaustive memory (the oracle).
     fn nearest_intact(&self, query: &Query, limit: f64) -> Option<(u32, f64)> {
-        dispatch!(&self.mode, r => r.nearest_intact(self.ctx(), query, limit))
+        dispatch!(&self.mode, r => r.nearest_intact(self.ctx(), query, limit, self.exhaustive))
     }
 
     /// The combined datum of `members` (a neighbourhood, or the nearest location), with the

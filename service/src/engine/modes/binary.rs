@@ -8,6 +8,9 @@
 //! most of the code space to probe (see [`Binary::uses_index`]). Both give the same
 //! answers, bit for bit; the average distance to all locations comes from per-bit counts
 //! with the index and from the scan's sum without.
+//!
+//! Beside it a k-d tree of the levels under L1 answers the fallback of the read with a gain
+//! ([`Representation::nearest_intact`]), which looks along the joints, not in bits.
 
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -17,7 +20,7 @@ use super::{
     Buffers, Ctx, Datum, Query, Representation, level_step, levels_at, update_levels_datum,
 };
 use crate::engine::config::MemoryConfig;
-use crate::engine::index::TwoNearest;
+use crate::engine::index::{KdTree, Manhattan, TwoNearest};
 use crate::engine::popcount::{self, Visit};
 use crate::engine::quant::{Codec, ValueError};
 use crate::engine::state::{DATUM_FIELDS, JOINTS};
@@ -34,6 +37,15 @@ pub(crate) struct Binary {
     /// The multi-index over the packed codes; `None` below [`INDEX_MIN_CAPACITY`] or if it
     /// lost a location (not reachable: every location is filed once), and the scan answers.
     mih: Option<Mih>,
+    /// The locations' levels in a k-d tree under L1, for the fallback of the read with a
+    /// gain ([`Representation::nearest_intact`]: the nearest along the joints of the
+    /// intact locations); `None` below [`INDEX_MIN_CAPACITY`] (its upkeep, 0.2–0.3 µs per
+    /// reallocation, buys little over a scan of a few thousand locations) or if a stored
+    /// level lies outside its root cell (not reachable with validated fields), and that
+    /// fallback scans.
+    tree: Option<KdTree<Manhattan>>,
+    /// Levels per joint: the tree's root cell.
+    levels: [u16; JOINTS],
     width: u32,
     capacity: u32,
     /// Use the index whatever it costs (for the tests of the index inside a memory).
@@ -59,22 +71,30 @@ const NEAREST_FACTOR: f64 = 5.0;
 impl Binary {
     pub(super) fn new(config: &MemoryConfig, codec: &Codec) -> Self {
         let width = codec.address_width();
+        let levels = std::array::from_fn(|f| codec.levels[f].min(u32::from(u16::MAX)) as u16);
         Self {
             packed: Default::default(),
             wide: width > 64,
             mih: (config.capacity >= INDEX_MIN_CAPACITY && width <= MAX_WIDTH)
                 .then(|| Mih::new(width, config.capacity)),
+            tree: (config.capacity >= INDEX_MIN_CAPACITY).then(|| KdTree::new([0; JOINTS], levels)),
+            levels,
             width,
             capacity: config.capacity,
             always_index: false,
         }
     }
 
-    /// Answers every search from the index, however small the memory or large the radius
-    /// (the index is built by the next rebuild).
+    /// Answers every search from the index and the fallback from the tree, however small
+    /// the memory or large the radius (both are built by the next rebuild).
     #[cfg(test)]
     pub(crate) fn always_index(&mut self) {
         self.always_index = true;
+    }
+
+    /// Whether this memory keeps a k-d tree for the fallback.
+    fn keeps_tree(&self) -> bool {
+        self.capacity >= INDEX_MIN_CAPACITY || self.always_index
     }
 
     /// Whether this memory keeps an index.
@@ -206,14 +226,24 @@ impl Representation for Binary {
         let n = ctx.store.len();
         let mut lo = Vec::with_capacity(n);
         let mut hi = Vec::with_capacity(if self.wide { n } else { 0 });
+        let mut tree = self
+            .keeps_tree()
+            .then(|| KdTree::new([0; JOINTS], self.levels));
         for i in 0..n {
-            let word = ctx.codec.pack(&levels_at(ctx.store, i));
+            let levels = levels_at(ctx.store, i);
+            let word = ctx.codec.pack(&levels);
             lo.push(word as u64);
             if self.wide {
                 hi.push((word >> 64) as u64);
             }
+            match &mut tree {
+                Some(t) if t.contains(&levels) => t.insert(i as u32, levels),
+                // Not reachable with validated snapshots; the fallback then scans.
+                _ => tree = None,
+            }
         }
         self.packed = [lo, hi];
+        self.tree = tree;
         self.mih = self.indexed().then(|| {
             let mut mih = Mih::new(self.width, self.capacity);
             for i in 0..n {
@@ -224,9 +254,21 @@ impl Representation for Binary {
     }
 
     fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {
-        let Query::Levels(_, word) = *position else {
+        let Query::Levels(levels, word) = *position else {
             return;
         };
+        if let Some(tree) = &mut self.tree {
+            let kept = match old {
+                Some(Query::Levels(was, _)) => tree.remove(i as u32, was),
+                _ => true,
+            };
+            if kept && tree.contains(&levels) {
+                tree.insert(i as u32, levels);
+            } else {
+                // Not reachable with validated positions; the scan stays exact.
+                self.tree = None;
+            }
+        }
         if let Some(mih) = &mut self.mih {
             let kept = match old {
                 Some(&Query::Levels(_, was)) => mih.remove(i as u32, was),
@@ -351,13 +393,27 @@ impl Representation for Binary {
         )
     }
 
-    /// Over the level columns a block at a time (the L1 sums vectorise), the step held
-    /// computed only for a location nearer than the best so far.
-    fn nearest_intact(&self, ctx: Ctx<'_>, query: &Query, limit: f64) -> Option<(u32, f64)> {
+    /// From the k-d tree of the levels: exact and, unlike the pass over every location it
+    /// replaces (1.8 ns a location, 1.8 ms at a million), about as fast as a neighbourhood
+    /// search wherever intact locations lie near the query. With `scan`, or without a
+    /// tree: over the level columns a block at a time (the L1 sums vectorise). Either way
+    /// the step held is computed only for a location nearer than the best so far.
+    fn nearest_intact(
+        &self,
+        ctx: Ctx<'_>,
+        query: &Query,
+        limit: f64,
+        scan: bool,
+    ) -> Option<(u32, f64)> {
         const BLOCK: usize = 256;
         let (Query::Levels(q, _), Addresses::Levels(cols)) = (query, &ctx.store.addr) else {
             return None;
         };
+        if let Some(tree) = self.tree.as_ref().filter(|_| !scan) {
+            return tree
+                .nearest_where(q, |i| self.held_step(ctx, i as usize) <= limit)
+                .map(|(i, _)| (i, self.distance(ctx, query, i as usize)));
+        }
         let n = ctx.store.len();
         let mut best: Option<(u32, usize)> = None;
         let mut phase = [0u32; BLOCK];
@@ -425,6 +481,7 @@ impl Representation for Binary {
     fn heap_bytes(&self) -> usize {
         self.packed.iter().map(|c| c.len() * 8).sum::<usize>()
             + self.mih.as_ref().map_or(0, Mih::heap_bytes)
+            + self.tree.as_ref().map_or(0, KdTree::heap_bytes)
     }
 }
 
@@ -612,6 +669,61 @@ mod tests {
             assert_same(&mut cloned, &mut oracle, &queries, "cloned");
             prop_assert_eq!(reloaded.to_bytes().unwrap(), oracle.to_bytes().unwrap());
         }
+    }
+
+    /// The fallback of the read with a gain, from the k-d tree of the levels, equals the
+    /// pass over every location at every limit: on walks that cross and revisit (many ties
+    /// along the joints), with data both one step on and far away (locations that fail the
+    /// screen), through reallocation.
+    #[test]
+    fn the_nearest_intact_location_from_the_tree_equals_the_scan() {
+        use crate::engine::modes::{Modes, Representation as _};
+        let config = MemoryConfig::builder(Mode::Binary)
+            .joint_range(FieldRange::new(-20.0, 20.0, 0.5))
+            .radius(3.0)
+            .capacity(1500)
+            .seed(7)
+            .build()
+            .unwrap();
+        let mut memory = Memory::new(config).unwrap();
+        memory.always_index();
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng
+        };
+        let mut at = [0.0f64; 6];
+        let mut addresses = Vec::new();
+        for i in 0..3000 {
+            let step: [f64; 6] = std::array::from_fn(|_| (next() % 5) as f64 * 0.5 - 1.0);
+            let to = std::array::from_fn(|f| (at[f] + step[f]).clamp(-20.0, 20.0));
+            // One datum in ten lies far from its address: a location that fails the screen.
+            let held = if i % 10 == 0 { to.map(|x: f64| -x) } else { to };
+            memory.write(&at, &datum(i, held)).unwrap();
+            addresses.push(at);
+            at = to;
+        }
+        let Modes::Binary(b) = &memory.mode else {
+            panic!("a binary memory");
+        };
+        assert!(b.tree.is_some(), "every level lies in the tree's cell");
+        let ctx = memory.ctx();
+        let mut asked = 0;
+        for (k, a) in addresses.iter().enumerate().step_by(37) {
+            let shifted = a.map(|x| (x + 0.5 * (k % 3) as f64).clamp(-20.0, 20.0));
+            for q in [*a, shifted, a.map(|x| -x)] {
+                let query = b.encode(&memory.codec, &q).unwrap();
+                for limit in [0.0, 2.0, 6.0, 20.0, 1e9] {
+                    let fast = b.nearest_intact(ctx, &query, limit, false);
+                    let scan = b.nearest_intact(ctx, &query, limit, true);
+                    assert_eq!(fast, scan, "{q:?} limit {limit}");
+                    asked += usize::from(scan.is_some());
+                }
+            }
+        }
+        assert!(asked > 100, "the screen left locations to find: {asked}");
     }
 
     /// Without the test switch, a large memory at a small radius uses the index and a radius

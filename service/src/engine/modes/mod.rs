@@ -137,9 +137,16 @@ pub(super) trait Representation {
 
     /// The location nearest to the query by phase distance (ties: the lowest) of those
     /// holding a step of at most `limit` ([`Representation::held_step`]), with its
-    /// distance in the mode's metric: one pass over every location. `None` where the
-    /// mode does not screen or no location qualifies.
-    fn nearest_intact(&self, _ctx: Ctx<'_>, _query: &Query, _limit: f64) -> Option<(u32, f64)> {
+    /// distance in the mode's metric: from the mode's index, or with `scan` (the oracle)
+    /// by one pass over every location. `None` where the mode does not screen or no
+    /// location qualifies.
+    fn nearest_intact(
+        &self,
+        _ctx: Ctx<'_>,
+        _query: &Query,
+        _limit: f64,
+        _scan: bool,
+    ) -> Option<(u32, f64)> {
         None
     }
 
