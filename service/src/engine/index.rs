@@ -588,7 +588,8 @@ impl<S: Space> KdTree<S> {
     /// is skipped only when all its points lie strictly farther than the best so far, so a
     /// tie with a lower location is still reached. `accept` is asked only about a location
     /// that would be the best so far, nearest first along the tree's order, so a cheap
-    /// distance keeps an expensive test rare.
+    /// distance keeps an expensive test rare. A filter that rejects the many nearest points
+    /// makes it visit them all: at worst the whole tree, slower than a scan.
     pub(crate) fn nearest_where(
         &self,
         q: &[S::C; JOINTS],
