@@ -232,13 +232,13 @@ fn a_follower_refuses_writes_and_follows_create_and_drop() {
     lc.create("second", &settings).unwrap();
     assert!(eventually(PATIENCE, || {
         Control::connect(fd.name())
-            .and_then(|mut c| Ok(c.list().unwrap_or_default()))
+            .map(|mut c| c.list().unwrap_or_default())
             .is_ok_and(|l| l == ["arm", "second"])
     }));
     lc.drop_memory("second").unwrap();
     assert!(eventually(PATIENCE, || {
         Control::connect(fd.name())
-            .and_then(|mut c| Ok(c.list().unwrap_or_default()))
+            .map(|mut c| c.list().unwrap_or_default())
             .is_ok_and(|l| l == ["arm"])
     }));
 

@@ -605,7 +605,7 @@ impl Daemon {
                             tracing::info!(memory = %memory, seq, bytes = payload.len(), "replica seeded from the leader's snapshot");
                         }
                         Err(e) => {
-                            tracing::error!(memory = %memory, error = %e, "the replica could not be seeded; the replication thread tries again")
+                            tracing::error!(memory = %memory, error = %e, "the replica could not be seeded; the replication thread tries again");
                         }
                     }
                 }
@@ -613,10 +613,10 @@ impl Daemon {
                     if let Some(i) = self.memories.iter().position(|m| m.name == memory) {
                         match self.drop_memory(i) {
                             Ok(()) => {
-                                tracing::info!(memory = %memory, "the leader dropped the memory; so did this replica")
+                                tracing::info!(memory = %memory, "the leader dropped the memory; so did this replica");
                             }
                             Err(e) => {
-                                tracing::error!(memory = %memory, error = %e, "dropping the replica failed")
+                                tracing::error!(memory = %memory, error = %e, "dropping the replica failed");
                             }
                         }
                     }
