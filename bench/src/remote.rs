@@ -93,6 +93,29 @@ pub struct RemoteRow {
     pub pinned: bool,
 }
 
+impl RemoteRow {
+    fn new(
+        transport: &'static str,
+        locations: u64,
+        l: &Latency,
+        stream_states_per_s: f64,
+        pinned: bool,
+    ) -> Self {
+        Self {
+            transport,
+            locations,
+            samples: l.count(),
+            rt_p50_us: l.percentile_us(50.0),
+            rt_p99_us: l.percentile_us(99.0),
+            rt_p999_us: l.percentile_us(99.9),
+            rt_max_us: l.max_us(),
+            rt_mean_us: l.mean_us(),
+            stream_states_per_s,
+            pinned,
+        }
+    }
+}
+
 /// The replication lag: the row after the transports.
 #[derive(Debug, Clone, Serialize)]
 pub struct LagRow {
@@ -304,19 +327,7 @@ fn raw_zenoh(args: &RemoteArgs, pinned: bool) -> anyhow::Result<RemoteRow> {
     })();
     drop(child.stdin.take());
     let _ = child.wait();
-    let l = result?;
-    Ok(RemoteRow {
-        transport: "zenoh-raw",
-        locations: 0,
-        samples: l.count(),
-        rt_p50_us: l.percentile_us(50.0),
-        rt_p99_us: l.percentile_us(99.0),
-        rt_p999_us: l.percentile_us(99.9),
-        rt_max_us: l.max_us(),
-        rt_mean_us: l.mean_us(),
-        stream_states_per_s: 0.0,
-        pinned,
-    })
+    Ok(RemoteRow::new("zenoh-raw", 0, &result?, 0.0, pinned))
 }
 
 /// Starts a follower of `leader` and times the replication of single acknowledged writes.
@@ -469,19 +480,13 @@ fn measure(
         stream_windows(c, &states, args.window)
             .with_context(|| format!("streaming over {name}"))?;
         let per_s = states.len() as f64 / t.elapsed().as_secs_f64();
-        let l = &lat[i];
-        rows.push(RemoteRow {
-            transport: name,
-            locations: stats.locations,
-            samples: l.count(),
-            rt_p50_us: l.percentile_us(50.0),
-            rt_p99_us: l.percentile_us(99.0),
-            rt_p999_us: l.percentile_us(99.9),
-            rt_max_us: l.max_us(),
-            rt_mean_us: l.mean_us(),
-            stream_states_per_s: per_s.round(),
+        rows.push(RemoteRow::new(
+            name,
+            stats.locations,
+            &lat[i],
+            per_s.round(),
             pinned,
-        });
+        ));
     }
     Ok(rows)
 }

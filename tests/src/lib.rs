@@ -272,6 +272,31 @@ pub fn demo(seq_id: u32, n: u32) -> Vec<sdm_client::State> {
         .collect()
 }
 
+/// A loopback Zenoh endpoint nothing listens on now (the port the kernel just handed out).
+pub fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("a free loopback port");
+    let port = l.local_addr().expect("its address").port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// Everything of a prediction the daemon computed, as bits (not the timings): two equal
+/// vectors are the same answer, bit for bit.
+pub fn bits(p: &sdm_client::Prediction) -> Vec<u64> {
+    let mut v = vec![
+        u64::from(p.fell_back),
+        u64::from(p.neighbours),
+        p.nearest.map_or(u64::MAX, f64::to_bits),
+        p.second_nearest.map_or(u64::MAX, f64::to_bits),
+        p.mean_distance.map_or(u64::MAX, f64::to_bits),
+        u64::from(p.jump.is_some()),
+    ];
+    if let Some(s) = &p.state {
+        v.extend([u64::from(s.seq_id), u64::from(s.index)]);
+        v.extend(s.joints.iter().chain(&s.pose).map(|x| x.to_bits()));
+    }
+    v
+}
+
 /// Runs a binary to completion and returns (status, stdout, stderr).
 pub fn run(program: &Path, args: &[&str]) -> (ExitStatus, String, String) {
     let out = Command::new(program)

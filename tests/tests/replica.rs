@@ -7,18 +7,12 @@
 use std::path::Path;
 use std::time::Duration;
 
-use sdm_client::{Client, Control, ErrorCode, Prediction, State, Stats};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, demo, eventually, run};
+use sdm_client::{Client, Control, ErrorCode, State, Stats};
+use sdm_tests::{Daemon, DaemonOptions, Domain, bin, bits, demo, eventually, free_endpoint, run};
 
 /// How long a follower may take to catch up here: generous, the machine is shared. The lag
 /// itself is measured by `sdm-bench remote`, not here.
 const PATIENCE: Duration = Duration::from_secs(30);
-
-fn free_endpoint() -> String {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    let port = l.local_addr().unwrap().port();
-    format!("tcp/127.0.0.1:{port}")
-}
 
 fn leader(domain: &str, dir: &Path, endpoint: &str) -> Daemon {
     Daemon::start(
@@ -70,23 +64,6 @@ fn teach(domain: &str, states: &[State]) {
         }
     }
     c.flush().unwrap();
-}
-
-/// Everything of a prediction the daemon computed, as bits (not the timings).
-fn bits(p: &Prediction) -> Vec<u64> {
-    let mut v = vec![
-        u64::from(p.fell_back),
-        u64::from(p.neighbours),
-        p.nearest.map_or(u64::MAX, f64::to_bits),
-        p.second_nearest.map_or(u64::MAX, f64::to_bits),
-        p.mean_distance.map_or(u64::MAX, f64::to_bits),
-        u64::from(p.jump.is_some()),
-    ];
-    if let Some(s) = &p.state {
-        v.extend([u64::from(s.seq_id), u64::from(s.index)]);
-        v.extend(s.joints.iter().chain(&s.pose).map(|x| x.to_bits()));
-    }
-    v
 }
 
 /// Waits until the follower has applied everything the leader has, then checks that both

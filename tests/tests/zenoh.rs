@@ -5,15 +5,8 @@
 
 use std::time::{Duration, Instant};
 
-use sdm_client::{Client, ConnectError, Control, Prediction, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, demo, run};
-
-/// A loopback endpoint nothing listens on now (the port the kernel just handed out).
-fn free_endpoint() -> String {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    let port = l.local_addr().unwrap().port();
-    format!("tcp/127.0.0.1:{port}")
-}
+use sdm_client::{Client, ConnectError, Control, RequestError, State};
+use sdm_tests::{Daemon, DaemonOptions, Domain, bin, bits, demo, free_endpoint, run};
 
 fn serving(domain: &str, dir: &std::path::Path, endpoint: &str) -> Daemon {
     Daemon::start(
@@ -54,23 +47,6 @@ fn teach(c: &mut Client, states: &[State]) {
         }
     }
     c.flush().unwrap();
-}
-
-/// Everything of a prediction the daemon computed, as bits (not the timings).
-fn bits(p: &Prediction) -> Vec<u64> {
-    let mut v = vec![
-        u64::from(p.fell_back),
-        u64::from(p.neighbours),
-        p.nearest.map_or(u64::MAX, f64::to_bits),
-        p.second_nearest.map_or(u64::MAX, f64::to_bits),
-        p.mean_distance.map_or(u64::MAX, f64::to_bits),
-        u64::from(p.jump.is_some()),
-    ];
-    if let Some(s) = &p.state {
-        v.extend([u64::from(s.seq_id), u64::from(s.index)]);
-        v.extend(s.joints.iter().chain(&s.pose).map(|x| x.to_bits()));
-    }
-    v
 }
 
 #[test]
