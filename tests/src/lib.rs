@@ -272,6 +272,19 @@ pub fn demo(seq_id: u32, n: u32) -> Vec<sdm_client::State> {
         .collect()
 }
 
+/// A client of `memory` on `domain` over shared memory, with a 10 s timeout.
+///
+/// # Panics
+/// When it cannot connect.
+pub fn client(domain: &str, memory: &str) -> sdm_client::Client {
+    sdm_client::Client::builder()
+        .domain(domain)
+        .memory(memory)
+        .timeout(Duration::from_secs(10))
+        .connect()
+        .expect("connect a client")
+}
+
 /// A loopback Zenoh endpoint nothing listens on now (the port the kernel just handed out).
 pub fn free_endpoint() -> String {
     let l = std::net::TcpListener::bind("127.0.0.1:0").expect("a free loopback port");

@@ -13,7 +13,7 @@ use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::*;
 use sdm_client::{Client, Control, ErrorCode, MemorySettings, MemoryState, RequestError, State};
 use sdm_service::launch::limit_command;
-use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, raw_node, run, wire};
+use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, client, raw_node, run, wire};
 
 /// Sample `i` of a demonstration that moves 7° or more per sample (past the default stream
 /// conditioning step of 6°), so that every sample is kept and each pair is one write.
@@ -31,15 +31,6 @@ fn state(seq_id: u32, i: u32) -> State {
         ],
         [0.3, -0.4, 0.5, 10.0, 20.0, 30.0],
     )
-}
-
-fn connect(domain: &str, memory: &str) -> Client {
-    Client::builder()
-        .domain(domain)
-        .memory(memory)
-        .timeout(Duration::from_secs(10))
-        .connect()
-        .unwrap()
 }
 
 /// Runs sdmd to its exit (it is expected not to become ready).
@@ -73,14 +64,14 @@ fn a_second_daemon_on_the_same_data_dir_is_refused_and_the_first_keeps_its_write
         "the refusal names the data dir and the holder: {text}"
     );
     // The first daemon is undisturbed and keeps what it acknowledged across a restart.
-    let mut c = connect(a.name(), "arm");
+    let mut c = client(a.name(), "arm");
     for i in 0..20 {
         c.write(&state(1, i)).unwrap();
     }
     drop(c);
     assert!(first.stop().success());
     let restarted = Daemon::start(a.name(), dir.path(), &DaemonOptions::default());
-    let stats = connect(restarted.domain(), "arm").stats().unwrap();
+    let stats = client(restarted.domain(), "arm").stats().unwrap();
     assert_eq!(stats.writes, 19);
 }
 
@@ -199,7 +190,7 @@ fn refused_samples_are_reported_to_their_stream() {
     let domain = Domain::new("refused");
     let dir = tempfile::tempdir().unwrap();
     let _daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
-    let mut c = connect(domain.name(), "arm");
+    let mut c = client(domain.name(), "arm");
     let seq = c.new_sequence().unwrap();
     for i in 0..10 {
         let mut s = state(seq, i);
@@ -225,7 +216,7 @@ fn refused_samples_are_reported_to_their_stream() {
     assert!(c.flush().is_ok());
     // The crate-level example run twice against one memory: the second run's samples do
     // not follow the first's and are refused — loudly.
-    let mut again = connect(domain.name(), "arm");
+    let mut again = client(domain.name(), "arm");
     for i in 0..5 {
         again.stream(&state(seq, i)).unwrap();
     }
@@ -243,7 +234,7 @@ fn fresh_sequence_ids_never_collide_and_an_open_sequence_belongs_to_its_stream()
     let domain = Domain::new("seqid");
     let dir = tempfile::tempdir().unwrap();
     let _daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
-    let (mut a, mut b) = (connect(domain.name(), "arm"), connect(domain.name(), "arm"));
+    let (mut a, mut b) = (client(domain.name(), "arm"), client(domain.name(), "arm"));
     let (sa, sb) = (a.new_sequence().unwrap(), b.new_sequence().unwrap());
     assert_ne!(sa, sb, "two demonstrations get two ids");
     // Two streams on one open sequence: the second is refused while the first lives.
@@ -262,7 +253,7 @@ fn fresh_sequence_ids_never_collide_and_an_open_sequence_belongs_to_its_stream()
     // Once the owner is gone, its orphaned sequence is ended: the next stream starts afresh
     // instead of being paired with the dead one's last state.
     drop(a);
-    let mut c = connect(domain.name(), "arm");
+    let mut c = client(domain.name(), "arm");
     let writes = c.stats().unwrap().writes;
     let cleaned = sdm_tests::eventually(Duration::from_secs(10), || {
         c.stream(&state(sa, 100)).unwrap();
@@ -281,7 +272,7 @@ fn a_stream_carries_on_across_daemon_restarts_without_losing_a_sample() {
     let domain = Domain::new("restart");
     let dir = tempfile::tempdir().unwrap();
     let mut daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
-    let mut c = connect(domain.name(), "arm");
+    let mut c = client(domain.name(), "arm");
     let seq = c.new_sequence().unwrap();
     for i in 0..300u32 {
         if i == 100 {
@@ -333,7 +324,7 @@ fn a_failing_memory_does_not_take_the_others_down_and_a_failed_snapshot_is_retri
 
     // A snapshot of "sc" (45 KB of counters per location, 120 locations) does not fit: it
     // fails, is counted, and the memory keeps serving.
-    let mut sc = connect(domain.name(), "sc");
+    let mut sc = client(domain.name(), "sc");
     let sc_seq = stream_many(&mut sc, 120);
     sc.flush().unwrap();
     let err = sc.snapshot().unwrap_err();
@@ -345,7 +336,7 @@ fn a_failing_memory_does_not_take_the_others_down_and_a_failed_snapshot_is_retri
     assert!(sc.predict(&state(1, 0).joints).unwrap().state.is_some());
 
     // Memory "arm"'s log outgrows the limit: arm fails, sc and the daemon carry on.
-    let mut arm = connect(domain.name(), "arm");
+    let mut arm = client(domain.name(), "arm");
     stream_many(&mut arm, 40_000);
     let e = arm.flush().unwrap_err();
     assert_eq!(e.code(), Some(ErrorCode::StorageFailure), "{e}");
@@ -376,7 +367,7 @@ fn start_up_on_storage_that_cannot_be_written_exits_1_with_one_message() {
     let domain = Domain::new("nospace");
     let dir = tempfile::tempdir().unwrap();
     let mut daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
-    let mut c = connect(domain.name(), "arm");
+    let mut c = client(domain.name(), "arm");
     stream_many(&mut c, 40_000);
     c.flush().unwrap();
     drop(c);
@@ -397,7 +388,7 @@ fn start_up_on_storage_that_cannot_be_written_exits_1_with_one_message() {
     // Without the limit the same files recover completely.
     let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
     assert_eq!(
-        connect(daemon.domain(), "arm").stats().unwrap().applied_seq,
+        client(daemon.domain(), "arm").stats().unwrap().applied_seq,
         40_000
     );
 }
@@ -411,7 +402,7 @@ fn shutdown_is_announced_and_requests_while_stopping_get_shutting_down() {
         ..DaemonOptions::default()
     };
     let mut daemon = Daemon::start(domain.name(), dir.path(), &options);
-    let mut c = connect(domain.name(), "arm");
+    let mut c = client(domain.name(), "arm");
     c.write(&state(1, 0)).unwrap();
     let node = raw_node(domain.name());
     let listener = wire::qos::wake(
@@ -474,7 +465,7 @@ fn radius_zero_is_kept_and_files_are_private_whatever_the_umask() {
     assert!(st.success(), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["settings"]["radius"], 0.0, "{out}");
-    let mut c = connect(daemon.domain(), "zero");
+    let mut c = client(daemon.domain(), "zero");
     c.write(&state(1, 0)).unwrap();
     c.write(&state(1, 1)).unwrap();
     c.snapshot().unwrap();

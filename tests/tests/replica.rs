@@ -7,8 +7,10 @@
 use std::path::Path;
 use std::time::Duration;
 
-use sdm_client::{Client, Control, ErrorCode, State, Stats};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, bits, demo, eventually, free_endpoint, run};
+use sdm_client::{Control, ErrorCode, State, Stats};
+use sdm_tests::{
+    Daemon, DaemonOptions, Domain, bin, bits, client, demo, eventually, free_endpoint, run,
+};
 
 /// How long a follower may take to catch up here: generous, the machine is shared. The lag
 /// itself is measured by `sdm-bench remote`, not here.
@@ -39,15 +41,6 @@ fn follower(domain: &str, dir: &Path, endpoint: &str, leader_domain: &str) -> Da
             ..DaemonOptions::default()
         },
     )
-}
-
-fn client(domain: &str, memory: &str) -> Client {
-    Client::builder()
-        .domain(domain)
-        .memory(memory)
-        .timeout(Duration::from_secs(10))
-        .connect()
-        .unwrap()
 }
 
 fn stats_of(domain: &str, memory: &str) -> Option<Stats> {

@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use sdm_client::{Client, ConnectError, Control, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, bits, demo, free_endpoint, run};
+use sdm_tests::{Daemon, DaemonOptions, Domain, bin, bits, client, demo, free_endpoint, run};
 
 fn serving(domain: &str, dir: &std::path::Path, endpoint: &str) -> Daemon {
     Daemon::start(
@@ -17,15 +17,6 @@ fn serving(domain: &str, dir: &std::path::Path, endpoint: &str) -> Daemon {
             ..DaemonOptions::default()
         },
     )
-}
-
-fn local(domain: &str, memory: &str) -> Client {
-    Client::builder()
-        .domain(domain)
-        .memory(memory)
-        .timeout(Duration::from_secs(10))
-        .connect()
-        .unwrap()
 }
 
 fn remote(endpoint: &str, domain: &str, memory: &str) -> Client {
@@ -67,17 +58,17 @@ fn remote_status_create_learn_and_predict_equal_shared_memory() {
     );
 
     // A memory created remotely, with the settings of the default one, is a twin of it.
-    let settings = local(domain.name(), "arm").settings().clone();
+    let settings = client(domain.name(), "arm").settings().clone();
     over_zenoh.create("twin", &settings).unwrap();
     assert_eq!(over_shm.list().unwrap(), vec!["arm", "twin"]);
 
     // The same demonstration, taught over Zenoh to one and over shared memory to the other.
     let states = demo(1, 60);
     let mut r_arm = remote(&endpoint, domain.name(), "arm");
-    let mut l_twin = local(domain.name(), "twin");
+    let mut l_twin = client(domain.name(), "twin");
     teach(&mut r_arm, &states);
     teach(&mut l_twin, &states);
-    let mut l_arm = local(domain.name(), "arm");
+    let mut l_arm = client(domain.name(), "arm");
     let mut r_twin = remote(&endpoint, domain.name(), "twin");
     let (ra, lt) = (r_arm.stats().unwrap(), l_twin.stats().unwrap());
     let learned = |s: &sdm_client::Stats| {
@@ -123,7 +114,7 @@ fn remote_refusals_carry_the_shared_memory_codes() {
         "{unknown:?}"
     );
     let mut r = remote(&endpoint, domain.name(), "arm");
-    let mut l = local(domain.name(), "arm");
+    let mut l = client(domain.name(), "arm");
     let nan = [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0];
     let (re, le) = (r.predict(&nan).unwrap_err(), l.predict(&nan).unwrap_err());
     assert_eq!(format!("{re:?}"), format!("{le:?}"));
@@ -247,8 +238,8 @@ fn sim_arm_learns_and_follows_over_zenoh_as_over_shared_memory() {
     over(&["learn", "--task", "A", "--memory", "viaz"], true);
     over(&["learn", "--task", "A", "--memory", "vias"], false);
     let (z, s) = (
-        local(d, "viaz").stats().unwrap(),
-        local(d, "vias").stats().unwrap(),
+        client(d, "viaz").stats().unwrap(),
+        client(d, "vias").stats().unwrap(),
     );
     assert_eq!((z.writes, z.locations), (s.writes, s.locations));
     assert!(z.writes > 0);
