@@ -228,3 +228,48 @@ fn a_follower_refuses_writes_and_follows_create_and_drop() {
         "{out}"
     );
 }
+
+#[test]
+fn a_follower_with_memories_of_its_own_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("sdmd.toml");
+    std::fs::write(
+        &config,
+        "[[memory]]\nname = \"mine\"\nmode = \"arithmetic\"\n",
+    )
+    .unwrap();
+    let (status, out, err) = run(
+        &bin("sdmd"),
+        &[
+            "--config",
+            config.to_str().unwrap(),
+            "--follow",
+            "tcp/127.0.0.1:9",
+            "--print-config",
+        ],
+    );
+    assert_eq!(status.code(), Some(2), "{out}{err}");
+    assert!(
+        err.contains("a follower's memories come from its leader"),
+        "{err}"
+    );
+    let (status, out, err) = run(
+        &bin("sdmd"),
+        &[
+            "--follow",
+            "tcp/127.0.0.1:9",
+            "--leader-domain",
+            "lab",
+            "--print-config",
+        ],
+    );
+    assert!(status.success(), "{err}");
+    assert!(
+        out.contains("[follow]") && out.contains("leader_domain = \"lab\""),
+        "{out}"
+    );
+    assert!(
+        !out.contains("[[memory]]"),
+        "no default memory on a follower: {out}"
+    );
+}
