@@ -290,10 +290,10 @@ fn sizes_and_alignment() {
     assert_eq!(size_of::<WireMemorySpec>(), 440);
     assert_eq!(size_of::<Request>(), 1144);
     assert_eq!(size_of::<WirePrediction>(), 192);
-    assert_eq!(size_of::<WireStats>(), 624);
+    assert_eq!(size_of::<WireStats>(), 640);
     assert_eq!(size_of::<WireInfo>(), 96);
     assert_eq!(size_of::<WireStreamReport>(), 240);
-    assert_eq!(size_of::<Response>(), 2512);
+    assert_eq!(size_of::<Response>(), 2528);
     assert_eq!(align_of::<WireName>(), 4);
     for a in [
         align_of::<WireState>(),
