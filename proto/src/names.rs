@@ -70,8 +70,9 @@ pub fn zenoh_stream(domain: &str, memory: &str) -> String {
 }
 
 /// Zenoh key expression on which a leader publishes a memory's log records once they are
-/// durable: `"sdm/<domain>/<memory>/log"`. Each put is a [`log_batch`](crate::replication)
-/// (records framed as in the write-ahead log), or a heartbeat naming the newest record.
+/// durable: `"sdm/<domain>/<memory>/log"`. Each put is a
+/// [`ReplicaMessage`](crate::replication::ReplicaMessage): records framed as in the
+/// write-ahead log, or a heartbeat naming the newest record.
 pub fn zenoh_log(domain: &str, memory: &str) -> String {
     format!("{ROOT}/{domain}/{memory}/log")
 }

@@ -285,6 +285,22 @@ pub fn client(domain: &str, memory: &str) -> sdm_client::Client {
         .expect("connect a client")
 }
 
+/// Streams `states` (the last one ends its sequence) and waits until every one is applied
+/// and durable.
+///
+/// # Panics
+/// When a sample cannot be sent or the flush is refused.
+pub fn teach(c: &mut sdm_client::Client, states: &[sdm_client::State]) {
+    for (i, s) in states.iter().enumerate() {
+        if i + 1 == states.len() {
+            c.stream_last(s).expect("stream the last state");
+        } else {
+            c.stream(s).expect("stream a state");
+        }
+    }
+    c.flush().expect("flush");
+}
+
 /// A loopback Zenoh endpoint nothing listens on now (the port the kernel just handed out).
 pub fn free_endpoint() -> String {
     let l = std::net::TcpListener::bind("127.0.0.1:0").expect("a free loopback port");

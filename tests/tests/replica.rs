@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use sdm_client::{Control, ErrorCode, State, Stats};
 use sdm_tests::{
-    Daemon, DaemonOptions, Domain, bin, bits, client, demo, eventually, free_endpoint, run,
+    Daemon, DaemonOptions, Domain, bin, bits, client, demo, eventually, free_endpoint, run, teach,
 };
 
 /// How long a follower may take to catch up here: generous, the machine is shared. The lag
@@ -45,18 +45,6 @@ fn follower(domain: &str, dir: &Path, endpoint: &str, leader_domain: &str) -> Da
 
 fn stats_of(domain: &str, memory: &str) -> Option<Stats> {
     Control::connect(domain).ok()?.memory_stats(memory).ok()
-}
-
-fn teach(domain: &str, states: &[State]) {
-    let mut c = client(domain, "arm");
-    for (i, s) in states.iter().enumerate() {
-        if i + 1 == states.len() {
-            c.stream_last(s).unwrap();
-        } else {
-            c.stream(s).unwrap();
-        }
-    }
-    c.flush().unwrap();
 }
 
 /// Waits until the follower has applied everything the leader has, then checks that both
@@ -110,7 +98,7 @@ fn a_follower_reaches_the_leaders_exact_state_after_kill_9_of_either() {
 
     // Live: records follow as they become durable.
     let first = demo(1, 60);
-    teach(ld.name(), &first);
+    teach(&mut client(ld.name(), "arm"), &first);
     taught.extend(first);
     assert_same_memory(ld.name(), fd.name(), &taught, "live");
 
@@ -118,7 +106,7 @@ fn a_follower_reaches_the_leaders_exact_state_after_kill_9_of_either() {
     // copy from its own log and asks for the records after it.
     f.kill();
     let second = demo(2, 50);
-    teach(ld.name(), &second);
+    teach(&mut client(ld.name(), "arm"), &second);
     taught.extend(second);
     let mut f = follower(fd.name(), fdir.path(), &endpoint, ld.name());
     assert_same_memory(
@@ -137,7 +125,7 @@ fn a_follower_reaches_the_leaders_exact_state_after_kill_9_of_either() {
     l.kill();
     let l = leader(ld.name(), ldir.path(), &endpoint);
     let third = demo(3, 40);
-    teach(ld.name(), &third);
+    teach(&mut client(ld.name(), "arm"), &third);
     taught.extend(third);
     assert_same_memory(ld.name(), fd.name(), &taught, "after kill -9 of the leader");
 
@@ -145,7 +133,7 @@ fn a_follower_reaches_the_leaders_exact_state_after_kill_9_of_either() {
     // leader's snapshot.
     f.kill();
     let fourth = demo(4, 40);
-    teach(ld.name(), &fourth);
+    teach(&mut client(ld.name(), "arm"), &fourth);
     taught.extend(fourth);
     client(ld.name(), "arm").snapshot().unwrap();
     let f = follower(fd.name(), fdir.path(), &endpoint, ld.name());

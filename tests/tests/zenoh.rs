@@ -5,8 +5,10 @@
 
 use std::time::{Duration, Instant};
 
-use sdm_client::{Client, ConnectError, Control, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, bits, client, demo, free_endpoint, run};
+use sdm_client::{Client, ConnectError, Control, RequestError};
+use sdm_tests::{
+    Daemon, DaemonOptions, Domain, bin, bits, client, demo, free_endpoint, run, teach,
+};
 
 fn serving(domain: &str, dir: &std::path::Path, endpoint: &str) -> Daemon {
     Daemon::start(
@@ -27,17 +29,6 @@ fn remote(endpoint: &str, domain: &str, memory: &str) -> Client {
         .timeout(Duration::from_secs(10))
         .connect()
         .unwrap()
-}
-
-fn teach(c: &mut Client, states: &[State]) {
-    for (i, s) in states.iter().enumerate() {
-        if i + 1 == states.len() {
-            c.stream_last(s).unwrap();
-        } else {
-            c.stream(s).unwrap();
-        }
-    }
-    c.flush().unwrap();
 }
 
 #[test]

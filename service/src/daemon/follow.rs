@@ -155,10 +155,6 @@ struct Following {
     request_id: u64,
 }
 
-fn unix_ms() -> u64 {
-    super::hosted::unix_ms()
-}
-
 impl Following {
     fn run(&mut self, subscriber: &Subscriber<FifoChannelHandler<Sample>>, stop: &AtomicBool) {
         let mut last_list: Option<Instant> = None;
@@ -204,7 +200,9 @@ impl Following {
             self.seed(&memory);
             return;
         };
-        end.state.leader_unix_ms.store(unix_ms(), Ordering::Relaxed);
+        end.state
+            .leader_unix_ms
+            .store(super::hosted::unix_ms(), Ordering::Relaxed);
         let track = self.tracks.entry(memory.clone()).or_default();
         track.head = if message.first > message.last {
             // A heartbeat names the head exactly (lower than before only if the leader lost

@@ -55,11 +55,9 @@ pub(crate) fn start(
     let stop = Arc::new(AtomicBool::new(false));
     let key = names::zenoh_catchup(domain, "*");
     let (tx, queries) = mpsc::channel::<Query>();
-    let tx = Mutex::new(tx);
     let catch_up = session
         .declare_queryable(key.as_str())
         .callback(move |q| {
-            let tx = tx.lock().unwrap_or_else(PoisonError::into_inner);
             // A closed channel means the daemon is stopping: the follower asks again.
             let _ = tx.send(q);
         })
