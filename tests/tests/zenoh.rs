@@ -112,6 +112,51 @@ fn remote_refusals_carry_the_shared_memory_codes() {
 }
 
 #[test]
+fn a_memory_dropped_and_created_again_is_served_remotely_as_the_new_one() {
+    let domain = Domain::new("zagain");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let _d = serving(domain.name(), dir.path(), &endpoint);
+    let mut control =
+        Control::connect_zenoh(&endpoint, domain.name(), Duration::from_secs(10)).unwrap();
+    let settings = client(domain.name(), "arm").settings().clone();
+    let states = demo(2, 40);
+
+    control.create("again", &settings).unwrap();
+    let mut first = remote(&endpoint, domain.name(), "again");
+    teach(&mut first, &states);
+    let taught = first.stats().unwrap().writes;
+    assert!(taught > 10, "{taught} writes");
+    control.drop_memory("again").unwrap();
+    let gone = first.predict(&states[0].joints).unwrap_err();
+    assert!(
+        matches!(
+            gone,
+            RequestError::Refused { .. } | RequestError::Timeout(_)
+        ),
+        "a dropped memory answers no prediction: {gone:?}"
+    );
+
+    // The new memory of that name is empty, and what it learns is what it predicts, over
+    // Zenoh exactly as over shared memory.
+    control.create("again", &settings).unwrap();
+    let mut second = remote(&endpoint, domain.name(), "again");
+    assert_eq!(second.stats().unwrap().writes, 0);
+    teach(&mut second, &states[..20]);
+    let mut local = client(domain.name(), "again");
+    assert_eq!(
+        second.stats().unwrap().writes,
+        local.stats().unwrap().writes
+    );
+    for q in &states[..20] {
+        assert_eq!(
+            bits(&second.predict(&q.joints).unwrap()),
+            bits(&local.predict(&q.joints).unwrap())
+        );
+    }
+}
+
+#[test]
 fn a_remote_client_without_a_daemon_fails_with_no_daemon_after_its_timeout() {
     let endpoint = free_endpoint();
     let timeout = Duration::from_millis(300);

@@ -18,6 +18,7 @@ use super::convert::{
     config_to_spec, history_from_wire, predict_refusal, prediction_to_wire, state_from_wire,
     write_refusal,
 };
+use super::inbox::Inbox;
 use super::pacer::Pacer;
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
 use super::replication::{Feed, FeedEvent, ReplicaLink, offer};
@@ -112,6 +113,8 @@ pub(crate) struct Hosted {
     refused_logged: u64,
     /// A leader's feed of durable records to its followers (sdmd serving over Zenoh).
     feed: Option<Feed>,
+    /// Requests handed over by the Zenoh bridge (sdmd serving over Zenoh).
+    inbox: Option<Inbox>,
     /// A follower's link: the memory is a read-only copy of the leader's.
     replica: Option<ReplicaLink>,
     /// Leader records applied but not yet synced.
@@ -165,6 +168,7 @@ impl Hosted {
                 snapshot_retry: None,
                 refused_logged: 0,
                 feed: None,
+                inbox: None,
                 replica: None,
                 replica_unsynced: false,
             },
@@ -187,6 +191,11 @@ impl Hosted {
             },
         );
         self.feed = Some(feed);
+    }
+
+    /// Also serves the requests that the Zenoh bridge puts into `inbox`.
+    pub(crate) fn serve_remote(&mut self, inbox: Inbox) {
+        self.inbox = Some(inbox);
     }
 
     /// Makes this memory a read-only copy that applies the leader's records from `link`.
@@ -259,7 +268,7 @@ impl Hosted {
         let mut batch = std::mem::take(&mut self.batch);
         while batch.len() < MAX_BATCH {
             match self.rpc.server.receive() {
-                Ok(Some(incoming)) => batch.push(incoming),
+                Ok(Some(incoming)) => batch.push(Incoming::Local(incoming)),
                 Ok(None) => break,
                 Err(e) => {
                     tracing::warn!(memory = %self.name, error = ?e, "receiving a request failed");
@@ -267,11 +276,18 @@ impl Hosted {
                 }
             }
         }
+        // Remote requests share the round with the local ones, and its bound.
+        while batch.len() < MAX_BATCH
+            && let Some(remote) = self.inbox.as_ref().and_then(Inbox::take)
+        {
+            batch.push(Incoming::Remote(remote));
+        }
         busy |= !batch.is_empty();
         if !batch.is_empty() {
             let now = Instant::now();
-            for incoming in &batch {
-                self.pacer.arrived(incoming.origin(), now);
+            // Only local clients are anticipated: a remote one's rhythm is the network's.
+            for origin in batch.iter().filter_map(Incoming::origin) {
+                self.pacer.arrived(origin, now);
             }
         }
         for incoming in batch.drain(..) {
@@ -869,7 +885,10 @@ impl Hosted {
     /// memory is dropped).
     pub(crate) fn refuse_all_with(&mut self, code: ErrorCode, message: &str) {
         while let Ok(Some(incoming)) = self.rpc.server.receive() {
-            self.refuse(incoming, code, message);
+            self.refuse(Incoming::Local(incoming), code, message);
+        }
+        while let Some(remote) = self.inbox.as_ref().and_then(Inbox::take) {
+            self.refuse(Incoming::Remote(remote), code, message);
         }
     }
 }

@@ -12,6 +12,7 @@ mod datadir;
 #[cfg(feature = "zenoh")]
 mod follow;
 mod hosted;
+mod inbox;
 #[cfg(feature = "zenoh")]
 mod leader;
 mod logging;

@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::time::Duration;
 
 use iceoryx2::active_request::ActiveRequest;
-use iceoryx2::identifiers::UniquePublisherId;
+use iceoryx2::identifiers::{UniqueClientId, UniquePublisherId};
 use iceoryx2::node::Node;
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
@@ -17,10 +17,36 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFac
 use iceoryx2::service::port_factory::request_response::PortFactory as RpcFactory;
 use sdm_proto::prelude::*;
 
+use super::inbox::RemoteRequest;
+
 /// A server port for sdm requests.
 pub(crate) type RpcServer = Server<ipc::Service, Request, (), Response, ()>;
-/// One received request, answered through itself.
-pub(crate) type Incoming = ActiveRequest<ipc::Service, Request, (), Response, ()>;
+/// One request received through a server port, answered through itself.
+pub(crate) type LocalRequest = ActiveRequest<ipc::Service, Request, (), Response, ()>;
+
+/// One request to answer: from a client of the service, or handed over by the Zenoh bridge.
+#[derive(Debug)]
+pub(crate) enum Incoming {
+    Local(LocalRequest),
+    Remote(RemoteRequest),
+}
+
+impl Incoming {
+    pub(crate) fn payload(&self) -> &Request {
+        match self {
+            Self::Local(r) => r.payload(),
+            Self::Remote(r) => &r.request,
+        }
+    }
+
+    /// The client port that sent it; `None` for a remote request.
+    pub(crate) fn origin(&self) -> Option<UniqueClientId> {
+        match self {
+            Self::Local(r) => Some(r.origin()),
+            Self::Remote(_) => None,
+        }
+    }
+}
 
 /// Why a port could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -106,14 +132,19 @@ impl RpcPorts {
         reason = "answering consumes the request: dropping it ends its response stream"
     )]
     pub(crate) fn answer(&mut self, incoming: Incoming, response: &Response) {
-        let listener = incoming.payload().reply_listener_id();
         tracing::debug!(
             service = self.factory.name().as_str(),
             op = response.op,
             request_id = response.request_id,
             status = response.status,
+            remote = matches!(incoming, Incoming::Remote(_)),
             "answered"
         );
+        let incoming = match incoming {
+            Incoming::Local(r) => r,
+            Incoming::Remote(r) => return (r.answer)(response),
+        };
+        let listener = incoming.payload().reply_listener_id();
         if let Err(e) = incoming.send_copy(*response) {
             tracing::debug!(error = ?e, "a response could not be delivered (the client is gone)");
             return;

@@ -1,17 +1,22 @@
 //! Serving the memories between hosts over Zenoh (DESIGN.md §12, `sdmd --zenoh-listen`).
 //!
-//! A bridge inside the daemon: each Zenoh query's payload is a [`Request`], forwarded
-//! unchanged (but for the reply listener, which names a listener of this process) to the
-//! daemon's own iceoryx2 service as a local client, and the daemon's [`Response`] is the
-//! reply's payload. Each stream put is a [`StreamSample`], republished on the memory's
-//! local stream. So the memories' threads serve remote and local clients through one code
-//! path, with the same validation, gap detection, barriers and error codes; the price is a
-//! local hop of a few microseconds.
+//! A bridge inside the daemon. Each Zenoh query's payload is a [`Request`]:
+//! - a memory's is put, on Zenoh's receive thread, into that memory's inbox
+//!   ([`Inboxes`](super::inbox::Inboxes)); the memory's thread answers it beside its local
+//!   clients, through the same `handle` (validation, barriers, group commit, error codes),
+//!   and sends the [`Response`] as the query's reply itself;
+//! - a control request is forwarded unchanged (but for the reply listener, which names a
+//!   listener of this process) to the daemon's control service, as a local client, by a
+//!   forwarding thread, and the response is the reply's payload.
 //!
-//! Zenoh's receive threads only queue: a query is put on its target's channel by a callback,
-//! samples are taken from Zenoh's channel by a thread of this module. Each target (the control service, each memory) has its own
-//! forwarding thread, so a barrier waiting for samples on one memory does not hold up
-//! another memory's predictions.
+//! Each stream put is a [`StreamSample`], republished on the memory's local stream by a
+//! thread of this module, so gap detection is the shared-memory stream's. A barrier waits on
+//! the memory's thread for those samples, as a local client's does, without holding up
+//! anything else.
+//!
+//! Why memories' requests skip the forwarder: relayed through the memory's own iceoryx2
+//! service, each one woke a forwarder twice more, and on the daemon's core each wake-up is
+//! paid in full (`sdm-bench remote`, BENCHMARKS.md "Between hosts").
 //!
 //! Key expressions (`names::zenoh_*`): `sdm/<domain>/control`, `sdm/<domain>/<memory>/rpc`
 //! (queryables) and `sdm/<domain>/<memory>/stream` (subscriber).
@@ -27,7 +32,7 @@ use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::{SignalHandlingMode, ipc};
+use iceoryx2::prelude::{SignalHandlingMode, ipc, ipc_threadsafe};
 use sdm_proto::prelude::*;
 use zenoh::Wait as _;
 use zenoh::handlers::FifoChannelHandler;
@@ -36,6 +41,7 @@ use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
 use super::config::ZenohConfig;
+use super::inbox::{Inboxes, RemoteRequest};
 
 /// Why the daemon could not serve over Zenoh.
 #[derive(Debug, thiserror::Error)]
@@ -116,6 +122,7 @@ pub(crate) fn start(
     domain: &str,
     ipc_config: &iceoryx2::config::Config,
     feed: mpsc::Receiver<super::replication::FeedEvent>,
+    inboxes: Inboxes,
 ) -> Result<Bridge, ZenohError> {
     let session = zenoh::open(session_config(z)?)
         .wait()
@@ -132,6 +139,8 @@ pub(crate) fn start(
         prefix: prefix.clone(),
         ipc_config: ipc_config.clone(),
         forwarders: Mutex::new(HashMap::new()),
+        inboxes,
+        waker: Mutex::new(Waker::default()),
     });
     let mut queryables = Vec::new();
     for key in [&control_key, &rpc_key] {
@@ -226,12 +235,15 @@ impl Target {
     }
 }
 
-/// Hands each query, on Zenoh's receive thread, to its target's forwarding thread (started
-/// on the first query). Only queues: never waits for the daemon.
+/// Hands each query, on Zenoh's receive thread, to where it is answered: a memory's request
+/// to that memory's thread (its inbox), a control request to the control service's
+/// forwarding thread (started on the first query). Only queues: never waits for the daemon.
 struct Router {
     prefix: String,
     ipc_config: iceoryx2::config::Config,
     forwarders: Mutex<HashMap<Target, Forwarder>>,
+    inboxes: Inboxes,
+    waker: Mutex<Waker>,
 }
 
 type Forwarder = (mpsc::Sender<Query>, JoinHandle<()>);
@@ -242,6 +254,9 @@ impl Router {
             reply_error(&query, "no sdm service on this key expression");
             return;
         };
+        if let Target::Memory(memory) = &target {
+            return self.hand_over(memory, query);
+        }
         let mut forwarders = self
             .forwarders
             .lock()
@@ -277,6 +292,111 @@ impl Router {
                 );
             }
         }
+    }
+}
+
+impl Router {
+    /// Puts a memory's request into its thread's inbox and wakes the thread, which answers
+    /// the query itself: one hop fewer each way than through the memory's iceoryx2 service.
+    fn hand_over(&self, memory: &str, query: Query) {
+        let bytes = query.payload().map(|p| p.to_bytes().into_owned());
+        let request = match Request::from_bytes(bytes.as_deref().unwrap_or_default()) {
+            Ok(r) => r,
+            Err(e) => {
+                return reply_error(&query, &format!("the payload is not an sdm request: {e}"));
+            }
+        };
+        let remote = RemoteRequest {
+            request,
+            answer: Box::new(move |response| reply(&query, response)),
+        };
+        match self.inboxes.deliver(memory, remote) {
+            Ok(()) => self
+                .waker
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .wake(memory, &self.ipc_config),
+            // Over shared memory a client of a memory that is not served cannot even open
+            // it; remotely the answer says so with the contract's code.
+            Err(remote) => {
+                let refusal = remote.request.refuse(
+                    ErrorCode::UnknownMemory,
+                    &format!("no memory {memory} is served"),
+                );
+                (remote.answer)(&refusal);
+            }
+        }
+    }
+}
+
+/// Sends a response as the query's reply, on the memory's thread. It only queues the reply
+/// for Zenoh's transmit thread; it waits only when that connection's queue is full (two
+/// 64 KB batches beyond the socket's own buffer: some fifty unread answers, which a client
+/// asking one question at a time never leaves), and then at most until Zenoh closes the
+/// congested connection (`congestion_control/block/wait_before_close`, 5 s by default).
+fn reply(query: &Query, response: &Response) {
+    if let Err(e) = query
+        .reply(query.key_expr().clone(), response.as_bytes().to_vec())
+        .wait()
+    {
+        tracing::debug!(error = %e, "replying over zenoh failed");
+    }
+}
+
+/// Wakes memories' threads for the requests put into their inboxes, through the same event
+/// a local client notifies. Thread-safe ports: Zenoh calls from several receive threads.
+#[derive(Default)]
+struct Waker {
+    node: Option<Node<ipc_threadsafe::Service>>,
+    notifiers: HashMap<String, Notifier<ipc_threadsafe::Service>>,
+}
+
+impl Waker {
+    fn wake(&mut self, memory: &str, ipc_config: &iceoryx2::config::Config) {
+        // A notifier that reached no listener may belong to an earlier memory of that name
+        // (dropped and created again since): it is opened once more.
+        if let Some(n) = self.notifiers.get(memory)
+            && matches!(n.notify(), Ok(reached) if reached > 0)
+        {
+            return;
+        }
+        self.notifiers.remove(memory);
+        match self.open(memory, ipc_config) {
+            Ok(n) => {
+                if let Err(e) = n.notify() {
+                    tracing::debug!(memory, error = ?e, "waking a memory's thread failed");
+                }
+                self.notifiers.insert(memory.to_owned(), n);
+            }
+            // The thread still wakes on its tick (100 ms) and answers then.
+            Err(e) => tracing::warn!(memory, error = %e, "no wake-up for a memory's thread"),
+        }
+    }
+
+    fn open(
+        &mut self,
+        memory: &str,
+        ipc_config: &iceoryx2::config::Config,
+    ) -> Result<Notifier<ipc_threadsafe::Service>, String> {
+        if self.node.is_none() {
+            let node = NodeBuilder::new()
+                .config(ipc_config)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc_threadsafe::Service>()
+                .map_err(|e| format!("the bridge's iceoryx2 node: {e:?}"))?;
+            self.node = Some(node);
+        }
+        let Some(node) = &self.node else {
+            return Err("the bridge has no iceoryx2 node".into());
+        };
+        let services = RpcServices::memory(memory).map_err(|e| e.to_string())?;
+        qos::wake(node.service_builder(&services.rpc_wake).event())
+            .open_or_create()
+            .map_err(|e| format!("{}: {e:?}", services.rpc_wake.as_str()))?
+            .notifier_builder()
+            .default_event_id(EventId::new(wake_id::REQUEST))
+            .create()
+            .map_err(|e| format!("request notifier: {e:?}"))
     }
 }
 

@@ -18,6 +18,7 @@ use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec};
 use super::convert::spec_to_config;
 use super::datadir::{DataDirLock, LockError, read_manifest, write_manifest};
 use super::hosted::{DaemonFacts, unix_ms};
+use super::inbox::Inboxes;
 use super::logging::LogHandle;
 use super::ports::{Incoming, PortError, RpcPorts, drain, ipc_error};
 use super::replication::{self, Command, Registry};
@@ -251,6 +252,7 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         poll: config.poll,
         shutdown_grace: Duration::from_millis(config.shutdown_grace_ms),
         feed,
+        inboxes: config.zenoh.enabled().then(Inboxes::default),
     };
     let mut daemon = Daemon {
         _lock: lock,
@@ -287,6 +289,7 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
             &daemon.config.domain,
             &daemon.settings.ipc,
             feed,
+            daemon.settings.inboxes.clone().unwrap_or_default(),
         )?),
         None => None,
     };
@@ -699,7 +702,7 @@ impl Daemon {
             match self.control.server.receive() {
                 Ok(Some(incoming)) => {
                     busy = true;
-                    self.handle_control(incoming)?;
+                    self.handle_control(Incoming::Local(incoming))?;
                 }
                 Ok(None) => return Ok(busy),
                 Err(e) => {
@@ -920,7 +923,7 @@ impl Daemon {
                 let r = incoming
                     .payload()
                     .refuse(ErrorCode::ShuttingDown, "the daemon is stopping");
-                self.control.answer(incoming, &r);
+                self.control.answer(Incoming::Local(incoming), &r);
             }
             if stopping.elapsed() >= grace {
                 break;
