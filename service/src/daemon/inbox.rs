@@ -33,11 +33,15 @@ impl std::fmt::Debug for RemoteRequest {
     }
 }
 
+/// Each served memory's inbox: its generation (which memory of that name opened it) and
+/// sender. Requests are boxed: a `Request` is over a kilobyte, a channel slot a pointer.
+type OpenInboxes = HashMap<String, (u64, mpsc::Sender<Box<RemoteRequest>>)>;
+
 /// The inboxes of the memories served now, by name: shared by the control thread (which
 /// starts memories), their threads (which open and close their own) and the bridge.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Inboxes {
-    open: Arc<Mutex<HashMap<String, (u64, mpsc::Sender<RemoteRequest>)>>>,
+    open: Arc<Mutex<OpenInboxes>>,
     next: Arc<std::sync::atomic::AtomicU64>,
 }
 
@@ -60,8 +64,8 @@ impl Inboxes {
     pub(crate) fn deliver(
         &self,
         memory: &str,
-        request: RemoteRequest,
-    ) -> Result<(), RemoteRequest> {
+        request: Box<RemoteRequest>,
+    ) -> Result<(), Box<RemoteRequest>> {
         let open = self.lock();
         match open.get(memory) {
             Some((_, tx)) => tx.send(request).map_err(|mpsc::SendError(r)| r),
@@ -69,9 +73,7 @@ impl Inboxes {
         }
     }
 
-    fn lock(
-        &self,
-    ) -> std::sync::MutexGuard<'_, HashMap<String, (u64, mpsc::Sender<RemoteRequest>)>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, OpenInboxes> {
         self.open.lock().unwrap_or_else(PoisonError::into_inner)
     }
 }
@@ -82,12 +84,12 @@ pub(crate) struct Inbox {
     inboxes: Inboxes,
     memory: String,
     generation: u64,
-    rx: mpsc::Receiver<RemoteRequest>,
+    rx: mpsc::Receiver<Box<RemoteRequest>>,
 }
 
 impl Inbox {
     /// The next waiting request, without waiting.
-    pub(crate) fn take(&self) -> Option<RemoteRequest> {
+    pub(crate) fn take(&self) -> Option<Box<RemoteRequest>> {
         self.rx.try_recv().ok()
     }
 }
@@ -109,13 +111,13 @@ impl Drop for Inbox {
 mod tests {
     use super::*;
 
-    fn ask(id: u64) -> RemoteRequest {
+    fn ask(id: u64) -> Box<RemoteRequest> {
         let mut request = Request::zeroed();
         request.request_id = id;
-        RemoteRequest {
+        Box::new(RemoteRequest {
             request,
             answer: Box::new(|_| {}),
-        }
+        })
     }
 
     #[test]

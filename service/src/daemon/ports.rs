@@ -28,7 +28,7 @@ pub(crate) type LocalRequest = ActiveRequest<ipc::Service, Request, (), Response
 #[derive(Debug)]
 pub(crate) enum Incoming {
     Local(LocalRequest),
-    Remote(RemoteRequest),
+    Remote(Box<RemoteRequest>),
 }
 
 impl Incoming {

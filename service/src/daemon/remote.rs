@@ -306,10 +306,10 @@ impl Router {
                 return reply_error(&query, &format!("the payload is not an sdm request: {e}"));
             }
         };
-        let remote = RemoteRequest {
+        let remote = Box::new(RemoteRequest {
             request,
             answer: Box::new(move |response| reply(&query, response)),
-        };
+        });
         match self.inboxes.deliver(memory, remote) {
             Ok(()) => self
                 .waker
