@@ -43,6 +43,7 @@ type OpenInboxes = HashMap<String, (u64, mpsc::Sender<Box<RemoteRequest>>)>;
 pub(crate) struct Inboxes {
     open: Arc<Mutex<OpenInboxes>>,
     next: Arc<std::sync::atomic::AtomicU64>,
+    stopping: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Inboxes {
@@ -71,6 +72,17 @@ impl Inboxes {
             Some((_, tx)) => tx.send(request).map_err(|mpsc::SendError(r)| r),
             None => Err(request),
         }
+    }
+
+    /// The daemon is stopping: its memories close their inboxes, and a request for one of
+    /// them is no sign that the memory does not exist.
+    pub(crate) fn stop(&self) {
+        self.stopping
+            .store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    pub(crate) fn stopping(&self) -> bool {
+        self.stopping.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, OpenInboxes> {
@@ -134,6 +146,15 @@ mod tests {
             inboxes.deliver("m", ask(4)).is_err(),
             "closed with its memory"
         );
+    }
+
+    #[test]
+    fn stopping_is_seen_through_every_copy() {
+        let inboxes = Inboxes::default();
+        let bridge = inboxes.clone();
+        assert!(!bridge.stopping());
+        inboxes.stop();
+        assert!(bridge.stopping());
     }
 
     #[test]

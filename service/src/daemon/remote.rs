@@ -316,6 +316,10 @@ impl Router {
                 .lock()
                 .unwrap_or_else(PoisonError::into_inner)
                 .wake(memory, &self.ipc_config),
+            // A stopping daemon's memories are going, not unknown: no answer, and the remote
+            // client asks again until its timeout (its successor may answer), as a local
+            // client waits for a server across a restart.
+            Err(remote) if self.inboxes.stopping() => drop(remote),
             // Over shared memory a client of a memory that is not served cannot even open
             // it; remotely the answer says so with the contract's code.
             Err(remote) => {

@@ -907,6 +907,9 @@ impl Daemon {
         self.state = DaemonState::ShuttingDown;
         notify(&[NotifyState::Stopping, NotifyState::Status("stopping")]);
         let why = if clean { Stop::Shutdown } else { Stop::Abort };
+        if let Some(inboxes) = &self.settings.inboxes {
+            inboxes.stop();
+        }
         for m in &self.memories {
             m.request_stop(why);
         }
