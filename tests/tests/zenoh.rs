@@ -132,9 +132,12 @@ fn a_memory_dropped_and_created_again_is_served_remotely_as_the_new_one() {
     assert!(
         matches!(
             gone,
-            RequestError::Refused { .. } | RequestError::Timeout(_)
+            RequestError::Refused {
+                code: sdm_client::ErrorCode::UnknownMemory,
+                ..
+            }
         ),
-        "a dropped memory answers no prediction: {gone:?}"
+        "a dropped memory is unknown to a remote client: {gone:?}"
     );
 
     // The new memory of that name is empty, and what it learns is what it predicts, over

@@ -32,7 +32,7 @@ use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::{SignalHandlingMode, ipc, ipc_threadsafe};
+use iceoryx2::prelude::{ServiceName, SignalHandlingMode, ipc, ipc_threadsafe};
 use sdm_proto::prelude::*;
 use zenoh::Wait as _;
 use zenoh::handlers::FifoChannelHandler;
@@ -138,7 +138,7 @@ pub(crate) fn start(
     let router = Arc::new(Router {
         prefix: prefix.clone(),
         ipc_config: ipc_config.clone(),
-        forwarders: Mutex::new(HashMap::new()),
+        forwarder: Mutex::new(None),
         inboxes,
         waker: Mutex::new(Waker::default()),
     });
@@ -191,25 +191,24 @@ impl Drop for Bridge {
                 tracing::warn!("a zenoh bridge thread panicked");
             }
         }
-        // No query comes any more: ending the channels ends the forwarders after their queue.
-        let forwarders = std::mem::take(
-            &mut *self
-                .router
-                .forwarders
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner),
-        );
-        for (_, (tx, handle)) in forwarders {
+        // No query comes any more: ending the channel ends the forwarder after its queue.
+        let forwarder = self
+            .router
+            .forwarder
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        if let Some((tx, handle)) = forwarder {
             drop(tx);
             if handle.join().is_err() {
-                tracing::warn!("a zenoh forwarder panicked");
+                tracing::warn!("the zenoh forwarder panicked");
             }
         }
     }
 }
 
 /// Where a query goes: the control service or one memory's rpc service.
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 enum Target {
     Control,
     Memory(String),
@@ -226,13 +225,6 @@ impl Target {
         names::validate_name(memory).ok()?;
         Some(Target::Memory(memory.to_owned()))
     }
-
-    fn services(&self) -> Result<RpcServices, NameError> {
-        match self {
-            Target::Control => RpcServices::control(),
-            Target::Memory(m) => RpcServices::memory(m),
-        }
-    }
 }
 
 /// Hands each query, on Zenoh's receive thread, to where it is answered: a memory's request
@@ -241,7 +233,7 @@ impl Target {
 struct Router {
     prefix: String,
     ipc_config: iceoryx2::config::Config,
-    forwarders: Mutex<HashMap<Target, Forwarder>>,
+    forwarder: Mutex<Option<Forwarder>>,
     inboxes: Inboxes,
     waker: Mutex<Waker>,
 }
@@ -257,31 +249,30 @@ impl Router {
         if let Target::Memory(memory) = &target {
             return self.hand_over(memory, query);
         }
-        let mut forwarders = self
-            .forwarders
+        let mut forwarder = self
+            .forwarder
             .lock()
             .unwrap_or_else(PoisonError::into_inner);
-        let query = match forwarders.get(&target) {
-            Some((tx, _)) => match tx.send(query) {
-                Ok(()) => return,
-                Err(mpsc::SendError(q)) => {
-                    // The forwarder ended (it had no iceoryx2 node): start another.
-                    forwarders.remove(&target);
-                    q
+        let query = match forwarder.take() {
+            Some((tx, handle)) => match tx.send(query) {
+                Ok(()) => {
+                    *forwarder = Some((tx, handle));
+                    return;
                 }
+                // The forwarder ended (it had no iceoryx2 node): start another.
+                Err(mpsc::SendError(q)) => q,
             },
             None => query,
         };
         let (tx, rx) = mpsc::channel();
         let cfg = self.ipc_config.clone();
-        let t = target.clone();
         let spawned = std::thread::Builder::new()
             .name("sdm-zenoh-fwd".into())
-            .spawn(move || forward(&t, &rx, &cfg));
+            .spawn(move || forward(&rx, &cfg));
         match spawned {
             Ok(handle) => {
                 if tx.send(query).is_ok() {
-                    forwarders.insert(target, (tx, handle));
+                    *forwarder = Some((tx, handle));
                 }
             }
             Err(e) => {
@@ -333,11 +324,12 @@ impl Router {
     }
 }
 
-/// Sends a response as the query's reply, on the memory's thread. It only queues the reply
-/// for Zenoh's transmit thread; it waits only when that connection's queue is full (two
-/// 64 KB batches beyond the socket's own buffer: some fifty unread answers, which a client
-/// asking one question at a time never leaves), and then at most until Zenoh closes the
-/// congested connection (`congestion_control/block/wait_before_close`, 5 s by default).
+/// Sends a response as the query's reply, on a memory's thread (or the control forwarder's).
+/// It only queues the reply for Zenoh's transmit thread; it waits only when that
+/// connection's queue is full (two 64 KB batches beyond the socket's own buffer: some fifty
+/// unread answers, which a client asking one question at a time never leaves), and then at
+/// most until Zenoh closes the congested connection
+/// (`congestion_control/block/wait_before_close`, 5 s by default).
 fn reply(query: &Query, response: &Response) {
     if let Err(e) = query
         .reply(query.key_expr().clone(), response.as_bytes().to_vec())
@@ -394,14 +386,23 @@ impl Waker {
             return Err("the bridge has no iceoryx2 node".into());
         };
         let services = RpcServices::memory(memory).map_err(|e| e.to_string())?;
-        qos::wake(node.service_builder(&services.rpc_wake).event())
-            .open_or_create()
-            .map_err(|e| format!("{}: {e:?}", services.rpc_wake.as_str()))?
-            .notifier_builder()
-            .default_event_id(EventId::new(wake_id::REQUEST))
-            .create()
-            .map_err(|e| format!("request notifier: {e:?}"))
+        wake_notifier(node, &services.rpc_wake, wake_id::REQUEST)
     }
+}
+
+/// A notifier of the wake event `service`, sending `id` (see `wake_id`).
+fn wake_notifier<S: iceoryx2::service::Service>(
+    node: &Node<S>,
+    service: &ServiceName,
+    id: usize,
+) -> Result<Notifier<S>, String> {
+    qos::wake(node.service_builder(service).event())
+        .open_or_create()
+        .map_err(|e| format!("{}: {e:?}", service.as_str()))?
+        .notifier_builder()
+        .default_event_id(EventId::new(id))
+        .create()
+        .map_err(|e| format!("notifier of {}: {e:?}", service.as_str()))
 }
 
 fn reply_error(query: &Query, message: &str) {
@@ -429,13 +430,7 @@ impl Local {
             .client_builder()
             .create()
             .map_err(|e| format!("client port: {e:?}"))?;
-        let wake = qos::wake(node.service_builder(&services.rpc_wake).event())
-            .open_or_create()
-            .map_err(|e| format!("{}: {e:?}", services.rpc_wake.as_str()))?
-            .notifier_builder()
-            .default_event_id(EventId::new(wake_id::REQUEST))
-            .create()
-            .map_err(|e| format!("request notifier: {e:?}"))?;
+        let wake = wake_notifier(node, &services.rpc_wake, wake_id::REQUEST)?;
         let reply = qos::wake(node.service_builder(&services.reply_wake).event())
             .open_or_create()
             .map_err(|e| format!("{}: {e:?}", services.reply_wake.as_str()))?
@@ -515,12 +510,8 @@ pub(crate) fn local_node(ipc_config: &iceoryx2::config::Config) -> Option<Node<i
     }
 }
 
-/// Serves one target's queries in order, each through the daemon's own service.
-fn forward(
-    target: &Target,
-    queries: &mpsc::Receiver<Query>,
-    ipc_config: &iceoryx2::config::Config,
-) {
+/// Serves the control queries in order, each through the daemon's own control service.
+fn forward(queries: &mpsc::Receiver<Query>, ipc_config: &iceoryx2::config::Config) {
     let Some(node) = local_node(ipc_config) else {
         for q in queries {
             reply_error(&q, "the daemon's zenoh bridge has no iceoryx2 node");
@@ -538,7 +529,7 @@ fn forward(
             }
         };
         if local.is_none() {
-            local = match target.services().map_err(|e| e.to_string()) {
+            local = match RpcServices::control().map_err(|e| e.to_string()) {
                 Ok(s) => Local::open(&node, &s).ok(),
                 Err(e) => {
                     reply_error(&query, &e);
@@ -548,25 +539,13 @@ fn forward(
         }
         let response = match &local {
             Some(l) => l.exchange(request),
-            None => {
-                // Over shared memory a client of a memory that is not served cannot even
-                // open it; remotely the answer says so with the contract's code.
-                let what = match target {
-                    Target::Memory(m) => format!("no memory {m} is served"),
-                    Target::Control => "the daemon's control service is not there".into(),
-                };
-                Some(request.refuse(ErrorCode::UnknownMemory, &what))
-            }
+            None => Some(request.refuse(
+                ErrorCode::UnknownMemory,
+                "the daemon's control service is not there",
+            )),
         };
         match response {
-            Some(r) => {
-                if let Err(e) = query
-                    .reply(query.key_expr().clone(), r.as_bytes().to_vec())
-                    .wait()
-                {
-                    tracing::debug!(error = %e, "replying over zenoh failed");
-                }
-            }
+            Some(r) => reply(&query, &r),
             // No reply: the remote caller sees no answer and tries again until its own
             // timeout, as a shared-memory client does across a daemon restart.
             None => local = None,
@@ -579,13 +558,7 @@ pub(crate) fn stream_wake(
     node: &Node<ipc::Service>,
     services: &MemoryServices,
 ) -> Result<Notifier<ipc::Service>, String> {
-    qos::wake(node.service_builder(&services.stream_wake).event())
-        .open_or_create()
-        .map_err(|e| format!("{}: {e:?}", services.stream_wake.as_str()))?
-        .notifier_builder()
-        .default_event_id(EventId::new(wake_id::SAMPLE))
-        .create()
-        .map_err(|e| format!("stream notifier: {e:?}"))
+    wake_notifier(node, &services.stream_wake, wake_id::SAMPLE)
 }
 
 /// One memory's local stream publisher and its wake notifier.

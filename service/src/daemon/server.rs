@@ -231,10 +231,11 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         Err(e) => return Err(e.into()),
     };
     let now = Instant::now();
-    // Serving over Zenoh, every memory feeds the bridge its durable records, for followers.
-    let (feed, feed_rx) = if config.zenoh.enabled() {
+    // Serving over Zenoh, every memory feeds the bridge its durable records, for followers,
+    // and takes the bridge's requests from its inbox.
+    let (feed, bridge_side) = if config.zenoh.enabled() {
         let (tx, rx) = mpsc::sync_channel(replication::FEED_CAPACITY);
-        (Some(tx), Some(rx))
+        (Some(tx), Some((rx, Inboxes::default())))
     } else {
         (None, None)
     };
@@ -252,7 +253,7 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         poll: config.poll,
         shutdown_grace: Duration::from_millis(config.shutdown_grace_ms),
         feed,
-        inboxes: config.zenoh.enabled().then(Inboxes::default),
+        inboxes: bridge_side.as_ref().map(|(_, inboxes)| inboxes.clone()),
     };
     let mut daemon = Daemon {
         _lock: lock,
@@ -283,18 +284,18 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     daemon.load_memories()?;
     // After the memories: a remote request finds its memory's service from the start.
     #[cfg(feature = "zenoh")]
-    let bridge = match feed_rx {
-        Some(feed) => Some(super::remote::start(
+    let bridge = match bridge_side {
+        Some((feed, inboxes)) => Some(super::remote::start(
             &daemon.config.zenoh,
             &daemon.config.domain,
             &daemon.settings.ipc,
             feed,
-            daemon.settings.inboxes.clone().unwrap_or_default(),
+            inboxes,
         )?),
         None => None,
     };
     #[cfg(not(feature = "zenoh"))]
-    drop(feed_rx);
+    drop(bridge_side);
     #[cfg(feature = "zenoh")]
     let follower = match &daemon.follow {
         Some(side) => Some(super::follow::start(
