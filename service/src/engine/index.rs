@@ -1,5 +1,6 @@
-//! Search structures derived from the hard locations: never serialised, rebuilt on load,
-//! maintained incrementally by every allocation and reallocation.
+//! Search structures derived from the hard locations: never serialised, rebuilt on load
+//! (the k-d tree in bulk, [`KdTree::from_points`]), maintained incrementally by every
+//! allocation and reallocation.
 //!
 //! - [`KdTree`]: a bucket point-region k-d tree over the six joint coordinates. It answers a
 //!   radius query (the neighbourhood) and the two nearest locations in one traversal, with
@@ -384,6 +385,92 @@ impl<S: Space> KdTree<S> {
                 }
             }
         }
+    }
+
+    /// The tree of `points` (each inside the root cell `[lo, hi]`; `None` if one is not), built
+    /// top-down in one pass per level instead of one descent per point: what loading a
+    /// snapshot or replacing a memory spends most of its time on at a million locations.
+    ///
+    /// Each cell is split by the rule [`KdTree::insert`] follows (the widest cell dimension
+    /// in which its points differ, at the cell's midpoint, while it holds more than a bucket),
+    /// but applied to all of the cell's points at once, so the shape may differ from the tree
+    /// the same points inserted one by one would have grown. Every answer is the same: a
+    /// search is exact whatever the shape, and later inserts and removals work on it as on
+    /// any other tree.
+    pub(crate) fn from_points(
+        lo: [S::C; JOINTS],
+        hi: [S::C; JOINTS],
+        mut points: Vec<(u32, [S::C; JOINTS])>,
+    ) -> Option<Self> {
+        let mut t = Self::new(lo, hi);
+        if !points.iter().all(|(_, p)| t.contains(p)) {
+            return None;
+        }
+        t.len = points.len();
+        let empty = Bounds { lo: hi, hi: lo };
+        let mut root = empty;
+        for (_, p) in &points {
+            root.grow(p);
+        }
+        // (node, range of `points`, its cell, its points' box): an explicit stack, so that a
+        // deep tree (the depth is bounded by the data's resolution, not by the count) needs
+        // no deep calls. A node's box comes from its parent's partition: one pass over the
+        // points per level.
+        let mut work = vec![(0u32, 0, points.len(), lo, hi, root)];
+        while let Some((node, start, end, cell_lo, cell_hi, b)) = work.pop() {
+            let cell = &mut points[start..end];
+            t.boxes[node as usize] = b;
+            // The points differ in `d` exactly when their box has a width there.
+            let mut best: Option<(usize, S::C, f64)> = None;
+            if cell.len() > BUCKET {
+                for d in 0..JOINTS {
+                    if b.lo[d] == b.hi[d] {
+                        continue;
+                    }
+                    if let Some(m) = S::midpoint(cell_lo[d], cell_hi[d]) {
+                        let w = S::width(cell_lo[d], cell_hi[d]);
+                        if best.is_none_or(|(_, _, bw)| w > bw) {
+                            best = Some((d, m, w));
+                        }
+                    }
+                }
+            }
+            let Some((d, m, _)) = best else {
+                let (ids, pts) = cell.iter().copied().unzip();
+                t.nodes[node as usize] = Node::Leaf { ids, pts };
+                continue;
+            };
+            // Partition in place, the points below the split first, and box both sides.
+            let (mut below, mut b_below, mut b_above) = (0, empty, empty);
+            for k in 0..cell.len() {
+                if cell[k].1[d] < m {
+                    b_below.grow(&cell[k].1);
+                    cell.swap(below, k);
+                    below += 1;
+                } else {
+                    b_above.grow(&cell[k].1);
+                }
+            }
+            let mut kids = [NIL; 2];
+            if below > 0 {
+                kids[0] = t.alloc(Vec::new(), Vec::new());
+                let mut h = cell_hi;
+                h[d] = m;
+                work.push((kids[0], start, start + below, cell_lo, h, b_below));
+            }
+            if start + below < end {
+                kids[1] = t.alloc(Vec::new(), Vec::new());
+                let mut l = cell_lo;
+                l[d] = m;
+                work.push((kids[1], start + below, end, l, cell_hi, b_above));
+            }
+            t.nodes[node as usize] = Node::Inner {
+                dim: d as u8,
+                split: m,
+                kids,
+            };
+        }
+        Some(t)
     }
 
     /// Splits an overfull leaf, and its children while they are overfull and splittable.
@@ -905,11 +992,12 @@ mod tests {
 
         /// Integer-grid real points: many ties and many points at exactly the radius.
         #[test]
-        fn euclid_tree_equals_brute_force_under_inserts_and_moves(
+        fn euclid_tree_equals_brute_force_built_either_way_and_under_moves(
             raw in proptest::collection::vec(proptest::array::uniform6(-6i32..=6), 1..300),
             moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform6(-6i32..=6)), 0..100),
             queries in proptest::collection::vec(proptest::array::uniform6(-6i32..=6), 1..20),
             r2 in 0u32..40,
+            bulk in any::<bool>(),
         ) {
             // A root cell aligned with the grid: split planes (0, ±4, ±2, ±6, ±1, …) carry
             // points, so a bound that rounds the wrong way or a pruning test at `d == r`
@@ -919,8 +1007,12 @@ mod tests {
             let mut t = KdTree::<Euclid>::new(lo, hi);
             let to = |a: [i32; 6]| a.map(f64::from);
             let mut pts: Vec<(u32, [f64; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, to(*a))).collect();
-            for &(id, p) in &pts {
-                t.insert(id, p);
+            if bulk {
+                t = KdTree::from_points(lo, hi, pts.clone()).unwrap();
+            } else {
+                for &(id, p) in &pts {
+                    t.insert(id, p);
+                }
             }
             for (k, p) in &moves {
                 let k = k.index(pts.len());
@@ -938,17 +1030,23 @@ mod tests {
         }
 
         #[test]
-        fn manhattan_tree_equals_brute_force_under_inserts_and_moves(
+        fn manhattan_tree_equals_brute_force_built_either_way_and_under_moves(
             raw in proptest::collection::vec(proptest::array::uniform6(0u16..40), 1..300),
             moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform6(0u16..40)), 0..100),
             queries in proptest::collection::vec(proptest::array::uniform6(0u16..40), 1..20),
             r in 0u32..60,
+            bulk in any::<bool>(),
         ) {
-            let mut t = KdTree::<Manhattan>::new([0; JOINTS], [40; JOINTS]);
             let mut pts: Vec<(u32, [u16; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
-            for &(id, p) in &pts {
-                t.insert(id, p);
-            }
+            let mut t = if bulk {
+                KdTree::from_points([0; JOINTS], [40; JOINTS], pts.clone()).unwrap()
+            } else {
+                let mut t = KdTree::<Manhattan>::new([0; JOINTS], [40; JOINTS]);
+                for &(id, p) in &pts {
+                    t.insert(id, p);
+                }
+                t
+            };
             for (k, p) in &moves {
                 let k = k.index(pts.len());
                 let (id, old) = pts[k];
@@ -971,12 +1069,18 @@ mod tests {
             removals in 0usize..40,
             queries in proptest::collection::vec(proptest::array::uniform6(0u16..12), 1..20),
             filter in any::<u64>(),
+            bulk in any::<bool>(),
         ) {
-            let mut t = KdTree::<Manhattan>::new([0; JOINTS], [12; JOINTS]);
             let mut pts: Vec<(u32, [u16; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
-            for &(id, p) in &pts {
-                t.insert(id, p);
-            }
+            let mut t = if bulk {
+                KdTree::from_points([0; JOINTS], [12; JOINTS], pts.clone()).unwrap()
+            } else {
+                let mut t = KdTree::<Manhattan>::new([0; JOINTS], [12; JOINTS]);
+                for &(id, p) in &pts {
+                    t.insert(id, p);
+                }
+                t
+            };
             for (k, p) in &moves {
                 let k = k.index(pts.len());
                 let (id, old) = pts[k];
@@ -1058,6 +1162,8 @@ mod tests {
             t.insert(k, p);
             pts.push((k, p));
         }
+        let bulk =
+            KdTree::<Euclid>::from_points([-8.0; JOINTS], [8.0; JOINTS], pts.clone()).unwrap();
         for k in 0..400u32 {
             let mut v = k.wrapping_mul(2_654_435_761);
             let q: [f64; JOINTS] = std::array::from_fn(|_| {
@@ -1067,10 +1173,12 @@ mod tests {
             });
             for r2 in 0..=8u32 {
                 let r = f64::from(r2).sqrt();
+                let want = brute::<Euclid>(&pts, &q, r);
+                assert_eq!(indexed(&t, &q, r), want, "{q:?} r² = {r2}");
                 assert_eq!(
-                    indexed(&t, &q, r),
-                    brute::<Euclid>(&pts, &q, r),
-                    "{q:?} r² = {r2}"
+                    indexed(&bulk, &q, r),
+                    want,
+                    "built in bulk: {q:?} r² = {r2}"
                 );
             }
         }
@@ -1085,6 +1193,54 @@ mod tests {
         }
         let depth = t.depth(0);
         assert!(depth < 120, "depth {depth}");
+    }
+
+    #[test]
+    fn a_tree_built_in_bulk_along_a_line_is_shallow_and_complete() {
+        let pts: Vec<(u32, [f64; JOINTS])> = (0..100_000u32)
+            .map(|i| {
+                let x = -180.0 + f64::from(i) * 0.0036;
+                (i, [x, 0.5 * x, 10.0, 0.0, -x, 3.0])
+            })
+            .collect();
+        let t =
+            KdTree::<Euclid>::from_points([-185.0; JOINTS], [185.0; JOINTS], pts.clone()).unwrap();
+        assert_eq!(t.len, pts.len());
+        let depth = t.depth(0);
+        assert!(depth < 120, "depth {depth}");
+        let q = [0.0, 0.0, 10.0, 0.0, 0.0, 3.0];
+        assert_eq!(indexed(&t, &q, 1.0), brute::<Euclid>(&pts, &q, 1.0));
+    }
+
+    #[test]
+    fn no_tree_is_built_in_bulk_around_a_point_outside_its_cell() {
+        let inside = (0, [1u16; JOINTS]);
+        let outside = (1, [1, 1, 1, 1, 1, 41]);
+        assert!(
+            KdTree::<Manhattan>::from_points([0; JOINTS], [40; JOINTS], vec![inside]).is_some()
+        );
+        assert!(
+            KdTree::<Manhattan>::from_points([0; JOINTS], [40; JOINTS], vec![inside, outside])
+                .is_none()
+        );
+        let nan = (2, [0.0, 0.0, 0.0, 0.0, 0.0, f64::NAN]);
+        assert!(KdTree::<Euclid>::from_points([-1.0; JOINTS], [1.0; JOINTS], vec![nan]).is_none());
+    }
+
+    #[test]
+    fn identical_points_built_in_bulk_share_one_leaf_and_can_be_removed() {
+        let pts: Vec<(u32, [u16; JOINTS])> = (0..100).map(|i| (i, [5; JOINTS])).collect();
+        let mut t = KdTree::<Manhattan>::from_points([0; JOINTS], [100; JOINTS], pts).unwrap();
+        assert_eq!(t.depth(0), 0);
+        let mut nb = Vec::new();
+        t.search(&[5; JOINTS], 0.0, &mut nb, None);
+        assert_eq!(nb.len(), 100);
+        for i in 0..100 {
+            assert!(t.remove(i, &[5; JOINTS]));
+        }
+        assert_eq!(t.len, 0);
+        t.insert(7, [6; JOINTS]);
+        assert_eq!(t.nearest_where(&[5; JOINTS], |_| true), Some((7, 6.0)));
     }
 
     #[test]

@@ -97,20 +97,14 @@ impl Representation for Arithmetic {
     }
 
     fn rebuild(&mut self, ctx: Ctx<'_>) {
-        let mut tree = KdTree::<Euclid>::new(self.lo, self.hi);
         self.tree = None;
-        for i in 0..ctx.store.len() {
-            let Query::Real(p) = self.position(ctx, i) else {
-                return;
-            };
-            // A snapshot may hold addresses outside the range (or not finite): those
-            // memories keep scanning, with the same answers.
-            if !tree.contains(&p) {
-                return;
-            }
-            tree.insert(i as u32, p);
-        }
-        self.tree = Some(tree);
+        let Some(cols) = cols(&ctx) else { return };
+        let points = (0..ctx.store.len())
+            .map(|i| (i as u32, std::array::from_fn(|f| cols[f][i])))
+            .collect();
+        // A snapshot may hold addresses outside the range (or not finite): those memories
+        // keep scanning (no tree), with the same answers.
+        self.tree = KdTree::from_points(self.lo, self.hi, points);
     }
 
     fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {

@@ -226,9 +226,7 @@ impl Representation for Binary {
         let n = ctx.store.len();
         let mut lo = Vec::with_capacity(n);
         let mut hi = Vec::with_capacity(if self.wide { n } else { 0 });
-        let mut tree = self
-            .keeps_tree()
-            .then(|| KdTree::new([0; JOINTS], self.levels));
+        let mut points = Vec::with_capacity(if self.keeps_tree() { n } else { 0 });
         for i in 0..n {
             let levels = levels_at(ctx.store, i);
             let word = ctx.codec.pack(&levels);
@@ -236,19 +234,21 @@ impl Representation for Binary {
             if self.wide {
                 hi.push((word >> 64) as u64);
             }
-            match &mut tree {
-                Some(t) if t.contains(&levels) => t.insert(i as u32, levels),
-                // Not reachable with validated snapshots; the fallback then scans.
-                _ => tree = None,
+            if self.keeps_tree() {
+                points.push((i as u32, levels));
             }
         }
         self.packed = [lo, hi];
-        self.tree = tree;
+        // A level outside the cell is not reachable with validated snapshots; the fallback
+        // then scans.
+        self.tree = self
+            .keeps_tree()
+            .then(|| KdTree::from_points([0; JOINTS], self.levels, points))
+            .flatten();
         self.mih = self.indexed().then(|| {
             let mut mih = Mih::new(self.width, self.capacity);
-            for i in 0..n {
-                mih.insert(i as u32, self.code(i as u32));
-            }
+            let codes: Vec<_> = (0..n as u32).map(|i| (i, self.code(i))).collect();
+            mih.insert_all(&codes);
             mih
         });
     }

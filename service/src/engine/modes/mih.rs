@@ -204,6 +204,42 @@ impl Mih {
         self.len += 1;
     }
 
+    /// Files every `(id, code)` of `codes`, in their order: the index [`Mih::insert`] one
+    /// by one would build, but with each bucket allocated once at its final size instead of
+    /// growing (the bulk of a rebuild's time at a million locations).
+    pub(crate) fn insert_all(&mut self, codes: &[(u32, u128)]) {
+        let mut counts = Vec::new();
+        for j in 0..self.bits.len() {
+            counts.clear();
+            counts.resize(self.tables[j].len(), 0usize);
+            for &(_, code) in codes {
+                counts[self.key(j, code)] += 1;
+            }
+            for (bucket, &n) in self.tables[j].iter_mut().zip(&counts) {
+                bucket.reserve_exact(n);
+            }
+            for &(id, code) in codes {
+                let key = self.key(j, code);
+                self.tables[j][key].push(Entry {
+                    lo: code as u64,
+                    hi: (code >> 64) as u32,
+                    id,
+                });
+            }
+        }
+        for &(_, code) in codes {
+            let mut rest = code;
+            while rest != 0 {
+                // A code has `width` bits; like `insert`, count no others.
+                if let Some(ones) = self.ones.get_mut(rest.trailing_zeros() as usize) {
+                    *ones += 1;
+                }
+                rest &= rest - 1;
+            }
+        }
+        self.len += codes.len() as u64;
+    }
+
     /// Removes location `id`, filed under `code`. Returns whether it was there.
     pub(crate) fn remove(&mut self, id: u32, code: u128) -> bool {
         let mut found = true;
@@ -539,7 +575,7 @@ mod tests {
         /// The neighbourhood and the two nearest equal brute force's for any width, number
         /// of substrings and radius, through insertions, moves and removals.
         #[test]
-        fn search_equals_brute_force_through_inserts_moves_and_removals(
+        fn search_equals_brute_force_through_inserts_moves_and_removals_built_either_way(
             (width, raw) in codes(),
             m in 1u32..12,
             moves in proptest::collection::vec((any::<prop::sample::Index>(), any::<prop::sample::Index>()), 0..60),
@@ -547,11 +583,17 @@ mod tests {
             queries in proptest::collection::vec(any::<prop::sample::Index>(), 1..8),
             noise in any::<u128>(),
             r in 0u32..40,
+            bulk in any::<bool>(),
         ) {
             let mut index = Mih::with_substrings(width, m);
             let mut codes: Vec<(u32, u128)> = raw.iter().enumerate().map(|(i, &c)| (i as u32, c)).collect();
-            for &(id, c) in &codes {
-                index.insert(id, c);
+            // Filed in one batch (a rebuild) or one by one (writes): the same index.
+            if bulk {
+                index.insert_all(&codes);
+            } else {
+                for &(id, c) in &codes {
+                    index.insert(id, c);
+                }
             }
             for (a, b) in &moves {
                 if codes.is_empty() { break; }

@@ -35,12 +35,17 @@ impl SumCode {
         }
     }
 
-    fn empty(levels: &[u32; JOINTS]) -> (KdTree<Manhattan>, LevelSums) {
-        let tree = KdTree::<Manhattan>::new(
+    /// The tree's root cell: every level of every joint.
+    fn cell(levels: &[u32; JOINTS]) -> ([u16; JOINTS], [u16; JOINTS]) {
+        (
             [0; JOINTS],
             levels.map(|l| l.min(u32::from(u16::MAX)) as u16),
-        );
-        (tree, LevelSums::new(levels))
+        )
+    }
+
+    fn empty(levels: &[u32; JOINTS]) -> (KdTree<Manhattan>, LevelSums) {
+        let (lo, hi) = Self::cell(levels);
+        (KdTree::<Manhattan>::new(lo, hi), LevelSums::new(levels))
     }
 }
 
@@ -95,17 +100,17 @@ impl Representation for SumCode {
     }
 
     fn rebuild(&mut self, ctx: Ctx<'_>) {
-        let (mut tree, mut sums) = Self::empty(&self.levels);
+        let mut sums = LevelSums::new(&self.levels);
         self.index = None;
-        for i in 0..ctx.store.len() {
-            let q = levels_at(ctx.store, i);
-            if !tree.contains(&q) {
-                return;
-            }
-            tree.insert(i as u32, q);
-            sums.update(&q, true);
+        let points: Vec<_> = (0..ctx.store.len())
+            .map(|i| (i as u32, levels_at(ctx.store, i)))
+            .collect();
+        for (_, q) in &points {
+            sums.update(q, true);
         }
-        self.index = Some((tree, sums));
+        // A level outside the tree's cell (not reachable with validated snapshots): scan.
+        let (lo, hi) = Self::cell(&self.levels);
+        self.index = KdTree::from_points(lo, hi, points).map(|tree| (tree, sums));
     }
 
     fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {
