@@ -202,6 +202,10 @@ pub struct EngineRow {
     /// (`Memory::from_bytes`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub snapshot_load_ms: Option<f64>,
+    /// With `--snapshot`: predict p50 (default options) of the reloaded memory, µs, each
+    /// prediction checked equal to the original memory's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub snapshot_predict_p50_us: Option<f64>,
 }
 
 /// Runs `sdm-bench engine`.
@@ -511,10 +515,38 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         let bytes = memory.to_bytes()?;
         let write_ms = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
-        let loaded = Memory::from_bytes(&bytes)?;
+        let mut loaded = Memory::from_bytes(&bytes)?;
         let load_ms = t.elapsed().as_secs_f64() * 1e3;
         anyhow::ensure!(loaded == memory, "the reloaded memory differs");
-        Some((bytes.len() as u64, round3(write_ms), round3(load_ms)))
+        // Its search structures were built anew (in bulk, not one location at a time):
+        // the same answers, and what they cost.
+        let mut reloaded = Latency::new();
+        let mut answers = Vec::new();
+        timed(args.samples, budget, |k| {
+            let q = &queries[k % queries.len()];
+            let t = Instant::now();
+            let p = loaded.predict_history(q, PredictOptions::default())?;
+            reloaded.record(t.elapsed());
+            answers.push(p);
+            Ok(())
+        })?;
+        // Compared afterwards, so that the original's searches do not evict the timed one's.
+        for (k, p) in answers.iter().enumerate() {
+            let q = &queries[k % queries.len()];
+            let mut o = memory.predict_history(q, PredictOptions::default())?;
+            // Everything but the time it took.
+            o.diagnostics.engine_time = p.diagnostics.engine_time;
+            anyhow::ensure!(
+                *p == o,
+                "the reloaded memory predicts differently: {p:?}, the original {o:?}"
+            );
+        }
+        Some((
+            bytes.len() as u64,
+            round3(write_ms),
+            round3(load_ms),
+            reloaded.summary().p50_us,
+        ))
     } else {
         None
     };
@@ -553,6 +585,7 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         snapshot_bytes: snapshot.map(|s| s.0),
         snapshot_write_ms: snapshot.map(|s| s.1),
         snapshot_load_ms: snapshot.map(|s| s.2),
+        snapshot_predict_p50_us: snapshot.map(|s| s.3),
     })
 }
 
