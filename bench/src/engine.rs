@@ -206,6 +206,11 @@ pub struct EngineRow {
     /// prediction checked equal to the original memory's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub snapshot_predict_p50_us: Option<f64>,
+    /// With `--snapshot`: [`Memory::bytes_per_location`] of the reloaded memory, whose
+    /// search structures were built at their size (the difference to `bytes_per_location`
+    /// is what growing them one location at a time left unused).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub snapshot_bytes_per_location: Option<usize>,
 }
 
 /// Runs `sdm-bench engine`.
@@ -546,6 +551,7 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
             round3(write_ms),
             round3(load_ms),
             reloaded.summary().p50_us,
+            loaded.bytes_per_location(),
         ))
     } else {
         None
@@ -586,6 +592,7 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
         snapshot_write_ms: snapshot.map(|s| s.1),
         snapshot_load_ms: snapshot.map(|s| s.2),
         snapshot_predict_p50_us: snapshot.map(|s| s.3),
+        snapshot_bytes_per_location: snapshot.map(|s| s.4),
     })
 }
 

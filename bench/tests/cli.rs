@@ -90,6 +90,41 @@ fn engine_json_has_the_documented_keys_for_every_mode() {
     }
 }
 
+/// `--snapshot` reloads every memory, rebuilding its search structures in bulk; the run fails
+/// if a reloaded memory predicts anything differently from the original.
+#[test]
+fn engine_snapshot_reloads_every_mode_to_the_same_predictions() {
+    let out = ok_stdout(&[
+        "engine",
+        "--locations",
+        "3000",
+        "--json",
+        "--samples",
+        "200",
+        "--snapshot",
+    ]);
+    let rows = json_lines(&out);
+    assert_eq!(rows.len(), 3, "{out}");
+    for r in &rows {
+        has_keys(
+            r,
+            &[
+                "snapshot_bytes",
+                "snapshot_write_ms",
+                "snapshot_load_ms",
+                "snapshot_predict_p50_us",
+                "snapshot_bytes_per_location",
+            ],
+        );
+        assert!(r["snapshot_predict_p50_us"].as_f64().unwrap() > 0.0, "{r}");
+        let reloaded = r["snapshot_bytes_per_location"].as_u64().unwrap();
+        assert!(
+            reloaded > 0 && reloaded <= r["bytes_per_location"].as_u64().unwrap(),
+            "{r}"
+        );
+    }
+}
+
 #[test]
 fn engine_prints_a_table_by_default() {
     let out = ok_stdout(&[
