@@ -987,6 +987,23 @@ mod tests {
         (nb, two.result())
     }
 
+    /// The tree of `pts` in the root cell `[lo, hi]`, built in bulk or one insert at a time.
+    fn built<S: Space>(
+        lo: [S::C; JOINTS],
+        hi: [S::C; JOINTS],
+        pts: &[(u32, [S::C; JOINTS])],
+        bulk: bool,
+    ) -> KdTree<S> {
+        if bulk {
+            return KdTree::from_points(lo, hi, pts.to_vec()).unwrap();
+        }
+        let mut t = KdTree::new(lo, hi);
+        for &(id, p) in pts {
+            t.insert(id, p);
+        }
+        t
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
 
@@ -1004,16 +1021,9 @@ mod tests {
             // loses locations.
             let lo = [-8.0; JOINTS];
             let hi = [8.0; JOINTS];
-            let mut t = KdTree::<Euclid>::new(lo, hi);
             let to = |a: [i32; 6]| a.map(f64::from);
             let mut pts: Vec<(u32, [f64; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, to(*a))).collect();
-            if bulk {
-                t = KdTree::from_points(lo, hi, pts.clone()).unwrap();
-            } else {
-                for &(id, p) in &pts {
-                    t.insert(id, p);
-                }
-            }
+            let mut t = built::<Euclid>(lo, hi, &pts, bulk);
             for (k, p) in &moves {
                 let k = k.index(pts.len());
                 let (id, old) = pts[k];
@@ -1038,15 +1048,7 @@ mod tests {
             bulk in any::<bool>(),
         ) {
             let mut pts: Vec<(u32, [u16; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
-            let mut t = if bulk {
-                KdTree::from_points([0; JOINTS], [40; JOINTS], pts.clone()).unwrap()
-            } else {
-                let mut t = KdTree::<Manhattan>::new([0; JOINTS], [40; JOINTS]);
-                for &(id, p) in &pts {
-                    t.insert(id, p);
-                }
-                t
-            };
+            let mut t = built::<Manhattan>([0; JOINTS], [40; JOINTS], &pts, bulk);
             for (k, p) in &moves {
                 let k = k.index(pts.len());
                 let (id, old) = pts[k];
@@ -1072,15 +1074,7 @@ mod tests {
             bulk in any::<bool>(),
         ) {
             let mut pts: Vec<(u32, [u16; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
-            let mut t = if bulk {
-                KdTree::from_points([0; JOINTS], [12; JOINTS], pts.clone()).unwrap()
-            } else {
-                let mut t = KdTree::<Manhattan>::new([0; JOINTS], [12; JOINTS]);
-                for &(id, p) in &pts {
-                    t.insert(id, p);
-                }
-                t
-            };
+            let mut t = built::<Manhattan>([0; JOINTS], [12; JOINTS], &pts, bulk);
             for (k, p) in &moves {
                 let k = k.index(pts.len());
                 let (id, old) = pts[k];

@@ -226,7 +226,8 @@ impl Representation for Binary {
         let n = ctx.store.len();
         let mut lo = Vec::with_capacity(n);
         let mut hi = Vec::with_capacity(if self.wide { n } else { 0 });
-        let mut points = Vec::with_capacity(if self.keeps_tree() { n } else { 0 });
+        let keeps_tree = self.keeps_tree();
+        let mut points = Vec::with_capacity(if keeps_tree { n } else { 0 });
         for i in 0..n {
             let levels = levels_at(ctx.store, i);
             let word = ctx.codec.pack(&levels);
@@ -234,15 +235,14 @@ impl Representation for Binary {
             if self.wide {
                 hi.push((word >> 64) as u64);
             }
-            if self.keeps_tree() {
+            if keeps_tree {
                 points.push((i as u32, levels));
             }
         }
         self.packed = [lo, hi];
         // A level outside the cell is not reachable with validated snapshots; the fallback
         // then scans.
-        self.tree = self
-            .keeps_tree()
+        self.tree = keeps_tree
             .then(|| KdTree::from_points([0; JOINTS], self.levels, points))
             .flatten();
         self.mih = self.indexed().then(|| {
