@@ -21,7 +21,7 @@ pub const PREDICTION_FLAG_REFUSED: u32 = 1 << 2;
 /// memory's unit (degrees for arithmetic, bits for binary and sum-code); NaN where undefined.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::WirePrediction")]
+#[type_name("sdm::v3::WirePrediction")]
 pub struct WirePrediction {
     /// 1 when `state` holds a prediction, 0 when there is none (no neighbours and no
     /// fallback, or a refused jump).
@@ -97,7 +97,7 @@ impl Default for WirePrediction {
 /// end of a sequence — 1, 2, 3, …; 0 means none.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::WireStats")]
+#[type_name("sdm::v3::WireStats")]
 pub struct WireStats {
     /// Hard locations in use.
     pub locations: u64,
@@ -217,7 +217,7 @@ impl Default for WireStats {
 /// [`Op::Status`](crate::Op::Status).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::WireInfo")]
+#[type_name("sdm::v3::WireInfo")]
 pub struct WireInfo {
     /// Used bytes of `daemon_version`.
     pub daemon_version_len: u32,
@@ -302,7 +302,7 @@ pub const REPORT_REFUSED: usize = 8;
 /// event is reported once); the first reasons of refusals are in `Response::message`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::WireStreamReport")]
+#[type_name("sdm::v3::WireStreamReport")]
 pub struct WireStreamReport {
     /// The stream this report is about.
     pub stream_id: u64,
@@ -310,6 +310,10 @@ pub struct WireStreamReport {
     /// daemon restart, a client that finds it above its first unconfirmed sample knows that
     /// the samples in between went to the daemon that stopped, and sends them again).
     pub first_seq: u64,
+    /// The `stream_seq` this daemon process expects next: every sample below it arrived (or
+    /// is counted missing). With [`ErrorCode::ResendNeeded`](crate::ErrorCode::ResendNeeded),
+    /// the first sample to send again.
+    pub next_seq: u64,
     /// Samples of the stream that never arrived (in all gaps).
     pub missing: u64,
     /// Samples that arrived and were refused.
@@ -332,6 +336,7 @@ impl WireStreamReport {
         Self {
             stream_id: 0,
             first_seq: 0,
+            next_seq: 0,
             missing: 0,
             refused: 0,
             applied: 0,

@@ -233,6 +233,12 @@ wire_enum! {
         SamplesRefused = 16 => "samples-refused",
         /// The memory is a read-only replica; writes go to its leader.
         ReadOnly = 17 => "read-only",
+        /// Answer to a barrier ([`Op::Flush`], [`Op::EndSequence`]): this daemon process
+        /// joined the stream under way (it restarted) and holds back the stream's samples
+        /// until the unconfirmed ones it never received are sent again, from the report's
+        /// `next_seq` on, in order, flagged resent. Nothing of the held samples was applied;
+        /// send again and repeat the barrier.
+        ResendNeeded = 18 => "resend-needed",
     }
 }
 
@@ -263,6 +269,7 @@ impl ErrorCode {
             ErrorCode::LimitReached => "limit reached",
             ErrorCode::SamplesRefused => "stream samples refused",
             ErrorCode::ReadOnly => "read-only memory",
+            ErrorCode::ResendNeeded => "stream samples must be sent again",
         }
     }
 }

@@ -17,13 +17,13 @@
 //!
 //! Every payload is `#[repr(C)]`, fixed size, 8-byte aligned, without implicit padding, in
 //! native byte order (little-endian on x86-64 and aarch64), with an explicit iceoryx2 type
-//! name `sdm::v2::<Type>`. The offsets, sizes, types and units of every field are listed in
+//! name `sdm::v3::<Type>`. The offsets, sizes, types and units of every field are listed in
 //! [`layout`] (the file `proto/LAYOUT.md`; a test checks it against the code), enough to
 //! mirror the types with C structs or Python `ctypes.Structure`.
 //!
 //! iceoryx2 only compares type name, size and alignment when a service is opened, not the
 //! fields. Two layers guard against a peer of another contract version:
-//! 1. the type names carry the version (`sdm::v2::…`): a peer whose names or sizes differ
+//! 1. the type names carry the version (`sdm::v3::…`): a peer whose names or sizes differ
 //!    cannot open the service at all (`IncompatibleRequestOrResponseType`);
 //! 2. every message starts with `version: u32` = [`CONTRACT_VERSION`]; a request of another
 //!    version that gets through (a hand-written mirror, a bug) is answered with
@@ -92,7 +92,7 @@ pub use spec::{
 
 /// The version of this contract, carried as the first field of every message. Bump it (and
 /// the `sdm::vN::` type names) whenever a layout or a meaning changes.
-pub const CONTRACT_VERSION: u32 = 2;
+pub const CONTRACT_VERSION: u32 = 3;
 
 /// The common imports: every message type, code, name helper and constant a client or the
 /// daemon needs.

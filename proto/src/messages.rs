@@ -188,7 +188,7 @@ impl std::error::Error for TooManyJoints {}
 /// seq_id, i⟩.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::WireState")]
+#[type_name("sdm::v3::WireState")]
 pub struct WireState {
     /// Sequence (demonstration) id.
     pub seq_id: u32,
@@ -266,14 +266,17 @@ impl Default for WireState {
     }
 }
 
-/// One streamed arm state (152 bytes), published on `sdm/<memory>/stream`.
+/// One streamed arm state (160 bytes), published on `sdm/<memory>/stream`.
 ///
 /// `stream_id` is random per publisher instance (never 0); `stream_seq` starts at 0 and
 /// increases by exactly 1 per sample of that `stream_id`, so the daemon detects a lost sample
-/// as a gap.
+/// as a gap. `confirmed` is where the publisher's unconfirmed samples begin: a daemon that
+/// meets the stream for the first time (it restarted) knows from it which earlier samples it
+/// must receive before this one, and a stream whose first sample is not 0 (nor
+/// `confirmed`) is a gap rather than a stream that silently started late.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::StreamSample")]
+#[type_name("sdm::v3::StreamSample")]
 pub struct StreamSample {
     /// [`CONTRACT_VERSION`].
     pub version: u32,
@@ -283,6 +286,10 @@ pub struct StreamSample {
     pub stream_id: u64,
     /// Sample number within the stream: 0, 1, 2, … without holes.
     pub stream_seq: u64,
+    /// Every sample numbered below this was confirmed by a barrier's `ok` answer (applied
+    /// and durable): no daemon needs it again. At most `stream_seq`; 0 for a publisher that
+    /// never flushed.
+    pub confirmed: u64,
     /// The state.
     pub state: WireState,
 }
@@ -295,6 +302,7 @@ impl StreamSample {
             flags: 0,
             stream_id: 0,
             stream_seq: 0,
+            confirmed: 0,
             state: WireState::zeroed(),
         }
     }
@@ -306,6 +314,7 @@ impl StreamSample {
             flags: 0,
             stream_id,
             stream_seq,
+            confirmed: 0,
             state,
         }
     }
@@ -334,6 +343,15 @@ impl StreamSample {
                 "stream_id must not be 0",
             ));
         }
+        if self.confirmed > self.stream_seq {
+            return Err(Refusal::new(
+                ErrorCode::InvalidRequest,
+                format!(
+                    "confirmed {} lies above stream_seq {}",
+                    self.confirmed, self.stream_seq
+                ),
+            ));
+        }
         check_reserved("state._reserved", self.state._reserved)
     }
 }
@@ -351,7 +369,7 @@ impl Default for StreamSample {
 /// read are ignored (send zeros), except `_reserved` fields, which must be zero.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::Request")]
+#[type_name("sdm::v3::Request")]
 pub struct Request {
     /// [`CONTRACT_VERSION`] of the sender; another value is answered with
     /// [`ErrorCode::VersionMismatch`].
@@ -653,7 +671,7 @@ impl Default for Request {
 /// others are zero.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::Response")]
+#[type_name("sdm::v3::Response")]
 pub struct Response {
     /// The responder's [`CONTRACT_VERSION`] (also on [`ErrorCode::VersionMismatch`], so the
     /// client learns which version the daemon speaks).

@@ -98,7 +98,7 @@ fn validate_bytes(bytes: &[u8]) -> Result<(), NameError> {
 /// canonical (zero padding), so byte-wise equality is name equality.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, ZeroCopySend)]
-#[type_name("sdm::v2::WireName")]
+#[type_name("sdm::v3::WireName")]
 pub struct WireName {
     /// Number of used bytes in `bytes`, 1..=48 (0 = no name).
     pub len: u32,

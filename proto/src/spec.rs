@@ -39,7 +39,7 @@ pub mod field {
 /// Quantisation of one state field (24 bytes). All zeros means "use the default".
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::WireField")]
+#[type_name("sdm::v3::WireField")]
 pub struct WireField {
     /// Smallest accepted value (degrees or metres, as the field).
     pub min: f64,
@@ -118,7 +118,7 @@ pub const SPEC_PRESENT_KNOWN: u32 = (1 << 11) - 1;
 /// set except [`SPEC_MAX_STEP`] when the jump limit is derived from the data.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sdm::v2::WireMemorySpec")]
+#[type_name("sdm::v3::WireMemorySpec")]
 pub struct WireMemorySpec {
     /// [`Mode`] code; 0 = default (arithmetic).
     pub mode: u32,

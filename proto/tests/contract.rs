@@ -76,9 +76,11 @@ fn documented_code_values() {
         ]
     );
     let errors: Vec<u32> = ErrorCode::ALL.iter().map(|e| e.code()).collect();
-    assert_eq!(errors, (0..=17).collect::<Vec<_>>());
+    assert_eq!(errors, (0..=18).collect::<Vec<_>>());
     assert_eq!(ErrorCode::SamplesRefused.code(), 16);
     assert_eq!(ErrorCode::ReadOnly.code(), 17);
+    assert_eq!(ErrorCode::ResendNeeded.code(), 18);
+    assert_eq!(ErrorCode::ResendNeeded.name(), "resend-needed");
     assert_eq!(JumpPolicy::Flag.code(), 1);
     assert_eq!(JumpPolicy::Clamp.code(), 2);
     assert_eq!(JumpPolicy::Refuse.code(), 3);
@@ -532,6 +534,23 @@ fn stream_sample_envelope() {
     );
     assert_eq!(
         code(StreamSample { stream_id: 0, ..s }),
+        ErrorCode::InvalidRequest
+    );
+    // `confirmed` may reach `stream_seq`, never pass it.
+    let later = StreamSample::new(42, 7, state);
+    assert_eq!(
+        StreamSample {
+            confirmed: 7,
+            ..later
+        }
+        .validate_envelope(),
+        Ok(())
+    );
+    assert_eq!(
+        code(StreamSample {
+            confirmed: 8,
+            ..later
+        }),
         ErrorCode::InvalidRequest
     );
     assert_eq!(StreamSample::default().version, CONTRACT_VERSION);

@@ -89,6 +89,7 @@ fn code_layouts() -> Vec<StructLayout> {
             flags,
             stream_id,
             stream_seq,
+            confirmed,
             state
         }),
         layout!(WireField {
@@ -198,6 +199,7 @@ fn code_layouts() -> Vec<StructLayout> {
         layout!(WireStreamReport {
             stream_id,
             first_seq,
+            next_seq,
             missing,
             refused,
             applied,
@@ -285,15 +287,15 @@ fn no_implicit_padding() {
 fn sizes_and_alignment() {
     assert_eq!(size_of::<WireName>(), 64);
     assert_eq!(size_of::<WireState>(), 128);
-    assert_eq!(size_of::<StreamSample>(), 152);
+    assert_eq!(size_of::<StreamSample>(), 160);
     assert_eq!(size_of::<WireField>(), 24);
     assert_eq!(size_of::<WireMemorySpec>(), 440);
     assert_eq!(size_of::<Request>(), 1144);
     assert_eq!(size_of::<WirePrediction>(), 192);
     assert_eq!(size_of::<WireStats>(), 640);
     assert_eq!(size_of::<WireInfo>(), 96);
-    assert_eq!(size_of::<WireStreamReport>(), 240);
-    assert_eq!(size_of::<Response>(), 2528);
+    assert_eq!(size_of::<WireStreamReport>(), 248);
+    assert_eq!(size_of::<Response>(), 2536);
     assert_eq!(align_of::<WireName>(), 4);
     for a in [
         align_of::<WireState>(),

@@ -61,6 +61,9 @@ const MAX_PARKED: usize = 64;
 const MAX_BATCH: usize = 64;
 /// Stream samples applied per round.
 const MAX_STREAM_ROUND: usize = 1024;
+/// Rounds of [`MAX_STREAM_ROUND`] a barrier drains before it decides what has arrived: every
+/// publisher's buffer ([`qos::STREAM_BUFFER`] samples) many times over.
+const MAX_BARRIER_DRAIN_ROUNDS: usize = 16;
 /// The first retry of a failed snapshot; each further failure doubles it, up to the maximum.
 const SNAPSHOT_RETRY_FIRST: Duration = Duration::from_secs(1);
 const SNAPSHOT_RETRY_MAX: Duration = Duration::from_secs(300);
@@ -111,6 +114,8 @@ pub(crate) struct Hosted {
     /// When a failed snapshot is tried again, and the wait after that.
     pub(crate) snapshot_retry: Option<(Instant, Duration)>,
     refused_logged: u64,
+    /// Samples held back for owed ones, for rationing the log.
+    held_logged: u64,
     /// A leader's feed of durable records to its followers (sdmd serving over Zenoh).
     feed: Option<Feed>,
     /// Requests handed over by the Zenoh bridge (sdmd serving over Zenoh).
@@ -167,6 +172,7 @@ impl Hosted {
                 snapshot_unix_ms: 0,
                 snapshot_retry: None,
                 refused_logged: 0,
+                held_logged: 0,
                 feed: None,
                 inbox: None,
                 replica: None,
@@ -439,7 +445,11 @@ impl Hosted {
                 // A client resends a write whose answer it lost in a daemon restart; the
                 // sequence's last state being exactly this one means it was applied already.
                 let duplicate = self.store.memory().last_state(state.seq_id) == Some(&state);
-                if !duplicate {
+                // The answer says which it was (LAYOUT.md, `Write`): 1 applied, 0 a repeat.
+                response.report.applied = u64::from(!duplicate);
+                if duplicate {
+                    self.counters.duplicates += 1;
+                } else {
                     match self.store.observe(&state) {
                         Ok(_) => {}
                         Err(ObserveError::Refused(e)) => {
@@ -522,10 +532,24 @@ impl Hosted {
     fn barrier(&mut self, incoming: Incoming, request: Request) {
         if request.stream_id != 0 && !self.streams.reached(request.stream_id, request.stream_seq) {
             // Samples published just before this request may have reached the stream after
-            // it was last read.
-            self.drain_stream();
+            // it was last read: take all of them (a round is bounded; the buffers are too).
+            for _ in 0..MAX_BARRIER_DRAIN_ROUNDS {
+                if !self.drain_stream() {
+                    break;
+                }
+            }
         }
         if request.stream_id == 0 || self.streams.reached(request.stream_id, request.stream_seq) {
+            return self.complete_barrier(incoming, &request);
+        }
+        if let Some(from) = self
+            .streams
+            .resend_needed(request.stream_id, request.stream_seq)
+        {
+            return self.resend_needed(incoming, &request, from);
+        }
+        if self.streams.reached(request.stream_id, request.stream_seq) {
+            // The owed samples were given up on: a gap, which this barrier reports.
             return self.complete_barrier(incoming, &request);
         }
         let wait = Duration::from_millis(u64::from(request.timeout_ms)).min(MAX_BARRIER_WAIT);
@@ -561,6 +585,16 @@ impl Hosted {
                 .reached(p.request.stream_id, p.request.stream_seq)
             {
                 self.complete_barrier(p.incoming, &p.request);
+            } else if let Some(from) = self
+                .streams
+                .resend_needed(p.request.stream_id, p.request.stream_seq)
+            {
+                self.resend_needed(p.incoming, &p.request, from);
+            } else if self
+                .streams
+                .reached(p.request.stream_id, p.request.stream_seq)
+            {
+                self.complete_barrier(p.incoming, &p.request);
             } else if now >= p.deadline {
                 let msg = format!(
                     "{} did not arrive within {} ms (lost on the way?)",
@@ -578,6 +612,20 @@ impl Hosted {
     /// Whether a barrier waits, so that the main loop keeps looking (its deadline is a timer).
     pub(crate) fn has_parked(&self) -> bool {
         !self.parked.is_empty()
+    }
+
+    /// Answers a barrier whose stream is held back for owed samples: `resend-needed` with
+    /// the first of them. The stream's unreported events stay for the barrier that follows
+    /// the resend.
+    fn resend_needed(&mut self, incoming: Incoming, request: &Request, from: u64) {
+        let msg = format!(
+            "this daemon joined stream {:#x} under way (it restarted): send its unconfirmed samples again from {from} on",
+            request.stream_id
+        );
+        let mut r = request.refuse(ErrorCode::ResendNeeded, &msg);
+        r.report.stream_id = request.stream_id;
+        r.report.next_seq = from;
+        self.rpc.answer(incoming, &r);
     }
 
     fn refuse_barrier(
@@ -672,6 +720,23 @@ impl Hosted {
 
     fn apply_sample(&mut self, sample: &StreamSample, origin: UniquePublisherId) {
         let (stream_id, seq) = (sample.stream_id, sample.stream_seq);
+        if stream_id == 0 {
+            // No stream to report it to: counted, and logged.
+            return self.refuse_sample(stream_id, seq, "stream_id must not be 0");
+        }
+        // Every sample of a stream counts as arrived, refused or not, so that a barrier
+        // answers `samples-refused` for it instead of waiting for it (or calling it missing).
+        // A `confirmed` above `stream_seq` is refused below; here it must not move the stream.
+        let arrival = self
+            .streams
+            .arrive(stream_id, seq, sample.confirmed.min(seq), origin);
+        if let Arrival::Owed { from } = arrival {
+            if self.held_logged < 5 || self.held_logged.is_power_of_two() {
+                tracing::info!(memory = %self.name, stream = stream_id, from, seq, "holding a stream back until its unconfirmed samples come again");
+            }
+            self.held_logged += 1;
+            return;
+        }
         if let Err(r) = sample.validate_envelope() {
             return self.refuse_sample(stream_id, seq, &r.message);
         }
@@ -682,7 +747,6 @@ impl Hosted {
             return self.refuse_sample(stream_id, seq, "the memory is a read-only replica");
         }
         let resent = sample.flags & STREAM_FLAG_RESENT != 0;
-        let arrival = self.streams.arrive(stream_id, seq, origin);
         let state = match state_from_wire(&sample.state) {
             Ok(s) => s,
             Err(r) => return self.refuse_sample(stream_id, seq, &r.message),
@@ -702,7 +766,7 @@ impl Hosted {
                 let msg = format!("sample {seq} arrived after {last}");
                 return self.refuse_sample(stream_id, seq, &msg);
             }
-            Arrival::Late { .. } => {}
+            Arrival::Late { .. } | Arrival::Owed { .. } => {}
         }
         if resent
             && self

@@ -36,6 +36,15 @@ struct Track {
     first: u64,
     /// The publisher the samples come from (to tell whether the stream is still alive).
     publisher: UniquePublisherId,
+    /// Samples from `next` on are owed: this process met the stream with a sample numbered
+    /// above the publisher's `confirmed` (it restarted under the stream, and the ones in
+    /// between went to its predecessor). Nothing is applied until `next` comes again.
+    owed: bool,
+    /// The highest sample held back (dropped unapplied) while owed.
+    held_last: u64,
+    /// A barrier has answered `resend-needed`: the next that finds the stream still owed
+    /// gives up on the owed samples (the publisher does not have them) and calls them lost.
+    resend_asked: bool,
     last_active: Instant,
     pending: Pending,
 }
@@ -55,6 +64,13 @@ pub(crate) enum Arrival {
         /// The highest number seen before.
         last: u64,
     },
+    /// The first samples this process gets of a stream start above the publisher's
+    /// `confirmed`: the samples in between are owed, and this one is held back — dropped
+    /// unapplied, to come again after them.
+    Owed {
+        /// The first owed number.
+        from: u64,
+    },
 }
 
 /// The streams of one memory.
@@ -71,46 +87,116 @@ impl Streams {
         self.tracks.len()
     }
 
-    /// Notes the arrival of sample `seq` of `stream_id` from `publisher`.
+    /// Notes the arrival of sample `seq` of `stream_id` from `publisher`, whose samples
+    /// below `confirmed` are done (confirmed by a barrier, here or in an earlier process).
     pub(crate) fn arrive(
         &mut self,
         stream_id: u64,
         seq: u64,
+        confirmed: u64,
         publisher: UniquePublisherId,
     ) -> Arrival {
         let now = Instant::now();
         if !self.tracks.contains_key(&stream_id) && self.tracks.len() >= MAX_STREAMS {
             self.forget_least_active();
         }
+        // A stream met for the first time starts where its publisher's unconfirmed samples
+        // start, not at whatever sample happens to arrive first: a daemon that restarted
+        // under a stream must get the samples its predecessor never confirmed, and a stream
+        // whose first sample is 5 has not silently begun at 5.
+        let new = !self.tracks.contains_key(&stream_id);
         let track = self.tracks.entry(stream_id).or_insert_with(|| Track {
-            next: seq,
+            next: confirmed,
             first: seq,
             publisher,
+            owed: false,
+            held_last: 0,
+            resend_asked: false,
             last_active: now,
             pending: Pending::default(),
         });
         track.last_active = now;
         track.publisher = publisher;
+        track.first = track.first.min(seq);
+        let mut lost = 0;
+        if confirmed > track.next {
+            // The publisher calls samples confirmed that this process never received (only
+            // a publisher that breaks the contract does): they are a gap, not owed.
+            lost = confirmed - track.next;
+            let p = &mut track.pending;
+            p.missing = p.missing.saturating_add(lost);
+            if p.ranges.len() < REPORT_RANGES {
+                p.ranges.push([track.next, confirmed - 1]);
+            }
+            track.next = confirmed;
+            track.owed = false;
+        }
+        if seq > track.next && (new || track.owed) {
+            // The publisher still holds `next` (it is at or above `confirmed`): ask for it
+            // again rather than apply this one out of order.
+            track.owed = true;
+            track.held_last = track.held_last.max(seq);
+            return Arrival::Owed { from: track.next };
+        }
         if seq < track.next {
-            // A resent sample from before this process joined the stream: the report's
-            // `first_seq` tells the client it has arrived.
-            track.first = track.first.min(seq);
+            // A resent sample this process has had (applied, or dropped as a duplicate of
+            // what its predecessor applied).
             return Arrival::Late {
                 last: track.next - 1,
             };
         }
-        let lost = seq - track.next;
+        track.owed = false;
+        track.resend_asked = false;
+        if seq > track.next {
+            // Samples lost on the way on a stream this process follows: a gap.
+            let skipped = seq - track.next;
+            lost += skipped;
+            let p = &mut track.pending;
+            p.missing = p.missing.saturating_add(skipped);
+            if p.ranges.len() < REPORT_RANGES {
+                p.ranges.push([track.next, seq - 1]);
+            }
+        }
         // Saturating: a stream never sends 2^64 samples, but a hostile one may claim to.
         track.next = seq.saturating_add(1);
         if lost == 0 {
-            return Arrival::InOrder;
+            Arrival::InOrder
+        } else {
+            Arrival::AfterGap { lost }
         }
-        let p = &mut track.pending;
-        p.missing = p.missing.saturating_add(lost);
+    }
+
+    /// Whether the barrier at `seq` must answer `resend-needed`, and from which sample: the
+    /// stream owes samples (this process met it above its `confirmed`), or this process has
+    /// no sample of it at all (0: "from your first unconfirmed one"; samples of it still on
+    /// their way then arrive twice, and the second copy, flagged resent, is dropped as a
+    /// duplicate).
+    ///
+    /// A second barrier that finds the stream still owed, with nothing sent again since the
+    /// first, gives up on the owed samples — the publisher does not have them (it started
+    /// late, or lost them): they and the held-back ones become a gap, reported by this
+    /// barrier, and `None` is returned.
+    pub(crate) fn resend_needed(&mut self, stream_id: u64, seq: u64) -> Option<u64> {
+        let Some(t) = self.tracks.get_mut(&stream_id) else {
+            return Some(0);
+        };
+        if !t.owed || t.next > seq {
+            return None;
+        }
+        if !t.resend_asked {
+            t.resend_asked = true;
+            return Some(t.next);
+        }
+        let last = t.held_last.max(t.next);
+        let p = &mut t.pending;
+        p.missing = p.missing.saturating_add(last + 1 - t.next);
         if p.ranges.len() < REPORT_RANGES {
-            p.ranges.push([seq - lost, seq - 1]);
+            p.ranges.push([t.next, last]);
         }
-        Arrival::AfterGap { lost }
+        t.next = last.saturating_add(1);
+        t.owed = false;
+        t.resend_asked = false;
+        None
     }
 
     fn forget_least_active(&mut self) {
@@ -165,6 +251,7 @@ impl Streams {
         };
         let p = std::mem::take(&mut t.pending);
         r.first_seq = t.first;
+        r.next_seq = t.next;
         r.missing = p.missing;
         r.refused = p.refused;
         r.applied = p.applied;
