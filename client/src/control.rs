@@ -124,6 +124,12 @@ impl Control {
         self.timeout = timeout;
     }
 
+    /// Installs a check that a waiting call asks every few milliseconds; when it returns
+    /// `true` the call gives up with [`RequestError::Interrupted`]. `None` removes it.
+    pub fn set_interrupt_check(&mut self, check: Option<crate::InterruptCheck>) {
+        self.rpc.set_interrupt_check(check);
+    }
+
     pub(crate) fn link(&self) -> &Link {
         &self.link
     }

@@ -90,6 +90,36 @@ pub enum RequestError {
         /// What became of the samples.
         report: StreamReport,
     },
+    /// A barrier ([`Client::flush`](crate::Client::flush), an end of sequence) could not
+    /// hand every streamed sample to a daemon within the timeout: none is running, or it
+    /// stayed paused or full. Nothing is lost yet: the samples stay queued, in order, and go
+    /// out when a daemon takes them; flush again.
+    #[error(
+        "{count} streamed state(s) reached no daemon within {timeout:?}: stream_seq {first_stream_seq}..={last_stream_seq} (sequence {first_seq_id} index {first_index} to sequence {last_seq_id} index {last_index}); they stay queued and are sent once a daemon takes them"
+    )]
+    NotDelivered {
+        /// How many.
+        count: usize,
+        /// The first's `stream_seq`.
+        first_stream_seq: u64,
+        /// The last's `stream_seq`.
+        last_stream_seq: u64,
+        /// The first's sequence id.
+        first_seq_id: u32,
+        /// The first's index in its sequence.
+        first_index: u32,
+        /// The last's sequence id.
+        last_seq_id: u32,
+        /// The last's index in its sequence.
+        last_index: u32,
+        /// The barrier's timeout.
+        timeout: Duration,
+    },
+    /// The wait was given up because the caller's interrupt check asked for it (see
+    /// [`Client::set_interrupt_check`](crate::Client::set_interrupt_check)); a request may
+    /// still be answered by the daemon, and streamed samples stay queued.
+    #[error("interrupted")]
+    Interrupted,
     /// The daemon is stopping ([`ErrorCode::ShuttingDown`]); nothing was changed. A
     /// supervisor restarting it, or another daemon on the domain, will answer again.
     #[error("the daemon is shutting down: {0}")]
@@ -128,17 +158,18 @@ impl RequestError {
 /// Why a streamed state was not sent.
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum StreamError {
-    /// No daemon took it within the timeout (none is running, or its buffer stayed full).
-    /// The sample is kept: it is sent again, with everything not yet confirmed, once a
-    /// daemon is back; [`Client::flush`](crate::Client::flush) says whether all arrived.
-    #[error("stream sample {stream_seq} reached no daemon within the timeout")]
+    /// Zenoh refused to publish the sample (the session is closed). The sample is kept and
+    /// sent again with everything not yet confirmed; [`Client::flush`](crate::Client::flush)
+    /// says whether all arrived.
+    #[error("stream sample {stream_seq} could not be published")]
     NotDelivered {
         /// The sample's number in the stream.
         stream_seq: u64,
     },
-    /// More samples than the client keeps for re-sending were streamed without a flush.
-    /// Nothing was sent; flush, then stream again.
-    #[error("{limit} samples were streamed since the last flush; flush before streaming more")]
+    /// The client holds [`UNCONFIRMED_LIMIT`](crate::UNCONFIRMED_LIMIT) samples that no
+    /// flush has confirmed (a daemon away for long, or no flush for long). Nothing was
+    /// queued; flush (once a daemon is back), then stream again.
+    #[error("{limit} samples are queued unconfirmed; flush before streaming more")]
     Backlog {
         /// How many unconfirmed samples a client keeps.
         limit: usize,

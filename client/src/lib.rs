@@ -52,33 +52,31 @@ mod error;
 #[cfg(feature = "zenoh")]
 mod remote;
 mod rpc;
+mod stream;
 mod types;
 
 pub use control::Control;
 pub use error::{ConnectError, RequestError, StreamError};
 pub use sdm_proto::{ErrorCode, MEAN_DISTANCE_EXACT_LIMIT};
+pub use stream::{DEFAULT_STREAM_WAIT, UNCONFIRMED_LIMIT};
 pub use types::{
     DaemonInfo, Fallback, Jump, JumpPolicy, MeanDistance, MemorySettings, MemoryState, Mode, Poll,
     PredictOptions, Prediction, ReadRule, Reallocation, ReplicaStats, State, Stats, Storage,
-    StreamReport,
+    StreamQueue, StreamReport,
 };
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use iceoryx2::identifiers::UniqueSubscriberId;
-use iceoryx2::port::event_id::EventId;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::update_connections::UpdateConnections as _;
-use iceoryx2::prelude::CallbackProgression;
-use iceoryx2::prelude::ipc_threadsafe;
-use iceoryx2::service::port_factory::PortFactory as _;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFactory;
 use sdm_proto::prelude::*;
 
 use control::Link;
 use rpc::{Rpc, RpcClient, node};
+use stream::Stream;
+
+/// Asked every few milliseconds while a call waits for the daemon; `true` gives the call up
+/// with [`RequestError::Interrupted`]. A Python binding checks for Ctrl-C here.
+pub type InterruptCheck = std::sync::Arc<dyn Fn() -> bool + Send + Sync>;
 
 /// The domain used when none is given (the daemon's default too).
 pub const DEFAULT_DOMAIN: &str = "sdm";
@@ -96,6 +94,7 @@ pub struct ClientBuilder {
     timeout: Duration,
     poll: Poll,
     wait: Duration,
+    stream_wait: Duration,
     /// Zenoh endpoints of the daemon; empty: shared memory.
     #[cfg(feature = "zenoh")]
     zenoh: Vec<String>,
@@ -109,6 +108,7 @@ impl Default for ClientBuilder {
             timeout: DEFAULT_TIMEOUT,
             poll: Poll::Blocking,
             wait: Duration::ZERO,
+            stream_wait: DEFAULT_STREAM_WAIT,
             #[cfg(feature = "zenoh")]
             zenoh: Vec::new(),
         }
@@ -129,6 +129,14 @@ impl ClientBuilder {
     /// How long each call waits for its answer (including a daemon restart in between).
     pub fn timeout(mut self, timeout: Duration) -> Self {
         self.timeout = timeout;
+        self
+    }
+    /// The longest [`Client::stream`] waits for a daemon to take a sample before it leaves
+    /// it queued (default [`DEFAULT_STREAM_WAIT`], 1 ms): while no daemon serves the memory
+    /// (stopped, restarting, paused) or its buffer is full, a control loop goes on and the
+    /// samples go out in order once one takes them.
+    pub fn stream_wait(mut self, wait: Duration) -> Self {
+        self.stream_wait = wait;
         self
     }
     /// Sleep until the answer arrives (default) or busy-poll for the lowest latency.
@@ -200,6 +208,7 @@ impl ClientBuilder {
             stream: None,
             services,
             timeout: self.timeout,
+            stream_wait: self.stream_wait,
             settings: hello.1,
             daemon: hello.0,
             control,
@@ -219,43 +228,6 @@ impl ClientBuilder {
     }
 }
 
-/// Samples a client keeps for re-sending until a flush confirms them.
-pub const UNCONFIRMED_LIMIT: usize = 1 << 16;
-
-/// The publisher of a client's stream, created on the first [`Client::stream`].
-struct Stream {
-    ports: Option<StreamPorts>,
-    id: u64,
-    /// Sequence number of the next sample.
-    next: u64,
-    /// Samples since the last successful flush, oldest first: what a daemon restart may have
-    /// taken, sent again (flagged as resent) to the daemon that comes back.
-    unconfirmed: VecDeque<StreamSample>,
-    /// The stream's publisher over Zenoh, created on the first sample.
-    #[cfg(feature = "zenoh")]
-    remote: Option<remote::RemoteStream>,
-}
-
-struct StreamPorts {
-    factory: StreamFactory<ipc_threadsafe::Service, StreamSample, ()>,
-    publisher: Publisher<ipc_threadsafe::Service, StreamSample, ()>,
-    wake: Notifier<ipc_threadsafe::Service>,
-    /// The daemon subscribers the stream delivered to last: when they change, the daemon
-    /// restarted and what it had not confirmed is sent again before anything new.
-    subscribers: Vec<UniqueSubscriberId>,
-}
-
-impl StreamPorts {
-    fn current_subscribers(&self) -> Vec<UniqueSubscriberId> {
-        let mut ids = Vec::with_capacity(2);
-        self.factory.dynamic_config().list_subscribers(|d| {
-            ids.push(d.subscriber_id);
-            CallbackProgression::Continue
-        });
-        ids
-    }
-}
-
 /// A connection to one memory of a running `sdmd`. See the [crate docs](crate).
 pub struct Client {
     memory: WireName,
@@ -265,6 +237,7 @@ pub struct Client {
     stream: Option<Stream>,
     services: MemoryServices,
     timeout: Duration,
+    stream_wait: Duration,
     settings: MemorySettings,
     daemon: DaemonInfo,
     /// The joints of the last queries of [`Client::predict_next`], most recent first.
@@ -320,15 +293,43 @@ impl Client {
     /// Streams one state, without waiting for an answer. The daemon pairs it with the
     /// previous state of its sequence and writes the transition. Samples are applied in
     /// order; [`Client::flush`] returns once all are applied and durable, and reports every
-    /// sample the daemon refused (NaN, out of range, a sequence open on another stream) or
-    /// never received.
+    /// sample the daemon refused (NaN, out of range, a sequence open on another stream).
     ///
-    /// Every sample is kept until a flush confirms it. If the daemon restarts in between,
-    /// the client opens the stream again and re-sends what is unconfirmed (flagged, so that
-    /// the daemon drops what it had applied already): nothing is lost silently. Flush at
-    /// least every [`UNCONFIRMED_LIMIT`] samples.
+    /// Never blocks for longer than the builder's
+    /// [`stream_wait`](ClientBuilder::stream_wait) (1 ms by default): when no daemon takes
+    /// the sample in that time (none is running, it restarts, it is paused, its buffer is
+    /// full) it stays queued and goes out, in order, with the next call that finds a daemon
+    /// — at the latest with the next flush, which says what could not be delivered.
+    ///
+    /// Every sample is kept until a flush confirms it. If the daemon restarts in between
+    /// (an orderly stop, a crash), the client sends what is unconfirmed again, in order and
+    /// flagged, so that the daemon drops what it had applied already: each state is applied
+    /// exactly once, or the flush names the ones that were not. At most
+    /// [`UNCONFIRMED_LIMIT`] samples are held ([`StreamError::Backlog`] beyond): flush
+    /// regularly.
     pub fn stream(&mut self, state: &State) -> Result<(), StreamError> {
         self.publish(state, 0)
+    }
+
+    /// What the stream holds back: samples no daemon has taken yet, and samples not yet
+    /// confirmed by a flush.
+    pub fn stream_queue(&self) -> StreamQueue {
+        self.stream
+            .as_ref()
+            .map(Stream::queue)
+            .unwrap_or(StreamQueue {
+                undelivered: 0,
+                unconfirmed: 0,
+                limit: UNCONFIRMED_LIMIT,
+            })
+    }
+
+    /// Installs a check that a waiting call asks every few milliseconds; when it returns
+    /// `true` the call gives up with [`RequestError::Interrupted`]. `None` removes it.
+    /// It applies to this client's [`control`](Self::control) connection too.
+    pub fn set_interrupt_check(&mut self, check: Option<InterruptCheck>) {
+        self.control.set_interrupt_check(check.clone());
+        self.rpc.set_interrupt_check(check);
     }
 
     /// Streams the last state of a sequence: the daemon forgets the sequence afterwards, so
@@ -339,27 +340,13 @@ impl Client {
 
     fn publish(&mut self, state: &State, flags: u32) -> Result<(), StreamError> {
         let wire = state.to_wire();
-        let stream = self.stream.get_or_insert_with(|| Stream {
-            ports: None,
-            id: rpc::random_stream_id(),
-            next: 0,
-            unconfirmed: VecDeque::new(),
-            #[cfg(feature = "zenoh")]
-            remote: None,
-        });
-        if stream.unconfirmed.len() >= UNCONFIRMED_LIMIT {
-            return Err(StreamError::Backlog {
-                limit: UNCONFIRMED_LIMIT,
-            });
-        }
-        let mut sample = StreamSample::new(stream.id, stream.next, wire);
-        sample.flags = flags;
-        // The number is used even if the sample is not delivered, so that the daemon sees
-        // the hole instead of a silently shorter demonstration.
-        stream.next += 1;
-        stream.unconfirmed.push_back(sample);
-        let deadline = Instant::now() + self.timeout;
-        deliver(&self.control, &self.services, stream, sample, deadline)
+        let stream = self.stream.get_or_insert_with(Stream::new);
+        stream.push(wire, flags)?;
+        let deadline = Instant::now() + self.stream_wait;
+        // Not taken within the bound: it stays queued, in order, for the next call.
+        stream
+            .pump(&self.control, &self.services, deadline)
+            .map(drop)
     }
 
     /// A sequence id no other demonstration of this memory uses (nor was handed out
@@ -485,45 +472,78 @@ impl Client {
         }
     }
 
-    /// A barrier request for this client's stream: confirms the unconfirmed samples, or
-    /// first sends again those a restarted daemon never received.
+    /// A barrier request for this client's stream: hands every queued sample to the daemon,
+    /// then asks it to confirm them all; sends again what a restarted daemon says it owes.
+    /// Answers within the timeout.
     fn barrier(&mut self, request: Request) -> Result<Response, RequestError> {
         let deadline = Instant::now() + self.timeout;
-        for _ in 0..3 {
-            let Some(stream) = self.stream.as_ref() else {
+        if !self.stream.as_ref().is_some_and(Stream::has_unconfirmed) {
+            // Everything streamed is confirmed already: a plain barrier (durability, and an
+            // end of sequence in order with it).
+            return self.call(request);
+        }
+        loop {
+            let Some(stream) = self.stream.as_mut() else {
                 return self.call(request);
             };
+            let delivered = stream
+                .pump(&self.control, &self.services, deadline)
+                .map_err(|e| RequestError::Protocol(e.to_string()))?;
+            if !delivered {
+                return Err(not_delivered(stream, self.timeout));
+            }
             let last = stream.next.saturating_sub(1);
-            let first_unconfirmed = stream.unconfirmed.front().map(|x| x.stream_seq);
-            let result = self.call(request.with_stream(stream.id, last));
-            let report = match &result {
-                Ok(r) => Some(r.report),
-                Err(_) => None,
+            let first = stream.first_unconfirmed();
+            let id = stream.id;
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(RequestError::Timeout(self.timeout));
+            }
+            // The daemon waits for the samples at most half of what is left, so that a
+            // restart found late leaves time to send them again and ask once more.
+            let asked = request.with_stream(id, last).with_timeout(left / 2);
+            let result = self.rpc.call(asked, left);
+            let Some(stream) = self.stream.as_mut() else {
+                return result;
             };
-            // A daemon that came up after the samples were sent saw the stream only from
-            // `first_seq` on: the ones before went to its predecessor. Send them again.
-            if let (Some(rep), Some(first)) = (report, first_unconfirmed)
-                && rep.first_seq > first
-                && Instant::now() < deadline
-            {
-                tracing::info!(
-                    missed = rep.first_seq - first,
-                    "the daemon restarted under the stream; sending its unconfirmed samples again"
-                );
-                if let Some(stream) = self.stream.as_mut() {
-                    resend(&self.control, &self.services, stream, deadline)
-                        .map_err(|e| RequestError::Protocol(e.to_string()))?;
+            match &result {
+                // A daemon that joined the stream under way (Zenoh: no subscriber to watch)
+                // saw it from `first_seq` on: the ones before went to its predecessor.
+                Ok(r) if r.report.first_seq > first => {
+                    tracing::info!(
+                        missed = r.report.first_seq - first,
+                        "the daemon restarted under the stream; sending its unconfirmed samples again"
+                    );
+                    stream.redeliver_from(first);
                 }
-                continue;
+                Ok(_) => {
+                    stream.confirm(last);
+                    return result;
+                }
+                Err(RequestError::Stream {
+                    code: ErrorCode::ResendNeeded,
+                    report,
+                }) => {
+                    tracing::info!(
+                        from = report.next_seq.max(first),
+                        "the daemon restarted under the stream; sending its unconfirmed samples again"
+                    );
+                    stream.redeliver_from(report.next_seq);
+                }
+                Err(RequestError::Stream { .. }) if stream.daemon_changed() => {
+                    // Asked a daemon other than the one the samples went to: send again.
+                }
+                Err(RequestError::Stream { .. }) => {
+                    // Reported (each event once): the samples are accounted for.
+                    stream.confirm(last);
+                    return result;
+                }
+                Err(_) => return result,
             }
-            if result.is_ok()
-                && let Some(stream) = self.stream.as_mut()
-            {
-                stream.unconfirmed.retain(|x| x.stream_seq > last);
+            if Instant::now() >= deadline {
+                return Err(RequestError::Timeout(self.timeout));
             }
-            return result;
         }
-        Err(RequestError::Timeout(self.timeout))
     }
 
     fn call(&mut self, request: Request) -> Result<Response, RequestError> {
@@ -531,123 +551,21 @@ impl Client {
     }
 }
 
-/// Hands one sample to the daemon, waiting (up to `deadline`) while its buffer is full or no
-/// daemon is there. When the daemon's subscriber changed since the last sample — it
-/// restarted, and may have taken unapplied samples with it — every unconfirmed sample, this
-/// one last, is sent again flagged as resent: the daemon drops those it had applied. A full
-/// buffer alone only waits: re-sending on it would repeat the whole backlog for nothing.
-fn deliver(
-    control: &Control,
-    services: &MemoryServices,
-    stream: &mut Stream,
-    sample: StreamSample,
-    deadline: Instant,
-) -> Result<(), StreamError> {
-    #[cfg(feature = "zenoh")]
-    if let Link::Zenoh(r) = control.link() {
-        // Zenoh delivers in order and blocks rather than drops (congestion control
-        // `Block`); a daemon that restarted in between says so at the next barrier, which
-        // then re-sends (see `Client::barrier`).
-        let _ = deadline;
-        return remote_stream(r, services, &mut stream.remote)?.send(&sample);
+/// The barrier's error for samples no daemon took.
+fn not_delivered(stream: &Stream, timeout: Duration) -> RequestError {
+    match stream.undelivered() {
+        Some((count, first, last)) => RequestError::NotDelivered {
+            count,
+            first_stream_seq: first.stream_seq,
+            last_stream_seq: last.stream_seq,
+            first_seq_id: first.state.seq_id,
+            first_index: first.state.index,
+            last_seq_id: last.state.seq_id,
+            last_index: last.state.index,
+            timeout,
+        },
+        None => RequestError::Timeout(timeout),
     }
-    loop {
-        if stream.ports.is_none() {
-            stream.ports = Some(open_stream(control, services)?);
-        }
-        let Some(ports) = stream.ports.as_mut() else {
-            continue;
-        };
-        let now = ports.current_subscribers();
-        let restarted = !ports.subscribers.is_empty() && now != ports.subscribers;
-        ports.subscribers = now;
-        if restarted {
-            return resend(control, services, stream, deadline);
-        }
-        if send(ports, sample)? > 0 {
-            return Ok(());
-        }
-        // Connects the subscriber of a daemon that started since the last send.
-        if let Err(e) = ports.publisher.update_connections() {
-            tracing::debug!(error = ?e, "connecting the publisher failed");
-        }
-        let now = Instant::now();
-        if now >= deadline {
-            return Err(StreamError::NotDelivered {
-                stream_seq: sample.stream_seq,
-            });
-        }
-        std::thread::sleep((deadline - now).min(Duration::from_micros(200)));
-    }
-}
-
-/// Sends one sample and wakes the daemon; returns how many subscribers took it.
-fn send(ports: &StreamPorts, sample: StreamSample) -> Result<usize, StreamError> {
-    let delivered = ports
-        .publisher
-        .send_copy(sample)
-        .map_err(|e| StreamError::Ipc(format!("{e:?}")))?;
-    if let Err(e) = ports.wake.notify() {
-        tracing::debug!(error = ?e, "waking the daemon failed");
-    }
-    Ok(delivered)
-}
-
-/// Sends every unconfirmed sample again, flagged as resent, waiting (up to `deadline`) for
-/// a daemon to take each.
-fn resend(
-    control: &Control,
-    services: &MemoryServices,
-    stream: &mut Stream,
-    deadline: Instant,
-) -> Result<(), StreamError> {
-    #[cfg(feature = "zenoh")]
-    if let Link::Zenoh(r) = control.link() {
-        let publisher = remote_stream(r, services, &mut stream.remote)?;
-        for s in &stream.unconfirmed {
-            let mut again = *s;
-            again.flags |= STREAM_FLAG_RESENT;
-            publisher.send(&again)?;
-        }
-        return Ok(());
-    }
-    let ports = match stream.ports.take() {
-        Some(p) => p,
-        None => open_stream(control, services)?,
-    };
-    let result = resend_on(&ports, &stream.unconfirmed, deadline);
-    let mut ports = ports;
-    ports.subscribers = ports.current_subscribers();
-    stream.ports = Some(ports);
-    result
-}
-
-fn resend_on(
-    ports: &StreamPorts,
-    unconfirmed: &VecDeque<StreamSample>,
-    deadline: Instant,
-) -> Result<(), StreamError> {
-    for s in unconfirmed {
-        let mut again = *s;
-        again.flags |= STREAM_FLAG_RESENT;
-        loop {
-            // Connects the subscriber of a daemon that started since the last send.
-            if let Err(e) = ports.publisher.update_connections() {
-                tracing::debug!(error = ?e, "connecting the publisher failed");
-            }
-            if send(ports, again)? > 0 {
-                break;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Err(StreamError::NotDelivered {
-                    stream_seq: again.stream_seq,
-                });
-            }
-            std::thread::sleep((deadline - now).min(Duration::from_micros(200)));
-        }
-    }
-    Ok(())
 }
 
 /// A [`Client`] can move to the thread that runs the control loop.
@@ -656,64 +574,3 @@ const _: () = {
     assert_send::<Client>();
     assert_send::<Control>();
 };
-
-/// The stream's Zenoh publisher, declared on first use.
-#[cfg(feature = "zenoh")]
-fn remote_stream<'a>(
-    remote: &remote::Remote,
-    services: &MemoryServices,
-    slot: &'a mut Option<remote::RemoteStream>,
-) -> Result<&'a remote::RemoteStream, StreamError> {
-    if slot.is_none() {
-        let name = services
-            .memory
-            .as_str()
-            .map_err(|e| StreamError::Ipc(e.to_string()))?;
-        *slot = Some(remote.stream(name)?);
-    }
-    slot.as_ref()
-        .ok_or_else(|| StreamError::Ipc("zenoh publisher".into()))
-}
-
-fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPorts, StreamError> {
-    // A single arm without the `zenoh` feature.
-    #[allow(clippy::infallible_destructuring_match)]
-    let node = match control.link() {
-        Link::Shm(node) => node,
-        #[cfg(feature = "zenoh")]
-        Link::Zenoh(_) => {
-            return Err(StreamError::Ipc(
-                "no shared-memory stream over zenoh".into(),
-            ));
-        }
-    };
-    let factory = qos::stream(
-        node.service_builder(&services.stream)
-            .publish_subscribe::<StreamSample>(),
-    )
-    .open_or_create()
-    .map_err(|e| StreamError::Ipc(format!("{}: {e:?}", services.stream.as_str())))?;
-    let publisher = factory
-        .publisher_builder()
-        .backpressure_strategy(qos::STREAM_PUBLISHER_BACKPRESSURE)
-        .create()
-        .map_err(|e| StreamError::Ipc(format!("publisher: {e:?}")))?;
-    if let Err(e) = publisher.update_connections() {
-        tracing::debug!(error = ?e, "connecting the publisher failed");
-    }
-    let wake = qos::wake(node.service_builder(&services.stream_wake).event())
-        .open_or_create()
-        .map_err(|e| StreamError::Ipc(format!("{}: {e:?}", services.stream_wake.as_str())))?
-        .notifier_builder()
-        .default_event_id(EventId::new(wake_id::SAMPLE))
-        .create()
-        .map_err(|e| StreamError::Ipc(format!("stream notifier: {e:?}")))?;
-    let mut ports = StreamPorts {
-        factory,
-        publisher,
-        wake,
-        subscribers: Vec::new(),
-    };
-    ports.subscribers = ports.current_subscribers();
-    Ok(ports)
-}

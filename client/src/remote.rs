@@ -38,6 +38,14 @@ impl Remote {
         }
         let quoted: Vec<String> = endpoints.iter().map(|e| format!("\"{e}\"")).collect();
         let mut config = zenoh::Config::default();
+        for e in endpoints {
+            e.parse::<zenoh::config::EndPoint>().map_err(|err| {
+                ConnectError::Zenoh(format!(
+                    "unusable endpoint {e:?} (e.g. tcp/192.0.2.7:7447): {}",
+                    plain(&err.to_string())
+                ))
+            })?;
+        }
         for (key, value) in [
             ("mode", "\"peer\"".to_owned()),
             ("listen/endpoints", "[]".to_owned()),
@@ -50,13 +58,13 @@ impl Remote {
                 "{ period_init_ms: 50, period_max_ms: 500 }".to_owned(),
             ),
         ] {
-            config
-                .insert_json5(key, &value)
-                .map_err(|e| ConnectError::Zenoh(format!("{key} = {value}: {e}")))?;
+            config.insert_json5(key, &value).map_err(|e| {
+                ConnectError::Zenoh(format!("{key} = {value}: {}", plain(&e.to_string())))
+            })?;
         }
-        let session = zenoh::open(config)
-            .wait()
-            .map_err(|e| ConnectError::Zenoh(format!("opening the session: {e}")))?;
+        let session = zenoh::open(config).wait().map_err(|e| {
+            ConnectError::Zenoh(format!("opening the session: {}", plain(&e.to_string())))
+        })?;
         Ok(Self {
             session,
             domain: domain.to_owned(),
@@ -72,6 +80,7 @@ impl Remote {
             session: self.session.clone(),
             key,
             next_id: 1,
+            interrupt: None,
         }
     }
 
@@ -97,11 +106,36 @@ impl Remote {
     }
 }
 
+/// Zenoh's error text without the source locations it appends (`at /…/zenoh-…/src/x.rs:12`):
+/// they name files on the machine that built the client, not anything a user can act on.
+pub(crate) fn plain(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        let mut line = line.trim_end();
+        while let Some(i) = line.rfind(" at ") {
+            if line[i..].contains(".rs:") {
+                line = line[..i].trim_end();
+            } else {
+                break;
+            }
+        }
+        if line.is_empty() || (line.contains(".rs:") && !line.contains(' ')) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push(' ');
+        }
+        out.push_str(line);
+    }
+    out
+}
+
 /// Request-response with one key expression.
 pub(crate) struct RemoteRpc {
     session: zenoh::Session,
     key: String,
     next_id: u64,
+    pub(crate) interrupt: Option<crate::InterruptCheck>,
 }
 
 impl RemoteRpc {
@@ -115,9 +149,14 @@ impl RemoteRpc {
     ) -> Result<Response, RequestError> {
         request.request_id = self.next_id;
         self.next_id += 1;
-        // No listener of ours exists in the daemon's process; the bridge sets its own.
-        request = request.with_reply_listener(0).with_timeout(timeout);
+        // No listener of ours exists in the daemon's process; the bridge sets its own. A
+        // barrier sets its own (shorter) wait for the daemon.
+        request = request.with_reply_listener(0);
+        if request.timeout_ms == 0 {
+            request = request.with_timeout(timeout);
+        }
         let deadline = Instant::now() + timeout;
+        let mut asked = Instant::now();
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -131,8 +170,24 @@ impl RemoteRpc {
                 .timeout(left)
                 .wait()
                 .map_err(|e| RequestError::Protocol(format!("zenoh get on {}: {e}", self.key)))?;
-            // One daemon serves a domain: its first reply is the answer.
-            if let Ok(reply) = replies.recv() {
+            // One daemon serves a domain: its first reply is the answer. Waited for in slices,
+            // so that the interrupt check is asked.
+            let reply = loop {
+                match replies.recv_timeout(crate::rpc::INTERRUPT_EVERY) {
+                    Ok(Some(reply)) => break Some(reply),
+                    Ok(None) => {
+                        if crate::rpc::interrupted(&self.interrupt, &mut asked) {
+                            return Err(RequestError::Interrupted);
+                        }
+                        if Instant::now() >= deadline {
+                            return Err(RequestError::Timeout(timeout));
+                        }
+                    }
+                    // Every reply is in (none came: no daemon is connected yet).
+                    Err(_) => break None,
+                }
+            };
+            if let Some(reply) = reply {
                 match reply.result() {
                     Ok(sample) => {
                         return Response::from_bytes(&sample.payload().to_bytes()).map_err(|e| {
@@ -151,6 +206,9 @@ impl RemoteRpc {
                         )));
                     }
                 }
+            }
+            if crate::rpc::interrupted(&self.interrupt, &mut asked) {
+                return Err(RequestError::Interrupted);
             }
             std::thread::sleep(RETRY.min(deadline.saturating_duration_since(Instant::now())));
         }

@@ -15,8 +15,26 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::request_response::PortFactory;
 use sdm_proto::prelude::*;
 
+use crate::InterruptCheck;
 use crate::error::{ConnectError, RequestError};
 use crate::types::{Poll, StreamReport};
+
+/// How often a waiting call asks its interrupt check: Ctrl-C in Python interrupts within a
+/// fraction of the 100 ms a person notices.
+pub(crate) const INTERRUPT_EVERY: Duration = Duration::from_millis(20);
+
+/// Whether the interrupt check, asked at most every [`INTERRUPT_EVERY`], wants the wait
+/// given up.
+pub(crate) fn interrupted(check: &Option<InterruptCheck>, last: &mut Instant) -> bool {
+    let Some(check) = check.as_ref() else {
+        return false;
+    };
+    if last.elapsed() < INTERRUPT_EVERY {
+        return false;
+    }
+    *last = Instant::now();
+    check()
+}
 
 /// A node in the domain's iceoryx2 prefix. Signal handling stays with the application.
 pub(crate) fn node(domain: &str) -> Result<Node<ipc_threadsafe::Service>, ConnectError> {
@@ -94,6 +112,7 @@ pub(crate) struct RpcClient {
     slow_streak: u32,
     /// Recent round trips (exponentially weighted): how long spinning is worth it.
     recent_rtt: Duration,
+    interrupt: Option<InterruptCheck>,
 }
 
 /// How often a blocked wait looks at the connection even without a wake-up (a restarted
@@ -134,6 +153,12 @@ impl RpcClient {
             }
             s => ConnectError::Ipc(format!("{}: {s}", services.rpc.as_str())),
         })?;
+        // The service outlives its daemon while any client holds it open: without a server
+        // port no daemon serves it (a paused daemon keeps its port: that one times out).
+        // Creating this process's node has already removed the ports of dead processes.
+        if factory.dynamic_config().number_of_servers() == 0 {
+            return Err(ConnectError::DaemonNotRunning);
+        }
         let client = factory
             .client_builder()
             .create()
@@ -160,6 +185,7 @@ impl RpcClient {
             next_id: 1,
             slow_streak: 0,
             recent_rtt: Duration::ZERO,
+            interrupt: None,
         })
     }
 
@@ -214,7 +240,10 @@ impl RpcClient {
         if self.poll == Poll::Blocking {
             request = request.with_reply_listener(self.reply.id().value());
         }
-        request = request.with_timeout(timeout);
+        // A barrier sets its own (shorter) wait for the daemon.
+        if request.timeout_ms == 0 {
+            request = request.with_timeout(timeout);
+        }
         let deadline = Instant::now() + timeout;
         let response = self.exchange(&request, deadline, timeout)?;
         check(response)
@@ -227,6 +256,7 @@ impl RpcClient {
         timeout: Duration,
     ) -> Result<Response, RequestError> {
         let mut resent = false;
+        let mut asked = Instant::now();
         'send: loop {
             // Drop wake-ups meant for answers we no longer wait for.
             let _ = self.reply.try_wait(|_| {});
@@ -234,6 +264,9 @@ impl RpcClient {
                 let now = Instant::now();
                 if now >= deadline {
                     return Err(RequestError::Timeout(timeout));
+                }
+                if interrupted(&self.interrupt, &mut asked) {
+                    return Err(RequestError::Interrupted);
                 }
                 // Short naps, so that the timeout holds to within a fraction of a millisecond.
                 std::thread::sleep((deadline - now).min(Duration::from_micros(500)));
@@ -285,6 +318,9 @@ impl RpcClient {
                 if now >= deadline {
                     return Err(RequestError::Timeout(timeout));
                 }
+                if interrupted(&self.interrupt, &mut asked) {
+                    return Err(RequestError::Interrupted);
+                }
                 match self.poll {
                     // A fast answer comes within microseconds: look for it a little before
                     // paying for a sleep and a wake-up.
@@ -320,7 +356,7 @@ pub(crate) fn check(response: Response) -> Result<Response, RequestError> {
         Ok(ErrorCode::ShuttingDown) => Err(RequestError::ShuttingDown(
             response.message_str().into_owned(),
         )),
-        Ok(code @ (ErrorCode::StreamGap | ErrorCode::SamplesRefused)) => {
+        Ok(code @ (ErrorCode::StreamGap | ErrorCode::SamplesRefused | ErrorCode::ResendNeeded)) => {
             Err(RequestError::Stream {
                 code,
                 report: StreamReport::from_wire(
@@ -359,6 +395,15 @@ impl Rpc {
             Rpc::Shm(c) => c.call(request, timeout),
             #[cfg(feature = "zenoh")]
             Rpc::Zenoh(c) => check(c.exchange(request, timeout)?),
+        }
+    }
+
+    /// Installs (or removes) the check a waiting call asks every [`INTERRUPT_EVERY`].
+    pub(crate) fn set_interrupt_check(&mut self, check: Option<InterruptCheck>) {
+        match self {
+            Rpc::Shm(c) => c.interrupt = check,
+            #[cfg(feature = "zenoh")]
+            Rpc::Zenoh(c) => c.interrupt = check,
         }
     }
 }

@@ -461,6 +461,20 @@ impl DaemonInfo {
     }
 }
 
+/// What a client's stream holds back, from [`Client::stream_queue`](crate::Client::stream_queue).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StreamQueue {
+    /// Samples no daemon has taken yet (none is running, it is paused, or its buffer is
+    /// full); sent, in order, as soon as one takes them.
+    pub undelivered: usize,
+    /// Samples not yet confirmed by a flush (the undelivered ones included): sent again if
+    /// the daemon restarts before confirming them.
+    pub unconfirmed: usize,
+    /// The most the client holds; one more sample is
+    /// [`StreamError::Backlog`](crate::StreamError::Backlog).
+    pub limit: usize,
+}
+
 /// What became of a stream's samples, as its flush reports them: samples that never reached
 /// the daemon and samples it refused, with the first reasons.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -475,6 +489,9 @@ pub struct StreamReport {
     pub refused_samples: Vec<u64>,
     /// Samples applied since the previous report.
     pub applied: u64,
+    /// The `stream_seq` the daemon expects next (with
+    /// [`ErrorCode::ResendNeeded`](crate::ErrorCode::ResendNeeded): the first to send again).
+    pub next_seq: u64,
     /// The daemon's explanation (the first reasons).
     pub message: String,
 }
@@ -487,6 +504,7 @@ impl StreamReport {
             refused: r.refused,
             refused_samples: r.refused_seqs().to_vec(),
             applied: r.applied,
+            next_seq: r.next_seq,
             message,
         }
     }
