@@ -67,10 +67,13 @@ class IpcError(Error):
     """Shared-memory IPC failed."""
 
 class NotDeliveredError(IpcError):
-    """A streamed state reached no daemon."""
+    """flush() could not hand every streamed state to a daemon within its timeout."""
 
     stream_seq: Optional[int]
-    def __init__(self, message: str, stream_seq: Optional[int] = ...) -> None: ...
+    count: Optional[int]
+    def __init__(
+        self, message: str, stream_seq: Optional[int] = ..., count: Optional[int] = ...
+    ) -> None: ...
 
 class BacklogError(Error):
     """UNCONFIRMED_LIMIT states were streamed without a flush; nothing was sent."""
@@ -148,6 +151,7 @@ class Client:
         *,
         poll: Poll = "blocking",
         zenoh_connect: Optional[str] = None,
+        stream_wait: float = 0.001,
     ) -> None: ...
     @property
     def domain(self) -> str: ...

@@ -7,9 +7,10 @@ drive it from a perturbed start.
    joint, the implicit-fast integrator with armature, 1 kHz simulation rate.
 2. Demonstration: the servos follow a minimum-jerk path through a few waypoints (reach above a
    table, lower, push sideways, lift and park, rest). The simulated arm's measured joints and
-   its tool pose are recorded at 1 kHz and streamed to the daemon at --stream-hz.
+   its tool pose are recorded at 1 kHz; a state is streamed to the daemon whenever the arm
+   has moved --step-deg since the last streamed one (and a few during the final rest).
 3. Following: the arm starts --offset-deg away from the demonstration's start. At every
-   control tick (--stream-hz) the memory is asked where to go from the arm's measured joints,
+   control tick (--tick-ms) the memory is asked where to go from the arm's measured joints,
    and the servo targets ramp there until the next tick.
 4. Printed: tracking error against the demonstrated path (joints and tool position), the
    paper's error count (predictions that do not move forward along the demonstration), and

@@ -114,28 +114,36 @@ fn history(py: Python<'_>, earlier: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 6]>
 impl Client {
     #[new]
     #[pyo3(
-        signature = (domain = "sdm".to_owned(), memory = "arm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned(), zenoh_connect = None),
-        text_signature = "(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking', zenoh_connect=None)"
+        signature = (domain = "sdm".to_owned(), memory = "arm".to_owned(), timeout = 5.0, *, poll = "blocking".to_owned(), zenoh_connect = None, stream_wait = 0.001),
+        text_signature = "(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking', zenoh_connect=None, stream_wait=0.001)"
     )]
     fn new(
         py: Python<'_>,
-        domain: String,
-        memory: String,
-        timeout: f64,
-        poll: String,
-        zenoh_connect: Option<String>,
+        #[pyo3(from_py_with = crate::args::text)] domain: String,
+        #[pyo3(from_py_with = crate::args::text)] memory: String,
+        #[pyo3(from_py_with = crate::args::real)] timeout: f64,
+        #[pyo3(from_py_with = crate::args::text)] poll: String,
+        #[pyo3(from_py_with = crate::args::opt_text)] zenoh_connect: Option<String>,
+        #[pyo3(from_py_with = crate::args::real)] stream_wait: f64,
     ) -> PyResult<Self> {
         let mut builder = sdm_client::Client::builder()
             .domain(domain.clone())
             .memory(memory.clone())
             .timeout(self::timeout(py, timeout)?)
+            .stream_wait(self::timeout(py, stream_wait)?)
             .poll(self::poll(py, &poll)?);
         if let Some(endpoint) = zenoh_connect {
             // Over Zenoh: the same calls, errors and timeouts as over shared memory.
             builder = builder.zenoh_connect(endpoint);
         }
-        let inner = connect_detached(py, move || builder.connect())
-            .map_err(|e| errors::connect(py, e, &domain))?;
+        let inner = connect_detached(py, move || {
+            builder.connect().map(|mut c| {
+                // Ctrl-C interrupts a call that waits for the daemon.
+                c.set_interrupt_check(Some(errors::interrupt_check()));
+                c
+            })
+        })
+        .map_err(|e| errors::connect(py, e, &domain))?;
         Ok(Self {
             inner: Some(inner),
             domain,
@@ -164,7 +172,11 @@ impl Client {
     }
 
     #[setter(timeout)]
-    fn set_timeout(&mut self, py: Python<'_>, seconds: f64) -> PyResult<()> {
+    fn set_timeout(
+        &mut self,
+        py: Python<'_>,
+        #[pyo3(from_py_with = crate::args::real)] seconds: f64,
+    ) -> PyResult<()> {
         let after = self::timeout(py, seconds)?;
         self.inner(py)?.here(py, WHAT)?.set_timeout(after);
         self.timeout = seconds;
@@ -205,9 +217,16 @@ impl Client {
     /// ``invalid-number``) here, since no answer comes back to say so; one the daemon refuses
     /// for another reason (out of range, index not increasing) is counted in
     /// ``stats()["stream_refused"]`` and reported by the next :meth:`flush` — use
-    /// :meth:`write` to get such an error raised at once. A state that reaches no daemon
-    /// raises ``sdm.NotDeliveredError`` (it is kept and sent again once a daemon is back);
-    /// more than the client keeps unconfirmed without a flush raises ``sdm.BacklogError``.
+    /// :meth:`write` to get such an error raised at once.
+    ///
+    /// Never blocks a control loop for longer than ``stream_wait`` (1 ms by default): while
+    /// no daemon takes the state (it is stopped, restarting, paused or full) it is queued,
+    /// and the queue goes out in order with the next call that finds a daemon; ``flush()``
+    /// raises ``sdm.NotDeliveredError`` naming the states no daemon took within its timeout.
+    /// Across a daemon restart (an orderly stop or a crash) the client sends every state not
+    /// yet confirmed by a flush again, and the daemon drops those it had applied: each is
+    /// applied exactly once. ``stats()["stream_queue"]`` shows the queue; when it holds
+    /// ``limit`` states, streaming raises ``sdm.BacklogError``.
     ///
     /// The memory conditions the stream: a state closer than the memory's ``min_step`` to
     /// the last kept state of its demonstration is merged (counted in ``stats()["merged"]``)
@@ -216,11 +235,11 @@ impl Client {
     fn stream(
         &mut self,
         py: Python<'_>,
-        seq_id: u32,
-        index: u32,
+        #[pyo3(from_py_with = crate::args::uint)] seq_id: u32,
+        #[pyo3(from_py_with = crate::args::uint)] index: u32,
         joints: &Bound<'_, PyAny>,
         pose: Option<&Bound<'_, PyAny>>,
-        last: bool,
+        #[pyo3(from_py_with = crate::args::flag)] last: bool,
     ) -> PyResult<()> {
         let joints = values(py, joints, "joints")?
             .finite(py, "joints")?
@@ -243,9 +262,13 @@ impl Client {
     }
 
     /// Waits until every state this client streamed is applied and durable; returns the
-    /// memory's statistics (as :meth:`stats`). Streamed states that never arrived, or that
-    /// the daemon refused, raise ``sdm.StreamError`` (code ``stream-gap`` or
-    /// ``samples-refused``) whose ``report`` says which; each is reported once.
+    /// memory's statistics (as :meth:`stats`). Answers within the timeout: streamed states
+    /// the daemon refused raise ``sdm.StreamError`` (code ``samples-refused``, or
+    /// ``stream-gap`` for states that never arrived) whose ``report`` says which, each
+    /// reported once; states no daemon took raise ``sdm.NotDeliveredError`` (they stay
+    /// queued: flush again once the daemon is back); a daemon that does not answer raises
+    /// ``sdm.TimeoutError``. After a daemon restart the states it never confirmed are sent
+    /// to it again first. Ctrl-C interrupts the wait.
     fn flush<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let client = self.inner(py)?;
         let stats =
@@ -256,7 +279,11 @@ impl Client {
     /// Ends demonstration ``seq_id`` after everything this client streamed so far: the
     /// next state of ``seq_id`` starts a new pairing. Reports lost or refused samples like
     /// :meth:`flush`.
-    fn end_sequence(&mut self, py: Python<'_>, seq_id: u32) -> PyResult<()> {
+    fn end_sequence(
+        &mut self,
+        py: Python<'_>,
+        #[pyo3(from_py_with = crate::args::uint)] seq_id: u32,
+    ) -> PyResult<()> {
         let client = self.inner(py)?;
         detached(py, client, WHAT, |c| c.end_sequence(seq_id))?.map_err(|e| errors::request(py, &e))
     }
@@ -270,8 +297,8 @@ impl Client {
     fn write(
         &mut self,
         py: Python<'_>,
-        seq_id: u32,
-        index: u32,
+        #[pyo3(from_py_with = crate::args::uint)] seq_id: u32,
+        #[pyo3(from_py_with = crate::args::uint)] index: u32,
         joints: &Bound<'_, PyAny>,
         pose: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
@@ -295,8 +322,8 @@ impl Client {
         &mut self,
         py: Python<'_>,
         joints: &Bound<'_, PyAny>,
-        mean_distance: Option<bool>,
-        fallback: bool,
+        #[pyo3(from_py_with = crate::args::opt_flag)] mean_distance: Option<bool>,
+        #[pyo3(from_py_with = crate::args::flag)] fallback: bool,
     ) -> PyResult<Prediction> {
         let query = values(py, joints, "joints")?;
         let options = PredictOptions {
@@ -326,8 +353,8 @@ impl Client {
         py: Python<'_>,
         joints: &Bound<'_, PyAny>,
         earlier: &Bound<'_, PyAny>,
-        mean_distance: Option<bool>,
-        fallback: bool,
+        #[pyo3(from_py_with = crate::args::opt_flag)] mean_distance: Option<bool>,
+        #[pyo3(from_py_with = crate::args::flag)] fallback: bool,
     ) -> PyResult<Prediction> {
         let query = values(py, joints, "joints")?;
         let earlier = history(py, earlier)?;
@@ -369,12 +396,20 @@ impl Client {
         Ok(())
     }
 
-    /// The memory's statistics: the keys of ``sdmctl --json stats``.
+    /// The memory's statistics: the keys of ``sdmctl --json stats``, plus
+    /// ``stream_queue``, this client's own queue: ``undelivered`` (states no daemon has taken
+    /// yet), ``unconfirmed`` (states not yet confirmed by a flush) and ``limit``.
     fn stats<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let client = self.inner(py)?;
-        let stats =
-            detached(py, client, WHAT, |c| c.stats())?.map_err(|e| errors::request(py, &e))?;
-        dicts::stats(py, &self.memory, &stats)
+        let (stats, queue) = detached(py, client, WHAT, |c| (c.stats(), c.stream_queue()))?;
+        let stats = stats.map_err(|e| errors::request(py, &e))?;
+        let d = dicts::stats(py, &self.memory, &stats)?;
+        let q = PyDict::new(py);
+        q.set_item("undelivered", queue.undelivered)?;
+        q.set_item("unconfirmed", queue.unconfirmed)?;
+        q.set_item("limit", queue.limit)?;
+        d.set_item("stream_queue", q)?;
+        Ok(d)
     }
 
     /// Writes a snapshot of the memory now; returns the statistics after it.

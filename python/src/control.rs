@@ -67,17 +67,24 @@ impl Control {
     )]
     fn new(
         py: Python<'_>,
-        domain: String,
-        timeout: f64,
-        poll: String,
-        zenoh_connect: Option<String>,
+        #[pyo3(from_py_with = crate::args::text)] domain: String,
+        #[pyo3(from_py_with = crate::args::real)] timeout: f64,
+        #[pyo3(from_py_with = crate::args::text)] poll: String,
+        #[pyo3(from_py_with = crate::args::opt_text)] zenoh_connect: Option<String>,
     ) -> PyResult<Self> {
         let after = self::timeout(py, timeout)?;
         let poll = self::poll(py, &poll)?;
         let name = domain.clone();
-        let inner = connect_detached(py, move || match zenoh_connect {
-            Some(endpoint) => sdm_client::Control::connect_zenoh(&endpoint, &name, after),
-            None => sdm_client::Control::connect_with(&name, after, poll),
+        let inner = connect_detached(py, move || {
+            match zenoh_connect {
+                Some(endpoint) => sdm_client::Control::connect_zenoh(&endpoint, &name, after),
+                None => sdm_client::Control::connect_with(&name, after, poll),
+            }
+            .map(|mut c| {
+                // Ctrl-C interrupts a call that waits for the daemon.
+                c.set_interrupt_check(Some(errors::interrupt_check()));
+                c
+            })
         })
         .map_err(|e| errors::connect(py, e, &domain))?;
         Ok(Self {
@@ -123,10 +130,10 @@ impl Control {
     /// Beyond the paper: ``folds`` (1..8): k of a k-fold memory, fold j addressed by the
     /// state j − 1 steps back, so that paths which cross or recur are followed (predict with
     /// :meth:`Client.predict_next`). ``read_gain``: κ of the read p = mean(d) + κ·(q −
-    /// mean(a)); 0 is the paper's read (daemon default 0.5). ``min_step``: stream
+    /// mean(a)); 0 is the paper's read (daemon default 0.8). ``min_step``: stream
     /// conditioning, a streamed state is kept once the arm moved this far since the last kept
     /// one (degrees in arithmetic mode, quantisation levels otherwise; 0 keeps every state;
-    /// daemon defaults 6°, 100 binary levels, 20 sum-code levels); merged states are counted
+    /// daemon defaults 6°, 150 binary levels, 20 sum-code levels); merged states are counted
     /// in ``stats()["merged"]``. ``max_step``: the jump limit in the same unit (None: derived
     /// from the data). ``jump``: what a prediction farther than that does, ``"flag"``,
     /// ``"clamp"`` or ``"refuse"``.
@@ -150,24 +157,24 @@ impl Control {
     fn create<'py>(
         &mut self,
         py: Python<'py>,
-        name: String,
-        mode: Option<String>,
-        radius: Option<f64>,
-        capacity: Option<u32>,
-        min_active: Option<u32>,
-        novelty: Option<f64>,
-        learning_rate: Option<f64>,
-        storage: Option<String>,
-        read: Option<String>,
-        fallback: Option<String>,
-        reallocation: Option<String>,
-        seed: Option<u64>,
-        joint_range: Option<(f64, f64, f64)>,
-        folds: Option<u32>,
-        read_gain: Option<f64>,
-        min_step: Option<f64>,
-        max_step: Option<f64>,
-        jump: Option<String>,
+        #[pyo3(from_py_with = crate::args::text)] name: String,
+        #[pyo3(from_py_with = crate::args::opt_text)] mode: Option<String>,
+        #[pyo3(from_py_with = crate::args::opt_real)] radius: Option<f64>,
+        #[pyo3(from_py_with = crate::args::opt_uint)] capacity: Option<u32>,
+        #[pyo3(from_py_with = crate::args::opt_uint)] min_active: Option<u32>,
+        #[pyo3(from_py_with = crate::args::opt_real)] novelty: Option<f64>,
+        #[pyo3(from_py_with = crate::args::opt_real)] learning_rate: Option<f64>,
+        #[pyo3(from_py_with = crate::args::opt_text)] storage: Option<String>,
+        #[pyo3(from_py_with = crate::args::opt_text)] read: Option<String>,
+        #[pyo3(from_py_with = crate::args::opt_text)] fallback: Option<String>,
+        #[pyo3(from_py_with = crate::args::opt_text)] reallocation: Option<String>,
+        #[pyo3(from_py_with = crate::args::opt_u64)] seed: Option<u64>,
+        #[pyo3(from_py_with = crate::args::opt_range)] joint_range: Option<(f64, f64, f64)>,
+        #[pyo3(from_py_with = crate::args::opt_uint)] folds: Option<u32>,
+        #[pyo3(from_py_with = crate::args::opt_real)] read_gain: Option<f64>,
+        #[pyo3(from_py_with = crate::args::opt_real)] min_step: Option<f64>,
+        #[pyo3(from_py_with = crate::args::opt_real)] max_step: Option<f64>,
+        #[pyo3(from_py_with = crate::args::opt_text)] jump: Option<String>,
     ) -> PyResult<Bound<'py, PyDict>> {
         // Field by field from the defaults, so that settings the client gains later keep
         // the daemon's defaults until they get a keyword here.
@@ -240,7 +247,11 @@ impl Control {
     /// Stops serving memory ``name`` and deletes its data (snapshots and log) for good.
     /// ``sdm.RefusedError`` with code ``unknown-memory`` if there is none.
     #[pyo3(name = "drop")]
-    fn drop_memory(&mut self, py: Python<'_>, name: String) -> PyResult<()> {
+    fn drop_memory(
+        &mut self,
+        py: Python<'_>,
+        #[pyo3(from_py_with = crate::args::text)] name: String,
+    ) -> PyResult<()> {
         let control = self.inner(py)?;
         detached(py, control, WHAT, |c| c.drop_memory(&name))?.map_err(|e| errors::request(py, &e))
     }

@@ -66,14 +66,16 @@ class RefusedError(Error):
 class StreamError(RefusedError):
     """A flush (or end of sequence) found streamed states that never arrived (code
     ``stream-gap``) or that the daemon refused (code ``samples-refused``). Each such event is
-    reported once: the next flush reports only what happened after it.
+    reported once: the next flush reports only what happened after it. (A daemon that
+    restarted under the stream and asks for states again, code ``resend-needed``, is
+    answered by the client itself and not raised.)
 
     Attributes:
         report: a dict: ``missing`` (states that never arrived), ``missing_ranges`` (the
             first missing ranges of stream numbers, inclusive pairs), ``refused`` (states
             refused), ``refused_samples`` (the stream numbers of the first refused ones),
-            ``applied`` (states applied since the previous report) and ``message`` (the
-            daemon's first reasons).
+            ``applied`` (states applied since the previous report), ``next_seq`` (the stream
+            number the daemon expects next) and ``message`` (the daemon's first reasons).
     """
 
     def __init__(self, message, code=None, code_name=None, report=None):
@@ -103,27 +105,31 @@ class IpcError(Error):
 
 
 class NotDeliveredError(IpcError):
-    """A streamed state reached no daemon (none subscribed, or its buffer was full).
+    """``flush()`` (or ``end_sequence()``) could not hand every streamed state to a daemon
+    within the timeout: none is running, or it stayed paused or full.
 
-    The state is kept and sent again, with everything not yet confirmed, once a daemon is
-    back; if it never arrives, ``flush()`` reports it as a ``StreamError`` with code
-    ``stream-gap``.
+    Nothing is lost yet: the states stay queued, in order, and go out as soon as a daemon
+    takes them; call ``flush()`` again once the daemon is back. The message names the states
+    (stream numbers, and sequence id and index of the first and the last).
 
     Attributes:
-        stream_seq: the lost sample's number in this client's stream.
+        stream_seq: the first undelivered state's number in this client's stream.
+        count: how many states are undelivered.
     """
 
-    def __init__(self, message, stream_seq=None):
+    def __init__(self, message, stream_seq=None, count=None):
         super().__init__(message)
         self.stream_seq = stream_seq
+        self.count = count
 
     def __reduce__(self):
-        return (type(self), (str(self), self.stream_seq))
+        return (type(self), (str(self), self.stream_seq, self.count))
 
 
 class BacklogError(Error):
-    """More states were streamed without a flush than the client keeps for re-sending;
-    nothing was sent. Call ``flush()``, then stream again.
+    """The client holds as many unconfirmed states as it keeps (a daemon away for long, or no
+    flush for long); this one was not queued. Call ``flush()`` once a daemon is back, then
+    stream again.
 
     Attributes:
         limit: how many unconfirmed states a client keeps.

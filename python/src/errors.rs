@@ -5,12 +5,37 @@
 //! enums that this file does not name yet still arrives as `sdm.Error` with its message, so a
 //! new variant needs one line here, not a new code path.
 
+use std::cell::RefCell;
 use std::ffi::CString;
+use std::sync::Arc;
 
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyModule, PyType};
-use sdm_client::{ConnectError, ErrorCode, RequestError, StreamError, StreamReport};
+use sdm_client::{
+    ConnectError, ErrorCode, InterruptCheck, RequestError, StreamError, StreamReport,
+};
+
+thread_local! {
+    /// The exception a signal handler raised while a call waited (Ctrl-C's
+    /// `KeyboardInterrupt`), raised in place of the call's result.
+    static INTERRUPTED: RefCell<Option<PyErr>> = const { RefCell::new(None) };
+}
+
+/// The check a waiting call asks every few milliseconds: runs Python's signal handlers
+/// (with the GIL taken back for a moment), and gives the call up when one raised. Only the
+/// main thread runs them, as in Python itself.
+pub(crate) fn interrupt_check() -> InterruptCheck {
+    Arc::new(|| {
+        Python::attach(|py| match py.check_signals() {
+            Ok(()) => false,
+            Err(e) => {
+                INTERRUPTED.with(|c| *c.borrow_mut() = Some(e));
+                true
+            }
+        })
+    })
+}
 
 const SOURCE: &str = include_str!("errors.py");
 
@@ -156,6 +181,18 @@ pub(crate) fn request(py: Python<'_>, e: &RequestError) -> PyErr {
         RequestError::InvalidInput(_) => invalid_input(py, ErrorCode::InvalidRequest, message),
         RequestError::Busy => refused(py, ErrorCode::Busy, message),
         RequestError::Protocol(_) => raise(py, |c| &c.ipc, (message,)),
+        RequestError::NotDelivered {
+            count,
+            first_stream_seq,
+            ..
+        } => raise(
+            py,
+            |c| &c.not_delivered,
+            (message, *first_stream_seq, *count),
+        ),
+        RequestError::Interrupted => INTERRUPTED
+            .with(|c| c.borrow_mut().take())
+            .unwrap_or_else(|| pyo3::exceptions::PyKeyboardInterrupt::new_err(message)),
         _ => match e.code() {
             Some(code) => refused(py, code, message),
             None => raise(py, |c| &c.error, (message,)),
@@ -171,6 +208,7 @@ fn stream_report<'py>(py: Python<'py>, r: &StreamReport) -> PyResult<Bound<'py, 
     d.set_item("refused", r.refused)?;
     d.set_item("refused_samples", r.refused_samples.clone())?;
     d.set_item("applied", r.applied)?;
+    d.set_item("next_seq", r.next_seq)?;
     d.set_item("message", &r.message)?;
     Ok(d)
 }

@@ -2,7 +2,7 @@
 
 use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
-use pyo3::types::{PyList, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PySequence, PyString};
 use sdm_client::ErrorCode;
 
 use crate::errors;
@@ -54,18 +54,30 @@ fn too_many(py: Python<'_>, what: &str, given: usize) -> PyErr {
     )
 }
 
-fn push(py: Python<'_>, out: &mut Values, what: &str, value: f64) -> PyResult<()> {
-    if out.len == MAX_JOINTS {
-        return Err(too_many(py, what, out.len + 1));
-    }
-    out.buf[out.len] = value;
-    out.len += 1;
-    Ok(())
+/// `sdm.InvalidInputError` for a value that is not a vector of numbers.
+fn not_a_vector(py: Python<'_>, what: &str, obj: &Bound<'_, PyAny>) -> PyErr {
+    errors::invalid_input(
+        py,
+        ErrorCode::InvalidRequest,
+        format!(
+            "{what} must be a sequence of numbers (list, tuple or 1-D numpy array), not {}",
+            type_name(obj)
+        ),
+    )
 }
 
-/// Reads a one-dimensional vector of reals. A float64 numpy array is read in place; lists,
-/// tuples and other iterables are read element by element through `float()` semantics, so
-/// ints, numpy scalars and other dtypes work too. Non-numbers raise `TypeError`.
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type()
+        .name()
+        .map_or_else(|_| "?".to_owned(), |n| n.to_string())
+}
+
+/// Reads a one-dimensional vector of reals: a list, a tuple, another sequence, or a 1-D
+/// numpy array (float64 is read in place, other real dtypes are converted). Each element is
+/// read with `float()` semantics, so ints and numpy scalars work too. Anything else — a
+/// dict, a string, a set, a 2-D array, an element that is no number — raises
+/// `sdm.InvalidInputError`, as does a vector longer than the contract carries (with its
+/// true length).
 pub(crate) fn values(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Values> {
     let mut out = Values {
         buf: [0.0; MAX_JOINTS],
@@ -81,30 +93,62 @@ pub(crate) fn values(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyRe
         out.len = slice.len();
         return Ok(out);
     }
-    if let Ok(list) = obj.cast::<PyList>() {
-        for item in list.iter() {
-            push(py, &mut out, what, item.extract::<f64>()?)?;
+    // A numpy array of another dtype or layout: one dimension only, read element by element
+    // (numpy arrays are no `collections.abc.Sequence`).
+    if let Ok(ndim) = obj.getattr("ndim")
+        && let Ok(ndim) = ndim.extract::<i64>()
+    {
+        if ndim != 1 {
+            return Err(errors::invalid_input(
+                py,
+                ErrorCode::WrongDimension,
+                format!("{what} must be one-dimensional, got an array of {ndim} dimensions"),
+            ));
+        }
+        let len = obj.len().map_err(|_| not_a_vector(py, what, obj))?;
+        if len > MAX_JOINTS {
+            return Err(too_many(py, what, len));
+        }
+        let items = obj.try_iter().map_err(|_| not_a_vector(py, what, obj))?;
+        for (i, item) in items.enumerate().take(len) {
+            let item = item.map_err(|_| not_a_vector(py, what, obj))?;
+            out.buf[i] = number(py, what, i, &item)?;
+            out.len = i + 1;
         }
         return Ok(out);
     }
-    if let Ok(tuple) = obj.cast::<PyTuple>() {
-        for item in tuple.iter() {
-            push(py, &mut out, what, item.extract::<f64>()?)?;
-        }
-        return Ok(out);
+    if obj.is_instance_of::<PyString>()
+        || obj.is_instance_of::<PyBytes>()
+        || obj.is_instance_of::<PyDict>()
+    {
+        return Err(not_a_vector(py, what, obj));
     }
-    let items = obj.try_iter().map_err(|_| {
-        pyo3::exceptions::PyTypeError::new_err(format!(
-            "{what} must be a sequence of numbers (list, tuple or numpy array), not {}",
-            obj.get_type()
-                .name()
-                .map_or_else(|_| "?".to_owned(), |n| n.to_string())
-        ))
-    })?;
-    for item in items {
-        push(py, &mut out, what, item?.extract::<f64>()?)?;
+    let Ok(sequence) = obj.cast::<PySequence>() else {
+        return Err(not_a_vector(py, what, obj));
+    };
+    let len = sequence.len().map_err(|_| not_a_vector(py, what, obj))?;
+    if len > MAX_JOINTS {
+        return Err(too_many(py, what, len));
+    }
+    for i in 0..len {
+        let item = sequence
+            .get_item(i)
+            .map_err(|_| not_a_vector(py, what, obj))?;
+        out.buf[i] = number(py, what, i, &item)?;
+        out.len = i + 1;
     }
     Ok(out)
+}
+
+/// Element `i` of a vector, as a real.
+fn number(py: Python<'_>, what: &str, i: usize, item: &Bound<'_, PyAny>) -> PyResult<f64> {
+    item.extract::<f64>().map_err(|_| {
+        errors::invalid_input(
+            py,
+            ErrorCode::InvalidRequest,
+            format!("{what}[{i}] is a {}, not a number", type_name(item)),
+        )
+    })
 }
 
 /// A pose argument: six numbers, or zeros when `None` (the memory stores the pose with the

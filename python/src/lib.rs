@@ -8,6 +8,7 @@
 //! Every call that waits on the daemon releases the GIL ([`owned::detached`]), and a
 //! connection refuses threads other than its own ([`owned::Owned`]).
 
+mod args;
 mod client;
 mod control;
 mod dicts;

@@ -76,8 +76,12 @@ def test_joints_accept_lists_tuples_and_numpy_arrays(client):
         np.array(query, dtype=np.float32),
         np.array(query, dtype=np.int64),
         wide[:, 0],  # a strided view, not contiguous
-        (np.float64(v) for v in query),  # any iterable
+        range(3, 9),  # any sequence
     ):
+        if isinstance(form, range):
+            reference_range = client.predict([float(v) for v in form]).joints.tolist()
+            assert client.predict(form).joints.tolist() == reference_range
+            continue
         assert client.predict(form).joints.tolist() == reference, type(form)
     # States too.
     client.write(5, 0, np.array(query, dtype=np.float32), pose=tuple([0.0] * 6))
@@ -111,6 +115,8 @@ def test_stats_have_the_keys_of_sdmctl(daemon, client):
     teach(client, demonstration(n=30))
     ours = client.stats()
     theirs = daemon.sdmctl_json("stats", "arm")
+    # The client's own queue is the one key sdmctl, which streams nothing, does not have.
+    assert ours.pop("stream_queue") == {"undelivered": 0, "unconfirmed": 0, "limit": sdm.UNCONFIRMED_LIMIT}
     assert set(ours) == set(theirs)
     assert set(ours["settings"]) == set(theirs["settings"])
     for key in (
@@ -183,12 +189,32 @@ def test_bad_queries_raise_the_contracts_codes(client):
         client.predict([0.0] * (sdm.MAX_JOINTS + 1))
     refused(e, "wrong-dimension", 5, sdm.InvalidInputError)
     assert isinstance(e.value, ValueError)
-    with pytest.raises(TypeError):
-        client.predict(["a"] * 6)
-    with pytest.raises(TypeError):
-        client.predict(42)
-    with pytest.raises(TypeError):
-        client.predict(np.zeros((6, 2)))
+    with pytest.raises(sdm.InvalidInputError) as e:
+        client.predict([0.0] * 16)
+    assert "16 values" in str(e.value), "the true length is named"
+    # Only sequences and 1-D arrays of numbers: everything else is an sdm.Error too.
+    for bad in (
+        ["a"] * 6,
+        42,
+        np.zeros((6, 2)),
+        {0: 1.0, 1: 2.0, 2: 3.0, 3: 4.0, 4: 5.0, 5: 6.0},
+        "123456",
+        (float(v) for v in range(6)),
+        {1.0, 2.0, 3.0, 4.0, 5.0, 6.0},
+    ):
+        with pytest.raises(sdm.InvalidInputError):
+            client.predict(bad)
+    # Wrong types of other arguments, too.
+    with pytest.raises(sdm.InvalidInputError):
+        client.stream(-1, 0, [0.0] * 6)
+    with pytest.raises(sdm.InvalidInputError):
+        client.stream("one", 0, [0.0] * 6)
+    with pytest.raises(sdm.InvalidInputError):
+        client.predict([0.0] * 6, fallback="yes")
+    with pytest.raises(sdm.InvalidInputError):
+        client.timeout = "slow"
+    with pytest.raises(sdm.InvalidInputError):
+        sdm.Client(timeout="long")
     # Refusals changed nothing, and the daemon counted each one it saw.
     stats = client.stats()
     assert stats["writes"] == 9 and stats["errors_refused"] == 4
@@ -218,7 +244,7 @@ def test_bad_states_raise_and_change_nothing(client):
     with pytest.raises(sdm.RefusedError) as e:
         client.write(1, 3, [0.0] * 6)
     refused(e, "sequence-not-increasing", 8)
-    with pytest.raises(OverflowError):
+    with pytest.raises(sdm.InvalidInputError):
         client.write(-1, 0, [0.0] * 6)
     after = client.flush()
     for key in ("writes", "locations", "stream_samples", "applied_seq"):
@@ -340,7 +366,7 @@ def test_help_describes_the_api():
     # Under the stable ABI a class carries its text signature only from Python 3.10 on.
     if sys.version_info >= (3, 10):
         assert (
-            "Client(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking', zenoh_connect=None)"
+            "Client(domain='sdm', memory='arm', timeout=5.0, *, poll='blocking', zenoh_connect=None, stream_wait=0.001)"
             in text
         )
         client = inspect.signature(sdm.Client).parameters
@@ -348,6 +374,29 @@ def test_help_describes_the_api():
         assert client["domain"].default == "sdm" and client["memory"].default == "arm"
         assert inspect.signature(sdm.Control).parameters["domain"].default == "sdm"
     assert "code_name" in (sdm.RefusedError.__doc__ or "")
+
+
+def test_the_documented_defaults_are_the_daemons(daemon):
+    """What help(sdm.Control.create) says the daemon's defaults are is what a memory created
+    with no settings gets, in every mode."""
+    import re
+
+    doc = " ".join((sdm.Control.create.__doc__ or "").split())
+    gain = re.search(r"daemon default ([0-9.]+)\)", doc)
+    steps = re.search(
+        r"daemon defaults ([0-9.]+)°, ([0-9.]+) binary levels, ([0-9.]+) sum-code levels", doc
+    )
+    assert gain and steps, doc
+    want = {
+        "arithmetic": float(steps.group(1)),
+        "binary": float(steps.group(2)),
+        "sum-code": float(steps.group(3)),
+    }
+    with sdm.Control(daemon.domain) as control:
+        for mode, min_step in want.items():
+            settings = control.create(f"d{mode.replace('-', '')}", mode=mode)["settings"]
+            assert settings["read_gain"] == float(gain.group(1)), mode
+            assert settings["min_step"] == min_step, mode
 
 
 def test_the_stubs_name_what_the_module_has():

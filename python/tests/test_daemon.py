@@ -37,11 +37,16 @@ def test_the_daemon_restarting_under_a_client(daemon):
             c.predict(QUERY)
         assert e.value.timeout == pytest.approx(1.0)
         assert isinstance(e.value, TimeoutError)
-        # … and streaming reaches no one.
-        with pytest.raises(sdm.NotDeliveredError):
-            c.stream(9, 0, QUERY)
+        # … streaming queues the state at once, and a flush names it as undelivered …
+        c.stream(9, 0, QUERY)
+        with pytest.raises(sdm.NotDeliveredError) as e:
+            c.flush()
+        assert (e.value.stream_seq, e.value.count) == (79 + 1, 1)
         daemon.start()
         assert c.predict(QUERY).joints.tolist() == before.joints.tolist()
+        # … which arrives once a daemon is back.
+        c.flush()
+        assert c.stats()["stream_queue"]["unconfirmed"] == 0
 
 
 def test_the_timeout_can_be_changed_on_a_connected_client(daemon):

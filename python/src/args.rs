@@ -1,0 +1,77 @@
+//! Scalar arguments read by hand, so that a wrong Python type is `sdm.InvalidInputError`
+//! (an `sdm.Error`) rather than PyO3's bare `TypeError` or `OverflowError`. Used with
+//! `#[pyo3(from_py_with = …)]`.
+
+use pyo3::prelude::*;
+use sdm_client::ErrorCode;
+
+use crate::errors;
+
+fn convert<'a, 'py, T: FromPyObject<'a, 'py>>(
+    obj: &'a Bound<'py, PyAny>,
+    expected: &str,
+) -> PyResult<T> {
+    obj.extract::<T>().map_err(|_| {
+        let given = obj
+            .repr()
+            .map_or_else(|_| "?".to_owned(), |r| r.to_string());
+        let kind = obj
+            .get_type()
+            .name()
+            .map_or_else(|_| "?".to_owned(), |n| n.to_string());
+        errors::invalid_input(
+            obj.py(),
+            ErrorCode::InvalidRequest,
+            format!("expected {expected}, got {given} ({kind})"),
+        )
+    })
+}
+
+fn optional<'a, 'py, T: FromPyObject<'a, 'py>>(
+    obj: &'a Bound<'py, PyAny>,
+    expected: &str,
+) -> PyResult<Option<T>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        convert(obj, expected).map(Some)
+    }
+}
+
+const UINT: &str = "an int from 0 to 4294967295";
+const U64: &str = "an int from 0 to 18446744073709551615";
+const REAL: &str = "a real number";
+const FLAG: &str = "True or False";
+const TEXT: &str = "a str";
+const RANGE: &str = "a (min, max, resolution) tuple of real numbers";
+
+pub(crate) fn uint(obj: &Bound<'_, PyAny>) -> PyResult<u32> {
+    convert(obj, UINT)
+}
+pub(crate) fn opt_uint(obj: &Bound<'_, PyAny>) -> PyResult<Option<u32>> {
+    optional(obj, UINT)
+}
+pub(crate) fn opt_u64(obj: &Bound<'_, PyAny>) -> PyResult<Option<u64>> {
+    optional(obj, U64)
+}
+pub(crate) fn real(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+    convert(obj, REAL)
+}
+pub(crate) fn opt_real(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    optional(obj, REAL)
+}
+pub(crate) fn flag(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
+    convert(obj, FLAG)
+}
+pub(crate) fn opt_flag(obj: &Bound<'_, PyAny>) -> PyResult<Option<bool>> {
+    optional(obj, FLAG)
+}
+pub(crate) fn text(obj: &Bound<'_, PyAny>) -> PyResult<String> {
+    convert(obj, TEXT)
+}
+pub(crate) fn opt_text(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+    optional(obj, TEXT)
+}
+pub(crate) fn opt_range(obj: &Bound<'_, PyAny>) -> PyResult<Option<(f64, f64, f64)>> {
+    optional(obj, RANGE)
+}
