@@ -358,3 +358,50 @@ fn a_zenoh_configuration_file_is_honoured() {
     assert_eq!(status.code(), Some(2), "{out}{err}");
     assert!(err.contains("bad.json5"), "the file is named: {err}");
 }
+
+#[test]
+fn a_zenoh_writer_across_a_kill_and_restart_keeps_every_state() {
+    let domain = Domain::new("zkill");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let mut daemon = serving(domain.name(), dir.path(), &endpoint);
+    let states = demo(3, 45);
+    let mut c = remote(&endpoint, domain.name(), "arm");
+    for s in &states[..15] {
+        c.stream(s).unwrap();
+    }
+    c.flush().unwrap();
+    daemon.kill();
+    // Published while no daemon listens (Zenoh takes them and they go nowhere) …
+    for s in &states[15..30] {
+        c.stream(s).unwrap();
+    }
+    daemon = serving(domain.name(), dir.path(), &endpoint);
+    // … and published to the new daemon, which meets the stream under way.
+    for (i, s) in states.iter().enumerate().skip(30) {
+        if i + 1 == states.len() {
+            c.stream_last(s).unwrap();
+        } else {
+            c.stream(s).unwrap();
+        }
+    }
+    let stats = c
+        .flush()
+        .expect("the restarted daemon is sent what it is owed");
+    let mut control = Control::connect(domain.name()).unwrap();
+    control.create("reference", &c.settings().clone()).unwrap();
+    let mut reference = client(domain.name(), "reference");
+    teach(&mut reference, &states);
+    assert_eq!(
+        stats.writes,
+        reference.stats().unwrap().writes,
+        "every state applied exactly once"
+    );
+    for s in &states {
+        assert_eq!(
+            bits(&c.predict(&s.joints).unwrap()),
+            bits(&reference.predict(&s.joints).unwrap())
+        );
+    }
+    drop(daemon);
+}
