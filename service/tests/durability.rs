@@ -392,6 +392,7 @@ fn a_damaged_newest_snapshot_is_skipped_when_an_older_one_and_the_log_cover_it()
     assert_eq!(
         names,
         [
+            "MANIFEST",
             "snap-00000000000000000011.bin",
             "wal-00000000000000000012.log"
         ]
@@ -537,9 +538,10 @@ fn create_refuses_a_directory_with_log_records_but_no_snapshot() {
         matches!(&err, CreateError::OrphanLog { file } if *file == segment(&dir(), 1)),
         "{err:?}"
     );
+    // The manifest still records the memory: its remains are not taken for no memory.
     assert!(matches!(
         DurableMemory::open(disk.clone(), dir()),
-        Err(OpenError::NoMemory { .. })
+        Err(OpenError::MissingSnapshot { .. })
     ));
 }
 
@@ -869,6 +871,15 @@ fn a_deleted_log_is_refused_not_rolled_back() {
             disk.remove(&dir().join(&name)).unwrap();
         }
     }
+    // The manifest names the segment that is gone.
+    match DurableMemory::open(disk.clone(), dir()) {
+        Err(OpenError::MissingSegment { file, first: 11, .. }) => {
+            assert_eq!(file, segment(&dir(), 11));
+        }
+        other => panic!("expected a missing segment to be refused, got {other:?}"),
+    }
+    // Without a manifest (a directory of an older version) the snapshot alone says it.
+    disk.remove(&dir().join("MANIFEST")).unwrap();
     match DurableMemory::open(disk.clone(), dir()) {
         Err(OpenError::MissingLog { snapshot, .. }) => assert_eq!(snapshot, 10),
         other => panic!("expected a missing log to be refused, got {other:?}"),

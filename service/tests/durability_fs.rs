@@ -46,6 +46,7 @@ fn a_memory_round_trips_through_real_files() {
     assert_eq!(
         names(&dir),
         [
+            "MANIFEST",
             "snap-00000000000000000040.bin",
             "wal-00000000000000000041.log"
         ]

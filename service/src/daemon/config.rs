@@ -35,6 +35,19 @@ pub enum FsyncMode {
     Batch,
 }
 
+/// What a memory whose storage failed while serving (a full disk, an I/O error) does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnStorageFailure {
+    /// The memory refuses work (`storage-failure`) and reopens itself from its files with a
+    /// growing wait (1 s doubling to 60 s) until the storage works again; the daemon and its
+    /// other memories keep serving.
+    #[default]
+    Retry,
+    /// The daemon exits with status 1, so that its service manager restarts it.
+    Exit,
+}
+
 /// Durability settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -47,6 +60,8 @@ pub struct DurabilityConfig {
     pub snapshot_interval_s: u64,
     /// Snapshot a memory after this many logged operations (0 = never on a count).
     pub snapshot_after_ops: u64,
+    /// What a memory whose storage failed does: retry on its own, or make the daemon exit.
+    pub on_storage_failure: OnStorageFailure,
 }
 
 impl Default for DurabilityConfig {
@@ -56,6 +71,7 @@ impl Default for DurabilityConfig {
             batch_window_ms: 10,
             snapshot_interval_s: 300,
             snapshot_after_ops: 100_000,
+            on_storage_failure: OnStorageFailure::Retry,
         }
     }
 }
@@ -380,9 +396,12 @@ served here over shared memory; writes are refused read-only (code 17), sdmctl s
 \n\
 Signals: SIGTERM/SIGINT stop cleanly (exit 0); SIGHUP reloads the configuration.\n\
 \n\
-Exit status:\n  0  stopped cleanly\n  1  a failure a retry may cure (IPC, a full disk, a read-only or unreadable data directory)\n  2  bad usage or an invalid configuration\n  3  stored data refused (corruption, missing log records, or a configuration that conflicts with it)\n  4  another sdmd holds the data directory or serves the domain\n\n\
+Exit status:\n  0  stopped cleanly\n  1  a failure a retry may cure (IPC, a full disk, a read-only or unreadable data directory)\n  2  bad usage or an invalid configuration\n  3  stored data refused (corruption, a missing log or snapshot, missing log records, or a configuration\n     that conflicts with it); --accept-data-loss starts anyway\n  4  another sdmd holds the data directory or serves the domain\n\n\
 A storage failure while running fails only the memory it happened to (its requests are answered\n\
-storage-failure, `sdmctl status` shows it); the daemon and its other memories keep serving."
+storage-failure, `sdmctl status` shows it FAILED); the daemon and its other memories keep serving.\n\
+The memory reopens itself from its files, after 1 s and then waits doubling to 60 s, until the\n\
+storage works again, keeping every acknowledged write. With --on-storage-failure exit the daemon\n\
+exits 1 instead, for its service manager to restart it."
 )]
 pub struct Cli {
     /// The configuration file (TOML).
@@ -409,6 +428,18 @@ pub struct Cli {
     /// Snapshot every memory at least this often (0 = only on demand or count).
     #[arg(long, env = "SDMD_SNAPSHOT_INTERVAL_S", value_name = "SECONDS")]
     pub snapshot_interval_s: Option<u64>,
+    /// What a memory whose storage fails while serving does (replaces `[durability]
+    /// on_storage_failure`): `retry` on its own, or `exit` the daemon (status 1).
+    #[arg(long, env = "SDMD_ON_STORAGE_FAILURE", value_enum, value_name = "WHAT")]
+    pub on_storage_failure: Option<OnStorageFailure>,
+    /// Start even if a memory's log lacks records its manifest says were durable (a deleted
+    /// or truncated segment, a deleted log) or has a hole between segments: each memory is
+    /// recovered up to its first missing record, the log says how many records are dropped,
+    /// segments after the hole are renamed `*.dropped`, and the manifest is rewritten. Without
+    /// it such a memory is refused (exit 3). An operator's decision for one start; not a
+    /// setting.
+    #[arg(long)]
+    pub accept_data_loss: bool,
     /// How long a stopping daemon answers new requests with `shutting-down`.
     #[arg(long, env = "SDMD_SHUTDOWN_GRACE_MS", value_name = "MS")]
     pub shutdown_grace_ms: Option<u64>,
@@ -536,6 +567,9 @@ pub fn load(cli: &Cli) -> Result<DaemonConfig, LoadError> {
     }
     if let Some(s) = cli.snapshot_interval_s {
         config.durability.snapshot_interval_s = s;
+    }
+    if let Some(o) = cli.on_storage_failure {
+        config.durability.on_storage_failure = o;
     }
     if let Some(g) = cli.shutdown_grace_ms {
         config.shutdown_grace_ms = g;

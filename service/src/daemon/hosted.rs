@@ -2,8 +2,11 @@
 //!
 //! A storage failure never takes the daemon down: the memory it happened to turns *failed*
 //! (every request but `Hello` and `Stats` is answered `storage-failure`, stats say so), and
-//! the daemon's other memories carry on. A failed optional snapshot is only counted and
-//! retried, because the log still holds everything.
+//! the daemon's other memories carry on. A failed memory reopens itself from its files with a
+//! growing wait ([`Hosted::revive`]) until the storage works again — or, with
+//! `on_storage_failure = "exit"`, the daemon exits for its service manager to restart it. A
+//! failed optional snapshot is only counted and retried, because the log still holds
+//! everything.
 
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -13,7 +16,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, ipc};
 use sdm_proto::prelude::*;
 
-use super::config::FsyncMode;
+use super::config::{FsyncMode, OnStorageFailure};
 use super::convert::{
     config_to_spec, history_from_wire, predict_refusal, prediction_to_wire, state_from_wire,
     write_refusal,
@@ -23,7 +26,9 @@ use super::pacer::Pacer;
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
 use super::replication::{Feed, FeedEvent, ReplicaLink, offer};
 use super::streams::{Arrival, Streams};
-use crate::durability::{ApplyError, DurableMemory, FsStorage, ObserveError, SnapshotWriteError};
+use crate::durability::{
+    ApplyError, DurableMemory, FsStorage, ObserveError, RecoveryOptions, SnapshotWriteError,
+};
 use crate::engine::{Fallback, MeanDistance, PredictOptions};
 
 /// Counters that are not part of the memory itself.
@@ -64,6 +69,10 @@ const MAX_STREAM_ROUND: usize = 1024;
 /// The first retry of a failed snapshot; each further failure doubles it, up to the maximum.
 const SNAPSHOT_RETRY_FIRST: Duration = Duration::from_secs(1);
 const SNAPSHOT_RETRY_MAX: Duration = Duration::from_secs(300);
+/// The first attempt to reopen a failed memory; each further failure doubles the wait, up to
+/// the maximum.
+const REVIVE_FIRST: Duration = Duration::from_secs(1);
+const REVIVE_MAX: Duration = Duration::from_secs(60);
 
 /// Why a snapshot was not written.
 #[derive(Debug)]
@@ -103,6 +112,10 @@ pub(crate) struct Hosted {
     pub(crate) pacer: Pacer<UniqueClientId>,
     /// Why the memory failed; `None` while it serves.
     pub(crate) failed: Option<String>,
+    /// What a storage failure leads to.
+    pub(crate) on_failure: OnStorageFailure,
+    /// When a failed memory is next reopened, and the wait after that.
+    revive_at: Option<(Instant, Duration)>,
     /// The highest sequence id handed out by `NewSequence` in this process.
     handed_out: Option<u32>,
     pub(crate) loaded: Instant,
@@ -161,6 +174,8 @@ impl Hosted {
                 batch: Vec::with_capacity(MAX_BATCH),
                 pacer: Pacer::default(),
                 failed: None,
+                on_failure: OnStorageFailure::Retry,
+                revive_at: None,
                 handed_out: None,
                 loaded: now,
                 last_snapshot: now,
@@ -359,7 +374,15 @@ impl Hosted {
     /// get `storage-failure`, the other memories are not affected.
     pub(crate) fn fail(&mut self, detail: &str) {
         if self.failed.is_none() {
-            tracing::error!(memory = %self.name, "{detail}; the memory is failed and refuses all work until sdmd restarts (its other memories keep serving)");
+            match self.on_failure {
+                OnStorageFailure::Retry => {
+                    tracing::error!(memory = %self.name, "{detail}; the memory is failed: it refuses all work and reopens itself from its files in {} s, then with a growing wait, until the storage works (its other memories keep serving)", REVIVE_FIRST.as_secs());
+                    self.revive_at = Some((Instant::now() + REVIVE_FIRST, REVIVE_FIRST));
+                }
+                OnStorageFailure::Exit => {
+                    tracing::error!(memory = %self.name, "{detail}; the memory is failed and sdmd exits with status 1 (on_storage_failure = \"exit\") for its service manager to restart it");
+                }
+            }
             self.failed = Some(detail.to_owned());
         }
         let message = format!("memory {} failed: {detail}", self.name);
@@ -870,6 +893,66 @@ impl Hosted {
             link.state.fill(&mut s);
         }
         s
+    }
+
+    /// Tries to bring a failed memory back once its wait is over; returns whether it serves
+    /// again. The memory is reopened from its files, as at a start: recovery reads the log
+    /// back and rewrites its tail into a new, synced file, so records whose `fdatasync`
+    /// failed are written anew rather than trusted (a retried `fdatasync` could report
+    /// success for pages the kernel dropped). Under `fsync = "always"` it keeps exactly the
+    /// acknowledged records (up to the last durable one; the refused ones are dropped); under
+    /// `batch`, where writes are acknowledged before they are durable, it keeps every record
+    /// it can still read and re-applies those that never reached the file.
+    pub(crate) fn revive(&mut self, now: Instant) -> bool {
+        let Some((at, wait)) = self.revive_at else {
+            return false;
+        };
+        if self.failed.is_none() || now < at {
+            return false;
+        }
+        let durable = self.store.durable_seq();
+        let batch = self.fsync == FsyncMode::Batch;
+        let options = RecoveryOptions {
+            accept_data_loss: false,
+            up_to: (!batch).then_some(durable),
+        };
+        let dir = self.store.dir().to_path_buf();
+        let reopened = DurableMemory::open_with(FsStorage::new(), &dir, options)
+            .map_err(|e| e.to_string())
+            .and_then(|mut store| {
+                if store.applied_seq() < durable {
+                    return Err(format!(
+                        "its files hold records up to {} only, but {durable} were durable",
+                        store.applied_seq()
+                    ));
+                }
+                if batch {
+                    let (first, frames) = self.store.unwritten();
+                    store.apply_frames(first, frames).map_err(|e| e.to_string())?;
+                    store.sync().map_err(|e| e.to_string())?;
+                }
+                Ok(store)
+            });
+        match reopened {
+            Ok(mut store) => {
+                store.set_fsync_policy(self.store.fsync_policy());
+                if self.feed.is_some() {
+                    store.enable_tap();
+                }
+                let failed = self.failed.take().unwrap_or_default();
+                self.revive_at = None;
+                tracing::info!(memory = %self.name, applied = store.applied_seq(), durable = store.durable_seq(),
+                    "the memory serves again: reopened from its files after a storage failure ({failed})");
+                self.store = store;
+                true
+            }
+            Err(e) => {
+                let next = (wait * 2).min(REVIVE_MAX);
+                self.revive_at = Some((now + next, next));
+                tracing::warn!(memory = %self.name, "the failed memory could not be reopened yet ({e}); next try in {} s", next.as_secs());
+                false
+            }
+        }
     }
 
     /// Answers the barriers still waiting, with `code` (the daemon stops, or the memory is

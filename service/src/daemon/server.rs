@@ -14,7 +14,7 @@ use sd_notify::NotifyState;
 use sdm_proto::prelude::*;
 use std::sync::{Mutex, PoisonError, mpsc};
 
-use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec};
+use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec, OnStorageFailure};
 use super::convert::spec_to_config;
 use super::datadir::{DataDirLock, LockError, read_manifest, write_manifest};
 use super::hosted::{DaemonFacts, unix_ms};
@@ -25,6 +25,7 @@ use super::replication::{self, Command, Registry};
 use super::worker::{Settings, SharedFacts, Stop, TICK, Worker};
 use crate::durability::{
     CreateError, DurableMemory, FsStorage, FsyncPolicy, OpenError, OpenOrCreateError,
+    RecoveryOptions,
 };
 use crate::engine::MemoryConfig;
 
@@ -79,6 +80,13 @@ pub enum DaemonError {
     #[cfg(feature = "zenoh")]
     #[error("zenoh")]
     Zenoh(#[from] super::remote::ZenohError),
+    /// A memory failed while serving and `on_storage_failure = "exit"` says the daemon exits
+    /// (exit 1), for its service manager to restart it.
+    #[error("memory {memory} failed (its storage, see the log above); exiting as on_storage_failure = \"exit\" says")]
+    MemoryFailed {
+        /// The memory.
+        memory: String,
+    },
     /// The data directory could not be prepared (exit 1).
     #[error("data directory {}", path.display())]
     DataDir {
@@ -103,6 +111,7 @@ impl DaemonError {
             DaemonError::Zenoh(_) => 1,
             DaemonError::Ipc(_)
             | DaemonError::StorageUnavailable { .. }
+            | DaemonError::MemoryFailed { .. }
             | DaemonError::DataDir { .. } => 1,
         }
     }
@@ -167,6 +176,10 @@ struct Daemon {
     state: DaemonState,
     watchdog: Option<Duration>,
     last_watchdog: Instant,
+    /// How much longer than asked the main loop's last wait took: a long overrun means the
+    /// whole process was not running (a busy control request does not count: it is work,
+    /// not waiting).
+    overslept: Duration,
     last_cleanup: Instant,
     last_facts: Instant,
     /// Memories whose thread was found ended on its own (logged once).
@@ -275,6 +288,7 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         state: DaemonState::Ready,
         watchdog: sd_notify::watchdog_enabled(),
         last_watchdog: now,
+        overslept: Duration::ZERO,
         last_cleanup: now,
         last_facts: now,
         lost_logged: Vec::new(),
@@ -425,9 +439,15 @@ impl Daemon {
         let dir = self.memory_dir(name);
         let started = Instant::now();
         let storage = FsStorage::new();
+        let options = RecoveryOptions {
+            accept_data_loss: self.cli.accept_data_loss,
+            up_to: None,
+        };
         let opened = match config {
-            Some(c) => DurableMemory::open_or_create(storage, &dir, c.clone()),
-            None => DurableMemory::open(storage, &dir).map_err(OpenOrCreateError::from),
+            Some(c) => DurableMemory::open_or_create_with(storage, &dir, c.clone(), options),
+            None => {
+                DurableMemory::open_with(storage, &dir, options).map_err(OpenOrCreateError::from)
+            }
         };
         let store = opened.map_err(|source| {
             if storage_unavailable(&source) {
@@ -539,8 +559,10 @@ impl Daemon {
             .map_err(|e| ipc_error("waitset attachment", e))?;
         while !self.signals.stop.load(Ordering::Relaxed) {
             let timeout = self.next_timeout();
+            let slept = Instant::now();
             let outcome = waitset
                 .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
+            self.overslept = slept.elapsed().saturating_sub(timeout);
             if let Err(e) = outcome {
                 tracing::warn!(error = ?e, "waiting for work failed");
             }
@@ -567,6 +589,16 @@ impl Daemon {
         self.serve_control()?;
         self.follow_commands();
         self.timers();
+        if self.config.durability.on_storage_failure == OnStorageFailure::Exit
+            && let Some(m) = self
+                .memories
+                .iter()
+                .find(|m| m.state_code() == MemoryState::Failed.code())
+        {
+            return Err(DaemonError::MemoryFailed {
+                memory: m.name.clone(),
+            });
+        }
         Ok(())
     }
 
@@ -647,6 +679,9 @@ impl Daemon {
         drop(worker);
         self.refresh_facts();
         self.save_manifest();
+        // The memory's manifest goes first: a crash part-way through the removal then leaves
+        // files recovery reads as before manifests, not a manifest whose files are gone.
+        let _ = std::fs::remove_file(dir.join("MANIFEST"));
         std::fs::remove_dir_all(&dir).map_err(|e| {
             format!(
                 "memory {name:?} is no longer served, but {} could not be removed: {e}",
@@ -666,23 +701,20 @@ impl Daemon {
                 }
             }
         }
-        if let Some(w) = self.watchdog
-            && now.duration_since(self.last_watchdog) >= w / 2
-        {
-            // A memory whose thread is stuck for a whole watchdog period stops the pings, so
-            // that systemd restarts the daemon rather than leaving the memory unanswered.
-            let stuck: Vec<&str> = self
-                .memories
-                .iter()
-                .filter(|m| !m.alive_within(w))
-                .map(|m| m.name.as_str())
-                .collect();
-            if stuck.is_empty() {
+        // This thread sleeps at most a TICK at a time; waking much later than asked means the
+        // whole process was not running (SIGSTOP, a frozen VM, no CPU), every thread alike.
+        let gap = std::mem::take(&mut self.overslept);
+        if let Some(w) = self.watchdog {
+            if gap >= w / 2 {
+                tracing::warn!(paused_ms = gap.as_millis() as u64,
+                    "the whole process was paused for {:.1} s (SIGSTOP, a frozen VM, or no CPU for it): every thread was late at once, none is stuck; pinging systemd again",
+                    gap.as_secs_f64());
                 notify(&[NotifyState::Watchdog]);
-            } else {
-                tracing::error!(memories = ?stuck, "a memory's thread has not gone round its loop within the watchdog period; not pinging systemd");
+                self.last_watchdog = now;
+            } else if now.duration_since(self.last_watchdog) >= w / 2 {
+                self.watchdog_check(w);
+                self.last_watchdog = now;
             }
-            self.last_watchdog = now;
         }
         if now.duration_since(self.last_cleanup) >= CLEANUP_EVERY {
             let state = self.node.try_cleanup_dead_nodes();
@@ -694,6 +726,39 @@ impl Daemon {
                 );
             }
             self.last_cleanup = now;
+        }
+    }
+
+    /// Pings systemd unless a memory's thread is stuck: one that has not gone round its loop
+    /// for a whole watchdog period stops the pings, so that systemd restarts the daemon
+    /// rather than leaving the memory unanswered. The message names each late thread, how
+    /// late it is and what it was doing.
+    fn watchdog_check(&self, w: Duration) {
+        let stuck: Vec<String> = self
+            .memories
+            .iter()
+            .filter(|m| !m.alive_within(w))
+            .map(|m| {
+                if m.thread_lost() {
+                    format!("thread sdm:{} has ended (it panicked)", m.name)
+                } else {
+                    format!(
+                        "thread sdm:{} has not gone round its loop for {:.1} s, while {}",
+                        m.name,
+                        m.since_heartbeat().as_secs_f64(),
+                        m.activity().describe()
+                    )
+                }
+            })
+            .collect();
+        if stuck.is_empty() {
+            notify(&[NotifyState::Watchdog]);
+        } else {
+            tracing::error!(
+                "a memory is stuck: {} (watchdog period {:.1} s; this thread and the others run); not pinging systemd, so that it restarts sdmd",
+                stuck.join("; "),
+                w.as_secs_f64()
+            );
         }
     }
 

@@ -17,7 +17,7 @@ use iceoryx2::node::NodeBuilder;
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder, ipc};
 use sdm_proto::prelude::*;
 
-use super::config::{DurabilityConfig, FsyncMode, Poll};
+use super::config::{DurabilityConfig, FsyncMode, OnStorageFailure, Poll};
 use super::hosted::{DaemonFacts, Hosted, Wakers};
 use super::inbox::Inboxes;
 use super::ports::{PortError, drain, ipc_error, wait_precisely};
@@ -36,6 +36,49 @@ const LINGER: Duration = Duration::from_micros(50);
 const PUBLISH_EVERY: Duration = Duration::from_millis(5);
 /// How long a new memory's thread may take to open its ports.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
+/// How often the manifest records the durable point while it moves (one small synced file
+/// and a rename; see `DurableMemory::checkpoint`), and how long a busy memory may put it off.
+const CHECKPOINT_EVERY: Duration = Duration::from_secs(1);
+const CHECKPOINT_LATEST: Duration = Duration::from_secs(5);
+
+/// What a memory's thread is doing, for the watchdog's message when it is late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub(crate) enum Activity {
+    /// Waiting for requests.
+    Waiting = 0,
+    /// Serving a round of requests and samples (syncing its log included).
+    Serving = 1,
+    /// Writing a snapshot.
+    Snapshot = 2,
+    /// Reopening itself from its files after a storage failure.
+    Reopening = 3,
+    /// Recording the durable point in the manifest.
+    Checkpoint = 4,
+}
+
+impl Activity {
+    fn from_u8(v: u8) -> Self {
+        match v {
+            1 => Activity::Serving,
+            2 => Activity::Snapshot,
+            3 => Activity::Reopening,
+            4 => Activity::Checkpoint,
+            _ => Activity::Waiting,
+        }
+    }
+
+    /// What the thread was doing, as the watchdog's message says it.
+    pub(crate) fn describe(self) -> &'static str {
+        match self {
+            Activity::Waiting => "waiting for requests (its wait did not return)",
+            Activity::Serving => "serving requests (an fdatasync of its log may hang)",
+            Activity::Snapshot => "writing a snapshot",
+            Activity::Reopening => "reopening itself from its files after a storage failure",
+            Activity::Checkpoint => "updating its manifest",
+        }
+    }
+}
 
 /// What the control thread asks of a memory's thread.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,6 +126,8 @@ pub(crate) struct Shared {
     pub(crate) state: AtomicU32,
     /// When the thread last went round its loop ([`now_ms`]).
     heartbeat_ms: AtomicU64,
+    /// What the thread is doing ([`Activity`]).
+    activity: AtomicU8,
     /// The statistics as of the last publication.
     stats: Mutex<WireStats>,
 }
@@ -96,12 +141,17 @@ impl Shared {
             clients: AtomicU32::new(0),
             state: AtomicU32::new(MemoryState::Serving.code()),
             heartbeat_ms: AtomicU64::new(now_ms()),
+            activity: AtomicU8::new(Activity::Waiting as u8),
             stats: Mutex::new(WireStats::zeroed()),
         }
     }
 
     fn stop(&self) -> Stop {
         Stop::from_u8(self.stop.load(Ordering::Acquire))
+    }
+
+    fn doing(&self, activity: Activity) {
+        self.activity.store(activity as u8, Ordering::Relaxed);
     }
 
     /// The statistics as last published by the memory's thread.
@@ -218,10 +268,18 @@ impl Worker {
 
     /// Whether the thread went round its loop within `within` (for the systemd watchdog).
     pub(crate) fn alive_within(&self, within: Duration) -> bool {
+        !self.thread_lost() && self.since_heartbeat() <= within
+    }
+
+    /// How long ago the thread last went round its loop.
+    pub(crate) fn since_heartbeat(&self) -> Duration {
         let last = self.shared.heartbeat_ms.load(Ordering::Relaxed);
-        !self.thread_lost()
-            && now_ms().saturating_sub(last)
-                <= u64::try_from(within.as_millis()).unwrap_or(u64::MAX)
+        Duration::from_millis(now_ms().saturating_sub(last))
+    }
+
+    /// What the thread is doing (or was, when it last said).
+    pub(crate) fn activity(&self) -> Activity {
+        Activity::from_u8(self.shared.activity.load(Ordering::Relaxed))
     }
 
     /// Asks the thread to stop; [`Worker::join`] waits for it.
@@ -289,6 +347,7 @@ fn serve_memory(
     if let Some(link) = replica {
         hosted.follow(link);
     }
+    hosted.on_failure = settings.durability.on_storage_failure;
     let mut serving = Serving {
         facts: *facts.lock().unwrap_or_else(PoisonError::into_inner),
         hosted,
@@ -298,6 +357,7 @@ fn serve_memory(
         last_sync: Instant::now(),
         last_facts: Instant::now(),
         last_publish: Instant::now(),
+        last_checkpoint: Instant::now(),
         dirty: false,
     };
     shared.publish(&serving.hosted);
@@ -323,6 +383,7 @@ struct Serving<'a> {
     last_sync: Instant,
     last_facts: Instant,
     last_publish: Instant,
+    last_checkpoint: Instant,
     /// Work was done since the statistics were last published.
     dirty: bool,
 }
@@ -444,6 +505,7 @@ impl Serving<'_> {
     /// One round of requests and samples, then the timers. Returns whether work was done.
     fn cycle(&mut self) -> bool {
         let sync_due = self.last_sync.elapsed() >= self.settings.durability.batch_window();
+        self.shared.doing(Activity::Serving);
         let busy = self.hosted.serve(&self.facts, sync_due);
         if sync_due {
             self.last_sync = Instant::now();
@@ -471,7 +533,23 @@ impl Serving<'_> {
         }
         let m = &mut self.hosted;
         if m.failed.is_some() {
+            if self.settings.durability.on_storage_failure == OnStorageFailure::Retry {
+                self.shared.doing(Activity::Reopening);
+                if m.revive(now) {
+                    self.last_checkpoint = now;
+                    self.dirty = true;
+                }
+            }
+            self.shared.doing(Activity::Waiting);
             return;
+        }
+        let since = now.duration_since(self.last_checkpoint);
+        if since >= CHECKPOINT_LATEST || (since >= CHECKPOINT_EVERY && !busy) {
+            self.shared.doing(Activity::Checkpoint);
+            if let Err(failure) = m.store.checkpoint() {
+                tracing::warn!(%failure, "the manifest could not record the durable point; it is tried again, the log is intact");
+            }
+            self.last_checkpoint = now;
         }
         let d = &self.settings.durability;
         let pending = m.store.applied_seq().saturating_sub(m.store.snapshot_seq());
@@ -485,6 +563,7 @@ impl Serving<'_> {
             }
         };
         if due {
+            self.shared.doing(Activity::Snapshot);
             m.sync();
             // A failure is counted, logged and retried by the memory itself.
             if m.snapshot().is_ok() {
@@ -492,6 +571,7 @@ impl Serving<'_> {
             }
             self.dirty = true;
         }
+        self.shared.doing(Activity::Waiting);
     }
 
     /// The thread's last work, by why it stops.

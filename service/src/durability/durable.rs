@@ -17,6 +17,7 @@ use super::format::{
     scan_segment, segment_header, segment_name, segment_tmp_name, snapshot_name, snapshot_tmp_name,
 };
 use super::log::{Log, Segment, create_segment};
+use super::manifest::{MANIFEST_NAME, Manifest, write_manifest};
 use super::replica::Applied;
 use super::storage::Storage;
 
@@ -73,8 +74,33 @@ pub struct RecoveryReport {
     /// Files removed: leftover temporary snapshots, snapshots and segments that a newer
     /// snapshot covers.
     pub files_removed: usize,
+    /// Records known to have been logged (by the manifest or a segment) that the recovered
+    /// memory does not hold: non-zero only with [`RecoveryOptions::accept_data_loss`].
+    pub records_dropped: u64,
+    /// Segments after missing records, renamed `*.dropped` and ignored from now on (only with
+    /// [`RecoveryOptions::accept_data_loss`]).
+    pub files_set_aside: Vec<PathBuf>,
+    /// The directory had no manifest (written by an older version): one was created from the
+    /// files present.
+    pub manifest_created: bool,
     /// Time taken.
     pub duration: Duration,
+}
+
+/// How [`DurableMemory::open_with`] treats a log that lacks records it should hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RecoveryOptions {
+    /// Start anyway when the manifest names a segment that is missing, when the log ends
+    /// before the manifest's durable point, when the log is missing, or when records are
+    /// missing between segments: recover what is there up to the first missing record, report
+    /// how many records are dropped ([`RecoveryReport::records_dropped`]), set the segments
+    /// after the hole aside, and rewrite the manifest. An operator's decision, never a
+    /// default. Corruption inside a segment is still refused.
+    pub accept_data_loss: bool,
+    /// Recover no record after this one, as if the log ended there (later records are dropped
+    /// like a torn tail): a memory that comes back after a storage failure keeps exactly
+    /// what it acknowledged, not the records it refused.
+    pub up_to: Option<u64>,
 }
 
 /// An operation's result and its log sequence number.
@@ -95,9 +121,10 @@ pub struct Logged<T> {
 /// Predictions go through [`memory_mut`](Self::memory_mut).
 ///
 /// A failed write or sync of the log or of a snapshot poisons the memory: that call and
-/// every later change, sync or snapshot fail ([`Poisoned`]). The daemon must then exit with
-/// a non-zero status and recover on restart; retrying could report success for data the
-/// kernel has already dropped.
+/// every later change, sync or snapshot fail ([`Poisoned`]). Retrying the sync could report
+/// success for data the kernel has already dropped; instead the memory is reopened from its
+/// files ([`open_with`](Self::open_with), which rewrites the log's tail into a new file), by a
+/// new process or in place.
 #[derive(Debug)]
 pub struct DurableMemory<S: Storage> {
     storage: S,
@@ -110,6 +137,8 @@ pub struct DurableMemory<S: Storage> {
     other_snapshots: Vec<(u64, PathBuf)>,
     recovery: Option<RecoveryReport>,
     poison: Option<Arc<StorageFailure>>,
+    /// The durable point the manifest on disk records.
+    manifest_durable: u64,
 }
 
 fn at<T>(result: io::Result<T>, op: StorageOp, path: &Path) -> Result<T, StorageFailure> {
@@ -191,6 +220,12 @@ struct Plan {
     /// The last operation of the recovered memory.
     applied: u64,
     replayed: u64,
+    /// The directory had a manifest (else recovery creates one).
+    manifest_found: bool,
+    /// Records known to be logged that the recovered memory lacks (accepted data loss).
+    dropped: u64,
+    /// Segments after a hole, renamed aside (accepted data loss).
+    set_aside: Vec<PathBuf>,
 }
 
 /// The log replayed on top of one snapshot.
@@ -228,12 +263,13 @@ fn replay<S: Storage>(
     segments: &[u64],
     snap_seq: u64,
     mut memory: Memory,
+    options: &RecoveryOptions,
 ) -> Result<Replayed, OpenError> {
     let seg_path = |first: u64| dir.join(segment_name(first));
     // A snapshot is written only while its log exists, and its covered segments go only
     // after the next segment exists: past the first snapshot a log is never legitimately
     // absent. Without this check a deleted log would silently roll the memory back.
-    if segments.is_empty() && snap_seq > 0 {
+    if segments.is_empty() && snap_seq > 0 && !options.accept_data_loss {
         return Err(OpenError::MissingLog {
             dir: dir.to_path_buf(),
             snapshot: snap_seq,
@@ -300,7 +336,21 @@ fn replay<S: Storage>(
                 });
             }
         }
-        for found in &scan.records {
+        let mut records = &scan.records[..];
+        if is_last
+            && let Some(limit) = options.up_to
+            && let Some(cut) = records.iter().position(|f| f.seq > limit)
+        {
+            let offset = records[cut].offset;
+            tail.torn = Some(TornTail {
+                path: path.clone(),
+                offset,
+                bytes: data.len() as u64 - offset,
+            });
+            end = offset;
+            records = &records[..cut];
+        }
+        for found in records {
             if found.seq <= snap_seq {
                 continue;
             }
@@ -312,16 +362,12 @@ fn replay<S: Storage>(
             })?;
             replayed += 1;
         }
-        let last = scan
-            .records
-            .last()
-            .map_or(first.saturating_sub(1), |f| f.seq);
+        let last = records.last().map_or(first.saturating_sub(1), |f| f.seq);
         next = Some(last + 1);
         if is_last {
             // Records the snapshot covers need not be rewritten.
             let keep_from = first.max(snap_seq + 1);
-            let from = scan
-                .records
+            let from = records
                 .iter()
                 .find(|f| f.seq >= keep_from)
                 .map_or(end, |f| f.offset);
@@ -358,8 +404,125 @@ fn replay<S: Storage>(
     })
 }
 
+/// The manifest, if the directory has one (`present`). A damaged one is refused unless data
+/// loss is accepted; it is then ignored (and rewritten by recovery).
+fn load_manifest<S: Storage>(
+    storage: &S,
+    dir: &Path,
+    present: bool,
+    options: &RecoveryOptions,
+) -> Result<Option<Manifest>, OpenError> {
+    if !present {
+        return Ok(None);
+    }
+    let file = dir.join(MANIFEST_NAME);
+    let data = at(storage.read(&file), StorageOp::Read, &file)?;
+    match Manifest::decode(&data) {
+        Ok(m) => Ok(Some(m)),
+        Err(damage) if options.accept_data_loss => {
+            tracing::warn!(file = %file.display(), %damage, "damaged manifest ignored (--accept-data-loss); recovery writes a new one");
+            Ok(None)
+        }
+        Err(damage) => Err(OpenError::ManifestDamaged { file, damage }),
+    }
+}
+
+/// Refuses a segment the manifest lists that is gone although the newest snapshot does not
+/// cover it. A listed segment ends where the next listed one begins; the last listed one
+/// where a later segment on disk begins (segments are rotated only after a sync), or at an
+/// unknown record if there is none.
+fn check_listed(
+    dir: &Path,
+    manifest: &Manifest,
+    segments: &[u64],
+    newest_snapshot: u64,
+) -> Result<(), OpenError> {
+    for (i, &first) in manifest.segments.iter().enumerate() {
+        if segments.binary_search(&first).is_ok() {
+            continue;
+        }
+        let end = match manifest.segments.get(i + 1) {
+            Some(&next) => Some(next - 1),
+            None => segments.iter().find(|&&f| f > first).map(|&f| f - 1),
+        };
+        if end.is_some_and(|e| e <= newest_snapshot) {
+            continue;
+        }
+        let from = first.max(newest_snapshot + 1);
+        return Err(OpenError::MissingSegment {
+            file: dir.join(segment_name(first)),
+            first: from,
+            last: end.or((manifest.durable >= from).then_some(manifest.durable)),
+        });
+    }
+    Ok(())
+}
+
+/// Where an operator's `accept_data_loss` cuts the log: the segments up to the first hole
+/// are recovered, the ones after it set aside.
+struct Cut {
+    /// Segments kept (a prefix of the list).
+    keep: usize,
+    /// The highest sequence number found in any segment, set-aside ones included.
+    highest: u64,
+}
+
+fn cut_at_hole<S: Storage>(
+    storage: &S,
+    dir: &Path,
+    segments: &[u64],
+    snap_seq: u64,
+) -> Result<Cut, OpenError> {
+    let start = segments.iter().rposition(|&f| f <= snap_seq + 1);
+    // No segment holds the record after the snapshot: every one lies beyond a hole.
+    let mut keep = if start.is_some() { segments.len() } else { 0 };
+    let mut highest = 0;
+    let mut next: Option<u64> = None;
+    for (k, &first) in segments.iter().enumerate().skip(start.unwrap_or(0)) {
+        let path = dir.join(segment_name(first));
+        let data = at(storage.read(&path), StorageOp::Read, &path)?;
+        let last = scan_segment(&data, first)
+            .records
+            .last()
+            .map_or(first.saturating_sub(1), |f| f.seq);
+        highest = highest.max(last);
+        if keep == segments.len() && next.is_some_and(|n| n != first) {
+            keep = k;
+        }
+        next = Some(last + 1);
+    }
+    Ok(Cut { keep, highest })
+}
+
+/// Checks a recovery plan against the manifest's durable point: a log that ends before it
+/// is refused, unless data loss is accepted, when the dropped records are counted.
+fn settle(
+    mut plan: Plan,
+    dir: &Path,
+    manifest: Option<&Manifest>,
+    last_segment: Option<u64>,
+    highest_seen: u64,
+    options: &RecoveryOptions,
+) -> Result<Plan, OpenError> {
+    let durable = manifest.map_or(0, |m| m.durable);
+    if options.accept_data_loss {
+        plan.dropped = durable.max(highest_seen).saturating_sub(plan.applied);
+    } else if plan.applied < durable {
+        return Err(OpenError::ShortLog {
+            file: last_segment.map_or_else(|| dir.to_path_buf(), |f| dir.join(segment_name(f))),
+            last: plan.applied,
+            durable,
+        });
+    }
+    Ok(plan)
+}
+
 /// Reads the directory and recovers the memory in RAM, changing nothing on disk.
-fn analyse<S: Storage>(storage: &S, dir: &Path) -> Result<Plan, OpenError> {
+fn analyse<S: Storage>(
+    storage: &S,
+    dir: &Path,
+    options: &RecoveryOptions,
+) -> Result<Plan, OpenError> {
     let names = match storage.list_dir(dir) {
         Ok(names) => names,
         Err(e) if e.kind() == io::ErrorKind::NotFound => {
@@ -372,6 +535,7 @@ fn analyse<S: Storage>(storage: &S, dir: &Path) -> Result<Plan, OpenError> {
     let mut snapshots = Vec::new();
     let mut segments = Vec::new();
     let mut tmps = Vec::new();
+    let has_manifest = names.iter().any(|n| n == MANIFEST_NAME);
     for name in names {
         match classify(&name) {
             Some(FileKind::Snapshot(seq)) => snapshots.push(seq),
@@ -383,6 +547,27 @@ fn analyse<S: Storage>(storage: &S, dir: &Path) -> Result<Plan, OpenError> {
     snapshots.sort_unstable();
     segments.sort_unstable();
     tmps.sort();
+    let manifest = load_manifest(storage, dir, has_manifest, options)?;
+    let last_segment = segments.last().copied();
+    let newest = snapshots.last().copied();
+    let mut set_aside = Vec::new();
+    let mut highest_seen = 0;
+    if options.accept_data_loss {
+        let cut = cut_at_hole(storage, dir, &segments, newest.unwrap_or(0))?;
+        set_aside = segments
+            .split_off(cut.keep)
+            .into_iter()
+            .map(|f| dir.join(segment_name(f)))
+            .collect();
+        highest_seen = cut.highest;
+    } else if let Some(m) = &manifest {
+        let Some(newest) = newest else {
+            return Err(OpenError::MissingSnapshot {
+                file: dir.join(snapshot_name(m.snapshot)),
+            });
+        };
+        check_listed(dir, m, &segments, newest)?;
+    }
     let mut damaged: Option<(u64, PathBuf, Damage)> = None;
     for &seq in snapshots.iter().rev() {
         let file = dir.join(snapshot_name(seq));
@@ -395,7 +580,7 @@ fn analyse<S: Storage>(storage: &S, dir: &Path) -> Result<Plan, OpenError> {
                 continue;
             }
         };
-        let result = replay(storage, dir, &segments, seq, loaded.memory);
+        let result = replay(storage, dir, &segments, seq, loaded.memory, options);
         let snapshot = SnapshotInfo {
             seq,
             unix_ms: loaded.unix_ms,
@@ -424,7 +609,7 @@ fn analyse<S: Storage>(storage: &S, dir: &Path) -> Result<Plan, OpenError> {
         };
         let mut obsolete = r.covered;
         obsolete.extend(older);
-        return Ok(Plan {
+        let plan = Plan {
             memory: r.memory,
             snapshot,
             skipped,
@@ -434,7 +619,18 @@ fn analyse<S: Storage>(storage: &S, dir: &Path) -> Result<Plan, OpenError> {
             obsolete,
             applied: r.applied,
             replayed: r.replayed,
-        });
+            manifest_found: manifest.is_some(),
+            dropped: 0,
+            set_aside,
+        };
+        return settle(
+            plan,
+            dir,
+            manifest.as_ref(),
+            last_segment,
+            highest_seen,
+            options,
+        );
     }
     match damaged {
         Some((_, file, damage)) => Err(OpenError::SnapshotDamaged { file, damage }),
@@ -644,6 +840,16 @@ impl<S: Storage> DurableMemory<S> {
         let segment = create_segment(&storage, &dir, seq + 1)?;
         // One directory sync makes the snapshot, the segment and the removals durable.
         at(storage.sync_dir(&dir), StorageOp::SyncDir, &dir)?;
+        // Only once they are durable may a manifest name them.
+        write_manifest(
+            &storage,
+            &dir,
+            &Manifest {
+                snapshot: seq,
+                durable: seq,
+                segments: vec![seq + 1],
+            },
+        )?;
         tracing::info!(dir = %dir.display(), mode = memory.config().mode.as_str(), "created memory");
         Ok(Self {
             log: Log::new(dir.clone(), vec![segment], seq),
@@ -655,6 +861,7 @@ impl<S: Storage> DurableMemory<S> {
             other_snapshots: Vec::new(),
             recovery: None,
             poison: None,
+            manifest_durable: seq,
         })
     }
 
@@ -663,9 +870,19 @@ impl<S: Storage> DurableMemory<S> {
     /// missing records or a damaged snapshot are refused with the file named, leaving the
     /// directory as it was.
     pub fn open(storage: S, dir: impl Into<PathBuf>) -> Result<Self, OpenError> {
+        Self::open_with(storage, dir, RecoveryOptions::default())
+    }
+
+    /// [`open`](Self::open) with options: an operator's acceptance of data loss, or a limit
+    /// on the records recovered.
+    pub fn open_with(
+        storage: S,
+        dir: impl Into<PathBuf>,
+        options: RecoveryOptions,
+    ) -> Result<Self, OpenError> {
         let started = Instant::now();
         let dir = dir.into();
-        let plan = analyse(&storage, &dir)?;
+        let plan = analyse(&storage, &dir, &options)?;
         Ok(Self::finish(storage, dir, plan, started)?)
     }
 
@@ -677,10 +894,20 @@ impl<S: Storage> DurableMemory<S> {
         dir: impl Into<PathBuf>,
         config: MemoryConfig,
     ) -> Result<Self, OpenOrCreateError> {
+        Self::open_or_create_with(storage, dir, config, RecoveryOptions::default())
+    }
+
+    /// [`open_or_create`](Self::open_or_create) with [`RecoveryOptions`] for the opening.
+    pub fn open_or_create_with(
+        storage: S,
+        dir: impl Into<PathBuf>,
+        config: MemoryConfig,
+        options: RecoveryOptions,
+    ) -> Result<Self, OpenOrCreateError> {
         let started = Instant::now();
         let dir = dir.into();
         config.validate().map_err(CreateError::Config)?;
-        match analyse(&storage, &dir) {
+        match analyse(&storage, &dir, &options) {
             Ok(plan) => {
                 let differences = config_differences(plan.memory.config(), &config);
                 if !differences.is_empty() {
@@ -711,10 +938,24 @@ impl<S: Storage> DurableMemory<S> {
             mut obsolete,
             applied,
             replayed,
+            manifest_found,
+            dropped,
+            set_aside,
         } = plan;
         if let Some(t) = &tail.torn {
             tracing::warn!(file = %t.path.display(), offset = t.offset, bytes = t.bytes,
                 "dropping an interrupted write from the end of the log");
+        }
+        if dropped > 0 || !set_aside.is_empty() {
+            tracing::warn!(dir = %dir.display(), records_dropped = dropped, last_seq = applied,
+                set_aside = ?set_aside, "accepting data loss (--accept-data-loss): starting from what the log holds");
+        }
+        // Renamed before the new tail is written: a set-aside segment's name could otherwise
+        // be reused by the log as it grows again.
+        for path in &set_aside {
+            let mut aside = path.clone().into_os_string();
+            aside.push(".dropped");
+            at(storage.rename(path, Path::new(&aside)), StorageOp::Rename, path)?;
         }
         for path in &tmps {
             at(storage.remove(path), StorageOp::Remove, path)?;
@@ -729,6 +970,22 @@ impl<S: Storage> DurableMemory<S> {
         // Also makes the names recovery relied on (the snapshot, the kept segments) durable
         // before anything is removed or appended.
         at(storage.sync_dir(&dir), StorageOp::SyncDir, &dir)?;
+        // Before anything is removed: a crash then leaves a manifest that names only files
+        // present, or the old one, whose segments the removals do not touch until now.
+        let mut firsts: Vec<u64> = kept.iter().map(|s| s.first).collect();
+        firsts.push(tail.first);
+        write_manifest(
+            &storage,
+            &dir,
+            &Manifest {
+                snapshot: snapshot.seq,
+                durable: applied,
+                segments: firsts,
+            },
+        )?;
+        if !manifest_found {
+            tracing::info!(dir = %dir.display(), "no manifest (a directory of an older sdmd, or the manifest was removed): created one from the files present");
+        }
         obsolete.extend(tail.replaces);
         for path in &obsolete {
             at(storage.remove(path), StorageOp::Remove, path)?;
@@ -749,6 +1006,9 @@ impl<S: Storage> DurableMemory<S> {
             bytes_truncated: tail.torn.as_ref().map_or(0, |t| t.bytes),
             truncated_file: tail.torn.map(|t| t.path),
             files_removed: tmps.len() + obsolete.len(),
+            records_dropped: dropped,
+            files_set_aside: set_aside,
+            manifest_created: !manifest_found,
             duration: started.elapsed(),
         };
         tracing::info!(dir = %dir.display(), snapshot = snapshot.seq, replayed,
@@ -764,6 +1024,7 @@ impl<S: Storage> DurableMemory<S> {
             other_snapshots: skipped.into_iter().collect(),
             recovery: Some(report),
             poison: None,
+            manifest_durable: applied,
         })
     }
 
@@ -776,7 +1037,7 @@ impl<S: Storage> DurableMemory<S> {
 
     fn poison(&mut self, failure: StorageFailure) -> Arc<StorageFailure> {
         tracing::error!(dir = %self.dir.display(), %failure,
-            "storage failure: the memory is poisoned and the process must exit");
+            "storage failure: this copy of the memory takes no more changes; it must be reopened from its files");
         let failure = Arc::new(failure);
         self.poison = Some(failure.clone());
         failure
@@ -863,11 +1124,16 @@ impl<S: Storage> DurableMemory<S> {
         self.log
             .rotate(&self.storage, seq + 1)
             .map_err(|f| SnapshotWriteError::Fatal(self.poison(f)))?;
+        let manifest_written = self.write_manifest_at(seq);
         let mut stale: Vec<(u64, PathBuf)> = std::mem::take(&mut self.other_snapshots);
         stale.push((self.snapshot.seq, self.snapshot.file.clone()));
         stale.retain(|(s, _)| *s != seq);
         stale.sort();
         self.snapshot = SnapshotInfo { seq, unix_ms, file };
+        if !manifest_written {
+            self.other_snapshots = stale;
+            return Ok(self.snapshot.clone());
+        }
         let removed = self.log.remove_inactive(&self.storage).and_then(|_| {
             for (_, path) in &stale {
                 at(self.storage.remove(path), StorageOp::Remove, path)?;
@@ -951,9 +1217,55 @@ impl<S: Storage> DurableMemory<S> {
         self.log.take_tap()
     }
 
-    /// Syncs and closes the memory; returns the durable sequence number.
+    /// Syncs and closes the memory, recording the durable point in the manifest; returns the
+    /// durable sequence number.
     pub fn close(mut self) -> Result<u64, SyncError> {
-        self.sync()
+        let durable = self.sync()?;
+        if let Err(failure) = self.checkpoint() {
+            tracing::warn!(dir = %self.dir.display(), %failure, "the manifest could not be updated at close; the log holds everything");
+        }
+        Ok(durable)
+    }
+
+    /// Records the current durable point in the manifest, if it moved since the manifest was
+    /// last written: a log found shorter than that at the next start is refused. Returns
+    /// whether it wrote. Cheap enough to call every second or so (one small file written and
+    /// synced, one rename, one directory sync), never per write. A failure changes nothing
+    /// else: the log is untouched and the old manifest stays valid.
+    pub fn checkpoint(&mut self) -> Result<bool, StorageFailure> {
+        let durable = self.log.durable_seq();
+        if self.poison.is_some() || durable <= self.manifest_durable {
+            return Ok(false);
+        }
+        let manifest = Manifest {
+            snapshot: self.snapshot.seq,
+            durable,
+            segments: self.log.firsts(),
+        };
+        write_manifest(&self.storage, &self.dir, &manifest)?;
+        self.manifest_durable = durable;
+        Ok(true)
+    }
+
+    /// After a rotation at snapshot `seq`: the manifest names the new segment alone. A
+    /// failure is only logged — the old manifest's segments are removed only if this one is
+    /// written, so it never names a file that is gone without a snapshot covering it.
+    fn write_manifest_at(&mut self, seq: u64) -> bool {
+        let manifest = Manifest {
+            snapshot: seq,
+            durable: seq,
+            segments: vec![seq + 1],
+        };
+        match write_manifest(&self.storage, &self.dir, &manifest) {
+            Ok(()) => {
+                self.manifest_durable = seq;
+                true
+            }
+            Err(failure) => {
+                tracing::warn!(dir = %self.dir.display(), %failure, "the manifest could not be updated after a snapshot; covered files are kept until the next one");
+                false
+            }
+        }
     }
 
     /// The memory, for reading. After a storage failure it still holds operations that may
@@ -1044,6 +1356,13 @@ impl<S: Storage> DurableMemory<S> {
     /// Bytes of log records buffered in memory, not yet written.
     pub fn buffered_bytes(&self) -> usize {
         self.log.buffered_bytes()
+    }
+
+    /// The records applied but not yet handed to the storage, framed as in the log: the first
+    /// one's sequence number and their frames. After a storage failure they exist only here;
+    /// [`apply_frames`](Self::apply_frames) on a reopened copy brings them back.
+    pub fn unwritten(&self) -> (u64, &[u8]) {
+        self.log.unwritten()
     }
 
     /// Number of live log segments.

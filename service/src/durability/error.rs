@@ -101,11 +101,11 @@ impl StorageFailure {
 }
 
 /// A [`DurableMemory`](super::DurableMemory) that refuses all work because a write or sync
-/// of its log or snapshots failed earlier. The process must exit (non-zero) and recover from
-/// the disk on restart; see the crate docs on why a failed sync is never retried.
+/// of its log or snapshots failed earlier. It must be reopened from its files (see the
+/// module docs on why a failed sync is never retried).
 #[derive(Debug, Clone, thiserror::Error)]
 #[error(
-    "the memory is unusable after an earlier storage failure ({0}); exit and recover on restart"
+    "the memory is unusable after an earlier storage failure ({0}); it must be reopened from its files"
 )]
 pub struct Poisoned(pub Arc<StorageFailure>);
 
@@ -290,6 +290,42 @@ pub enum OpenError {
         /// The sequence number the snapshot covers.
         snapshot: u64,
     },
+    /// The manifest lists a log segment that is gone, and no snapshot covers its records.
+    #[error("write-ahead log {} is missing although the manifest lists it: {}", file.display(), lost(*first, *last))]
+    MissingSegment {
+        /// The missing segment.
+        file: PathBuf,
+        /// The first record lost.
+        first: u64,
+        /// The last record known lost, when the manifest or the next segment says; `None` if
+        /// the segment was the last and the manifest's durable point precedes it.
+        last: Option<u64>,
+    },
+    /// The log ends before the durable point the manifest records: synced records are gone
+    /// (a truncated or deleted segment).
+    #[error("write-ahead log {} ends at record {last} but the manifest records {durable} as durable: records {} to {durable} ({}) are missing", file.display(), last + 1, durable - last)]
+    ShortLog {
+        /// The last segment (or the directory, if there is none).
+        file: PathBuf,
+        /// The last record the log holds.
+        last: u64,
+        /// The manifest's durable point.
+        durable: u64,
+    },
+    /// The manifest records a memory but no snapshot is left (deleted?).
+    #[error("snapshot {} is missing although the manifest records it: the memory's data is gone", file.display())]
+    MissingSnapshot {
+        /// The snapshot the manifest names.
+        file: PathBuf,
+    },
+    /// The manifest does not decode (a flipped bit, a foreign file).
+    #[error("manifest {} is damaged: {damage}", file.display())]
+    ManifestDamaged {
+        /// The manifest.
+        file: PathBuf,
+        /// What is wrong with it.
+        damage: Damage,
+    },
     /// Records are missing between the snapshot and the log or between two log segments.
     #[error("write-ahead log {} starts at record {found}, expected {expected}: records are missing", file.display())]
     Gap {
@@ -312,6 +348,19 @@ pub enum OpenError {
         /// What went wrong.
         failure: ReplayFailure,
     },
+}
+
+/// "records 5 to 9 (5) are lost", or from 5 on when the end is unknown.
+fn lost(first: u64, last: Option<u64>) -> String {
+    match last {
+        Some(last) if last >= first => format!(
+            "records {first} to {last} ({}) are lost",
+            last - first + 1
+        ),
+        _ => format!(
+            "the records from {first} on are lost (how many is not known: the manifest's durable point precedes them)"
+        ),
+    }
 }
 
 /// One setting in which a stored memory differs from the requested configuration.
@@ -381,7 +430,7 @@ pub enum ObserveError {
 
 /// Why [`DurableMemory::sync`](super::DurableMemory::sync) or
 /// [`DurableMemory::flush`](super::DurableMemory::flush) failed. Both variants are fatal:
-/// the memory is poisoned and the process must exit.
+/// the memory is poisoned and must be reopened from its files.
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum SyncError {
     /// Writing or syncing the log failed now; the memory is poisoned from here on.

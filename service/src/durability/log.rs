@@ -194,6 +194,12 @@ impl Log {
         self.unsynced_since
     }
 
+    /// The records not yet handed to the storage: the first one's sequence number and their
+    /// frames.
+    pub(crate) fn unwritten(&self) -> (u64, &[u8]) {
+        (self.written_seq + 1, &self.buffer)
+    }
+
     pub(crate) fn buffered_bytes(&self) -> usize {
         self.buffer.len()
     }
@@ -201,6 +207,11 @@ impl Log {
     /// Bytes of all live segments handed to the storage.
     pub(crate) fn bytes(&self) -> u64 {
         self.segments.iter().map(|s| s.len).sum()
+    }
+
+    /// The first sequence numbers of the live segments, ascending.
+    pub(crate) fn firsts(&self) -> Vec<u64> {
+        self.segments.iter().map(|s| s.first).collect()
     }
 
     pub(crate) fn segments(&self) -> usize {

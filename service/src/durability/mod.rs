@@ -118,15 +118,43 @@
 //!   duration and the loop's lateness). Either way recovery yields the memory after a prefix
 //!   of the operations, never a partial or reordered one.
 //!
-//! # Failures are fatal
+//! # Failures poison; recovery reopens
 //!
 //! A failed write, rename or sync of the log or of a snapshot poisons the
 //! [`DurableMemory`]: that call returns a `Fatal` error and every later change, sync or
 //! snapshot returns [`Poisoned`]. The sync is never retried: after a failed `fsync`, Linux
 //! may have dropped the dirty pages and marked them clean, so a second `fsync` reports success
-//! for data that is not on disk (the PostgreSQL "fsyncgate" lesson). The daemon must exit with
-//! a non-zero status; a restart recovers the durable state from the disk. Dropping a
-//! `DurableMemory` does not sync; call [`close`](DurableMemory::close) on a clean shutdown.
+//! for data that is not on disk (the PostgreSQL "fsyncgate" lesson). Instead the memory is
+//! reopened from its files ([`DurableMemory::open_with`]) — by a restarted process, or by the
+//! daemon in place once the storage works again — and recovery writes the log's tail anew
+//! (see above); [`RecoveryOptions::up_to`] keeps exactly the records that were durable, that
+//! is acknowledged. Dropping a `DurableMemory` does not sync; call
+//! [`close`](DurableMemory::close) on a clean shutdown.
+//!
+//! # The manifest
+//!
+//! `MANIFEST` (layout in the `manifest` module: magic `SDMM`, the snapshot's sequence number,
+//! the durable point, the live segments' first sequence numbers, a CRC) records what the
+//! directory must hold. It is replaced atomically (`MANIFEST.tmp`, fsync, rename, fsync of the
+//! directory) when a memory is created, after a snapshot's rotation and before the covered
+//! files go, after recovery, at [`close`](DurableMemory::close), and when the daemon calls
+//! [`checkpoint`](DurableMemory::checkpoint) (about once a second while the durable point
+//! moves) — never per write. Recovery refuses, naming the file and the records lost:
+//!
+//! - a segment the manifest lists that is gone while no snapshot covers it
+//!   ([`OpenError::MissingSegment`]: a deleted only log of a memory that never took a
+//!   snapshot, a deleted last segment);
+//! - a log that ends before the durable point ([`OpenError::ShortLog`]: a truncated
+//!   segment, or one deleted after a checkpoint);
+//! - a manifest without any snapshot ([`OpenError::MissingSnapshot`]) or one that does not
+//!   decode ([`OpenError::ManifestDamaged`]).
+//!
+//! A torn tail after the durable point is still only cut (rule 3). A directory without a
+//! manifest (written before it existed) is recovered by the rules above alone and gets one.
+//! [`RecoveryOptions::accept_data_loss`] (`sdmd --accept-data-loss`) starts anyway: recovery
+//! stops at the first missing record, counts what it drops
+//! ([`RecoveryReport::records_dropped`]), renames the segments after a hole `*.dropped`, and
+//! writes a new manifest.
 //!
 //! # Example
 //!
@@ -157,12 +185,14 @@ mod durable;
 mod error;
 mod format;
 mod log;
+mod manifest;
 mod replica;
 mod sim;
 mod storage;
 
 pub use durable::{
-    DurableMemory, FsyncPolicy, Logged, RecoveryReport, SnapshotInfo, config_differences,
+    DurableMemory, FsyncPolicy, Logged, RecoveryOptions, RecoveryReport, SnapshotInfo,
+    config_differences,
 };
 pub use error::{
     ApplyError, ConfigConflict, ConfigDifference, CreateError, Damage, ObserveError, OpenError,

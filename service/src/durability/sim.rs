@@ -37,7 +37,7 @@ use super::storage::Storage;
 ///   Each rename is atomic. Directories created by [`Storage::create_dir_all`] are entries of
 ///   their parent in the same way; a directory whose parent is not on the disk is a durable
 ///   root. Syncing such an outside directory succeeds and does nothing.
-/// - **Failures** ([`SimDisk::inject`]). A failed append or write leaves the first half of its
+/// - **Failures** ([`SimDisk::inject`], [`SimDisk::set_full`]). A failed append or write leaves the first half of its
 ///   bytes written; a failed rename, removal, truncation or directory creation changes nothing;
 ///   a failed directory sync makes nothing durable. A failed [`Storage::sync_data`] behaves like
 ///   Linux after a writeback error: the dirty bytes stay readable but are never written, and a
@@ -146,6 +146,8 @@ struct SimState {
     next_inode: u64,
     dirs: BTreeMap<PathBuf, Dir>,
     fault: Option<(FaultKind, u32)>,
+    /// Every write fails with `ENOSPC` while set.
+    full: bool,
     stats: SimStats,
     trace: Vec<(SimOp, PathBuf)>,
 }
@@ -249,6 +251,12 @@ impl SimDisk {
         self.lock().fault = Some((kind, after));
     }
 
+    /// A full disk: while `full`, every append and file write fails with `ENOSPC` (leaving
+    /// half its bytes, like any failed write); clearing it frees the space.
+    pub fn set_full(&self, full: bool) {
+        self.lock().full = full;
+    }
+
     /// Removes a fault that has not triggered yet.
     pub fn clear_faults(&self) {
         self.lock().fault = None;
@@ -312,6 +320,9 @@ impl SimState {
         }
         if op != SimOp::Read {
             self.trace.push((op, path.to_path_buf()));
+        }
+        if self.full && matches!(op, SimOp::Append | SimOp::WriteFile) {
+            return Err(io::Error::from_raw_os_error(libc::ENOSPC));
         }
         match &mut self.fault {
             Some((kind, after)) if kind.matches(op) => {
