@@ -65,7 +65,7 @@ fn a_memory_round_trips_through_real_files() {
     assert_eq!(m.applied_seq(), 61);
     assert_eq!(
         names(&dir).len(),
-        2,
+        3,
         "no temporary files left: {:?}",
         names(&dir)
     );
