@@ -873,7 +873,9 @@ fn a_deleted_log_is_refused_not_rolled_back() {
     }
     // The manifest names the segment that is gone.
     match DurableMemory::open(disk.clone(), dir()) {
-        Err(OpenError::MissingSegment { file, first: 11, .. }) => {
+        Err(OpenError::MissingSegment {
+            file, first: 11, ..
+        }) => {
             assert_eq!(file, segment(&dir(), 11));
         }
         other => panic!("expected a missing segment to be refused, got {other:?}"),

@@ -89,7 +89,10 @@ fn the_only_log_of_a_never_snapshotted_memory_deleted_is_refused_with_the_record
         .err()
         .expect("refused");
     assert!(
-        matches!(err, OpenOrCreateError::Open(OpenError::MissingSegment { .. })),
+        matches!(
+            err,
+            OpenOrCreateError::Open(OpenError::MissingSegment { .. })
+        ),
         "{err:?}"
     );
 }
@@ -106,10 +109,20 @@ fn a_deleted_log_before_any_checkpoint_is_refused_with_its_first_lost_record() {
     disk.remove(&segment(&dir(), 1)).unwrap();
     let err = open(&disk).err().expect("refused");
     assert!(
-        matches!(&err, OpenError::MissingSegment { first: 1, last: None, .. }),
+        matches!(
+            &err,
+            OpenError::MissingSegment {
+                first: 1,
+                last: None,
+                ..
+            }
+        ),
         "{err:?}"
     );
-    assert!(err.to_string().contains("records from 1 on are lost"), "{err}");
+    assert!(
+        err.to_string().contains("records from 1 on are lost"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -144,7 +157,10 @@ fn a_log_truncated_to_before_the_durable_point_is_refused_with_the_count() {
         "{err:?}"
     );
     let text = err.to_string();
-    assert!(text.contains("records 301 to 600 (300) are missing"), "{text}");
+    assert!(
+        text.contains("records 301 to 600 (300) are missing"),
+        "{text}"
+    );
     // Cut inside a record: the same refusal, not a torn tail.
     disk.truncate(&wal, (SEGMENT_HEADER + 200 * OBSERVE_FRAME + 60) as u64)
         .unwrap();
@@ -228,7 +244,11 @@ fn the_override_sets_aside_the_segments_after_a_hole() {
         disk.sync_data(&path).unwrap();
     }
     disk.sync_dir(&dir()).unwrap();
-    assert_eq!(open(&disk).unwrap().applied_seq(), 30, "three segments read");
+    assert_eq!(
+        open(&disk).unwrap().applied_seq(),
+        30,
+        "three segments read"
+    );
     disk.remove(&segment(&dir(), 11)).unwrap();
     // The recovery just done listed all three in the manifest.
     assert!(matches!(
@@ -278,7 +298,11 @@ fn a_damaged_manifest_or_a_missing_snapshot_is_refused() {
     let err = open(&disk).err().expect("refused");
     assert!(matches!(&err, OpenError::ManifestDamaged { .. }), "{err:?}");
     assert!(err.to_string().contains("MANIFEST"), "{err}");
-    assert_eq!(accepting(&disk).applied_seq(), 10, "the override ignores it");
+    assert_eq!(
+        accepting(&disk).applied_seq(),
+        10,
+        "the override ignores it"
+    );
 
     let (disk, _) = never_snapshotted_checkpointed(10);
     disk.remove(&snapshot(&dir(), 0)).unwrap();
@@ -286,7 +310,10 @@ fn a_damaged_manifest_or_a_missing_snapshot_is_refused() {
         .err()
         .expect("not created afresh over a memory's remains");
     assert!(
-        matches!(err, OpenOrCreateError::Open(OpenError::MissingSnapshot { .. })),
+        matches!(
+            err,
+            OpenOrCreateError::Open(OpenError::MissingSnapshot { .. })
+        ),
         "{err:?}"
     );
 }

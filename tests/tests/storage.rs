@@ -57,7 +57,10 @@ fn segment(data: &Path, memory: &str, first: u64) -> PathBuf {
 fn manifest_durable(data: &Path, memory: &str) -> u64 {
     std::fs::read(memory_dir(data, memory).join("MANIFEST"))
         .ok()
-        .and_then(|b| b.get(16..24).map(|d| u64::from_le_bytes(d.try_into().unwrap())))
+        .and_then(|b| {
+            b.get(16..24)
+                .map(|d| u64::from_le_bytes(d.try_into().unwrap()))
+        })
         .unwrap_or(0)
 }
 
@@ -186,11 +189,17 @@ fn a_log_cut_before_the_durable_point_is_refused_and_the_override_counts_the_los
         log.contains(&format!("records_dropped={}", last - 300)),
         "{log}"
     );
-    assert_eq!(client(domain.name(), "arm").stats().unwrap().applied_seq, 300);
+    assert_eq!(
+        client(domain.name(), "arm").stats().unwrap().applied_seq,
+        300
+    );
     assert!(daemon.stop().success());
     // The manifest was rewritten: a plain start accepts the shorter log.
     let daemon = Daemon::start(domain.name(), data.path(), &DaemonOptions::default());
-    assert_eq!(client(daemon.domain(), "arm").stats().unwrap().applied_seq, 300);
+    assert_eq!(
+        client(daemon.domain(), "arm").stats().unwrap().applied_seq,
+        300
+    );
 }
 
 #[test]
@@ -210,7 +219,10 @@ fn a_torn_tail_after_the_durable_point_still_starts_with_its_warning() {
         log.contains("WARN") && log.contains("dropping an interrupted write"),
         "{log}"
     );
-    assert_eq!(client(domain.name(), "arm").stats().unwrap().applied_seq, last);
+    assert_eq!(
+        client(domain.name(), "arm").stats().unwrap().applied_seq,
+        last
+    );
 }
 
 #[test]
@@ -220,14 +232,17 @@ fn with_on_storage_failure_exit_a_failed_memory_makes_sdmd_exit_1() {
     // A log that outgrows the file size limit fails (EFBIG), as a full disk would.
     let options = DaemonOptions {
         args: vec!["--on-storage-failure".into(), "exit".into()],
-        file_size_limit: Some(1 << 20),
+        file_size_limit: Some(4 << 20),
         ..DaemonOptions::default()
     };
     let mut daemon = Daemon::start(domain.name(), data.path(), &options);
     let mut c = client(domain.name(), "arm");
     let seq = c.new_sequence().unwrap();
-    let refused = (0..20_000).find_map(|i| c.write(&state(seq, i)).err());
-    let err = refused.expect("a write past the limit is refused");
+    // 40 000 records are 5 MB of log.
+    for i in 0..40_000 {
+        c.stream(&state(seq, i)).unwrap();
+    }
+    let err = c.flush().expect_err("the log cannot hold them");
     assert_eq!(err.code(), Some(ErrorCode::StorageFailure), "{err}");
     let status = daemon
         .wait(Duration::from_secs(10))
@@ -325,7 +340,11 @@ fn a_memory_failed_by_a_full_disk_serves_again_once_space_is_freed_with_nothing_
     assert!(err.to_string().contains("No space left on device"), "{err}");
     assert_eq!(pa.stats().unwrap().state, Some(MemoryState::Failed));
     let durable = pa.stats().unwrap().durable_seq;
-    assert_eq!(durable, u64::from(acknowledged), "acknowledged means durable");
+    assert_eq!(
+        durable,
+        u64::from(acknowledged),
+        "acknowledged means durable"
+    );
     // While the disk stays full the memory tries again, says so, and the others serve.
     assert!(
         eventually(Duration::from_secs(10), || daemon
@@ -348,7 +367,10 @@ fn a_memory_failed_by_a_full_disk_serves_again_once_space_is_freed_with_nothing_
     eprintln!("served again after {:?}", started.elapsed());
     assert!(daemon.log().contains("the memory serves again"));
     let stats = pa.stats().unwrap();
-    assert_eq!(stats.applied_seq, durable, "every acknowledged write, no more");
+    assert_eq!(
+        stats.applied_seq, durable,
+        "every acknowledged write, no more"
+    );
     pa.write(&state(seq, acknowledged)).unwrap();
     assert!(pb.predict(&state(1, 3).joints).is_ok(), "pb still serves");
     assert!(daemon.stop().success());
@@ -397,5 +419,9 @@ fn a_paused_process_is_told_apart_from_a_stuck_memory() {
     assert!(!log.contains("a memory is stuck"), "{log}");
     assert!(!log.contains("has not gone round its loop"), "{log}");
     // The ping after the pause and those of the 3 s since (one every second).
-    assert!(pings(&mut daemon) >= before + 3, "{:?}", daemon.notifications());
+    assert!(
+        pings(&mut daemon) >= before + 3,
+        "{:?}",
+        daemon.notifications()
+    );
 }

@@ -928,7 +928,9 @@ impl Hosted {
                 }
                 if batch {
                     let (first, frames) = self.store.unwritten();
-                    store.apply_frames(first, frames).map_err(|e| e.to_string())?;
+                    store
+                        .apply_frames(first, frames)
+                        .map_err(|e| e.to_string())?;
                     store.sync().map_err(|e| e.to_string())?;
                 }
                 Ok(store)

@@ -82,7 +82,9 @@ pub enum DaemonError {
     Zenoh(#[from] super::remote::ZenohError),
     /// A memory failed while serving and `on_storage_failure = "exit"` says the daemon exits
     /// (exit 1), for its service manager to restart it.
-    #[error("memory {memory} failed (its storage, see the log above); exiting as on_storage_failure = \"exit\" says")]
+    #[error(
+        "memory {memory} failed (its storage, see the log above); exiting as on_storage_failure = \"exit\" says"
+    )]
     MemoryFailed {
         /// The memory.
         memory: String,
@@ -706,9 +708,11 @@ impl Daemon {
         let gap = std::mem::take(&mut self.overslept);
         if let Some(w) = self.watchdog {
             if gap >= w / 2 {
-                tracing::warn!(paused_ms = gap.as_millis() as u64,
+                tracing::warn!(
+                    paused_ms = gap.as_millis() as u64,
                     "the whole process was paused for {:.1} s (SIGSTOP, a frozen VM, or no CPU for it): every thread was late at once, none is stuck; pinging systemd again",
-                    gap.as_secs_f64());
+                    gap.as_secs_f64()
+                );
                 notify(&[NotifyState::Watchdog]);
                 self.last_watchdog = now;
             } else if now.duration_since(self.last_watchdog) >= w / 2 {

@@ -955,7 +955,11 @@ impl<S: Storage> DurableMemory<S> {
         for path in &set_aside {
             let mut aside = path.clone().into_os_string();
             aside.push(".dropped");
-            at(storage.rename(path, Path::new(&aside)), StorageOp::Rename, path)?;
+            at(
+                storage.rename(path, Path::new(&aside)),
+                StorageOp::Rename,
+                path,
+            )?;
         }
         for path in &tmps {
             at(storage.remove(path), StorageOp::Remove, path)?;

@@ -353,10 +353,9 @@ pub enum OpenError {
 /// "records 5 to 9 (5) are lost", or from 5 on when the end is unknown.
 fn lost(first: u64, last: Option<u64>) -> String {
     match last {
-        Some(last) if last >= first => format!(
-            "records {first} to {last} ({}) are lost",
-            last - first + 1
-        ),
+        Some(last) if last >= first => {
+            format!("records {first} to {last} ({}) are lost", last - first + 1)
+        }
         _ => format!(
             "the records from {first} on are lost (how many is not known: the manifest's durable point precedes them)"
         ),

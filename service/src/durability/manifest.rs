@@ -113,9 +113,8 @@ pub(crate) fn write_manifest<S: Storage>(
 ) -> Result<(), StorageFailure> {
     let tmp = dir.join(MANIFEST_TMP_NAME);
     let file = dir.join(MANIFEST_NAME);
-    let at = |r: std::io::Result<()>, op, path: &Path| {
-        r.map_err(|e| StorageFailure::new(op, path, e))
-    };
+    let at =
+        |r: std::io::Result<()>, op, path: &Path| r.map_err(|e| StorageFailure::new(op, path, e));
     at(
         storage.write_file(&tmp, &manifest.encode()),
         StorageOp::WriteFile,
