@@ -75,7 +75,7 @@ fn the_only_log_of_a_never_snapshotted_memory_deleted_is_refused_with_the_record
     let (disk, _) = never_snapshotted_checkpointed(600);
     disk.remove(&segment(&dir(), 1)).unwrap();
     let before = disk.image();
-    let err = open(&disk).err().expect("refused");
+    let err = open(&disk).expect_err("refused");
     assert!(
         matches!(&err, OpenError::MissingSegment { file, first: 1, last: Some(600) } if *file == segment(&dir(), 1)),
         "{err:?}"
@@ -86,8 +86,7 @@ fn the_only_log_of_a_never_snapshotted_memory_deleted_is_refused_with_the_record
     assert_eq!(disk.image(), before, "a refusal changes nothing");
     // open_or_create must not mistake it for a new memory either.
     let err = DurableMemory::open_or_create(disk.clone(), dir(), config(Mode::Arithmetic))
-        .err()
-        .expect("refused");
+        .expect_err("refused");
     assert!(
         matches!(
             err,
@@ -107,7 +106,7 @@ fn a_deleted_log_before_any_checkpoint_is_refused_with_its_first_lost_record() {
     drop(m);
     disk.crash();
     disk.remove(&segment(&dir(), 1)).unwrap();
-    let err = open(&disk).err().expect("refused");
+    let err = open(&disk).expect_err("refused");
     assert!(
         matches!(
             &err,
@@ -137,7 +136,7 @@ fn a_deleted_last_segment_is_refused_naming_it_and_its_records() {
     m.checkpoint().unwrap();
     drop(m);
     disk.remove(&segment(&dir(), 11)).unwrap();
-    let err = open(&disk).err().expect("refused");
+    let err = open(&disk).expect_err("refused");
     assert!(
         matches!(&err, OpenError::MissingSegment { file, first: 11, last: Some(20) } if *file == segment(&dir(), 11)),
         "{err:?}"
@@ -151,7 +150,7 @@ fn a_log_truncated_to_before_the_durable_point_is_refused_with_the_count() {
     disk.truncate(&wal, (SEGMENT_HEADER + 300 * OBSERVE_FRAME) as u64)
         .unwrap();
     disk.sync_data(&wal).unwrap();
-    let err = open(&disk).err().expect("refused");
+    let err = open(&disk).expect_err("refused");
     assert!(
         matches!(&err, OpenError::ShortLog { file, last: 300, durable: 600 } if *file == wal),
         "{err:?}"
@@ -295,7 +294,7 @@ fn a_directory_without_a_manifest_opens_and_gets_one() {
 fn a_damaged_manifest_or_a_missing_snapshot_is_refused() {
     let (disk, _) = never_snapshotted_checkpointed(10);
     disk.corrupt(&manifest(), 17, 0x01).unwrap();
-    let err = open(&disk).err().expect("refused");
+    let err = open(&disk).expect_err("refused");
     assert!(matches!(&err, OpenError::ManifestDamaged { .. }), "{err:?}");
     assert!(err.to_string().contains("MANIFEST"), "{err}");
     assert_eq!(
@@ -307,8 +306,7 @@ fn a_damaged_manifest_or_a_missing_snapshot_is_refused() {
     let (disk, _) = never_snapshotted_checkpointed(10);
     disk.remove(&snapshot(&dir(), 0)).unwrap();
     let err = DurableMemory::open_or_create(disk.clone(), dir(), config(Mode::Arithmetic))
-        .err()
-        .expect("not created afresh over a memory's remains");
+        .expect_err("not created afresh over a memory's remains");
     assert!(
         matches!(
             err,
@@ -341,7 +339,7 @@ fn failed_on_a_full_disk(policy: FsyncPolicy) -> (SimDisk, Durable, Vec<Record>)
     m.set_fsync_policy(policy);
     feed(&mut m, &ops[10..]);
     disk.set_full(true);
-    let err = m.sync().err().expect("the append fails");
+    let err = m.sync().expect_err("the append fails");
     let SyncError::Fatal(f) = &err else {
         panic!("{err:?}")
     };

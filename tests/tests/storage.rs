@@ -318,24 +318,13 @@ fn a_memory_failed_by_a_full_disk_serves_again_once_space_is_freed_with_nothing_
     let mut pb = client(domain.name(), "pb");
     write_acknowledged(&mut pb, 20);
     let seq = pa.new_sequence().unwrap();
-    let mut acknowledged = 0;
     for i in 0..50 {
         pa.write(&state(seq, i)).unwrap();
-        acknowledged = i + 1;
     }
     let filler = fill(fs.path());
     // The next writes still fill the log's last page; then the disk is full.
-    let mut refused = None;
-    for i in acknowledged..acknowledged + 10_000 {
-        match pa.write(&state(seq, i)) {
-            Ok(()) => acknowledged = i + 1,
-            Err(e) => {
-                refused = Some(e);
-                break;
-            }
-        }
-    }
-    let err = refused.expect("a write on the full disk is refused");
+    let refused = (50..10_050).find_map(|i| pa.write(&state(seq, i)).err().map(|e| (i, e)));
+    let (acknowledged, err) = refused.expect("a write on the full disk is refused");
     assert_eq!(err.code(), Some(ErrorCode::StorageFailure), "{err}");
     assert!(err.to_string().contains("No space left on device"), "{err}");
     assert_eq!(pa.stats().unwrap().state, Some(MemoryState::Failed));

@@ -17,6 +17,7 @@
 //! wal-00000000000000000121.log    log segment whose first record is operation 121
 //! snap-00000000000000000240.tmp   a snapshot being written (removed by recovery)
 //! wal-00000000000000000121.tmp    a segment being rewritten by recovery (removed by recovery)
+//! MANIFEST                        the live segments and the durable point (see below)
 //! ```
 //!
 //! Numbers are zero-padded to 20 digits so that names sort like numbers. Operations are
