@@ -10,7 +10,8 @@ mod durable;
 use std::time::{Duration, Instant};
 
 use durable::{
-    OBSERVE_FRAME, SEGMENT_HEADER, config, dir, model, observes, segment, snapshot, state,
+    OBSERVE_FRAME, SEGMENT_HEADER, bytes, config, dir, feed, model, observes, same, segment,
+    snapshot, state,
 };
 use sdm_service::durability::{
     CrashOptions, CreateError, Damage, DurableMemory, FaultKind, FsyncPolicy, ObserveError,
@@ -27,28 +28,6 @@ fn create(disk: &SimDisk) -> Durable {
 
 fn open(disk: &SimDisk) -> Durable {
     DurableMemory::open(disk.clone(), dir()).unwrap()
-}
-
-fn feed(m: &mut Durable, ops: &[Record]) {
-    for r in ops {
-        match r {
-            Record::Observe(s) => {
-                m.observe(s).unwrap();
-            }
-            Record::EndSequence(id) => {
-                m.end_sequence(*id).unwrap().unwrap();
-            }
-            other => panic!("unexpected {other:?}"),
-        }
-    }
-}
-
-fn bytes(m: &Memory) -> Vec<u8> {
-    m.to_bytes().unwrap()
-}
-
-fn same(m: &Durable, ops: &[Record], k: usize) -> bool {
-    bytes(m.memory()) == bytes(&model(&config(Mode::Arithmetic), ops, k))
 }
 
 /// A disk holding a memory with `n` synced observe records in its first segment.

@@ -9,12 +9,14 @@
 #[path = "common/durable.rs"]
 mod durable;
 
-use durable::{OBSERVE_FRAME, SEGMENT_HEADER, config, dir, model, observes, segment, snapshot};
+use durable::{
+    OBSERVE_FRAME, SEGMENT_HEADER, config, dir, feed, observes, same, segment, snapshot,
+};
 use sdm_service::durability::{
     DurableMemory, FsyncPolicy, ObserveError, OpenError, OpenOrCreateError, Record,
     RecoveryOptions, SimDisk, Storage, SyncError,
 };
-use sdm_service::engine::{Memory, Mode};
+use sdm_service::engine::Mode;
 
 type Durable = DurableMemory<SimDisk>;
 
@@ -36,25 +38,6 @@ fn accepting(disk: &SimDisk) -> Durable {
         ..RecoveryOptions::default()
     };
     DurableMemory::open_with(disk.clone(), dir(), options).unwrap()
-}
-
-fn feed(m: &mut Durable, ops: &[Record]) {
-    for r in ops {
-        match r {
-            Record::Observe(s) => {
-                m.observe(s).unwrap();
-            }
-            other => panic!("unexpected {other:?}"),
-        }
-    }
-}
-
-fn bytes(m: &Memory) -> Vec<u8> {
-    m.to_bytes().unwrap()
-}
-
-fn same(m: &Durable, ops: &[Record], k: usize) -> bool {
-    bytes(m.memory()) == bytes(&model(&config(Mode::Arithmetic), ops, k))
 }
 
 /// A memory that never took a snapshot, with `n` synced records in `wal-1`, which the

@@ -272,6 +272,24 @@ pub fn demo(seq_id: u32, n: u32) -> Vec<sdm_client::State> {
         .collect()
 }
 
+/// Sample `i` of a demonstration that moves 7° or more per sample (past the default stream
+/// conditioning step of 6°), so that every sample is kept and each pair is one write.
+pub fn spread_state(seq_id: u32, i: u32) -> sdm_client::State {
+    sdm_client::State::new(
+        seq_id,
+        i,
+        [
+            -150.0 + f64::from((7 * i) % 301),
+            20.0 + f64::from(i % 5),
+            60.0,
+            5.0,
+            45.0,
+            -10.0,
+        ],
+        [0.3, -0.4, 0.5, 10.0, 20.0, 30.0],
+    )
+}
+
 /// A client of `memory` on `domain` over shared memory, with a 10 s timeout.
 ///
 /// # Panics

@@ -15,22 +15,8 @@ use sdm_client::{Client, Control, ErrorCode, MemorySettings, MemoryState, Reques
 use sdm_service::launch::limit_command;
 use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, client, raw_node, run, wire};
 
-/// Sample `i` of a demonstration that moves 7° or more per sample (past the default stream
-/// conditioning step of 6°), so that every sample is kept and each pair is one write.
 fn state(seq_id: u32, i: u32) -> State {
-    State::new(
-        seq_id,
-        i,
-        [
-            -150.0 + f64::from((7 * i) % 301),
-            20.0 + f64::from(i % 5),
-            60.0,
-            5.0,
-            45.0,
-            -10.0,
-        ],
-        [0.3, -0.4, 0.5, 10.0, 20.0, 30.0],
-    )
+    sdm_tests::spread_state(seq_id, i)
 }
 
 /// Runs sdmd to its exit (it is expected not to become ready).

@@ -18,22 +18,8 @@ use sdm_tests::{Daemon, DaemonOptions, Domain, bin, client, eventually};
 const SEGMENT_HEADER: u64 = 20;
 const OBSERVE_FRAME: u64 = 125;
 
-/// Sample `i` of a sequence: 7° or more per sample, past the stream conditioning step, so
-/// every write is one record.
 fn state(seq_id: u32, i: u32) -> State {
-    State::new(
-        seq_id,
-        i,
-        [
-            -150.0 + f64::from((7 * i) % 301),
-            20.0 + f64::from(i % 5),
-            60.0,
-            5.0,
-            45.0,
-            -10.0,
-        ],
-        [0.3, -0.4, 0.5, 10.0, 20.0, 30.0],
-    )
+    sdm_tests::spread_state(seq_id, i)
 }
 
 /// `n` acknowledged writes of a fresh sequence; returns the memory's last record.

@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use sdm_service::durability::Record;
+use sdm_service::durability::{DurableMemory, Record, Storage};
 use sdm_service::engine::{Memory, MemoryConfig, Mode, State};
 
 /// Bytes of a segment header and of one observe record's frame.
@@ -91,4 +91,28 @@ pub fn model(config: &MemoryConfig, ops: &[Record], k: usize) -> Memory {
 /// The first `n` samples of sequence 1 as observe records.
 pub fn observes(n: u32) -> Vec<Record> {
     (0..n).map(|i| Record::Observe(state(1, i))).collect()
+}
+
+/// Applies logged operations to a durable memory (buffered, not yet synced).
+pub fn feed<S: Storage>(m: &mut DurableMemory<S>, ops: &[Record]) {
+    for r in ops {
+        match r {
+            Record::Observe(s) => {
+                m.observe(s).unwrap();
+            }
+            Record::EndSequence(id) => {
+                m.end_sequence(*id).unwrap().unwrap();
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+pub fn bytes(m: &Memory) -> Vec<u8> {
+    m.to_bytes().unwrap()
+}
+
+/// Whether the durable memory is the arithmetic model after the first `k` operations.
+pub fn same<S: Storage>(m: &DurableMemory<S>, ops: &[Record], k: usize) -> bool {
+    bytes(m.memory()) == bytes(&model(&config(Mode::Arithmetic), ops, k))
 }
