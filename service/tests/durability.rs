@@ -10,7 +10,8 @@ mod durable;
 use std::time::{Duration, Instant};
 
 use durable::{
-    OBSERVE_FRAME, SEGMENT_HEADER, config, dir, model, observes, segment, snapshot, state,
+    OBSERVE_FRAME, SEGMENT_HEADER, bytes, config, dir, feed, model, observes, same, segment,
+    snapshot, state,
 };
 use sdm_service::durability::{
     CrashOptions, CreateError, Damage, DurableMemory, FaultKind, FsyncPolicy, ObserveError,
@@ -27,28 +28,6 @@ fn create(disk: &SimDisk) -> Durable {
 
 fn open(disk: &SimDisk) -> Durable {
     DurableMemory::open(disk.clone(), dir()).unwrap()
-}
-
-fn feed(m: &mut Durable, ops: &[Record]) {
-    for r in ops {
-        match r {
-            Record::Observe(s) => {
-                m.observe(s).unwrap();
-            }
-            Record::EndSequence(id) => {
-                m.end_sequence(*id).unwrap().unwrap();
-            }
-            other => panic!("unexpected {other:?}"),
-        }
-    }
-}
-
-fn bytes(m: &Memory) -> Vec<u8> {
-    m.to_bytes().unwrap()
-}
-
-fn same(m: &Durable, ops: &[Record], k: usize) -> bool {
-    bytes(m.memory()) == bytes(&model(&config(Mode::Arithmetic), ops, k))
 }
 
 /// A disk holding a memory with `n` synced observe records in its first segment.
@@ -392,6 +371,7 @@ fn a_damaged_newest_snapshot_is_skipped_when_an_older_one_and_the_log_cover_it()
     assert_eq!(
         names,
         [
+            "MANIFEST",
             "snap-00000000000000000011.bin",
             "wal-00000000000000000012.log"
         ]
@@ -537,9 +517,10 @@ fn create_refuses_a_directory_with_log_records_but_no_snapshot() {
         matches!(&err, CreateError::OrphanLog { file } if *file == segment(&dir(), 1)),
         "{err:?}"
     );
+    // The manifest still records the memory: its remains are not taken for no memory.
     assert!(matches!(
         DurableMemory::open(disk.clone(), dir()),
-        Err(OpenError::NoMemory { .. })
+        Err(OpenError::MissingSnapshot { .. })
     ));
 }
 
@@ -869,6 +850,17 @@ fn a_deleted_log_is_refused_not_rolled_back() {
             disk.remove(&dir().join(&name)).unwrap();
         }
     }
+    // The manifest names the segment that is gone.
+    match DurableMemory::open(disk.clone(), dir()) {
+        Err(OpenError::MissingSegment {
+            file, first: 11, ..
+        }) => {
+            assert_eq!(file, segment(&dir(), 11));
+        }
+        other => panic!("expected a missing segment to be refused, got {other:?}"),
+    }
+    // Without a manifest (a directory of an older version) the snapshot alone says it.
+    disk.remove(&dir().join("MANIFEST")).unwrap();
     match DurableMemory::open(disk.clone(), dir()) {
         Err(OpenError::MissingLog { snapshot, .. }) => assert_eq!(snapshot, 10),
         other => panic!("expected a missing log to be refused, got {other:?}"),
