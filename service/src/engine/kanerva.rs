@@ -103,9 +103,9 @@ pub struct KanervaMemory {
     helper: Option<Arc<parallel::Helper>>,
     active: Vec<u32>,
     sums: Vec<i32>,
-    /// The addresses again, bit-sliced, for the scans of a CPU with AVX-512
-    /// (see `sliced`: they load at most half of the addresses' bytes per scan). Derived
-    /// from `addresses`, never stored.
+    /// The addresses again, bit-sliced, for the scans (see `sliced`: they load at most half
+    /// of the addresses' bytes per scan). Derived from `addresses`, never stored; `None`
+    /// only inside `empty`.
     sliced: Option<Arc<sliced::Sliced>>,
     /// Scratch of the bit-sliced scan: the cue positions it counts.
     positions: Vec<u32>,
@@ -220,11 +220,8 @@ impl KanervaMemory {
         Ok(m)
     }
 
-    /// Builds the bit-sliced copy of the addresses where the CPU can scan it.
+    /// Builds the bit-sliced copy of the addresses (every dispatch level scans it).
     fn slice(&mut self) {
-        if !sliced::available() {
-            return;
-        }
         let (addresses, words) = (&self.addresses, self.address_words);
         self.sliced = Some(Arc::new(sliced::Sliced::new(
             self.config.locations as usize,

@@ -21,8 +21,8 @@
 //! tree over the joint coordinates (and sum-code memories per-joint level sums for the
 //! average distance), binary memories a multi-index hash of their codes (with a scan of
 //! packed words with the CPU's `popcnt` where that is cheaper: small memories, large radii),
-//! Kanerva memories scan bit-sliced addresses (AVX-512 where the CPU has it, packed words
-//! with `popcnt` otherwise). These structures are derived state — never in a snapshot, rebuilt on
+//! Kanerva memories scan bit-sliced addresses (with AVX-512, AVX2 or portable code that the
+//! compiler vectorises, see [`simd`] for the dispatch and its cap). These structures are derived state — never in a snapshot, rebuilt on
 //! load — and every answer equals the brute-force scan's, which stays available as the
 //! oracle ([`Memory::set_exhaustive`]).
 
@@ -36,6 +36,7 @@ mod popcount;
 mod quant;
 mod read;
 pub mod reference;
+pub mod simd;
 mod snapshot;
 mod state;
 mod store;

@@ -10,6 +10,8 @@
 
 use std::sync::OnceLock;
 
+use super::simd::{self, Level};
+
 /// Whether this CPU has `popcnt` (detected on first use, then cached).
 pub(crate) fn has_popcnt() -> bool {
     static DETECTED: OnceLock<bool> = OnceLock::new();
@@ -36,18 +38,41 @@ pub(crate) trait Visit {
 
 /// Scans packed one- or two-word addresses (`lo[i]`, `hi[i]`; `hi` empty for addresses of at
 /// most 64 bits) against `q`, reporting to `v` every location within its threshold. Returns
-/// the sum of all distances.
+/// the sum of all distances. Runs at the [`simd::level`].
 pub(crate) fn scan_packed<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) -> u64 {
+    scan_packed_at(simd::level(), lo, hi, q, v)
+}
+
+/// [`scan_packed`] at `level` (or the detected level, where that is lower).
+pub(crate) fn scan_packed_at<V: Visit>(
+    level: Level,
+    lo: &[u64],
+    hi: &[u64],
+    q: [u64; 2],
+    v: &mut V,
+) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    match level.min(simd::detected()) {
+        // SAFETY: the detected level includes avx512f/bw/vl and AVX2, and
+        // `has_vpopcntdq` confirmed VPOPCNTDQ at run time.
+        Level::Avx512 if simd::has_vpopcntdq() => {
+            return unsafe { scan_packed_avx512(lo, hi, q, v) };
+        }
+        // SAFETY: every CPU at the AVX2 level or above has AVX2 and popcnt (detected).
+        Level::Avx512 | Level::Avx2 => return unsafe { scan_packed_avx2(lo, hi, q, v) },
+        Level::Scalar => {}
+    }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     if has_popcnt() {
         // SAFETY: `scan_packed_popcnt` only requires the `popcnt` target feature, and
         // `has_popcnt` has just confirmed at run time that this CPU supports it.
         return unsafe { scan_packed_popcnt(lo, hi, q, v) };
     }
+    let _ = level;
     scan_packed_body(lo, hi, q, v)
 }
 
-/// [`scan_packed`] with the portable `count_ones`, for the tests.
+/// [`scan_packed`] with the portable `count_ones` and no vector extension, for the tests.
 #[cfg(test)]
 pub(crate) fn scan_packed_portable<V: Visit>(
     lo: &[u64],
@@ -64,25 +89,69 @@ fn scan_packed_popcnt<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) 
     scan_packed_body(lo, hi, q, v)
 }
 
+/// With AVX2 the compiler counts the eight words of a chunk in vector registers (nibble
+/// lookups with `vpshufb`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt")]
+fn scan_packed_avx2<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) -> u64 {
+    scan_packed_body(lo, hi, q, v)
+}
+
+/// With VPOPCNTDQ a chunk's eight counts are one instruction per address word.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vpopcntdq,avx2,popcnt")]
+fn scan_packed_avx512<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) -> u64 {
+    scan_packed_body(lo, hi, q, v)
+}
+
+/// Locations per chunk of [`scan_packed_body`]: eight `u64` counts fill one AVX-512 register
+/// (two AVX2 ones, four NEON ones).
+const CHUNK: usize = 8;
+
+/// Chunks of eight locations: their distances and sum are computed branch-free (which the
+/// compiler vectorises), and only a chunk holding a distance within the threshold is
+/// visited, location by location in order with the threshold of the moment — exactly the
+/// visits of a plain loop.
 #[inline(always)]
 fn scan_packed_body<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) -> u64 {
     let mut t = v.threshold();
     let mut sum = 0u64;
-    if hi.is_empty() {
-        for (i, &a) in lo.iter().enumerate() {
-            let d = (a ^ q[0]).count_ones();
-            sum += u64::from(d);
-            if d <= t {
-                t = v.visit(i, d);
+    let two = !hi.is_empty();
+    let n = if two {
+        lo.len().min(hi.len())
+    } else {
+        lo.len()
+    };
+    let (lo_chunks, _) = lo[..n].as_chunks::<CHUNK>();
+    let hi_chunks = if two {
+        hi[..n].as_chunks::<CHUNK>().0
+    } else {
+        &[]
+    };
+    for (c, a) in lo_chunks.iter().enumerate() {
+        let mut d: [u32; CHUNK] = std::array::from_fn(|k| (a[k] ^ q[0]).count_ones());
+        if let Some(b) = hi_chunks.get(c) {
+            for (dk, &bk) in d.iter_mut().zip(b) {
+                *dk += (bk ^ q[1]).count_ones();
             }
         }
-    } else {
-        for (i, (&a, &b)) in lo.iter().zip(hi).enumerate() {
-            let d = (a ^ q[0]).count_ones() + (b ^ q[1]).count_ones();
-            sum += u64::from(d);
-            if d <= t {
-                t = v.visit(i, d);
+        sum += u64::from(d.iter().sum::<u32>());
+        if d.iter().fold(u32::MAX, |m, &x| m.min(x)) <= t {
+            for (k, &dk) in d.iter().enumerate() {
+                if dk <= t {
+                    t = v.visit(c * CHUNK + k, dk);
+                }
             }
+        }
+    }
+    for i in lo_chunks.len() * CHUNK..n {
+        let mut d = (lo[i] ^ q[0]).count_ones();
+        if two {
+            d += (hi[i] ^ q[1]).count_ones();
+        }
+        sum += u64::from(d);
+        if d <= t {
+            t = v.visit(i, d);
         }
     }
     sum
@@ -196,6 +265,7 @@ pub(crate) fn prefetch_rows(counters: &[i8], m: usize, rows: &[u32]) {
 
 /// Kanerva's read after the activation: sums the counters of the active locations and sets
 /// every data bit whose sum is positive (a tie reads 0). `counters` holds `m` per location.
+/// Runs at the [`simd::level`].
 pub(crate) fn read_counters(
     counters: &[i8],
     m: usize,
@@ -203,41 +273,84 @@ pub(crate) fn read_counters(
     sums: &mut Vec<i32>,
     data: &mut [u64],
 ) {
+    read_counters_at(simd::level(), counters, m, active, sums, data);
+}
+
+/// [`read_counters`] at `level` (or the detected level, where that is lower).
+pub(crate) fn read_counters_at(
+    level: Level,
+    counters: &[i8],
+    m: usize,
+    active: &[u32],
+    sums: &mut Vec<i32>,
+    data: &mut [u64],
+) {
+    let level = level.min(simd::detected());
     #[cfg(target_arch = "x86_64")]
     if m > 0
         && active.len() <= MAX_I16_ROWS
-        && has_avx512bw()
+        && level == Level::Avx512
         && counters.len() >= m
         && data.len() == m.div_ceil(64)
         && active.iter().all(|&l| (l as usize) < counters.len() / m)
     {
-        // SAFETY: avx512f/bw/vl were confirmed at run time; every active row lies inside
-        // `counters` and `data` has one bit per counter of a row, both checked just above.
+        // SAFETY: avx512f/bw/vl are part of the detected AVX-512 level; every active row
+        // lies inside `counters` and `data` has one bit per counter of a row, both checked
+        // just above.
         unsafe { read_counters_avx512(counters, m, active, data) };
         return;
     }
-    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-    if has_avx2() {
-        // SAFETY: `read_counters_avx2` only requires avx2, confirmed at run time.
-        unsafe { read_counters_avx2(counters, m, active, sums, data) };
+    let columns = active.len() <= MAX_I16_ROWS && data.len() == m.div_ceil(64);
+    #[cfg(target_arch = "x86_64")]
+    if level >= Level::Avx2 {
+        // SAFETY: `read_counters_avx2` only requires avx2, part of the detected level.
+        unsafe { read_counters_avx2(counters, m, active, sums, data, columns) };
         return;
     }
-    read_counters_body(counters, m, active, sums, data);
+    let _ = level;
+    if columns {
+        read_columns_body(counters, m, active, data);
+    } else {
+        read_counters_body(counters, m, active, sums, data);
+    }
+}
+
+/// [`read_counters_avx512`]'s column sums in portable code: 32 counters of every active row
+/// summed as `i16` in a fixed-size array (two AVX2 registers, four NEON ones), whose signs
+/// become 32 bits of `data`. The caller guarantees `active.len() ≤ MAX_I16_ROWS` and
+/// `data.len() = ceil(m / 64)`; a row outside `counters` panics (the memory's own rows never
+/// are).
+#[inline(always)]
+fn read_columns_body(counters: &[i8], m: usize, active: &[u32], data: &mut [u64]) {
+    const COLS: usize = 32;
+    data.fill(0);
+    for col in (0..m).step_by(COLS) {
+        let width = (m - col).min(COLS);
+        let mut sum = [0i16; COLS];
+        for &loc in active {
+            let start = loc as usize * m + col;
+            let row = &counters[start..start + width];
+            if let Ok(row) = <&[i8; COLS]>::try_from(row) {
+                for (s, &c) in sum.iter_mut().zip(row) {
+                    *s += i16::from(c);
+                }
+            } else {
+                for (s, &c) in sum.iter_mut().zip(row) {
+                    *s += i16::from(c);
+                }
+            }
+        }
+        // Columns past `width` summed nothing: 0, not positive, so their bits stay clear.
+        let bits = sum
+            .iter()
+            .enumerate()
+            .fold(0u64, |w, (b, &s)| w | (u64::from(s > 0) << b));
+        data[col / 64] |= bits << (col % 64);
+    }
 }
 
 /// The most rows whose `i8` counters an `i16` sum holds without overflow: 255 · 128 < 2¹⁵.
 const MAX_I16_ROWS: usize = 255;
-
-/// Whether this CPU has the AVX-512 byte and word instructions (detected once).
-#[cfg(target_arch = "x86_64")]
-fn has_avx512bw() -> bool {
-    static DETECTED: OnceLock<bool> = OnceLock::new();
-    *DETECTED.get_or_init(|| {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-    })
-}
 
 /// [`read_counters`] column by column: 32 counters of every active row are widened to `i16`
 /// and summed in one register, whose signs become 32 bits of `data` at once. No sum is
@@ -286,14 +399,7 @@ unsafe fn read_counters_avx512(counters: &[i8], m: usize, active: &[u32], data: 
     }
 }
 
-/// Whether this CPU has AVX2 (detected once).
-#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-fn has_avx2() -> bool {
-    static DETECTED: OnceLock<bool> = OnceLock::new();
-    *DETECTED.get_or_init(|| std::arch::is_x86_feature_detected!("avx2"))
-}
-
-#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn read_counters_avx2(
     counters: &[i8],
@@ -301,8 +407,13 @@ fn read_counters_avx2(
     active: &[u32],
     sums: &mut Vec<i32>,
     data: &mut [u64],
+    columns: bool,
 ) {
-    read_counters_body(counters, m, active, sums, data);
+    if columns {
+        read_columns_body(counters, m, active, data);
+    } else {
+        read_counters_body(counters, m, active, sums, data);
+    }
 }
 
 /// [`read_counters`] with the baseline instruction set, for the tests.
@@ -349,15 +460,19 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// Records every visit with a fixed threshold.
-    struct All(u32, Vec<(usize, u32)>);
+    /// Records every visit; with `.1` set, each visit lowers the threshold below the
+    /// distance just found (as a nearest-neighbour search does).
+    struct All(u32, bool, Vec<(usize, u32)>);
 
     impl Visit for All {
         fn threshold(&self) -> u32 {
             self.0
         }
         fn visit(&mut self, i: usize, d: u32) -> u32 {
-            self.1.push((i, d));
+            self.2.push((i, d));
+            if self.1 {
+                self.0 = d.saturating_sub(1);
+            }
             self.0
         }
     }
@@ -365,12 +480,16 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
+        /// Every dispatch level this CPU runs, and the portable body, against `u128`
+        /// counts: the same visits in the same order and the same sum, for lengths around
+        /// the chunk of eight and thresholds that the visitor lowers as it goes.
         #[test]
-        fn popcnt_scan_equals_portable_and_u128_count_ones(
+        fn popcount_scans_at_every_level_equal_the_u128_count(
             words in proptest::collection::vec(any::<u128>(), 0..200),
             q in any::<u128>(),
             r in 0u32..=129,
             one_word in any::<bool>(),
+            shrinking in any::<bool>(),
         ) {
             let mask = if one_word { u128::from(u64::MAX) } else { u128::MAX };
             let words: Vec<u128> = words.iter().map(|w| w & mask).collect();
@@ -378,21 +497,26 @@ mod tests {
             let lo: Vec<u64> = words.iter().map(|&w| w as u64).collect();
             let hi: Vec<u64> = if one_word { Vec::new() } else { words.iter().map(|&w| (w >> 64) as u64).collect() };
             let qw = [q as u64, (q >> 64) as u64];
-            let mut fast = All(r, Vec::new());
-            let mut slow = All(r, Vec::new());
-            let sf = scan_packed(&lo, &hi, qw, &mut fast);
-            let ss = scan_packed_portable(&lo, &hi, qw, &mut slow);
-            let want: Vec<(usize, u32)> = words
-                .iter()
-                .map(|&w| (w ^ q).count_ones())
-                .enumerate()
-                .filter(|&(_, d)| d <= r)
-                .collect();
+            let mut want = Vec::new();
+            let mut t = r;
+            for (i, &w) in words.iter().enumerate() {
+                let d = (w ^ q).count_ones();
+                if d <= t {
+                    want.push((i, d));
+                    if shrinking {
+                        t = d.saturating_sub(1);
+                    }
+                }
+            }
             let sum: u64 = words.iter().map(|&w| u64::from((w ^ q).count_ones())).sum();
-            prop_assert_eq!(&fast.1, &want);
-            prop_assert_eq!(&slow.1, &want);
-            prop_assert_eq!(sf, sum);
-            prop_assert_eq!(ss, sum);
+            for level in simd::available() {
+                let mut got = All(r, shrinking, Vec::new());
+                prop_assert_eq!(scan_packed_at(level, &lo, &hi, qw, &mut got), sum, "{}", level);
+                prop_assert_eq!(&got.2, &want, "{}", level);
+            }
+            let mut slow = All(r, shrinking, Vec::new());
+            prop_assert_eq!(scan_packed_portable(&lo, &hi, qw, &mut slow), sum);
+            prop_assert_eq!(&slow.2, &want);
         }
     }
 
@@ -443,8 +567,8 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
 
-        /// The read's sums and sign bits, dispatched (column-wise `i16` sums with AVX-512,
-        /// `i32` rows otherwise) and portable, against a plain loop.
+        /// The read's sums and sign bits at every dispatch level this CPU runs (column-wise
+        /// `i16` sums with AVX-512, `i32` rows otherwise) and portable, against a plain loop.
         #[test]
         fn counter_reads_equal_a_plain_sum(
             m in 1usize..200,
@@ -465,10 +589,14 @@ mod tests {
                     want[k / 64] |= 1 << (k % 64);
                 }
             }
-            let (mut sums, mut fast, mut slow) = (Vec::new(), vec![0u64; m.div_ceil(64)], vec![0u64; m.div_ceil(64)]);
-            read_counters(&counters, m, &active, &mut sums, &mut fast);
+            let mut sums = Vec::new();
+            for level in simd::available() {
+                let mut got = vec![0u64; m.div_ceil(64)];
+                read_counters_at(level, &counters, m, &active, &mut sums, &mut got);
+                prop_assert_eq!(&got, &want, "{}", level);
+            }
+            let mut slow = vec![0u64; m.div_ceil(64)];
             read_counters_portable(&counters, m, &active, &mut sums, &mut slow);
-            prop_assert_eq!(&fast, &want);
             prop_assert_eq!(&slow, &want);
         }
     }
@@ -498,9 +626,11 @@ mod tests {
                         want[k / 64] |= 1 << (k % 64);
                     }
                 }
-                let (mut sums, mut got) = (Vec::new(), vec![0u64; 2]);
-                read_counters(&counters, m, &active, &mut sums, &mut got);
-                assert_eq!(got, want, "{low} rows of -128, {high} of 127");
+                for level in simd::available() {
+                    let (mut sums, mut got) = (Vec::new(), vec![0u64; 2]);
+                    read_counters_at(level, &counters, m, &active, &mut sums, &mut got);
+                    assert_eq!(got, want, "{level}: {low} rows of -128, {high} of 127");
+                }
             }
         }
     }

@@ -11,7 +11,7 @@
 //! per 512 address bits (64 bits of 8 locations) and must load every bit. The distance never
 //! appears as a number: the test d ≤ r is the sign of a bit-sliced sum.
 
-use std::sync::OnceLock;
+use crate::engine::simd::{self, Level};
 
 /// Locations per lane.
 const GROUP: usize = 512;
@@ -24,22 +24,7 @@ const ROUND: usize = 16;
 #[repr(C, align(64))]
 pub(super) struct Lane([u64; 8]);
 
-/// Whether this CPU has the AVX-512 foundation instructions the scan needs (detected once).
-pub(super) fn available() -> bool {
-    static DETECTED: OnceLock<bool> = OnceLock::new();
-    *DETECTED.get_or_init(|| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            std::arch::is_x86_feature_detected!("avx512f")
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            false
-        }
-    })
-}
-
-/// A cue prepared for [`Sliced::within_avx512`].
+/// A cue prepared for the scans ([`Sliced::within_avx512`], [`Sliced::within_words`]).
 #[derive(Clone, Copy)]
 struct Cue<'a> {
     /// The lanes to count, padded with the zero lane to whole rounds.
@@ -111,8 +96,7 @@ impl Sliced {
     /// Pushes, in location order, every location within Hamming distance `r` of `q`
     /// (`q.len() ≥ ceil(bits / 64)`; bits of `q` past `bits` are ignored) and prefetches
     /// each one's counter row (`rows`: the counters and their row length, or an empty
-    /// array). `positions` is scratch. Does nothing on a CPU without AVX-512F (see
-    /// [`available`]).
+    /// array). `positions` is scratch. Runs at the [`simd::level`].
     pub(super) fn within(
         &self,
         q: &[u64],
@@ -140,8 +124,23 @@ impl Sliced {
         rows: (&[i8], usize),
         groups: std::ops::Range<usize>,
     ) {
+        self.within_groups_at(simd::level(), q, r, out, positions, rows, groups);
+    }
+
+    /// [`Sliced::within_groups`] at `level` (or the detected level, where that is lower).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn within_groups_at(
+        &self,
+        level: Level,
+        q: &[u64],
+        r: u32,
+        out: &mut Vec<u32>,
+        positions: &mut Vec<u32>,
+        rows: (&[i8], usize),
+        groups: std::ops::Range<usize>,
+    ) {
         let words = self.bits.div_ceil(64);
-        if q.len() < words || !available() {
+        if q.len() < words {
             return;
         }
         let valid = |w: usize| {
@@ -174,19 +173,175 @@ impl Sliced {
         // `within_avx512`); |d − r − 1| ≤ bits + 1 < 2^(width − 1).
         let width = bit_len(self.bits + 1) + 1;
         let c = (weight as u64).wrapping_sub(u64::from(r)) & ((1u64 << width) - 1);
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `available` confirmed avx512f; every position is < bits + 1 ≤ stride.
-        unsafe {
-            let cue = Cue {
-                positions,
-                at_ones,
-                width,
-                c,
-            };
-            self.within_avx512(&cue, out, rows, groups);
+        let cue = Cue {
+            positions,
+            at_ones,
+            width,
+            c,
+        };
+        let _ = rows;
+        match level.min(simd::detected()) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the detected AVX-512 level includes avx512f; every position is
+            // < bits + 1 ≤ stride.
+            Level::Avx512 => unsafe { self.within_avx512(&cue, out, groups) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the detected level includes AVX2.
+            Level::Avx2 => unsafe { self.within_avx2(&cue, out, groups) },
+            _ => self.within_words::<2>(&cue, out, groups),
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = (c, width, at_ones, out, rows, groups);
+    }
+
+    /// [`Sliced::within_words`] on four words (one AVX2 register) at a time.
+    ///
+    /// # Safety
+    /// The CPU must support avx2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn within_avx2(
+        &self,
+        cue: &Cue<'_>,
+        out: &mut Vec<u32>,
+        groups: std::ops::Range<usize>,
+    ) {
+        self.within_words::<4>(cue, out, groups);
+    }
+
+    /// The scan of [`Sliced::within_avx512`] in portable code, on `K` words of a lane at a
+    /// time (`8 / K` passes per group): `[u64; K]` operations in straight lines, which the
+    /// compiler turns into one vector instruction each (K = 2: SSE2 or NEON; K = 4 compiled
+    /// with AVX2). Without a three-input logic instruction a carry-save adder takes five
+    /// operations instead of two. Same counts, same sign bits, so the same locations.
+    #[inline(always)]
+    fn within_words<const K: usize>(
+        &self,
+        cue: &Cue<'_>,
+        out: &mut Vec<u32>,
+        groups: std::ops::Range<usize>,
+    ) {
+        type W<const K: usize> = [u64; K];
+        #[inline(always)]
+        fn op<const K: usize>(a: W<K>, b: W<K>, f: impl Fn(u64, u64) -> u64) -> W<K> {
+            std::array::from_fn(|i| f(a[i], b[i]))
+        }
+        /// Carry-save adder: (majority, sum) of three lanes.
+        #[inline(always)]
+        fn csa<const K: usize>(a: W<K>, b: W<K>, c: W<K>) -> (W<K>, W<K>) {
+            let u = op(a, b, |x, y| x ^ y);
+            let maj = op(op(a, b, |x, y| x & y), op(u, c, |x, y| x & y), |x, y| x | y);
+            (maj, op(u, c, |x, y| x ^ y))
+        }
+        /// One carry-save round, as in `within_avx512`.
+        #[inline(always)]
+        fn round<const K: usize>(c: &mut [W<K>; 4], x: &[W<K>; ROUND]) -> W<K> {
+            let (twos_a, o) = csa(c[0], x[0], x[1]);
+            let (twos_b, o) = csa(o, x[2], x[3]);
+            let (fours_a, t) = csa(c[1], twos_a, twos_b);
+            let (twos_a, o) = csa(o, x[4], x[5]);
+            let (twos_b, o) = csa(o, x[6], x[7]);
+            let (fours_b, t) = csa(t, twos_a, twos_b);
+            let (eights_a, f) = csa(c[2], fours_a, fours_b);
+            let (twos_a, o) = csa(o, x[8], x[9]);
+            let (twos_b, o) = csa(o, x[10], x[11]);
+            let (fours_a, t) = csa(t, twos_a, twos_b);
+            let (twos_a, o) = csa(o, x[12], x[13]);
+            let (twos_b, o) = csa(o, x[14], x[15]);
+            let (fours_b, t) = csa(t, twos_a, twos_b);
+            let (eights_b, f) = csa(f, fours_a, fours_b);
+            let (sixteens, e) = csa(c[3], eights_a, eights_b);
+            *c = [o, t, f, e];
+            sixteens
+        }
+        let Cue {
+            positions,
+            at_ones,
+            width,
+            c,
+        } = *cue;
+        let zero = [0u64; K];
+        let all = [u64::MAX; K];
+        let rounds = positions.len() / ROUND;
+        let high_width = bit_len(rounds / ROUND);
+        let mut high = [zero; usize::BITS as usize];
+        for g in groups.start..groups.end.min(self.groups) {
+            let base = &self.lanes[g * self.stride..(g + 1) * self.stride];
+            let mut hits = [0u64; 8];
+            for part in 0..8 / K {
+                let lane = |i: u32| -> W<K> {
+                    let l = &base[i as usize].0;
+                    std::array::from_fn(|j| l[part * K + j])
+                };
+                let (mut low, mut mid) = ([zero; 4], [zero; 4]);
+                let mut sixteens = [zero; ROUND];
+                high[..high_width].fill(zero);
+                let mut carry_mid = |mid: &mut [W<K>; 4], sixteens: &[W<K>; ROUND]| {
+                    let mut carry = round(mid, sixteens);
+                    for h in &mut high[..high_width] {
+                        let next = op(*h, carry, |x, y| x & y);
+                        *h = op(*h, carry, |x, y| x ^ y);
+                        carry = next;
+                    }
+                };
+                for (k, p) in positions.chunks_exact(ROUND).enumerate() {
+                    let x: [W<K>; ROUND] = std::array::from_fn(|i| lane(p[i]));
+                    sixteens[k % ROUND] = round(&mut low, &x);
+                    if k % ROUND == ROUND - 1 {
+                        carry_mid(&mut mid, &sixteens);
+                    }
+                }
+                if !rounds.is_multiple_of(ROUND) {
+                    sixteens[rounds % ROUND..].fill(zero);
+                    carry_mid(&mut mid, &sixteens);
+                }
+                let count = |j: usize| match j {
+                    0..4 => low[j],
+                    4..8 => mid[j - 4],
+                    _ => high
+                        .get(j - 8)
+                        .filter(|_| j - 8 < high_width)
+                        .copied()
+                        .unwrap_or(zero),
+                };
+                let a = |j: usize| {
+                    if j < self.a_width {
+                        lane((self.bits + 1 + j) as u32)
+                    } else {
+                        zero
+                    }
+                };
+                let not = |v: W<K>| op(v, all, |x, y| x ^ y);
+                let (mut t, mut rc, mut sign) = (zero, zero, zero);
+                for j in 0..width {
+                    let twice = if j == 0 { zero } else { count(j - 1) };
+                    let (x, y) = if at_ones {
+                        (a(j), not(twice))
+                    } else {
+                        (twice, not(a(j)))
+                    };
+                    let cj = if c >> j & 1 == 1 { all } else { zero };
+                    let (t_next, s) = csa(x, y, cj);
+                    let (rc_next, z) = csa(s, t, rc);
+                    (t, rc, sign) = (t_next, rc_next, z);
+                }
+                hits[part * K..(part + 1) * K].copy_from_slice(&sign);
+            }
+            self.push_hits(g, &hits, out);
+        }
+    }
+
+    /// Pushes the locations of group `g` whose bit is set in `hits`, in order.
+    #[inline]
+    fn push_hits(&self, g: usize, hits: &[u64; 8], out: &mut Vec<u32>) {
+        for (w, &word) in hits.iter().enumerate() {
+            let mut word = word;
+            while word != 0 {
+                let loc = g * GROUP + w * 64 + word.trailing_zeros() as usize;
+                word &= word - 1;
+                if loc < self.n {
+                    out.push(loc as u32);
+                }
+            }
+        }
     }
 
     /// The scan. Per group: P (or M) = the number of ones among the lanes at the cue's
@@ -204,7 +359,6 @@ impl Sliced {
         &self,
         cue: &Cue<'_>,
         out: &mut Vec<u32>,
-        rows: (&[i8], usize),
         groups: std::ops::Range<usize>,
     ) {
         use std::arch::x86_64::{
@@ -321,17 +475,7 @@ impl Sliced {
             let mut hits = [0u64; 8];
             // SAFETY: `hits` is 64 writable bytes; an unaligned store is allowed.
             unsafe { _mm512_storeu_si512(hits.as_mut_ptr().cast(), sign) };
-            for (w, &word) in hits.iter().enumerate() {
-                let mut word = word;
-                while word != 0 {
-                    let loc = g * GROUP + w * 64 + word.trailing_zeros() as usize;
-                    word &= word - 1;
-                    if loc < self.n {
-                        out.push(loc as u32);
-                        let _ = rows;
-                    }
-                }
-            }
+            self.push_hits(g, &hits, out);
         }
     }
 }
@@ -348,19 +492,16 @@ mod tests {
 
         /// Against a bit-by-bit count: every width (one word or many, a partial last word),
         /// location counts around the group size, cues mostly ones or mostly zeros (both
-        /// counting sides), any radius; and the two halves of a two-thread scan together.
+        /// counting sides), any radius; and the two halves of a two-thread scan together; at
+        /// every dispatch level this CPU runs.
         #[test]
-        fn sliced_scans_equal_the_naive_count(
+        fn sliced_scans_at_every_level_equal_the_naive_count(
             // Past 512 bits a count can pass 256, the ripple counter's first bit.
             (bits, n) in prop_oneof![(1usize..300, 1usize..1100), (300usize..2200, 1usize..300)],
             seed in any::<u64>(),
             density in 0u32..4,
             r_frac in 0.0f64..=1.0,
         ) {
-            if !available() {
-                // Never built on such a CPU: the word-by-word scan's tests cover it.
-                return Ok(());
-            }
             let mut x = seed | 1;
             let mut next = || { x ^= x << 13; x ^= x >> 7; x ^= x << 17; x };
             let words = bits.div_ceil(64);
@@ -377,15 +518,18 @@ mod tests {
                 .filter(|&l| (0..bits).filter(|&k| bit(&rows[l], k) != bit(&q, k)).count() as u32 <= r)
                 .map(|l| l as u32)
                 .collect();
-            let (mut got, mut scratch) = (Vec::new(), Vec::new());
             let counters = vec![0i8; n * 2];
-            sliced.within(&q, r, &mut got, &mut scratch, (&counters, 2));
-            prop_assert_eq!(&got, &naive);
             let split = sliced.groups() / 2;
-            let mut halves = Vec::new();
-            sliced.within_groups(&q, r, &mut halves, &mut scratch, (&[], 0), 0..split);
-            sliced.within_groups(&q, r, &mut halves, &mut scratch, (&[], 0), split..usize::MAX);
-            prop_assert_eq!(&halves, &naive);
+            for level in simd::available() {
+                let (mut got, mut scratch) = (Vec::new(), Vec::new());
+                let all = 0..sliced.groups();
+                sliced.within_groups_at(level, &q, r, &mut got, &mut scratch, (&counters, 2), all);
+                prop_assert_eq!(&got, &naive, "{}", level);
+                let mut halves = Vec::new();
+                sliced.within_groups_at(level, &q, r, &mut halves, &mut scratch, (&[], 0), 0..split);
+                sliced.within_groups_at(level, &q, r, &mut halves, &mut scratch, (&[], 0), split..usize::MAX);
+                prop_assert_eq!(&halves, &naive, "{}", level);
+            }
         }
     }
 }

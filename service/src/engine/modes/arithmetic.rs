@@ -9,6 +9,7 @@ use super::{Buffers, Ctx, Datum, LANES, Lanes, Query, Representation};
 use crate::engine::config::MemoryConfig;
 use crate::engine::index::{Euclid, KdTree, TwoNearest};
 use crate::engine::quant::{Codec, ValueError};
+use crate::engine::simd::{self, Level};
 use crate::engine::state::{DATUM_FIELDS, JOINTS, joint_distance};
 use crate::engine::store::{Addresses, Data};
 
@@ -206,12 +207,50 @@ impl Representation for Arithmetic {
 }
 
 /// The sum of the distances from `q` to the first `n` locations of `cols`, computed exactly
-/// as the scan does (same distance operations, same [`Lanes`] order of summation). Eight
-/// locations at a time, so that the distances and square roots vectorise and overlap: the
-/// loop runs at about the throughput of the square-root unit. Not inlined, so that it is
-/// compiled on its own, with its lanes in registers.
-#[inline(never)]
+/// as the scan does (same distance operations, same [`Lanes`] order of summation), at the
+/// [`simd::level`].
 fn sum_distances(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+    sum_distances_at(simd::level(), cols, n, q)
+}
+
+/// [`sum_distances`] at `level` (or the detected level, where that is lower). Every level
+/// runs the same operations in the same order (IEEE additions, multiplications and square
+/// roots, none fused), so the sums are bit for bit the same; wider registers only take more
+/// of the eight lanes per instruction.
+fn sum_distances_at(level: Level, cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+    match level.min(simd::detected()) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the detected AVX-512 level includes avx512f.
+        Level::Avx512 => unsafe { sum_distances_avx512(cols, n, q) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the detected level includes AVX2.
+        Level::Avx2 => unsafe { sum_distances_avx2(cols, n, q) },
+        _ => sum_distances_portable(cols, n, q),
+    }
+}
+
+/// Not inlined, so that it is compiled on its own, with its lanes in registers.
+#[inline(never)]
+fn sum_distances_portable(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+    sum_distances_body(cols, n, q)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sum_distances_avx2(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+    sum_distances_body(cols, n, q)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn sum_distances_avx512(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+    sum_distances_body(cols, n, q)
+}
+
+/// Eight locations at a time, so that the distances and square roots vectorise and overlap:
+/// the loop runs at about the throughput of the square-root unit.
+#[inline(always)]
+fn sum_distances_body(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
     let split: [(&[[f64; LANES]], &[f64]); JOINTS] =
         std::array::from_fn(|f| cols[f][..n].as_chunks::<LANES>());
     let mut lanes = Lanes::default();
@@ -238,4 +277,43 @@ fn sum_distances(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 
         lanes.0[k] += s.sqrt();
     }
     lanes.total()
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+        /// Every dispatch level this CPU runs sums to the very bits of the portable path and
+        /// of the scan's own order (location i in lane i mod 8), for every count of
+        /// locations mod 8 and values of any magnitude.
+        #[test]
+        fn mean_distance_sums_at_every_level_equal_the_scalar_bits(
+            n in 0usize..100,
+            seed in any::<u64>(),
+            scale in prop_oneof![Just(1e-3), Just(1.0), Just(1e6)],
+        ) {
+            let mut x = seed | 1;
+            let mut next = || {
+                x ^= x << 13; x ^= x >> 7; x ^= x << 17;
+                ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * scale
+            };
+            let cols: [Vec<f64>; JOINTS] = std::array::from_fn(|_| (0..n + 3).map(|_| next()).collect());
+            let q: [f64; JOINTS] = std::array::from_fn(|_| next());
+            let mut lanes = Lanes::default();
+            for i in 0..n {
+                let s: f64 = (0..JOINTS).map(|f| (cols[f][i] - q[f]) * (cols[f][i] - q[f])).fold(0.0, |a, b| a + b);
+                lanes.add(i, s.sqrt());
+            }
+            let want = lanes.total().to_bits();
+            prop_assert_eq!(sum_distances_portable(&cols, n, &q).to_bits(), want);
+            for level in simd::available() {
+                prop_assert_eq!(sum_distances_at(level, &cols, n, &q).to_bits(), want, "{}", level);
+            }
+        }
+    }
 }
