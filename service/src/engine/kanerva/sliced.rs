@@ -192,10 +192,14 @@ impl Sliced {
         }
     }
 
-    /// [`Sliced::within_words`] on four words (one AVX2 register) at a time.
+    /// [`Sliced::within_avx512`] with AVX2: each group in two passes of 256 locations (half
+    /// a lane per register), and a carry-save adder of five instructions (AVX2 has no
+    /// three-input logic). Same counts, same sign bits, so the same locations. Intrinsics,
+    /// not [`Sliced::within_words`] on four words: the compiler splits those arrays across
+    /// SSE and AVX registers and runs at half this speed.
     ///
     /// # Safety
-    /// The CPU must support avx2.
+    /// The CPU must support avx2; every position is at most `bits`.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn within_avx2(
@@ -204,36 +208,24 @@ impl Sliced {
         out: &mut Vec<u32>,
         groups: std::ops::Range<usize>,
     ) {
-        self.within_words::<4>(cue, out, groups);
-    }
-
-    /// The scan of [`Sliced::within_avx512`] in portable code, on `K` words of a lane at a
-    /// time (`8 / K` passes per group): `[u64; K]` operations in straight lines, which the
-    /// compiler turns into one vector instruction each (K = 2: SSE2 or NEON; K = 4 compiled
-    /// with AVX2). Without a three-input logic instruction a carry-save adder takes five
-    /// operations instead of two. Same counts, same sign bits, so the same locations.
-    #[inline(always)]
-    fn within_words<const K: usize>(
-        &self,
-        cue: &Cue<'_>,
-        out: &mut Vec<u32>,
-        groups: std::ops::Range<usize>,
-    ) {
-        type W<const K: usize> = [u64; K];
-        #[inline(always)]
-        fn op<const K: usize>(a: W<K>, b: W<K>, f: impl Fn(u64, u64) -> u64) -> W<K> {
-            std::array::from_fn(|i| f(a[i], b[i]))
-        }
+        use std::arch::x86_64::{
+            __m256i, _mm256_and_si256, _mm256_load_si256, _mm256_or_si256, _mm256_set1_epi64x,
+            _mm256_setzero_si256, _mm256_storeu_si256, _mm256_xor_si256,
+        };
         /// Carry-save adder: (majority, sum) of three lanes.
-        #[inline(always)]
-        fn csa<const K: usize>(a: W<K>, b: W<K>, c: W<K>) -> (W<K>, W<K>) {
-            let u = op(a, b, |x, y| x ^ y);
-            let maj = op(op(a, b, |x, y| x & y), op(u, c, |x, y| x & y), |x, y| x | y);
-            (maj, op(u, c, |x, y| x ^ y))
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn csa(a: __m256i, b: __m256i, c: __m256i) -> (__m256i, __m256i) {
+            let u = _mm256_xor_si256(a, b);
+            (
+                _mm256_or_si256(_mm256_and_si256(a, b), _mm256_and_si256(u, c)),
+                _mm256_xor_si256(u, c),
+            )
         }
         /// One carry-save round, as in `within_avx512`.
-        #[inline(always)]
-        fn round<const K: usize>(c: &mut [W<K>; 4], x: &[W<K>; ROUND]) -> W<K> {
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        fn round(c: &mut [__m256i; 4], x: [__m256i; ROUND]) -> __m256i {
             let (twos_a, o) = csa(c[0], x[0], x[1]);
             let (twos_b, o) = csa(o, x[2], x[3]);
             let (fours_a, t) = csa(c[1], twos_a, twos_b);
@@ -258,33 +250,36 @@ impl Sliced {
             width,
             c,
         } = *cue;
-        let zero = [0u64; K];
-        let all = [u64::MAX; K];
+        let zero = _mm256_setzero_si256();
+        let all = _mm256_set1_epi64x(-1);
         let rounds = positions.len() / ROUND;
         let high_width = bit_len(rounds / ROUND);
         let mut high = [zero; usize::BITS as usize];
         for g in groups.start..groups.end.min(self.groups) {
             let base = &self.lanes[g * self.stride..(g + 1) * self.stride];
             let mut hits = [0u64; 8];
-            for part in 0..8 / K {
-                let lane = |i: u32| -> W<K> {
-                    let l = &base[i as usize].0;
-                    std::array::from_fn(|j| l[part * K + j])
+            for part in 0..2 {
+                let lane = |i: u32| -> __m256i {
+                    // SAFETY: every position is ≤ bits < stride (the caller's promise); a
+                    // Lane is 64-byte aligned, so its half `part` is 32-byte aligned.
+                    unsafe {
+                        _mm256_load_si256(base.as_ptr().add(i as usize).cast::<__m256i>().add(part))
+                    }
                 };
                 let (mut low, mut mid) = ([zero; 4], [zero; 4]);
                 let mut sixteens = [zero; ROUND];
                 high[..high_width].fill(zero);
-                let mut carry_mid = |mid: &mut [W<K>; 4], sixteens: &[W<K>; ROUND]| {
-                    let mut carry = round(mid, sixteens);
+                let mut carry_mid = |mid: &mut [__m256i; 4], sixteens: &[__m256i; ROUND]| {
+                    let mut carry = round(mid, *sixteens);
                     for h in &mut high[..high_width] {
-                        let next = op(*h, carry, |x, y| x & y);
-                        *h = op(*h, carry, |x, y| x ^ y);
+                        let next = _mm256_and_si256(*h, carry);
+                        *h = _mm256_xor_si256(*h, carry);
                         carry = next;
                     }
                 };
                 for (k, p) in positions.chunks_exact(ROUND).enumerate() {
-                    let x: [W<K>; ROUND] = std::array::from_fn(|i| lane(p[i]));
-                    sixteens[k % ROUND] = round(&mut low, &x);
+                    let x = std::array::from_fn(|i| lane(p[i]));
+                    sixteens[k % ROUND] = round(&mut low, x);
                     if k % ROUND == ROUND - 1 {
                         carry_mid(&mut mid, &sixteens);
                     }
@@ -302,21 +297,147 @@ impl Sliced {
                         .copied()
                         .unwrap_or(zero),
                 };
-                let a = |j: usize| {
-                    if j < self.a_width {
-                        lane((self.bits + 1 + j) as u32)
-                    } else {
-                        zero
-                    }
-                };
-                let not = |v: W<K>| op(v, all, |x, y| x ^ y);
                 let (mut t, mut rc, mut sign) = (zero, zero, zero);
                 for j in 0..width {
                     let twice = if j == 0 { zero } else { count(j - 1) };
-                    let (x, y) = if at_ones {
-                        (a(j), not(twice))
+                    let a = if j < self.a_width {
+                        lane((self.bits + 1 + j) as u32)
                     } else {
-                        (twice, not(a(j)))
+                        zero
+                    };
+                    let (x, y) = if at_ones {
+                        (a, _mm256_xor_si256(twice, all))
+                    } else {
+                        (twice, _mm256_xor_si256(a, all))
+                    };
+                    let cj = if c >> j & 1 == 1 { all } else { zero };
+                    let (t_next, s) = csa(x, y, cj);
+                    let (rc_next, z) = csa(s, t, rc);
+                    (t, rc, sign) = (t_next, rc_next, z);
+                }
+                // SAFETY: words 4·part .. 4·part + 4 of `hits` are 32 writable bytes.
+                unsafe { _mm256_storeu_si256(hits.as_mut_ptr().add(4 * part).cast(), sign) };
+            }
+            self.push_hits(g, &hits, out);
+        }
+    }
+
+    /// The scan of [`Sliced::within_avx512`] in portable code, on `K` words of a lane at a
+    /// time (`8 / K` passes per group): `[u64; K]` operations in straight lines, which the
+    /// compiler turns into vector instructions (K = 2: one SSE2 or NEON register). Without
+    /// a three-input logic instruction a carry-save adder takes five operations instead of
+    /// two. Same counts, same sign bits, so the same locations.
+    #[inline(always)]
+    fn within_words<const K: usize>(
+        &self,
+        cue: &Cue<'_>,
+        out: &mut Vec<u32>,
+        groups: std::ops::Range<usize>,
+    ) {
+        type W<const K: usize> = [u64; K];
+        #[inline(always)]
+        fn op<const K: usize>(a: W<K>, b: W<K>, f: impl Fn(u64, u64) -> u64) -> W<K> {
+            std::array::from_fn(|i| f(a[i], b[i]))
+        }
+        /// Carry-save adder: (majority, sum) of three lanes.
+        #[inline(always)]
+        fn csa<const K: usize>(a: W<K>, b: W<K>, c: W<K>) -> (W<K>, W<K>) {
+            let u = op(a, b, |x, y| x ^ y);
+            let maj = op(op(a, b, |x, y| x & y), op(u, c, |x, y| x & y), |x, y| x | y);
+            (maj, op(u, c, |x, y| x ^ y))
+        }
+        /// One carry-save round, as in `within_avx512`; lane `i` of the round is `x(i)`,
+        /// loaded where it is added (an array of 16 lanes would be copied through memory).
+        #[inline(always)]
+        fn round<const K: usize>(c: &mut [W<K>; 4], x: impl Fn(usize) -> W<K>) -> W<K> {
+            let (twos_a, o) = csa(c[0], x(0), x(1));
+            let (twos_b, o) = csa(o, x(2), x(3));
+            let (fours_a, t) = csa(c[1], twos_a, twos_b);
+            let (twos_a, o) = csa(o, x(4), x(5));
+            let (twos_b, o) = csa(o, x(6), x(7));
+            let (fours_b, t) = csa(t, twos_a, twos_b);
+            let (eights_a, f) = csa(c[2], fours_a, fours_b);
+            let (twos_a, o) = csa(o, x(8), x(9));
+            let (twos_b, o) = csa(o, x(10), x(11));
+            let (fours_a, t) = csa(t, twos_a, twos_b);
+            let (twos_a, o) = csa(o, x(12), x(13));
+            let (twos_b, o) = csa(o, x(14), x(15));
+            let (fours_b, t) = csa(t, twos_a, twos_b);
+            let (eights_b, f) = csa(f, fours_a, fours_b);
+            let (sixteens, e) = csa(c[3], eights_a, eights_b);
+            *c = [o, t, f, e];
+            sixteens
+        }
+        let Cue {
+            positions,
+            at_ones,
+            width,
+            c,
+        } = *cue;
+        let zero = [0u64; K];
+        let all = [u64::MAX; K];
+        let rounds = positions.len() / ROUND;
+        let high_width = bit_len(rounds / ROUND);
+        /// Adds a round's 16 sixteens to `mid` (bits 4–7) and ripples its carry through
+        /// `high` (bits 8 and up). A function, not a closure: a closure here would be
+        /// compiled without the caller's target features, and not inlined.
+        #[inline(always)]
+        fn carry_mid<const K: usize>(
+            mid: &mut [W<K>; 4],
+            sixteens: &[W<K>; ROUND],
+            high: &mut [W<K>],
+        ) {
+            let mut carry = round(mid, |i| sixteens[i]);
+            for h in high {
+                let next = op(*h, carry, |x, y| x & y);
+                *h = op(*h, carry, |x, y| x ^ y);
+                carry = next;
+            }
+        }
+        /// Words `part · K ..` of lane `i`.
+        #[inline(always)]
+        fn lane<const K: usize>(base: &[Lane], part: usize, i: usize) -> W<K> {
+            let l = &base[i].0;
+            std::array::from_fn(|j| l[part * K + j])
+        }
+        let mut high = [zero; usize::BITS as usize];
+        let high = &mut high[..high_width];
+        for g in groups.start..groups.end.min(self.groups) {
+            let base = &self.lanes[g * self.stride..(g + 1) * self.stride];
+            let mut hits = [0u64; 8];
+            for part in 0..8 / K {
+                let (mut low, mut mid) = ([zero; 4], [zero; 4]);
+                let mut sixteens = [zero; ROUND];
+                high.fill(zero);
+                for (k, p) in positions.chunks_exact(ROUND).enumerate() {
+                    sixteens[k % ROUND] = round(&mut low, |i| lane(base, part, p[i] as usize));
+                    if k % ROUND == ROUND - 1 {
+                        carry_mid(&mut mid, &sixteens, high);
+                    }
+                }
+                if !rounds.is_multiple_of(ROUND) {
+                    sixteens[rounds % ROUND..].fill(zero);
+                    carry_mid(&mut mid, &sixteens, high);
+                }
+                // Z = X + Y + c as in `within_avx512`, bit j of the count being
+                // low / mid / high[j].
+                let (mut t, mut rc, mut sign) = (zero, zero, zero);
+                for j in 0..width {
+                    let twice = match j {
+                        0 => zero,
+                        1..5 => low[j - 1],
+                        5..9 => mid[j - 5],
+                        _ => high.get(j - 9).copied().unwrap_or(zero),
+                    };
+                    let a = if j < self.a_width {
+                        lane(base, part, self.bits + 1 + j)
+                    } else {
+                        zero
+                    };
+                    let (x, y) = if at_ones {
+                        (a, op(twice, all, |x, y| x ^ y))
+                    } else {
+                        (twice, op(a, all, |x, y| x ^ y))
                     };
                     let cj = if c >> j & 1 == 1 { all } else { zero };
                     let (t_next, s) = csa(x, y, cj);
