@@ -7,7 +7,8 @@ Steps: (1) make a virtual environment (python3 -m venv) and pip-install kanervas
 into it, unless it is there already; (2) run `sdm-bench kanerva --json --workload-out FILE`
 (building sdm-bench with cargo if it is missing); (3) run the same patterns and cues on
 kanervasdm in the virtual environment; (4) print per-operation times, bit accuracies and the
-speed ratios. Standard library only. See README.md beside this file.
+speed ratios. `--cap LEVEL` (repeatable) measures our side per SIMD dispatch level (sdm-bench
+--simd). Standard library only. See README.md beside this file.
 
 Exit status: 0 done (whether or not the 100x target is met), 1 a step failed, 3 kanervasdm
 could not be installed (the reason is printed).
@@ -114,24 +115,40 @@ def main():
     ap.add_argument("--noise", type=float, default=0.1)
     ap.add_argument("--warmup", type=int, default=10)
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    ap.add_argument("--cap", action="append", choices=["scalar", "avx2", "avx512"], metavar="LEVEL",
+                    help="run our side with the SIMD dispatch capped at LEVEL (sdm-bench --simd; "
+                         "scalar, avx2 or avx512); repeat it to measure several levels against the "
+                         "same kanervasdm run, alternating the levels between repeats")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="with --cap: measure each level this many times, alternating (the ratio "
+                         "reported is the median repeat's)")
     args = ap.parse_args()
 
     py = ensure_venv(Path(args.venv), quiet=True)
     bench = find_sdm_bench(args.sdm_bench, build=not args.no_build)
-    # (key, threads): each read on its own, its scan on one thread and on two.
-    configs = [("1", 1)]
-    if (os.cpu_count() or 1) >= 2:
-        configs.append(("2", 2))
+    # (key, threads, level): each read on its own, its scan on one thread and on two, per cap.
+    threads = [1, 2] if (os.cpu_count() or 1) >= 2 else [1]
+    if args.cap:
+        configs = [(f"{c}/{t}", t, c) for c in args.cap for t in threads]
+    else:
+        configs = [(str(t), t, None) for t in threads]
+    repeats = max(1, args.repeat) if args.cap else 1
     with tempfile.TemporaryDirectory(prefix="sdm-peer-") as tmp:
         workload = Path(tmp) / "workload.json"
-        ours = {}
-        for key, t in configs:
-            ours[key] = run_json([
-                str(bench), "kanerva", "--json", "--workload-out", str(workload),
-                "--seed", str(args.seed), "--locations", str(args.locations), "--bits", str(args.bits),
-                "--radius", str(args.radius), "--writes", str(args.writes), "--reads", str(args.reads),
-                "--noise", str(args.noise), "--warmup", str(args.warmup), "--threads", str(t),
-            ])
+        runs = {key: [] for key, _, _ in configs}
+        for _ in range(repeats):
+            for key, t, cap in configs:
+                cmd = [
+                    str(bench), "kanerva", "--json", "--workload-out", str(workload),
+                    "--seed", str(args.seed), "--locations", str(args.locations), "--bits", str(args.bits),
+                    "--radius", str(args.radius), "--writes", str(args.writes), "--reads", str(args.reads),
+                    "--noise", str(args.noise), "--warmup", str(args.warmup), "--threads", str(t),
+                ]
+                if cap:
+                    cmd += ["--simd", cap]
+                runs[key].append(run_json(cmd))
+        # The median repeat by read p50.
+        ours = {key: sorted(rs, key=lambda o: o["read_p50_us"])[len(rs) // 2] for key, rs in runs.items()}
         peer = run_json([str(py), str(HERE / "peer_kanervasdm.py"), str(workload)])
 
     def ratios(o):
@@ -146,20 +163,26 @@ def main():
 
     summary = {
         "peer": peer,
-        "ours": {key: dict(ours[key], **ratios(ours[key])) for key, _ in configs},
+        "ours": {key: dict(ours[key], **ratios(ours[key])) for key, _, _ in configs},
         "target_read_ratio": TARGET_RATIO,
     }
+    if repeats > 1:
+        summary["read_p50_us_per_repeat"] = {key: [o["read_p50_us"] for o in rs] for key, rs in runs.items()}
     best = max(summary["ours"], key=lambda k: summary["ours"][k]["read_speed_ratio_p50"])
-    summary["target_met_single_thread"] = summary["ours"]["1"]["read_speed_ratio_p50"] >= TARGET_RATIO
+    # Single thread: every level measured must meet it.
+    single = [key for key, t, _ in configs if t == 1]
+    summary["target_met_single_thread"] = all(
+        summary["ours"][k]["read_speed_ratio_p50"] >= TARGET_RATIO for k in single)
     summary["target_met"] = summary["ours"][best]["read_speed_ratio_p50"] >= TARGET_RATIO
     if args.json:
         print(json.dumps(summary))
         return
 
-    def label(key, t):
-        return f"sdm, {t} thread{'s' if t > 1 else ''}"
+    def label(key, t, cap):
+        level = ours[key].get("simd_level", "?")
+        return f"sdm, {t} thread{'s' if t > 1 else ''}, {level}"
 
-    keys = [key for key, _ in configs]
+    keys = [key for key, _, _ in configs]
     head = [""] + [label(*c) for c in configs] + [peer["implementation"]] + [f"ratio {k}" for k in keys]
     def row(name, key, fmt="{:.1f}", ratio_key=None):
         cells = [name] + [fmt.format(ours[k][key]) for k in keys] + [fmt.format(peer[key])]
@@ -180,7 +203,8 @@ def main():
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     for r in rows:
         print("  ".join([r[0].ljust(widths[0])] + [c.rjust(widths[i + 1]) for i, c in enumerate(r[1:])]).rstrip())
-    o = ours["1"]
+    o = ours[keys[0]]
+    print(f"\nCPU: {o.get('cpu_model', 'unknown')}; SIMD detected: {o.get('simd_detected', '?')}")
     print(
         f"\nN = {o['locations']}, n = {o['bits']} bits, r = {o['radius']}, "
         f"{o['writes']} auto-associative writes, {o['reads']} reads with "
@@ -189,11 +213,11 @@ def main():
         f"kanervasdm runs on one thread; 'sdm, 2 threads' splits each scan between two cores. "
         f"CPU time: of the reading thread only, without the waits of a descheduled read."
     )
-    for key, t in configs:
+    for key, t, cap in configs:
         r = summary["ours"][key]["read_speed_ratio_p50"]
         rc = summary["ours"][key]["read_speed_ratio_cpu_p50"]
         verdict = "met" if r >= TARGET_RATIO else "NOT met"
-        print(f"read speed ratio (median), {label(key, t)}: {r:.0f}x wall clock, {rc:.0f}x CPU time "
+        print(f"read speed ratio (median), {label(key, t, cap)}: {r:.0f}x wall clock, {rc:.0f}x CPU time "
               f"— the >= {TARGET_RATIO:.0f}x target (wall clock) is {verdict}.")
 
 

@@ -1,7 +1,9 @@
 //! The `sdm-bench` command line.
 
 use clap::{Parser, Subcommand};
+use sdm_service::engine::simd::{self, Level};
 
+use crate::bare::BareArgs;
 use crate::durability::DurabilityArgs;
 use crate::engine::EngineArgs;
 use crate::fuzz::FuzzArgs;
@@ -31,9 +33,54 @@ pub const EXIT_USAGE: u8 = 2;
 Exit status:\n  0  done\n  1  a benchmark failed (the cause is printed)\n  2  bad usage"
 )]
 pub struct Cli {
+    /// Cap the engine's SIMD dispatch at this level (as the environment variable SDM_SIMD
+    /// does; a private sdmd inherits it). Levels above what the CPU has change nothing: the
+    /// level in force is printed in the header and the JSON.
+    #[arg(long, global = true, value_enum, value_name = "LEVEL")]
+    pub simd: Option<SimdCap>,
     /// What to measure.
     #[command(subcommand)]
     pub command: Command,
+}
+
+/// A dispatch level for `--simd`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SimdCap {
+    /// Portable code at the target's baseline instruction set.
+    Scalar,
+    /// AVX2.
+    Avx2,
+    /// AVX-512 (the most the engine uses).
+    Avx512,
+}
+
+impl From<SimdCap> for Level {
+    fn from(c: SimdCap) -> Self {
+        match c {
+            SimdCap::Scalar => Level::Scalar,
+            SimdCap::Avx2 => Level::Avx2,
+            SimdCap::Avx512 => Level::Avx512,
+        }
+    }
+}
+
+impl Command {
+    /// Whether the output is a table for people (which opens with the machine header; JSON
+    /// rows carry the same facts as keys, and the spawned helpers print no header).
+    fn prints_header(&self) -> bool {
+        match self {
+            Command::Engine(a) => !a.json,
+            Command::Ipc(a) => !a.json,
+            Command::Remote(a) => !a.json,
+            Command::Durability(a) => !a.json,
+            Command::Kanerva(a) => !a.json,
+            Command::Fuzz(_) => true,
+            Command::Load(a) => !a.json,
+            Command::Loop(a) => !a.json,
+            Command::Timeouts(a) => !a.json,
+            Command::LoadWorker(_) | Command::ZenohEcho(_) | Command::IpcBare(_) => false,
+        }
+    }
 }
 
 /// The benchmarks.
@@ -68,10 +115,29 @@ pub enum Command {
     /// The Zenoh echo queryable of `remote`'s zenoh-raw row (spawned by it).
     #[command(hide = true)]
     ZenohEcho(EchoArgs),
+    /// The bare iceoryx2 echo server of `ipc`'s floor (spawned by it).
+    #[command(hide = true)]
+    IpcBare(BareArgs),
 }
 
-/// Runs the parsed command.
+/// Runs the parsed command, after fixing the SIMD dispatch level (`--simd`, else
+/// `SDM_SIMD`) and printing the machine header above a table.
 pub fn run(cli: &Cli) -> anyhow::Result<()> {
+    // A misspelt SDM_SIMD would otherwise be ignored silently by the engine.
+    let env_cap = simd::cap_from_env()?;
+    match cli.simd {
+        Some(cap) => {
+            simd::set_cap(cap.into())?;
+        }
+        None => {
+            if let Some(cap) = env_cap {
+                simd::set_cap(cap)?;
+            }
+        }
+    }
+    if cli.command.prints_header() {
+        println!("{}", crate::report::machine_header());
+    }
     match &cli.command {
         Command::Engine(a) => crate::engine::run(a),
         Command::Ipc(a) => crate::ipc::run(a),
@@ -84,5 +150,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Timeouts(a) => crate::timeouts::run(a),
         Command::LoadWorker(a) => crate::load::worker(a),
         Command::ZenohEcho(a) => crate::remote::echo(a),
+        Command::IpcBare(a) => crate::bare::serve(a),
     }
 }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
 
 use anyhow::Context as _;
+use sdm_service::engine::simd::{self, SIMD_ENV};
 use sdm_service::launch::{Sdmd, SdmdBuilder};
 
 /// Finds the `sdmd` binary: `explicit` if given, else `$SDM_BENCH_SDMD`, else next to this
@@ -45,7 +46,9 @@ impl Daemon {
         let mut b = SdmdBuilder::new(&options.sdmd)
             .config_toml(options.config.clone())
             .args(options.args.iter().cloned())
-            .env("RUST_LOG", "warn");
+            .env("RUST_LOG", "warn")
+            // The daemon's engine at the level this run reports (`--simd` / SDM_SIMD).
+            .env(SIMD_ENV, simd::level().as_str());
         if let Some(parent) = &options.data_parent {
             b = b.scratch_parent(parent);
         }

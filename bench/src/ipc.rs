@@ -153,6 +153,14 @@ pub struct IpcRow {
     pub early_flush_refusals: u64,
     /// Whether the daemon and the client were pinned to their CPUs.
     pub pinned: bool,
+    /// Median bare iceoryx2 round trip (same payloads, wake events, pinning and wait
+    /// strategy, an echo server in place of the daemon; see [`crate::bare`]), µs.
+    pub bare_rt_p50_us: f64,
+    /// 99th percentile bare round trip, µs.
+    pub bare_rt_p99_us: f64,
+    /// `overhead_p50_us / bare_rt_p50_us`: our overhead in units of the IPC floor (the
+    /// issue's goal is at most 1.2).
+    pub overhead_to_bare_p50: f64,
 }
 
 /// Runs `sdm-bench ipc`.
@@ -177,8 +185,18 @@ pub fn run(args: &IpcArgs) -> anyhow::Result<()> {
     }
     let mut rows = Vec::new();
     for &poll in &args.poll {
-        let row = measure(args, &sdmd, poll, pinned)
+        let mut row = measure(args, &sdmd, poll, pinned)
             .with_context(|| format!("ipc benchmark, {} mode", poll.as_str()))?;
+        let bare = crate::bare::round_trips(
+            poll,
+            pinned.then_some(args.daemon_cpu),
+            args.warmup,
+            args.samples,
+        )
+        .with_context(|| format!("bare iceoryx2 round trip, {} mode", poll.as_str()))?;
+        row.bare_rt_p50_us = bare.p50_us;
+        row.bare_rt_p99_us = bare.p99_us;
+        row.overhead_to_bare_p50 = round3(row.overhead_p50_us / bare.p50_us.max(1e-9));
         rows.push(row);
     }
     if args.json {
@@ -187,7 +205,9 @@ pub fn run(args: &IpcArgs) -> anyhow::Result<()> {
         print!("{}", table(&rows).render());
         println!(
             "predict round trip in µs (client send → answer), over {} samples; engine = the \
-             daemon's engine time; overhead = round trip − engine. stream = states/s streamed \
+             daemon's engine time; overhead = round trip − engine; bare = a bare iceoryx2 \
+             round trip (same payloads, wake events, pinning and wait strategy, an echo \
+             server in place of sdmd), overhead/bare its ratio. stream = states/s streamed \
              {} per flush (applied and durable, fsync always).",
             args.samples, args.window
         );
@@ -208,6 +228,8 @@ pub fn table(rows: &[IpcRow]) -> Table {
         "engine p50",
         "overhead p50",
         "p99",
+        "bare p50",
+        "overhead/bare",
         "stream states/s",
         "pinned",
     ]);
@@ -223,6 +245,8 @@ pub fn table(rows: &[IpcRow]) -> Table {
             us(r.engine_p50_us),
             us(r.overhead_p50_us),
             us(r.overhead_p99_us),
+            us(r.bare_rt_p50_us),
+            format!("{:.2}", r.overhead_to_bare_p50),
             count(r.stream_states_per_s),
             r.pinned.to_string(),
         ]);
@@ -456,5 +480,8 @@ fn measure_with(
         fill_s: round3(fill_s),
         early_flush_refusals: early_refusals,
         pinned,
+        bare_rt_p50_us: f64::NAN,
+        bare_rt_p99_us: f64::NAN,
+        overhead_to_bare_p50: f64::NAN,
     })
 }

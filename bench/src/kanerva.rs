@@ -325,7 +325,7 @@ pub fn run(args: &KanervaArgs) -> anyhow::Result<()> {
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
     }
     if args.json {
-        println!("{}", serde_json::to_string(&row)?);
+        crate::report::print_json_lines(std::slice::from_ref(&row))?;
     } else {
         let mut t = Table::new(["", "value"]);
         t.push([

@@ -4,7 +4,8 @@
 //!
 //! - [`engine`]: predict and write latency of the in-process engine per mode and size.
 //! - [`ipc`]: predict round trips (blocking and spin) and streamed-write throughput through a
-//!   private `sdmd` ([`daemon`]), daemon and client pinned to their own CPUs.
+//!   private `sdmd` ([`daemon`]), daemon and client pinned to their own CPUs, beside the
+//!   bare iceoryx2 round trip of [`bare`] (the IPC floor).
 //! - [`remote`]: the predict round trip over Zenoh on loopback beside shared memory, in one
 //!   run against one daemon.
 //! - [`durability`]: acknowledged durable writes per second (through the daemon and directly
@@ -24,6 +25,7 @@
 //! benches in `benches/engine.rs`) fills memories with; [`stats`] and [`report`] hold the
 //! histograms and the output formats. See `bench/README.md` for what each number means.
 
+pub mod bare;
 pub mod cli;
 pub mod daemon;
 pub mod durability;

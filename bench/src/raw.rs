@@ -36,6 +36,8 @@ pub enum Wait {
     Listener,
     /// Poll the pending response, yielding the CPU between looks.
     Poll,
+    /// Busy-poll the pending response (as `Poll::Spin` clients do).
+    Spin,
 }
 
 /// One request-response client port with its wake notifier and reply listener.
@@ -123,6 +125,7 @@ impl RawRpc {
                         .timed_wait(|_| {}, (deadline - now).min(Duration::from_millis(5)));
                 }
                 Wait::Poll => std::thread::yield_now(),
+                Wait::Spin => std::hint::spin_loop(),
             }
         }
     }

@@ -2,6 +2,7 @@
 
 use std::io::Write as _;
 
+use sdm_service::engine::simd::{self, Level};
 use serde::Serialize;
 
 /// A text table with a header row; columns are right-aligned except the first.
@@ -62,12 +63,32 @@ impl Table {
     }
 }
 
-/// Prints each row as one JSON object on its own line (JSON Lines).
+/// The CPU model (or "unknown") and the SIMD dispatch level in force, with the detected one.
+pub fn machine() -> (String, Level, Level) {
+    let cpu = simd::cpu_model().unwrap_or_else(|| "unknown".to_owned());
+    (cpu, simd::level(), simd::detected())
+}
+
+/// The line above every table: which CPU and which dispatch level produced it.
+pub fn machine_header() -> String {
+    let (cpu, level, detected) = machine();
+    format!("# cpu: {cpu}; simd: {level} (detected {detected})")
+}
+
+/// Prints each row as one JSON object on its own line (JSON Lines), with the keys
+/// `cpu_model`, `simd_level` and `simd_detected` added to every object.
 pub fn print_json_lines<T: Serialize>(rows: &[T]) -> anyhow::Result<()> {
+    let (cpu, level, detected) = machine();
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     for row in rows {
-        serde_json::to_writer(&mut out, row)?;
+        let mut value = serde_json::to_value(row)?;
+        if let serde_json::Value::Object(map) = &mut value {
+            map.insert("cpu_model".to_owned(), cpu.clone().into());
+            map.insert("simd_level".to_owned(), level.as_str().into());
+            map.insert("simd_detected".to_owned(), detected.as_str().into());
+        }
+        serde_json::to_writer(&mut out, &value)?;
         out.write_all(b"\n")?;
     }
     out.flush()?;

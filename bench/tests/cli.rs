@@ -136,7 +136,13 @@ fn engine_prints_a_table_by_default() {
         "--samples",
         "100",
     ]);
-    let header = out.lines().next().unwrap();
+    let mut lines = out.lines();
+    let machine = lines.next().unwrap();
+    assert!(
+        machine.starts_with("# cpu: ") && machine.contains("; simd: "),
+        "{out}"
+    );
+    let header = lines.next().unwrap();
     assert!(header.starts_with("mode"), "{out}");
     assert!(header.contains("predict p50"), "{out}");
     assert!(out.lines().any(|l| l.starts_with("sum-code")), "{out}");
@@ -173,9 +179,18 @@ fn ipc_runs_end_to_end_against_a_real_daemon() {
                 "overhead_p50_us",
                 "stream_states_per_s",
                 "pinned",
+                "bare_rt_p50_us",
+                "bare_rt_p99_us",
+                "overhead_to_bare_p50",
             ],
         );
         assert_eq!(r["samples"], 200, "{r}");
+        // The bare iceoryx2 floor was measured (an echo server answered every request).
+        let bare = r["bare_rt_p50_us"].as_f64().unwrap();
+        assert!(bare > 0.0 && bare <= r["bare_rt_p99_us"].as_f64().unwrap(), "{r}");
+        let ratio = r["overhead_to_bare_p50"].as_f64().unwrap();
+        let overhead = r["overhead_p50_us"].as_f64().unwrap();
+        assert!((ratio - overhead / bare).abs() <= 0.01 * ratio.max(1.0), "{r}");
         assert!(r["locations"].as_u64().unwrap() >= 500, "{r}");
         assert!(r["stream_states_per_s"].as_f64().unwrap() > 0.0, "{r}");
         let p50 = r["rt_p50_us"].as_f64().unwrap();
@@ -479,4 +494,104 @@ fn loop_runs_ticks_at_a_rate_and_reports_the_back_to_back_figure_beside() {
     );
     assert!(r["p50_us"].as_f64().unwrap() > 0.0, "{r}");
     assert!(r["back_to_back_p50_us"].as_f64().unwrap() > 0.0, "{r}");
+}
+
+/// `sdm-bench engine` on a small binary memory with `SDM_SIMD` set to `env` (or unset) and
+/// these extra arguments: its JSON rows.
+fn engine_rows_at(env: Option<&str>, extra: &[&str]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sdm-bench"));
+    cmd.args([
+        "engine",
+        "--locations",
+        "300",
+        "--mode",
+        "binary",
+        "--samples",
+        "50",
+        "--json",
+    ])
+    .args(extra)
+    .env_remove("SDM_SIMD");
+    if let Some(v) = env {
+        cmd.env("SDM_SIMD", v);
+    }
+    cmd.output().expect("run sdm-bench")
+}
+
+fn levels_of(out: &Output) -> Vec<(String, String)> {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = json_lines(&String::from_utf8_lossy(&out.stdout));
+    assert!(!rows.is_empty());
+    rows.iter()
+        .map(|r| {
+            has_keys(r, &["cpu_model", "simd_level", "simd_detected"]);
+            (
+                r["simd_level"].as_str().unwrap().to_owned(),
+                r["simd_detected"].as_str().unwrap().to_owned(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn the_simd_cap_changes_the_reported_dispatch_level() {
+    let free = levels_of(&engine_rows_at(None, &[]));
+    let detected = free[0].1.clone();
+    assert!(
+        free.iter().all(|(l, d)| *l == detected && *d == detected),
+        "{free:?}"
+    );
+    // The flag and the environment variable cap alike; never above what the CPU has.
+    let order = ["scalar", "avx2", "avx512"];
+    let rank = |l: &str| order.iter().position(|&o| o == l).unwrap();
+    for cap in order {
+        let want = order[rank(cap).min(rank(&detected))];
+        for out in [
+            engine_rows_at(None, &["--simd", cap]),
+            engine_rows_at(Some(cap), &[]),
+        ] {
+            let got = levels_of(&out);
+            assert!(
+                got.iter().all(|(l, d)| l == want && *d == detected),
+                "cap {cap}: {got:?}"
+            );
+        }
+    }
+    // The flag wins over the environment; the table's header names the level too.
+    let got = levels_of(&engine_rows_at(Some("avx512"), &["--simd", "scalar"]));
+    assert!(got.iter().all(|(l, _)| l == "scalar"), "{got:?}");
+    let table = Command::new(env!("CARGO_BIN_EXE_sdm-bench"))
+        .args([
+            "--simd",
+            "scalar",
+            "engine",
+            "--locations",
+            "300",
+            "--mode",
+            "binary",
+        ])
+        .args(["--samples", "50"])
+        .env_remove("SDM_SIMD")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&table.stdout);
+    assert!(
+        text.lines()
+            .next()
+            .unwrap()
+            .ends_with(&format!("simd: scalar (detected {detected})")),
+        "{text}"
+    );
+    // A misspelt level is refused with the cause, not silently ignored.
+    let bad = engine_rows_at(Some("avx3"), &[]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("SDM_SIMD"));
+    assert_eq!(
+        engine_rows_at(None, &["--simd", "avx3"]).status.code(),
+        Some(2)
+    );
 }

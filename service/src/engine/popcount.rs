@@ -51,16 +51,14 @@ pub(crate) fn scan_packed_at<V: Visit>(
     q: [u64; 2],
     v: &mut V,
 ) -> u64 {
+    // AVX2 has no vector popcount: the compiler's nibble lookups (`vpshufb`) measured slower
+    // than one `popcnt` per word (binary predict at 10k: 16.3 against 14.3 µs), so the AVX2
+    // level scans as the scalar one does.
     #[cfg(target_arch = "x86_64")]
-    match level.min(simd::detected()) {
-        // SAFETY: the detected level includes avx512f/bw/vl and AVX2, and
-        // `has_vpopcntdq` confirmed VPOPCNTDQ at run time.
-        Level::Avx512 if simd::has_vpopcntdq() => {
-            return unsafe { scan_packed_avx512(lo, hi, q, v) };
-        }
-        // SAFETY: every CPU at the AVX2 level or above has AVX2 and popcnt (detected).
-        Level::Avx512 | Level::Avx2 => return unsafe { scan_packed_avx2(lo, hi, q, v) },
-        Level::Scalar => {}
+    if level.min(simd::detected()) == Level::Avx512 && simd::has_vpopcntdq() {
+        // SAFETY: the detected level includes avx512f/bw/vl and AVX2, and `has_vpopcntdq`
+        // confirmed VPOPCNTDQ at run time.
+        return unsafe { scan_packed_avx512(lo, hi, q, v) };
     }
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     if has_popcnt() {
@@ -89,14 +87,6 @@ fn scan_packed_popcnt<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) 
     scan_packed_body(lo, hi, q, v)
 }
 
-/// With AVX2 the compiler counts the eight words of a chunk in vector registers (nibble
-/// lookups with `vpshufb`).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,popcnt")]
-fn scan_packed_avx2<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) -> u64 {
-    scan_packed_body(lo, hi, q, v)
-}
-
 /// With VPOPCNTDQ a chunk's eight counts are one instruction per address word.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vpopcntdq,avx2,popcnt")]
@@ -105,7 +95,7 @@ fn scan_packed_avx512<V: Visit>(lo: &[u64], hi: &[u64], q: [u64; 2], v: &mut V) 
 }
 
 /// Locations per chunk of [`scan_packed_body`]: eight `u64` counts fill one AVX-512 register
-/// (two AVX2 ones, four NEON ones).
+/// (four NEON ones, whose `cnt` counts bytes in vectors).
 const CHUNK: usize = 8;
 
 /// Chunks of eight locations: their distances and sum are computed branch-free (which the
