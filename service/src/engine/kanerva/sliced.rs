@@ -222,27 +222,10 @@ impl Sliced {
                 _mm256_xor_si256(u, c),
             )
         }
-        /// One carry-save round, as in `within_avx512`.
         #[inline]
         #[target_feature(enable = "avx2")]
         fn round(c: &mut [__m256i; 4], x: [__m256i; ROUND]) -> __m256i {
-            let (twos_a, o) = csa(c[0], x[0], x[1]);
-            let (twos_b, o) = csa(o, x[2], x[3]);
-            let (fours_a, t) = csa(c[1], twos_a, twos_b);
-            let (twos_a, o) = csa(o, x[4], x[5]);
-            let (twos_b, o) = csa(o, x[6], x[7]);
-            let (fours_b, t) = csa(t, twos_a, twos_b);
-            let (eights_a, f) = csa(c[2], fours_a, fours_b);
-            let (twos_a, o) = csa(o, x[8], x[9]);
-            let (twos_b, o) = csa(o, x[10], x[11]);
-            let (fours_a, t) = csa(t, twos_a, twos_b);
-            let (twos_a, o) = csa(o, x[12], x[13]);
-            let (twos_b, o) = csa(o, x[14], x[15]);
-            let (fours_b, t) = csa(t, twos_a, twos_b);
-            let (eights_b, f) = csa(f, fours_a, fours_b);
-            let (sixteens, e) = csa(c[3], eights_a, eights_b);
-            *c = [o, t, f, e];
-            sixteens
+            carry_save_round(c, |i| x[i], |a, b, d| csa(a, b, d))
         }
         let Cue {
             positions,
@@ -346,27 +329,11 @@ impl Sliced {
             let maj = op(op(a, b, |x, y| x & y), op(u, c, |x, y| x & y), |x, y| x | y);
             (maj, op(u, c, |x, y| x ^ y))
         }
-        /// One carry-save round, as in `within_avx512`; lane `i` of the round is `x(i)`,
-        /// loaded where it is added (an array of 16 lanes would be copied through memory).
+        /// Lane `i` of the round is `x(i)`, loaded where it is added (an array of 16
+        /// lanes would be copied through memory).
         #[inline(always)]
         fn round<const K: usize>(c: &mut [W<K>; 4], x: impl Fn(usize) -> W<K>) -> W<K> {
-            let (twos_a, o) = csa(c[0], x(0), x(1));
-            let (twos_b, o) = csa(o, x(2), x(3));
-            let (fours_a, t) = csa(c[1], twos_a, twos_b);
-            let (twos_a, o) = csa(o, x(4), x(5));
-            let (twos_b, o) = csa(o, x(6), x(7));
-            let (fours_b, t) = csa(t, twos_a, twos_b);
-            let (eights_a, f) = csa(c[2], fours_a, fours_b);
-            let (twos_a, o) = csa(o, x(8), x(9));
-            let (twos_b, o) = csa(o, x(10), x(11));
-            let (fours_a, t) = csa(t, twos_a, twos_b);
-            let (twos_a, o) = csa(o, x(12), x(13));
-            let (twos_b, o) = csa(o, x(14), x(15));
-            let (fours_b, t) = csa(t, twos_a, twos_b);
-            let (eights_b, f) = csa(f, fours_a, fours_b);
-            let (sixteens, e) = csa(c[3], eights_a, eights_b);
-            *c = [o, t, f, e];
-            sixteens
+            carry_save_round(c, x, csa)
         }
         let Cue {
             positions,
@@ -495,28 +462,10 @@ impl Sliced {
                 _mm512_ternarylogic_epi64::<0x96>(a, b, c),
             )
         }
-        /// One carry-save round: adds the 16 lanes `x` (weight 1) to the counter `c` (ones,
-        /// twos, fours, eights) and returns the lane of sixteens it carries out.
         #[inline]
         #[target_feature(enable = "avx512f")]
         fn round(c: &mut [__m512i; 4], x: [__m512i; ROUND]) -> __m512i {
-            let (twos_a, o) = csa(c[0], x[0], x[1]);
-            let (twos_b, o) = csa(o, x[2], x[3]);
-            let (fours_a, t) = csa(c[1], twos_a, twos_b);
-            let (twos_a, o) = csa(o, x[4], x[5]);
-            let (twos_b, o) = csa(o, x[6], x[7]);
-            let (fours_b, t) = csa(t, twos_a, twos_b);
-            let (eights_a, f) = csa(c[2], fours_a, fours_b);
-            let (twos_a, o) = csa(o, x[8], x[9]);
-            let (twos_b, o) = csa(o, x[10], x[11]);
-            let (fours_a, t) = csa(t, twos_a, twos_b);
-            let (twos_a, o) = csa(o, x[12], x[13]);
-            let (twos_b, o) = csa(o, x[14], x[15]);
-            let (fours_b, t) = csa(t, twos_a, twos_b);
-            let (eights_b, f) = csa(f, fours_a, fours_b);
-            let (sixteens, e) = csa(c[3], eights_a, eights_b);
-            *c = [o, t, f, e];
-            sixteens
+            carry_save_round(c, |i| x[i], |a, b, d| csa(a, b, d))
         }
         let Cue {
             positions,
@@ -599,6 +548,35 @@ impl Sliced {
             self.push_hits(g, &hits, out);
         }
     }
+}
+
+/// One carry-save round of every level's scan: adds the 16 lanes `x(0..16)` (weight 1) to the
+/// counter `c` (ones, twos, fours, eights) with the carry-save adder `csa` ((majority, sum) of
+/// three lanes) and returns the lane of sixteens it carries out. Always inlined, so that it is
+/// compiled inside each caller's target features.
+#[inline(always)]
+fn carry_save_round<T: Copy>(
+    c: &mut [T; 4],
+    x: impl Fn(usize) -> T,
+    csa: impl Fn(T, T, T) -> (T, T),
+) -> T {
+    let (twos_a, o) = csa(c[0], x(0), x(1));
+    let (twos_b, o) = csa(o, x(2), x(3));
+    let (fours_a, t) = csa(c[1], twos_a, twos_b);
+    let (twos_a, o) = csa(o, x(4), x(5));
+    let (twos_b, o) = csa(o, x(6), x(7));
+    let (fours_b, t) = csa(t, twos_a, twos_b);
+    let (eights_a, f) = csa(c[2], fours_a, fours_b);
+    let (twos_a, o) = csa(o, x(8), x(9));
+    let (twos_b, o) = csa(o, x(10), x(11));
+    let (fours_a, t) = csa(t, twos_a, twos_b);
+    let (twos_a, o) = csa(o, x(12), x(13));
+    let (twos_b, o) = csa(o, x(14), x(15));
+    let (fours_b, t) = csa(t, twos_a, twos_b);
+    let (eights_b, f) = csa(f, fours_a, fours_b);
+    let (sixteens, e) = csa(c[3], eights_a, eights_b);
+    *c = [o, t, f, e];
+    sixteens
 }
 
 #[cfg(test)]
