@@ -114,7 +114,10 @@ pub fn round_trips(
         let out = child.stdout.take().context("the server's stdout")?;
         let mut line = String::new();
         std::io::BufReader::new(out).read_line(&mut line)?;
-        anyhow::ensure!(line.trim() == "ready", "the bare server did not start: {line:?}");
+        anyhow::ensure!(
+            line.trim() == "ready",
+            "the bare server did not start: {line:?}"
+        );
         let node: iceoryx2::node::Node<ipc::Service> = raw::node(&domain)?;
         let services = RpcServices::memory(BARE_MEMORY).map_err(|e| anyhow!("{e:?}"))?;
         let rpc = RawRpc::open(&node, &services)?;

@@ -187,10 +187,16 @@ fn ipc_runs_end_to_end_against_a_real_daemon() {
         assert_eq!(r["samples"], 200, "{r}");
         // The bare iceoryx2 floor was measured (an echo server answered every request).
         let bare = r["bare_rt_p50_us"].as_f64().unwrap();
-        assert!(bare > 0.0 && bare <= r["bare_rt_p99_us"].as_f64().unwrap(), "{r}");
+        assert!(
+            bare > 0.0 && bare <= r["bare_rt_p99_us"].as_f64().unwrap(),
+            "{r}"
+        );
         let ratio = r["overhead_to_bare_p50"].as_f64().unwrap();
         let overhead = r["overhead_p50_us"].as_f64().unwrap();
-        assert!((ratio - overhead / bare).abs() <= 0.01 * ratio.max(1.0), "{r}");
+        assert!(
+            (ratio - overhead / bare).abs() <= 0.01 * ratio.max(1.0),
+            "{r}"
+        );
         assert!(r["locations"].as_u64().unwrap() >= 500, "{r}");
         assert!(r["stream_states_per_s"].as_f64().unwrap() > 0.0, "{r}");
         let p50 = r["rt_p50_us"].as_f64().unwrap();

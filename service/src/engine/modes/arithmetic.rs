@@ -285,6 +285,14 @@ mod tests {
 
     use super::*;
 
+    /// Σ_f (cols[f][i] − q[f])², summed in joint order (as the scan does).
+    fn squared_distance(cols: &[Vec<f64>; JOINTS], i: usize, q: &[f64; JOINTS]) -> f64 {
+        cols.iter()
+            .zip(q)
+            .map(|(c, &qf)| (c[i] - qf) * (c[i] - qf))
+            .fold(0.0, |a, b| a + b)
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
 
@@ -305,8 +313,7 @@ mod tests {
             let cols: [Vec<f64>; JOINTS] = std::array::from_fn(|_| (0..n + 3).map(|_| next()).collect());
             let q: [f64; JOINTS] = std::array::from_fn(|_| next());
             let mut lanes = Lanes::default();
-            for i in 0..n {
-                let s: f64 = (0..JOINTS).map(|f| (cols[f][i] - q[f]) * (cols[f][i] - q[f])).fold(0.0, |a, b| a + b);
+            for (i, s) in (0..n).map(|i| squared_distance(&cols, i, &q)).enumerate() {
                 lanes.add(i, s.sqrt());
             }
             let want = lanes.total().to_bits();
