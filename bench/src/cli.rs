@@ -74,7 +74,7 @@ impl Command {
             Command::Remote(a) => !a.json,
             Command::Durability(a) => !a.json,
             Command::Kanerva(a) => !a.json,
-            Command::Fuzz(_) => true,
+            Command::Fuzz(a) => !a.json,
             Command::Load(a) => !a.json,
             Command::Loop(a) => !a.json,
             Command::Timeouts(a) => !a.json,
