@@ -1,16 +1,23 @@
-//! The arm model as data: DH rows, joint limits, speeds, base and tool transforms.
+//! The arm model as data: DH rows or a URDF chain, joint limits, speeds, base and tool
+//! transforms.
 
 use std::path::{Path, PathBuf};
 
+use nalgebra::{Isometry3, Unit, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::pose::Pose;
 
-/// One revolute joint: its standard Denavit–Hartenberg row, position limits and speed limit.
+/// One joint: its standard Denavit–Hartenberg row, position limits and speed limit.
 ///
 /// The link transform is `T_i = Rz(θ_i)·Tz(d_i)·Tx(a_i)·Rx(α_i)` with
 /// `θ_i = q_i + theta_offset_deg`, so the joint value `q_i` is what the controller (and the
 /// memory) sees and the offset only adapts the DH convention to the arm's zero position.
+///
+/// In an arm loaded from URDF ([`ArmModel::from_urdf_str`]) the geometry is the URDF chain
+/// and the four DH numbers are 0; names, limits and speeds are the URDF's. Values of a
+/// [`JointKind::Prismatic`] joint are millimetres (limits in mm, speed in mm/s) wherever
+/// this crate says degrees, so that the memory's 0.1-step quantisation is 0.1 mm.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Joint {
@@ -32,17 +39,64 @@ pub struct Joint {
     pub max_speed_deg_s: f64,
 }
 
-/// A serial arm of revolute joints, validated on construction.
+/// How a joint moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointKind {
+    /// Turns about its axis; values in degrees (URDF `revolute` and `continuous`).
+    Revolute,
+    /// Slides along its axis; values in millimetres (URDF `prismatic`).
+    Prismatic,
+}
+
+/// One moving joint of a URDF chain: where it sits on its parent and how it moves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainJoint {
+    /// From the previous moving joint's frame (or the base link) to this joint's frame at
+    /// joint value 0: its `origin`, with the fixed joints in between folded in.
+    pub origin: Isometry3<f64>,
+    /// The joint axis in its own frame, unit length.
+    pub axis: Unit<Vector3<f64>>,
+    /// Turns or slides.
+    pub kind: JointKind,
+}
+
+/// A serial chain of moving joints as URDF describes it (origins and axes, not DH rows).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chain {
+    /// The moving joints from the base link outwards, one per [`Joint`] of the arm.
+    pub joints: Vec<ChainJoint>,
+    /// From the last moving joint's frame to the tip link (the fixed joints after it).
+    pub tip: Isometry3<f64>,
+    /// The links the chain was taken between: (base, tip).
+    pub links: (String, String),
+}
+
+/// The geometry of an arm: DH rows in its [`Joint`]s, or a URDF chain.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Geometry {
+    Dh,
+    Chain(Chain),
+}
+
+/// A serial arm, validated on construction.
 ///
-/// The full transform is `base · T_1 ⋯ T_n · tool`. Arms of any joint count load and run
-/// kinematics; the task generator and the `Sample` type need exactly [`JOINTS`] joints.
+/// The full transform is `base · T_1 ⋯ T_n · tool` for DH rows, and
+/// `O_1·M_1(q_1) ⋯ O_n·M_n(q_n)·tip` for a URDF chain (`O` a joint's origin, `M` its motion
+/// about or along its axis). Arms of 1 to [`MAX_JOINTS`] joints load and run kinematics; the
+/// task generator, the memory and the `Sample` type need exactly [`JOINTS`] joints.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ArmModel {
     name: String,
     base: Pose,
     tool: Pose,
     joints: Vec<Joint>,
+    #[serde(skip)]
+    geometry: Geometry,
 }
+
+/// The most joints an arm may have (the wire's joint slots).
+pub const MAX_JOINTS: usize = 8;
 
 /// The joint count the memory (and [`crate::Sample`]) works with.
 pub const JOINTS: usize = 6;
@@ -65,6 +119,12 @@ pub enum InvalidArmError {
     /// The arm has no joints.
     #[error("the arm has no joints")]
     NoJoints,
+    /// The arm has more joints than [`MAX_JOINTS`].
+    #[error("the arm has {found} joints; at most {MAX_JOINTS} are supported")]
+    TooManyJoints {
+        /// The joint count given.
+        found: usize,
+    },
     /// A number is NaN or infinite.
     #[error("{field} is not a finite number")]
     NonFinite {
@@ -116,8 +176,14 @@ pub enum LoadArmError {
 
 /// The arm could not be written as TOML.
 #[derive(Debug, thiserror::Error)]
-#[error("cannot serialise the arm as TOML")]
-pub struct ArmToTomlError(#[from] toml::ser::Error);
+pub enum ArmToTomlError {
+    /// The serialiser failed.
+    #[error("cannot serialise the arm as TOML")]
+    Toml(#[from] toml::ser::Error),
+    /// The arm is a URDF chain, which has no DH rows to write.
+    #[error("the arm {0} is a URDF chain, not DH rows; keep its URDF")]
+    NotDh(String),
+}
 
 fn check_finite(field: impl FnOnce() -> String, values: &[f64]) -> Result<(), InvalidArmError> {
     if values.iter().all(|v| v.is_finite()) {
@@ -137,6 +203,11 @@ impl ArmModel {
     ) -> Result<Self, InvalidArmError> {
         if joints.is_empty() {
             return Err(InvalidArmError::NoJoints);
+        }
+        if joints.len() > MAX_JOINTS {
+            return Err(InvalidArmError::TooManyJoints {
+                found: joints.len(),
+            });
         }
         check_finite(|| "base.xyz_m".into(), &base.xyz_m)?;
         check_finite(|| "base.rpy_deg".into(), &base.rpy_deg)?;
@@ -176,7 +247,21 @@ impl ArmModel {
             base,
             tool,
             joints,
+            geometry: Geometry::Dh,
         })
+    }
+
+    /// An arm whose geometry is a URDF chain: `joints` give names, limits and speeds (DH
+    /// numbers 0), `chain` one entry per joint. Built by [`ArmModel::from_urdf_str`].
+    pub(crate) fn with_chain(
+        name: impl Into<String>,
+        joints: Vec<Joint>,
+        chain: Chain,
+    ) -> Result<Self, InvalidArmError> {
+        let tool = Pose::from_isometry(&chain.tip);
+        let mut arm = Self::new(name, Pose::IDENTITY, tool, joints)?;
+        arm.geometry = Geometry::Chain(chain);
+        Ok(arm)
     }
 
     /// The Mitsubishi PA10-6C (see the crate docs and `arms/pa10-6c.toml`).
@@ -198,6 +283,7 @@ impl ArmModel {
         };
         Self {
             name: "Mitsubishi PA10-6C".into(),
+            geometry: Geometry::Dh,
             base: Pose::IDENTITY,
             tool: Pose::new([0.0; 3], [0.0, 0.0, 90.0]),
             joints: vec![
@@ -232,7 +318,11 @@ impl ArmModel {
     }
 
     /// The arm as TOML text that [`ArmModel::from_toml_str`] reads back to an equal model.
+    /// A URDF arm has no DH rows and is refused.
     pub fn to_toml_string(&self) -> Result<String, ArmToTomlError> {
+        if self.chain().is_some() {
+            return Err(ArmToTomlError::NotDh(self.name.clone()));
+        }
         Ok(toml::to_string_pretty(self)?)
     }
 
@@ -246,9 +336,54 @@ impl ArmModel {
         &self.base
     }
 
-    /// The transform from the last DH frame to the tool frame.
+    /// The transform from the last DH frame (URDF: the last moving joint's frame) to the
+    /// tool frame (URDF: the tip link).
     pub fn tool(&self) -> &Pose {
         &self.tool
+    }
+
+    /// The URDF chain, for an arm loaded from URDF.
+    pub fn chain(&self) -> Option<&Chain> {
+        match &self.geometry {
+            Geometry::Dh => None,
+            Geometry::Chain(c) => Some(c),
+        }
+    }
+
+    pub(crate) fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// How each joint moves (all revolute for DH rows).
+    pub fn joint_kinds(&self) -> Vec<JointKind> {
+        match &self.geometry {
+            Geometry::Dh => vec![JointKind::Revolute; self.joints.len()],
+            Geometry::Chain(c) => c.joints.iter().map(|j| j.kind).collect(),
+        }
+    }
+
+    /// The joint names, from the base outwards.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+
+    /// The quantisation range `(min, max)` a memory of this arm's joints should have, in
+    /// the joints' units: for a URDF arm the span of its joint limits, widened to whole
+    /// units; `None` for DH arms, which keep the engine's default (±185°) so that the
+    /// PA10-6C's memories and figures stay as they were.
+    pub fn memory_joint_range(&self) -> Option<(f64, f64)> {
+        self.chain()?;
+        let lo = self
+            .joints
+            .iter()
+            .map(|j| j.min_deg)
+            .fold(f64::INFINITY, f64::min);
+        let hi = self
+            .joints
+            .iter()
+            .map(|j| j.max_deg)
+            .fold(f64::NEG_INFINITY, f64::max);
+        Some((lo.floor(), hi.ceil()))
     }
 
     /// The joints, from the base outwards.

@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use sdm_client::{Client, Control, MemorySettings, Poll, RequestError, StreamError};
-use sdm_service::engine::{JumpPolicy, Mode, State};
+use sdm_service::engine::{FieldRange, JumpPolicy, Mode, State};
 
 use crate::arm::JOINTS;
 use crate::eval::{Backend, BackendFactory, MemorySpec, PredictionInfo};
@@ -164,6 +164,7 @@ pub fn settings(spec: &MemorySpec) -> MemorySettings {
             JumpPolicy::Clamp => sdm_client::JumpPolicy::Clamp,
             JumpPolicy::Refuse => sdm_client::JumpPolicy::Refuse,
         }),
+        joint_range: spec.joint_range.map(|r| (r.min, r.max, r.resolution)),
         ..MemorySettings::default()
     }
 }
@@ -187,6 +188,9 @@ pub fn spec_of(s: &MemorySettings) -> MemorySpec {
             sdm_client::JumpPolicy::Refuse => JumpPolicy::Refuse,
             _ => JumpPolicy::Flag,
         }),
+        joint_range: s
+            .joint_range
+            .map(|(min, max, resolution)| FieldRange::new(min, max, resolution)),
         ..MemorySpec::new(mode, s.radius.unwrap_or(10.0))
     }
 }

@@ -32,8 +32,8 @@ use std::time::{Duration, Instant};
 
 use sdm_service::engine::follow::{Answer, FollowOptions, follow_answers, nearest_index};
 use sdm_service::engine::{
-    ConfigError, JumpPolicy, Memory, MemoryConfig, Mode, PredictError, PredictOptions, Prediction,
-    State, WriteError,
+    ConfigError, FieldRange, JumpPolicy, Memory, MemoryConfig, Mode, PredictError, PredictOptions,
+    Prediction, State, WriteError,
 };
 use serde::{Deserialize, Serialize};
 
@@ -129,7 +129,15 @@ pub struct MemorySpec {
     pub max_step: Option<f64>,
     /// What a jump does.
     pub jump: Option<JumpPolicy>,
+    /// Quantisation of every joint (`None`: the engine's default, ±185° at 0.1°); a URDF
+    /// arm's limits give it ([`MemorySpec::for_arm`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_range: Option<FieldRange>,
 }
+
+/// The quantisation step of a memory whose joint range comes from an arm's limits (0.1°,
+/// or 0.1 mm for a prismatic joint, as the engine's default range).
+pub const ARM_JOINT_RESOLUTION: f64 = 0.1;
 
 impl MemorySpec {
     /// A spec with seed 0, one fold and the engine's defaults for the rest.
@@ -143,6 +151,18 @@ impl MemorySpec {
             min_step: None,
             max_step: None,
             jump: None,
+            joint_range: None,
+        }
+    }
+
+    /// With the joint quantisation of `arm` ([`ArmModel::memory_joint_range`]): a URDF
+    /// arm's span of limits; unchanged for DH arms.
+    pub fn for_arm(self, arm: &ArmModel) -> Self {
+        Self {
+            joint_range: arm
+                .memory_joint_range()
+                .map(|(lo, hi)| FieldRange::new(lo, hi, ARM_JOINT_RESOLUTION)),
+            ..self
         }
     }
 
@@ -186,6 +206,9 @@ impl MemorySpec {
         }
         if let Some(j) = self.jump {
             b = b.jump(j);
+        }
+        if let Some(r) = self.joint_range {
+            b = b.joint_range(r);
         }
         b.build()
     }

@@ -4,7 +4,7 @@ use nalgebra::{
     Isometry3, Matrix4, Matrix6, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 
-use crate::arm::ArmModel;
+use crate::arm::{ArmModel, Chain, ChainJoint, Geometry, JointKind};
 use crate::pose::Pose;
 
 /// A joint vector has the wrong number of entries for the arm.
@@ -81,6 +81,53 @@ fn pose_error(target: &Isometry3<f64>, current: &Isometry3<f64>) -> Vector6<f64>
     Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
 }
 
+/// A joint's line of motion in the world frame, for the geometric Jacobian.
+struct JointAxis {
+    /// A point on the axis (the joint frame's origin).
+    origin: Vector3<f64>,
+    /// The unit direction of turning or sliding.
+    axis: Vector3<f64>,
+    kind: JointKind,
+}
+
+/// A solver step (radians or metres) in the joint's units (degrees or millimetres).
+fn to_joint_units(kind: JointKind, si: f64) -> f64 {
+    match kind {
+        JointKind::Revolute => si.to_degrees(),
+        JointKind::Prismatic => si * 1000.0,
+    }
+}
+
+/// The motion of one URDF joint at value `q` (degrees or millimetres).
+fn motion(j: &ChainJoint, q: f64) -> Isometry3<f64> {
+    match j.kind {
+        JointKind::Revolute => Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&j.axis, q.to_radians()),
+        ),
+        JointKind::Prismatic => Isometry3::from_parts(
+            Translation3::from(j.axis.into_inner() * (q / 1000.0)),
+            UnitQuaternion::identity(),
+        ),
+    }
+}
+
+/// The joint axes and tip pose of a URDF chain (its base link is the world frame).
+fn chain_frames(c: &Chain, joints: &[f64]) -> (Vec<JointAxis>, Isometry3<f64>) {
+    let mut axes = Vec::with_capacity(c.joints.len());
+    let mut t = Isometry3::identity();
+    for (j, &q) in c.joints.iter().zip(joints) {
+        t *= j.origin;
+        axes.push(JointAxis {
+            origin: t.translation.vector,
+            axis: t.rotation * j.axis.into_inner(),
+            kind: j.kind,
+        });
+        t *= motion(j, q);
+    }
+    (axes, t * c.tip)
+}
+
 impl ArmModel {
     fn check_dof(&self, joints_deg: &[f64]) -> Result<(), DofMismatchError> {
         if joints_deg.len() == self.dof() {
@@ -93,12 +140,24 @@ impl ArmModel {
         }
     }
 
-    /// The world poses of frames 0..=n (base, then after each joint) and of the tool.
-    fn frames(&self, joints_deg: &[f64]) -> (Vec<Isometry3<f64>>, Isometry3<f64>) {
-        let mut frames = Vec::with_capacity(self.dof() + 1);
+    /// Each joint's axis in the world frame, and the tool's pose.
+    fn frames(&self, joints_deg: &[f64]) -> (Vec<JointAxis>, Isometry3<f64>) {
+        match self.geometry() {
+            Geometry::Dh => self.dh_frames(joints_deg),
+            Geometry::Chain(c) => chain_frames(c, joints_deg),
+        }
+    }
+
+    fn dh_frames(&self, joints_deg: &[f64]) -> (Vec<JointAxis>, Isometry3<f64>) {
+        let mut axes = Vec::with_capacity(self.dof());
         let mut t = self.base().to_isometry();
-        frames.push(t);
         for (j, &q) in self.joints().iter().zip(joints_deg) {
+            // Joint i turns about the z axis of frame i-1 (standard DH).
+            axes.push(JointAxis {
+                origin: t.translation.vector,
+                axis: t.rotation * Vector3::z(),
+                kind: JointKind::Revolute,
+            });
             let rz = UnitQuaternion::from_axis_angle(
                 &Vector3::z_axis(),
                 (q + j.theta_offset_deg).to_radians(),
@@ -108,10 +167,9 @@ impl ArmModel {
             let link = Isometry3::from_parts(Translation3::identity(), rz)
                 * Isometry3::from_parts(Translation3::new(j.a_m, 0.0, j.d_m), rx);
             t *= link;
-            frames.push(t);
         }
         let tool = t * self.tool().to_isometry();
-        (frames, tool)
+        (axes, tool)
     }
 
     /// The tool pose in the world frame as a rigid transform; joints in degrees.
@@ -133,22 +191,28 @@ impl ArmModel {
     /// The geometric Jacobian at the tool frame origin, 6×n, in the world frame.
     ///
     /// Rows 0–2 map joint rates to linear velocity (m per rad), rows 3–5 to angular velocity
-    /// (rad per rad). Columns are per **radian** even though joints are given in degrees.
+    /// (rad per rad). Columns are per **radian** even though joints are given in degrees
+    /// (a prismatic joint's column: per **metre**, though its values are millimetres).
     pub fn jacobian(&self, joints_deg: &[f64]) -> Result<Matrix6xX<f64>, DofMismatchError> {
         self.check_dof(joints_deg)?;
         let (frames, tool) = self.frames(joints_deg);
         Ok(self.jacobian_of(&frames, &tool))
     }
 
-    fn jacobian_of(&self, frames: &[Isometry3<f64>], tool: &Isometry3<f64>) -> Matrix6xX<f64> {
+    fn jacobian_of(&self, frames: &[JointAxis], tool: &Isometry3<f64>) -> Matrix6xX<f64> {
         let p = tool.translation.vector;
         let mut jac = Matrix6xX::zeros(self.dof());
-        // Joint i turns about the z axis of frame i-1 (standard DH).
         for (i, f) in frames.iter().take(self.dof()).enumerate() {
-            let z = f.rotation * Vector3::z();
-            let v = z.cross(&(p - f.translation.vector));
-            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
-            jac.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
+            let z = f.axis;
+            match f.kind {
+                JointKind::Revolute => {
+                    let v = z.cross(&(p - f.origin));
+                    jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
+                    jac.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
+                }
+                // Sliding moves the tool along the axis and turns nothing.
+                JointKind::Prismatic => jac.fixed_view_mut::<3, 1>(0, i).copy_from(&z),
+            }
         }
         jac
     }
@@ -193,6 +257,16 @@ impl ArmModel {
         let mut lambda = opts.damping;
         let min_lambda = opts.damping * 0.01;
         let max_step = opts.max_step_deg.to_radians();
+        // The step limit counts 1 mm of a prismatic joint as 1°: in the solver's SI units,
+        // 1 m as 1000 · π/180 rad.
+        let kinds = self.joint_kinds();
+        let weights: Vec<f64> = kinds
+            .iter()
+            .map(|k| match k {
+                JointKind::Revolute => 1.0,
+                JointKind::Prismatic => 1000.0 * std::f64::consts::PI / 180.0,
+            })
+            .collect();
         for _ in 0..opts.max_iterations {
             if converged(&err) {
                 return Ok(q);
@@ -204,14 +278,19 @@ impl ArmModel {
                 continue;
             };
             let mut dq = jac.transpose() * chol.solve(&err);
-            let largest = dq.amax();
+            let largest = dq
+                .iter()
+                .zip(&weights)
+                .map(|(d, w)| d.abs() * w)
+                .fold(0.0, f64::max);
             if largest > max_step {
                 dq *= max_step / largest;
             }
             let mut trial: Vec<f64> = q
                 .iter()
                 .zip(dq.iter())
-                .map(|(qi, d)| qi + d.to_degrees())
+                .zip(&kinds)
+                .map(|((qi, d), k)| qi + to_joint_units(*k, *d))
                 .collect();
             self.clamp_to_limits(&mut trial);
             let (trial_frames, trial_tool) = self.frames(&trial);

@@ -6,7 +6,8 @@
 //! with sensor noise.
 //!
 //! The arm is data ([`ArmModel`]: standard DH rows, limits, speeds, base and tool transforms,
-//! loadable from TOML, PA10-6C built in), with forward kinematics, the geometric Jacobian and
+//! loadable from TOML, PA10-6C built in; or the chain of a URDF, [`ArmModel::from_urdf_file`],
+//! 1 to 8 revolute and prismatic joints), with forward kinematics, the geometric Jacobian and
 //! damped least-squares inverse kinematics over nalgebra. Trajectories read and write as CSV
 //! ([`read_csv`], [`write_csv`]).
 //!
@@ -61,6 +62,7 @@ pub mod dtw;
 pub mod eval;
 pub mod generalise;
 mod kinematics;
+pub mod mcap_out;
 mod perturb;
 pub mod plot;
 mod pose;
@@ -69,9 +71,13 @@ mod tasks;
 mod timing;
 mod tracking;
 mod trajectory;
+mod urdf;
 mod variation;
 
-pub use arm::{ArmModel, ArmToTomlError, InvalidArmError, JOINTS, Joint, LoadArmError};
+pub use arm::{
+    ArmModel, ArmToTomlError, Chain, ChainJoint, InvalidArmError, JOINTS, Joint, JointKind,
+    LoadArmError, MAX_JOINTS,
+};
 pub use csv::{
     CSV_HEADER, ReadCsvError, WriteCsvError, read_csv, read_csv_file, write_csv, write_csv_file,
 };
@@ -80,6 +86,7 @@ pub use perturb::{PerturbError, perturb_joints, perturbed_start};
 pub use pose::Pose;
 pub use tasks::{ParseTaskIdError, QUANTISATION_RANGE_DEG, TaskError, TaskId, TaskSpec};
 pub use trajectory::{Sample, Trajectory, joint_distance};
+pub use urdf::{ChainEnds, LinkRole, UrdfError};
 pub use variation::Variation;
 
 /// The types and functions most users need, in one `use`.

@@ -113,7 +113,7 @@ fn learn_and_follow<B: Backend>(
 }
 
 pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
-    let arm = a.arm.load()?;
+    let arm = a.arm.load_for_memory()?;
     let tasks = a.grid.tasks_or(if a.folds > 1 {
         &TaskId::ALL
     } else {
@@ -187,7 +187,9 @@ pub(super) fn demo(a: &DemoArgs) -> Result<(), Failure> {
             let name = format!("demo-{task}-{}", mode.as_str());
             // The paper's memory, with the folds asked for: the demo's figures stay
             // comparable with the paper's whatever the engine's defaults.
-            let spec = MemorySpec::paper(mode, a.radius).with_folds(a.folds);
+            let spec = MemorySpec::paper(mode, a.radius)
+                .with_folds(a.folds)
+                .for_arm(&arm);
             let path = a.out.join(format!("{task}-{}.png", mode.as_str()));
             let title = format!("task {task} · {} r = {}", mode.as_str(), a.radius);
             let results = match &mut memories {

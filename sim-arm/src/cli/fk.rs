@@ -3,6 +3,7 @@
 use anyhow::Context as _;
 use clap::Args;
 use serde::Serialize;
+use sim_arm::JointKind;
 
 use super::{ArmArg, Failure, JointList, parse_joint_list, print_stdout};
 
@@ -10,7 +11,8 @@ use super::{ArmArg, Failure, JointList, parse_joint_list, print_stdout};
 pub(super) struct FkArgs {
     #[command(flatten)]
     arm: ArmArg,
-    /// Joint angles in degrees, comma-separated (one per joint of the arm).
+    /// Joint values, comma-separated, one per joint of the arm: degrees (revolute) or
+    /// millimetres (prismatic).
     #[arg(long, value_name = "A,B,C,D,E,F", value_parser = parse_joint_list, allow_hyphen_values = true)]
     joints_deg: JointList,
 }
@@ -27,6 +29,10 @@ pub(super) fn fk(a: &FkArgs) -> Result<(), Failure> {
     #[derive(Serialize)]
     struct FkJson<'a> {
         arm: &'a str,
+        /// The joints' names (a URDF's joint names), from the base outwards.
+        joint_names: Vec<&'a str>,
+        /// Revolute (values in degrees) or prismatic (millimetres), per joint.
+        joint_kinds: Vec<JointKind>,
         joints_deg: &'a [f64],
         xyz_m: [f64; 3],
         rpy_deg: [f64; 3],
@@ -34,6 +40,8 @@ pub(super) fn fk(a: &FkArgs) -> Result<(), Failure> {
     }
     let json = FkJson {
         arm: arm.name(),
+        joint_names: arm.joint_names(),
+        joint_kinds: arm.joint_kinds(),
         joints_deg: q,
         xyz_m: pose.xyz_m.map(snap),
         rpy_deg: pose.rpy_deg.map(snap),

@@ -41,7 +41,7 @@ pub(super) struct GeneraliseArgs {
 }
 
 pub(super) fn generalise(a: &GeneraliseArgs) -> Result<(), Failure> {
-    let arm = a.arm.load()?;
+    let arm = a.arm.load_for_memory()?;
     let tasks = if a.task.is_empty() {
         vec![TaskId::A, TaskId::B, TaskId::C]
     } else {
@@ -57,7 +57,7 @@ pub(super) fn generalise(a: &GeneraliseArgs) -> Result<(), Failure> {
         demos: a.demos,
         recording: recording_spec(TaskId::A, a.seed, a.rate_hz, None)
             .with_variation(Variation::new(a.variation)),
-        memory: a.memory.spec(),
+        memory: a.memory.spec().for_arm(&arm),
     };
     let total = plan.tasks.len() as u64 * u64::from(plan.demos);
     let bar = std::io::stderr().is_terminal().then(|| {

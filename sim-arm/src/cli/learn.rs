@@ -216,15 +216,19 @@ fn fresh_seq_id(backend: &mut DaemonBackend) -> Result<u32, Failure> {
 }
 
 pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
-    let arm = a.arm.load()?;
+    let arm = a.arm.load_for_memory()?;
     let mut demos = demonstrations(&arm, a)?;
     let domain = a.daemon.domain_or_default();
     let given = a.memory_args.given();
-    let spec = a.memory_args.spec();
+    let spec = a.memory_args.spec().for_arm(&arm);
     // Before anything talks to a daemon: every row within the arm's limits and the ranges
-    // of a memory with the engine's default quantisation (checked again against the
-    // memory's own ranges once it is known).
-    check_rows(&arm, &DEFAULT_FIELDS, &demos)?;
+    // of the memory these settings would create (checked again against the memory's own
+    // ranges once it is known).
+    check_rows(
+        &arm,
+        &field_ranges(&sim_arm::daemon::settings(&spec)),
+        &demos,
+    )?;
 
     // The memory: created when missing, else checked against the settings given.
     let zenoh = a.daemon.zenoh_connect.as_deref();

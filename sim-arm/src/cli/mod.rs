@@ -16,7 +16,7 @@ use sdm_service::engine::{JumpPolicy, Mode};
 use sdm_service::launch::{Sdmd, SdmdBuilder, find_sdmd};
 use sim_arm::daemon::DaemonError;
 use sim_arm::eval::{InProcessError, MemorySpec};
-use sim_arm::{ArmModel, TaskError, TaskId, TaskSpec, Trajectory};
+use sim_arm::{ArmModel, ChainEnds, JOINTS, TaskError, TaskId, TaskSpec, Trajectory};
 
 const EXIT_CODES: &str = "\
 Exit codes:
@@ -71,18 +71,68 @@ enum Command {
 
 #[derive(Debug, Args)]
 struct ArmArg {
-    /// Arm model (TOML: DH rows, limits, speeds, tool); default: the built-in PA10-6C.
+    /// Arm model: a URDF (robot.urdf; xacro must be expanded first) or a TOML file (DH rows,
+    /// limits, speeds, tool); default: the built-in PA10-6C.
     #[arg(long, value_name = "FILE")]
     arm: Option<PathBuf>,
+    /// URDF: the chain's base link [default: the root link].
+    #[arg(long, value_name = "LINK", requires = "arm")]
+    base_link: Option<String>,
+    /// URDF: the chain's tip link [default: the end of the serial chain from the base, where
+    /// it branches (a hand with fingers) or ends].
+    #[arg(long, value_name = "LINK", requires = "arm")]
+    tip_link: Option<String>,
+}
+
+/// Whether an arm file is URDF (XML) rather than TOML: its first character is `<`.
+fn is_xml(text: &str) -> bool {
+    text.trim_start_matches('\u{feff}')
+        .trim_start()
+        .starts_with('<')
 }
 
 impl ArmArg {
     fn load(&self) -> Result<ArmModel, Failure> {
-        match &self.arm {
-            None => Ok(ArmModel::pa10_6c()),
-            Some(path) => ArmModel::from_toml_file(path)
-                .with_context(|| format!("loading the arm model {}", path.display()))
-                .map_err(Failure::Input),
+        let Some(path) = &self.arm else {
+            return Ok(ArmModel::pa10_6c());
+        };
+        let context = || format!("loading the arm model {}", path.display());
+        let text = std::fs::read_to_string(path)
+            .with_context(context)
+            .map_err(Failure::Input)?;
+        if is_xml(&text) {
+            let ends = ChainEnds {
+                base: self.base_link.clone(),
+                tip: self.tip_link.clone(),
+            };
+            return ArmModel::from_urdf_str(&text, &ends)
+                .with_context(context)
+                .map_err(Failure::Input);
+        }
+        if self.base_link.is_some() || self.tip_link.is_some() {
+            return Err(Failure::Input(anyhow::anyhow!(
+                "--base-link and --tip-link choose a URDF chain; {} is a TOML arm",
+                path.display()
+            )));
+        }
+        ArmModel::from_toml_str(&text)
+            .with_context(context)
+            .map_err(Failure::Input)
+    }
+
+    /// The arm, for a command that gives its joints to a memory: exactly [`JOINTS`] of them.
+    fn load_for_memory(&self) -> Result<ArmModel, Failure> {
+        let arm = self.load()?;
+        if arm.dof() == JOINTS {
+            Ok(arm)
+        } else {
+            Err(Failure::Input(anyhow::anyhow!(
+                "the arm {} has {} joints: the memory holds {JOINTS} joints; {}-joint arms \
+                 come with the joint-count setting",
+                arm.name(),
+                arm.dof(),
+                arm.dof()
+            )))
         }
     }
 }

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use clap::Args;
+use sim_arm::mcap_out::write_recording;
 use sim_arm::{TaskId, TaskSpec, Trajectory, Variation, write_csv_file};
 
 use super::{ArmArg, Failure, generate, parse_non_negative};
@@ -16,8 +17,12 @@ pub(super) struct RecordArgs {
     #[arg(long, value_name = "T")]
     task: TaskId,
     /// Output CSV file (`seq_id,i,j1..j6,x,y,z,roll,pitch,yaw`).
-    #[arg(long, value_name = "FILE")]
-    csv: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "mcap")]
+    csv: Option<PathBuf>,
+    /// Also (or instead) write the recording as MCAP: ROS 2 JointState and PoseStamped
+    /// messages (see the README, "Your own robot").
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
     /// Seed of the sampling jitter and the sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -91,9 +96,22 @@ pub(super) fn record(a: &RecordArgs) -> Result<(), Failure> {
             .map_err(|e| anyhow::Error::new(e).context(format!("recording task {}", a.task)))
             .map_err(Failure::Runtime)?
     };
-    write_csv_file(&a.csv, &demos)
-        .with_context(|| format!("writing {}", a.csv.display()))
-        .map_err(Failure::Runtime)?;
+    if let Some(path) = &a.csv {
+        write_csv_file(path, &demos)
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(Failure::Runtime)?;
+    }
+    if let Some(path) = &a.mcap {
+        write_recording(path, &arm, &demos)
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(Failure::Runtime)?;
+    }
+    let written: Vec<String> = [&a.csv, &a.mcap]
+        .into_iter()
+        .flatten()
+        .map(|p| p.display().to_string())
+        .collect();
+    let written = written.join(", ");
     let duration = |t: &Trajectory| t.samples.last().map_or(0.0, |s| s.t_s);
     if let [t] = demos.as_slice() {
         eprintln!(
@@ -103,7 +121,7 @@ pub(super) fn record(a: &RecordArgs) -> Result<(), Failure> {
             t.samples.len(),
             duration(t),
             t.seq_id,
-            a.csv.display()
+            written
         );
     } else {
         let lens: Vec<usize> = demos.iter().map(|t| t.samples.len()).collect();
@@ -120,7 +138,7 @@ pub(super) fn record(a: &RecordArgs) -> Result<(), Failure> {
             lens.iter().max().unwrap_or(&0),
             secs.iter().copied().fold(f64::INFINITY, f64::min),
             secs.iter().copied().fold(0.0, f64::max),
-            a.csv.display()
+            written
         );
     }
     Ok(())

@@ -74,6 +74,11 @@ pub(super) struct RunArgs {
     /// Write the followed states as CSV (the columns of `record`; seq_id 0, i = step).
     #[arg(long, value_name = "FILE")]
     csv_out: Option<PathBuf>,
+    /// Write the run as MCAP: demonstrated and followed paths and every prediction with its
+    /// flags as ROS 2 JointState, the tool paths as PoseStamped (see the README, "Your own
+    /// robot").
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
 }
 
 /// The demonstrations the memory learnt: recorded, or read from CSV (one sequence, or every
@@ -217,7 +222,7 @@ fn follow_with<B: Backend>(
 }
 
 pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
-    let arm = a.arm.load()?;
+    let arm = a.arm.load_for_memory()?;
     let given = a.memory_args.given();
     if !a.in_process && !given.is_empty() {
         return Err(Failure::Input(anyhow!(
@@ -235,7 +240,7 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
     if let Some(n) = a.max_steps {
         options.follow.max_steps = usize::try_from(n).unwrap_or(usize::MAX);
     }
-    let mut spec = a.memory_args.spec();
+    let mut spec = a.memory_args.spec().for_arm(&arm);
     let report = if a.in_process {
         let mut memory = InProcess::new(&spec)
             .context("creating the in-process memory")
@@ -259,6 +264,13 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
     };
     if let Some(path) = &a.csv_out {
         write_followed(path, &arm, &report)?;
+    }
+    if let Some(path) = &a.mcap {
+        let counts = sim_arm::mcap_out::write_run(path, &arm, demo, &report)
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(Failure::Runtime)?;
+        let total: usize = counts.values().sum();
+        eprintln!("sim-arm: {total} messages written to {}", path.display());
     }
     let (mode, radius) = (spec.mode, spec.radius);
     if let Some(path) = &a.plot {

@@ -40,7 +40,7 @@ pub(super) struct Table1Args {
 }
 
 pub(super) fn table1(a: &Table1Args) -> Result<(), Failure> {
-    let arm = a.arm.load()?;
+    let arm = a.arm.load_for_memory()?;
     let mut plan = Table1Plan {
         tasks: a.grid.tasks_or(&Table1Plan::default().tasks),
         folds: a.folds,

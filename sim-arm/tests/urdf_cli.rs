@@ -1,0 +1,251 @@
+//! `--arm robot.urdf` on the command line: fk for any joint count, learn → run through sdmd
+//! for a 6-joint URDF, the joint-count refusal, and runs written as MCAP.
+#![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn sim_arm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sim-arm"))
+        .args(args)
+        .output()
+        .expect("the sim-arm binary runs")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8(b.to_vec()).unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = sim_arm(args);
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", text(&o.stderr));
+    text(&o.stdout)
+}
+
+fn bad_input(args: &[&str]) -> String {
+    let o = sim_arm(args);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
+fn pa10_urdf() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("urdf/pa10_6c.urdf")
+        .to_str()
+        .unwrap()
+        .to_owned()
+}
+
+/// A 7-joint arm (alternating z and y axes, 0.2 m apart) with a hand, written to `dir`.
+fn seven_joint_urdf(dir: &Path) -> PathBuf {
+    let links = ["l0", "l1", "l2", "l3", "l4", "l5", "l6", "l7"];
+    let mut body: String = links
+        .iter()
+        .map(|l| format!(r#"<link name="{l}"/>"#))
+        .collect();
+    for k in 0..7 {
+        let axis = if k % 2 == 0 { "0 0 1" } else { "0 1 0" };
+        body.push_str(&format!(
+            r#"<joint name="a{}" type="revolute"><parent link="{}"/><child link="{}"/>
+               <origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="{axis}"/>
+               <limit lower="-2.9" upper="2.9" effort="80" velocity="2.0"/></joint>"#,
+            k + 1,
+            links[k],
+            links[k + 1]
+        ));
+    }
+    let path = dir.join("seven.urdf");
+    std::fs::write(
+        &path,
+        format!(r#"<?xml version="1.0"?><robot name="seven">{body}</robot>"#),
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn fk_of_the_pa10_urdf_shows_its_joint_names_and_the_dh_pose() {
+    let urdf = pa10_urdf();
+    let a: serde_json::Value = serde_json::from_str(&ok(&[
+        "fk",
+        "--arm",
+        &urdf,
+        "--joints-deg",
+        "0,45,90,0,45,0",
+    ]))
+    .unwrap();
+    let b: serde_json::Value =
+        serde_json::from_str(&ok(&["fk", "--joints-deg", "0,45,90,0,45,0"])).unwrap();
+    assert_eq!(
+        a["joint_names"],
+        serde_json::json!(["S1", "S2", "E1", "E2", "W1", "W2"])
+    );
+    assert_eq!(b["joint_names"], a["joint_names"]);
+    for k in 0..3 {
+        let (x, y) = (
+            a["xyz_m"][k].as_f64().unwrap(),
+            b["xyz_m"][k].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() < 1e-12, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn fk_takes_a_seven_joint_urdf_and_the_memory_commands_refuse_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let seven = seven_joint_urdf(dir.path());
+    let seven = seven.to_str().unwrap();
+    let json: serde_json::Value = serde_json::from_str(&ok(&[
+        "fk",
+        "--arm",
+        seven,
+        "--joints-deg",
+        "0,0,0,0,0,0,0",
+    ]))
+    .unwrap();
+    assert_eq!(json["joint_names"].as_array().unwrap().len(), 7);
+    assert!(
+        (json["xyz_m"][2].as_f64().unwrap() - 1.4).abs() < 1e-12,
+        "{json}"
+    );
+    assert_eq!(json["within_limits"], true);
+    for cmd in [
+        vec!["run", "--in-process", "--task", "C"],
+        vec!["learn", "--task", "C", "--domain", "no-such-domain-urdf"],
+        vec![
+            "demo",
+            "--in-process",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ],
+    ] {
+        let mut args = cmd.clone();
+        args.extend_from_slice(&["--arm", seven]);
+        let err = bad_input(&args);
+        assert!(
+            err.contains(
+                "the memory holds 6 joints; 7-joint arms come with the joint-count setting"
+            ),
+            "{cmd:?}: {err}"
+        );
+    }
+}
+
+#[test]
+fn urdf_problems_are_bad_input_with_their_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let xacro = dir.path().join("arm.urdf.xacro");
+    std::fs::write(
+        &xacro,
+        r#"<robot name="x" xmlns:xacro="http://www.ros.org/wiki/xacro"><xacro:include filename="a.xacro"/></robot>"#,
+    )
+    .unwrap();
+    let err = bad_input(&["fk", "--arm", xacro.to_str().unwrap(), "--joints-deg", "0"]);
+    assert!(err.contains("does not process xacro"), "{err}");
+    let urdf = pa10_urdf();
+    let err = bad_input(&[
+        "fk",
+        "--arm",
+        &urdf,
+        "--tip-link",
+        "nowhere",
+        "--joints-deg",
+        "0,0,0,0,0,0",
+    ]);
+    assert!(
+        err.contains("the tip link nowhere is not in the URDF"),
+        "{err}"
+    );
+    // A shorter chain by --tip-link: three joints.
+    let json: serde_json::Value = serde_json::from_str(&ok(&[
+        "fk",
+        "--arm",
+        &urdf,
+        "--tip-link",
+        "e1_link",
+        "--joints-deg",
+        "0,0,0",
+    ]))
+    .unwrap();
+    assert_eq!(json["joint_names"], serde_json::json!(["S1", "S2", "E1"]));
+    let toml = Path::new(env!("CARGO_MANIFEST_DIR")).join("arms/pa10-6c.toml");
+    let err = bad_input(&[
+        "fk",
+        "--arm",
+        toml.to_str().unwrap(),
+        "--base-link",
+        "base_link",
+        "--joints-deg",
+        "0,0,0,0,0,0",
+    ]);
+    assert!(err.contains("is a TOML arm"), "{err}");
+}
+
+/// A private sdmd (the workspace's binary, next to this test's directory: `cargo test
+/// --workspace` builds it).
+fn private_daemon() -> sdm_service::launch::Sdmd {
+    let sdmd = sdm_service::launch::find_sdmd(None)
+        .expect("sdmd is built next to the tests (cargo build --workspace)");
+    sdm_service::launch::SdmdBuilder::new(sdmd)
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("a private sdmd starts")
+}
+
+/// The PA10-6C's URDF through sdmd: learn creates a memory whose joint range is the URDF's
+/// limits (±255°), run follows it from a perturbed start to the end and writes the run as
+/// MCAP.
+#[test]
+fn a_urdf_arm_learns_and_runs_through_sdmd_and_writes_mcap() {
+    let daemon = private_daemon();
+    let domain = daemon.domain().to_owned();
+    let urdf = pa10_urdf();
+    let o = sim_arm(&[
+        "learn", "--arm", &urdf, "--task", "C", "--domain", &domain, "--memory", "u6", "--mode",
+        "sum-code",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("run.mcap");
+    let out = ok(&[
+        "run",
+        "--arm",
+        &urdf,
+        "--task",
+        "C",
+        "--domain",
+        &domain,
+        "--memory",
+        "u6",
+        "--start-index",
+        "2",
+        "--offset-deg",
+        "3",
+        "--json",
+        "--mcap",
+        mcap.to_str().unwrap(),
+    ]);
+    let json: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(json["report"]["reached_end"], true, "{out}");
+    let bytes = std::fs::read(&mcap).unwrap();
+    let followed = json["report"]["followed"].as_array().unwrap().len();
+    let n = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/followed/joint_states")
+        .count();
+    assert_eq!(n, followed);
+    // The memory's joint range is the URDF's.
+    let mut backend = sim_arm::daemon::DaemonBackend::connect_via(
+        &domain,
+        None,
+        "u6",
+        std::time::Duration::from_secs(10),
+    )
+    .unwrap();
+    assert_eq!(
+        backend.client().settings().joint_range,
+        Some((-255.0, 255.0, 0.1))
+    );
+}
