@@ -2,40 +2,11 @@
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use sim_arm::prelude::*;
 
-fn sim_arm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sim-arm"))
-        .args(args)
-        .output()
-        .expect("the sim-arm binary runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8(o.stdout.clone()).unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8(o.stderr.clone()).unwrap()
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = sim_arm(args);
-    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
-    stdout(&o)
-}
-
-/// Runs a command that must fail with exit code 2 (bad input) and returns its stderr.
-fn bad_input(args: &[&str]) -> String {
-    let o = sim_arm(args);
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-    assert!(o.stdout.is_empty(), "{args:?}: {}", stdout(&o));
-    assert!(!err.contains("panicked"), "{err}");
-    err
-}
+mod common;
+use common::{bad_input, ok, private_daemon, sim_arm, stderr};
 
 #[test]
 fn help_documents_exit_codes() {
@@ -525,17 +496,6 @@ fn generalise_scores_every_mode_beside_the_baselines() {
     );
     let err = bad_input(&["generalise", "--demos", "1"]);
     assert!(err.contains("demos"), "{err}");
-}
-
-/// A private sdmd (the workspace's binary, next to this test's directory: `cargo test
-/// --workspace` builds it) for the tests that learn into a daemon.
-fn private_daemon() -> sdm_service::launch::Sdmd {
-    let sdmd = sdm_service::launch::find_sdmd(None)
-        .expect("sdmd is built next to the tests (cargo build --workspace)");
-    sdm_service::launch::SdmdBuilder::new(sdmd)
-        .env("RUST_LOG", "warn")
-        .spawn()
-        .expect("a private sdmd starts")
 }
 
 /// `learn` creates a missing memory with the flags given, hands every sequence a fresh

@@ -50,7 +50,10 @@ struct Ref {
 /// joint between two moving ones, a prismatic and a continuous joint, a fixed tip, and
 /// elements that must be ignored (visual with a mesh, collision, inertial, transmission,
 /// gazebo, an unknown element).
-fn tilted() -> (String, Vec<Ref>, [[f64; 3]; 2], [[f64; 3]; 2]) {
+/// A fixed joint's origin: xyz, rpy.
+type Fixed = [[f64; 3]; 2];
+
+fn tilted() -> (String, Vec<Ref>, Fixed, Fixed) {
     let refs = vec![
         Ref {
             xyz: [0.0, 0.0, 0.3],
@@ -163,7 +166,7 @@ fn iso(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
 }
 
 /// The tilted arm's tool pose, composed by hand; `q` in degrees and millimetres.
-fn by_hand(refs: &[Ref], mid: [[f64; 3]; 2], tip: [[f64; 3]; 2], q: &[f64]) -> Isometry3<f64> {
+fn by_hand(refs: &[Ref], mid: Fixed, tip: Fixed, q: &[f64]) -> Isometry3<f64> {
     let mut t = Isometry3::identity();
     for (k, (r, &v)) in refs.iter().zip(q).enumerate() {
         if k == 2 {
@@ -405,7 +408,7 @@ fn the_default_tip_stops_where_the_chain_branches() {
     };
     match ArmModel::from_urdf_str(&text, &to_right) {
         Err(UrdfError::Mimic { joint, of }) => {
-            assert_eq!((joint.as_str(), of.as_str()), ("right", "left"))
+            assert_eq!((joint.as_str(), of.as_str()), ("right", "left"));
         }
         other => panic!("{other:?}"),
     }

@@ -3,32 +3,9 @@
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn sim_arm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sim-arm"))
-        .args(args)
-        .output()
-        .expect("the sim-arm binary runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8(b.to_vec()).unwrap()
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = sim_arm(args);
-    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", text(&o.stderr));
-    text(&o.stdout)
-}
-
-fn bad_input(args: &[&str]) -> String {
-    let o = sim_arm(args);
-    let err = text(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    err
-}
+mod common;
+use common::{bad_input, ok, private_daemon, sim_arm, stderr};
 
 fn pa10_urdf() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -183,17 +160,6 @@ fn urdf_problems_are_bad_input_with_their_reason() {
     assert!(err.contains("is a TOML arm"), "{err}");
 }
 
-/// A private sdmd (the workspace's binary, next to this test's directory: `cargo test
-/// --workspace` builds it).
-fn private_daemon() -> sdm_service::launch::Sdmd {
-    let sdmd = sdm_service::launch::find_sdmd(None)
-        .expect("sdmd is built next to the tests (cargo build --workspace)");
-    sdm_service::launch::SdmdBuilder::new(sdmd)
-        .env("RUST_LOG", "warn")
-        .spawn()
-        .expect("a private sdmd starts")
-}
-
 /// The PA10-6C's URDF through sdmd: learn creates a memory whose joint range is the URDF's
 /// limits (±255°), run follows it from a perturbed start to the end and writes the run as
 /// MCAP.
@@ -206,7 +172,7 @@ fn a_urdf_arm_learns_and_runs_through_sdmd_and_writes_mcap() {
         "learn", "--arm", &urdf, "--task", "C", "--domain", &domain, "--memory", "u6", "--mode",
         "sum-code",
     ]);
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let dir = tempfile::tempdir().unwrap();
     let mcap = dir.path().join("run.mcap");
     let out = ok(&[
