@@ -234,6 +234,81 @@ impl Raw {
     }
 }
 
+/// A stream published by hand, as a client written from LAYOUT.md alone would: any sample
+/// number, any envelope.
+pub struct RawStream {
+    /// The memory's rpc service, for barriers and other requests.
+    pub raw: Raw,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, wire::StreamSample, ()>,
+    memory: wire::WireName,
+    /// The stream's id.
+    pub id: u64,
+}
+
+impl RawStream {
+    /// Publishes on memory `memory`'s stream as stream `id`.
+    ///
+    /// # Panics
+    /// When the memory's services cannot be opened.
+    pub fn open(domain: &str, memory: &str, id: u64) -> Self {
+        use iceoryx2::port::update_connections::UpdateConnections as _;
+        let raw = Raw::open(domain, memory);
+        let factory = wire::qos::stream(
+            raw.node()
+                .service_builder(&wire::names::stream_service(memory).expect("a valid name"))
+                .publish_subscribe::<wire::StreamSample>(),
+        )
+        .open_or_create()
+        .expect("the memory's stream service");
+        let publisher = factory
+            .publisher_builder()
+            .backpressure_strategy(wire::qos::STREAM_PUBLISHER_BACKPRESSURE)
+            .create()
+            .expect("a publisher");
+        publisher
+            .update_connections()
+            .expect("connect the publisher");
+        Self {
+            raw,
+            publisher,
+            memory: wire::WireName::new(memory).expect("a valid name"),
+            id,
+        }
+    }
+
+    /// Sends `s` as sample `stream_seq`.
+    ///
+    /// # Panics
+    /// When the daemon's subscriber does not take it.
+    pub fn send(&self, stream_seq: u64, s: &sdm_client::State) {
+        self.send_with(stream_seq, s, |_| {});
+    }
+
+    /// Sends `s` as sample `stream_seq`, changed by `edit` first (a bad envelope).
+    ///
+    /// # Panics
+    /// When the daemon's subscriber does not take it.
+    pub fn send_with(
+        &self,
+        stream_seq: u64,
+        s: &sdm_client::State,
+        edit: impl FnOnce(&mut wire::StreamSample),
+    ) {
+        let w = wire::WireState::six(s.seq_id, s.index, s.joints, s.pose);
+        let mut sample = wire::StreamSample::new(self.id, stream_seq, w);
+        edit(&mut sample);
+        let delivered = self.publisher.send_copy(sample).expect("send the sample");
+        assert_eq!(delivered, 1, "the daemon's subscriber took the sample");
+    }
+
+    /// A `Flush` barrier up to `upto`, waiting at most `timeout_ms` in the daemon.
+    pub fn flush(&self, request_id: u64, upto: u64, timeout_ms: u32) -> wire::Response {
+        let mut r = wire::Request::flush(request_id, self.memory, self.id, upto);
+        r.timeout_ms = timeout_ms;
+        self.raw.call(r)
+    }
+}
+
 /// A node in `domain`'s iceoryx2 prefix.
 ///
 /// # Panics

@@ -9,11 +9,9 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::update_connections::UpdateConnections as _;
-use iceoryx2::prelude::*;
 use sdm_client::{Client, Control, ErrorCode, MemorySettings, MemoryState, RequestError, State};
 use sdm_service::launch::limit_command;
-use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, client, raw_node, run, wire};
+use sdm_tests::{Daemon, DaemonOptions, Domain, RawStream, bin, client, raw_node, run, wire};
 
 fn state(seq_id: u32, i: u32) -> State {
     sdm_tests::spread_state(seq_id, i)
@@ -72,63 +70,16 @@ fn a_second_daemon_on_the_same_domain_says_so() {
     assert!(!text.contains("ExceedsMaxSupportedServers"), "{text}");
 }
 
-/// A raw stream publisher, to send samples with holes the client never makes.
-struct RawStream {
-    raw: Raw,
-    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, wire::StreamSample, ()>,
-    id: u64,
-}
-
-impl RawStream {
-    fn open(domain: &str, memory: &str) -> Self {
-        let raw = Raw::open(domain, memory);
-        let factory = wire::qos::stream(
-            raw.node()
-                .service_builder(&wire::names::stream_service(memory).unwrap())
-                .publish_subscribe::<wire::StreamSample>(),
-        )
-        .open_or_create()
-        .unwrap();
-        let publisher = factory
-            .publisher_builder()
-            .backpressure_strategy(wire::qos::STREAM_PUBLISHER_BACKPRESSURE)
-            .create()
-            .unwrap();
-        publisher.update_connections().unwrap();
-        Self {
-            raw,
-            publisher,
-            id: 0x5eed_0001,
-        }
-    }
-
-    fn send(&self, stream_seq: u64, s: &State) {
-        let w = wire::WireState::six(s.seq_id, s.index, s.joints, s.pose);
-        let delivered = self
-            .publisher
-            .send_copy(wire::StreamSample::new(self.id, stream_seq, w))
-            .unwrap();
-        assert_eq!(delivered, 1);
-    }
-
-    fn flush(&self, upto: u64, timeout_ms: u32) -> wire::Response {
-        let memory = wire::WireName::new("arm").unwrap();
-        let mut r = wire::Request::flush(1, memory, self.id, upto);
-        r.timeout_ms = timeout_ms;
-        self.raw.call(r)
-    }
-}
-
 #[test]
 fn a_flush_reports_an_interior_gap_and_waits_for_samples_not_yet_sent() {
     let domain = Domain::new("gap");
     let dir = tempfile::tempdir().unwrap();
     let _daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
-    let s = RawStream::open(domain.name(), "arm");
+    let s = RawStream::open(domain.name(), "arm", 0x5eed_0001);
     for (seq, i) in [(0, 0), (1, 1), (3, 3)] {
         s.send(seq, &state(5, i));
     }
-    let r = s.flush(3, 2000);
+    let r = s.flush(1, 3, 2000);
     assert_eq!(
         r.status_code(),
         Ok(ErrorCode::StreamGap),
@@ -140,7 +91,7 @@ fn a_flush_reports_an_interior_gap_and_waits_for_samples_not_yet_sent() {
     assert!(r.message_str().contains("2..=2"), "{}", r.message_str());
     // Reported once: the stream goes on, and a clean stretch flushes ok.
     s.send(4, &state(5, 4));
-    let r = s.flush(4, 2000);
+    let r = s.flush(1, 4, 2000);
     assert!(r.is_ok(), "{}", r.message_str());
 
     // A barrier beyond what was sent waits for the samples instead of failing at once…
@@ -166,7 +117,7 @@ fn a_flush_reports_an_interior_gap_and_waits_for_samples_not_yet_sent() {
     assert!(answer.is_ok(), "{}", answer.message_str());
     // …and answers stream-gap when its time is up.
     let started = Instant::now();
-    let r = s.flush(9, 300);
+    let r = s.flush(1, 9, 300);
     assert_eq!(r.status_code(), Ok(ErrorCode::StreamGap));
     assert!(started.elapsed() >= Duration::from_millis(250));
 }

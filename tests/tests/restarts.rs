@@ -8,7 +8,7 @@
 use std::time::{Duration, Instant};
 
 use sdm_client::{Client, ConnectError, Control, ErrorCode, Poll, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain, bits, demo};
+use sdm_tests::{Daemon, DaemonOptions, Domain, RawStream, bits, demo};
 
 /// How the daemon is taken away.
 #[derive(Debug, Clone, Copy)]
@@ -214,66 +214,18 @@ fn connecting_without_a_daemon_is_no_daemon_even_while_another_client_holds_the_
     daemon.signal(libc::SIGCONT);
 }
 
-/// A stream published by hand, as a client written from LAYOUT.md alone would.
-struct RawStream {
-    raw: sdm_tests::Raw,
-    publisher: iceoryx2::port::publisher::Publisher<
-        iceoryx2::prelude::ipc::Service,
-        sdm_tests::wire::StreamSample,
-        (),
-    >,
-    id: u64,
-}
-
-impl RawStream {
-    fn open(domain: &str, id: u64) -> Self {
-        use sdm_tests::wire;
-        let raw = sdm_tests::Raw::open(domain, "arm");
-        let factory = wire::qos::stream(
-            raw.node()
-                .service_builder(&wire::names::stream_service("arm").unwrap())
-                .publish_subscribe::<wire::StreamSample>(),
-        )
-        .open_or_create()
-        .unwrap();
-        let publisher = factory
-            .publisher_builder()
-            .backpressure_strategy(wire::qos::STREAM_PUBLISHER_BACKPRESSURE)
-            .create()
-            .unwrap();
-        iceoryx2::port::update_connections::UpdateConnections::update_connections(&publisher)
-            .unwrap();
-        Self { raw, publisher, id }
-    }
-
-    /// Sends state `s` as sample `seq`, changed by `edit`.
-    fn send(&self, seq: u64, s: &State, edit: impl FnOnce(&mut sdm_tests::wire::StreamSample)) {
-        let w = sdm_tests::wire::WireState::six(s.seq_id, s.index, s.joints, s.pose);
-        let mut sample = sdm_tests::wire::StreamSample::new(self.id, seq, w);
-        edit(&mut sample);
-        assert_eq!(self.publisher.send_copy(sample).unwrap(), 1);
-    }
-
-    fn flush(&self, request_id: u64, upto: u64) -> sdm_tests::wire::Response {
-        let memory = sdm_tests::wire::WireName::new("arm").unwrap();
-        let mut r = sdm_tests::wire::Request::flush(request_id, memory, self.id, upto);
-        r.timeout_ms = 500;
-        self.raw.call(r)
-    }
-}
-
 #[test]
 fn a_stream_that_starts_late_or_skips_is_not_reported_ok() {
     let domain = Domain::new("late");
     let dir = tempfile::tempdir().unwrap();
     let _daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
-    let s = RawStream::open(domain.name(), 0x1a7e);
+    let s = RawStream::open(domain.name(), "arm", 0x1a7e);
     let states = demo(9, 10);
     for (seq, state) in states.iter().enumerate().skip(5) {
-        s.send(seq as u64, state, |_| {});
+        s.send(seq as u64, state);
     }
     // First the daemon asks for the samples it is owed…
-    let r = s.flush(1, 9);
+    let r = s.flush(1, 9, 500);
     assert_eq!(
         r.status_code(),
         Ok(ErrorCode::ResendNeeded),
@@ -282,7 +234,7 @@ fn a_stream_that_starts_late_or_skips_is_not_reported_ok() {
     );
     assert_eq!(r.report.next_seq, 0);
     // …and when they do not come, they are a gap: 0..=4 never arrived, 5..=9 were held back.
-    let r = s.flush(2, 9);
+    let r = s.flush(2, 9, 500);
     assert_eq!(
         r.status_code(),
         Ok(ErrorCode::StreamGap),
@@ -298,14 +250,14 @@ fn a_sample_refused_for_its_envelope_is_reported_refused_not_missing() {
     let domain = Domain::new("env");
     let dir = tempfile::tempdir().unwrap();
     let _daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
-    let s = RawStream::open(domain.name(), 0xe1e1);
+    let s = RawStream::open(domain.name(), "arm", 0xe1e1);
     let states = demo(4, 5);
-    s.send(0, &states[0], |_| {});
-    s.send(1, &states[1], |x| x.version = 1);
-    s.send(2, &states[2], |x| x.flags = 0x4);
-    s.send(3, &states[3], |x| x.state._reserved = 7);
-    s.send(4, &states[4], |_| {});
-    let r = s.flush(1, 4);
+    s.send(0, &states[0]);
+    s.send_with(1, &states[1], |x| x.version = 1);
+    s.send_with(2, &states[2], |x| x.flags = 0x4);
+    s.send_with(3, &states[3], |x| x.state._reserved = 7);
+    s.send(4, &states[4]);
+    let r = s.flush(1, 4, 500);
     assert_eq!(
         r.status_code(),
         Ok(ErrorCode::SamplesRefused),
