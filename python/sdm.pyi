@@ -60,6 +60,10 @@ class StreamError(RefusedError):
 class ShuttingDownError(RefusedError):
     """The daemon is stopping (``shutting-down``); nothing was changed."""
 
+class LimitReachedError(RefusedError):
+    """A limit of the daemon is reached (``limit-reached``), e.g. every client slot is taken
+    (raised with ``sdmd --max-clients``)."""
+
 class InvalidInputError(RefusedError, ValueError):
     """Refused before sending, with the code the daemon would have used."""
 

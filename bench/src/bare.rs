@@ -39,9 +39,11 @@ pub struct BareArgs {
 pub fn serve(args: &BareArgs) -> anyhow::Result<()> {
     let node = raw::node(&args.domain)?;
     let services = RpcServices::memory(BARE_MEMORY).map_err(|e| anyhow!("{e:?}"))?;
-    let factory = qos::rpc(
+    let limits = qos::Limits::default();
+    let factory = qos::rpc_with(
         node.service_builder(&services.rpc)
             .request_response::<Request, Response>(),
+        limits,
     )
     .create()
     .map_err(|e| anyhow!("creating {}: {e:?}", services.rpc.as_str()))?;
@@ -49,13 +51,13 @@ pub fn serve(args: &BareArgs) -> anyhow::Result<()> {
         .server_builder()
         .create()
         .map_err(|e| anyhow!("server port: {e:?}"))?;
-    let listener = qos::wake(node.service_builder(&services.rpc_wake).event())
+    let listener = qos::wake_with(node.service_builder(&services.rpc_wake).event(), limits)
         .open_or_create()
         .map_err(|e| anyhow!("{}: {e:?}", services.rpc_wake.as_str()))?
         .listener_builder()
         .create()
         .map_err(|e| anyhow!("request listener: {e:?}"))?;
-    let reply = qos::wake(node.service_builder(&services.reply_wake).event())
+    let reply = qos::wake_with(node.service_builder(&services.reply_wake).event(), limits)
         .open_or_create()
         .map_err(|e| anyhow!("{}: {e:?}", services.reply_wake.as_str()))?
         .notifier_builder()

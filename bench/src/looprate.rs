@@ -32,6 +32,10 @@ pub enum Idle {
 /// Options of `sdm-bench loop`.
 #[derive(Debug, Args)]
 pub struct LoopArgs {
+    /// The daemon's `--read-threads` (its default: 2). One client never has its
+    /// predictions split; this shows that the read threads cost it nothing.
+    #[arg(long, default_value_t = 2)]
+    pub read_threads: usize,
     /// Ticks per second.
     #[arg(long, default_value_t = 1000.0)]
     pub rate_hz: f64,
@@ -146,7 +150,12 @@ pub fn run(args: &LoopArgs) -> anyhow::Result<()> {
     );
     let daemon = Daemon::start(&DaemonOptions {
         sdmd: find_sdmd(args.sdmd.as_deref())?,
-        args: vec!["--poll".into(), args.poll.as_str().into()],
+        args: vec![
+            "--poll".into(),
+            args.poll.as_str().into(),
+            "--read-threads".into(),
+            args.read_threads.to_string(),
+        ],
         config: memory_config_toml(args.mode, args.locations * 2),
         ..DaemonOptions::default()
     })?;

@@ -73,14 +73,14 @@ impl RawRpc {
             .create()
             .map_err(|e| anyhow!("a client port on {}: {e:?}", services.rpc.as_str()))?;
         let wake = qos::wake(node.service_builder(&services.rpc_wake).event())
-            .open_or_create()
+            .open()
             .map_err(|e| anyhow!("{}: {e:?}", services.rpc_wake.as_str()))?
             .notifier_builder()
             .default_event_id(EventId::new(wake_id::REQUEST))
             .create()
             .map_err(|e| anyhow!("request notifier: {e:?}"))?;
         let reply = qos::wake(node.service_builder(&services.reply_wake).event())
-            .open_or_create()
+            .open()
             .map_err(|e| anyhow!("{}: {e:?}", services.reply_wake.as_str()))?
             .listener_builder()
             .create()
@@ -144,7 +144,7 @@ impl RawStream {
             node.service_builder(&services.stream)
                 .publish_subscribe::<StreamSample>(),
         )
-        .open_or_create()
+        .open()
         .map_err(|e| anyhow!("{}: {e:?}", services.stream.as_str()))?;
         let publisher = factory
             .publisher_builder()
@@ -152,7 +152,7 @@ impl RawStream {
             .create()
             .map_err(|e| anyhow!("publisher: {e:?}"))?;
         let wake = qos::wake(node.service_builder(&services.stream_wake).event())
-            .open_or_create()
+            .open()
             .map_err(|e| anyhow!("{}: {e:?}", services.stream_wake.as_str()))?
             .notifier_builder()
             .default_event_id(EventId::new(wake_id::SAMPLE))

@@ -58,7 +58,11 @@ pub enum ConnectError {
     /// The handshake request failed.
     #[error("the handshake failed")]
     Request(#[source] RequestError),
-    /// The Zenoh session could not be set up (an unusable endpoint, a refused setting).
+    /// A Zenoh endpoint is not of the form `<protocol>/<address>` (for tcp and the other IP
+    /// protocols `host:port`); nothing was opened.
+    #[error("{0}")]
+    InvalidEndpoint(sdm_proto::names::EndpointError),
+    /// The Zenoh session could not be set up (a refused setting).
     #[error("zenoh: {0}")]
     Zenoh(String),
     /// iceoryx2 could not set up a node or port.

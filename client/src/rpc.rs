@@ -11,6 +11,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::{
     FileDescriptorBased as _, FileName, SemanticString, SignalHandlingMode, ipc_threadsafe,
 };
+use iceoryx2::service::builder::event::EventOpenError;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::request_response::PortFactory;
 use sdm_proto::prelude::*;
@@ -131,6 +132,14 @@ const SLOW_STREAK: u32 = 3;
 /// Every so many calls, a client that stopped spinning tries again (the load may be gone).
 const SPIN_PROBE_EVERY: u64 = 16;
 
+/// A wake service that could not be opened: gone with its daemon, or unusable.
+fn wake_error(service: &str, e: &EventOpenError) -> ConnectError {
+    match e {
+        EventOpenError::DoesNotExist => ConnectError::DaemonNotRunning,
+        e => ConnectError::Ipc(format!("{service}: {e:?}")),
+    }
+}
+
 impl RpcClient {
     pub(crate) fn open(
         node: &Node<ipc_threadsafe::Service>,
@@ -162,17 +171,32 @@ impl RpcClient {
         let client = factory
             .client_builder()
             .create()
-            .map_err(|e| ipc("client port", &e))?;
+            .map_err(|e| match format!("{e:?}") {
+                s if s.contains("ExceedsMaxSupportedClients") => {
+                    ConnectError::Request(RequestError::Refused {
+                        code: ErrorCode::LimitReached,
+                        message: format!(
+                            "{} admits {} clients and all are connected; raise the daemon's limit: sdmd --max-clients N (SDMD_MAX_CLIENTS, or max_clients in sdmd.toml; up to {})",
+                            services.rpc.as_str(),
+                            factory.static_config().max_clients(),
+                            qos::MAX_CLIENTS
+                        ),
+                    })
+                }
+                s => ConnectError::Ipc(format!("client port: {s}")),
+            })?;
+        // The daemon creates the wake services before its server port: with a server seen
+        // above they exist, unless the daemon stopped since.
         let wake = qos::wake(node.service_builder(&services.rpc_wake).event())
-            .open_or_create()
-            .map_err(|e| ipc(services.rpc_wake.as_str(), &e))?
+            .open()
+            .map_err(|e| wake_error(services.rpc_wake.as_str(), &e))?
             .notifier_builder()
             .default_event_id(EventId::new(wake_id::REQUEST))
             .create()
             .map_err(|e| ipc("request notifier", &e))?;
         let reply = qos::wake(node.service_builder(&services.reply_wake).event())
-            .open_or_create()
-            .map_err(|e| ipc(services.reply_wake.as_str(), &e))?
+            .open()
+            .map_err(|e| wake_error(services.reply_wake.as_str(), &e))?
             .listener_builder()
             .create()
             .map_err(|e| ipc("reply listener", &e))?;

@@ -18,6 +18,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::prelude::ipc_threadsafe;
+use iceoryx2::service::builder::event::EventOpenError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFactory;
 use sdm_proto::prelude::*;
@@ -184,7 +186,16 @@ impl Stream {
                 return Ok(true);
             }
             if self.ports.is_none() {
-                self.ports = Some(open_stream(control, services)?);
+                // No stream service: no daemon serves the memory now; the samples wait.
+                self.ports = open_stream(control, services)?;
+                if self.ports.is_none() {
+                    let now = Instant::now();
+                    if now >= deadline {
+                        return Ok(false);
+                    }
+                    std::thread::sleep((deadline - now).min(NAP));
+                    continue;
+                }
             }
             let Some(ports) = self.ports.as_mut() else {
                 continue;
@@ -295,7 +306,12 @@ fn remote_stream<'a>(
         .ok_or_else(|| StreamError::Ipc("zenoh publisher".into()))
 }
 
-fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPorts, StreamError> {
+/// The stream's ports, or `None` while the daemon's stream service does not exist (it
+/// creates it; a client never does).
+fn open_stream(
+    control: &Control,
+    services: &MemoryServices,
+) -> Result<Option<StreamPorts>, StreamError> {
     // A single arm without the `zenoh` feature.
     #[allow(clippy::infallible_destructuring_match)]
     let node = match control.link() {
@@ -311,17 +327,41 @@ fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPor
         node.service_builder(&services.stream)
             .publish_subscribe::<StreamSample>(),
     )
-    .open_or_create()
-    .map_err(|e| StreamError::Ipc(format!("{}: {e:?}", services.stream.as_str())))?;
+    .open();
+    let factory = match factory {
+        Ok(f) => f,
+        Err(PublishSubscribeOpenError::DoesNotExist) => return Ok(None),
+        Err(e) => {
+            return Err(StreamError::Ipc(format!(
+                "{}: {e:?}",
+                services.stream.as_str()
+            )));
+        }
+    };
     let publisher = factory
         .publisher_builder()
         .backpressure_strategy(qos::STREAM_PUBLISHER_BACKPRESSURE)
         .create()
-        .map_err(|e| StreamError::Ipc(format!("publisher: {e:?}")))?;
+        .map_err(|e| match format!("{e:?}") {
+            s if s.contains("ExceedsMaxSupportedPublishers") => StreamError::Ipc(format!(
+                "{} admits {} streaming clients and all are streaming; raise the daemon's limit: sdmd --max-clients N (SDMD_MAX_CLIENTS)",
+                services.stream.as_str(),
+                factory.static_config().max_publishers()
+            )),
+            s => StreamError::Ipc(format!("publisher: {s}")),
+        })?;
     connect(&publisher);
-    let wake = qos::wake(node.service_builder(&services.stream_wake).event())
-        .open_or_create()
-        .map_err(|e| StreamError::Ipc(format!("{}: {e:?}", services.stream_wake.as_str())))?
+    let wake = match qos::wake(node.service_builder(&services.stream_wake).event()).open() {
+        Ok(w) => w,
+        Err(EventOpenError::DoesNotExist) => return Ok(None),
+        Err(e) => {
+            return Err(StreamError::Ipc(format!(
+                "{}: {e:?}",
+                services.stream_wake.as_str()
+            )));
+        }
+    };
+    let wake = wake
         .notifier_builder()
         .default_event_id(EventId::new(wake_id::SAMPLE))
         .create()
@@ -332,5 +372,5 @@ fn open_stream(control: &Control, services: &MemoryServices) -> Result<StreamPor
         wake,
         subscribers: Vec::new(),
     };
-    Ok(ports)
+    Ok(Some(ports))
 }

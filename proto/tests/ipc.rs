@@ -64,19 +64,24 @@ fn request_response_round_trip_with_wake_events() {
 
     // The daemon's side.
     let daemon = node(config);
-    let d_rpc = qos::rpc(
+    let limits = qos::Limits::default();
+    let d_rpc = qos::rpc_with(
         daemon
             .service_builder(&names.rpc.rpc)
             .request_response::<Request, Response>(),
+        limits,
     )
     .create()
     .unwrap();
-    let d_rpc_wake = qos::wake(daemon.service_builder(&names.rpc.rpc_wake).event())
+    let d_rpc_wake = qos::wake_with(daemon.service_builder(&names.rpc.rpc_wake).event(), limits)
         .create()
         .unwrap();
-    let d_reply_wake = qos::wake(daemon.service_builder(&names.rpc.reply_wake).event())
-        .create()
-        .unwrap();
+    let d_reply_wake = qos::wake_with(
+        daemon.service_builder(&names.rpc.reply_wake).event(),
+        limits,
+    )
+    .create()
+    .unwrap();
     let server = d_rpc.server_builder().create().unwrap();
     let request_listener = d_rpc_wake.listener_builder().create().unwrap();
     let reply_notifier = d_reply_wake
@@ -195,15 +200,17 @@ fn stream_and_mismatched_settings() {
     let config = &domain.config;
     let names = MemoryServices::new("arm").unwrap();
     let daemon = node(config);
-    let d_stream = qos::stream(
+    let limits = qos::Limits::default();
+    let d_stream = qos::stream_with(
         daemon
             .service_builder(&names.stream)
             .publish_subscribe::<StreamSample>(),
+        limits,
     )
     .create()
     .unwrap();
     let subscriber = d_stream.subscriber_builder().create().unwrap();
-    let wake = qos::wake(daemon.service_builder(&names.stream_wake).event())
+    let wake = qos::wake_with(daemon.service_builder(&names.stream_wake).event(), limits)
         .create()
         .unwrap();
     let sample_listener = wake.listener_builder().create().unwrap();
@@ -273,4 +280,59 @@ fn stream_and_mismatched_settings() {
         .publish_subscribe::<WireState>()
         .open();
     assert!(wrong_type.is_err());
+}
+
+/// A client requires none of the daemon's limits: the same opening code works against a
+/// service created for 3 clients and one created for the default, and the fourth client
+/// port of the small one is refused by iceoryx2 (the client crate turns that into
+/// `limit-reached`).
+#[test]
+fn clients_open_services_of_any_limit() {
+    let domain = Domain::new("limits");
+    let config = &domain.config;
+    for (memory, clients) in [("small", 3), ("large", qos::DEFAULT_MAX_CLIENTS)] {
+        let names = MemoryServices::new(memory).unwrap();
+        let daemon = node(config);
+        let limits = qos::Limits::new(clients).unwrap();
+        let _d_rpc = qos::rpc_with(
+            daemon
+                .service_builder(&names.rpc.rpc)
+                .request_response::<Request, Response>(),
+            limits,
+        )
+        .create()
+        .unwrap();
+        let _d_wake = qos::wake_with(
+            daemon.service_builder(&names.rpc.reply_wake).event(),
+            limits,
+        )
+        .create()
+        .unwrap();
+        let controller = node(config);
+        let c_rpc = qos::rpc(
+            controller
+                .service_builder(&names.rpc.rpc)
+                .request_response::<Request, Response>(),
+        )
+        .open()
+        .unwrap();
+        assert_eq!(c_rpc.static_config().max_clients(), clients);
+        let c_wake = qos::wake(controller.service_builder(&names.rpc.reply_wake).event())
+            .open()
+            .unwrap();
+        assert_eq!(c_wake.static_config().max_listeners(), limits.wake_ports());
+        let ports: Vec<_> = (0..clients.min(3))
+            .map(|_| c_rpc.client_builder().create().unwrap())
+            .collect();
+        if clients == 3 {
+            let refused = c_rpc.client_builder().create();
+            assert!(
+                format!("{:?}", refused.err()).contains("ExceedsMaxSupportedClients"),
+                "the fourth port of a 3-client service is refused"
+            );
+        }
+        drop(ports);
+    }
+    assert_eq!(qos::Limits::new(0), None);
+    assert_eq!(qos::Limits::new(qos::MAX_CLIENTS + 1), None);
 }

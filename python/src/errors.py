@@ -91,6 +91,13 @@ class ShuttingDownError(RefusedError):
     restarting it, or another daemon on the domain, answers again: retry later."""
 
 
+class LimitReachedError(RefusedError):
+    """A limit of the daemon is reached (code ``limit-reached``): every client slot of the
+    memory or of the daemon's control service is taken (the message names the limit and
+    ``sdmd --max-clients``, which raises it), the daemon hosts its maximum of memories, or
+    a setting exceeds its documented maximum. Nothing was changed."""
+
+
 class InvalidInputError(RefusedError, ValueError):
     """The input was refused before it was sent, with the code the daemon would have used.
 
@@ -175,6 +182,7 @@ for _cls in (
     NotDeliveredError,
     BacklogError,
     PermissionDeniedError,
+    LimitReachedError,
 ):
     _cls.__module__ = "sdm"
 del _cls

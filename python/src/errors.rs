@@ -52,10 +52,11 @@ struct Classes {
     not_delivered: Py<PyType>,
     backlog: Py<PyType>,
     permission_denied: Py<PyType>,
+    limit_reached: Py<PyType>,
 }
 
 /// The exported names, in the order [`Classes`] holds them.
-const NAMES: [&str; 11] = [
+const NAMES: [&str; 12] = [
     "Error",
     "NoDaemonError",
     "TimeoutError",
@@ -67,6 +68,7 @@ const NAMES: [&str; 11] = [
     "NotDeliveredError",
     "BacklogError",
     "PermissionDeniedError",
+    "LimitReachedError",
 ];
 
 static CLASSES: PyOnceLock<Classes> = PyOnceLock::new();
@@ -90,6 +92,7 @@ fn load(py: Python<'_>) -> PyResult<Classes> {
         not_delivered: get(NAMES[8])?,
         backlog: get(NAMES[9])?,
         permission_denied: get(NAMES[10])?,
+        limit_reached: get(NAMES[11])?,
     })
 }
 
@@ -113,6 +116,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         &c.not_delivered,
         &c.backlog,
         &c.permission_denied,
+        &c.limit_reached,
     ];
     for (name, class) in NAMES.iter().zip(all) {
         m.add(*name, class.bind(py))?;
@@ -131,9 +135,15 @@ where
     }
 }
 
-/// `sdm.RefusedError` with the contract's code.
+/// `sdm.RefusedError` with the contract's code (`sdm.LimitReachedError` for
+/// `limit-reached`).
 fn refused(py: Python<'_>, code: ErrorCode, message: String) -> PyErr {
-    raise(py, |c| &c.refused, (message, code.code(), code.name()))
+    let pick: fn(&Classes) -> &Py<PyType> = if code == ErrorCode::LimitReached {
+        |c| &c.limit_reached
+    } else {
+        |c| &c.refused
+    };
+    raise(py, pick, (message, code.code(), code.name()))
 }
 
 /// `sdm.InvalidInputError`: refused before sending, with the code the daemon would use.
@@ -223,7 +233,9 @@ pub(crate) fn connect(py: Python<'_>, e: ConnectError, domain: &str) -> PyErr {
     match e {
         ConnectError::NoDaemon { domain } => raise(py, |c| &c.no_daemon, (message, domain)),
         ConnectError::DaemonNotRunning => raise(py, |c| &c.no_daemon, (message, domain.to_owned())),
-        ConnectError::InvalidName { .. } => invalid_input(py, ErrorCode::InvalidRequest, message),
+        ConnectError::InvalidName { .. } | ConnectError::InvalidEndpoint(_) => {
+            invalid_input(py, ErrorCode::InvalidRequest, message)
+        }
         ConnectError::UnknownMemory { .. } => refused(py, ErrorCode::UnknownMemory, message),
         ConnectError::VersionMismatch { .. } => refused(py, ErrorCode::VersionMismatch, message),
         ConnectError::PermissionDenied {

@@ -291,6 +291,7 @@ def test_exceptions_pickle_with_their_attributes():
         sdm.ShuttingDownError("d", 12, "shutting-down"),
         sdm.BacklogError("b", 65536),
         sdm.PermissionDeniedError("p", "dom", 0, 1000),
+        sdm.LimitReachedError("l", 15, "limit-reached"),
     ):
         back = pickle.loads(pickle.dumps(e))
         assert type(back) is type(e) and str(back) == str(e)
@@ -299,6 +300,7 @@ def test_exceptions_pickle_with_their_attributes():
     assert issubclass(sdm.PermissionDeniedError, PermissionError)
     assert issubclass(sdm.StreamError, sdm.RefusedError)
     assert issubclass(sdm.ShuttingDownError, sdm.RefusedError)
+    assert issubclass(sdm.LimitReachedError, sdm.RefusedError)
     assert sdm.TimeoutError.__module__ == "sdm"
 
 

@@ -35,8 +35,8 @@ pub enum DaemonError {
 }
 
 impl DaemonError {
-    /// True when the daemon refused a value as invalid (NaN, out of range, wrong dimension):
-    /// bad input rather than a failure.
+    /// True when the daemon refused a value as invalid (NaN, out of range, wrong dimension)
+    /// or an endpoint is unusable: bad input rather than a failure.
     pub fn is_bad_input(&self) -> bool {
         use sdm_client::ErrorCode;
         matches!(
@@ -48,6 +48,7 @@ impl DaemonError {
                     | ErrorCode::SequenceNotIncreasing,
                 ..
             }) | DaemonError::Request(RequestError::InvalidInput(_))
+                | DaemonError::Connect(sdm_client::ConnectError::InvalidEndpoint(_))
         )
     }
 }

@@ -150,7 +150,8 @@ fn the_bomb_memory_is_refused_and_status_still_answers() {
             "4294967295",
         ],
     );
-    assert_eq!(s.code(), Some(1), "{out} {err}");
+    // limit-reached has its own exit status.
+    assert_eq!(s.code(), Some(4), "{out} {err}");
     // The code's name (limit-reached) or its text (limit reached).
     assert!(
         err.contains("limit-reached") || err.contains("limit reached"),

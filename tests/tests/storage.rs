@@ -217,7 +217,14 @@ fn with_on_storage_failure_exit_a_failed_memory_makes_sdmd_exit_1() {
     let data = tempfile::tempdir().unwrap();
     // A log that outgrows the file size limit fails (EFBIG), as a full disk would.
     let options = DaemonOptions {
-        args: vec!["--on-storage-failure".into(), "exit".into()],
+        // The file size limit applies to iceoryx2's shared-memory segments too, which are
+        // 16 MB each at the default 128 client slots.
+        args: vec![
+            "--on-storage-failure".into(),
+            "exit".into(),
+            "--max-clients".into(),
+            "16".into(),
+        ],
         file_size_limit: Some(4 << 20),
         ..DaemonOptions::default()
     };

@@ -5,9 +5,9 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use sdm_client::{
-    Client, ConnectError, Control, DaemonInfo, Effective, EffectiveSettings, Fallback, JumpPolicy,
-    MEAN_DISTANCE_EXACT_LIMIT, MeanDistance, MemorySettings, MemoryState, Mode, Poll, Prediction,
-    ReadRule, Reallocation, ReplicaStats, RequestError, SettingSource, Stats, Storage,
+    Client, ConnectError, Control, DaemonInfo, Effective, EffectiveSettings, ErrorCode, Fallback,
+    JumpPolicy, MEAN_DISTANCE_EXACT_LIMIT, MeanDistance, MemorySettings, MemoryState, Mode, Poll,
+    Prediction, ReadRule, Reallocation, ReplicaStats, RequestError, SettingSource, Stats, Storage,
 };
 use serde_json::{Value, json};
 
@@ -16,7 +16,7 @@ use serde_json::{Value, json};
     name = "sdmctl",
     version,
     about = "Operate a running sdmd: status, statistics, predictions, snapshots, creating and dropping memories.",
-    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, no answer in time, or it runs as another user)\n\nEnvironment: SDM_DOMAIN sets --domain, SDM_ZENOH_CONNECT --zenoh-connect (sdmd reads SDMD_DOMAIN: SDMD_* configure the daemon, SDM_* the clients)."
+    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, no answer in time, or it runs as another user)\n  4  a limit is reached (limit-reached): every client slot is taken (raise sdmd --max-clients), 16 memories, or a setting's maximum\n\nEnvironment: SDM_DOMAIN sets --domain, SDM_ZENOH_CONNECT --zenoh-connect (sdmd reads SDMD_DOMAIN: SDMD_* configure the daemon, SDM_* the clients)."
 )]
 struct Cli {
     /// The daemon's domain (its --domain).
@@ -222,7 +222,8 @@ impl From<ConnectError> for Failure {
             | ConnectError::DaemonNotRunning
             | ConnectError::PermissionDenied { .. } => 3,
             ConnectError::Request(RequestError::Timeout(_)) => 3,
-            ConnectError::InvalidName { .. } => 2,
+            ConnectError::Request(e) if e.code() == Some(ErrorCode::LimitReached) => 4,
+            ConnectError::InvalidName { .. } | ConnectError::InvalidEndpoint(_) => 2,
             _ => 1,
         };
         Self {
@@ -237,6 +238,7 @@ impl From<RequestError> for Failure {
         let code = match &e {
             RequestError::Timeout(_) => 3,
             RequestError::InvalidInput(_) => 2,
+            e if e.code() == Some(ErrorCode::LimitReached) => 4,
             _ => 1,
         };
         Self {
@@ -255,6 +257,10 @@ fn main() -> ExitCode {
         let code = f
             .error
             .downcast_ref::<RequestError>()
+            .or_else(|| match f.error.downcast_ref::<ConnectError>() {
+                Some(ConnectError::Request(e)) => Some(e),
+                _ => None,
+            })
             .and_then(RequestError::code)
             .map(|c| c.name());
         outln!(

@@ -360,6 +360,21 @@ pub struct DaemonConfig {
     pub zenoh: ZenohConfig,
     /// Following a leader: every memory is then a read-only replica of the leader's.
     pub follow: FollowConfig,
+    /// Clients admitted per memory and on `sdm/control` (1..=4096): every `Client` holds a
+    /// port on both, `sdmctl` one for a moment. Each slot reserves 128 KiB of shared memory
+    /// per service at start (128 slots: 16 MiB per memory and 16 MiB for control, backed by
+    /// memory only as responses use it; a file size limit, `LimitFSIZE=`, must allow the
+    /// segment). Read at start; a reload does not change it.
+    pub max_clients: usize,
+    /// Threads that compute one memory's predictions when several clients' requests wait at
+    /// once (1..=64; 1: the memory's own thread alone). Writes stay in order on the memory's
+    /// thread; the threads are shared by all memories. Read at start.
+    pub read_threads: usize,
+    /// With read threads: a run of predictions that waited together is split over them
+    /// when its estimated work (the memory's recent engine time per prediction × their
+    /// number) is at least this many microseconds (0..=1000000; 0 splits every run of two or
+    /// more). Read at start.
+    pub read_split_us: u64,
     /// Memories to host; when none is configured, the daemon hosts the default `arm`.
     #[serde(rename = "memory")]
     pub memories: Vec<MemorySpec>,
@@ -376,13 +391,30 @@ impl Default for DaemonConfig {
             shutdown_grace_ms: 100,
             zenoh: ZenohConfig::default(),
             follow: FollowConfig::default(),
+            max_clients: sdm_proto::qos::DEFAULT_MAX_CLIENTS,
+            read_threads: DEFAULT_READ_THREADS,
+            read_split_us: super::readers::DEFAULT_SPLIT_US,
             memories: Vec::new(),
         }
     }
 }
 
+impl DaemonConfig {
+    /// The limits the daemon's services are created with (`max_clients`; a value outside
+    /// the valid range, which [`validate`] refuses, gives the default).
+    pub fn limits(&self) -> sdm_proto::qos::Limits {
+        sdm_proto::qos::Limits::new(self.max_clients).unwrap_or_default()
+    }
+}
+
 /// The domain used when none is given.
 pub const DEFAULT_DOMAIN: &str = "sdm";
+
+/// Read threads when none is configured (see [`DaemonConfig::read_threads`]).
+pub const DEFAULT_READ_THREADS: usize = 2;
+
+/// The most read threads a daemon starts.
+pub const MAX_READ_THREADS: usize = 64;
 
 /// The `sdmd` command line. Every option can also come from an `SDMD_*` variable.
 #[derive(Debug, Clone, Parser)]
@@ -481,6 +513,18 @@ pub struct Cli {
     /// The leader's domain (default: this daemon's). Replaces `[follow] leader_domain`.
     #[arg(long, env = "SDMD_LEADER_DOMAIN", value_name = "NAME")]
     pub leader_domain: Option<String>,
+    /// Clients admitted per memory and on sdm/control (1..=4096; default 128). Replaces
+    /// `max_clients`.
+    #[arg(long, env = "SDMD_MAX_CLIENTS", value_name = "N")]
+    pub max_clients: Option<usize>,
+    /// Threads computing one memory's predictions in parallel when several wait (1..=64;
+    /// default 2). Replaces `read_threads`.
+    #[arg(long, env = "SDMD_READ_THREADS", value_name = "N")]
+    pub read_threads: Option<usize>,
+    /// Split a run of waiting predictions over the read threads only when its estimated
+    /// work is at least this (µs; default 100; 0: always). Replaces `read_split_us`.
+    #[arg(long, env = "SDMD_READ_SPLIT_US", value_name = "US")]
+    pub read_split_us: Option<u64>,
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -596,6 +640,15 @@ pub fn load(cli: &Cli) -> Result<DaemonConfig, LoadError> {
     if let Some(d) = &cli.leader_domain {
         config.follow.leader_domain = Some(d.clone());
     }
+    if let Some(n) = cli.max_clients {
+        config.max_clients = n;
+    }
+    if let Some(n) = cli.read_threads {
+        config.read_threads = n;
+    }
+    if let Some(us) = cli.read_split_us {
+        config.read_split_us = us;
+    }
     if config.follow.enabled() && !config.memories.is_empty() {
         return Err(LoadError::Invalid(
             "a follower's memories come from its leader: remove the [[memory]] tables or --follow"
@@ -628,16 +681,40 @@ pub fn validate(config: &DaemonConfig) -> Result<(), LoadError> {
             config.shutdown_grace_ms
         )));
     }
+    if sdm_proto::qos::Limits::new(config.max_clients).is_none() {
+        return Err(LoadError::Invalid(format!(
+            "max_clients must lie in 1..={}, got {}",
+            sdm_proto::qos::MAX_CLIENTS,
+            config.max_clients
+        )));
+    }
+    if !(1..=MAX_READ_THREADS).contains(&config.read_threads) {
+        return Err(LoadError::Invalid(format!(
+            "read_threads must lie in 1..={MAX_READ_THREADS}, got {}",
+            config.read_threads
+        )));
+    }
+    if config.read_split_us > 1_000_000 {
+        return Err(LoadError::Invalid(format!(
+            "read_split_us must lie in 0..=1000000, got {}",
+            config.read_split_us
+        )));
+    }
     if config.durability.fsync == FsyncMode::Batch && config.durability.batch_window_ms == 0 {
         return Err(LoadError::Invalid(
             "batch_window_ms must be at least 1".into(),
         ));
     }
-    for e in config.zenoh.listen.iter().chain(&config.zenoh.connect) {
-        // Zenoh parses endpoints itself; this keeps them out of the JSON5 they are put in.
-        if e.is_empty() || e.chars().any(|c| c.is_control() || c == '"' || c == '\\') {
-            return Err(LoadError::Invalid(format!("zenoh endpoint {e:?}")));
-        }
+    // Checked here, so that a typo is bad usage (exit 2) in one line, not a failure inside
+    // Zenoh; it also keeps quotes out of the JSON5 the endpoints are put in.
+    for e in config
+        .zenoh
+        .listen
+        .iter()
+        .chain(&config.zenoh.connect)
+        .chain(&config.follow.leader)
+    {
+        sdm_proto::names::check_endpoint(e).map_err(|e| LoadError::Invalid(e.to_string()))?;
     }
     if let Some(d) = &config.follow.leader_domain
         && !sdm_proto::names::valid_domain(d)
@@ -645,11 +722,6 @@ pub fn validate(config: &DaemonConfig) -> Result<(), LoadError> {
         return Err(LoadError::Invalid(format!(
             "leader_domain {d:?}: use 1 to 32 of A-Z a-z 0-9 _ -"
         )));
-    }
-    if let Some(e) = &config.follow.leader
-        && (e.is_empty() || e.chars().any(|c| c.is_control() || c == '"' || c == '\\'))
-    {
-        return Err(LoadError::Invalid(format!("follow endpoint {e:?}")));
     }
     if config.follow.enabled() && !cfg!(feature = "zenoh") {
         return Err(LoadError::Invalid(

@@ -80,46 +80,75 @@ pub(crate) struct RpcPorts {
     pub(crate) reply: Notifier<ipc::Service>,
     /// Listener ids of clients → their key, so that a response wakes only its client.
     reply_keys: HashMap<u128, ListenerKey>,
+    /// The reply service's listener limit, which bounds `reply_keys`.
+    max_listeners: usize,
 }
 
 impl RpcPorts {
-    /// Creates the server and the reply notifier; returns the `rpc_wake` listener separately,
-    /// because the main loop's WaitSet borrows it.
+    /// Creates the server and the reply notifier for `limits`; returns the `rpc_wake`
+    /// listener separately, because the main loop's WaitSet borrows it.
+    ///
+    /// The wake services come first: a client that sees the server finds them (a client
+    /// never creates a service, it requires none of the limits).
     pub(crate) fn create(
         node: &Node<ipc::Service>,
         services: &RpcServices,
+        limits: qos::Limits,
     ) -> Result<(Self, Listener<ipc::Service>), PortError> {
-        let factory = qos::rpc(
-            node.service_builder(&services.rpc)
-                .request_response::<Request, Response>(),
-        )
-        .open_or_create()
-        .map_err(|e| ipc_error(services.rpc.as_str(), e))?;
-        let server = factory
-            .server_builder()
-            .create()
-            .map_err(|e| ipc_error(format!("server of {}", services.rpc.as_str()), e))?;
-        let wake = qos::wake(node.service_builder(&services.rpc_wake).event())
-            .open_or_create()
-            .map_err(|e| ipc_error(services.rpc_wake.as_str(), e))?;
+        let wake = at_limits(
+            services.rpc_wake.as_str(),
+            || {
+                qos::wake_with(node.service_builder(&services.rpc_wake).event(), limits)
+                    .open_or_create()
+            },
+            || qos::wake(node.service_builder(&services.rpc_wake).event()).open(),
+        )?;
         let listener = wake
             .listener_builder()
             .create()
             .map_err(|e| ipc_error(format!("listener of {}", services.rpc_wake.as_str()), e))?;
-        let reply_service = qos::wake(node.service_builder(&services.reply_wake).event())
-            .open_or_create()
-            .map_err(|e| ipc_error(services.reply_wake.as_str(), e))?;
+        let reply_service = at_limits(
+            services.reply_wake.as_str(),
+            || {
+                qos::wake_with(node.service_builder(&services.reply_wake).event(), limits)
+                    .open_or_create()
+            },
+            || qos::wake(node.service_builder(&services.reply_wake).event()).open(),
+        )?;
         let reply = reply_service
             .notifier_builder()
             .default_event_id(EventId::new(wake_id::RESPONSE))
             .create()
             .map_err(|e| ipc_error(format!("notifier of {}", services.reply_wake.as_str()), e))?;
+        let factory = at_limits(
+            services.rpc.as_str(),
+            || {
+                qos::rpc_with(
+                    node.service_builder(&services.rpc)
+                        .request_response::<Request, Response>(),
+                    limits,
+                )
+                .open_or_create()
+            },
+            || {
+                qos::rpc(
+                    node.service_builder(&services.rpc)
+                        .request_response::<Request, Response>(),
+                )
+                .open()
+            },
+        )?;
+        let server = factory
+            .server_builder()
+            .create()
+            .map_err(|e| ipc_error(format!("server of {}", services.rpc.as_str()), e))?;
         Ok((
             Self {
                 factory,
                 server,
                 reply,
                 reply_keys: HashMap::new(),
+                max_listeners: reply_service.static_config().max_listeners(),
             },
             listener,
         ))
@@ -175,7 +204,7 @@ impl RpcPorts {
                     tracing::debug!(error = ?e, "a client could not be woken");
                 }
                 // Bounded: a client that churns listeners must not grow the map forever.
-                if self.reply_keys.len() >= 4 * qos::WAKE_MAX_LISTENERS {
+                if self.reply_keys.len() >= 4 * self.max_listeners {
                     self.reply_keys.clear();
                 }
                 self.reply_keys.insert(listener, key);
@@ -209,29 +238,47 @@ pub(crate) struct StreamPorts {
 }
 
 impl StreamPorts {
-    /// Creates the subscriber; returns the `stream_wake` listener separately.
+    /// Creates the subscriber for `limits`; returns the `stream_wake` listener separately.
     pub(crate) fn create(
         node: &Node<ipc::Service>,
         services: &MemoryServices,
+        limits: qos::Limits,
     ) -> Result<(Self, Listener<ipc::Service>), PortError> {
-        let factory = qos::stream(
-            node.service_builder(&services.stream)
-                .publish_subscribe::<StreamSample>(),
-        )
-        .open_or_create()
-        .map_err(|e| ipc_error(services.stream.as_str(), e))?;
+        let wake = at_limits(
+            services.stream_wake.as_str(),
+            || {
+                qos::wake_with(node.service_builder(&services.stream_wake).event(), limits)
+                    .open_or_create()
+            },
+            || qos::wake(node.service_builder(&services.stream_wake).event()).open(),
+        )?;
+        let listener = wake
+            .listener_builder()
+            .create()
+            .map_err(|e| ipc_error(format!("listener of {}", services.stream_wake.as_str()), e))?;
+        let factory = at_limits(
+            services.stream.as_str(),
+            || {
+                qos::stream_with(
+                    node.service_builder(&services.stream)
+                        .publish_subscribe::<StreamSample>(),
+                    limits,
+                )
+                .open_or_create()
+            },
+            || {
+                qos::stream(
+                    node.service_builder(&services.stream)
+                        .publish_subscribe::<StreamSample>(),
+                )
+                .open()
+            },
+        )?;
         let subscriber = factory
             .subscriber_builder()
             .buffer_size(qos::STREAM_BUFFER)
             .create()
             .map_err(|e| ipc_error(format!("subscriber of {}", services.stream.as_str()), e))?;
-        let wake = qos::wake(node.service_builder(&services.stream_wake).event())
-            .open_or_create()
-            .map_err(|e| ipc_error(services.stream_wake.as_str(), e))?;
-        let listener = wake
-            .listener_builder()
-            .create()
-            .map_err(|e| ipc_error(format!("listener of {}", services.stream_wake.as_str()), e))?;
         Ok((
             Self {
                 factory,
@@ -254,6 +301,28 @@ impl StreamPorts {
     /// Publishers connected to the stream.
     pub(crate) fn publishers(&self) -> u32 {
         u32::try_from(self.factory.dynamic_config().number_of_publishers()).unwrap_or(u32::MAX)
+    }
+}
+
+/// Opens or creates a service at the daemon's limits (`ours`). A service that outlived the
+/// previous daemon, held open by its clients, keeps the limits it was created with: when
+/// they are smaller than ours it is opened as it is (`as_is`, what a client requires) and
+/// the log says so, rather than refusing to serve; it takes our limits once every client
+/// has let go of it and the daemon restarts.
+fn at_limits<T, E: std::fmt::Debug, F>(
+    what: &str,
+    ours: impl FnOnce() -> Result<T, E>,
+    as_is: impl FnOnce() -> Result<T, F>,
+) -> Result<T, PortError> {
+    match ours() {
+        Ok(t) => Ok(t),
+        Err(first) => match as_is() {
+            Ok(t) => {
+                tracing::warn!(service = what, error = ?first, "the service exists with other limits than this daemon's (max_clients): it was created by an earlier daemon and is held open by running clients; it keeps its limits until they all disconnect");
+                Ok(t)
+            }
+            Err(_) => Err(ipc_error(what, first)),
+        },
     }
 }
 
