@@ -56,6 +56,10 @@ impl PollArg {
 /// Options of `sdm-bench ipc`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct IpcArgs {
+    /// The daemon's `--read-threads` (its default: 2). One client never has its
+    /// predictions split; this shows that the read threads cost it nothing.
+    #[arg(long, default_value_t = 2)]
+    pub read_threads: usize,
     /// Predict round trips timed per wait strategy.
     #[arg(long, default_value_t = 20_000)]
     pub samples: usize,
@@ -353,6 +357,8 @@ fn measure(
             poll.as_str().into(),
             "--fsync".into(),
             "always".into(),
+            "--read-threads".into(),
+            args.read_threads.to_string(),
         ],
         cpu: pinned.then_some(args.daemon_cpu),
         data_parent: args.data_parent.clone(),

@@ -8,9 +8,8 @@
 //! round trip (send → answer in hand, waiting on its reply listener as a blocking client
 //! does) into a file; the figures are computed here from all of them.
 //!
-//! Workers use raw iceoryx2 ports on `sdm/arm/rpc` only: an `sdm_client::Client` also holds a
-//! port on `sdm/control`, whose 16 client slots 16 workers would fill, leaving none for the
-//! status poller (see [`crate::raw`]).
+//! Workers use raw iceoryx2 ports on `sdm/arm/rpc` only: an `sdm_client::Client` would also
+//! hold a port on `sdm/control` (see [`crate::raw`]).
 //!
 //! `--cycles N` instead connects and drops an `sdm_client::Client` N times (one `predict`
 //! each) and reports the same leak counters: the daemon's file descriptors and RSS, and the
@@ -47,9 +46,14 @@ pub const SETTLE: Duration = Duration::from_millis(500);
 /// Options of `sdm-bench load`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct LoadArgs {
-    /// Predicting client processes (at most 16: the rpc service's client slots).
-    #[arg(long, default_value_t = 16)]
-    pub clients: usize,
+    /// Predicting client processes, one row per value (comma-separated; each at most the
+    /// daemon's default client limit).
+    #[arg(long, value_delimiter = ',', default_values_t = [16])]
+    pub clients: Vec<usize>,
+    /// The daemon's `--read-threads`, one daemon per value (comma-separated): the rows of
+    /// each value are measured in the same run, for the ratio.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 2])]
+    pub read_threads: Vec<usize>,
     /// How long they predict, s.
     #[arg(long, default_value_t = 10)]
     pub seconds: u64,
@@ -112,6 +116,12 @@ pub struct WorkerReport {
 pub struct LoadRow {
     /// Predicting clients.
     pub clients: usize,
+    /// The daemon's `--read-threads`.
+    pub read_threads: usize,
+    /// Predictions answered per second, all clients.
+    pub answers_per_s: f64,
+    /// The median of the clients' own p50 round trips, µs.
+    pub client_p50_us: f64,
     /// Seconds they predicted.
     pub seconds: u64,
     /// Locations in the memory when they started.
@@ -210,14 +220,18 @@ fn counters(daemon: &Daemon) -> anyhow::Result<Counters> {
 /// Runs `sdm-bench load`.
 pub fn run(args: &LoadArgs) -> anyhow::Result<()> {
     let sdmd = find_sdmd(args.sdmd.as_deref())?;
-    let daemon = Daemon::start(&DaemonOptions {
-        sdmd,
-        data_parent: args.data_parent.clone(),
-        config: memory_config_toml(ModeArg::Arithmetic, args.locations.max(1000) * 2),
-        ..DaemonOptions::default()
-    })?;
-    let result = match args.cycles {
-        Some(n) => cycles(&daemon, n).and_then(|row| {
+    let start = |read_threads: usize| {
+        Daemon::start(&DaemonOptions {
+            sdmd: sdmd.clone(),
+            args: vec!["--read-threads".into(), read_threads.to_string()],
+            data_parent: args.data_parent.clone(),
+            config: memory_config_toml(ModeArg::Arithmetic, args.locations.max(1000) * 2),
+            ..DaemonOptions::default()
+        })
+    };
+    if let Some(n) = args.cycles {
+        let daemon = start(1)?;
+        let result = cycles(&daemon, n).and_then(|row| {
             print_cycles(&row, args.json)?;
             anyhow::ensure!(
                 !row.leaked,
@@ -228,18 +242,34 @@ pub fn run(args: &LoadArgs) -> anyhow::Result<()> {
                 row.shm_end
             );
             Ok(())
-        }),
-        None => load(&daemon, args).and_then(|row| {
-            print_load(&row, args.json)?;
-            anyhow::ensure!(
-                row.lost == 0 && row.status_lost == 0,
-                "{} predictions and {} status requests lost",
-                row.lost,
-                row.status_lost
-            );
-            Ok(())
-        }),
-    };
+        });
+        return finish(daemon, result);
+    }
+    let mut rows = Vec::new();
+    for &threads in &args.read_threads {
+        let daemon = start(threads)?;
+        let mut result = fill(&daemon, args);
+        for &clients in &args.clients {
+            let Ok(locations) = result else { break };
+            result = load(&daemon, args, clients, locations).and_then(|mut row| {
+                row.read_threads = threads;
+                anyhow::ensure!(
+                    row.lost == 0 && row.status_lost == 0,
+                    "{} predictions and {} status requests lost",
+                    row.lost,
+                    row.status_lost
+                );
+                rows.push(row);
+                Ok(locations)
+            });
+        }
+        finish(daemon, result.map(|_| ()))?;
+    }
+    print_load(&rows, args.json)
+}
+
+/// Stops the daemon of a run, with its log when the run failed or it died.
+fn finish(daemon: Daemon, result: anyhow::Result<()>) -> anyhow::Result<()> {
     let alive = raw::alive(daemon.pid());
     let log = daemon.log_text();
     let stopped = daemon.stop();
@@ -401,14 +431,19 @@ fn run_workers(
     Ok(workers)
 }
 
-fn load(daemon: &Daemon, args: &LoadArgs) -> anyhow::Result<LoadRow> {
+fn load(
+    daemon: &Daemon,
+    args: &LoadArgs,
+    clients: usize,
+    locations: u64,
+) -> anyhow::Result<LoadRow> {
+    // The workers, the status poller, the writer and this process's fill client.
+    let most = qos::DEFAULT_MAX_CLIENTS - 3;
     anyhow::ensure!(
-        (1..=qos::RPC_MAX_CLIENTS).contains(&args.clients),
-        "--clients must lie in 1..={}",
-        qos::RPC_MAX_CLIENTS
+        (1..=most).contains(&clients),
+        "--clients must lie in 1..={most}"
     );
     anyhow::ensure!(args.seconds > 0, "--seconds must be at least 1");
-    let locations = fill(daemon, args)?;
     std::thread::sleep(SETTLE);
     let dir = tempfile::tempdir().context("a directory for the round trips")?;
 
@@ -440,14 +475,7 @@ fn load(daemon: &Daemon, args: &LoadArgs) -> anyhow::Result<LoadRow> {
         let (stop, domain, hz, seed) = (Arc::clone(&stop), domain, args.stream_hz, args.seed);
         std::thread::spawn(move || write_stream(&domain, hz, seed, &stop))
     };
-    let workers = run_workers(
-        daemon,
-        args.clients,
-        args.seconds,
-        args.seed,
-        dir.path(),
-        "load",
-    );
+    let workers = run_workers(daemon, clients, args.seconds, args.seed, dir.path(), "load");
     let mut results = Vec::new();
     let mut failure = None;
     match workers {
@@ -477,7 +505,7 @@ fn load(daemon: &Daemon, args: &LoadArgs) -> anyhow::Result<LoadRow> {
 
     let mut all = Latency::new();
     let mut row = LoadRow {
-        clients: args.clients,
+        clients,
         seconds: args.seconds,
         locations,
         lone_p99_us: round3(lone_lat.percentile_us(99.0)),
@@ -497,9 +525,11 @@ fn load(daemon: &Daemon, args: &LoadArgs) -> anyhow::Result<LoadRow> {
         shm_end: after.shm,
         ..LoadRow::default()
     };
+    let mut client_p50s = Vec::with_capacity(results.len());
     for (report, times) in &results {
         let mut lat = Latency::new();
         record_all(&mut [&mut lat, &mut all], times);
+        client_p50s.push(lat.percentile_us(50.0));
         row.responses += report.responses;
         row.lost += report.lost;
         row.errors += report.errors;
@@ -507,6 +537,14 @@ fn load(daemon: &Daemon, args: &LoadArgs) -> anyhow::Result<LoadRow> {
         row.client_max_responses = row.client_max_responses.max(report.responses);
         row.client_max_p99_us = row.client_max_p99_us.max(round3(lat.percentile_us(99.0)));
     }
+    client_p50s.sort_by(f64::total_cmp);
+    row.client_p50_us = round3(
+        client_p50s
+            .get(client_p50s.len() / 2)
+            .copied()
+            .unwrap_or(0.0),
+    );
+    row.answers_per_s = round3(row.responses as f64 / args.seconds as f64);
     row.p50_us = round3(all.percentile_us(50.0));
     row.p99_us = round3(all.percentile_us(99.0));
     row.max_us = round3(all.max_us());
@@ -639,15 +677,17 @@ pub fn worker(args: &WorkerArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn print_load(r: &LoadRow, json: bool) -> anyhow::Result<()> {
+fn print_load(rows: &[LoadRow], json: bool) -> anyhow::Result<()> {
     if json {
-        return print_json_lines(std::slice::from_ref(r));
+        return print_json_lines(rows);
     }
     let mut t = Table::new([
+        "read threads",
         "clients",
-        "responses",
+        "answers/s",
         "lost",
         "p50",
+        "client p50",
         "p99",
         "max",
         "per client min–max",
@@ -658,34 +698,36 @@ fn print_load(r: &LoadRow, json: bool) -> anyhow::Result<()> {
         "fds",
         "shm",
     ]);
-    t.push([
-        r.clients.to_string(),
-        r.responses.to_string(),
-        r.lost.to_string(),
-        us(r.p50_us),
-        us(r.p99_us),
-        us(r.max_us),
-        format!("{}–{}", r.client_min_responses, r.client_max_responses),
-        us(r.lone_p99_us),
-        us(r.client_max_p99_us),
-        format!("{:.1}", r.status_max_ms),
-        format!("{}→{}", r.rss_start_kb, r.rss_end_kb),
-        format!("{}→{}", r.fds_start, r.fds_end),
-        format!("{}→{}", r.shm_start, r.shm_end),
-    ]);
+    for r in rows {
+        t.push([
+            r.read_threads.to_string(),
+            r.clients.to_string(),
+            format!("{:.0}", r.answers_per_s),
+            r.lost.to_string(),
+            us(r.p50_us),
+            us(r.client_p50_us),
+            us(r.p99_us),
+            us(r.max_us),
+            format!("{}–{}", r.client_min_responses, r.client_max_responses),
+            us(r.lone_p99_us),
+            us(r.client_max_p99_us),
+            format!("{:.1}", r.status_max_ms),
+            format!("{}→{}", r.rss_start_kb, r.rss_end_kb),
+            format!("{}→{}", r.fds_start, r.fds_end),
+            format!("{}→{}", r.shm_start, r.shm_end),
+        ]);
+    }
     print!("{}", t.render());
-    println!(
-        "{} clients predicting for {} s on {} locations, plus a writer at {} states/s ({} \
-         discarded, {} lost by the daemon) and a status request every 100 ms; round trips in \
-         µs; p99 ratio to a lone client {:.1}.",
-        r.clients,
-        r.seconds,
-        r.locations,
-        r.writer_sent / r.seconds.max(1),
-        r.writer_discarded,
-        r.stream_lost,
-        r.p99_ratio
-    );
+    if let Some(r) = rows.first() {
+        println!(
+            "Clients predicting for {} s each on {} locations, plus a writer streaming ({} \
+             states/s asked) and a status request every 100 ms; one daemon per read-threads \
+             value, all in this run; round trips in µs.",
+            r.seconds,
+            r.locations,
+            r.writer_sent / r.seconds.max(1),
+        );
+    }
     Ok(())
 }
 

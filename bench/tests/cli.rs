@@ -350,13 +350,21 @@ fn load_runs_clients_writer_and_status_poller_and_loses_nothing() {
         "1",
         "--locations",
         "500",
+        "--read-threads",
+        "1,2",
         "--json",
         "--sdmd",
         d.to_str().unwrap(),
     ]);
     let rows = json_lines(&out);
-    assert_eq!(rows.len(), 1, "{out}");
-    let r = &rows[0];
+    assert_eq!(rows.len(), 2, "one row per read-threads value: {out}");
+    assert_eq!(rows[0]["read_threads"], 1);
+    assert_eq!(rows[1]["read_threads"], 2);
+    for r in &rows {
+        assert!(r["answers_per_s"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["client_p50_us"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    let r = &rows[1];
     has_keys(
         r,
         &[

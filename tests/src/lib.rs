@@ -258,7 +258,7 @@ impl RawStream {
                 .service_builder(&wire::names::stream_service(memory).expect("a valid name"))
                 .publish_subscribe::<wire::StreamSample>(),
         )
-        .open_or_create()
+        .open()
         .expect("the memory's stream service");
         let publisher = factory
             .publisher_builder()
@@ -402,7 +402,7 @@ pub fn free_endpoint() -> String {
 }
 
 /// Everything of a prediction the daemon computed, as bits (not the timings): two equal
-/// vectors are the same answer, bit for bit.
+/// vectors are the same answer, bit for bit. The layout is [`engine_bits`]'s.
 pub fn bits(p: &sdm_client::Prediction) -> Vec<u64> {
     let mut v = vec![
         u64::from(p.fell_back),
@@ -410,6 +410,25 @@ pub fn bits(p: &sdm_client::Prediction) -> Vec<u64> {
         p.nearest.map_or(u64::MAX, f64::to_bits),
         p.second_nearest.map_or(u64::MAX, f64::to_bits),
         p.mean_distance.map_or(u64::MAX, f64::to_bits),
+        u64::from(p.jump.is_some()),
+    ];
+    if let Some(s) = &p.state {
+        v.extend([u64::from(s.seq_id), u64::from(s.index)]);
+        v.extend(s.joints.iter().chain(&s.pose).map(|x| x.to_bits()));
+    }
+    v
+}
+
+/// [`bits`] of a prediction of the in-process engine: equal to the daemon's answer's bits
+/// when the two computed the same answer.
+pub fn engine_bits(p: &sdm_service::engine::Prediction) -> Vec<u64> {
+    let d = &p.diagnostics;
+    let mut v = vec![
+        u64::from(p.fell_back),
+        u64::from(d.neighbours),
+        d.nearest.map_or(u64::MAX, f64::to_bits),
+        d.second_nearest.map_or(u64::MAX, f64::to_bits),
+        d.mean_distance.map_or(u64::MAX, f64::to_bits),
         u64::from(p.jump.is_some()),
     ];
     if let Some(s) = &p.state {
@@ -470,4 +489,21 @@ pub fn arm_config() -> sdm_service::engine::MemoryConfig {
         sdm_service::engine::MemoryConfig::defaults(sdm_service::engine::Mode::Arithmetic);
     config.derive = sdm_service::engine::Derive::NONE;
     config
+}
+
+/// A client's predictions along [`demo`]`(1, 30)`, as one line of their [`bits`]: two
+/// clients that print the same line got the same answers, bit for bit.
+///
+/// # Errors
+/// The first failed prediction.
+pub fn answers(c: &mut sdm_client::Client) -> Result<String, sdm_client::RequestError> {
+    let mut line = String::new();
+    for s in demo(1, 30) {
+        let p = c.predict(&s.joints)?;
+        for b in bits(&p) {
+            line.push_str(&format!("{b:x},"));
+        }
+        line.push(';');
+    }
+    Ok(line)
 }

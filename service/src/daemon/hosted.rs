@@ -8,6 +8,7 @@
 //! failed optional snapshot is only counted and retried, because the log still holds
 //! everything.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use iceoryx2::identifiers::{UniqueClientId, UniquePublisherId};
@@ -17,19 +18,17 @@ use iceoryx2::prelude::{CallbackProgression, ipc};
 use sdm_proto::prelude::*;
 
 use super::config::{FsyncMode, OnStorageFailure};
-use super::convert::{
-    config_to_spec, history_from_wire, predict_refusal, prediction_to_wire, state_from_wire,
-    write_refusal,
-};
+use super::convert::{config_to_spec, state_from_wire, write_refusal};
 use super::inbox::Inbox;
 use super::pacer::Pacer;
 use super::ports::{Incoming, PortError, RpcPorts, StreamPorts};
+use super::readers::{Cost, ReadPool, predict_on};
 use super::replication::{Feed, FeedEvent, ReplicaLink, offer};
 use super::streams::{Arrival, Streams};
 use crate::durability::{
     ApplyError, DurableMemory, FsStorage, ObserveError, RecoveryOptions, SnapshotWriteError,
 };
-use crate::engine::{Fallback, MeanDistance, PredictOptions};
+use crate::engine::Scratch;
 
 /// Counters that are not part of the memory itself.
 #[derive(Debug, Default, Clone, Copy)]
@@ -111,6 +110,8 @@ pub(crate) struct Hosted {
     parked: Vec<Parked>,
     /// The requests of the current round (kept to reuse its allocation).
     batch: Vec<Incoming>,
+    /// The predictions in a row of the current round (kept to reuse its allocation).
+    run: Vec<Incoming>,
     /// The clients' request rhythms: when the next request of a controller is due.
     pub(crate) pacer: Pacer<UniqueClientId>,
     /// Why the memory failed; `None` while it serves.
@@ -137,6 +138,14 @@ pub(crate) struct Hosted {
     replica: Option<ReplicaLink>,
     /// Leader records applied but not yet synced.
     replica_unsynced: bool,
+    /// The daemon's read threads (`read_threads` > 1), for runs of predictions.
+    pub(crate) readers: Option<Arc<ReadPool>>,
+    /// The recent engine time per prediction, which decides whether a run is split.
+    cost: Cost,
+    /// Whether the log has said that this memory's reads were split.
+    split_logged: bool,
+    /// This thread's buffers for the predictions it computes alone.
+    scratch: Scratch,
 }
 
 /// The two wake listeners of a memory, owned apart from it (the WaitSet borrows them).
@@ -159,10 +168,11 @@ impl Hosted {
         name: &str,
         store: DurableMemory<FsStorage>,
         fsync: FsyncMode,
+        limits: qos::Limits,
     ) -> Result<(Self, Wakers), PortError> {
         let services = MemoryServices::new(name)?;
-        let (rpc, rpc_wake) = RpcPorts::create(node, &services.rpc)?;
-        let (stream, stream_wake) = StreamPorts::create(node, &services)?;
+        let (rpc, rpc_wake) = RpcPorts::create(node, &services.rpc, limits)?;
+        let (stream, stream_wake) = StreamPorts::create(node, &services, limits)?;
         let now = Instant::now();
         Ok((
             Self {
@@ -177,6 +187,7 @@ impl Hosted {
                 deferred: Vec::new(),
                 parked: Vec::new(),
                 batch: Vec::with_capacity(MAX_BATCH),
+                run: Vec::with_capacity(MAX_BATCH),
                 pacer: Pacer::default(),
                 failed: None,
                 on_failure: OnStorageFailure::Retry,
@@ -192,6 +203,10 @@ impl Hosted {
                 inbox: None,
                 replica: None,
                 replica_unsynced: false,
+                readers: None,
+                cost: Cost::default(),
+                split_logged: false,
+                scratch: Scratch::default(),
             },
             Wakers {
                 rpc: rpc_wake,
@@ -311,9 +326,19 @@ impl Hosted {
                 self.pacer.arrived(origin, now);
             }
         }
+        // Predictions in a row (no write between them) read one state of the memory: they
+        // may be computed together, by several threads, and answered in order after.
+        let mut run = std::mem::take(&mut self.run);
         for incoming in batch.drain(..) {
-            self.handle(incoming, facts);
+            if self.readers.is_some() && incoming.payload().op == Op::Predict.code() {
+                run.push(incoming);
+                continue;
+            }
+            self.answer_run(&mut run, facts);
+            self.handle(incoming, facts, None);
         }
+        self.answer_run(&mut run, facts);
+        self.run = run;
         self.batch = batch;
         if !self.parked.is_empty() {
             self.check_parked();
@@ -410,7 +435,45 @@ impl Hosted {
         self.rpc.answer(incoming, &response);
     }
 
-    fn handle(&mut self, incoming: Incoming, facts: &DaemonFacts) {
+    /// Answers a run of predictions (see [`Hosted::serve`]): split over the read threads
+    /// when that is worth it, in order either way.
+    fn answer_run(&mut self, run: &mut Vec<Incoming>, facts: &DaemonFacts) {
+        let split = match &self.readers {
+            Some(pool) if self.failed.is_none() && pool.worth_splitting(run.len(), self.cost) => {
+                Some(Arc::clone(pool))
+            }
+            _ => None,
+        };
+        let Some(pool) = split else {
+            for incoming in run.drain(..) {
+                self.handle(incoming, facts, None);
+            }
+            return;
+        };
+        if !self.split_logged {
+            self.split_logged = true;
+            tracing::info!(
+                memory = %self.name,
+                threads = pool.threads(),
+                waiting = run.len(),
+                "several predictions waited at once: computing them on the read threads"
+            );
+        }
+        let requests: Vec<&Request> = run.iter().map(Incoming::payload).collect();
+        let answers = pool.predict_all(self.store.memory(), &requests);
+        for (incoming, answer) in run.drain(..).zip(answers) {
+            self.handle(incoming, facts, Some(answer));
+        }
+    }
+
+    /// Answers one request; `computed` is a prediction's answer computed beforehand
+    /// (by [`Hosted::answer_run`]) from the memory as it is now.
+    fn handle(
+        &mut self,
+        incoming: Incoming,
+        facts: &DaemonFacts,
+        computed: Option<Result<WirePrediction, Refusal>>,
+    ) {
         self.counters.requests += 1;
         let request = *incoming.payload();
         let op = match request.validate_envelope() {
@@ -456,10 +519,20 @@ impl Hosted {
                 response.info = facts.info;
                 response.stats = self.stats();
             }
-            Op::Predict => match self.predict(&request) {
-                Ok(p) => response.prediction = p,
-                Err(r) => return self.refuse(incoming, r.code, &r.message),
-            },
+            Op::Predict => {
+                let answer = match computed {
+                    Some(answer) => answer,
+                    None => predict_on(self.store.memory(), &request, &mut self.scratch),
+                };
+                match answer {
+                    Ok(p) => {
+                        self.counters.predictions += 1;
+                        self.cost.record(p.engine_ns);
+                        response.prediction = p;
+                    }
+                    Err(r) => return self.refuse(incoming, r.code, &r.message),
+                }
+            }
             Op::Write => {
                 let state = match state_from_wire(&request.state) {
                     Ok(s) => s,
@@ -526,28 +599,6 @@ impl Hosted {
             }
         }
         self.rpc.answer(incoming, &response);
-    }
-
-    fn predict(&mut self, request: &Request) -> Result<WirePrediction, Refusal> {
-        let history = history_from_wire(request)?;
-        let options = PredictOptions {
-            // validate_envelope has refused both bits together.
-            mean_distance: if request.flags & REQUEST_FLAG_SKIP_MEAN_DISTANCE != 0 {
-                MeanDistance::Skip
-            } else if request.flags & REQUEST_FLAG_MEAN_DISTANCE != 0 {
-                MeanDistance::Always
-            } else {
-                MeanDistance::Auto
-            },
-            fallback: (request.flags & REQUEST_FLAG_NO_FALLBACK != 0).then_some(Fallback::None),
-        };
-        let p = self
-            .store
-            .memory_mut()
-            .predict_history(&history, options)
-            .map_err(|e| predict_refusal(&e))?;
-        self.counters.predictions += 1;
-        Ok(prediction_to_wire(&p, self.store.memory().max_step_limit()))
     }
 
     /// `Flush` and `EndSequence`: answered once every sample of the stream up to the barrier

@@ -18,6 +18,7 @@ mod leader;
 mod logging;
 mod pacer;
 mod ports;
+mod readers;
 #[cfg(feature = "zenoh")]
 mod remote;
 mod replication;
@@ -27,6 +28,7 @@ mod worker;
 
 pub use logging::{LogError, LogHandle, init as init_logging};
 pub use ports::PortError;
+pub use readers::ReadPoolError;
 #[cfg(feature = "zenoh")]
 pub use remote::ZenohError;
 pub use server::{DaemonError, ipc_config, run};

@@ -21,6 +21,7 @@ use super::hosted::{DaemonFacts, unix_ms};
 use super::inbox::Inboxes;
 use super::logging::LogHandle;
 use super::ports::{Incoming, PortError, RpcPorts, drain, ipc_error};
+use super::readers::ReadPool;
 use super::replication::{self, Command, Registry};
 use super::worker::{Settings, SharedFacts, Stop, TICK, Worker};
 use crate::durability::{
@@ -57,6 +58,9 @@ pub enum DaemonError {
     /// IPC could not be set up (exit 1).
     #[error("shared-memory IPC")]
     Ipc(#[from] PortError),
+    /// The read threads could not be started (exit 1).
+    #[error("read threads")]
+    ReadThreads(#[from] super::readers::ReadPoolError),
     /// Another daemon holds the data directory (exit 4).
     #[error("data directory {} is in use by another sdmd (pid {pid}); one data directory, one daemon", path.display())]
     DataDirInUse {
@@ -112,6 +116,7 @@ impl DaemonError {
             #[cfg(feature = "zenoh")]
             DaemonError::Zenoh(_) => 1,
             DaemonError::Ipc(_)
+            | DaemonError::ReadThreads(_)
             | DaemonError::StorageUnavailable { .. }
             | DaemonError::MemoryFailed { .. }
             | DaemonError::DataDir { .. } => 1,
@@ -235,7 +240,8 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     let cleaned = node.try_cleanup_dead_nodes();
     tracing::debug!(?cleaned, "cleaned up dead nodes");
     let control_services = RpcServices::control().map_err(PortError::from)?;
-    let (control, control_wake) = match RpcPorts::create(&node, &control_services) {
+    let (control, control_wake) = match RpcPorts::create(&node, &control_services, config.limits())
+    {
         Ok(ports) => ports,
         Err(PortError::Ipc { detail, .. }) if detail.contains("ExceedsMaxSupportedServers") => {
             return Err(DaemonError::DomainInUse {
@@ -269,6 +275,8 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
         shutdown_grace: Duration::from_millis(config.shutdown_grace_ms),
         feed,
         inboxes: bridge_side.as_ref().map(|(_, inboxes)| inboxes.clone()),
+        limits: config.limits(),
+        readers: ReadPool::start(config.read_threads, config.read_split_us)?.map(Arc::new),
     };
     let mut daemon = Daemon {
         _lock: lock,
@@ -926,9 +934,12 @@ impl Daemon {
                 if new.domain != self.config.domain
                     || new.data_dir != self.config.data_dir
                     || new.poll != self.config.poll
+                    || new.max_clients != self.config.max_clients
+                    || new.read_threads != self.config.read_threads
+                    || new.read_split_us != self.config.read_split_us
                 {
                     tracing::warn!(
-                        "domain, data_dir and poll change only on restart; kept the running values"
+                        "domain, data_dir, poll, max_clients, read_threads and read_split_us change only on restart; kept the running values"
                     );
                 }
                 for spec in &new.memories {
@@ -938,9 +949,19 @@ impl Daemon {
                     self.config.domain.clone(),
                     self.config.data_dir.clone(),
                     self.config.poll,
+                    self.config.max_clients,
+                    self.config.read_threads,
+                    self.config.read_split_us,
                 );
                 self.config = new;
-                (self.config.domain, self.config.data_dir, self.config.poll) = keep;
+                (
+                    self.config.domain,
+                    self.config.data_dir,
+                    self.config.poll,
+                    self.config.max_clients,
+                    self.config.read_threads,
+                    self.config.read_split_us,
+                ) = keep;
                 tracing::info!(log_filter = %self.config.log_filter, "configuration reloaded");
             }
             Err(e) => {

@@ -21,6 +21,7 @@ use super::config::{DurabilityConfig, FsyncMode, OnStorageFailure, Poll};
 use super::hosted::{DaemonFacts, Hosted, Wakers};
 use super::inbox::Inboxes;
 use super::ports::{PortError, drain, ipc_error, wait_precisely};
+use super::readers::ReadPool;
 use super::replication::{Feed, ReplicaLink};
 use crate::durability::{DurableMemory, FsStorage};
 use crate::engine::MemoryConfig;
@@ -184,6 +185,10 @@ pub(crate) struct Settings {
     pub(crate) feed: Option<Feed>,
     /// Serving over Zenoh: each memory opens an inbox here for the bridge's requests.
     pub(crate) inboxes: Option<Inboxes>,
+    /// The limits every memory's services are created with.
+    pub(crate) limits: sdm_proto::qos::Limits,
+    /// The read threads shared by every memory (`read_threads` > 1).
+    pub(crate) readers: Option<Arc<ReadPool>>,
 }
 
 /// The daemon's facts as the control thread last computed them, for `Hello` on a memory.
@@ -331,7 +336,7 @@ fn serve_memory(
         }
     };
     let fsync = settings.durability.fsync;
-    let (mut hosted, wakers) = match Hosted::new(&node, name, store, fsync) {
+    let (mut hosted, wakers) = match Hosted::new(&node, name, store, fsync, settings.limits) {
         Ok(h) => h,
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -348,6 +353,7 @@ fn serve_memory(
         hosted.follow(link);
     }
     hosted.on_failure = settings.durability.on_storage_failure;
+    hosted.readers = settings.readers.clone();
     let mut serving = Serving {
         facts: *facts.lock().unwrap_or_else(PoisonError::into_inner),
         hosted,

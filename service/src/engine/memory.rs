@@ -275,9 +275,11 @@ pub struct Memory {
     pub(super) scratch: Scratch,
 }
 
-/// Buffers reused by every call so that the predict path does not allocate.
+/// The buffers of one reader, reused by every call so that the predict path does not
+/// allocate: a memory keeps one for its own predictions, and each thread that reads a shared
+/// memory ([`Memory::predict_history_in`]) keeps its own.
 #[derive(Debug, Clone, Default)]
-pub(super) struct Scratch {
+pub struct Scratch {
     /// (location, distance) of the neighbourhood.
     pub(super) nb: Vec<(u32, f64)>,
     pub(super) levels: Vec<u16>,
@@ -729,15 +731,15 @@ impl Memory {
     }
 
     /// The combined datum of the locations in `nb` (paper eq. 7 and its bitwise analogues).
-    pub(super) fn combine(&mut self, nb: &[(u32, f64)]) -> [f64; DATUM_FIELDS] {
+    pub(super) fn combine(&self, nb: &[(u32, f64)], scratch: &mut Scratch) -> [f64; DATUM_FIELDS] {
         let ctx = Ctx {
             config: &self.config,
             codec: &self.codec,
             store: &self.store,
         };
         let buffers = Buffers {
-            levels: &mut self.scratch.levels,
-            sums: &mut self.scratch.sums,
+            levels: &mut scratch.levels,
+            sums: &mut scratch.sums,
         };
         dispatch!(&self.mode, m => m.combine(ctx, nb, buffers))
     }

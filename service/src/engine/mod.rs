@@ -58,7 +58,7 @@ pub use kanerva::{
 };
 pub use memory::{
     Diagnostics, History, Jump, MEAN_DISTANCE_EXACT_LIMIT, MeanDistance, Memory, Observed,
-    PredictError, PredictOptions, Prediction, SnapshotError, WriteError, WriteOutcome,
+    PredictError, PredictOptions, Prediction, Scratch, SnapshotError, WriteError, WriteOutcome,
 };
 pub use quant::ValueError;
 pub use scale::{Scale, Source};

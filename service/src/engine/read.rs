@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use super::config::{Fallback, JumpPolicy, MAX_FOLDS};
 use super::memory::{
     Diagnostics, Jump, MeanDistance, Memory, PredictError, PredictOptions, Prediction, Query,
+    Scratch,
 };
 use super::modes::{Buffers, Ctx, Representation as _, dispatch};
 use super::state::{DATUM_FIELDS, JOINTS, State};
@@ -67,6 +68,21 @@ impl Memory {
         history: &[[f64; JOINTS]],
         options: PredictOptions,
     ) -> Result<Prediction, PredictError> {
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let p = self.predict_history_in(history, options, &mut scratch);
+        self.scratch = scratch;
+        p
+    }
+
+    /// [`Memory::predict_history`] with the caller's buffers: the read changes nothing in
+    /// the memory, so several threads may read one memory at once, each with its own
+    /// [`Scratch`]. The answer is the same bit for bit.
+    pub fn predict_history_in(
+        &self,
+        history: &[[f64; JOINTS]],
+        options: PredictOptions,
+        scratch: &mut Scratch,
+    ) -> Result<Prediction, PredictError> {
         let started = Instant::now();
         // An empty history lacks the current state's joints: the same refusal as a query
         // with no values.
@@ -82,22 +98,22 @@ impl Memory {
         for (j, h) in history.iter().enumerate().take(used).skip(1) {
             queries[j] = self.folds[j - 1].query(h)?;
         }
-        let mut context = std::mem::take(&mut self.scratch.context);
+        let mut context = std::mem::take(&mut scratch.context);
         context.clear();
-        for (fold, query) in self.folds.iter_mut().zip(&queries[1..used]) {
+        for (fold, query) in self.folds.iter().zip(&queries[1..used]) {
             let mut nb = Vec::new();
             fold.within(query, &mut nb);
             context.push(nb);
         }
         let fallback = options.fallback.unwrap_or(self.config.fallback);
-        let (mut first, nb) = self.read_fold(&queries[0], options.mean_distance, fallback);
+        let (mut first, nb) = self.read_fold(&queries[0], options.mean_distance, fallback, scratch);
         if context.iter().any(|nb| !nb.is_empty()) {
-            first.read = self.vote(&queries[..used], nb, &context);
+            first.read = self.vote(&queries[..used], nb, &context, scratch);
             first.fell_back = false;
         } else {
-            self.scratch.nb = nb;
+            scratch.nb = nb;
         }
-        self.scratch.context = context;
+        scratch.context = context;
         let mut state = first
             .read
             .map(|r| State::from_values(r.carrier.0, r.carrier.1, &r.values));
@@ -128,12 +144,13 @@ impl Memory {
     /// The k-fold read (see [`Memory::predict_history`]): `nb` is fold 1's neighbourhood
     /// (before any fallback), `context[j − 2]` fold j's.
     fn vote(
-        &mut self,
+        &self,
         queries: &[Query],
         mut nb: Vec<(u32, f64)>,
         context: &[Vec<(u32, f64)>],
+        scratch: &mut Scratch,
     ) -> Option<Read1> {
-        if self.scratch.fell_back_member {
+        if scratch.fell_back_member {
             nb.clear();
         }
         // (datum tag, fold, closeness) for every member of every fold, folds numbered from
@@ -184,9 +201,9 @@ impl Memory {
             .min()?;
         let screen = self.screen(fold);
         let (memory, members) = if fold == 1 {
-            (&mut *self, nb)
+            (self, nb)
         } else {
-            (&mut self.folds[fold - 2], context[fold - 2].clone())
+            (&self.folds[fold - 2], context[fold - 2].clone())
         };
         let store = &memory.store;
         let mut kept: Vec<(u32, f64)> = members
@@ -202,9 +219,9 @@ impl Memory {
             }
             memory.nearest_per_sequence(&queries[fold - 1], &mut kept);
         }
-        let read = memory.read_members(&queries[fold - 1], &kept);
+        let read = memory.read_members(&queries[fold - 1], &kept, scratch);
         if fold == 1 {
-            self.scratch.nb = kept;
+            scratch.nb = kept;
         }
         read
     }
@@ -292,7 +309,12 @@ impl Memory {
 
     /// The combined datum of `members` (a neighbourhood, or the nearest location), with the
     /// read gain applied at `query`, carried by the nearest member (ties: the lowest).
-    fn read_members(&mut self, query: &Query, members: &[(u32, f64)]) -> Option<Read1> {
+    fn read_members(
+        &self,
+        query: &Query,
+        members: &[(u32, f64)],
+        scratch: &mut Scratch,
+    ) -> Option<Read1> {
         // The paper's read is carried by the member nearest in the mode's distance; the read
         // with a gain by the one nearest along the joints, which it is taken from.
         let gain = self.config.read_gain != 0.0;
@@ -312,10 +334,10 @@ impl Memory {
             .1 as usize;
         let mut values;
         if gain {
-            values = self.combine_gain(members);
+            values = self.combine_gain(members, scratch);
             self.apply_gain(query, members, &mut values);
         } else {
-            values = self.combine(members);
+            values = self.combine(members, scratch);
         }
         Some(Read1 {
             carrier: (self.store.seq[carrier], self.store.index[carrier]),
@@ -347,17 +369,18 @@ impl Memory {
     /// fallback, of the nearest location, with the read gain applied. Also returns the
     /// members read (`scratch.fell_back_member` says whether that is the fallback).
     fn read_fold(
-        &mut self,
+        &self,
         query: &Query,
         mean_distance: MeanDistance,
         fallback: Fallback,
+        scratch: &mut Scratch,
     ) -> (FoldRead, Vec<(u32, f64)>) {
         let mean_distance = match mean_distance {
             MeanDistance::Auto => self.mean_distance_by_default(),
             MeanDistance::Always => true,
             MeanDistance::Skip => false,
         };
-        let mut nb = std::mem::take(&mut self.scratch.nb);
+        let mut nb = std::mem::take(&mut scratch.nb);
         let scan = self.neighbourhood(query, &mut nb, mean_distance);
         let mut fell_back = false;
         let mut carrier = scan.best_in_nb;
@@ -368,7 +391,7 @@ impl Memory {
             carrier = Some(i);
             fell_back = true;
         }
-        self.scratch.fell_back_member = fell_back;
+        scratch.fell_back_member = fell_back;
         let neighbours = if fell_back { 0 } else { nb.len() as u32 };
         let read = if self.config.read_gain != 0.0 {
             // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
@@ -387,13 +410,13 @@ impl Memory {
                 }
             }
             self.nearest_per_sequence(query, &mut members);
-            self.read_members(query, &members)
+            self.read_members(query, &members, scratch)
         } else {
             carrier.map(|c| {
                 let c = c as usize;
                 Read1 {
                     carrier: (self.store.seq[c], self.store.index[c]),
-                    values: self.combine(&nb),
+                    values: self.combine(&nb, scratch),
                 }
             })
         };
@@ -449,15 +472,15 @@ impl Memory {
 
     /// The combined datum of `nb` for the read with a gain (see
     /// [`Representation::combine_gain`]).
-    fn combine_gain(&mut self, nb: &[(u32, f64)]) -> [f64; DATUM_FIELDS] {
+    fn combine_gain(&self, nb: &[(u32, f64)], scratch: &mut Scratch) -> [f64; DATUM_FIELDS] {
         let ctx = Ctx {
             config: &self.config,
             codec: &self.codec,
             store: &self.store,
         };
         let buffers = Buffers {
-            levels: &mut self.scratch.levels,
-            sums: &mut self.scratch.sums,
+            levels: &mut scratch.levels,
+            sums: &mut scratch.sums,
         };
         dispatch!(&self.mode, m => m.combine_gain(ctx, nb, buffers))
     }
