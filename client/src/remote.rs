@@ -27,14 +27,13 @@ pub(crate) struct Remote {
 
 impl Remote {
     pub(crate) fn open(endpoints: &[String], domain: &str) -> Result<Self, ConnectError> {
-        if endpoints.is_empty()
-            || endpoints
-                .iter()
-                .any(|e| e.is_empty() || e.chars().any(|c| c.is_control() || c == '"' || c == '\\'))
-        {
-            return Err(ConnectError::Zenoh(format!(
-                "unusable endpoints {endpoints:?} (e.g. tcp/192.0.2.7:7447)"
-            )));
+        if endpoints.is_empty() {
+            return Err(ConnectError::Zenoh(
+                "no endpoint to connect to (e.g. tcp/192.0.2.7:7447)".into(),
+            ));
+        }
+        for e in endpoints {
+            sdm_proto::names::check_endpoint(e).map_err(ConnectError::InvalidEndpoint)?;
         }
         let quoted: Vec<String> = endpoints.iter().map(|e| format!("\"{e}\"")).collect();
         let mut config = zenoh::Config::default();

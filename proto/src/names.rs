@@ -49,6 +49,77 @@ pub fn valid_domain(domain: &str) -> bool {
             .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
+/// Why a Zenoh endpoint string cannot be used (see [`check_endpoint`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EndpointError {
+    /// The endpoint as given.
+    pub endpoint: String,
+    /// What is wrong with it.
+    pub reason: &'static str,
+}
+
+impl std::fmt::Display for EndpointError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "unusable endpoint {:?}: {} (expected e.g. tcp/192.0.2.7:7447)",
+            self.endpoint, self.reason
+        )
+    }
+}
+
+impl std::error::Error for EndpointError {}
+
+/// Checks a Zenoh endpoint (`<protocol>/<address>[?<metadata>][#<config>]`) before any
+/// session is opened, so that a typo is a usage error with one line of text rather than a
+/// failure deep inside Zenoh. For the IP protocols (`tcp`, `udp`, `tls`, `quic`, `ws`) the
+/// address must be `host:port` with a port in 1..=65535 (an IPv6 host in brackets).
+pub fn check_endpoint(endpoint: &str) -> Result<(), EndpointError> {
+    let bad = |reason| {
+        Err(EndpointError {
+            endpoint: endpoint.to_owned(),
+            reason,
+        })
+    };
+    if endpoint
+        .chars()
+        .any(|c| c.is_control() || c == '"' || c == '\\' || c == ' ')
+    {
+        return bad("it holds a space, a quote, a backslash or a control character");
+    }
+    let Some((protocol, rest)) = endpoint.split_once('/') else {
+        return bad("no protocol/ prefix");
+    };
+    if protocol.is_empty()
+        || !protocol
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-')
+    {
+        return bad("the protocol must be letters, digits and dashes, e.g. tcp");
+    }
+    let address = rest.split(['?', '#']).next().unwrap_or("");
+    if address.is_empty() {
+        return bad("no address after the protocol");
+    }
+    if matches!(protocol, "tcp" | "udp" | "tls" | "quic" | "ws") {
+        let Some((host, port)) = address.rsplit_once(':') else {
+            return bad("no :port after the host");
+        };
+        let host_ok = if let Some(inner) = host.strip_prefix('[') {
+            inner.strip_suffix(']').is_some_and(|h| !h.is_empty())
+        } else {
+            !host.is_empty() && !host.contains(':')
+        };
+        if !host_ok {
+            return bad("no host before the port (an IPv6 address goes in brackets)");
+        }
+        if !matches!(port.parse::<u16>(), Ok(p) if p > 0) {
+            return bad("the port must be a number in 1..=65535");
+        }
+    }
+    Ok(())
+}
+
 /// Zenoh key expression of a domain's control operations between hosts (DESIGN.md §12):
 /// `"sdm/<domain>/control"`, a queryable whose query payload is a [`Request`](crate::Request)
 /// and whose one reply is its [`Response`](crate::Response), the same bytes as on
@@ -221,5 +292,43 @@ impl MemoryServices {
     /// The same from a [`WireName`] (validated again, never panics).
     pub fn from_wire(memory: &WireName) -> Result<Self, NameError> {
         Self::new(memory.as_str()?)
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod endpoint_tests {
+    use super::check_endpoint;
+
+    #[test]
+    fn endpoints_are_checked_before_a_session_opens() {
+        for good in [
+            "tcp/127.0.0.1:7447",
+            "tcp/localhost:1",
+            "udp/[::1]:7447",
+            "tcp/192.0.2.7:7447?iface=eth0",
+            "tls/example.org:7447#root_ca_certificate=/x",
+            "unixsock-stream//tmp/zenoh.sock",
+        ] {
+            assert_eq!(check_endpoint(good), Ok(()), "{good}");
+        }
+        for bad in [
+            "",
+            "garbage",
+            "tcp/",
+            "tcp/127.0.0.1",
+            "tcp/127.0.0.1:notaport",
+            "tcp/127.0.0.1:0",
+            "tcp/127.0.0.1:70000",
+            "tcp/:7447",
+            "tcp/::1:7447",
+            "tcp/1.2.3:x",
+            "tcp/a b:1",
+            "t_p/a:1",
+        ] {
+            let e = check_endpoint(bad).unwrap_err();
+            assert!(e.to_string().starts_with("unusable endpoint"), "{bad}: {e}");
+            assert!(!e.to_string().contains('\n'), "one line");
+        }
     }
 }

@@ -405,3 +405,56 @@ fn a_zenoh_writer_across_a_kill_and_restart_keeps_every_state() {
     }
     drop(daemon);
 }
+
+/// A typo in an endpoint is bad usage: exit 2 with one line naming the endpoint and what is
+/// wrong, no Zenoh internals, for the daemon (listen, connect, follow), sdmctl and sim-arm;
+/// a Rust client gets `InvalidEndpoint` before any session is opened.
+#[test]
+fn a_bad_endpoint_is_bad_usage_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().to_str().unwrap();
+    for (flag, endpoint) in [
+        ("--zenoh-listen", "garbage"),
+        ("--zenoh-listen", "tcp/127.0.0.1:notaport"),
+        ("--zenoh-connect", "tcp/:7447"),
+        ("--follow", "tcp/1.2.3:x"),
+    ] {
+        let (status, _, stderr) = run(
+            &bin("sdmd"),
+            &["--domain", "badep", "--data-dir", data, flag, endpoint],
+        );
+        assert_eq!(status.code(), Some(2), "sdmd {flag} {endpoint}: {stderr}");
+        let lines: Vec<&str> = stderr.lines().collect();
+        assert_eq!(lines.len(), 1, "one line: {stderr}");
+        assert!(lines[0].contains(endpoint), "{stderr}");
+        assert!(
+            !stderr.contains(".rs:") && !stderr.contains("Json5"),
+            "{stderr}"
+        );
+    }
+    let (status, _, stderr) = run(&bin("sdmctl"), &["--zenoh-connect", "tcp/x:0", "status"]);
+    assert_eq!(status.code(), Some(2), "sdmctl: {stderr}");
+    assert!(
+        stderr.contains("tcp/x:0") && stderr.contains("port"),
+        "{stderr}"
+    );
+    let (status, _, stderr) = run(
+        &bin("sim-arm"),
+        &["learn", "--task", "A", "--zenoh-connect", "tcp/x:99999"],
+    );
+    assert_eq!(status.code(), Some(2), "sim-arm: {stderr}");
+    let started = Instant::now();
+    let refused = Client::builder()
+        .zenoh_connect("udp/[::1]7447")
+        .connect()
+        .map(|_| ())
+        .unwrap_err();
+    assert!(
+        matches!(refused, ConnectError::InvalidEndpoint(_)),
+        "{refused:?}"
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(1),
+        "no session was opened"
+    );
+}

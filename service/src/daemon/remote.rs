@@ -397,7 +397,7 @@ fn wake_notifier<S: iceoryx2::service::Service>(
     id: usize,
 ) -> Result<Notifier<S>, String> {
     qos::wake(node.service_builder(service).event())
-        .open_or_create()
+        .open()
         .map_err(|e| format!("{}: {e:?}", service.as_str()))?
         .notifier_builder()
         .default_event_id(EventId::new(id))
@@ -432,7 +432,7 @@ impl Local {
             .map_err(|e| format!("client port: {e:?}"))?;
         let wake = wake_notifier(node, &services.rpc_wake, wake_id::REQUEST)?;
         let reply = qos::wake(node.service_builder(&services.reply_wake).event())
-            .open_or_create()
+            .open()
             .map_err(|e| format!("{}: {e:?}", services.reply_wake.as_str()))?
             .listener_builder()
             .create()
