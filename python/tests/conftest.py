@@ -8,6 +8,7 @@ The binaries: $SDM_SDMD, $SDM_SDMCTL and $SDM_SIM_ARM if set, else the workspace
 target/release, else $PATH.
 """
 
+import contextlib
 import itertools
 import json
 import os
@@ -190,6 +191,25 @@ mode = "arithmetic"
 radius = 10.0
 min_step = 0.0
 """
+
+
+@contextlib.contextmanager
+def started_daemon(tag: str = "py", *args: str) -> Iterator[Daemon]:
+    """A running sdmd on a fresh domain with the memory `arm` (ARM_CONFIG) and the extra
+    command-line `args`; stopped (if still running) and its files removed afterwards. Yields
+    the Daemon; its exit status on SIGTERM is `stop()`'s, for the caller to check."""
+    domain = unique_domain(tag)
+    with tempfile.TemporaryDirectory(prefix="sdm-py-") as scratch:
+        scratch_path = Path(scratch)
+        config = scratch_path / "sdmd.toml"
+        config.write_text(ARM_CONFIG)
+        d = Daemon(domain, scratch_path / "data", scratch_path, ["--config", str(config), *args])
+        try:
+            d.start()
+            yield d
+        finally:
+            d.stop()
+            remove_domain_files(domain)
 
 
 @pytest.fixture

@@ -1,15 +1,12 @@
 """What contract version 2 added: stream conditioning, the settings beyond the paper, sequence
 ids, k-fold history, jumps, and the errors of flushes, backlogs and stopping daemons."""
 
-import tempfile
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import sdm
 
-from conftest import ARM_CONFIG, Daemon, demonstration, remove_domain_files, teach, unique_domain
+from conftest import demonstration, started_daemon, teach
 
 QUERY = [20.0, 36.0, 86.0, 0.0, 45.0, 10.0]
 
@@ -175,36 +172,21 @@ def test_streaming_past_the_backlog_raises_until_a_flush(daemon):
 
 
 def test_a_stopping_daemon_answers_shutting_down():
-    domain = unique_domain("stop")
-    with tempfile.TemporaryDirectory(prefix="sdm-py-") as scratch:
-        scratch_path = Path(scratch)
-        config = scratch_path / "sdmd.toml"
-        config.write_text(ARM_CONFIG)
-        d = Daemon(
-            domain,
-            scratch_path / "data",
-            scratch_path,
-            ["--config", str(config), "--shutdown-grace-ms", "3000"],
-        )
-        try:
-            d.start()
-            with sdm.Client(domain=domain, timeout=10.0) as c:
-                c.write(1, 0, QUERY)
-                d.process.send_signal(15)
-                # Until the daemon has seen the signal it still answers normally.
-                while True:
-                    try:
-                        c.stats()
-                    except sdm.ShuttingDownError as e:
-                        caught = e
-                        break
-                assert isinstance(caught, sdm.RefusedError)
-                assert (caught.code_name, caught.code) == ("shutting-down", 12)
-            assert d.process.wait() == 0
-            d.process = None
-        finally:
-            d.stop()
-            remove_domain_files(domain)
+    with started_daemon("stop", "--shutdown-grace-ms", "3000") as d:
+        with sdm.Client(domain=d.domain, timeout=10.0) as c:
+            c.write(1, 0, QUERY)
+            d.process.send_signal(15)
+            # Until the daemon has seen the signal it still answers normally.
+            while True:
+                try:
+                    c.stats()
+                except sdm.ShuttingDownError as e:
+                    caught = e
+                    break
+            assert isinstance(caught, sdm.RefusedError)
+            assert (caught.code_name, caught.code) == ("shutting-down", 12)
+        assert d.process.wait() == 0
+        d.process = None
 
 
 def test_a_default_memory_derives_its_settings_from_its_first_take(daemon):
@@ -228,3 +210,25 @@ def test_a_default_memory_derives_its_settings_from_its_first_take(daemon):
         want = [max(q[k] for q in joints) - min(q[k] for q in joints) for k in range(6)]
         assert e["scale"]["extent_deg"] == pytest.approx(want)
         assert stats["writes"] > 0
+
+
+def test_one_client_more_than_the_limit_is_limit_reached():
+    """Every client holds a slot on its memory and on control; with --max-clients 2 the third
+    client is refused with LimitReachedError naming the limit and the setting."""
+    with started_daemon("limit", "--max-clients", "2") as d:
+        with sdm.Client(domain=d.domain, timeout=10.0) as first, sdm.Client(
+            domain=d.domain, timeout=10.0
+        ) as second:
+            with pytest.raises(sdm.LimitReachedError) as e:
+                sdm.Client(domain=d.domain, timeout=10.0)
+            assert isinstance(e.value, sdm.RefusedError)
+            assert (e.value.code_name, e.value.code) == ("limit-reached", 15)
+            assert "admits 2 clients" in str(e.value)
+            assert "--max-clients" in str(e.value)
+            assert "Exceeds" not in str(e.value)
+            # The two that are in keep working.
+            first.predict(QUERY)
+            second.predict(QUERY)
+        # Their slots are given back.
+        with sdm.Client(domain=d.domain, timeout=10.0) as third:
+            third.predict(QUERY)

@@ -105,6 +105,17 @@ def test_no_daemon_error_while_another_client_holds_the_domain(daemon):
 
 
 def test_ctrl_c_interrupts_a_blocked_flush_and_predict(daemon):
+    # Python raises KeyboardInterrupt only if SIGINT has its default handler. A shell starts
+    # background jobs with SIGINT ignored, and Python then leaves it ignored, so the handler
+    # is set here for the test's duration.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _ctrl_c_interrupts(daemon)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _ctrl_c_interrupts(daemon):
     with sdm.Client(daemon.domain, timeout=20) as c:
         c.stream(1, 0, [0.0] * 6)
         c.flush()

@@ -24,6 +24,9 @@ fn sdmd_exit(domain: &str, dir: &Path, file_size: Option<u64>) -> (Option<i32>, 
         .arg(dir)
         .env("RUST_LOG", "info");
     if file_size.is_some() {
+        // The file size limit applies to iceoryx2's shared-memory files too: at the default
+        // 128 client slots the servers' segments (16 MB each) would not fit under it.
+        cmd.args(["--max-clients", "16"]);
         limit_command(&mut cmd, file_size, None);
     }
     let out = cmd.output().unwrap();
@@ -180,13 +183,17 @@ fn fresh_sequence_ids_never_collide_and_an_open_sequence_belongs_to_its_stream()
     }
     a.flush().unwrap();
     b.stream(&state(sa, 5)).unwrap();
-    assert!(matches!(
-        b.flush(),
-        Err(RequestError::Stream {
-            code: ErrorCode::SamplesRefused,
-            ..
-        })
-    ));
+    let second = b.flush();
+    assert!(
+        matches!(
+            second,
+            Err(RequestError::Stream {
+                code: ErrorCode::SamplesRefused,
+                ..
+            })
+        ),
+        "the second stream's flush: {second:?}"
+    );
     // Once the owner is gone, its orphaned sequence is ended: the next stream starts afresh
     // instead of being paired with the dead one's last state.
     drop(a);
@@ -248,6 +255,8 @@ fn a_failing_memory_does_not_take_the_others_down_and_a_failed_snapshot_is_retri
     let dir = tempfile::tempdir().unwrap();
     let options = DaemonOptions {
         file_size_limit: Some(FILE_LIMIT),
+        // The limit applies to the shared-memory segments too (see sdmd_exit).
+        args: vec!["--max-clients".into(), "16".into()],
         ..DaemonOptions::default()
     };
     let _daemon = Daemon::start(domain.name(), dir.path(), &options);
