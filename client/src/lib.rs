@@ -57,7 +57,7 @@ mod types;
 
 pub use control::Control;
 pub use error::{ConnectError, RequestError, StreamError};
-pub use sdm_proto::{ErrorCode, MEAN_DISTANCE_EXACT_LIMIT};
+pub use sdm_proto::{DaemonState, ErrorCode, MEAN_DISTANCE_EXACT_LIMIT};
 pub use stream::{DEFAULT_STREAM_WAIT, UNCONFIRMED_LIMIT};
 pub use types::{
     DaemonInfo, Effective, EffectiveSettings, Fallback, Jump, JumpPolicy, MeanDistance,

@@ -533,7 +533,8 @@ pub struct DaemonInfo {
     pub errors_refused: u64,
     /// Client connections on all its services.
     pub clients: u32,
-    /// `ready` or `shutting-down`.
+    /// `ready`, `shutting-down`, or `not-connected` (a follower that has not heard from
+    /// its leader for 3 s, or never: [`leader_silent`](Self::leader_silent) says how long).
     pub state: String,
     /// Memories in the failed state.
     pub memories_failed: u32,
@@ -541,6 +542,9 @@ pub struct DaemonInfo {
     pub budget_bytes: u64,
     /// The part of the budget its memories take.
     pub committed_bytes: u64,
+    /// A follower: how long since it last heard from its leader (since it started if it
+    /// never has). Zero on a daemon that follows no leader.
+    pub leader_silent: Duration,
 }
 
 impl DaemonInfo {
@@ -558,6 +562,7 @@ impl DaemonInfo {
             memories_failed: i.memories_failed,
             budget_bytes: i.budget_bytes,
             committed_bytes: i.committed_bytes,
+            leader_silent: Duration::from_millis(u64::from(i.leader_silent_ms)),
         }
     }
 }

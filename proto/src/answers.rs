@@ -263,8 +263,9 @@ pub struct WireInfo {
     pub state: u32,
     /// Memories in the failed state (their storage failed; the others keep serving).
     pub memories_failed: u32,
-    /// Padding; zero.
-    pub _reserved: u32,
+    /// A follower: ms since it last heard from its leader, or since it started if it never
+    /// has (saturating); 0 on a daemon that follows no leader.
+    pub leader_silent_ms: u32,
     /// The daemon's budget for all memories together, bytes at full capacity; a create
     /// that would exceed it is refused with `limit-reached`.
     pub budget_bytes: u64,
@@ -288,7 +289,7 @@ impl WireInfo {
             clients: 0,
             state: 0,
             memories_failed: 0,
-            _reserved: 0,
+            leader_silent_ms: 0,
             budget_bytes: 0,
             committed_bytes: 0,
         }

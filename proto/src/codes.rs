@@ -382,6 +382,11 @@ wire_enum! {
         Ready = 1 => "ready",
         /// Stopping: new work is refused with [`ErrorCode::ShuttingDown`].
         ShuttingDown = 2 => "shutting-down",
+        /// A follower (`sdmd --follow`) that has not heard from its leader for
+        /// [`LEADER_SILENT_MS`](crate::replication::LEADER_SILENT_MS), or never since it
+        /// started: it answers from its replicas as they are, which may be behind, and
+        /// `WireInfo::leader_silent_ms` says for how long.
+        NotConnected = 3 => "not-connected",
     }
 }
 

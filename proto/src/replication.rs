@@ -32,6 +32,10 @@ pub const REPLICA_HEADER_LEN: usize = 32;
 pub const CATCH_UP_LEN: usize = 16;
 /// How often a leader names each memory's newest durable record when nothing else is sent.
 pub const HEARTBEAT_MS: u64 = 250;
+/// A follower that has heard nothing from its leader (no record, no heartbeat, no answer to
+/// its list of memories, which it asks for twice a second) for this long is not connected:
+/// [`DaemonState::NotConnected`](crate::DaemonState::NotConnected).
+pub const LEADER_SILENT_MS: u64 = 3000;
 /// Most records in one catch-up answer; a follower asks again for the rest.
 pub const CATCH_UP_MAX_RECORDS: usize = 8192;
 

@@ -197,7 +197,7 @@ fn code_layouts() -> Vec<StructLayout> {
             clients,
             state,
             memories_failed,
-            _reserved,
+            leader_silent_ms,
             budget_bytes,
             committed_bytes,
         }),

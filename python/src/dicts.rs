@@ -124,5 +124,6 @@ pub(crate) fn daemon<'py>(py: Python<'py>, i: &DaemonInfo) -> PyResult<Bound<'py
     d.set_item("memories_failed", i.memories_failed)?;
     d.set_item("budget_bytes", i.budget_bytes)?;
     d.set_item("committed_bytes", i.committed_bytes)?;
+    d.set_item("leader_silent_ms", millis(i.leader_silent))?;
     Ok(d)
 }

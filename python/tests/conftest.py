@@ -194,15 +194,16 @@ min_step = 0.0
 
 
 @contextlib.contextmanager
-def started_daemon(tag: str = "py", *args: str) -> Iterator[Daemon]:
-    """A running sdmd on a fresh domain with the memory `arm` (ARM_CONFIG) and the extra
-    command-line `args`; stopped (if still running) and its files removed afterwards. Yields
-    the Daemon; its exit status on SIGTERM is `stop()`'s, for the caller to check."""
+def started_daemon(tag: str = "py", *args: str, arm: bool = True) -> Iterator[Daemon]:
+    """A running sdmd on a fresh domain with the memory `arm` (ARM_CONFIG; none with
+    `arm=False`, as a follower needs) and the extra command-line `args`; stopped (if still
+    running) and its files removed afterwards. Yields the Daemon; its exit status on SIGTERM is
+    `stop()`'s, for the caller to check."""
     domain = unique_domain(tag)
     with tempfile.TemporaryDirectory(prefix="sdm-py-") as scratch:
         scratch_path = Path(scratch)
         config = scratch_path / "sdmd.toml"
-        config.write_text(ARM_CONFIG)
+        config.write_text(ARM_CONFIG if arm else "")
         d = Daemon(domain, scratch_path / "data", scratch_path, ["--config", str(config), *args])
         try:
             d.start()

@@ -1,6 +1,9 @@
 """What contract version 2 added: stream conditioning, the settings beyond the paper, sequence
 ids, k-fold history, jumps, and the errors of flushes, backlogs and stopping daemons."""
 
+import socket
+import time
+
 import numpy as np
 import pytest
 
@@ -232,3 +235,19 @@ def test_one_client_more_than_the_limit_is_limit_reached():
         # Their slots are given back.
         with sdm.Client(domain=d.domain, timeout=10.0) as third:
             third.predict(QUERY)
+
+
+def test_a_follower_that_cannot_reach_its_leader_is_not_connected():
+    """A follower aimed at a port nothing listens on says so in status(): state
+    not-connected and how long its leader has been silent, growing."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with started_daemon("nc", "--follow", f"tcp/127.0.0.1:{port}", arm=False) as d:
+        with sdm.Control(domain=d.domain) as control:
+            first = control.status()
+            assert first["state"] == "not-connected", first
+            time.sleep(0.3)
+            later = control.status()
+            assert later["state"] == "not-connected", later
+            assert later["leader_silent_ms"] > first["leader_silent_ms"], (first, later)

@@ -261,3 +261,139 @@ fn a_follower_with_memories_of_its_own_is_a_usage_error() {
         "no default memory on a follower: {out}"
     );
 }
+
+/// `sdmctl status` of a follower: its exit status, stdout and the daemon's JSON `state`.
+fn follower_status(domain: &str) -> (Option<i32>, String, String, serde_json::Value) {
+    let (status, out, err) = run(&bin("sdmctl"), &["--domain", domain, "status"]);
+    let (_, json, _) = run(&bin("sdmctl"), &["--domain", domain, "--json", "status"]);
+    let v = serde_json::from_str(&json).unwrap_or(serde_json::Value::Null);
+    (status.code(), out, err, v)
+}
+
+#[test]
+fn a_follower_that_cannot_reach_its_leader_is_not_connected_in_status_log_and_systemd() {
+    // A closed port, and a leader that runs but serves another domain.
+    let ld = Domain::new("nc-leader");
+    let (fd1, fd2) = (Domain::new("nc-closed"), Domain::new("nc-wrongdom"));
+    let dirs = [
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    ];
+    let endpoint = free_endpoint();
+    let _leader = leader(ld.name(), dirs[0].path(), &endpoint);
+    let mut closed = follower(fd1.name(), dirs[1].path(), &free_endpoint(), ld.name());
+    let mut wrong = follower(fd2.name(), dirs[2].path(), &endpoint, "no-such-domain");
+    for (d, f) in [(&fd1, &mut closed), (&fd2, &mut wrong)] {
+        let (code, out, err, v) = follower_status(d.name());
+        assert_eq!(code, Some(5), "{out}{err}");
+        assert_eq!(v["daemon"]["state"], "not-connected", "{v}");
+        assert!(v["daemon"]["leader_silent_ms"].is_u64(), "{v}");
+        assert!(out.contains("not-connected"), "{out}");
+        assert!(
+            out.contains("leader: not connected to its leader since "),
+            "{out}"
+        );
+        assert!(err.contains("its replicas are not updated"), "{err}");
+        // systemd hears it, and the log warns without being asked.
+        assert!(
+            f.wait_for_notification("not connected", PATIENCE),
+            "{:?}",
+            f.notifications()
+        );
+        assert!(
+            eventually(PATIENCE, || f
+                .log()
+                .contains("the replicas are not updated")),
+            "{}",
+            f.log()
+        );
+        let silent = v["daemon"]["leader_silent_ms"].as_u64().unwrap();
+        let (_, _, _, later) = follower_status(d.name());
+        assert!(
+            later["daemon"]["leader_silent_ms"].as_u64().unwrap() >= silent,
+            "the silence grows: {v} then {later}"
+        );
+    }
+}
+
+#[test]
+fn a_follower_is_connected_while_its_leader_runs_and_not_connected_after_it_stops() {
+    let (ld, fd) = (Domain::new("lk-leader"), Domain::new("lk-follower"));
+    let (ldir, fdir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let endpoint = free_endpoint();
+    let mut lead = leader(ld.name(), ldir.path(), &endpoint);
+    let mut follow = follower(fd.name(), fdir.path(), &endpoint, ld.name());
+    assert!(
+        eventually(PATIENCE, || follower_status(fd.name()).0 == Some(0)),
+        "{:?}",
+        follower_status(fd.name())
+    );
+    let (_, _, _, v) = follower_status(fd.name());
+    assert_eq!(v["daemon"]["state"], "ready", "{v}");
+    assert!(follow.wait_for_notification("connected", PATIENCE));
+    assert!(
+        follow.log().contains("connected to the leader"),
+        "{}",
+        follow.log()
+    );
+    lead.stop();
+    assert!(
+        eventually(PATIENCE, || follower_status(fd.name()).0 == Some(5)),
+        "{:?}",
+        follower_status(fd.name())
+    );
+    assert!(
+        eventually(PATIENCE, || follow
+            .log()
+            .contains("not connected, last heard")),
+        "{}",
+        follow.log()
+    );
+}
+
+#[test]
+fn a_leader_with_a_follower_attached_exits_within_the_bound_after_sigterm_ten_times() {
+    // DESIGN.md §15: 5 s with followers and remote clients attached; 10 s here, the machine
+    // is shared. The follower stays up while the leader restarts ten times.
+    const BOUND: Duration = Duration::from_secs(10);
+    let (ld, fd) = (Domain::new("st-leader"), Domain::new("st-follower"));
+    let (ldir, fdir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let endpoint = free_endpoint();
+    let mut lead = leader(ld.name(), ldir.path(), &endpoint);
+    let _follow = follower(fd.name(), fdir.path(), &endpoint, ld.name());
+    let mut c = client(ld.name(), "arm");
+    teach(&mut c, &demo(1, 20));
+    drop(c);
+    let mut took = Vec::new();
+    for round in 0..10 {
+        // Attached: the follower holds a copy and hears the leader.
+        assert!(
+            eventually(PATIENCE, || follower_status(fd.name()).0 == Some(0)
+                && stats_of(fd.name(), "arm").is_some()),
+            "round {round}: {:?}",
+            follower_status(fd.name())
+        );
+        // A remote client too.
+        let mut remote = sdm_client::Client::builder()
+            .domain(ld.name())
+            .memory("arm")
+            .zenoh_connect(&endpoint)
+            .timeout(Duration::from_secs(5))
+            .connect()
+            .unwrap();
+        remote.stats().unwrap();
+        let t = std::time::Instant::now();
+        lead.signal(libc::SIGTERM);
+        let status = lead.wait(BOUND);
+        took.push(t.elapsed());
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "round {round}: sdmd did not exit cleanly within {BOUND:?} of SIGTERM ({status:?}); {took:?}\n{}",
+            lead.log()
+        );
+        drop(remote);
+        lead = leader(ld.name(), ldir.path(), &endpoint);
+    }
+    eprintln!("exit after SIGTERM: {took:?}");
+}

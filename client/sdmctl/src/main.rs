@@ -5,9 +5,10 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use sdm_client::{
-    Client, ConnectError, Control, DaemonInfo, Effective, EffectiveSettings, ErrorCode, Fallback,
-    JumpPolicy, MEAN_DISTANCE_EXACT_LIMIT, MeanDistance, MemorySettings, MemoryState, Mode, Poll,
-    Prediction, ReadRule, Reallocation, ReplicaStats, RequestError, SettingSource, Stats, Storage,
+    Client, ConnectError, Control, DaemonInfo, DaemonState, Effective, EffectiveSettings,
+    ErrorCode, Fallback, JumpPolicy, MEAN_DISTANCE_EXACT_LIMIT, MeanDistance, MemorySettings,
+    MemoryState, Mode, Poll, Prediction, ReadRule, Reallocation, ReplicaStats, RequestError,
+    SettingSource, Stats, Storage,
 };
 use serde_json::{Value, json};
 
@@ -16,7 +17,7 @@ use serde_json::{Value, json};
     name = "sdmctl",
     version,
     about = "Operate a running sdmd: status, statistics, predictions, snapshots, creating and dropping memories.",
-    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, no answer in time, or it runs as another user)\n  4  a limit is reached (limit-reached): every client slot is taken (raise sdmd --max-clients), 16 memories, or a setting's maximum\n\nEnvironment: SDM_DOMAIN sets --domain, SDM_ZENOH_CONNECT --zenoh-connect (sdmd reads SDMD_DOMAIN: SDMD_* configure the daemon, SDM_* the clients)."
+    after_help = "Exit status:\n  0  success\n  1  the daemon refused the request or failed (message on stderr)\n  2  bad usage\n  3  no daemon could be reached (not running on this domain, no answer in time, or it runs as another user)\n  4  a limit is reached (limit-reached): every client slot is taken (raise sdmd --max-clients), 16 memories, or a setting's maximum\n  5  status: the daemon is a follower that has not heard from its leader for 3 s or more (state not-connected); the status is printed all the same\n\nEnvironment: SDM_DOMAIN sets --domain, SDM_ZENOH_CONNECT --zenoh-connect (sdmd reads SDMD_DOMAIN: SDMD_* configure the daemon, SDM_* the clients)."
 )]
 struct Cli {
     /// The daemon's domain (its --domain).
@@ -213,6 +214,9 @@ fn flush_output() -> Result<(), std::io::Error> {
 struct Failure {
     code: u8,
     error: anyhow::Error,
+    /// The answer was printed (a status that is not healthy): `--json` prints no error
+    /// object after it; the exit status and stderr say the rest.
+    answered: bool,
 }
 
 impl From<ConnectError> for Failure {
@@ -229,6 +233,7 @@ impl From<ConnectError> for Failure {
         Self {
             code,
             error: anyhow::Error::new(e),
+            answered: false,
         }
     }
 }
@@ -244,6 +249,7 @@ impl From<RequestError> for Failure {
         Self {
             code,
             error: anyhow::Error::new(e),
+            answered: false,
         }
     }
 }
@@ -253,6 +259,7 @@ fn main() -> ExitCode {
     let result = run(&cli);
     if let Err(f) = &result
         && cli.json
+        && !f.answered
     {
         let code = f
             .error
@@ -356,12 +363,25 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                     info.errors_refused,
                     info.clients
                 );
+                if info.state == DaemonState::NotConnected.name() {
+                    outln!("leader: {}", not_connected(&info));
+                }
                 outln!("memories ({}): {}", names.len(), names.join(", "));
                 for ((n, _), r) in memories.iter().zip(&replicas) {
                     if let Some(r) = r {
                         outln!("  {n}: {}", replica_line(r));
                     }
                 }
+            }
+            if info.state == DaemonState::NotConnected.name() {
+                return Err(Failure {
+                    code: 5,
+                    error: anyhow::anyhow!(
+                        "this follower is {}; its replicas are not updated",
+                        not_connected(&info)
+                    ),
+                    answered: true,
+                });
             }
         }
         Command::List => {
@@ -381,6 +401,7 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                     error: anyhow::anyhow!(
                         "dropping {memory} deletes its data for good: add --yes"
                     ),
+                    answered: false,
                 });
             }
             control(cli)?.drop_memory(memory)?;
@@ -457,6 +478,7 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                             "--joint-range takes min,max,resolution (three numbers), got {} values",
                             other.len()
                         ),
+                        answered: false,
                     });
                 }
             };
@@ -530,6 +552,19 @@ fn replica_line(r: &ReplicaStats) -> String {
     )
 }
 
+/// "not connected to its leader since <time> (<n> s)".
+fn not_connected(i: &DaemonInfo) -> String {
+    let since = std::time::SystemTime::now()
+        .checked_sub(i.leader_silent)
+        .map_or_else(String::new, |t| {
+            format!(" since {}", humantime::format_rfc3339_seconds(t))
+        });
+    format!(
+        "not connected to its leader{since} ({:.1} s)",
+        i.leader_silent.as_secs_f64()
+    )
+}
+
 fn info_json(i: &DaemonInfo) -> Value {
     json!({
         "version": i.version,
@@ -543,6 +578,7 @@ fn info_json(i: &DaemonInfo) -> Value {
         "memories_failed": i.memories_failed,
         "budget_bytes": i.budget_bytes,
         "committed_bytes": i.committed_bytes,
+        "leader_silent_ms": i.leader_silent.as_millis() as u64,
     })
 }
 

@@ -31,7 +31,7 @@ use zenoh::sample::Sample;
 
 use super::config::{DaemonConfig, ZenohConfig, ZenohMode};
 use super::remote::{ZenohError, local_node, session_config};
-use super::replication::{Command, Inbound, Registry, ReplicaEnd, lookup};
+use super::replication::{Command, Inbound, LeaderLink, Registry, ReplicaEnd, lookup};
 
 /// How long a question to the leader waits for its answer.
 const ASK_TIMEOUT: Duration = Duration::from_secs(2);
@@ -43,6 +43,8 @@ const STALL: Duration = Duration::from_millis(300);
 const SEED_PATIENCE: Duration = Duration::from_secs(3);
 /// Catch-up answers taken in one go before the thread looks at new records again.
 const CATCH_UP_ROUNDS: usize = 64;
+/// How often the log repeats that the leader is still not reached.
+const WARN_EVERY: Duration = Duration::from_secs(30);
 
 /// The running replication thread. Dropping it stops the thread and closes its session.
 pub(crate) struct Follower {
@@ -71,6 +73,7 @@ pub(crate) fn start(
     ipc_config: &iceoryx2::config::Config,
     registry: Registry,
     commands: mpsc::Sender<Command>,
+    link: Arc<LeaderLink>,
 ) -> Result<Follower, ZenohError> {
     let leader = config.follow.leader.clone().unwrap_or_default();
     let leader_domain = config
@@ -114,6 +117,9 @@ pub(crate) fn start(
                     node: local_node(&ipc_config),
                     tracks: HashMap::new(),
                     request_id: 0,
+                    link,
+                    was_connected: false,
+                    last_warning: None,
                 };
                 follow.run(&subscriber, &stop);
             })
@@ -153,6 +159,11 @@ struct Following {
     node: Option<Node<ipc::Service>>,
     tracks: HashMap<String, Track>,
     request_id: u64,
+    /// Whether the leader is heard, for the daemon's status.
+    link: Arc<LeaderLink>,
+    /// What the log last said of the link, so that each change is logged once.
+    was_connected: bool,
+    last_warning: Option<Instant>,
 }
 
 impl Following {
@@ -174,8 +185,41 @@ impl Following {
             }
             if last_check.elapsed() >= Duration::from_millis(50) {
                 self.check_progress();
+                self.log_link();
                 last_check = Instant::now();
             }
+        }
+    }
+
+    /// Logs the leader reached, lost, or not reached yet (at once after the first
+    /// [`LEADER_SILENT_MS`](sdm_proto::replication::LEADER_SILENT_MS), then every
+    /// [`WARN_EVERY`]): a follower that cannot reach its leader serves stale copies, and the
+    /// operator must hear of it without asking.
+    fn log_link(&mut self) {
+        let now = super::hosted::unix_ms();
+        let connected = self.link.connected(now);
+        if connected {
+            if !self.was_connected {
+                tracing::info!(leader = %self.link.leader, leader_domain = %self.link.domain, "connected to the leader");
+            }
+            self.was_connected = true;
+            self.last_warning = None;
+            return;
+        }
+        let silent = self.link.silent_ms(now);
+        if silent < sdm_proto::replication::LEADER_SILENT_MS {
+            return;
+        }
+        if self.was_connected || self.last_warning.is_none_or(|t| t.elapsed() >= WARN_EVERY) {
+            tracing::warn!(
+                leader = %self.link.leader,
+                leader_domain = %self.link.domain,
+                silent_ms = silent,
+                "{}: the replicas are not updated (is the leader running with --zenoh-listen at that endpoint, and is its domain the --leader-domain given here?)",
+                self.link.describe(now)
+            );
+            self.was_connected = false;
+            self.last_warning = Some(Instant::now());
         }
     }
 
@@ -187,6 +231,7 @@ impl Following {
         else {
             return;
         };
+        self.link.heard(super::hosted::unix_ms());
         let memory = memory.to_owned();
         let message = match ReplicaMessage::from_bytes(&sample.payload().to_bytes()) {
             Ok(m) if m.kind == ReplicaKind::Records => m,
@@ -408,7 +453,10 @@ impl Following {
     /// The leader's memories, or `None` if it did not answer.
     fn leader_memories(&mut self) -> Option<HashSet<String>> {
         self.request_id += 1;
-        let request = Request::new(Op::ListMemories, self.request_id);
+        let mut request = Request::new(Op::ListMemories, self.request_id);
+        // Not the daemon's 60 s default: an answer later than the question's own wait is
+        // no use to anyone, and the leader's forwarder would hold it that long.
+        request.timeout_ms = u32::try_from(ASK_TIMEOUT.as_millis()).unwrap_or(u32::MAX);
         let key = names::zenoh_control(&self.domain);
         let replies = self
             .session
@@ -424,6 +472,7 @@ impl Following {
         if response.status_code() != Ok(ErrorCode::Ok) {
             return None;
         }
+        self.link.heard(super::hosted::unix_ms());
         Some(
             response
                 .names()

@@ -22,6 +22,7 @@
 //! (queryables) and `sdm/<domain>/<memory>/stream` (subscriber).
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError, mpsc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -141,6 +142,7 @@ pub(crate) fn start(
         forwarder: Mutex::new(None),
         inboxes,
         waker: Mutex::new(Waker::default()),
+        stopping: Arc::new(AtomicBool::new(false)),
     });
     let mut queryables = Vec::new();
     for key in [&control_key, &rpc_key] {
@@ -178,8 +180,17 @@ pub(crate) fn start(
     })
 }
 
+impl Bridge {
+    /// The daemon is stopping: control requests still coming over Zenoh are answered
+    /// `shutting-down` instead of waiting for the control service.
+    pub(crate) fn begin_stop(&self) {
+        self.router.stopping.store(true, Ordering::Relaxed);
+    }
+}
+
 impl Drop for Bridge {
     fn drop(&mut self) {
+        self.begin_stop();
         drop(self.leader.take());
         // Closing undeclares the queryables and the subscriber: their channels end, and
         // with them the threads.
@@ -236,6 +247,10 @@ struct Router {
     forwarder: Mutex<Option<Forwarder>>,
     inboxes: Inboxes,
     waker: Mutex<Waker>,
+    /// Set when the daemon begins to stop: the forwarder stops waiting for answers that the
+    /// stopped control service will never give (a follower's list of memories waited its 60 s
+    /// default there, and SIGTERM with it).
+    stopping: Arc<AtomicBool>,
 }
 
 type Forwarder = (mpsc::Sender<Query>, JoinHandle<()>);
@@ -266,9 +281,10 @@ impl Router {
         };
         let (tx, rx) = mpsc::channel();
         let cfg = self.ipc_config.clone();
+        let stopping = Arc::clone(&self.stopping);
         let spawned = std::thread::Builder::new()
             .name("sdm-zenoh-fwd".into())
-            .spawn(move || forward(&rx, &cfg));
+            .spawn(move || forward(&rx, &cfg, &stopping));
         match spawned {
             Ok(handle) => {
                 if tx.send(query).is_ok() {
@@ -446,12 +462,13 @@ impl Local {
 
     /// Sends `request` to the daemon and waits for its one answer. `None`: the service went
     /// away (the memory was dropped) or did not answer in time.
-    fn exchange(&self, request: Request) -> Option<Response> {
+    fn exchange(&self, request: Request, stopping: &AtomicBool) -> Option<Response> {
         let wait = match request.timeout_ms {
             0 => DEFAULT_WAIT,
             ms => Duration::from_millis(u64::from(ms)).min(DEFAULT_WAIT),
         };
         let deadline = Instant::now() + wait + WAIT_MARGIN;
+        let stopped = || request.refuse(ErrorCode::ShuttingDown, "the daemon is stopping");
         let _ = self.reply.try_wait(|_| {});
         let request = request.with_reply_listener(self.reply.id().value());
         let pending = match self.client.send_copy(request) {
@@ -478,6 +495,9 @@ impl Local {
             }
             if !pending.is_connected() || pending.number_of_server_connections() == 0 {
                 return None;
+            }
+            if stopping.load(Ordering::Relaxed) {
+                return Some(stopped());
             }
             let now = Instant::now();
             if now >= deadline {
@@ -511,7 +531,11 @@ pub(crate) fn local_node(ipc_config: &iceoryx2::config::Config) -> Option<Node<i
 }
 
 /// Serves the control queries in order, each through the daemon's own control service.
-fn forward(queries: &mpsc::Receiver<Query>, ipc_config: &iceoryx2::config::Config) {
+fn forward(
+    queries: &mpsc::Receiver<Query>,
+    ipc_config: &iceoryx2::config::Config,
+    stopping: &AtomicBool,
+) {
     let Some(node) = local_node(ipc_config) else {
         for q in queries {
             reply_error(&q, "the daemon's zenoh bridge has no iceoryx2 node");
@@ -538,7 +562,7 @@ fn forward(queries: &mpsc::Receiver<Query>, ipc_config: &iceoryx2::config::Confi
             };
         }
         let response = match &local {
-            Some(l) => l.exchange(request),
+            Some(l) => l.exchange(request, stopping),
             None => Some(request.refuse(
                 ErrorCode::UnknownMemory,
                 "the daemon's control service is not there",

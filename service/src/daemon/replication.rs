@@ -132,3 +132,75 @@ pub(crate) enum Command {
     /// The leader no longer has `memory`: drop the copy and its data.
     Drop { memory: String },
 }
+
+/// Whether a follower hears its leader, shared by its replication thread (which hears it) and
+/// the control thread (which reports it in `Status`, `sdmctl status` and systemd's `STATUS=`).
+#[derive(Debug)]
+pub(crate) struct LeaderLink {
+    /// The leader's endpoint and domain, for messages.
+    pub(crate) leader: String,
+    pub(crate) domain: String,
+    /// When the leader was last heard, ms since the Unix epoch; 0 = never.
+    heard_unix_ms: AtomicU64,
+    /// When following began.
+    since_unix_ms: u64,
+}
+
+impl LeaderLink {
+    pub(crate) fn new(leader: String, domain: String, since_unix_ms: u64) -> Self {
+        Self {
+            leader,
+            domain,
+            heard_unix_ms: AtomicU64::new(0),
+            since_unix_ms,
+        }
+    }
+
+    /// The leader answered or published something just now.
+    pub(crate) fn heard(&self, now_unix_ms: u64) {
+        self.heard_unix_ms.store(now_unix_ms, Ordering::Relaxed);
+    }
+
+    /// When the silence began: the last word from the leader, or the start if it never spoke.
+    pub(crate) fn silent_since_unix_ms(&self) -> u64 {
+        match self.heard_unix_ms.load(Ordering::Relaxed) {
+            0 => self.since_unix_ms,
+            t => t,
+        }
+    }
+
+    /// How long the leader has been silent at `now_unix_ms`.
+    pub(crate) fn silent_ms(&self, now_unix_ms: u64) -> u64 {
+        now_unix_ms.saturating_sub(self.silent_since_unix_ms())
+    }
+
+    /// Whether the leader has been heard within [`LEADER_SILENT_MS`](sdm_proto::replication::LEADER_SILENT_MS).
+    pub(crate) fn connected(&self, now_unix_ms: u64) -> bool {
+        self.heard_unix_ms.load(Ordering::Relaxed) != 0
+            && self.silent_ms(now_unix_ms) < sdm_proto::replication::LEADER_SILENT_MS
+    }
+
+    /// One line for `STATUS=` and the log.
+    pub(crate) fn describe(&self, now_unix_ms: u64) -> String {
+        if self.connected(now_unix_ms) {
+            format!(
+                "following {} (domain {}): connected",
+                self.leader, self.domain
+            )
+        } else if self.heard_unix_ms.load(Ordering::Relaxed) == 0 {
+            format!(
+                "following {} (domain {}): not connected since the start, {:.1} s ago",
+                self.leader,
+                self.domain,
+                self.silent_ms(now_unix_ms) as f64 / 1000.0
+            )
+        } else {
+            format!(
+                "following {} (domain {}): not connected, last heard {:.1} s ago",
+                self.leader,
+                self.domain,
+                self.silent_ms(now_unix_ms) as f64 / 1000.0
+            )
+        }
+    }
+}

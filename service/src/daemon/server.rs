@@ -22,7 +22,7 @@ use super::inbox::Inboxes;
 use super::logging::LogHandle;
 use super::ports::{Incoming, PortError, RpcPorts, drain, ipc_error};
 use super::readers::ReadPool;
-use super::replication::{self, Command, Registry};
+use super::replication::{self, Command, LeaderLink, Registry};
 use super::worker::{Settings, SharedFacts, Stop, TICK, Worker};
 use crate::durability::{
     CreateError, DurableMemory, FsStorage, FsyncPolicy, OpenError, OpenOrCreateError,
@@ -201,6 +201,10 @@ struct FollowSide {
     commands: mpsc::Receiver<Command>,
     /// Kept for the replication thread, which starts after the stored replicas are loaded.
     commands_tx: mpsc::Sender<Command>,
+    /// Whether the leader is heard (the replication thread's word for it).
+    link: Arc<LeaderLink>,
+    /// The `STATUS=` last sent for it, so that systemd hears of each change once.
+    link_status: Option<bool>,
 }
 
 /// Whether an error opening a memory is the storage's (a retry may cure it: exit 1) rather
@@ -262,10 +266,18 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     };
     let follow = config.follow.enabled().then(|| {
         let (commands_tx, commands) = mpsc::channel();
+        let leader = config.follow.leader.clone().unwrap_or_default();
+        let domain = config
+            .follow
+            .leader_domain
+            .clone()
+            .unwrap_or_else(|| config.domain.clone());
         FollowSide {
             registry: Registry::default(),
             commands,
             commands_tx,
+            link: Arc::new(LeaderLink::new(leader, domain, unix_ms())),
+            link_status: None,
         }
     });
     let settings = Settings {
@@ -327,6 +339,7 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
             &daemon.settings.ipc,
             Arc::clone(&side.registry),
             side.commands_tx.clone(),
+            Arc::clone(&side.link),
         )?),
         None => None,
     };
@@ -343,6 +356,10 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     tracing::info!(data_dir = %daemon.data_dir.display(), poll = ?daemon.config.poll, "{status}");
     notify(&[NotifyState::Ready, NotifyState::Status(&status)]);
     let result = daemon.main_loop(&control_wake);
+    #[cfg(feature = "zenoh")]
+    if let Some(b) = &bridge {
+        b.begin_stop();
+    }
     #[cfg(feature = "zenoh")]
     drop(follower);
     daemon.shutdown(result.is_ok());
@@ -546,6 +563,13 @@ impl Daemon {
                 .map(|m| m.shared.clients.load(Ordering::Relaxed))
                 .sum::<u32>();
         info.state = self.state.code();
+        if let Some(side) = &self.follow {
+            let now = unix_ms();
+            info.leader_silent_ms = u32::try_from(side.link.silent_ms(now)).unwrap_or(u32::MAX);
+            if self.state == DaemonState::Ready && !side.link.connected(now) {
+                info.state = DaemonState::NotConnected.code();
+            }
+        }
         info.memories_failed = self
             .memories
             .iter()
@@ -704,6 +728,7 @@ impl Daemon {
         let now = Instant::now();
         if now.duration_since(self.last_facts) >= TICK {
             self.refresh_facts();
+            self.report_link();
             for m in &self.memories {
                 if m.thread_lost() && !self.lost_logged.contains(&m.name) {
                     tracing::error!(memory = %m.name, "the memory's thread ended unexpectedly; it is failed until sdmd restarts (the other memories keep serving)");
@@ -739,6 +764,21 @@ impl Daemon {
             }
             self.last_cleanup = now;
         }
+    }
+
+    /// Tells systemd (`STATUS=`) when a follower's leader is reached or lost; the replication
+    /// thread logs the same changes.
+    fn report_link(&mut self) {
+        let memories = self.memories.len();
+        let Some(side) = &mut self.follow else { return };
+        let now = unix_ms();
+        let connected = side.link.connected(now);
+        if side.link_status == Some(connected) {
+            return;
+        }
+        side.link_status = Some(connected);
+        let status = format!("{}; {memories} replica(s)", side.link.describe(now));
+        notify(&[NotifyState::Status(&status)]);
     }
 
     /// Pings systemd unless a memory's thread is stuck: one that has not gone round its loop
