@@ -537,6 +537,45 @@ fn the_shipped_unit_file_and_example_configuration_are_valid() {
         &["verify", local.to_str().unwrap()],
     );
     assert!(status.success(), "systemd-analyze verify: {out}{err}");
+    assert!(err.trim().is_empty(), "systemd-analyze verify warns: {err}");
+
+    // Each drop-in on top of the unit: loaded, and not one of its lines ignored (verify only
+    // warns about those, and exits 0).
+    for (file, opens) in [
+        ("sdmd-zenoh-listen.conf", "SocketBindAllow=tcp:7447"),
+        ("sdmd-follow.conf", "SocketBindDeny=any"),
+    ] {
+        let text = std::fs::read_to_string(root.join("packaging").join(file)).unwrap();
+        for required in [
+            "PrivateNetwork=no",
+            "RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6",
+            "IPAddressDeny=any",
+            opens,
+        ] {
+            assert!(text.contains(required), "{file} lacks {required}");
+        }
+        let drop_ins = dir.path().join("sdmd.service.d");
+        let _ = std::fs::remove_dir_all(&drop_ins);
+        std::fs::create_dir(&drop_ins).unwrap();
+        std::fs::write(drop_ins.join(file), &text).unwrap();
+        let out = std::process::Command::new("/usr/bin/systemd-analyze")
+            .args(["verify", local.to_str().unwrap()])
+            .env("SYSTEMD_LOG_LEVEL", "debug")
+            .output()
+            .unwrap();
+        let log = String::from_utf8_lossy(&out.stderr).into_owned()
+            + &String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{file}: {log}");
+        assert!(
+            log.contains(&format!("DropIn Path: {}", drop_ins.join(file).display())),
+            "{file} not loaded: {log}"
+        );
+        let ignored: Vec<&str> = log
+            .lines()
+            .filter(|l| l.contains(file) && (l.contains("ignoring") || l.contains("Unknown")))
+            .collect();
+        assert!(ignored.is_empty(), "{file}: {ignored:?}");
+    }
 
     let example = root.join("packaging/sdmd.toml");
     let (status, out, err) = run(
