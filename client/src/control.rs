@@ -1,6 +1,6 @@
 //! The daemon-wide control service: hello, status, list and create memories.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
 use iceoryx2::prelude::ipc_threadsafe;
@@ -57,7 +57,7 @@ impl Control {
     /// Connects with an explicit timeout and wait strategy.
     pub fn connect_with(domain: &str, timeout: Duration, poll: Poll) -> Result<Self, ConnectError> {
         let mut c = Self::with_node(node(domain)?, domain, timeout, poll)?;
-        c.hello(None)?;
+        c.hello(None, Instant::now())?;
         Ok(c)
     }
 
@@ -94,8 +94,9 @@ impl Control {
         domain: &str,
         timeout: Duration,
     ) -> Result<Self, ConnectError> {
+        let start = Instant::now();
         let mut c = Self::with_zenoh(&[endpoint.to_owned()], domain, timeout)?;
-        c.hello(None)?;
+        c.hello(None, start)?;
         Ok(c)
     }
 
@@ -111,7 +112,7 @@ impl Control {
                 reason: "a domain is 1 to 32 of A-Z a-z 0-9 _ -".into(),
             });
         }
-        let remote = crate::remote::Remote::open(endpoints, domain)?;
+        let remote = crate::remote::Remote::open(endpoints, domain, timeout)?;
         Ok(Self {
             rpc: Rpc::Zenoh(remote.control()),
             link: Link::Zenoh(remote),
@@ -134,10 +135,13 @@ impl Control {
         &self.link
     }
 
-    /// Checks the contract version and, if `memory` is given, that the daemon serves it.
+    /// Checks the contract version and, if `memory` is given, that the daemon serves it,
+    /// within the timeout counted from `start` (when connecting began: opening a Zenoh
+    /// session takes part of it).
     pub(crate) fn hello(
         &mut self,
         memory: Option<&str>,
+        start: Instant,
     ) -> Result<(DaemonInfo, MemorySettings), ConnectError> {
         let mut request = Request::hello(0);
         if let Some(m) = memory {
@@ -147,7 +151,12 @@ impl Control {
                     reason: e.to_string(),
                 })?);
         }
-        match self.rpc.call(request, self.timeout) {
+        // At least a millisecond: a call with no time left would not even be sent.
+        let left = self
+            .timeout
+            .saturating_sub(start.elapsed())
+            .max(Duration::from_millis(1));
+        match self.rpc.call(request, left) {
             Ok(r) => Ok((
                 DaemonInfo::from_wire(&r.info),
                 MemorySettings::from_wire(&r.stats.spec),

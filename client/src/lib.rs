@@ -189,8 +189,9 @@ impl ClientBuilder {
             name: self.memory.clone(),
             reason: e.to_string(),
         })?;
+        let start = Instant::now();
         let mut control = self.control()?;
-        let hello = control.hello(Some(&self.memory))?;
+        let hello = control.hello(Some(&self.memory), start)?;
         let services =
             MemoryServices::new(&self.memory).map_err(|e| ConnectError::InvalidName {
                 name: self.memory.clone(),

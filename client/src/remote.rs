@@ -26,7 +26,17 @@ pub(crate) struct Remote {
 }
 
 impl Remote {
-    pub(crate) fn open(endpoints: &[String], domain: &str) -> Result<Self, ConnectError> {
+    /// Opens a session towards `endpoints`. `timeout` bounds what Zenoh waits for on its
+    /// own: a link's handshake (a paused daemon accepts the TCP connection and never
+    /// answers; Zenoh's 10 s default made connecting and closing take 10 s), though never
+    /// below 250 ms, so that a client with a 1 ms timeout can still reconnect across a
+    /// slow network; and, at open, the scouting delay (500 ms by default; a quarter of the
+    /// timeout at most here).
+    pub(crate) fn open(
+        endpoints: &[String],
+        domain: &str,
+        timeout: Duration,
+    ) -> Result<Self, ConnectError> {
         if endpoints.is_empty() {
             return Err(ConnectError::Zenoh(
                 "no endpoint to connect to (e.g. tcp/192.0.2.7:7447)".into(),
@@ -55,6 +65,14 @@ impl Remote {
             (
                 "connect/retry",
                 "{ period_init_ms: 50, period_max_ms: 500 }".to_owned(),
+            ),
+            (
+                "transport/unicast/open_timeout",
+                timeout.as_millis().clamp(250, 10_000).to_string(),
+            ),
+            (
+                "scouting/delay",
+                (timeout.as_millis() / 4).min(500).to_string(),
             ),
         ] {
             config.insert_json5(key, &value).map_err(|e| {

@@ -458,3 +458,82 @@ fn a_bad_endpoint_is_bad_usage_in_one_line() {
         "no session was opened"
     );
 }
+
+/// Connects over Zenoh with `timeout` and returns what happened and how long it took,
+/// dropping (closing) the session included.
+fn timed_connect(endpoint: &str, domain: &str, timeout: Duration) -> (String, Duration) {
+    let started = Instant::now();
+    let r = Client::builder()
+        .zenoh_connect(endpoint)
+        .domain(domain)
+        .timeout(timeout)
+        .connect();
+    let what = match &r {
+        Ok(_) => "connected".to_owned(),
+        Err(e) => format!("{e:?}"),
+    };
+    drop(r);
+    (what, started.elapsed())
+}
+
+#[test]
+fn zenoh_connects_and_calls_keep_their_timeout_paused_closed_or_unroutable() {
+    // DESIGN.md §15: within the timeout + 200 ms; + 400 ms here, the machine is shared. Zenoh's
+    // own defaults made these 10 s (paused: a TCP connection accepted, the handshake never
+    // answered), 2.5 s (closed port) and up to 4 s (unroutable).
+    let timeout = Duration::from_millis(2000);
+    let bound = timeout + Duration::from_millis(400);
+    let domain = Domain::new("ztimeout");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let d = serving(domain.name(), dir.path(), &endpoint);
+    let mut connected = Client::builder()
+        .zenoh_connect(&endpoint)
+        .domain(domain.name())
+        .timeout(timeout)
+        .connect()
+        .unwrap();
+    connected.predict(&[0.0; 6]).unwrap();
+
+    d.signal(libc::SIGSTOP);
+    let (paused, paused_took) = timed_connect(&endpoint, domain.name(), timeout);
+    let call_started = Instant::now();
+    let call = connected.predict(&[0.0; 6]);
+    let call_took = call_started.elapsed();
+    let drop_started = Instant::now();
+    drop(connected);
+    let drop_took = drop_started.elapsed();
+    d.signal(libc::SIGCONT);
+
+    let (closed, closed_took) = timed_connect(&free_endpoint(), domain.name(), timeout);
+    // TEST-NET-1 (RFC 5737): routed nowhere.
+    let (unroutable, unroutable_took) = timed_connect("tcp/192.0.2.7:7447", domain.name(), timeout);
+    for (case, what, took) in [
+        ("paused", &paused, paused_took),
+        ("closed port", &closed, closed_took),
+        ("unroutable", &unroutable, unroutable_took),
+    ] {
+        assert!(what.starts_with("NoDaemon"), "{case}: {what}");
+        assert!(
+            took >= timeout && took <= bound,
+            "{case}: connecting took {took:?} with a timeout of {timeout:?}"
+        );
+    }
+    assert!(
+        matches!(call, Err(RequestError::Timeout(t)) if t == timeout),
+        "{call:?}"
+    );
+    assert!(
+        call_took <= bound,
+        "a call to the paused daemon took {call_took:?}"
+    );
+    assert!(
+        drop_took <= Duration::from_millis(400),
+        "closing a session to the paused daemon took {drop_took:?}"
+    );
+    // The daemon resumed: a new connection works at once.
+    assert_eq!(
+        timed_connect(&endpoint, domain.name(), timeout).0,
+        "connected"
+    );
+}
