@@ -154,6 +154,20 @@ pub fn zenoh_catchup(domain: &str, memory: &str) -> String {
     format!("{ROOT}/{domain}/{memory}/catchup")
 }
 
+/// Zenoh liveliness token of a leader that serves `domain` and is not isolated:
+/// `"sdm/<domain>/leaders/<id>"` (the id in hex; see
+/// [`LeaderId`](crate::replication::LeaderId)). Two such tokens on one domain are two leaders.
+pub fn zenoh_leader(domain: &str, leader_hex: &str) -> String {
+    format!("{ROOT}/{domain}/leaders/{leader_hex}")
+}
+
+/// Zenoh key expression of one leader's control operations, answered by that leader alone:
+/// `"sdm/<domain>/leaders/<id>/control"`. A follower asks its leader's list of memories
+/// there, so that another daemon answering for the domain can never make it drop one.
+pub fn zenoh_leader_control(domain: &str, leader_hex: &str) -> String {
+    format!("{ROOT}/{domain}/leaders/{leader_hex}/control")
+}
+
 fn memory_service(memory: &str, kind: &str) -> String {
     format!("{ROOT}/{memory}/{kind}")
 }

@@ -27,7 +27,7 @@ pub const REPLICA_MAGIC: [u8; 4] = *b"SDMR";
 /// The first bytes of a [`CatchUp`].
 pub const CATCH_UP_MAGIC: [u8; 4] = *b"SDMQ";
 /// Bytes before a [`ReplicaMessage`]'s data.
-pub const REPLICA_HEADER_LEN: usize = 32;
+pub const REPLICA_HEADER_LEN: usize = 48;
 /// Bytes of a [`CatchUp`].
 pub const CATCH_UP_LEN: usize = 16;
 /// How often a leader names each memory's newest durable record when nothing else is sent.
@@ -89,7 +89,42 @@ impl std::fmt::Display for ReplicaDecodeError {
 
 impl std::error::Error for ReplicaDecodeError {}
 
-/// A leader's publication or catch-up answer (header 32 bytes, then the data).
+/// A leader's identity: 16 random bytes made at its first start and kept in its data
+/// directory, so that a follower can tell its leader from another daemon that answers for the
+/// same domain (a second leader, a leader restored elsewhere) and never follows that one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct LeaderId(pub [u8; 16]);
+
+impl LeaderId {
+    /// No identity (a message from a leader that did not say).
+    pub const NONE: Self = Self([0; 16]);
+
+    /// 32 lowercase hex digits, as in key expressions and files.
+    pub fn to_hex(self) -> String {
+        self.0.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// Parses [`to_hex`](Self::to_hex)'s form; `None` for anything else.
+    pub fn from_hex(text: &str) -> Option<Self> {
+        let text = text.trim();
+        if text.len() != 32 || !text.is_ascii() {
+            return None;
+        }
+        let mut id = [0; 16];
+        for (i, b) in id.iter_mut().enumerate() {
+            *b = u8::from_str_radix(&text[2 * i..2 * i + 2], 16).ok()?;
+        }
+        Some(Self(id))
+    }
+}
+
+impl std::fmt::Display for LeaderId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.to_hex())
+    }
+}
+
+/// A leader's publication or catch-up answer (header 48 bytes, then the data).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ReplicaMessage {
     /// What the data is.
@@ -98,6 +133,8 @@ pub struct ReplicaMessage {
     pub first: u64,
     /// The last record (records), the snapshot's operation (snapshot), 0 (error).
     pub last: u64,
+    /// Who sent it.
+    pub leader: LeaderId,
     /// Frames, snapshot payload or message.
     pub data: Vec<u8>,
 }
@@ -140,6 +177,7 @@ impl ReplicaMessage {
             kind: ReplicaKind::Records,
             first,
             last,
+            leader: LeaderId::NONE,
             data: frames,
         }
     }
@@ -155,6 +193,7 @@ impl ReplicaMessage {
             kind: ReplicaKind::Snapshot,
             first: seq,
             last: seq,
+            leader: LeaderId::NONE,
             data: payload,
         }
     }
@@ -165,8 +204,16 @@ impl ReplicaMessage {
             kind: ReplicaKind::Error,
             first: 0,
             last: 0,
+            leader: LeaderId::NONE,
             data: message.as_bytes().to_vec(),
         }
+    }
+
+    /// The same message, sent by `leader`.
+    #[must_use]
+    pub fn from_leader(mut self, leader: LeaderId) -> Self {
+        self.leader = leader;
+        self
     }
 
     /// The message's bytes.
@@ -178,6 +225,7 @@ impl ReplicaMessage {
         out.extend_from_slice(&0u32.to_le_bytes());
         out.extend_from_slice(&self.first.to_le_bytes());
         out.extend_from_slice(&self.last.to_le_bytes());
+        out.extend_from_slice(&self.leader.0);
         out.extend_from_slice(&self.data);
         out
     }
@@ -191,10 +239,13 @@ impl ReplicaMessage {
             3 => ReplicaKind::Error,
             other => return Err(ReplicaDecodeError::Kind(other)),
         };
+        let mut leader = [0; 16];
+        leader.copy_from_slice(&b[32..48]);
         Ok(Self {
             kind,
             first: u64_at(b, 16),
             last: u64_at(b, 24),
+            leader: LeaderId(leader),
             data: b[REPLICA_HEADER_LEN..].to_vec(),
         })
     }
@@ -230,8 +281,12 @@ mod tests {
 
     #[test]
     fn messages_round_trip_and_garbage_is_refused() {
-        let m = ReplicaMessage::records(5, 7, vec![1, 2, 3]);
+        let m = ReplicaMessage::records(5, 7, vec![1, 2, 3]).from_leader(LeaderId([7; 16]));
         assert_eq!(ReplicaMessage::from_bytes(&m.to_bytes()), Ok(m));
+        let id = LeaderId([0xa5; 16]);
+        assert_eq!(LeaderId::from_hex(&id.to_hex()), Some(id));
+        assert_eq!(LeaderId::from_hex("a5"), None);
+        assert_eq!(LeaderId::from_hex(&"zz".repeat(16)), None);
         let s = ReplicaMessage::snapshot(9, vec![4; 100]);
         assert_eq!(ReplicaMessage::from_bytes(&s.to_bytes()), Ok(s));
         assert!(matches!(

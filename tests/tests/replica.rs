@@ -397,3 +397,103 @@ fn a_leader_with_a_follower_attached_exits_within_the_bound_after_sigterm_ten_ti
     }
     eprintln!("exit after SIGTERM: {took:?}");
 }
+
+/// A second "host" for sdmd: a wrapper that starts it in a private mount namespace with its
+/// own /dev/shm and /tmp/iceoryx2, so that a daemon on the same domain as one outside does
+/// not see it over shared memory and meets it only over Zenoh (as root; the CI runs so).
+fn other_host(dir: &Path) -> std::path::PathBuf {
+    use std::os::unix::fs::PermissionsExt as _;
+    let script = dir.join("other-host");
+    std::fs::write(
+        &script,
+        format!(
+            "#!/bin/sh\nexec unshare -m sh -c 'mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && mount -t tmpfs tmpfs /tmp/iceoryx2 && exec \"$0\" \"$@\"' {} \"$@\"\n",
+            bin("sdmd").display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    script
+}
+
+#[test]
+fn a_second_leader_on_the_domain_is_isolated_and_the_follower_keeps_every_record() {
+    let (ld, fd) = (Domain::new("two-leaders"), Domain::new("two-follower"));
+    let dirs = [
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    ];
+    let (first_endpoint, second_endpoint) = (free_endpoint(), free_endpoint());
+    let mut first = leader(ld.name(), dirs[0].path(), &first_endpoint);
+    let follow = follower(fd.name(), dirs[1].path(), &first_endpoint, ld.name());
+    let mut c = client(ld.name(), "arm");
+    let taught = demo(1, 30);
+    teach(&mut c, &taught[..20]);
+    let want = stats_of(ld.name(), "arm").unwrap().applied_seq;
+    assert!(eventually(PATIENCE, || {
+        stats_of(fd.name(), "arm").is_some_and(|s| s.applied_seq == want)
+    }));
+
+    // The second leader: same domain, its own (empty) data, connected to the first.
+    let mut second = sdm_service::launch::SdmdBuilder::new(other_host(dirs[2].path()))
+        .domain(ld.name())
+        .data_dir(dirs[2].path().join("data"))
+        .args([
+            "--zenoh-listen",
+            second_endpoint.as_str(),
+            "--zenoh-connect",
+            first_endpoint.as_str(),
+        ])
+        .ready_timeout(Duration::from_secs(20))
+        .spawn()
+        .unwrap();
+    assert!(
+        eventually(PATIENCE, || second.log().contains("this one is isolated")),
+        "{}",
+        second.log()
+    );
+    // Remote clients through either endpoint are answered by the first leader, every time.
+    for endpoint in [&first_endpoint, &second_endpoint] {
+        for _ in 0..10 {
+            let mut c =
+                Control::connect_zenoh(endpoint, ld.name(), Duration::from_secs(5)).unwrap();
+            assert_eq!(c.status().unwrap().pid, first.pid(), "through {endpoint}");
+        }
+    }
+    // The follower keeps following the first: new records arrive, nothing is dropped or
+    // seeded again.
+    teach(&mut c, &taught[20..]);
+    drop(c);
+    let want = stats_of(ld.name(), "arm").unwrap().applied_seq;
+    assert!(eventually(PATIENCE, || {
+        stats_of(fd.name(), "arm").is_some_and(|s| s.applied_seq == want)
+    }));
+    assert_same_memory(ld.name(), fd.name(), &taught, "with a second leader");
+    let pinned = std::fs::read_to_string(dirs[1].path().join("followed-leader.id")).unwrap();
+    let first_id = std::fs::read_to_string(dirs[0].path().join("leader.id")).unwrap();
+    assert_eq!(pinned, first_id);
+
+    // The first leader goes: the second takes the domain over after its wait, and the
+    // follower, pinned to the first, keeps its copy and says it is not connected.
+    first.stop();
+    assert!(
+        eventually(Duration::from_secs(40), || second
+            .log()
+            .contains("serves it over Zenoh again")),
+        "{}",
+        second.log()
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    assert_eq!(
+        stats_of(fd.name(), "arm").map(|s| s.applied_seq),
+        Some(want),
+        "{}",
+        follow.log()
+    );
+    assert_eq!(follower_status(fd.name()).0, Some(5));
+    let log = follow.log();
+    assert!(!log.contains("seeding it again"), "{log}");
+    // It heard the other leader (its heartbeats) and said why it does not follow it.
+    assert!(log.contains("ignored, this follower follows"), "{log}");
+}

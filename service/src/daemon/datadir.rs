@@ -7,12 +7,18 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::os::unix::io::AsRawFd;
 use std::path::{Path, PathBuf};
 
+use sdm_proto::replication::LeaderId;
+
 use crate::durability::{FILE_MODE, create_private_dir_all};
 
 /// The lock file inside the data directory; it holds the holder's pid.
 pub(crate) const LOCK_FILE: &str = "sdmd.lock";
 /// The memories the daemon served, one name per line.
 const MANIFEST: &str = "memories.list";
+/// This daemon's identity as a leader (hex), made at its first start.
+pub(crate) const LEADER_ID_FILE: &str = "leader.id";
+/// A follower: the leader it follows (hex), pinned when it first heard it.
+pub(crate) const FOLLOWED_FILE: &str = "followed-leader.id";
 
 /// An exclusive `flock` on `<data dir>/sdmd.lock`, released when the process ends (also by
 /// `kill -9`: the kernel drops the lock with the descriptor).
@@ -80,19 +86,65 @@ pub(crate) fn read_manifest(dir: &Path) -> io::Result<Vec<String>> {
 
 /// Replaces the manifest atomically (temporary file, fsync, rename, fsync of the directory).
 pub(crate) fn write_manifest(dir: &Path, names: &[&str]) -> io::Result<()> {
-    let tmp: PathBuf = dir.join(format!("{MANIFEST}.tmp"));
+    let text: String = names.iter().map(|n| format!("{n}\n")).collect();
+    replace_file(dir, MANIFEST, &text)
+}
+
+/// Replaces `dir/name` atomically with `text` (temporary file, fsync, rename, fsync of the
+/// directory).
+fn replace_file(dir: &Path, name: &str, text: &str) -> io::Result<()> {
+    let tmp: PathBuf = dir.join(format!("{name}.tmp"));
     let mut file = OpenOptions::new()
         .write(true)
         .create(true)
         .truncate(true)
         .mode(FILE_MODE)
         .open(&tmp)?;
-    for n in names {
-        writeln!(file, "{n}")?;
-    }
+    file.write_all(text.as_bytes())?;
     file.sync_data()?;
-    std::fs::rename(&tmp, dir.join(MANIFEST))?;
+    std::fs::rename(&tmp, dir.join(name))?;
     File::open(dir)?.sync_all()
+}
+
+/// An identity file's id; `None` when the file does not exist.
+fn read_id(dir: &Path, name: &str) -> io::Result<Option<LeaderId>> {
+    match std::fs::read_to_string(dir.join(name)) {
+        Ok(text) => LeaderId::from_hex(&text).map(Some).ok_or_else(|| {
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!(
+                    "{} does not hold an id (32 hex digits)",
+                    dir.join(name).display()
+                ),
+            )
+        }),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// This daemon's leader identity, made (16 bytes of /dev/urandom) and kept on its first
+/// start: a restart, a snapshot reload or a log replay keeps it; a new data directory is a
+/// new leader.
+pub(crate) fn leader_id(dir: &Path) -> io::Result<LeaderId> {
+    if let Some(id) = read_id(dir, LEADER_ID_FILE)? {
+        return Ok(id);
+    }
+    let mut id = [0; 16];
+    File::open("/dev/urandom")?.read_exact(&mut id)?;
+    let id = LeaderId(id);
+    replace_file(dir, LEADER_ID_FILE, &format!("{id}\n"))?;
+    Ok(id)
+}
+
+/// The leader a follower follows, if it has heard one.
+pub(crate) fn followed_leader(dir: &Path) -> io::Result<Option<LeaderId>> {
+    read_id(dir, FOLLOWED_FILE)
+}
+
+/// Pins the leader a follower follows.
+pub(crate) fn write_followed_leader(dir: &Path, id: LeaderId) -> io::Result<()> {
+    replace_file(dir, FOLLOWED_FILE, &format!("{id}\n"))
 }
 
 #[cfg(test)]
@@ -111,6 +163,21 @@ mod tests {
         }
         drop(first);
         assert!(DataDirLock::acquire(dir.path()).is_ok(), "released on drop");
+    }
+
+    #[test]
+    fn the_leader_id_is_made_once_and_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let id = leader_id(dir.path()).unwrap();
+        assert_ne!(id, LeaderId::NONE);
+        assert_eq!(leader_id(dir.path()).unwrap(), id);
+        let other = tempfile::tempdir().unwrap();
+        assert_ne!(leader_id(other.path()).unwrap(), id);
+        assert_eq!(followed_leader(dir.path()).unwrap(), None);
+        write_followed_leader(dir.path(), id).unwrap();
+        assert_eq!(followed_leader(dir.path()).unwrap(), Some(id));
+        std::fs::write(dir.path().join(FOLLOWED_FILE), "garbage").unwrap();
+        assert!(followed_leader(dir.path()).is_err());
     }
 
     #[test]

@@ -13,6 +13,7 @@
 //! for the records after it.
 
 use std::collections::{HashMap, HashSet};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
 use std::thread::JoinHandle;
@@ -22,7 +23,7 @@ use iceoryx2::node::Node;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::ipc;
 use sdm_proto::prelude::*;
-use sdm_proto::replication::{CatchUp, ReplicaKind, ReplicaMessage};
+use sdm_proto::replication::{CatchUp, LeaderId, ReplicaKind, ReplicaMessage};
 use zenoh::Wait as _;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
@@ -74,6 +75,7 @@ pub(crate) fn start(
     registry: Registry,
     commands: mpsc::Sender<Command>,
     link: Arc<LeaderLink>,
+    pin: Pin,
 ) -> Result<Follower, ZenohError> {
     let leader = config.follow.leader.clone().unwrap_or_default();
     let leader_domain = config
@@ -120,6 +122,8 @@ pub(crate) fn start(
                     link,
                     was_connected: false,
                     last_warning: None,
+                    pin,
+                    other_warned: None,
                 };
                 follow.run(&subscriber, &stop);
             })
@@ -164,6 +168,19 @@ struct Following {
     /// What the log last said of the link, so that each change is logged once.
     was_connected: bool,
     last_warning: Option<Instant>,
+    /// The leader this follower follows, by identity.
+    pin: Pin,
+    /// When another leader's words were last logged as ignored.
+    other_warned: Option<Instant>,
+}
+
+/// The leader a follower follows: pinned to the first one it hears and kept in its data
+/// directory, so that another daemon answering for the domain (a second leader, a leader
+/// restored from elsewhere) can never make it delete or re-seed its copies.
+pub(crate) struct Pin {
+    pub(crate) leader: Option<LeaderId>,
+    /// The data directory, where the pin is kept.
+    pub(crate) dir: PathBuf,
 }
 
 impl Following {
@@ -231,7 +248,6 @@ impl Following {
         else {
             return;
         };
-        self.link.heard(super::hosted::unix_ms());
         let memory = memory.to_owned();
         let message = match ReplicaMessage::from_bytes(&sample.payload().to_bytes()) {
             Ok(m) if m.kind == ReplicaKind::Records => m,
@@ -241,6 +257,10 @@ impl Following {
                 return;
             }
         };
+        if !self.from_ours(message.leader) {
+            return;
+        }
+        self.link.heard(super::hosted::unix_ms());
         let Some(end) = lookup(&self.registry, &memory) else {
             self.seed(&memory);
             return;
@@ -336,8 +356,45 @@ impl Following {
         }
     }
 
-    /// One catch-up question; `None` when the leader did not answer.
-    fn ask(&self, memory: &str, from: u64) -> Option<ReplicaMessage> {
+    /// Whether a message comes from the followed leader. Another's is logged (at most every
+    /// 30 s) and ignored; so is everything before a leader is pinned (by its token, see
+    /// [`pin_a_serving_leader`](Self::pin_a_serving_leader): an isolated leader publishes
+    /// too, and must not be the one pinned).
+    fn from_ours(&mut self, leader: LeaderId) -> bool {
+        match self.pin.leader {
+            Some(ours) if ours == leader => true,
+            Some(ours) => {
+                if self
+                    .other_warned
+                    .is_none_or(|t| t.elapsed() >= Duration::from_secs(30))
+                {
+                    tracing::error!(
+                        followed = %ours,
+                        other = %leader,
+                        leader_domain = %self.domain,
+                        "another leader ({leader}) publishes domain {}: ignored, this follower follows {ours} and keeps its copies; to follow the other, stop sdmd, remove {} and start it again",
+                        self.domain,
+                        self.pin.dir.join(super::datadir::FOLLOWED_FILE).display()
+                    );
+                    self.other_warned = Some(Instant::now());
+                }
+                false
+            }
+            None => false,
+        }
+    }
+
+    fn pin_to(&mut self, leader: LeaderId) {
+        self.pin.leader = Some(leader);
+        tracing::info!(leader = %leader, leader_domain = %self.domain, "following leader {leader}");
+        if let Err(e) = super::datadir::write_followed_leader(&self.pin.dir, leader) {
+            tracing::warn!(error = %e, "the followed leader's identity could not be kept on disk; it is pinned until sdmd stops");
+        }
+    }
+
+    /// One catch-up question; `None` when the followed leader did not answer (another
+    /// leader's answer is not taken).
+    fn ask(&mut self, memory: &str, from: u64) -> Option<ReplicaMessage> {
         let key = names::zenoh_catchup(&self.domain, memory);
         let replies = self
             .session
@@ -348,14 +405,23 @@ impl Following {
             .wait()
             .map_err(|e| tracing::debug!(memory, error = %e, "asking the leader failed"))
             .ok()?;
-        let reply = replies.recv().ok()?;
-        let sample = reply
-            .result()
-            .map_err(|e| tracing::debug!(memory, error = ?e, "the leader answered an error"))
-            .ok()?;
-        ReplicaMessage::from_bytes(&sample.payload().to_bytes())
-            .map_err(|e| tracing::warn!(memory, error = %e, "a catch-up answer is not understood"))
-            .ok()
+        while let Ok(reply) = replies.recv() {
+            let Ok(sample) = reply
+                .result()
+                .map_err(|e| tracing::debug!(memory, error = ?e, "the leader answered an error"))
+            else {
+                continue;
+            };
+            let Ok(message) = ReplicaMessage::from_bytes(&sample.payload().to_bytes()).map_err(
+                |e| tracing::warn!(memory, error = %e, "a catch-up answer is not understood"),
+            ) else {
+                continue;
+            };
+            if self.from_ours(message.leader) {
+                return Some(message);
+            }
+        }
+        None
     }
 
     /// Asks the leader for its snapshot of `memory` and the control thread to serve it.
@@ -450,14 +516,58 @@ impl Following {
         }
     }
 
-    /// The leader's memories, or `None` if it did not answer.
+    /// Pins the one leader that serves the domain, when none is pinned yet: a leader with no
+    /// memory publishes nothing to be pinned by. Two serving at once pin neither.
+    fn pin_a_serving_leader(&mut self) {
+        let pattern = names::zenoh_leader(&self.domain, "*");
+        let Ok(replies) = self
+            .session
+            .liveliness()
+            .get(pattern.as_str())
+            .timeout(ASK_TIMEOUT)
+            .wait()
+        else {
+            return;
+        };
+        let prefix = names::zenoh_leader(&self.domain, "");
+        let mut serving = HashSet::new();
+        while let Ok(reply) = replies.recv() {
+            if let Ok(sample) = reply.result()
+                && let Some(id) = sample
+                    .key_expr()
+                    .as_str()
+                    .strip_prefix(&prefix)
+                    .and_then(LeaderId::from_hex)
+            {
+                serving.insert(id);
+            }
+        }
+        match serving.len() {
+            0 => {}
+            1 => {
+                if let Some(id) = serving.into_iter().next() {
+                    self.pin_to(id);
+                }
+            }
+            n => {
+                tracing::error!(leader_domain = %self.domain, "{n} leaders serve domain {}: this follower follows none of them until one is left", self.domain)
+            }
+        }
+    }
+
+    /// The followed leader's memories, or `None` if it did not answer (or none is pinned).
     fn leader_memories(&mut self) -> Option<HashSet<String>> {
+        if self.pin.leader.is_none() {
+            self.pin_a_serving_leader();
+        }
+        let ours = self.pin.leader?;
         self.request_id += 1;
         let mut request = Request::new(Op::ListMemories, self.request_id);
         // Not the daemon's 60 s default: an answer later than the question's own wait is
         // no use to anyone, and the leader's forwarder would hold it that long.
         request.timeout_ms = u32::try_from(ASK_TIMEOUT.as_millis()).unwrap_or(u32::MAX);
-        let key = names::zenoh_control(&self.domain);
+        // Its own key: only that leader answers there.
+        let key = names::zenoh_leader_control(&self.domain, &ours.to_hex());
         let replies = self
             .session
             .get(key.as_str())

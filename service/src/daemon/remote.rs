@@ -35,6 +35,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::{ServiceName, SignalHandlingMode, ipc, ipc_threadsafe};
 use sdm_proto::prelude::*;
+use sdm_proto::replication::LeaderId;
 use zenoh::Wait as _;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
@@ -79,6 +80,8 @@ const STREAM_PATIENCE: Duration = Duration::from_secs(2);
 pub(crate) struct Bridge {
     /// Dropped first: its threads publish on the session.
     leader: Option<super::leader::Leader>,
+    /// This daemon's claim to lead its domain on the Zenoh network.
+    leadership: Option<super::leader::Leadership>,
     session: zenoh::Session,
     /// Kept: dropping a queryable undeclares it.
     _queryables: Vec<Queryable<()>>,
@@ -124,6 +127,7 @@ pub(crate) fn start(
     ipc_config: &iceoryx2::config::Config,
     feed: mpsc::Receiver<super::replication::FeedEvent>,
     inboxes: Inboxes,
+    leader_id: LeaderId,
 ) -> Result<Bridge, ZenohError> {
     let session = zenoh::open(session_config(z)?)
         .wait()
@@ -134,6 +138,7 @@ pub(crate) fn start(
     };
     let prefix = format!("{}/{domain}/", names::ROOT);
     let control_key = names::zenoh_control(domain);
+    let own_control_key = names::zenoh_leader_control(domain, &leader_id.to_hex());
     let rpc_key = names::zenoh_rpc(domain, "*");
     let stream_key = names::zenoh_stream(domain, "*");
     let router = Arc::new(Router {
@@ -143,9 +148,14 @@ pub(crate) fn start(
         inboxes,
         waker: Mutex::new(Waker::default()),
         stopping: Arc::new(AtomicBool::new(false)),
+        isolated: Arc::new(AtomicBool::new(false)),
+        own_control: format!("leaders/{}/control", leader_id.to_hex()),
     });
+    // Before any queryable: a second leader must not answer even once.
+    let leadership =
+        super::leader::claim(&session, domain, leader_id, Arc::clone(&router.isolated))?;
     let mut queryables = Vec::new();
-    for key in [&control_key, &rpc_key] {
+    for key in [&control_key, &own_control_key, &rpc_key] {
         let r = Arc::clone(&router);
         queryables.push(
             session
@@ -162,17 +172,19 @@ pub(crate) fn start(
     let mut threads = Vec::new();
     let ipc_config = ipc_config.clone();
     let stream_prefix = prefix.clone();
+    let isolated = Arc::clone(&router.isolated);
     threads.push(
         std::thread::Builder::new()
             .name("sdm-zenoh-stream".into())
-            .spawn(move || republish(&stream, &stream_prefix, &ipc_config))
+            .spawn(move || republish(&stream, &stream_prefix, &ipc_config, &isolated))
             .map_err(ZenohError::Thread)?,
     );
-    let leader = super::leader::start(&session, domain, feed)?;
+    let leader = super::leader::start(&session, domain, feed, leader_id)?;
     tracing::info!(listen = ?z.listen, connect = ?z.connect, mode = z.mode.as_str(),
         "serving over zenoh on {prefix}…");
     Ok(Bridge {
         leader: Some(leader),
+        leadership: Some(leadership),
         session,
         _queryables: queryables,
         router,
@@ -192,6 +204,7 @@ impl Drop for Bridge {
     fn drop(&mut self) {
         self.begin_stop();
         drop(self.leader.take());
+        drop(self.leadership.take());
         // Closing undeclares the queryables and the subscriber: their channels end, and
         // with them the threads.
         if let Err(e) = self.session.close().wait() {
@@ -251,13 +264,31 @@ struct Router {
     /// stopped control service will never give (a follower's list of memories waited its 60 s
     /// default there, and SIGTERM with it).
     stopping: Arc<AtomicBool>,
+    /// Another leader serves the domain on this Zenoh network and this one stepped back
+    /// (`leader::claim`): it answers no domain-wide query and takes no remote stream sample,
+    /// so that remote clients never alternate between two memories.
+    isolated: Arc<AtomicBool>,
+    /// `leaders/<id>/control`: this leader's own control key, answered even when isolated
+    /// (its followers ask their list of memories there).
+    own_control: String,
 }
 
 type Forwarder = (mpsc::Sender<Query>, JoinHandle<()>);
 
 impl Router {
     fn route(&self, query: Query) {
-        let Some(target) = Target::of(query.key_expr().as_str(), &self.prefix) else {
+        let key = query.key_expr().as_str();
+        let own = key.strip_prefix(&self.prefix) == Some(self.own_control.as_str());
+        if !own && self.isolated.load(Ordering::Relaxed) {
+            // No reply at all: the get completes with the other leader's answer alone.
+            return;
+        }
+        let target = if own {
+            Some(Target::Control)
+        } else {
+            Target::of(key, &self.prefix)
+        };
+        let Some(target) = target else {
             reply_error(&query, "no sdm service on this key expression");
             return;
         };
@@ -643,12 +674,17 @@ fn republish(
     subscriber: &Subscriber<FifoChannelHandler<Sample>>,
     prefix: &str,
     ipc_config: &iceoryx2::config::Config,
+    isolated: &AtomicBool,
 ) {
     let Some(node) = local_node(ipc_config) else {
         return;
     };
     let mut streams: HashMap<String, LocalStream> = HashMap::new();
     while let Ok(sample) = subscriber.recv() {
+        if isolated.load(Ordering::Relaxed) {
+            // The other leader takes the remote writers' samples.
+            continue;
+        }
         let key = sample.key_expr().as_str();
         let Some(memory) = key
             .strip_prefix(prefix)

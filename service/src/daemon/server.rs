@@ -16,7 +16,7 @@ use std::sync::{Mutex, PoisonError, mpsc};
 
 use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec, OnStorageFailure};
 use super::convert::spec_to_config;
-use super::datadir::{DataDirLock, LockError, read_manifest, write_manifest};
+use super::datadir::{self, DataDirLock, LockError, read_manifest, write_manifest};
 use super::hosted::{DaemonFacts, unix_ms};
 use super::inbox::Inboxes;
 use super::logging::LogHandle;
@@ -321,13 +321,22 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
     // After the memories: a remote request finds its memory's service from the start.
     #[cfg(feature = "zenoh")]
     let bridge = match bridge_side {
-        Some((feed, inboxes)) => Some(super::remote::start(
-            &daemon.config.zenoh,
-            &daemon.config.domain,
-            &daemon.settings.ipc,
-            feed,
-            inboxes,
-        )?),
+        Some((feed, inboxes)) => {
+            let id =
+                datadir::leader_id(&daemon.data_dir).map_err(|source| DaemonError::DataDir {
+                    path: daemon.data_dir.join(datadir::LEADER_ID_FILE),
+                    source,
+                })?;
+            tracing::info!(leader = %id, "this daemon's leader identity");
+            Some(super::remote::start(
+                &daemon.config.zenoh,
+                &daemon.config.domain,
+                &daemon.settings.ipc,
+                feed,
+                inboxes,
+                id,
+            )?)
+        }
         None => None,
     };
     #[cfg(not(feature = "zenoh"))]
@@ -340,6 +349,15 @@ pub fn run(cli: Cli, config: DaemonConfig, log: LogHandle) -> Result<(), DaemonE
             Arc::clone(&side.registry),
             side.commands_tx.clone(),
             Arc::clone(&side.link),
+            super::follow::Pin {
+                leader: datadir::followed_leader(&daemon.data_dir).map_err(|source| {
+                    DaemonError::DataDir {
+                        path: daemon.data_dir.join(datadir::FOLLOWED_FILE),
+                        source,
+                    }
+                })?,
+                dir: daemon.data_dir.clone(),
+            },
         )?),
         None => None,
     };
