@@ -65,3 +65,27 @@ def test_remote_control_and_its_errors_equal_shared_memory(serving):
 def test_nobody_listening_is_no_daemon():
     with pytest.raises(sdm.NoDaemonError):
         sdm.Control(domain=unique_domain("pyzn"), timeout=0.5, zenoh_connect=free_endpoint())
+
+
+def test_a_zenoh_writer_across_a_kill_and_restart_keeps_every_state(serving):
+    """The report: a Python writer over Zenoh kept 12 of 59 writes across a daemon restart.
+    States streamed before, during (no daemon) and after a kill -9 and restart are applied
+    exactly once: the memory holds what an uninterrupted run writes, prediction for
+    prediction."""
+    from test_outage import reference_writes, states, stream_all
+
+    daemon, endpoint = serving
+    demo = states(6, 45)
+    with sdm.Client(domain=daemon.domain, memory="arm", timeout=5.0,
+                    zenoh_connect=endpoint) as c:
+        stream_all(c, demo, 0, 15)
+        c.flush()
+        daemon.kill()
+        stream_all(c, demo, 15, 30)
+        daemon.start()
+        stream_all(c, demo, 30, 45)
+        stats = c.flush()
+        writes, answers = reference_writes(daemon, demo)
+        assert stats["writes"] == writes, "every state applied exactly once"
+        for (_, _, joints), want in zip(demo, answers):
+            assert c.predict(joints).joints.tolist() == want

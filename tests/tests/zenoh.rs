@@ -537,3 +537,71 @@ fn zenoh_connects_and_calls_keep_their_timeout_paused_closed_or_unroutable() {
         "connected"
     );
 }
+
+#[test]
+fn sim_arm_learning_over_zenoh_across_a_kill_and_restart_keeps_every_write_or_fails() {
+    // The report: killed at 3 s, restarted at 5 s, sim-arm printed "learned 72 samples" and
+    // exited 0 with 49-53 of 70 writes applied. Now: exactly the uninterrupted run's writes,
+    // or a non-zero exit.
+    let domain = Domain::new("zsimkill");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let mut daemon = serving(domain.name(), dir.path(), &endpoint);
+    let mut learner = std::process::Command::new(bin("sim-arm"))
+        .args([
+            "learn",
+            "--task",
+            "E",
+            "--seed",
+            "5",
+            "--realtime",
+            "--memory",
+            "taught",
+            "--domain",
+            domain.name(),
+            "--zenoh-connect",
+            &endpoint,
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    daemon.kill();
+    std::thread::sleep(Duration::from_secs(1));
+    daemon = serving(domain.name(), dir.path(), &endpoint);
+    let out = learner.wait_with_output().unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    // The same demonstration without an outage, over shared memory.
+    let (status, ref_out, ref_err) = run(
+        &bin("sim-arm"),
+        &[
+            "learn",
+            "--task",
+            "E",
+            "--seed",
+            "5",
+            "--memory",
+            "reference",
+            "--domain",
+            domain.name(),
+        ],
+    );
+    assert!(status.success(), "{ref_out}{ref_err}");
+    let mut control = Control::connect(domain.name()).unwrap();
+    let want = control.memory_stats("reference").unwrap().writes;
+    eprintln!("sim-arm over the outage: {}; {stdout}{stderr}", out.status);
+    if out.status.success() {
+        let got = control.memory_stats("taught").unwrap().writes;
+        assert_eq!(
+            got, want,
+            "sim-arm exited 0: every write must be there\n{stdout}{stderr}"
+        );
+    } else {
+        assert!(!stderr.trim().is_empty(), "a failure says why: {stdout}");
+    }
+    drop(daemon);
+}
