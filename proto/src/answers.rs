@@ -17,8 +17,10 @@ pub const PREDICTION_FLAG_CLAMPED: u32 = 1 << 1;
 /// `WirePrediction::flags` bit 2: the jump was refused: `has_state` is 0.
 pub const PREDICTION_FLAG_REFUSED: u32 = 1 << 2;
 
-/// The answer to [`Op::Predict`](crate::Op::Predict) (192 bytes). Distances are in the
-/// memory's unit (degrees for arithmetic, bits for binary and sum-code); NaN where undefined.
+/// The answer to [`Op::Predict`](crate::Op::Predict) (192 bytes). Distances to locations are
+/// in the memory's unit (degrees for arithmetic, bits for binary and sum-code); `step` and
+/// `max_step` in the step metric (degrees for arithmetic, quantisation levels summed over the
+/// joints for binary and sum-code); NaN where undefined.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("sdm::v3::WirePrediction")]
@@ -46,8 +48,8 @@ pub struct WirePrediction {
     pub mean_distance: f64,
     /// Time spent in the engine, in nanoseconds.
     pub engine_ns: u64,
-    /// Distance from the query to the prediction the memory made (before any clamp); NaN
-    /// when it made none.
+    /// Distance from the query to the prediction the memory made (before any clamp), whether
+    /// or not it is a jump; NaN when it made none (no neighbours and no fallback).
     pub step: f64,
     /// The jump limit in force; NaN when the memory has none yet (no data to derive it from).
     pub max_step: f64,
@@ -143,17 +145,18 @@ pub struct WireStats {
     /// [`MEMORY_ROLE_PRIMARY`] (takes writes) or [`MEMORY_ROLE_REPLICA`] (a read-only copy
     /// of a leader's memory, `sdmd --follow`).
     pub role: u32,
-    /// Streamed states absorbed by stream conditioning (kept back because the arm had not
-    /// moved `min_step` since the last kept state); never lost silently, counted here.
+    /// States absorbed by conditioning (kept back because the arm had not moved `min_step`
+    /// since the last kept state), streamed or written: never lost silently, counted here.
     pub merged: u64,
-    /// Re-sent stream samples dropped because they had been applied before (a client
-    /// re-sending after a daemon restart).
+    /// Re-sent stream samples and repeated [`Op::Write`](crate::Op::Write)s dropped because
+    /// they had been applied before (a client re-sending after a daemon restart).
     pub duplicates: u64,
     /// Stream samples refused (bad values, wrong order, another stream's sequence).
     pub stream_refused: u64,
     /// Snapshots that failed (each is retried; the log keeps every acknowledged write).
     pub snapshot_failures: u64,
-    /// The jump limit in force, in the mode's unit; NaN when there is none yet.
+    /// The jump limit in force, in the step metric (see [`WirePrediction`]); NaN when there
+    /// is none yet.
     pub max_step_limit: f64,
     /// A replica: the leader's newest durable log sequence number it knows of (so
     /// `leader_seq - applied_seq` records are still to come); 0 on a primary.

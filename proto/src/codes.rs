@@ -92,7 +92,9 @@ wire_enum! {
     pub enum Op {
         /// Version handshake. Answers with the daemon's contract version in
         /// `Response::version` and its [`WireInfo`](crate::WireInfo). Accepted on every rpc
-        /// service.
+        /// service: on [`CONTROL`](crate::names::CONTROL) `Request::memory` is optional (a
+        /// name given must exist, else [`ErrorCode::UnknownMemory`]); on a memory's service it
+        /// must name that memory, as for every request there ([`ErrorCode::InvalidRequest`]).
         Hello = 1 => "hello",
         /// Daemon status: [`WireInfo`](crate::WireInfo) (uptime, memories, pid, state).
         Status = 2 => "status",
@@ -126,7 +128,10 @@ wire_enum! {
         /// Forget the last state of `Request::state.seq_id`, so that the next state of that
         /// sequence starts a new pairing. If `Request::stream_id` is not 0 it is first a
         /// barrier exactly like [`Op::Flush`] (samples of that stream up to `stream_seq` are
-        /// applied before the sequence ends).
+        /// applied before the sequence ends). Ending a sequence that is not open (never
+        /// started, or ended already by the stream's end flag or an earlier `EndSequence`)
+        /// changes nothing and is answered [`ErrorCode::Ok`], with a `message` saying so:
+        /// ending is idempotent, so a request resent across a daemon restart is harmless.
         EndSequence = 21 => "end-sequence",
         /// A sequence id no sample of this memory has used (above every stored and open one,
         /// and above every id this daemon handed out before), in `Response::seq_id`, so that
@@ -199,23 +204,32 @@ wire_enum! {
         UnknownMemory = 2 => "unknown-memory",
         /// A NaN or infinite value where a finite number is required.
         InvalidNumber = 3 => "invalid-number",
-        /// A value outside its configured range (values are rejected, never clamped).
+        /// A value outside its configured range (values are rejected, never clamped): a joint
+        /// or pose value outside its field, a setting outside its range, a field's
+        /// quantisation that is empty or not whole levels.
         OutOfRange = 4 => "out-of-range",
-        /// `joint_count` (or another dimension) does not match the memory.
+        /// `joint_count` (or another dimension) does not match the memory, or values lie
+        /// where the dimensions say there are none (a joint slot past the memory's joints, a
+        /// history entry past `history_len`).
         WrongDimension = 5 => "wrong-dimension",
         /// Malformed request: unknown op or flag, op sent to the wrong service, bad memory
-        /// name, nonzero reserved field, unknown enum code in a spec.
+        /// name or another memory's name on a memory's service, nonzero reserved field,
+        /// `history_len` above [`MAX_HISTORY`](crate::MAX_HISTORY), unknown enum code or
+        /// `present` bit in a spec, or a setting the daemon does not serve
+        /// ([`Allocation::Fixed`]).
         InvalidRequest = 6 => "invalid-request",
         /// The memory to create already exists.
         AlreadyExists = 7 => "already-exists",
         /// A state's `index` does not increase within its `seq_id`.
         SequenceNotIncreasing = 8 => "sequence-not-increasing",
-        /// The daemon's queue is full; retry later.
+        /// The daemon cannot take this request now: too many barriers already wait for their
+        /// samples on the memory (64); retry later.
         Busy = 9 => "busy",
         /// Writing the snapshot or write-ahead log failed; the write was not acknowledged.
         StorageFailure = 10 => "storage-failure",
-        /// The request conflicts with the memory's or daemon's configuration (e.g. an
-        /// inconsistent spec, a snapshot of a memory without a data directory).
+        /// Settings of a spec that contradict each other (binary mode with the mean read,
+        /// `min_active` above `capacity`, binary fields wider than 128 bits in all). A single
+        /// setting outside its range is [`ErrorCode::OutOfRange`].
         ConfigConflict = 11 => "config-conflict",
         /// The daemon is stopping and accepts no more work.
         ShuttingDown = 12 => "shutting-down",
@@ -345,7 +359,10 @@ wire_enum! {
     pub enum Allocation {
         /// Start empty; allocate at or near written addresses (Ratitch & Precup).
         Dynamic = 1 => "dynamic",
-        /// Kanerva's classical fixed set of `capacity` uniformly random hard locations.
+        /// Kanerva's classical fixed set of `capacity` uniformly random hard locations: in
+        /// the engine library only (`sdm_service::engine::KanervaMemory`, over raw bit vectors).
+        /// `sdmd` refuses it with [`ErrorCode::InvalidRequest`]: random locations spread over
+        /// a six-joint space are almost never within the radius of an arm's path.
         Fixed = 2 => "fixed",
     }
 }

@@ -280,7 +280,8 @@ impl Default for WireState {
 pub struct StreamSample {
     /// [`CONTRACT_VERSION`].
     pub version: u32,
-    /// `STREAM_FLAG_*` bits; unknown bits make the daemon drop the sample and count an error.
+    /// `STREAM_FLAG_*` bits; a sample with an unknown bit is refused (it counts as arrived and
+    /// refused: the stream's next barrier answers [`ErrorCode::SamplesRefused`]).
     pub flags: u32,
     /// Random id of the publishing stream, nonzero.
     pub stream_id: u64,
@@ -381,11 +382,12 @@ pub struct Request {
     /// The memory: on a memory's rpc service it must name that memory; for
     /// [`Op::CreateMemory`] the memory to create; otherwise empty.
     pub memory: WireName,
-    /// `REQUEST_FLAG_*` bits (defined for [`Op::Predict`]); unknown bits are refused.
+    /// [`Op::Predict`]: `REQUEST_FLAG_*` bits; unknown bits are refused. Other ops ignore it.
     pub flags: u32,
     /// How long the client waits for the answer, in ms (0: it does not say). A barrier
     /// ([`Op::Flush`], [`Op::EndSequence`]) waiting for samples not yet arrived is answered
-    /// with [`ErrorCode::StreamGap`] once this much time has passed (at most 60 s).
+    /// with [`ErrorCode::StreamGap`] once this much time has passed, at most 60 s: a larger
+    /// value is not refused, the barrier waits 60 s. Other ops ignore it.
     pub timeout_ms: u32,
     /// [`Op::Flush`] / [`Op::EndSequence`]: the stream to wait for (0 = none).
     pub stream_id: u64,
@@ -398,7 +400,8 @@ pub struct Request {
     /// [`Op::Predict`]: the query (its joints are the address); [`Op::Write`]: the state to
     /// write; [`Op::EndSequence`]: `seq_id` names the sequence.
     pub state: WireState,
-    /// [`Op::Predict`]: used entries of `history` (at most [`MAX_HISTORY`]).
+    /// [`Op::Predict`]: used entries of `history`; more than [`MAX_HISTORY`] is refused with
+    /// [`ErrorCode::InvalidRequest`].
     pub history_len: u32,
     /// Padding; must be zero.
     pub _reserved: u32,
@@ -586,15 +589,46 @@ impl Request {
         Op::try_from(self.op)
     }
 
-    /// Contract-level checks, in this order: version ([`ErrorCode::VersionMismatch`]), op,
-    /// flags, reserved fields, and the memory name where the op needs one (all
-    /// [`ErrorCode::InvalidRequest`]). Numbers, ranges, dimensions and whether the op belongs
-    /// on the service it arrived on are the daemon's to check.
+    /// Contract-level checks, the same on every service and for every op (LAYOUT.md,
+    /// "Which fields are checked"): first the envelope — version
+    /// ([`ErrorCode::VersionMismatch`]), op, and every `_reserved` field, `state._reserved`
+    /// included ([`ErrorCode::InvalidRequest`]) — then those of the fields the op reads that
+    /// need no memory to check: the memory name where the op needs one, and for
+    /// [`Op::Predict`] `flags` and `history_len`, for [`Op::CreateMemory`] `spec.present`
+    /// (all [`ErrorCode::InvalidRequest`]). A field the op does not read is never looked at,
+    /// so that a client may leave in a request whatever it sent in the one before.
+    /// Numbers, ranges, dimensions and whether the op belongs on the service it arrived on
+    /// are the daemon's to check.
     pub fn validate_envelope(&self) -> Result<Op, Refusal> {
         check_version(self.version)?;
         let op = self
             .op()
             .map_err(|e| Refusal::new(ErrorCode::InvalidRequest, e.to_string()))?;
+        check_reserved("_reserved", self._reserved)?;
+        check_reserved("state._reserved", self.state._reserved)?;
+        if op.needs_memory_name() {
+            self.memory
+                .as_str()
+                .map_err(|e| Refusal::new(ErrorCode::InvalidRequest, format!("{op}: {e}")))?;
+        }
+        match op {
+            Op::Predict => self.check_predict_fields()?,
+            Op::CreateMemory if self.spec.present & !SPEC_PRESENT_KNOWN != 0 => {
+                return Err(Refusal::new(
+                    ErrorCode::InvalidRequest,
+                    format!(
+                        "unknown spec.present bits {:#x}",
+                        self.spec.present & !SPEC_PRESENT_KNOWN
+                    ),
+                ));
+            }
+            _ => {}
+        }
+        Ok(op)
+    }
+
+    /// `flags` and `history_len`, which only [`Op::Predict`] reads.
+    fn check_predict_fields(&self) -> Result<(), Refusal> {
         if self.flags & !REQUEST_FLAGS_KNOWN != 0 {
             return Err(Refusal::new(
                 ErrorCode::InvalidRequest,
@@ -611,8 +645,6 @@ impl Request {
                 "request flags 0x1 (skip the mean distance) and 0x4 (compute it) contradict",
             ));
         }
-        check_reserved("_reserved", self._reserved)?;
-        check_reserved("state._reserved", self.state._reserved)?;
         if self.history_len as usize > MAX_HISTORY {
             return Err(Refusal::new(
                 ErrorCode::InvalidRequest,
@@ -622,21 +654,7 @@ impl Request {
                 ),
             ));
         }
-        if self.spec.present & !SPEC_PRESENT_KNOWN != 0 {
-            return Err(Refusal::new(
-                ErrorCode::InvalidRequest,
-                format!(
-                    "unknown spec.present bits {:#x}",
-                    self.spec.present & !SPEC_PRESENT_KNOWN
-                ),
-            ));
-        }
-        if op.needs_memory_name() {
-            self.memory
-                .as_str()
-                .map_err(|e| Refusal::new(ErrorCode::InvalidRequest, format!("{op}: {e}")))?;
-        }
-        Ok(op)
+        Ok(())
     }
 
     /// An [`ErrorCode::Ok`] response to this request (op and request id echoed).
@@ -664,7 +682,7 @@ impl Default for Request {
     }
 }
 
-/// A response (2528 bytes): exactly one per request.
+/// A response (2616 bytes): exactly one per request.
 ///
 /// `status` says how to read the rest: on an error `message` is meaningful (and `report` for
 /// a stream's flush); on success the part named by the op ([`Op`] docs) is filled and the

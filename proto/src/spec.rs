@@ -159,10 +159,12 @@ pub struct WireMemorySpec {
     /// κ of the read p = mean(d) + κ·(q − mean(a)); 0 = the paper's read
     /// ([`SPEC_READ_GAIN`]).
     pub read_gain: f64,
-    /// Stream conditioning: a streamed state is kept only once the arm moved this far (mode's
-    /// metric) since the last kept one; 0 keeps every state ([`SPEC_MIN_STEP`]).
+    /// Conditioning of every state the memory takes, streamed or written with
+    /// [`Op::Write`](crate::Op::Write): a state is kept only once the arm moved this far
+    /// (step metric: degrees, or quantisation levels summed over the joints) since the last
+    /// kept one; 0 keeps every state ([`SPEC_MIN_STEP`]).
     pub min_step: f64,
-    /// A prediction farther than this from its query (mode's unit) is a jump
+    /// A prediction farther than this from its query (step metric, as `min_step`) is a jump
     /// ([`SPEC_MAX_STEP`]; unset: derived from the data).
     pub max_step: f64,
     /// Quantisation per field, indexed as in [`field`]: joints 0..8, then x, y, z, roll,

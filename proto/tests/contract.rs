@@ -451,9 +451,13 @@ fn request_builders_and_envelope() {
         }),
         ErrorCode::InvalidRequest
     );
+    // Unknown `spec.present` bits are CreateMemory's to refuse: a predict does not read spec.
     let mut unknown_present = good;
     unknown_present.spec.present = 1 << 11;
-    assert_eq!(refuse(unknown_present), ErrorCode::InvalidRequest);
+    assert_eq!(unknown_present.validate_envelope(), Ok(Op::Predict));
+    let mut create = Request::create_memory(4, arm, WireMemorySpec::zeroed());
+    create.spec.present = 1 << 11;
+    assert_eq!(refuse(create), ErrorCode::InvalidRequest);
     let with_history = good.with_history(&[&[1.0; 6], &[2.0; 6]]);
     assert_eq!(with_history.history_len, 2);
     assert_eq!(with_history.history()[1][..6], [2.0; 6]);
@@ -496,6 +500,36 @@ fn request_builders_and_envelope() {
         Request::hello(1).validate_envelope(),
         Ok(Op::Hello),
         "hello needs no name"
+    );
+    // One rule for every op: the envelope always, a field only for the ops that read it.
+    let mut status = Request::status(11).with_flags(8);
+    status.history_len = 99;
+    status.spec.present = u32::MAX;
+    status.spec.mode = 99;
+    assert_eq!(status.validate_envelope(), Ok(Op::Status));
+    let write = Request::write(12, arm, state);
+    for garbage in [
+        write.with_flags(u32::MAX),
+        Request {
+            history_len: 99,
+            ..write
+        },
+    ] {
+        assert_eq!(garbage.validate_envelope(), Ok(Op::Write));
+    }
+    let mut reserved = Request::status(13);
+    reserved.state._reserved = 1;
+    assert_eq!(
+        refuse(reserved),
+        ErrorCode::InvalidRequest,
+        "reserved fields are the envelope, whatever the op"
+    );
+    assert_eq!(
+        refuse(Request {
+            version: 2,
+            ..status
+        }),
+        ErrorCode::VersionMismatch
     );
 
     let refusal = Request { version: 7, ..good }

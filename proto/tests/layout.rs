@@ -331,3 +331,76 @@ fn layout_md_matches_code() {
         assert_eq!(c.fields, d.fields, "{}: fields", c.name);
     }
 }
+
+/// The rows of the table under the heading that starts with `heading`, as trimmed cells.
+fn table_rows(heading: &str) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    let mut inside = false;
+    for line in LAYOUT_MD.lines() {
+        if line.starts_with('#') {
+            inside = line.starts_with(heading);
+            continue;
+        }
+        if inside && line.starts_with('|') && !line.starts_with("|---") {
+            let cells = line.trim_matches('|').split('|');
+            rows.push(cells.map(|c| c.trim().to_string()).collect());
+        }
+    }
+    assert!(!rows.is_empty(), "LAYOUT.md has a table under {heading:?}");
+    rows
+}
+
+/// `(code, name)` of a code table's rows: the first cell a number, the second a name in
+/// backticks (rows such as "0 | — | never valid" are skipped).
+fn documented_codes(heading: &str) -> Vec<(u32, String)> {
+    table_rows(heading)
+        .iter()
+        .filter_map(|r| {
+            let code = r[0].parse().ok()?;
+            let name = r[1].strip_prefix('`')?.strip_suffix('`')?;
+            Some((code, name.to_string()))
+        })
+        .collect()
+}
+
+#[test]
+fn every_error_code_and_op_is_documented_with_its_number_and_name() {
+    use sdm_proto::{ErrorCode, Op};
+    let errors: Vec<(u32, String)> = ErrorCode::ALL
+        .iter()
+        .map(|e| (e.code(), e.name().to_string()))
+        .collect();
+    assert_eq!(documented_codes("### ErrorCode"), errors);
+    // The Op table gives the Rust names (`Hello`); the codes are what the wire carries.
+    let ops: Vec<u32> = Op::ALL.iter().map(|o| o.code()).collect();
+    let documented: Vec<u32> = documented_codes("### Op").iter().map(|c| c.0).collect();
+    assert_eq!(documented, ops);
+}
+
+#[test]
+fn the_services_table_names_every_op_where_it_is_served() {
+    use sdm_proto::Op;
+    let rows = table_rows("## Services");
+    let ops_of = |service: &str| {
+        let row = rows
+            .iter()
+            .find(|r| r[0] == service)
+            .unwrap_or_else(|| panic!("a row for {service}"));
+        row[3].clone()
+    };
+    let (control, memory) = (ops_of("`sdm/control`"), ops_of("`sdm/<m>/rpc`"));
+    for op in Op::ALL {
+        // `Hello` → "Hello", `NewSequence` → "NewSequence": the table uses the Rust names.
+        let name = format!("`{op:?}`");
+        assert_eq!(
+            control.contains(&name),
+            op.served_on_control(),
+            "{name} on sdm/control: {control}"
+        );
+        assert_eq!(
+            memory.contains(&name),
+            op.served_on_memory(),
+            "{name} on sdm/<m>/rpc: {memory}"
+        );
+    }
+}

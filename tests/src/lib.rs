@@ -195,6 +195,22 @@ impl Raw {
         Self { client, node }
     }
 
+    /// Opens the daemon's control service (`sdm/control`) on `domain`.
+    ///
+    /// # Panics
+    /// When the service does not exist.
+    pub fn open_control(domain: &str) -> Self {
+        let node = raw_node(domain);
+        let service = wire::qos::rpc(
+            node.service_builder(&wire::names::control_service().expect("a valid name"))
+                .request_response::<wire::Request, wire::Response>(),
+        )
+        .open()
+        .expect("the control service exists");
+        let client = service.client_builder().create().expect("a client port");
+        Self { client, node }
+    }
+
     /// The node, to open more ports (a stream publisher, a listener).
     pub fn node(&self) -> &Node<ipc::Service> {
         &self.node

@@ -29,7 +29,10 @@ pub(crate) fn state_from_wire(w: &WireState) -> Result<State, Refusal> {
     joints_from_wire(w).map(|joints| State::new(w.seq_id, w.index, joints, w.pose))
 }
 
-/// The six joints of a wire state; any other joint count is a wrong dimension.
+/// The six joints of a wire state; any other joint count, or a value in a slot past the
+/// sixth, is a wrong dimension: a sender that fills a seventh slot has an arm with more
+/// joints than the memory, whatever `joint_count` says, and the same rule holds for
+/// `Request::history`.
 pub(crate) fn joints_from_wire(w: &WireState) -> Result<[f64; JOINTS], Refusal> {
     if w.joint_count != DEFAULT_JOINT_COUNT {
         return Err(refusal(
@@ -40,16 +43,42 @@ pub(crate) fn joints_from_wire(w: &WireState) -> Result<[f64; JOINTS], Refusal> 
             ),
         ));
     }
+    if let Some(slot) = w.joints_deg[JOINTS..].iter().position(|&v| v != 0.0) {
+        return Err(refusal(
+            ErrorCode::WrongDimension,
+            format!(
+                "joints_deg[{}] holds {} but a state of {JOINTS} joints leaves it zero",
+                JOINTS + slot,
+                w.joints_deg[JOINTS + slot]
+            ),
+        ));
+    }
     let mut joints = [0.0; JOINTS];
     joints.copy_from_slice(&w.joints_deg[..JOINTS]);
     Ok(joints)
 }
 
 /// The query and the history of a predict: the current joints first, then the earlier
-/// states, most recent first, each with the query's joint count.
+/// states, most recent first, each with the query's joint count. Entries past
+/// `history_len` must be zero, like unused joint slots: values there mean a sender whose
+/// count and data disagree, and a silently shorter history would read other folds.
 pub(crate) fn history_from_wire(r: &Request) -> Result<Vec<[f64; JOINTS]>, Refusal> {
     let current = joints_from_wire(&r.state)?;
-    let mut out = Vec::with_capacity(1 + r.history().len());
+    let used = r.history().len();
+    if let Some(k) = r.history[used..]
+        .iter()
+        .position(|h| h.iter().any(|&v| v != 0.0))
+    {
+        return Err(refusal(
+            ErrorCode::WrongDimension,
+            format!(
+                "history[{}] holds values but history_len is {}",
+                used + k,
+                r.history_len
+            ),
+        ));
+    }
+    let mut out = Vec::with_capacity(1 + used);
     out.push(current);
     for (k, h) in r.history().iter().enumerate() {
         let mut joints = [0.0; JOINTS];
@@ -70,10 +99,16 @@ pub(crate) fn state_to_wire(s: &State) -> WireState {
     WireState::six(s.seq_id, s.index, s.joints, s.pose)
 }
 
-/// A prediction on the wire; undefined distances are NaN. `limit` is the jump limit in force.
-pub(crate) fn prediction_to_wire(p: &Prediction, limit: Option<f64>) -> WirePrediction {
+/// A prediction on the wire; undefined distances are NaN. `limit` is the jump limit in force,
+/// `step` the distance from the query to the prediction as read (before any clamp), if
+/// there is one; a jump's own step takes its place.
+pub(crate) fn prediction_to_wire(
+    p: &Prediction,
+    limit: Option<f64>,
+    step: Option<f64>,
+) -> WirePrediction {
     let mut w = WirePrediction::zeroed();
-    w.step = f64::NAN;
+    w.step = step.unwrap_or(f64::NAN);
     w.max_step = limit.unwrap_or(f64::NAN);
     if let Some(jump) = &p.jump {
         w.flags |= PREDICTION_FLAG_JUMP;
@@ -221,7 +256,7 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
     {
         return Err(refusal(
             ErrorCode::InvalidRequest,
-            "fixed allocation (Kanerva's random set) is available in the engine library, not for arm memories",
+            "allocation = fixed (Kanerva's random set) is served by the engine library only, not for arm memories: create the memory with dynamic allocation",
         ));
     }
     if s.present & !SPEC_PRESENT_KNOWN != 0 {
@@ -356,7 +391,9 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
 
 /// The code of a refused configuration: a setting above its documented maximum is
 /// `limit-reached`, settings that contradict each other `config-conflict`, anything else out
-/// of its documented range `out-of-range` (NaN is caught as `invalid-number` before).
+/// of its documented range `out-of-range` (NaN is caught as `invalid-number` before). A
+/// field's quantisation is one setting, not several: an empty range, a resolution that is
+/// not positive or does not cut the range into 2..=65535 whole levels is out of range.
 pub(crate) fn config_refusal(e: &ConfigError) -> Refusal {
     let code = match e {
         ConfigError::CapacityTooLarge(_) | ConfigError::MinActiveTooLarge(_) => {
@@ -364,8 +401,7 @@ pub(crate) fn config_refusal(e: &ConfigError) -> Refusal {
         }
         ConfigError::BinaryMeanRead
         | ConfigError::MinActiveAboveCapacity { .. }
-        | ConfigError::BinaryAddressTooWide(_)
-        | ConfigError::Field { .. } => ErrorCode::ConfigConflict,
+        | ConfigError::BinaryAddressTooWide(_) => ErrorCode::ConfigConflict,
         ConfigError::Radius(_)
         | ConfigError::ZeroCapacity
         | ConfigError::ZeroMinActive
@@ -374,7 +410,8 @@ pub(crate) fn config_refusal(e: &ConfigError) -> Refusal {
         | ConfigError::ReadGain(_)
         | ConfigError::MinStep(_)
         | ConfigError::MaxStep(_)
-        | ConfigError::LearningRate(_) => ErrorCode::OutOfRange,
+        | ConfigError::LearningRate(_)
+        | ConfigError::Field { .. } => ErrorCode::OutOfRange,
     };
     refusal(code, e.to_string())
 }
@@ -494,8 +531,18 @@ mod tests {
         );
         assert_eq!(
             code(|s| s.fields[0] = WireField::new(1.0, 0.0, 0.5)),
-            ErrorCode::ConfigConflict
+            ErrorCode::OutOfRange
         );
+        assert_eq!(
+            code(|s| s.fields[8] = WireField::new(0.0, 1.0, 0.3)),
+            ErrorCode::OutOfRange,
+            "a resolution that does not cut the range into whole levels"
+        );
+        let binary_mean = |s: &mut WireMemorySpec| {
+            s.mode = sdm_proto::Mode::Binary.code();
+            s.read = sdm_proto::ReadRule::Mean.code();
+        };
+        assert_eq!(code(binary_mean), ErrorCode::ConfigConflict);
         assert_eq!(
             code(|s| s.fields[0] = WireField::new(f64::NAN, 0.0, 0.5)),
             ErrorCode::InvalidNumber
@@ -524,6 +571,33 @@ mod tests {
         w.joint_count = 7;
         assert_eq!(
             state_from_wire(&w).unwrap_err().code,
+            ErrorCode::WrongDimension
+        );
+        w.joint_count = 6;
+        w.joints_deg[6] = 1.0;
+        assert_eq!(
+            state_from_wire(&w).unwrap_err().code,
+            ErrorCode::WrongDimension,
+            "an unused slot must be zero, in a state as in a history"
+        );
+    }
+
+    #[test]
+    fn history_past_its_length_or_its_joints_is_a_wrong_dimension() {
+        let arm = sdm_proto::WireName::new("arm").unwrap();
+        let query = WireState::six(1, 2, [1.0; 6], [0.0; 6]);
+        let good = Request::predict(1, arm, query).with_history(&[&[2.0; 6]]);
+        assert_eq!(history_from_wire(&good).unwrap().len(), 2);
+        let mut past_len = good;
+        past_len.history[3][0] = 5.0;
+        assert_eq!(
+            history_from_wire(&past_len).unwrap_err().code,
+            ErrorCode::WrongDimension
+        );
+        let mut past_joints = good;
+        past_joints.history[0][7] = 5.0;
+        assert_eq!(
+            history_from_wire(&past_joints).unwrap_err().code,
             ErrorCode::WrongDimension
         );
     }

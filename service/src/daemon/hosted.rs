@@ -487,12 +487,20 @@ impl Hosted {
             );
             return self.refuse(incoming, ErrorCode::InvalidRequest, &msg);
         }
-        if op != Op::Hello && request.memory != self.wire_name {
-            let msg = format!(
-                "a request for memory {:?} arrived on the service of {}",
-                request.memory.as_str().unwrap_or("?"),
-                self.name
-            );
+        // Hello too: a request that names another memory was meant for another service, and
+        // answering it from this one would tell its sender that memory exists.
+        if request.memory != self.wire_name {
+            let msg = match request.memory.as_str() {
+                Ok(other) => format!(
+                    "a request for memory {other:?} arrived on the service of {}",
+                    self.name
+                ),
+                Err(_) if request.memory.len == 0 => format!(
+                    "{op} names no memory; on the service of {0} every request names {0}",
+                    self.name
+                ),
+                Err(e) => format!("{op}: {e}"),
+            };
             return self.refuse(incoming, ErrorCode::InvalidRequest, &msg);
         }
         if let Some(detail) = &self.failed
@@ -737,11 +745,20 @@ impl Hosted {
         }
         if request.op == Op::EndSequence.code() {
             let seq_id = request.state.seq_id;
-            if let Err(p) = self.store.end_sequence(seq_id) {
-                let detail = format!("its storage failed earlier: {}", p.cause());
-                self.fail(&detail);
-                let r = request.refuse(ErrorCode::StorageFailure, &detail);
-                return self.rpc.answer(incoming, &r);
+            match self.store.end_sequence(seq_id) {
+                Ok(Some(_)) => {}
+                // Idempotent (LAYOUT.md, `EndSequence`): the stream's end flag may have
+                // ended it, or this is a resend; the answer says so rather than nothing.
+                Ok(None) => {
+                    let text = format!("sequence {seq_id} was not open: nothing to end");
+                    response.set_message(&text);
+                }
+                Err(p) => {
+                    let detail = format!("its storage failed earlier: {}", p.cause());
+                    self.fail(&detail);
+                    let r = request.refuse(ErrorCode::StorageFailure, &detail);
+                    return self.rpc.answer(incoming, &r);
+                }
             }
             self.streams.release(seq_id);
         }

@@ -152,7 +152,14 @@ pub(crate) fn predict_on(
     let p = memory
         .predict_history_in(&history, options, scratch)
         .map_err(|e| predict_refusal(&e))?;
-    Ok(prediction_to_wire(&p, memory.max_step_limit()))
+    // The engine measures the step only against a jump limit; the wire reports it for every
+    // prediction, so that a client sees how far each one moves before a limit exists.
+    let step = match (&p.jump, &p.state) {
+        (Some(jump), _) => Some(jump.step),
+        (None, Some(s)) => Some(memory.step_distance(&history[0], &s.joints)),
+        (None, None) => None,
+    };
+    Ok(prediction_to_wire(&p, memory.max_step_limit(), step))
 }
 
 /// The running mean of one memory's engine time per prediction, which decides whether a
