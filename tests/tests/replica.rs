@@ -436,7 +436,7 @@ fn a_second_leader_on_the_domain_is_isolated_and_the_follower_keeps_every_record
     }));
 
     // The second leader: same domain, its own (empty) data, connected to the first.
-    let mut second = sdm_service::launch::SdmdBuilder::new(other_host(dirs[2].path()))
+    let second = sdm_service::launch::SdmdBuilder::new(other_host(dirs[2].path()))
         .domain(ld.name())
         .data_dir(dirs[2].path().join("data"))
         .args([

@@ -547,7 +547,7 @@ fn sim_arm_learning_over_zenoh_across_a_kill_and_restart_keeps_every_write_or_fa
     let dir = tempfile::tempdir().unwrap();
     let endpoint = free_endpoint();
     let mut daemon = serving(domain.name(), dir.path(), &endpoint);
-    let mut learner = std::process::Command::new(bin("sim-arm"))
+    let learner = std::process::Command::new(bin("sim-arm"))
         .args([
             "learn",
             "--task",

@@ -257,7 +257,7 @@ impl Following {
                 return;
             }
         };
-        if !self.from_ours(message.leader) {
+        if !self.is_ours(message.leader) {
             return;
         }
         self.link.heard(super::hosted::unix_ms());
@@ -360,7 +360,7 @@ impl Following {
     /// 30 s) and ignored; so is everything before a leader is pinned (by its token, see
     /// [`pin_a_serving_leader`](Self::pin_a_serving_leader): an isolated leader publishes
     /// too, and must not be the one pinned).
-    fn from_ours(&mut self, leader: LeaderId) -> bool {
+    fn is_ours(&mut self, leader: LeaderId) -> bool {
         match self.pin.leader {
             Some(ours) if ours == leader => true,
             Some(ours) => {
@@ -417,7 +417,7 @@ impl Following {
             ) else {
                 continue;
             };
-            if self.from_ours(message.leader) {
+            if self.is_ours(message.leader) {
                 return Some(message);
             }
         }
@@ -550,7 +550,7 @@ impl Following {
                 }
             }
             n => {
-                tracing::error!(leader_domain = %self.domain, "{n} leaders serve domain {}: this follower follows none of them until one is left", self.domain)
+                tracing::error!(leader_domain = %self.domain, "{n} leaders serve domain {}: this follower follows none of them until one is left", self.domain);
             }
         }
     }

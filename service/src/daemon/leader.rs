@@ -441,7 +441,7 @@ impl Watch {
                     "no other leader has been seen on domain {} for {} s: this one serves it over Zenoh again", self.domain, TAKE_OVER_AFTER.as_secs());
             }
             Err(e) => {
-                tracing::warn!(error = %e, "declaring the leader's token failed; trying again")
+                tracing::warn!(error = %e, "declaring the leader's token failed; trying again");
             }
         }
     }
