@@ -456,6 +456,14 @@ pub struct ReplicaStats {
 }
 
 impl ReplicaStats {
+    /// Whether its leader was heard within the last 3 s
+    /// ([`LEADER_SILENT_MS`](sdm_proto::replication::LEADER_SILENT_MS)): a heartbeat comes
+    /// every 250 ms, so a silent leader is not reached.
+    pub fn connected(&self) -> bool {
+        self.last_heard()
+            .is_some_and(|d| d < Duration::from_millis(sdm_proto::replication::LEADER_SILENT_MS))
+    }
+
     /// How long ago the replica last heard from its leader (`None`: never).
     pub fn last_heard(&self) -> Option<Duration> {
         if self.leader_unix_ms == 0 {

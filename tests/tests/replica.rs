@@ -211,6 +211,7 @@ fn a_follower_refuses_writes_and_follows_create_and_drop() {
     assert!(status.success(), "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["memories"][0]["replica"]["behind"], 0, "{out}");
+    assert_eq!(v["memories"][0]["replica"]["connected"], true, "{out}");
     assert!(
         v["memories"][0]["replica"]["last_heard_ms"].is_u64(),
         "{out}"
@@ -491,7 +492,16 @@ fn a_second_leader_on_the_domain_is_isolated_and_the_follower_keeps_every_record
         "{}",
         follow.log()
     );
-    assert_eq!(follower_status(fd.name()).0, Some(5));
+    let (code, out, _, v) = follower_status(fd.name());
+    assert_eq!(code, Some(5));
+    // Its memory says so too, in status and in stats.
+    assert!(
+        out.contains("arm: read-only replica") && out.contains("NOT CONNECTED since "),
+        "{out}"
+    );
+    assert_eq!(v["memories"][0]["replica"]["connected"], false, "{v}");
+    let (_, stats, _) = run(&bin("sdmctl"), &["--domain", fd.name(), "stats", "arm"]);
+    assert!(stats.contains("NOT CONNECTED since "), "{stats}");
     let log = follow.log();
     assert!(!log.contains("seeding it again"), "{log}");
     // It heard the other leader (its heartbeats) and said why it does not follow it.

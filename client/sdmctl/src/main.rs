@@ -538,12 +538,24 @@ fn replica_json(r: &ReplicaStats) -> Value {
         "leader_seq": r.leader_seq,
         "behind": r.behind,
         "last_heard_ms": r.last_heard().map(|d| d.as_millis() as u64),
+        "connected": r.connected(),
     })
 }
 
 fn replica_line(r: &ReplicaStats) -> String {
     let heard = match r.last_heard() {
-        Some(d) => format!("heard {} ms ago", d.as_millis()),
+        Some(d) if r.connected() => format!("heard {} ms ago", d.as_millis()),
+        Some(d) => {
+            let since = std::time::SystemTime::now()
+                .checked_sub(d)
+                .map_or_else(String::new, |t| {
+                    format!(" since {}", humantime::format_rfc3339_seconds(t))
+                });
+            format!(
+                "NOT CONNECTED{since} ({:.1} s): the count behind is as last heard",
+                d.as_secs_f64()
+            )
+        }
         None => "not heard from yet".to_owned(),
     };
     format!(
