@@ -56,6 +56,7 @@
 //! ```
 
 mod arm;
+pub mod bag;
 mod csv;
 pub mod daemon;
 pub mod dtw;

@@ -10,8 +10,8 @@ use sim_arm::eval::{Backend as _, MemorySpec, sample_to_state};
 use sim_arm::{ArmModel, JOINTS, TaskSpec, Trajectory, read_csv_file};
 
 use super::{
-    ArmArg, DaemonArgs, DemoSource, Failure, MemoryArgs, daemon_failure, daemon_or_classify,
-    generate,
+    ArmArg, BagArgs, DaemonArgs, DemoSource, Failure, MemoryArgs, bag_demos, daemon_failure,
+    daemon_or_classify, generate,
 };
 
 #[derive(Debug, Args)]
@@ -20,6 +20,8 @@ pub(super) struct LearnArgs {
     arm: ArmArg,
     #[command(flatten)]
     source: DemoSource,
+    #[command(flatten)]
+    bag: BagArgs,
     /// The sequence id to learn under (--from-csv: the sequence of the file to learn, kept
     /// under its id) [default: a fresh one per sequence, printed].
     #[arg(long, value_name = "N")]
@@ -43,6 +45,9 @@ pub(super) struct LearnArgs {
 
 /// The demonstrations to learn, with a label each.
 fn demonstrations(arm: &ArmModel, a: &LearnArgs) -> Result<Vec<(String, Trajectory)>, Failure> {
+    if !a.source.from_bag.is_empty() {
+        return bag_demos(arm, &a.source.from_bag, &a.bag);
+    }
     if let Some(task) = a.source.task {
         let spec = TaskSpec::new(task).with_seq_id(1).with_seed(a.seed);
         return Ok(vec![(format!("task {task}"), generate(arm, &spec)?)]);

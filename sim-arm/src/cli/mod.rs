@@ -231,6 +231,65 @@ struct DemoSource {
     /// Read the demonstration from a CSV file (see `record`).
     #[arg(long, value_name = "FILE")]
     from_csv: Option<PathBuf>,
+    /// Read the demonstrations from a rosbag2 recording: a bag directory (metadata.yaml and
+    /// its *.mcap or *.db3 files) or one data file; repeatable, one bag per take or several
+    /// takes in one bag, split where the arm rests (see --rest-s).
+    #[arg(long, value_name = "BAG")]
+    from_bag: Vec<PathBuf>,
+}
+
+/// How a rosbag2 recording is read (with --from-bag).
+#[derive(Debug, Args)]
+struct BagArgs {
+    /// The sensor_msgs/msg/JointState topic.
+    #[arg(
+        long,
+        value_name = "TOPIC",
+        default_value = "/joint_states",
+        requires = "from_bag"
+    )]
+    topic: String,
+    /// The bag's names of the arm's joints, in the arm's order, comma separated [default: the
+    /// arm's joint names (a URDF's, or the built-in arm's)].
+    #[arg(
+        long,
+        value_name = "A,B,…",
+        value_delimiter = ',',
+        requires = "from_bag"
+    )]
+    joints: Vec<String>,
+    /// A rest longer than this separates two demonstrations, in seconds.
+    #[arg(long, value_name = "S", default_value_t = 1.0, value_parser = parse_non_negative, requires = "from_bag")]
+    rest_s: f64,
+}
+
+/// The takes of every bag, seq ids 1, 2, … across the bags, each labelled by its bag.
+fn bag_demos(
+    arm: &ArmModel,
+    bags: &[PathBuf],
+    args: &BagArgs,
+) -> Result<Vec<(String, Trajectory)>, Failure> {
+    let options = sim_arm::bag::BagOptions {
+        topic: args.topic.clone(),
+        joints: (!args.joints.is_empty()).then(|| args.joints.clone()),
+        rest_s: args.rest_s,
+        ..sim_arm::bag::BagOptions::default()
+    };
+    let mut out = Vec::new();
+    for bag in bags {
+        let takes = sim_arm::bag::read_bag(bag, arm, &options)
+            .map_err(|e| Failure::Input(anyhow::Error::new(e)))?;
+        let n = takes.len();
+        for (k, mut t) in takes.into_iter().enumerate() {
+            let seq_id = u32::try_from(out.len() + 1).unwrap_or(u32::MAX);
+            t.seq_id = seq_id;
+            for s in &mut t.samples {
+                s.seq_id = seq_id;
+            }
+            out.push((format!("{} (take {} of {n})", bag.display(), k + 1), t));
+        }
+    }
+    Ok(out)
 }
 
 /// The settings of a memory a command creates (in process, or in a daemon when `learn`

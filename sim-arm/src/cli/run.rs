@@ -15,8 +15,9 @@ use sim_arm::{
 };
 
 use super::{
-    ArmArg, DaemonArgs, DemoSource, Failure, JointList, MemoryArgs, daemon_failure,
-    daemon_or_classify, generate, parse_joint_list, parse_non_negative, print_stdout,
+    ArmArg, BagArgs, DaemonArgs, DemoSource, Failure, JointList, MemoryArgs, bag_demos,
+    daemon_failure, daemon_or_classify, generate, parse_joint_list, parse_non_negative,
+    print_stdout,
 };
 
 #[derive(Debug, Args)]
@@ -37,6 +38,8 @@ pub(super) struct RunArgs {
     /// against it.
     #[command(flatten)]
     source: DemoSource,
+    #[command(flatten)]
+    bag: BagArgs,
     /// With --from-csv: the sequence of the file to learn and score against (default: every
     /// sequence is learnt, the run is scored against the one nearest to the start).
     #[arg(long, value_name = "N")]
@@ -84,6 +87,9 @@ pub(super) struct RunArgs {
 /// The demonstrations the memory learnt: recorded, or read from CSV (one sequence, or every
 /// sequence of the file).
 fn demonstrations(arm: &ArmModel, a: &RunArgs) -> Result<Vec<(String, Trajectory)>, Failure> {
+    if !a.source.from_bag.is_empty() {
+        return bag_demos(arm, &a.source.from_bag, &a.bag);
+    }
     if let Some(task) = a.source.task {
         let spec = TaskSpec::new(task).with_seq_id(1).with_seed(a.seed);
         return Ok(vec![(format!("task {task}"), generate(arm, &spec)?)]);

@@ -1,0 +1,171 @@
+"""rosbag2 recordings in (issue 24): bags written at test time by `rosbags` (a real rosbag2
+writer, no ROS install), in both storages, learnt by `sim-arm learn --from-bag` into a real
+sdmd and followed by `sim-arm run --from-bag`."""
+
+import csv
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+# .ci/python installs rosbags into the venv it makes.
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+import sdm
+
+from conftest import binary
+
+TS = get_typestore(Stores.ROS2_HUMBLE)
+JOINT_STATE = "sensor_msgs/msg/JointState"
+PA10 = ["S1", "S2", "E1", "E2", "W1", "W2"]
+
+
+def recorded_takes(tmp: Path):
+    """Two takes of task C as sim-arm records them at 100 Hz, 3° apart: each a list of six
+    joint angles (degrees)."""
+    out = tmp / "c.csv"
+    subprocess.run([binary("sim-arm"), "record", "--task", "C", "--rate-hz", "100", "--demos", "2",
+                    "--variation", "3", "--csv", str(out)], check=True, capture_output=True)
+    takes = {}
+    with open(out) as f:
+        for r in csv.DictReader(f):
+            takes.setdefault(r["seq_id"], []).append([float(r[f"j{k}"]) for k in range(1, 7)])
+    return list(takes.values())
+
+
+def one_take(take):
+    """(seconds, joints): a rest, the take, a rest."""
+    points, t = [], 0.0
+    for q in [take[0]] * 10 + take + [take[-1]] * 10:
+        points.append((t, q))
+        t += 0.01 if 10 <= len(points) <= len(take) + 10 else 0.1
+    return points
+
+
+def timeline(take):
+    """(seconds, joints) of one bag: a rest, the take, a 2 s rest, the take backwards, a rest.
+    Two demonstrations, split where the arm rests."""
+    points, t = [], 0.0
+
+    def rest(q, seconds):
+        nonlocal t
+        for _ in range(int(seconds / 0.1)):
+            points.append((t, q))
+            t += 0.1
+
+    rest(take[0], 1.5)
+    for q in take:
+        points.append((t, q))
+        t += 0.01
+    rest(take[-1], 2.0)
+    for q in reversed(take):
+        points.append((t, q))
+        t += 0.01
+    rest(take[0], 1.5)
+    return points
+
+
+def joint_state(t, names, degrees):
+    sec, nanosec = int(t), int(round((t - int(t)) * 1e9))
+    header = TS.types["std_msgs/msg/Header"](
+        stamp=TS.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id="")
+    return TS.types[JOINT_STATE](
+        header=header, name=names, position=np.radians(np.array(degrees, dtype=np.float64)),
+        velocity=np.array([], dtype=np.float64), effort=np.array([], dtype=np.float64))
+
+
+def write_bag(path: Path, points, storage, little_endian=True):
+    """A bag with /joint_states (joint names in reverse order, so that they must be picked by
+    name) and an unrelated /chatter topic interleaved."""
+    names = list(reversed(PA10))
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=8, storage_plugin=plugin) as w:
+        joints = w.add_connection("/joint_states", JOINT_STATE, typestore=TS)
+        chatter = w.add_connection("/chatter", "std_msgs/msg/String", typestore=TS)
+        for k, (t, q) in enumerate(points):
+            t_ns = int(round(t * 1e9)) + 1
+            msg = joint_state(t, names, list(reversed(q)))
+            w.write(joints, t_ns, bytes(TS.serialize_cdr(msg, JOINT_STATE, little_endian=little_endian)))
+            if k % 25 == 0:
+                text = TS.types["std_msgs/msg/String"](data=f"tick {k}")
+                w.write(chatter, t_ns, bytes(TS.serialize_cdr(text, "std_msgs/msg/String")))
+    return path
+
+
+@pytest.fixture(scope="module")
+def takes(tmp_path_factory):
+    return recorded_takes(tmp_path_factory.mktemp("takes"))
+
+
+@pytest.fixture
+def take(takes):
+    return takes[0]
+
+
+def sim_arm(*args):
+    return subprocess.run([binary("sim-arm"), *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("storage,little", [("mcap", True), ("sqlite3", True), ("mcap", False)],
+                         ids=["mcap", "sqlite3", "mcap-big-endian"])
+def test_learn_and_follow_from_bags(daemon, takes, tmp_path, storage, little):
+    """One bag per take, both learnt; the run from the first take's start follows it to its
+    end."""
+    bags = [write_bag(tmp_path / f"bag{k}", one_take(t), storage, little_endian=little)
+            for k, t in enumerate(takes)]
+    memory = f"bag{storage[:4]}{int(little)}"
+    args = [a for b in bags for a in ("--from-bag", str(b))]
+    learnt = sim_arm("learn", *args, "--domain", daemon.domain, "--memory", memory)
+    assert learnt.returncode == 0, learnt.stderr
+    said = learnt.stdout + learnt.stderr
+    assert "bag0 (take 1 of 1) as seq_id 1" in said and "bag1 (take 1 of 1) as seq_id 2" in said, said
+    with sdm.Client(domain=daemon.domain, memory=memory, timeout=10.0) as c:
+        assert c.stats()["writes"] > 0
+    followed = sim_arm("run", *args, "--domain", daemon.domain, "--memory", memory, "--max-steps", "2000")
+    out = followed.stdout + followed.stderr
+    assert followed.returncode == 0, out
+    assert "end reached" in out and "NOT reached" not in out, out
+
+
+def test_several_demonstrations_in_one_bag_are_split_at_rests(daemon, take, tmp_path):
+    bag = write_bag(tmp_path / "bag", timeline(take), "mcap")
+    learnt = sim_arm("learn", "--from-bag", str(bag), "--domain", daemon.domain, "--memory", "split")
+    said = learnt.stdout + learnt.stderr
+    assert learnt.returncode == 0, said
+    assert "take 1 of 2" in said and "take 2 of 2" in said, said
+    # A rest shorter than the setting is no split: with --rest-s 3 the 2 s rest stays inside.
+    learnt = sim_arm("learn", "--from-bag", str(bag), "--rest-s", "3", "--domain", daemon.domain,
+                     "--memory", "unsplit")
+    said = learnt.stdout + learnt.stderr
+    assert learnt.returncode == 0, said
+    assert "take 1 of 1" in said, said
+
+
+def test_a_bag_file_alone_is_read_as_a_bag(daemon, take, tmp_path):
+    bag = write_bag(tmp_path / "bag", timeline(take), "mcap")
+    (data,) = bag.glob("*.mcap")
+    learnt = sim_arm("learn", "--from-bag", str(data), "--domain", daemon.domain, "--memory", "single")
+    assert learnt.returncode == 0, learnt.stderr
+
+
+def test_bad_bags_are_clear_errors_not_panics(daemon, take, tmp_path):
+    bag = write_bag(tmp_path / "bag", timeline(take), "mcap")
+    (data,) = bag.glob("*.mcap")
+    cases = {
+        "missing joint": (["--from-bag", str(bag), "--joints", "S1,S2,E1,E2,W1,XX"], "has no joint XX"),
+        "wrong type": (["--from-bag", str(bag), "--topic", "/chatter"], "carries std_msgs/msg/String"),
+        "no topic": (["--from-bag", str(bag), "--topic", "/nothere"], "no topic /nothere"),
+    }
+    truncated = tmp_path / "truncated.mcap"
+    truncated.write_bytes(data.read_bytes()[: data.stat().st_size * 6 // 10])
+    cases["truncated"] = (["--from-bag", str(truncated)], "corrupt or truncated MCAP")
+    garbage = tmp_path / "garbage.db3"
+    garbage.write_bytes(b"not a database" * 100)
+    cases["not sqlite"] = (["--from-bag", str(garbage)], "not a readable rosbag2 SQLite3 file")
+    for case, (args, needle) in cases.items():
+        r = sim_arm("learn", *args, "--domain", daemon.domain, "--memory", "bad")
+        assert r.returncode == 2, (case, r.returncode, r.stderr)
+        assert needle in r.stderr, (case, r.stderr)
+        assert "panicked" not in r.stderr, (case, r.stderr)
