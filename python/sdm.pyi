@@ -1,6 +1,7 @@
 """Type stubs of sdm: the Python client of sdmd, a sparse distributed memory for robot arms."""
 
 import builtins
+import os
 from types import TracebackType
 from typing import Any, Dict, List, Literal, Optional, Sequence, Tuple, Type, Union
 
@@ -257,3 +258,20 @@ class Control:
         value: Optional[BaseException] = None,
         traceback: Optional[TracebackType] = None,
     ) -> bool: ...
+
+
+def read_bag(
+    path: Union[str, "os.PathLike[str]"],
+    joints: Sequence[str],
+    *,
+    topic: str = "/joint_states",
+    rest_s: float = 1.0,
+    rest_band: float = 0.05,
+    prismatic: Sequence[str] = (),
+) -> List[List[Tuple[float, List[float]]]]:
+    """Demonstrations of a rosbag2 recording (MCAP or SQLite3; needs `pip install rosbags`):
+    the JointState messages of `topic`, `joints` picked by name in that order, degrees (mm for
+    `prismatic`), split where the arm rests longer than `rest_s`. Each take is a list of
+    (seconds from its start, joints). Raises InvalidInputError for a missing topic or joint,
+    another message type, a corrupt file."""
+    ...

@@ -169,3 +169,38 @@ def test_bad_bags_are_clear_errors_not_panics(daemon, take, tmp_path):
         assert r.returncode == 2, (case, r.returncode, r.stderr)
         assert needle in r.stderr, (case, r.stderr)
         assert "panicked" not in r.stderr, (case, r.stderr)
+
+
+@pytest.mark.parametrize("storage,little", [("mcap", True), ("sqlite3", True), ("mcap", False)],
+                         ids=["mcap", "sqlite3", "mcap-big-endian"])
+def test_read_bag_splits_as_sim_arm_does_and_its_takes_teach_a_memory(daemon, take, tmp_path, storage, little):
+    bag = write_bag(tmp_path / "bag", timeline(take), storage, little_endian=little)
+    takes = sdm.read_bag(bag, PA10)
+    assert len(takes) == 2
+    learnt = sim_arm("learn", "--from-bag", str(bag), "--domain", daemon.domain, "--memory", "rust")
+    said = learnt.stdout + learnt.stderr
+    assert f"learned {sum(len(t) for t in takes)} samples" in said, said
+    # The joints come back as recorded, in the arm's order, in degrees.
+    assert takes[0][-1][1] == pytest.approx(take[-1], abs=1e-9)
+    assert takes[1][-1][1] == pytest.approx(take[0], abs=1e-9)
+    assert takes[0][0][0] == 0.0 and takes[0][-1][0] > 1.0
+    with sdm.Client(domain=daemon.domain, timeout=10.0) as c:
+        for seq_id, t in enumerate(takes, start=1):
+            for i, (_, q) in enumerate(t):
+                c.stream(seq_id, i, q, last=(i == len(t) - 1))
+        assert c.flush()["writes"] > 0
+
+
+def test_read_bag_errors_are_invalid_input(take, tmp_path):
+    bag = write_bag(tmp_path / "bag", timeline(take), "mcap")
+    with pytest.raises(sdm.InvalidInputError, match="has no joint XX"):
+        sdm.read_bag(bag, PA10[:5] + ["XX"])
+    with pytest.raises(sdm.InvalidInputError, match="carries std_msgs/msg/String"):
+        sdm.read_bag(bag, PA10, topic="/chatter")
+    with pytest.raises(sdm.InvalidInputError, match="no topic /nothere"):
+        sdm.read_bag(bag, PA10, topic="/nothere")
+    (data,) = bag.glob("*.mcap")
+    truncated = tmp_path / "truncated.mcap"
+    truncated.write_bytes(data.read_bytes()[: data.stat().st_size * 6 // 10])
+    with pytest.raises(sdm.InvalidInputError):
+        sdm.read_bag(truncated, PA10)
