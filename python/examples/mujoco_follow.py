@@ -19,6 +19,11 @@ drive it from a perturbed start.
 
 Run a daemon first (``sdmd --domain demo --data-dir /tmp/sdm-demo``), then
 ``python mujoco_follow.py --domain demo``. Headless: nothing is rendered.
+
+``--arm robot.urdf`` simulates your own arm instead: MuJoCo reads the URDF (links without an
+inertial get a small mass; meshes must be where the URDF says), the example adds a position
+servo on each of its six revolute joints (the memory holds six), gravity compensation and a
+tool site on the last moving link, and plans its waypoints inside the joint limits.
 """
 
 import argparse
@@ -157,11 +162,80 @@ def rpy_deg(xmat: np.ndarray) -> np.ndarray:
     return np.degrees([roll, pitch, yaw])
 
 
+#: A URDF arm's servos (N·m/rad, N·m·s/rad), rotor armature (kg·m²) and the mass (kg) and
+#: inertia (kg·m²) given to links that have none: one setting for any arm, stiff and damped
+#: enough with gravity compensated.
+URDF_KP, URDF_KV, URDF_ARMATURE = 2000.0, 80.0, 0.3
+URDF_MIN_MASS, URDF_MIN_INERTIA = 0.5, 0.01
+#: Waypoints of a URDF arm, as fractions of each joint's half range about the middle of its
+#: limits (at most 40° either way): four poses that turn every joint, as WAYPOINTS do.
+URDF_WAYPOINTS = [
+    (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    (0.35, 0.25, 0.2, 0.3, -0.25, 0.3),
+    (-0.3, 0.4, 0.1, -0.3, -0.35, -0.3),
+    (-0.5, 0.15, -0.1, -0.3, 0.1, -0.3),
+]
+
+
+class ArmError(Exception):
+    """The URDF cannot be simulated by this example."""
+
+
+def urdf_model(path: str) -> mujoco.MjModel:
+    """A URDF arm as the example simulates it (see the module docs)."""
+    spec = mujoco.MjSpec.from_file(path)
+    spec.compiler.boundmass = URDF_MIN_MASS
+    spec.compiler.boundinertia = URDF_MIN_INERTIA
+    spec.option.timestep = TIMESTEP_S
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    joints = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE]
+    others = [j.name for j in spec.joints if j.type != mujoco.mjtJoint.mjJNT_HINGE]
+    if others or len(joints) != 6:
+        raise ArmError(f"{path}: the example drives six revolute joints (the memory holds six); "
+                       f"this arm has {len(joints)} revolute and {len(others)} other joint(s)")
+    for body in spec.bodies:
+        body.gravcomp = 1.0
+    for j in joints:
+        j.armature = URDF_ARMATURE
+        # MuJoCo 4 takes damping as (linear, and two higher orders).
+        j.damping = [0.5, 0.0, 0.0]
+        a = spec.add_actuator(name=f"a_{j.name}", target=j.name,
+                              trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_position(kp=URDF_KP, kv=URDF_KV)
+        if j.range[0] < j.range[1]:
+            a.ctrlrange = j.range
+            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    # The tool: the end of the chain past the last joint (fixed links such as a flange, which
+    # MuJoCo fuses into the moving link, keeping the site where the chain ends), as sim-arm
+    # takes it; where it branches (fingers), the link the last joint moves.
+    tip = [b for b in spec.bodies if any(j.name == joints[-1].name for j in b.joints)][0]
+    while len(tip.bodies) == 1 and not tip.bodies[0].joints:
+        tip = tip.bodies[0]
+    tip.add_site(name="tcp", size=[0.01, 0.01, 0.01])
+    return spec.compile()
+
+
+def urdf_waypoints(model: mujoco.MjModel) -> List[Sequence[float]]:
+    """URDF_WAYPOINTS in degrees inside this arm's limits."""
+    lo, hi = np.degrees(model.jnt_range[:, 0]), np.degrees(model.jnt_range[:, 1])
+    # A continuous joint has no range: ±180°.
+    free = lo >= hi
+    lo[free], hi[free] = -180.0, 180.0
+    mid, half = (lo + hi) / 2, np.minimum((hi - lo) / 2, 40.0)
+    return [tuple(mid + half * np.array(f)) for f in URDF_WAYPOINTS]
+
+
 class Arm:
     """The simulated arm: joints and servo targets in degrees, the tool pose as sdm has it."""
 
-    def __init__(self) -> None:
-        self.model = mujoco.MjModel.from_xml_string(mjcf())
+    def __init__(self, urdf: Optional[str] = None) -> None:
+        if urdf is None:
+            self.model = mujoco.MjModel.from_xml_string(mjcf())
+            self.waypoints = WAYPOINTS
+        else:
+            self.model = urdf_model(urdf)
+            self.waypoints = urdf_waypoints(self.model)
         self.data = mujoco.MjData(self.model)
         self.tcp = self.model.site("tcp").id
 
@@ -190,11 +264,11 @@ class Arm:
         return self.pose()
 
 
-def reference(duration_s: float, rest_s: float) -> np.ndarray:
-    """A smooth path through WAYPOINTS (Catmull-Rom in joint space) timed by one
+def reference(duration_s: float, rest_s: float, waypoints=WAYPOINTS) -> np.ndarray:
+    """A smooth path through `waypoints` (Catmull-Rom in joint space) timed by one
     minimum-jerk profile, so the arm starts and ends at rest and never stops in between;
     then a rest at the end. One row (degrees) per 1 kHz step."""
-    points = np.array(WAYPOINTS)
+    points = np.array(waypoints)
     tangents = np.gradient(points, axis=0)
     steps = max(2, round(duration_s / TIMESTEP_S))
     tau = np.arange(steps + 1) / steps
@@ -300,12 +374,19 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument("--no-plot", action="store_true", help="write no plot")
     parser.add_argument("--keep", action="store_true", help="keep the memory afterwards")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("--arm", metavar="ROBOT.urdf",
+                        help="simulate this URDF arm (six revolute joints) instead of the PA10-6C")
     args = parser.parse_args(argv)
 
-    arm = Arm()
+    try:
+        arm = Arm(args.arm)
+    except (ArmError, ValueError) as e:
+        print(f"mujoco_follow: {e}", file=sys.stderr)
+        return 2
     every = max(1, round(args.tick_ms / 1000 / TIMESTEP_S))
     rest_from = round(args.duration_s / TIMESTEP_S) + 1
-    demo_joints, demo_poses = record(arm, reference(args.duration_s, rest_s=2.0))
+    demo_joints, demo_poses = record(arm, reference(args.duration_s, rest_s=2.0,
+                                                    waypoints=arm.waypoints))
     streamed = keyframes(demo_joints, args.step_deg, rest_from, rest_gap_s=0.2)
     last_index = len(streamed) - 1
 

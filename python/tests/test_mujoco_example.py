@@ -90,3 +90,48 @@ def test_the_example_follows_its_demonstration(daemon):
     # The example's memory is gone again; the daemon's default one is untouched.
     with sdm.Control(domain=daemon.domain) as control:
         assert control.list() == ["arm"]
+
+
+PA10_URDF = Path(__file__).resolve().parents[2] / "sim-arm" / "urdf" / "pa10_6c.urdf"
+
+
+def test_a_urdf_arm_has_sim_arms_kinematics(joints=CONFIGS[2]):
+    """--arm robot.urdf: MuJoCo's reading of the PA10-6C URDF puts the tool where sim-arm's
+    URDF reader does."""
+    arm = mujoco_follow.Arm(str(PA10_URDF))
+    pose = arm.pose_at(joints)
+    done = subprocess.run(
+        [binary("sim-arm"), "fk", "--arm", str(PA10_URDF),
+         "--joints-deg=" + ",".join(repr(v) for v in joints)],
+        capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    np.testing.assert_allclose(pose[:3], json.loads(done.stdout)["xyz_m"], atol=1e-9)
+
+
+def test_the_example_follows_with_a_urdf_arm(daemon):
+    done = subprocess.run(
+        [sys.executable, str(EXAMPLES / "mujoco_follow.py"), "--domain", daemon.domain,
+         "--no-plot", "--json", "--arm", str(PA10_URDF)],
+        capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["reached_end"] is True
+    assert summary["joint_error_mean_deg"] < 1.5
+    assert summary["tcp_error_mean_mm"] < 5.0
+
+
+def test_a_urdf_arm_the_example_cannot_drive_is_refused(daemon, tmp_path):
+    two = tmp_path / "two.urdf"
+    two.write_text("""<robot name="two">
+  <link name="base"/><link name="a"/><link name="b"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>""")
+    done = subprocess.run(
+        [sys.executable, str(EXAMPLES / "mujoco_follow.py"), "--domain", daemon.domain,
+         "--no-plot", "--arm", str(two)],
+        capture_output=True, text=True)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "six revolute joints" in done.stderr and "has 2 revolute" in done.stderr, done.stderr
