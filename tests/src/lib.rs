@@ -523,3 +523,35 @@ pub fn answers(c: &mut sdm_client::Client) -> Result<String, sdm_client::Request
     }
     Ok(line)
 }
+
+/// Sends SIGTERM to `daemon` and waits, at most `within`, for the SHUTDOWN event on the reply
+/// wake service of `memory` (the daemon's word to its clients that it stops). Returns the
+/// event ids seen: they contain `wake_id::SHUTDOWN` unless it never came.
+///
+/// # Panics
+/// When the event service cannot be opened.
+pub fn term_and_await_shutdown(
+    node: &Node<ipc::Service>,
+    daemon: &Daemon,
+    memory: &str,
+    within: Duration,
+) -> Vec<usize> {
+    let listener = wire::qos::wake(
+        node.service_builder(&wire::names::reply_wake_service(memory).expect("a memory name"))
+            .event(),
+    )
+    .open_or_create()
+    .expect("the reply wake service")
+    .listener_builder()
+    .create()
+    .expect("a listener");
+    daemon.signal(libc::SIGTERM);
+    let mut ids = Vec::new();
+    let deadline = Instant::now() + within;
+    while !ids.contains(&wire::wake_id::SHUTDOWN) && Instant::now() < deadline {
+        listener
+            .timed_wait(|e| ids.push(e.id.as_value()), Duration::from_millis(100))
+            .expect("waiting on the listener");
+    }
+    ids
+}

@@ -995,25 +995,9 @@ fn requests_that_arrive_while_the_daemon_stops_are_shutting_down() {
     let mut daemon = Daemon::start(domain.name(), dir.path(), &options);
     let raw = Raw::open(domain.name(), "arm");
     let arm = WireName::new("arm").unwrap();
-    let listener = wire::qos::wake(
-        raw.node()
-            .service_builder(&wire::names::reply_wake_service("arm").unwrap())
-            .event(),
-    )
-    .open_or_create()
-    .unwrap()
-    .listener_builder()
-    .create()
-    .unwrap();
-    daemon.signal(libc::SIGTERM);
     // The SHUTDOWN event says the daemon stops; what arrives from then on is refused.
-    let mut ids = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !ids.contains(&wire::wake_id::SHUTDOWN) && Instant::now() < deadline {
-        listener
-            .timed_wait(|e| ids.push(e.id.as_value()), Duration::from_millis(100))
-            .unwrap();
-    }
+    let ids =
+        sdm_tests::term_and_await_shutdown(raw.node(), &daemon, "arm", Duration::from_secs(10));
     assert!(ids.contains(&wire::wake_id::SHUTDOWN), "SHUTDOWN: {ids:?}");
     let r = raw.call(Request::stats(1, arm));
     assert_eq!(

@@ -353,23 +353,7 @@ fn shutdown_is_announced_and_requests_while_stopping_get_shutting_down() {
     let mut c = client(domain.name(), "arm");
     c.write(&state(1, 0)).unwrap();
     let node = raw_node(domain.name());
-    let listener = wire::qos::wake(
-        node.service_builder(&wire::names::reply_wake_service("arm").unwrap())
-            .event(),
-    )
-    .open_or_create()
-    .unwrap()
-    .listener_builder()
-    .create()
-    .unwrap();
-    daemon.signal(libc::SIGTERM);
-    let mut ids = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while !ids.contains(&wire::wake_id::SHUTDOWN) && Instant::now() < deadline {
-        listener
-            .timed_wait(|e| ids.push(e.id.as_value()), Duration::from_millis(100))
-            .unwrap();
-    }
+    let ids = sdm_tests::term_and_await_shutdown(&node, &daemon, "arm", Duration::from_secs(5));
     assert!(
         ids.contains(&wire::wake_id::SHUTDOWN),
         "SHUTDOWN received: {ids:?}"
