@@ -192,9 +192,9 @@ impl Sliced {
         }
     }
 
-    /// [`Sliced::within_avx512`] with AVX2: each group in two passes of 256 locations (half
-    /// a lane per register), and a carry-save adder of five instructions (AVX2 has no
-    /// three-input logic). Same counts, same sign bits, so the same locations. Intrinsics,
+    /// [`Sliced::within_avx512`] with AVX2: each group as two halves of 256 locations (half
+    /// a lane per register), counted side by side in one walk over the positions, and a
+    /// carry-save adder of five instructions (AVX2 has no three-input logic). Same counts, same sign bits, so the same locations. Intrinsics,
     /// not [`Sliced::within_words`] on four words: the compiler splits those arrays across
     /// SSE and AVX registers and runs at half this speed.
     ///
@@ -237,22 +237,27 @@ impl Sliced {
         let all = _mm256_set1_epi64x(-1);
         let rounds = positions.len() / ROUND;
         let high_width = bit_len(rounds / ROUND);
-        let mut high = [zero; usize::BITS as usize];
+        let mut high = [[zero; usize::BITS as usize]; 2];
         for g in groups.start..groups.end.min(self.groups) {
             let base = &self.lanes[g * self.stride..(g + 1) * self.stride];
             let mut hits = [0u64; 8];
-            for part in 0..2 {
-                let lane = |i: u32| -> __m256i {
-                    // SAFETY: every position is ≤ bits < stride (the caller's promise); a
-                    // Lane is 64-byte aligned, so its half `part` is 32-byte aligned.
-                    unsafe {
-                        _mm256_load_si256(base.as_ptr().add(i as usize).cast::<__m256i>().add(part))
-                    }
-                };
-                let (mut low, mut mid) = ([zero; 4], [zero; 4]);
-                let mut sixteens = [zero; ROUND];
-                high[..high_width].fill(zero);
-                let mut carry_mid = |mid: &mut [__m256i; 4], sixteens: &[__m256i; ROUND]| {
+            let lane = |i: u32, part: usize| -> __m256i {
+                // SAFETY: every position is ≤ bits < stride (the caller's promise); a Lane is
+                // 64-byte aligned, so its half `part` is 32-byte aligned.
+                unsafe {
+                    _mm256_load_si256(base.as_ptr().add(i as usize).cast::<__m256i>().add(part))
+                }
+            };
+            // Both halves of a group in one walk over the positions, half 1 right after half
+            // 0 of the same 16 lanes: each lane's cache line is fetched once (two walks
+            // fetched it twice, the second time mostly from L2).
+            let (mut low, mut mid) = ([[zero; 4]; 2], [[zero; 4]; 2]);
+            let mut sixteens = [[zero; ROUND]; 2];
+            for h in &mut high {
+                h[..high_width].fill(zero);
+            }
+            let carry_mid =
+                |mid: &mut [__m256i; 4], sixteens: &[__m256i; ROUND], high: &mut [__m256i]| {
                     let mut carry = round(mid, *sixteens);
                     for h in &mut high[..high_width] {
                         let next = _mm256_and_si256(*h, carry);
@@ -260,21 +265,24 @@ impl Sliced {
                         carry = next;
                     }
                 };
-                for (k, p) in positions.chunks_exact(ROUND).enumerate() {
-                    let x = std::array::from_fn(|i| lane(p[i]));
-                    sixteens[k % ROUND] = round(&mut low, x);
+            for (k, p) in positions.chunks_exact(ROUND).enumerate() {
+                for part in 0..2 {
+                    let x = std::array::from_fn(|i| lane(p[i], part));
+                    sixteens[part][k % ROUND] = round(&mut low[part], x);
                     if k % ROUND == ROUND - 1 {
-                        carry_mid(&mut mid, &sixteens);
+                        carry_mid(&mut mid[part], &sixteens[part], &mut high[part]);
                     }
                 }
+            }
+            for part in 0..2 {
                 if !rounds.is_multiple_of(ROUND) {
-                    sixteens[rounds % ROUND..].fill(zero);
-                    carry_mid(&mut mid, &sixteens);
+                    sixteens[part][rounds % ROUND..].fill(zero);
+                    carry_mid(&mut mid[part], &sixteens[part], &mut high[part]);
                 }
                 let count = |j: usize| match j {
-                    0..4 => low[j],
-                    4..8 => mid[j - 4],
-                    _ => high
+                    0..4 => low[part][j],
+                    4..8 => mid[part][j - 4],
+                    _ => high[part]
                         .get(j - 8)
                         .filter(|_| j - 8 < high_width)
                         .copied()
@@ -284,7 +292,7 @@ impl Sliced {
                 for j in 0..width {
                     let twice = if j == 0 { zero } else { count(j - 1) };
                     let a = if j < self.a_width {
-                        lane((self.bits + 1 + j) as u32)
+                        lane((self.bits + 1 + j) as u32, part)
                     } else {
                         zero
                     };
