@@ -425,6 +425,8 @@ def test_the_stubs_name_what_the_module_has():
             } | {n.target.id for n in node.body if isinstance(n, ast.AnnAssign)}
         elif isinstance(node, ast.AnnAssign):
             declared[node.target.id] = None
+        elif isinstance(node, ast.FunctionDef):
+            declared[node.name] = None
     public = {
         n for n in dir(sdm) if not n.startswith("_") and not inspect.ismodule(getattr(sdm, n))
     }
