@@ -104,6 +104,13 @@ impl LeaderId {
         self.0.iter().map(|b| format!("{b:02x}")).collect()
     }
 
+    /// The leader whose liveliness token is `key` on `domain`
+    /// ([`zenoh_leader`](crate::names::zenoh_leader)); `None` for any other key.
+    pub fn from_token_key(domain: &str, key: &str) -> Option<Self> {
+        key.strip_prefix(&crate::names::zenoh_leader(domain, ""))
+            .and_then(Self::from_hex)
+    }
+
     /// Parses [`to_hex`](Self::to_hex)'s form; `None` for anything else.
     pub fn from_hex(text: &str) -> Option<Self> {
         let text = text.trim();
@@ -286,6 +293,9 @@ mod tests {
         let id = LeaderId([0xa5; 16]);
         assert_eq!(LeaderId::from_hex(&id.to_hex()), Some(id));
         assert_eq!(LeaderId::from_hex("a5"), None);
+        let token = crate::names::zenoh_leader("lab", &id.to_hex());
+        assert_eq!(LeaderId::from_token_key("lab", &token), Some(id));
+        assert_eq!(LeaderId::from_token_key("lab2", &token), None);
         assert_eq!(LeaderId::from_hex(&"zz".repeat(16)), None);
         let s = ReplicaMessage::snapshot(9, vec![4; 100]);
         assert_eq!(ReplicaMessage::from_bytes(&s.to_bytes()), Ok(s));

@@ -332,7 +332,8 @@ fn a_follower_is_connected_while_its_leader_runs_and_not_connected_after_it_stop
     );
     let (_, _, _, v) = follower_status(fd.name());
     assert_eq!(v["daemon"]["state"], "ready", "{v}");
-    assert!(follow.wait_for_notification("connected", PATIENCE));
+    // ": connected", not "not connected": the status before the leader answered says that.
+    assert!(follow.wait_for_notification(": connected", PATIENCE));
     assert!(
         follow.log().contains("connected to the leader"),
         "{}",

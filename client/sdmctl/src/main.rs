@@ -545,17 +545,11 @@ fn replica_json(r: &ReplicaStats) -> Value {
 fn replica_line(r: &ReplicaStats) -> String {
     let heard = match r.last_heard() {
         Some(d) if r.connected() => format!("heard {} ms ago", d.as_millis()),
-        Some(d) => {
-            let since = std::time::SystemTime::now()
-                .checked_sub(d)
-                .map_or_else(String::new, |t| {
-                    format!(" since {}", humantime::format_rfc3339_seconds(t))
-                });
-            format!(
-                "NOT CONNECTED{since} ({:.1} s): the count behind is as last heard",
-                d.as_secs_f64()
-            )
-        }
+        Some(d) => format!(
+            "NOT CONNECTED{} ({:.1} s): the count behind is as last heard",
+            since(d),
+            d.as_secs_f64()
+        ),
         None => "not heard from yet".to_owned(),
     };
     format!(
@@ -566,15 +560,20 @@ fn replica_line(r: &ReplicaStats) -> String {
 
 /// "not connected to its leader since <time> (<n> s)".
 fn not_connected(i: &DaemonInfo) -> String {
-    let since = std::time::SystemTime::now()
-        .checked_sub(i.leader_silent)
-        .map_or_else(String::new, |t| {
-            format!(" since {}", humantime::format_rfc3339_seconds(t))
-        });
     format!(
-        "not connected to its leader{since} ({:.1} s)",
+        "not connected to its leader{} ({:.1} s)",
+        since(i.leader_silent),
         i.leader_silent.as_secs_f64()
     )
+}
+
+/// " since <RFC 3339 time>" for a silence of `d` up to now ("" if that is before 1970).
+fn since(d: std::time::Duration) -> String {
+    std::time::SystemTime::now()
+        .checked_sub(d)
+        .map_or_else(String::new, |t| {
+            format!(" since {}", humantime::format_rfc3339_seconds(t))
+        })
 }
 
 fn info_json(i: &DaemonInfo) -> Value {

@@ -529,15 +529,10 @@ impl Following {
         else {
             return;
         };
-        let prefix = names::zenoh_leader(&self.domain, "");
         let mut serving = HashSet::new();
         while let Ok(reply) = replies.recv() {
             if let Ok(sample) = reply.result()
-                && let Some(id) = sample
-                    .key_expr()
-                    .as_str()
-                    .strip_prefix(&prefix)
-                    .and_then(LeaderId::from_hex)
+                && let Some(id) = LeaderId::from_token_key(&self.domain, sample.key_expr().as_str())
             {
                 serving.insert(id);
             }

@@ -289,8 +289,8 @@ pub(crate) fn claim(
             key: pattern.clone(),
             detail: e.to_string(),
         })?;
-    let prefix = names::zenoh_leader(domain, "");
-    let parse = move |key: &str| key.strip_prefix(&prefix).and_then(LeaderId::from_hex);
+    let owned = domain.to_owned();
+    let parse = move |key: &str| LeaderId::from_token_key(&owned, key);
     let mut others: HashSet<LeaderId> = HashSet::new();
     if let Ok(replies) = session
         .liveliness()
