@@ -14,7 +14,8 @@ rate), runs leave-one-out with
   field does with one demonstration.
 
 Both are scored with the metric of `sim-arm/src/dtw.rs`: the extent of the held-out take
-(Euclidean norm of its per-joint ranges), both paths thinned to extent/300, resampled to
+(Euclidean norm of its per-joint ranges), both paths thinned to extent/300 or four times
+the reference's sensor noise where that is larger (`thin_spacing`), resampled to
 100 points by arc length, DTW cost per point, divided by the extent. It prints one
 Markdown table per grid, per cell the mean over held-out takes, in percent of the extent;
 with `--grid-csv` (the output of `sim-arm generalise --grid --csv`) the Rust methods of the
@@ -38,6 +39,8 @@ from movement_primitives.promp import ProMP
 
 RESAMPLE_POINTS = 100
 THIN_FRACTION = 1.0 / 300.0
+NOISE_SPACINGS = 4.0
+MEDIAN_ABS_NORMAL = 0.6744897501960817
 
 
 # --- The metric of sim-arm/src/dtw.rs ---------------------------------------------------
@@ -92,9 +95,25 @@ def dtw(a, b):
     return acc[-1, -1]
 
 
+def noise_sigma(path):
+    """Sensor noise from the median absolute second difference of each joint."""
+    if len(path) < 3:
+        return 0.0
+    d2 = np.abs(path[2:] - 2.0 * path[1:-1] + path[:-2])
+    # The Rust side takes the upper median of an even count: element len // 2 when sorted.
+    k = d2.shape[0] // 2
+    median = np.partition(d2, k, axis=0)[k]
+    sigma = median / (MEDIAN_ABS_NORMAL * math.sqrt(6.0))
+    return float(np.linalg.norm(sigma))
+
+
+def thin_spacing(reference):
+    return max(THIN_FRACTION * extent(reference), NOISE_SPACINGS * noise_sigma(reference))
+
+
 def normalised_dtw(path, reference):
     e = extent(reference)
-    spacing = THIN_FRACTION * e
+    spacing = thin_spacing(reference)
     a = resample_by_arc(thin(path, spacing), RESAMPLE_POINTS)
     b = resample_by_arc(thin(reference, spacing), RESAMPLE_POINTS)
     return dtw(a, b) / RESAMPLE_POINTS / e

@@ -96,10 +96,52 @@ pub fn extent(path: &[[f64; JOINTS]]) -> f64 {
 /// recording carries a noise floor (see `BENCHMARKS.md`, issue 22).
 pub const THIN_FRACTION: f64 = 1.0 / 300.0;
 
-/// The thinning spacing of a reference of this [`extent`]: [`THIN_FRACTION`] of it, degrees.
-pub fn thin_spacing(extent_deg: f64) -> f64 {
-    THIN_FRACTION * extent_deg
+/// The thinning spacing of `reference`: [`THIN_FRACTION`] of its [`extent`], but never
+/// less than [`NOISE_SPACINGS`] times its sensor noise ([`noise_sigma`]), degrees.
+///
+/// Why a noise floor: the spacing exists to take the noise out of the arc length, and a
+/// spacing below the noise keeps every sample. On a motion of 7° recorded at 1000 Hz (a
+/// planar shape at ×0.2) 1/300 of the extent is 0.02°, while 0.02° of noise per joint moves
+/// consecutive samples about 0.07° apart: the thinned take was a random walk some twenty
+/// times longer than the motion, and a prediction 0.2° along the path was judged a skip of
+/// four hundred samples.
+pub fn thin_spacing(reference: &[[f64; JOINTS]]) -> f64 {
+    (THIN_FRACTION * extent(reference)).max(NOISE_SPACINGS * noise_sigma(reference))
 }
+
+/// The noise floor of [`thin_spacing`], in multiples of [`noise_sigma`]: two samples of
+/// white noise lie about `√2·σ` apart, and one kept point in four lies within `4σ` of the
+/// last only by noise when the arm is still.
+pub const NOISE_SPACINGS: f64 = 4.0;
+
+/// The sensor noise of a path, estimated from the path itself: the Euclidean norm over the
+/// joints of each joint's σ, from the median absolute second difference of its samples
+/// (white noise of σ gives second differences of variance 6σ², whose median absolute value
+/// is 0.6745·√6·σ). A smooth motion sampled densely adds almost nothing to a second
+/// difference; one sampled sparsely adds its curvature, which only raises the floor where
+/// the samples lie far apart anyway. 0 for fewer than three points.
+pub fn noise_sigma(path: &[[f64; JOINTS]]) -> f64 {
+    if path.len() < 3 {
+        return 0.0;
+    }
+    let mut d2: Vec<f64> = Vec::with_capacity(path.len() - 2);
+    let mut sum_sq = 0.0;
+    for j in 0..JOINTS {
+        d2.clear();
+        d2.extend(
+            path.windows(3)
+                .map(|w| (w[2][j] - 2.0 * w[1][j] + w[0][j]).abs()),
+        );
+        let mid = d2.len() / 2;
+        let (_, median, _) = d2.select_nth_unstable_by(mid, f64::total_cmp);
+        let sigma = *median / (MEDIAN_ABS_NORMAL * 6f64.sqrt());
+        sum_sq += sigma * sigma;
+    }
+    sum_sq.sqrt()
+}
+
+/// The median of |x| for a standard normal x.
+const MEDIAN_ABS_NORMAL: f64 = 0.674_489_750_196_081_7;
 
 /// The points of `path` that lie at least `spacing` (joint distance, degrees) from the
 /// previous point kept and from the last point; the first and the last point are always
@@ -159,7 +201,7 @@ pub fn dtw(a: &[[f64; JOINTS]], b: &[[f64; JOINTS]]) -> Option<f64> {
 /// the point of the other it is aligned with. 0 for the same path at any speed or sampling
 /// rate. `None` when either path is empty.
 pub fn dtw_per_point(path: &[[f64; JOINTS]], reference: &[[f64; JOINTS]]) -> Option<f64> {
-    let spacing = thin_spacing(extent(reference));
+    let spacing = thin_spacing(reference);
     let a = resample_by_arc(&thin(path, spacing), RESAMPLE_POINTS);
     let b = resample_by_arc(&thin(reference, spacing), RESAMPLE_POINTS);
     dtw(&a, &b).map(|c| c / RESAMPLE_POINTS as f64)
@@ -183,6 +225,46 @@ pub fn normalised_dtw_per_point(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt as _, SeedableRng as _};
+
+    /// 7° along j2 and j3 in `n` samples, each joint with Gaussian noise of `sigma`.
+    fn noisy_line(n: usize, sigma: f64) -> Vec<[f64; JOINTS]> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut gauss = move || {
+            // Box–Muller, one variate per call.
+            let u: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+            let v: f64 = rng.random();
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        };
+        (0..n)
+            .map(|k| {
+                let f = k as f64 / (n - 1) as f64;
+                let mut q = [0.0; JOINTS];
+                q[1] = 5.0 * f;
+                q[2] = 5.0 * f;
+                q.map(|x| x + sigma * gauss())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_thinning_spacing_stays_above_the_sensor_noise() {
+        // Dense and small: 7° in 5000 samples, 0.02° of noise per joint (√6 · 0.02 ≈ 0.049°
+        // over the joints). 1/300 of the extent would be 0.024°, below the noise.
+        let noisy = noisy_line(5000, 0.02);
+        let sigma = noise_sigma(&noisy);
+        assert!((0.04..0.06).contains(&sigma), "estimated noise {sigma}");
+        let spacing = thin_spacing(&noisy);
+        assert!(spacing >= NOISE_SPACINGS * 0.04, "spacing {spacing}");
+        // Thinned at that spacing, the arc is the motion's, not the noise's random walk.
+        let thinned = thin(&noisy, spacing);
+        let arc: f64 = thinned.windows(2).map(|w| joint_distance(&w[0], &w[1])).sum();
+        assert!(arc < 1.3 * 50f64.sqrt(), "arc {arc}");
+        // Noise-free, the spacing is the fraction of the extent.
+        let clean = noisy_line(5000, 0.0);
+        assert!(noise_sigma(&clean) < 1e-9);
+        assert!((thin_spacing(&clean) - THIN_FRACTION * extent(&clean)).abs() < 1e-12);
+    }
 
     fn p(x: f64) -> [f64; JOINTS] {
         [x, 0.0, 0.0, 0.0, 0.0, 0.0]

@@ -445,6 +445,7 @@ impl RunOptions {
                 max_steps: predictions,
                 patience: predictions.max(1),
                 max_advance: u32::MAX,
+                min_skip_deg: 0.0,
                 max_jump_deg: None,
                 progress_on_path: false,
                 end_arc_deg: 0.0,

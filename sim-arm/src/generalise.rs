@@ -27,9 +27,14 @@
 //!   it, while one that overshoots past the goal would; and the even spacing makes the
 //!   judge's sample-based figures (the skip limit in samples, the matching tolerance of half
 //!   the median step) the same fractions of the motion at every rate and scale;
-//! - a prediction that advances more than [`SKIP_FRACTION`] of the extent along h is a
-//!   skip; the end counts as reached within the last [`END_FRACTION`] of it; stuck is judged
-//!   by progress along h's path, which has no threshold;
+//! - a prediction that advances more than [`SKIP_FRACTION`] of the extent along h, and
+//!   moves the arm at least [`MIN_SKIP_FRACTION`] of it, is a skip (a short step that lands
+//!   far along h crossed a cusp of h's path, it passed over nothing); the end counts as
+//!   reached within the last [`END_FRACTION`] of it; stuck is judged by progress along h's
+//!   path, which has no threshold;
+//! - errors are counted but do not end the run: the followed path is scored whole, as the
+//!   baselines' paths are (a takes' apex lower than h's makes a stretch look backwards
+//!   against h while the arm follows the shape);
 //! - the DTW score thins both paths the same way (see [`dtw_per_point`]), and is reported
 //!   both in degrees and divided by the extent ([`GeneraliseRun::dtw_norm`]).
 //!
@@ -225,7 +230,7 @@ pub fn run_generalise<F: BackendFactory>(
             let replay = nearest.map(joints_of).unwrap_or_default();
             // Shifted along the replayed take thinned as the score thins it: at 1000 Hz the
             // raw samples' arc is lengthened by noise where the arm is slow.
-            let replay_thinned = thin(&replay, thin_spacing(extent(&replay)));
+            let replay_thinned = thin(&replay, thin_spacing(&replay));
             let arc_mean = arc_aligned_mean(&train);
             let baselines = [
                 (Method::NearestReplay, replay.clone()),
@@ -349,6 +354,13 @@ fn nearest_start<'a>(demos: &[&'a Trajectory], start: &[f64; JOINTS]) -> Option<
 /// `FollowOptions::SKIP_ARC_DEG`, two and a half default radii, on tasks A–C).
 pub const SKIP_FRACTION: f64 = 1.0 / 6.0;
 
+/// A prediction that moves the arm less than this fraction of the held-out take's
+/// [`extent`] is no skip however far along h it lands (`FollowOptions::min_skip_deg`): half
+/// of [`SKIP_FRACTION`]. Takes differ in shape by up to a tenth of the motion, so at a cusp
+/// (an N's apex) h's turn can lie a tenth of the extent beyond the arm's, and an arm that
+/// turns there is nearest to h's return stroke a fifth of the extent ahead.
+pub const MIN_SKIP_FRACTION: f64 = SKIP_FRACTION / 2.0;
+
 /// The end zone, as a fraction of the held-out take's [`extent`]: the end counts as reached
 /// once the arm is nearest to the take within this much joint arc of its last sample. 1/300,
 /// 0.5° on a motion of 150° (the engine's `FollowOptions::END_ARC_DEG` on tasks A–C).
@@ -360,7 +372,7 @@ pub const END_FRACTION: f64 = 1.0 / 300.0;
 /// does not move is returned as it is.
 pub fn judged_take(arm: &ArmModel, t: &Trajectory) -> Trajectory {
     let joints = joints_of(t);
-    let spacing = thin_spacing(extent(&joints));
+    let spacing = thin_spacing(&joints);
     let thinned = thin(&joints, spacing);
     let arc: f64 = thinned
         .windows(2)
@@ -392,10 +404,29 @@ pub fn judged_take(arm: &ArmModel, t: &Trajectory) -> Trajectory {
 pub fn judge_options(judged: &Trajectory) -> RunOptions {
     let mut options = RunOptions::for_demo(judged);
     options.follow.progress_on_path = true;
-    // The judged take is spaced evenly at `THIN_FRACTION` of its extent, so a fraction of
-    // the extent is a fixed number of its samples.
-    options.follow.max_advance = (SKIP_FRACTION / THIN_FRACTION).ceil() as u32;
-    options.follow.end_arc_deg = END_FRACTION * extent(&joints_of(judged));
+    // The judged take is spaced evenly (at `THIN_FRACTION` of its extent, or the noise
+    // floor of `thin_spacing` where that is larger), so a fraction of the extent is a fixed
+    // number of its samples.
+    let joints = joints_of(judged);
+    let extent_deg = extent(&joints);
+    let spacing = joints
+        .windows(2)
+        .map(|w| joint_distance(&w[0], &w[1]))
+        .sum::<f64>()
+        / joints.len().saturating_sub(1).max(1) as f64;
+    let advance = if spacing > 0.0 {
+        SKIP_FRACTION * extent_deg / spacing
+    } else {
+        SKIP_FRACTION / THIN_FRACTION
+    };
+    options.follow.max_advance = advance.ceil().max(1.0) as u32;
+    options.follow.min_skip_deg = MIN_SKIP_FRACTION * extent_deg;
+    options.follow.end_arc_deg = END_FRACTION * extent_deg;
+    // The run is scored whole, as the baselines' paths are: a stretch the judge calls
+    // stuck or backwards (an arm on a take whose stroke is shorter than h's, the same
+    // shape shifted) is counted, and the run goes on to where the memory takes it — the
+    // goal, a cycle, or a standstill until the step limit.
+    options.follow.patience = options.follow.max_steps;
     options
 }
 
@@ -407,10 +438,7 @@ pub fn arc_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
     let mut n = 0.0;
     for d in demos {
         let joints = joints_of(d);
-        let path = resample_by_arc(
-            &thin(&joints, thin_spacing(extent(&joints))),
-            RESAMPLE_POINTS,
-        );
+        let path = resample_by_arc(&thin(&joints, thin_spacing(&joints)), RESAMPLE_POINTS);
         if path.len() != RESAMPLE_POINTS {
             continue;
         }

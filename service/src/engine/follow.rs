@@ -15,6 +15,13 @@ pub struct FollowOptions {
     /// this many samples ahead of the current one has skipped part of the demonstration and
     /// is an error (a memory that jumps from the start to the goal has not followed the task).
     pub max_advance: u32,
+    /// A prediction that moves the arm less than this (Euclidean over the joints, degrees)
+    /// is never a skip, however far ahead along the demonstration it lands: it passed over
+    /// nothing, the demonstration's path turned back near it. At a cusp (the apex of an N, the
+    /// vertices of a zigzag) the two strokes meet, and an arm that turns a little before the
+    /// demonstration's apex is nearest to its return stroke, a stretch of arc twice the
+    /// distance to the apex ahead. 0: every advance beyond `max_advance` is a skip.
+    pub min_skip_deg: f64,
     /// A prediction farther than this (Euclidean over the joints, degrees) from its query is
     /// a jump and an error, whether or not the predictor flagged it; `None`: only the
     /// predictor's own flag ([`Answer::jump`]) counts.
@@ -73,6 +80,7 @@ impl FollowOptions {
             max_steps: 3 * demo_len.max(1),
             patience: 3,
             max_advance: u32::MAX,
+            min_skip_deg: 0.0,
             max_jump_deg: None,
             progress_on_path: false,
             end_arc_deg: 0.0,
@@ -405,7 +413,8 @@ pub fn follow_answers<P, E>(
             predicted_index.is_none_or(|p| p <= current_index)
         };
         let advance = predicted_index.map_or(0, |p| p.saturating_sub(current_index));
-        let skip = advance > options.max_advance;
+        let moved = predicted.map_or(0.0, |p| joint_distance(&p.joints, &query));
+        let skip = advance > options.max_advance && moved >= options.min_skip_deg;
         let too_far = match (predicted, options.max_jump_deg) {
             (Some(p), Some(limit)) => joint_distance(&p.joints, &query) > limit,
             _ => false,
@@ -545,6 +554,57 @@ mod tests {
         assert!(!r.reached_end);
         assert_eq!(r.skips, 1);
         assert_eq!(r.skipped, 24 - 11 - 1);
+    }
+
+    #[test]
+    fn a_short_step_across_a_cusp_is_no_skip_with_min_skip_deg() {
+        // Up j1 by 1° a sample to 10°, then back down along j2 = 0.5°: a cusp at sample 10.
+        let demo: Vec<State> = (0..21u32)
+            .map(|i| {
+                let mut j = [0.0; JOINTS];
+                if i <= 10 {
+                    j[0] = f64::from(i);
+                } else {
+                    j[0] = f64::from(20 - i);
+                    j[1] = 0.5;
+                }
+                State::new(1, i, j, [0.0; 6])
+            })
+            .collect();
+        // Straight up to 7°, across to the return stroke, then down along it.
+        let path: Vec<[f64; JOINTS]> = (0..=7)
+            .map(|i| [f64::from(i), 0.0, 0.0, 0.0, 0.0, 0.0])
+            .chain(
+                (0..=7)
+                    .rev()
+                    .map(|i| [f64::from(i), 0.5, 0.0, 0.0, 0.0, 0.0]),
+            )
+            .collect();
+        let walk = |q: &[f64; JOINTS]| {
+            let k = path
+                .iter()
+                .position(|p| p == q)
+                .map_or(path.len() - 1, |k| k + 1);
+            Ok::<_, ()>(Answer {
+                state: path.get(k).map(|p| State::new(1, 0, *p, [0.0; 6])),
+                jump: false,
+                extra: (),
+            })
+        };
+        let opts = FollowOptions {
+            max_advance: 3,
+            ..FollowOptions::for_states(&demo)
+        };
+        let strict = follow_answers(&demo, &demo[0].joints, opts, walk).unwrap();
+        assert!(strict.skips >= 1, "onto the return stroke is 6 samples ahead");
+        // Every step of the walk is at most 1°: none passes over any of the take.
+        let lenient = FollowOptions {
+            min_skip_deg: 1.5,
+            ..opts
+        };
+        let r = follow_answers(&demo, &demo[0].joints, lenient, walk).unwrap();
+        assert_eq!(r.skips, 0);
+        assert!(r.reached_end);
     }
 
     #[test]
