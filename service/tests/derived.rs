@@ -82,7 +82,10 @@ fn a_default_memory_holds_its_first_take_until_it_ends_then_derives_its_settings
             }
             Mode::SumCode => {
                 let e = scale.levels_l1(&c.fields);
-                assert_eq!(c.min_step, e / scale::SUM_CODE_STEPS_PER_EXTENT);
+                assert_eq!(
+                    c.min_step,
+                    (e / scale::SUM_CODE_STEPS_PER_EXTENT).max(scale::SUM_CODE_MIN_STEP_LEVELS)
+                );
                 assert_eq!(
                     c.radius,
                     (c.min_step * scale::SUM_CODE_RADIUS_PER_STEP).floor()
@@ -90,7 +93,10 @@ fn a_default_memory_holds_its_first_take_until_it_ends_then_derives_its_settings
             }
             Mode::Binary => {
                 let e = scale.levels_l1(&c.fields);
-                assert_eq!(c.min_step, e / scale::BINARY_STEPS_PER_EXTENT);
+                assert_eq!(
+                    c.min_step,
+                    (e / scale::BINARY_STEPS_PER_EXTENT).max(scale::BINARY_MIN_STEP_LEVELS)
+                );
                 // Sized to the data: well below the 10 bits fitted to 200° motions.
                 assert!(c.radius < 10.0, "binary radius {}", c.radius);
             }
@@ -108,26 +114,44 @@ fn a_default_memory_holds_its_first_take_until_it_ends_then_derives_its_settings
 #[test]
 fn the_derived_settings_scale_with_the_motion() {
     for mode in MODES {
+        // The base take (×1) is one above the quantised modes' floor: sum-code's L1 / 220
+        // reaches 4 levels at about 880 levels of L1 extent, three times this 32° take.
+        let base = if mode == Mode::SumCode { 3.0 } else { 1.0 };
         let at = |f: f64| {
-            let m = learnt(MemoryConfig::defaults(mode), &[take(1, 1000, f)]);
+            let m = learnt(MemoryConfig::defaults(mode), &[take(1, 1000, base * f)]);
             (m.config().radius, m.config().min_step, m.len())
         };
         let (r1, s1, n1) = at(1.0);
-        for f in [0.1, 0.2, 0.5, 2.0, 4.0] {
+        // Joint 2 spans 20° × the factor from 30°: beyond 8 it leaves the ±185° range.
+        for f in [0.1, 0.2, 0.5, 2.0, 4.0].into_iter().filter(|f| base * f <= 8.0) {
             let (r, s, n) = at(f);
-            let rel = |a: f64, b: f64| (a - b * f).abs() / (b * f);
-            // The step follows the motion exactly (up to rounding of the extent in levels).
-            assert!(rel(s, s1) < 1e-9, "{mode:?} ×{f}: step {s} vs {s1}");
+            // The step follows the motion exactly (up to rounding of the extent in levels),
+            // down to a quantised mode's floor of a few levels, below which two samples of
+            // a resting arm differ by quantisation and noise alone.
+            let floor = match mode {
+                Mode::Arithmetic => 0.0,
+                Mode::SumCode => scale::SUM_CODE_MIN_STEP_LEVELS,
+                Mode::Binary => scale::BINARY_MIN_STEP_LEVELS,
+            };
+            assert!(s1 > floor, "{mode:?}: the ×1 take is above the floor");
+            let expected = (s1 * f).max(floor);
+            assert!(
+                (s - expected).abs() / expected < 1e-9,
+                "{mode:?} ×{f}: step {s}, expected {expected} (×1: {s1})"
+            );
             if mode == Mode::Arithmetic {
-                assert!(rel(r, r1) < 1e-9, "{mode:?} ×{f}: radius {r} vs {r1}");
+                assert!(
+                    (r - r1 * f).abs() / (r1 * f) < 1e-9,
+                    "{mode:?} ×{f}: radius {r} vs {r1}"
+                );
             }
             // And so the take keeps about as many states at every scale — down to where a
-            // quantised mode's step would be below a level (0.1°): ×0.1 of this 20° take
-            // spans 30 levels, and a take cannot keep more states than levels it crosses.
+            // quantised mode's step stops at its floor: ×0.1 of this 32° take spans 32
+            // levels, a handful of steps of 4 or 6 levels.
             let ratio = n as f64 / n1 as f64;
-            let below_a_level = mode != Mode::Arithmetic && s < 1.0;
+            let at_floor = s > s1 * f * (1.0 + 1e-9);
             assert!(
-                below_a_level || (0.75..=1.35).contains(&ratio),
+                at_floor || (0.75..=1.35).contains(&ratio),
                 "{mode:?} ×{f}: {n} locations against {n1} at ×1"
             );
         }

@@ -258,7 +258,10 @@ mod tests {
         assert!(spacing >= NOISE_SPACINGS * 0.04, "spacing {spacing}");
         // Thinned at that spacing, the arc is the motion's, not the noise's random walk.
         let thinned = thin(&noisy, spacing);
-        let arc: f64 = thinned.windows(2).map(|w| joint_distance(&w[0], &w[1])).sum();
+        let arc: f64 = thinned
+            .windows(2)
+            .map(|w| joint_distance(&w[0], &w[1]))
+            .sum();
         assert!(arc < 1.3 * 50f64.sqrt(), "arc {arc}");
         // Noise-free, the spacing is the fraction of the extent.
         let clean = noisy_line(5000, 0.0);

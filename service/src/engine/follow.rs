@@ -596,7 +596,10 @@ mod tests {
             ..FollowOptions::for_states(&demo)
         };
         let strict = follow_answers(&demo, &demo[0].joints, opts, walk).unwrap();
-        assert!(strict.skips >= 1, "onto the return stroke is 6 samples ahead");
+        assert!(
+            strict.skips >= 1,
+            "onto the return stroke is 6 samples ahead"
+        );
         // Every step of the walk is at most 1°: none passes over any of the take.
         let lenient = FollowOptions {
             min_skip_deg: 1.5,

@@ -33,16 +33,36 @@ pub const ARITHMETIC_RADII_PER_EXTENT: f64 = 27.0;
 /// Sum-code: a take's L1 extent in levels over the conditioning step (about 3500 levels
 /// on the PA10 tasks at 0.1°, so 16 levels there). On tasks A–C at 10 / 100 / 1000 Hz
 /// (`sim-arm generalise`, judged with relative thresholds): 175 scored 1.31 / 1.39 / –°,
-/// 220 scores 1.31 / 1.37 / 1.36° against replay's 1.41 / 1.39 / 1.39°. On the planar
-/// grid (issue 22) a much coarser step (L1 / 50, radius 1.33 steps) did better (12.7 %
-/// of the extent against 26 %) but lost to replay on A–C: not resolved yet.
+/// 220 scores 1.30 / 1.37 / 1.36° against replay's 1.41 / 1.39 / 1.39°.
+///
+/// On the issue-22 grid (human variation: takes a quarter of the motion apart at the
+/// start) a coarser step with a radius of 1.4 steps (L1 / 38, as many states per take as
+/// arithmetic keeps) scores better, 2.53 % of the extent against 2.63 % with no jump, but
+/// loses to replay on A–C with takes 3° apart (1.58° against 1.41°): a radius that reaches
+/// the neighbouring takes on the grid averages across them on A–C. One take, from which the
+/// scale is derived, says nothing about how far apart the takes lie. Not resolved; the
+/// finer step is kept because it passes both suites' goal and jump checks more often.
 pub const SUM_CODE_STEPS_PER_EXTENT: f64 = 220.0;
 /// Sum-code: the radius is this fraction of the conditioning step (10 bits at 20 levels:
 /// a sum-code Hamming distance is an L1 distance in levels).
 pub const SUM_CODE_RADIUS_PER_STEP: f64 = 0.5;
+/// Sum-code: the smallest derived conditioning step, in levels. Sensor noise of 0.02° per
+/// joint is 0.2 of a 0.1° level, and the L1 distance over six joints adds it up: two
+/// samples of a resting arm lie a level or two apart. On a motion of a few degrees the
+/// relative step fell below one level (L1 / 220 of a 7° planar motion is 0.4 levels), every
+/// sample was written and the memory filled with noise: capacity reached, 20–45 % of the
+/// extent at ×0.2 and 1000 Hz. On the issue-22 grid (`sim-arm generalise --grid`, mean
+/// normalised DTW, goals of 504, jumps): no floor 6.71 %, 359, 27; 2 levels 3.60 %, 455,
+/// 27; 4 levels 2.63 %, 465, 24 (decaying replay 2.28 %).
+pub const SUM_CODE_MIN_STEP_LEVELS: f64 = 4.0;
 /// Binary: a take's L1 extent in levels over the conditioning step (150 levels on the
 /// PA10 tasks).
 pub const BINARY_STEPS_PER_EXTENT: f64 = 23.0;
+/// Binary: the smallest derived conditioning step, in levels (see
+/// [`SUM_CODE_MIN_STEP_LEVELS`] for why a floor): on the grid no floor (4 levels at ×0.2)
+/// scored 3.35 % of the extent and 416 goals, a floor of 6 levels 2.73 % and 432, 8 levels
+/// 2.97 % and 401, 10 levels 2.85 % and 371.
+pub const BINARY_MIN_STEP_LEVELS: f64 = 6.0;
 /// Binary: the radius is [`BINARY_RADIUS_FRACTION`] of the Hamming distance from each of
 /// the take's kept states to the nearest other one, at this quantile — so that a write's
 /// neighbourhood, which the paper's single-bit write overwrites, does not reach other
@@ -154,8 +174,12 @@ pub(crate) fn derived_settings(
     let step = if min_step {
         match config.mode {
             Mode::Arithmetic => scale.euclidean() / ARITHMETIC_STEPS_PER_EXTENT,
-            Mode::SumCode => scale.levels_l1(fields) / SUM_CODE_STEPS_PER_EXTENT,
-            Mode::Binary => scale.levels_l1(fields) / BINARY_STEPS_PER_EXTENT,
+            Mode::SumCode => {
+                (scale.levels_l1(fields) / SUM_CODE_STEPS_PER_EXTENT).max(SUM_CODE_MIN_STEP_LEVELS)
+            }
+            Mode::Binary => {
+                (scale.levels_l1(fields) / BINARY_STEPS_PER_EXTENT).max(BINARY_MIN_STEP_LEVELS)
+            }
         }
     } else {
         config.min_step
