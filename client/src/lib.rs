@@ -421,7 +421,8 @@ impl Client {
     /// Closed loop on a k-fold memory: predicts from `joints` with the history this client
     /// keeps (the queries of its previous `predict_next` calls), then remembers `joints` as
     /// the newest history entry. Feed each answer's joints back as the next query. A memory
-    /// of one fold needs no history, and this is then [`Client::predict`].
+    /// of one fold gets the one state before: its read with a gain takes the arm's heading
+    /// from it (LAYOUT.md "The arm's heading"), which [`Client::predict`] cannot.
     pub fn predict_next(&mut self, joints: &[f64]) -> Result<Prediction, RequestError> {
         let depth = self.history_depth();
         let earlier: Vec<[f64; 6]> = self.history.iter().take(depth).copied().collect();
@@ -448,8 +449,10 @@ impl Client {
 
     /// How many earlier states the memory's folds use.
     fn history_depth(&self) -> usize {
+        // Always one step back: a one-fold memory's read with a gain takes the arm's
+        // heading from it.
         let folds = self.settings.folds.unwrap_or(1).clamp(1, 8);
-        (folds as usize - 1).min(MAX_HISTORY)
+        (folds as usize - 1).clamp(1, MAX_HISTORY)
     }
 
     /// Returns once everything this client streamed so far is applied and durable. A sample

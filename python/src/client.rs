@@ -372,8 +372,9 @@ impl Client {
 
     /// One step of a closed loop: predicts from ``joints`` with the history this client keeps
     /// (the queries of its previous ``predict_next`` calls, as many as the memory's folds
-    /// use), then remembers ``joints``. Feed each answer's joints back as the next query. On
-    /// a memory of one fold this is :meth:`predict`.
+    /// use and at least one), then remembers ``joints``. Feed each answer's joints back as
+    /// the next query. A memory of one fold takes the arm's heading from the query before,
+    /// which :meth:`predict` does not send.
     fn predict_next(&mut self, py: Python<'_>, joints: &Bound<'_, PyAny>) -> PyResult<Prediction> {
         let query = values(py, joints, "joints")?;
         let client = self.inner(py)?;

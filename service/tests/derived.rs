@@ -123,7 +123,10 @@ fn the_derived_settings_scale_with_the_motion() {
         };
         let (r1, s1, n1) = at(1.0);
         // Joint 2 spans 20° × the factor from 30°: beyond 8 it leaves the ±185° range.
-        for f in [0.1, 0.2, 0.5, 2.0, 4.0].into_iter().filter(|f| base * f <= 8.0) {
+        for f in [0.1, 0.2, 0.5, 2.0, 4.0]
+            .into_iter()
+            .filter(|f| base * f <= 8.0)
+        {
             let (r, s, n) = at(f);
             // The step follows the motion exactly (up to rounding of the extent in levels),
             // down to a quantised mode's floor of a few levels, below which two samples of

@@ -289,9 +289,11 @@ impl Backend for InProcess {
     }
 
     fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, Self::Error> {
-        let folds = self.memory.config().folds.max(1) as usize;
+        // At least the query before this one: a one-fold memory's read with a gain takes
+        // the arm's heading from it.
+        let depth = self.memory.config().folds.max(2) as usize;
         self.history.insert(0, *joints);
-        self.history.truncate(folds);
+        self.history.truncate(depth);
         let started = Instant::now();
         let p = self
             .memory

@@ -36,6 +36,11 @@ impl Memory {
     /// `history[j − 1]`; folds beyond the history are skipped, history beyond k is ignored.
     /// An empty history is refused ([`PredictError::WrongDimension`] with `got: 0`).
     ///
+    /// With a history of two or more, in a memory of any fold count, the read with a gain
+    /// also takes the arm's heading from `history[1] → history[0]` and leaves out the members
+    /// whose stored step turns back against it (by more than 120°): at a cusp the other
+    /// stroke lies beside the arm, and averaging it in turns the arm early.
+    ///
     /// The folds vote on the continuation (after Kanerva 1988, ch. 8, where a k-fold memory
     /// sums its folds' reads). Every fold stores the same datum for a transition — fold j
     /// at the state j − 1 steps before it — so the datum's (seq_id, index) names the
@@ -106,7 +111,16 @@ impl Memory {
             context.push(nb);
         }
         let fallback = options.fallback.unwrap_or(self.config.fallback);
-        let (mut first, nb) = self.read_fold(&queries[0], options.mean_distance, fallback, scratch);
+        let heading = history
+            .get(1)
+            .and_then(|previous| heading(previous, current));
+        let (mut first, nb) = self.read_fold(
+            &queries[0],
+            options.mean_distance,
+            fallback,
+            heading.as_ref(),
+            scratch,
+        );
         if context.iter().any(|nb| !nb.is_empty()) {
             first.read = self.vote(&queries[..used], nb, &context, scratch);
             first.fell_back = false;
@@ -252,6 +266,30 @@ impl Memory {
         members.sort_unstable_by_key(|m| m.0);
     }
 
+    /// Keeps of `members` (one per sequence) those whose held step ([`held_motion`]) turns
+    /// at most [`TURN_LIMIT_COS`]'s 120° away from `heading`, the arm's own last step,
+    /// unless none does (then all: the read is over what was activated). A member whose
+    /// take went back from there is on the other side of a cusp — the return stroke of an N
+    /// or a zigzag, lying beside the stroke the arm is on — and averaging it in turns the
+    /// arm before the take it follows turns. A member without a held step stays.
+    ///
+    /// [`held_motion`]: super::modes::Representation::held_motion
+    fn retain_heading(&self, heading: &[f64; JOINTS], members: &mut Vec<(u32, f64)>) {
+        let norm = |v: &[f64; JOINTS]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let h = norm(heading);
+        let along = |m: &(u32, f64)| {
+            let Some(d) = dispatch!(&self.mode, r => r.held_motion(self.ctx(), m.0 as usize))
+            else {
+                return true;
+            };
+            let dot: f64 = d.iter().zip(heading).map(|(a, b)| a * b).sum();
+            dot >= TURN_LIMIT_COS * norm(&d) * h
+        };
+        if members.len() > 1 && members.iter().any(along) {
+            members.retain(along);
+        }
+    }
+
     /// The phase distance of member `m` = (location, distance) from the query.
     fn phase_distance(&self, query: &Query, m: (u32, f64)) -> f64 {
         dispatch!(&self.mode, r => r.phase_distance(self.ctx(), query, m.0 as usize, m.1))
@@ -373,6 +411,7 @@ impl Memory {
         query: &Query,
         mean_distance: MeanDistance,
         fallback: Fallback,
+        heading: Option<&[f64; JOINTS]>,
         scratch: &mut Scratch,
     ) -> (FoldRead, Vec<(u32, f64)>) {
         let mean_distance = match mean_distance {
@@ -410,6 +449,9 @@ impl Memory {
                 }
             }
             self.nearest_per_sequence(query, &mut members);
+            if let Some(h) = heading {
+                self.retain_heading(h, &mut members);
+            }
             self.read_members(query, &members, scratch)
         } else {
             carrier.map(|c| {
@@ -484,6 +526,20 @@ impl Memory {
         };
         dispatch!(&self.mode, m => m.combine_gain(ctx, nb, buffers))
     }
+}
+
+/// The read with a gain leaves out a member whose held step turns farther than this
+/// (cosine; 120°) from the arm's last step (see [`Memory::retain_heading`]). Measured with
+/// `sim-arm generalise --grid`, arithmetic at the derived defaults (mean normalised DTW,
+/// ratio to the decaying replay): no screen 2.17 % (0.95), cos > 0 2.13 % (0.93), > −0.3
+/// 2.07 % (0.91), > −0.5 2.04 % (0.89), > −0.8 2.15 % (0.94). Stricter limits keep the arm
+/// from turning at an apex where every take turns; looser ones let the return strokes in.
+const TURN_LIMIT_COS: f64 = -0.5;
+
+/// The arm's last step, `current − previous`; `None` when it did not move (no heading).
+fn heading(previous: &[f64; JOINTS], current: &[f64; JOINTS]) -> Option<[f64; JOINTS]> {
+    let h: [f64; JOINTS] = std::array::from_fn(|j| current[j] - previous[j]);
+    (h.iter().any(|&x| x != 0.0) && h.iter().all(|x| x.is_finite())).then_some(h)
 }
 
 /// A continuation is read in a k-fold read when its score is at least this fraction of the

@@ -149,6 +149,14 @@ impl Representation for Arithmetic {
         out
     }
 
+    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+        let (Data::Real(rows), Addresses::Real(cols)) = (&ctx.store.data, &ctx.store.addr) else {
+            return None;
+        };
+        let row = rows.get(i)?;
+        Some(std::array::from_fn(|j| row[j] - cols[j][i]))
+    }
+
     fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query {
         const TRIES: usize = 64;
         let Query::Real(q) = *query else {

@@ -384,6 +384,14 @@ impl Representation for Binary {
         true
     }
 
+    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+        // Counters decode field by field here, as `held_step` reads them.
+        let a = levels_at(ctx.store, i);
+        Some(std::array::from_fn(|f| {
+            (f64::from(datum_level(ctx, i, f)) - f64::from(a[f])) * ctx.codec.fields[f].resolution
+        }))
+    }
+
     fn held_step(&self, ctx: Ctx<'_>, i: usize) -> f64 {
         let a = levels_at(ctx.store, i);
         f64::from(

@@ -135,6 +135,14 @@ pub(super) trait Representation {
         0.0
     }
 
+    /// The step location `i` holds, from its address to its datum's joints, per joint in
+    /// degrees: where the take it belongs to went next from there. `None` where the mode
+    /// cannot tell without decoding a whole code (sum-code counters); the heading screen of
+    /// the read with a gain then keeps every member.
+    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+        levels_motion(ctx, i)
+    }
+
     /// The location nearest to the query by phase distance (ties: the lowest) of those
     /// holding a step of at most `limit` ([`Representation::held_step`]), with its
     /// distance in the mode's metric: from the mode's index, or with `scan` (the oracle)
@@ -261,6 +269,19 @@ pub(super) fn levels_at(store: &Store, i: usize) -> [u16; JOINTS] {
         Addresses::Levels(cols) => std::array::from_fn(|f| cols[f][i]),
         Addresses::Real(_) => [0; JOINTS],
     }
+}
+
+/// [`Representation::held_motion`] of a quantised mode storing single-bit data: the
+/// datum's levels less the address's, in degrees.
+pub(super) fn levels_motion(ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+    let Data::Levels(rows) = &ctx.store.data else {
+        return None;
+    };
+    let a = levels_at(ctx.store, i);
+    let row = rows.get(i)?;
+    Some(std::array::from_fn(|f| {
+        (f64::from(row[f]) - f64::from(a[f])) * ctx.codec.fields[f].resolution
+    }))
 }
 
 /// Kanerva's counter update of one location for a datum of `levels`: +1 on every bit that

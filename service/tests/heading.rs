@@ -1,0 +1,103 @@
+//! The read with a gain takes the arm's heading from the state before the query (LAYOUT.md
+//! "The arm's heading"): beside a stroke going the other way, it follows its own.
+#![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions, State};
+
+/// Up j1 from 0° to 20° (seq 1) and, 3° beside it in j2, back down (seq 2): the two
+/// strokes of a cusp, farther apart than the radius (a write of one does not reach the
+/// other's locations) and both within it of a query between them.
+fn two_strokes(mode: Mode) -> Memory {
+    let config = MemoryConfig::builder(mode)
+        .radius(match mode {
+            Mode::Arithmetic => 2.0,
+            _ => 20.0,
+        })
+        .min_step(match mode {
+            Mode::Arithmetic => 1.0,
+            _ => 10.0,
+        })
+        .build()
+        .unwrap();
+    let mut m = Memory::new(config).unwrap();
+    for i in 0..=20u32 {
+        let up = [f64::from(i), 0.0, 90.0, 0.0, 45.0, 0.0];
+        m.observe(&State::new(1, i, up, [0.0; 6])).unwrap();
+    }
+    m.end_sequence(1);
+    for i in 0..=20u32 {
+        let down = [f64::from(20 - i), 3.0, 90.0, 0.0, 45.0, 0.0];
+        m.observe(&State::new(2, i, down, [0.0; 6])).unwrap();
+    }
+    m.end_sequence(2);
+    m
+}
+
+#[test]
+fn beside_a_stroke_going_back_the_arm_keeps_its_heading() {
+    // Binary's Hamming distance does not follow the joints (strokes 3° apart can be bits
+    // apart), so its heading is judged on the grid.
+    for mode in [Mode::Arithmetic, Mode::SumCode] {
+        let mut m = two_strokes(mode);
+        let here = [10.0, 1.5, 90.0, 0.0, 45.0, 0.0];
+        let before = [9.0, 1.5, 90.0, 0.0, 45.0, 0.0];
+        // Without history both strokes are read: their steps cancel.
+        let blind = m.predict(&here).unwrap().state.unwrap();
+        // Coming up j1, the stroke going down is left out.
+        let p = m
+            .predict_history(&[here, before], PredictOptions::default())
+            .unwrap()
+            .state
+            .unwrap();
+        assert_eq!(p.seq_id, 1, "{mode:?}: read the stroke the arm is on");
+        assert!(
+            p.joints[0] > here[0] + 0.5,
+            "{mode:?}: moves on up, {:?}",
+            p.joints
+        );
+        assert!(
+            (blind.joints[0] - here[0]).abs() < p.joints[0] - here[0],
+            "{mode:?}: without a heading the strokes average out ({:?})",
+            blind.joints
+        );
+        // Coming down, the stroke going up is left out.
+        let above = [11.0, 1.5, 90.0, 0.0, 45.0, 0.0];
+        let p = m
+            .predict_history(&[here, above], PredictOptions::default())
+            .unwrap()
+            .state
+            .unwrap();
+        assert_eq!(p.seq_id, 2, "{mode:?}");
+        assert!(
+            p.joints[0] < here[0] - 0.5,
+            "{mode:?}: moves on down, {:?}",
+            p.joints
+        );
+    }
+}
+
+#[test]
+fn the_paper_read_takes_no_heading() {
+    let config = MemoryConfig::builder(Mode::Arithmetic)
+        .radius(2.0)
+        .min_step(1.0)
+        .read_gain(0.0)
+        .build()
+        .unwrap();
+    let mut m = Memory::new(config).unwrap();
+    for i in 0..=20u32 {
+        let up = [f64::from(i), 0.0, 90.0, 0.0, 45.0, 0.0];
+        m.observe(&State::new(1, i, up, [0.0; 6])).unwrap();
+        let down = [f64::from(20 - i), 3.0, 90.0, 0.0, 45.0, 0.0];
+        m.observe(&State::new(2, i, down, [0.0; 6])).unwrap();
+    }
+    let here = [10.0, 1.5, 90.0, 0.0, 45.0, 0.0];
+    let before = [9.0, 1.5, 90.0, 0.0, 45.0, 0.0];
+    let plain = m.predict(&here).unwrap().state.unwrap();
+    let with = m
+        .predict_history(&[here, before], PredictOptions::default())
+        .unwrap()
+        .state
+        .unwrap();
+    assert_eq!(plain, with);
+}
