@@ -106,6 +106,11 @@ pub struct EngineArgs {
         value_name = "K[,K…]"
     )]
     pub folds: Vec<u32>,
+    /// Every predict also carries the state before the query, so that a memory of one
+    /// fold with a read gain (κ > 0) applies its heading screen (LAYOUT.md "The arm's
+    /// heading"); without it a one-fold predict carries the query alone.
+    #[arg(long)]
+    pub heading: bool,
     /// Also time a snapshot of each filled memory: `Memory::to_bytes` and
     /// `Memory::from_bytes` (which rebuilds the search structures), in memory, no disk.
     #[arg(long)]
@@ -122,6 +127,8 @@ pub struct Variant {
     pub read_gain: f64,
     /// k.
     pub folds: u32,
+    /// Predicts carry at least the state before the query ([`EngineArgs::heading`]).
+    pub heading: bool,
 }
 
 impl Variant {
@@ -129,6 +136,7 @@ impl Variant {
     pub const PAPER: Self = Self {
         read_gain: 0.0,
         folds: 1,
+        heading: false,
     };
 }
 
@@ -237,7 +245,11 @@ pub fn run(args: &EngineArgs) -> anyhow::Result<()> {
     let mut variants = Vec::new();
     for &folds in &args.folds {
         for &read_gain in &args.read_gain {
-            variants.push(Variant { read_gain, folds });
+            variants.push(Variant {
+                read_gain,
+                folds,
+                heading: args.heading,
+            });
         }
     }
     let mut rows = Vec::new();
@@ -410,6 +422,7 @@ pub fn filled_variant(
     let mut memory = Memory::new(config_variant(mode, locations, radius, seed, variant)?)?;
     let mut data = Trajectories::new(seed, 1);
     let k = variant.folds.max(1) as usize;
+    let depth = if variant.heading { k.max(2) } else { k };
     let target = locations * k;
     let max_states = target as u64 * 4 + 10_000;
     let fill = fill(&mut memory, &mut data, target, max_states, &mut progress)?;
@@ -425,14 +438,14 @@ pub fn filled_variant(
     let mut jitter = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let mut picked = Vec::with_capacity(queries);
     let mut histories = Vec::with_capacity(queries);
-    let mut recent: Vec<[f64; 6]> = Vec::with_capacity(k);
+    let mut recent: Vec<[f64; 6]> = Vec::with_capacity(depth);
     for i in 0..fill.states as usize {
         let s = again.next_state();
         let q: [f64; 6] = std::array::from_fn(|j| {
             (s.joints[j] + jitter.random_range(-0.5..=0.5)).clamp(-180.0, 180.0)
         });
         recent.insert(0, q);
-        recent.truncate(k);
+        recent.truncate(depth);
         if i % stride == 0 && picked.len() < queries {
             picked.push(q);
             histories.push(recent.clone());
