@@ -1,8 +1,7 @@
 //! The grid's baselines are scale-invariant (issue 22 item 6): on one planar shape logged
 //! at 1000 Hz, the decaying replay's and the arc-aligned mean's normalised DTW at ×0.2 and
 //! ×1 agree — exactly without sensor noise, within a tolerance with the default noise.
-//! Memory modes are not run here (their defaults are being changed; the margins test of
-//! the memory belongs with them).
+//! Memory modes are not run here: `tests/grid_margins.rs` holds them to these baselines.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
@@ -52,8 +51,8 @@ fn the_baselines_normalised_dtw_does_not_depend_on_the_scale() {
     assert!((a1 - a02).abs() <= 1e-6 * a1, "arc mean {a1} vs {a02}");
 
     // With the default sensor noise (σ = 0.02° per joint, absolute) exact invariance
-    // breaks: at ×0.2 the N spans about 6.3° of extent and the thinning spacing (1/300 of
-    // it) is below the noise. The bound: for a fixed alignment, noise moves each DTW term
+    // breaks: at ×0.2 the N spans about 6.3° of extent, the noise is a larger part of it,
+    // and the thinning spacing is set by the noise (its floor), not by the extent. The bound: for a fixed alignment, noise moves each DTW term
     // by at most the two aligned points' noise displacements, about 2.35σ each on average
     // (the mean norm of 6-D Gaussian noise), so a score in degrees moves by at most about
     // 4.7σ, and its normalised figure by 4.7σ / extent at either scale.

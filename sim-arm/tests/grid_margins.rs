@@ -1,0 +1,96 @@
+//! The issue-22 grid (DESIGN §14) in closed loop, the memory at its defaults against the
+//! baselines computed in the same run on the same recordings: scales ×0.2 and ×1, 10, 100
+//! and 1000 Hz, tasks A–C and the planar family, 7 human takes each, leave-one-out.
+//!
+//! What holds, and is asserted, for arithmetic: over the grid its mean normalised DTW is at
+//! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, and at
+//! least 99 % of the held-out goals are reached (503 of 504 when this was written: 2.04 %
+//! against 2.28 %, 0.894×). What does not hold yet, and is printed (`generalise::margins`,
+//! 25 violations): the per-cell margins on the zigzag (8 cells and the one missed goal),
+//! whose strokes a start a quarter of the motion away lands between, so that the memory,
+//! following the flow of the takes near the arm, draws one zig more or less than the
+//! held-out take; the hook and the L, where the decaying arc mean (every take averaged by
+//! phase, then shifted onto the start) is closer in all 6 cells; N, S, W in one or two
+//! cells each. Binary and sum-code are about 1.2× and 1.15× the replay over the grid and
+//! are not held to it here (BENCHMARKS.md, issue 22).
+#![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use sdm_service::engine::Mode;
+use sim_arm::Variation;
+use sim_arm::eval::{InProcessFactory, MemorySpec};
+use sim_arm::generalise::{
+    GRID_REPLAY_MARGIN, GeneralisePlan, GeneraliseRun, Method, grid_mean, margins, run_generalise,
+};
+use sim_arm::prelude::*;
+
+fn grid(mode: Mode) -> Vec<GeneraliseRun> {
+    let mut tasks = vec![TaskId::A, TaskId::B, TaskId::C];
+    tasks.extend(sim_arm::PlanarShape::ALL.map(TaskId::Planar));
+    let mut runs = Vec::new();
+    for scale in [0.2, 1.0] {
+        for hz in [10.0, 100.0, 1000.0] {
+            let plan = GeneralisePlan {
+                tasks: tasks.clone(),
+                modes: vec![mode],
+                demos: 7,
+                recording: TaskSpec::new(TaskId::A)
+                    .with_rate_hz(hz, hz)
+                    .with_min_step_deg(0.0)
+                    .with_variation(Variation::human(0))
+                    .with_scale(scale),
+                memory: MemorySpec::defaults(mode),
+            };
+            runs.extend(
+                run_generalise(
+                    &mut InProcessFactory,
+                    &ArmModel::pa10_6c(),
+                    &plan,
+                    |_, _| {},
+                )
+                .unwrap(),
+            );
+        }
+    }
+    runs
+}
+
+#[test]
+fn arithmetic_at_its_defaults_is_a_tenth_closer_than_replay_over_the_grid() {
+    let mode = Mode::Arithmetic;
+    let runs = grid(mode);
+    let memory = grid_mean(&runs, Method::Memory(mode)).unwrap();
+    let replay = grid_mean(&runs, Method::DecayingReplay).unwrap();
+    let of_mode: Vec<&GeneraliseRun> = runs
+        .iter()
+        .filter(|r| r.method == Method::Memory(mode))
+        .collect();
+    assert_eq!(of_mode.len(), 2 * 3 * 12 * 7);
+    let goals = of_mode
+        .iter()
+        .filter(|r| r.reached_end == Some(true))
+        .count();
+    let jumps: u32 = of_mode.iter().filter_map(|r| r.jumps).sum();
+    let violations = margins(&runs);
+    println!(
+        "arithmetic {:.3} % against the decaying replay's {:.3} % ({:.3}x), goals {goals}/{}, \
+         jumps {jumps}, per-cell margins violated: {}",
+        100.0 * memory,
+        100.0 * replay,
+        memory / replay,
+        of_mode.len(),
+        violations.len()
+    );
+    for v in &violations {
+        println!("  {}", serde_json::to_string(v).unwrap());
+    }
+    assert!(
+        memory <= GRID_REPLAY_MARGIN * replay,
+        "{memory} > {GRID_REPLAY_MARGIN} × {replay}"
+    );
+    assert_eq!(jumps, 0);
+    assert!(
+        goals * 100 >= of_mode.len() * 99,
+        "{goals} of {} goals",
+        of_mode.len()
+    );
+}
