@@ -7,8 +7,8 @@ use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions, State};
 /// Up j1 from 0° to 20° (seq 1) and, 3° beside it in j2, back down (seq 2): the two
 /// strokes of a cusp, farther apart than the radius (a write of one does not reach the
 /// other's locations) and both within it of a query between them.
-fn two_strokes(mode: Mode) -> Memory {
-    let config = MemoryConfig::builder(mode)
+fn two_strokes(mode: Mode, read_gain: Option<f64>) -> Memory {
+    let mut config = MemoryConfig::builder(mode)
         .radius(match mode {
             Mode::Arithmetic => 2.0,
             _ => 20.0,
@@ -16,9 +16,11 @@ fn two_strokes(mode: Mode) -> Memory {
         .min_step(match mode {
             Mode::Arithmetic => 1.0,
             _ => 10.0,
-        })
-        .build()
-        .unwrap();
+        });
+    if let Some(kappa) = read_gain {
+        config = config.read_gain(kappa);
+    }
+    let config = config.build().unwrap();
     let mut m = Memory::new(config).unwrap();
     for i in 0..=20u32 {
         let up = [f64::from(i), 0.0, 90.0, 0.0, 45.0, 0.0];
@@ -38,7 +40,7 @@ fn beside_a_stroke_going_back_the_arm_keeps_its_heading() {
     // Binary's Hamming distance does not follow the joints (strokes 3° apart can be bits
     // apart), so its heading is judged on the grid.
     for mode in [Mode::Arithmetic, Mode::SumCode] {
-        let mut m = two_strokes(mode);
+        let mut m = two_strokes(mode, None);
         let here = [10.0, 1.5, 90.0, 0.0, 45.0, 0.0];
         let before = [9.0, 1.5, 90.0, 0.0, 45.0, 0.0];
         // Without history both strokes are read: their steps cancel.
@@ -78,19 +80,7 @@ fn beside_a_stroke_going_back_the_arm_keeps_its_heading() {
 
 #[test]
 fn the_paper_read_takes_no_heading() {
-    let config = MemoryConfig::builder(Mode::Arithmetic)
-        .radius(2.0)
-        .min_step(1.0)
-        .read_gain(0.0)
-        .build()
-        .unwrap();
-    let mut m = Memory::new(config).unwrap();
-    for i in 0..=20u32 {
-        let up = [f64::from(i), 0.0, 90.0, 0.0, 45.0, 0.0];
-        m.observe(&State::new(1, i, up, [0.0; 6])).unwrap();
-        let down = [f64::from(20 - i), 3.0, 90.0, 0.0, 45.0, 0.0];
-        m.observe(&State::new(2, i, down, [0.0; 6])).unwrap();
-    }
+    let mut m = two_strokes(Mode::Arithmetic, Some(0.0));
     let here = [10.0, 1.5, 90.0, 0.0, 45.0, 0.0];
     let before = [9.0, 1.5, 90.0, 0.0, 45.0, 0.0];
     let plain = m.predict(&here).unwrap().state.unwrap();

@@ -6,7 +6,7 @@
 use sdm_service::engine::Mode;
 use sim_arm::Variation;
 use sim_arm::eval::{InProcessFactory, MemorySpec};
-use sim_arm::generalise::{GeneralisePlan, GeneraliseRun, Method, run_generalise};
+use sim_arm::generalise::{GeneralisePlan, GeneraliseRun, Method, grid_mean, run_generalise};
 use sim_arm::prelude::*;
 
 const SCALES: [f64; 5] = [0.1, 0.2, 0.5, 1.0, 2.0];
@@ -36,16 +36,6 @@ fn runs(task: TaskId, f: f64) -> Vec<GeneraliseRun> {
     .unwrap()
 }
 
-fn mean_norm(runs: &[GeneraliseRun], method: Method) -> f64 {
-    let of: Vec<f64> = runs
-        .iter()
-        .filter(|r| r.method == method)
-        .map(|r| r.dtw_norm)
-        .collect();
-    assert_eq!(of.len(), 7, "{method:?}");
-    of.iter().sum::<f64>() / of.len() as f64
-}
-
 /// Arithmetic at its derived defaults, a hook and an N (two cusps): at every scale from
 /// ×0.1 to ×2 every held-out goal is reached without a jump, and the mean normalised DTW is
 /// within 15 % of the ×1 figure.
@@ -65,7 +55,7 @@ fn arithmetic_follows_a_motion_scaled_tenfold_smaller_or_twice_larger_alike() {
         let mode = Mode::Arithmetic;
         let at = |f: f64| {
             let (_, r) = by_scale.iter().find(|(s, _)| *s == f).unwrap();
-            mean_norm(r, Method::Memory(mode))
+            grid_mean(r, Method::Memory(mode)).unwrap()
         };
         let one = at(1.0);
         for (f, r) in &by_scale {

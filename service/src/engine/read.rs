@@ -124,6 +124,7 @@ impl Memory {
         if context.iter().any(|nb| !nb.is_empty()) {
             first.read = self.vote(&queries[..used], nb, &context, scratch);
             first.fell_back = false;
+            first.held = None;
         } else {
             scratch.nb = nb;
         }
@@ -133,6 +134,19 @@ impl Memory {
             .map(|r| State::from_values(r.carrier.0, r.carrier.1, &r.values));
         let jump = state
             .and_then(|s| self.guard(current, s))
+            .and_then(|(jump, joints)| {
+                // The takes' own step from where they are is within the limit: the rest is
+                // the read's pull from the arm towards them (κ·(q − mean(a)) keeps only κ of
+                // the offset), which a start far from every take makes long. That is no jump:
+                // the pull is capped at the limit and the arm approaches the takes at it.
+                if first.held.is_some_and(|h| h <= jump.limit) {
+                    if let Some(s) = &mut state {
+                        s.joints = joints;
+                    }
+                    return None;
+                }
+                Some((jump, joints))
+            })
             .map(|(jump, joints)| {
                 match jump.action {
                     JumpPolicy::Flag => {}
@@ -290,6 +304,28 @@ impl Memory {
         }
     }
 
+    /// The mean over `members` of the step each holds ([`held_motion`]), in the step metric
+    /// of [`Mode::step_unit`]: how far the takes go on from where they are. `None` when
+    /// there are no members or one's step is unknown.
+    ///
+    /// [`held_motion`]: super::modes::Representation::held_motion
+    /// [`Mode::step_unit`]: super::config::Mode::step_unit
+    fn held_step_of(&self, members: &[(u32, f64)]) -> Option<f64> {
+        let mut sum = [0.0; JOINTS];
+        for m in members {
+            let d = dispatch!(&self.mode, r => r.held_motion(self.ctx(), m.0 as usize))?;
+            for (s, v) in sum.iter_mut().zip(d) {
+                *s += v;
+            }
+        }
+        let n = members.len() as f64;
+        let mean: [f64; JOINTS] = sum.map(|v| v / n);
+        // The step metric of joint vectors: from a state to that state moved by the mean.
+        let from = self.location_address(members.first()?.0 as usize)?;
+        let to: [f64; JOINTS] = std::array::from_fn(|j| from[j] + mean[j]);
+        Some(self.step_distance(&from, &to))
+    }
+
     /// The phase distance of member `m` = (location, distance) from the query.
     fn phase_distance(&self, query: &Query, m: (u32, f64)) -> f64 {
         dispatch!(&self.mode, r => r.phase_distance(self.ctx(), query, m.0 as usize, m.1))
@@ -432,6 +468,7 @@ impl Memory {
         }
         scratch.fell_back_member = fell_back;
         let neighbours = if fell_back { 0 } else { nb.len() as u32 };
+        let mut held = None;
         let read = if self.config.read_gain != 0.0 {
             // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
             // one member per sequence, of those that pass the screen. When none does, the
@@ -452,6 +489,7 @@ impl Memory {
             if let Some(h) = heading {
                 self.retain_heading(h, &mut members);
             }
+            held = self.held_step_of(&members);
             self.read_members(query, &members, scratch)
         } else {
             carrier.map(|c| {
@@ -466,6 +504,7 @@ impl Memory {
         let read = FoldRead {
             read,
             fell_back,
+            held,
             diagnostics: Diagnostics {
                 neighbours,
                 locations: n as u32,
@@ -568,5 +607,9 @@ struct Read1 {
 struct FoldRead {
     read: Option<Read1>,
     fell_back: bool,
+    /// The read with a gain: the mean of the read members' held steps in the step metric
+    /// (see [`Memory::held_step_of`]); `None` for the paper's read or when a member's is
+    /// unknown.
+    held: Option<f64>,
     diagnostics: Diagnostics,
 }
