@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::config::{Fallback, JumpPolicy, MAX_FOLDS};
+use super::config::{Fallback, JumpPolicy, MAX_FOLDS, Mode};
 use super::memory::{
     Diagnostics, Jump, MeanDistance, Memory, PredictError, PredictOptions, Prediction, Query,
     Scratch,
@@ -116,13 +116,14 @@ impl Memory {
             .and_then(|previous| heading(previous, current));
         let (mut first, nb) = self.read_fold(
             &queries[0],
+            current,
             options.mean_distance,
             fallback,
             heading.as_ref(),
             scratch,
         );
         if context.iter().any(|nb| !nb.is_empty()) {
-            first.read = self.vote(&queries[..used], nb, &context, scratch);
+            first.read = self.vote(&queries[..used], &history[..used], nb, &context, scratch);
             first.fell_back = false;
             first.held = None;
         } else {
@@ -174,6 +175,7 @@ impl Memory {
     fn vote(
         &self,
         queries: &[Query],
+        history: &[[f64; JOINTS]],
         mut nb: Vec<(u32, f64)>,
         context: &[Vec<(u32, f64)>],
         scratch: &mut Scratch,
@@ -247,7 +249,7 @@ impl Memory {
             }
             memory.nearest_per_sequence(&queries[fold - 1], &mut kept);
         }
-        let read = memory.read_members(&queries[fold - 1], &kept, scratch);
+        let read = memory.read_members(&queries[fold - 1], &history[fold - 1], &kept, scratch);
         if fold == 1 {
             scratch.nb = kept;
         }
@@ -386,6 +388,7 @@ impl Memory {
     fn read_members(
         &self,
         query: &Query,
+        joints: &[f64; JOINTS],
         members: &[(u32, f64)],
         scratch: &mut Scratch,
     ) -> Option<Read1> {
@@ -409,7 +412,7 @@ impl Memory {
         let mut values;
         if gain {
             values = self.combine_gain(members, scratch);
-            self.apply_gain(query, members, &mut values);
+            self.apply_gain(query, joints, members, &mut values);
         } else {
             values = self.combine(members, scratch);
         }
@@ -445,6 +448,7 @@ impl Memory {
     fn read_fold(
         &self,
         query: &Query,
+        joints: &[f64; JOINTS],
         mean_distance: MeanDistance,
         fallback: Fallback,
         heading: Option<&[f64; JOINTS]>,
@@ -490,7 +494,7 @@ impl Memory {
                 self.retain_heading(h, &mut members);
             }
             held = self.held_step_of(&members);
-            self.read_members(query, &members, scratch)
+            self.read_members(query, joints, &members, scratch)
         } else {
             carrier.map(|c| {
                 let c = c as usize;
@@ -518,10 +522,26 @@ impl Memory {
     }
 
     /// Adds κ·(q − mean(a)) to the read joints: in degrees in arithmetic mode, in
-    /// quantisation levels otherwise (the query's level and the mean level of the
-    /// neighbourhood's addresses; the read value is taken back to its level, shifted and
+    /// quantisation levels otherwise (the query's fractional level and the mean level of
+    /// the neighbourhood's addresses; the read value is taken back to its level, shifted and
     /// decoded). The result is kept inside each joint's range, so that it is a valid query.
-    fn apply_gain(&self, query: &Query, nb: &[(u32, f64)], values: &mut [f64; DATUM_FIELDS]) {
+    ///
+    /// The query's level is taken from its joints unrounded, `(q − min)/resolution − 0.5`
+    /// (an address is the floor of its sample's level, so this is the address a sample at
+    /// `q` has on average): with the rounded level the loop's rest point lay up to
+    /// κ/(1 − κ) = 4 rounding errors, two levels per joint, from the takes' goal, and
+    /// sum-code came to rest 0.2–0.3° short of it (issue-22 grid: 2.62 → 2.47 % of the
+    /// extent). Sum-code only: binary's natural-binary distance does not follow the levels,
+    /// and there the unrounded rest point moved the arm across code boundaries (task E in
+    /// one memory with A–D, two folds, left its path by 9.7°; `sim-arm/tests/sequences.rs`
+    /// bounds it at 5°), though the grid improved (2.73 → 2.51 %, goals 432 → 480).
+    fn apply_gain(
+        &self,
+        query: &Query,
+        joints: &[f64; JOINTS],
+        nb: &[(u32, f64)],
+        values: &mut [f64; DATUM_FIELDS],
+    ) {
         let kappa = self.config.read_gain;
         let n = nb.len() as f64;
         match (query, &self.store.addr) {
@@ -533,6 +553,8 @@ impl Memory {
                 }
             }
             (Query::Levels(q, _), Addresses::Levels(cols)) => {
+                // Binary's Hamming distance does not follow the levels: see the docs above.
+                let fractional = self.config.mode == Mode::SumCode;
                 for f in 0..JOINTS {
                     let mean: f64 = nb
                         .iter()
@@ -542,7 +564,12 @@ impl Memory {
                     let r = &self.codec.fields[f];
                     let level = (values[f] - r.min) / r.resolution - 0.5;
                     let top = f64::from(self.codec.levels[f] - 1);
-                    let shifted = (level + kappa * (f64::from(q[f]) - mean)).clamp(0.0, top);
+                    let at = if fractional {
+                        ((joints[f] - r.min) / r.resolution - 0.5).clamp(0.0, top)
+                    } else {
+                        f64::from(q[f])
+                    };
+                    let shifted = (level + kappa * (at - mean)).clamp(0.0, top);
                     values[f] = self.codec.value(f, shifted);
                 }
             }
