@@ -288,6 +288,8 @@ pub struct Scratch {
     pub(super) context: Vec<Vec<(u32, f64)>>,
     /// Whether the members of fold 1's last read are the fallback (nearest) location.
     pub(super) fell_back_member: bool,
+    /// The members fold 1's last read with a gain was taken over (one per sequence).
+    pub(super) gain_members: Vec<(u32, f64)>,
 }
 
 impl Memory {

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::config::{Fallback, JumpPolicy, MAX_FOLDS, Mode};
+use super::config::{Fallback, JumpPolicy, MAX_FOLDS};
 use super::memory::{
     Diagnostics, Jump, MeanDistance, Memory, PredictError, PredictOptions, Prediction, Query,
     Scratch,
@@ -125,7 +125,7 @@ impl Memory {
         if context.iter().any(|nb| !nb.is_empty()) {
             first.read = self.vote(&queries[..used], &history[..used], nb, &context, scratch);
             first.fell_back = false;
-            first.held = None;
+            first.gain_read = false;
         } else {
             scratch.nb = nb;
         }
@@ -140,7 +140,11 @@ impl Memory {
                 // the read's pull from the arm towards them (κ·(q − mean(a)) keeps only κ of
                 // the offset), which a start far from every take makes long. That is no jump:
                 // the pull is capped at the limit and the arm approaches the takes at it.
-                if first.held.is_some_and(|h| h <= jump.limit) {
+                let held = first
+                    .gain_read
+                    .then(|| self.held_step_of(&scratch.gain_members))
+                    .flatten();
+                if held.is_some_and(|h| h <= jump.limit) {
                     if let Some(s) = &mut state {
                         s.joints = joints;
                     }
@@ -472,7 +476,7 @@ impl Memory {
         }
         scratch.fell_back_member = fell_back;
         let neighbours = if fell_back { 0 } else { nb.len() as u32 };
-        let mut held = None;
+        let mut gain_read = false;
         let read = if self.config.read_gain != 0.0 {
             // |NB| and the k-fold vote see the whole neighbourhood; the read with a gain
             // one member per sequence, of those that pass the screen. When none does, the
@@ -493,8 +497,11 @@ impl Memory {
             if let Some(h) = heading {
                 self.retain_heading(h, &mut members);
             }
-            held = self.held_step_of(&members);
-            self.read_members(query, joints, &members, scratch)
+            let read = self.read_members(query, joints, &members, scratch);
+            // Kept for the jump guard, which asks the members' own step only on a jump.
+            scratch.gain_members = members;
+            gain_read = true;
+            read
         } else {
             carrier.map(|c| {
                 let c = c as usize;
@@ -508,7 +515,7 @@ impl Memory {
         let read = FoldRead {
             read,
             fell_back,
-            held,
+            gain_read,
             diagnostics: Diagnostics {
                 neighbours,
                 locations: n as u32,
@@ -554,7 +561,7 @@ impl Memory {
             }
             (Query::Levels(q, _), Addresses::Levels(cols)) => {
                 // Binary's Hamming distance does not follow the levels: see the docs above.
-                let fractional = self.config.mode == Mode::SumCode;
+                let fractional = dispatch!(&self.mode, r => r.gain_from_unrounded_level());
                 for f in 0..JOINTS {
                     let mean: f64 = nb
                         .iter()
@@ -634,9 +641,7 @@ struct Read1 {
 struct FoldRead {
     read: Option<Read1>,
     fell_back: bool,
-    /// The read with a gain: the mean of the read members' held steps in the step metric
-    /// (see [`Memory::held_step_of`]); `None` for the paper's read or when a member's is
-    /// unknown.
-    held: Option<f64>,
+    /// A read with a gain over `Scratch::gain_members` (not the paper's read, not a vote).
+    gain_read: bool,
     diagnostics: Diagnostics,
 }

@@ -135,6 +135,13 @@ pub(super) trait Representation {
         0.0
     }
 
+    /// Whether the read with a gain measures the query's offset from its unrounded level
+    /// (see `Memory::apply_gain`): where the mode's distance is an L1 distance in levels,
+    /// so that a fraction of a level is a fraction of its distance.
+    fn gain_from_unrounded_level(&self) -> bool {
+        false
+    }
+
     /// The step location `i` holds, from its address to its datum's joints, per joint in
     /// degrees: where the take it belongs to went next from there. `None` where the mode
     /// cannot tell without decoding a whole code (sum-code counters); the heading screen of

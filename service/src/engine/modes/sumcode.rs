@@ -50,6 +50,10 @@ impl SumCode {
 }
 
 impl Representation for SumCode {
+    fn gain_from_unrounded_level(&self) -> bool {
+        true
+    }
+
     fn encode(&self, codec: &Codec, joints: &[f64; JOINTS]) -> Result<Query, ValueError> {
         let q = codec.joint_levels(joints)?;
         Ok(Query::Levels(q, codec.pack(&q)))
