@@ -57,6 +57,7 @@ mod types;
 
 pub use control::Control;
 pub use error::{ConnectError, RequestError, StreamError};
+pub use rpc::SPIN_FIRST;
 pub use sdm_proto::{DaemonState, ErrorCode, MEAN_DISTANCE_EXACT_LIMIT};
 pub use stream::{DEFAULT_STREAM_WAIT, UNCONFIRMED_LIMIT};
 pub use types::{
@@ -377,11 +378,11 @@ impl Client {
         let query = types::query(joints)?;
         let flags = types::predict_flags(options);
         let started = Instant::now();
-        let response = self.call(Request::predict(0, self.memory, query).with_flags(flags))?;
-        Ok(Prediction::from_wire(
-            &response.prediction,
-            started.elapsed(),
-        ))
+        let request = Request::predict(0, self.memory, query).with_flags(flags);
+        let wire = self
+            .rpc
+            .call_with(request, self.timeout, |r| r.prediction)?;
+        Ok(Prediction::from_wire(&wire, started.elapsed()))
     }
 
     /// The memory's statistics.
@@ -406,16 +407,14 @@ impl Client {
         options: PredictOptions,
     ) -> Result<Prediction, RequestError> {
         let query = types::query(joints)?;
-        let earlier: Vec<&[f64]> = earlier.iter().map(|h| &h[..]).collect();
         let request = Request::predict(0, self.memory, query)
             .with_flags(types::predict_flags(options))
-            .with_history(&earlier);
+            .with_history(earlier);
         let started = Instant::now();
-        let response = self.call(request)?;
-        Ok(Prediction::from_wire(
-            &response.prediction,
-            started.elapsed(),
-        ))
+        let wire = self
+            .rpc
+            .call_with(request, self.timeout, |r| r.prediction)?;
+        Ok(Prediction::from_wire(&wire, started.elapsed()))
     }
 
     /// Closed loop on a k-fold memory: predicts from `joints` with the history this client
@@ -425,8 +424,14 @@ impl Client {
     /// from it (LAYOUT.md "The arm's heading"), which [`Client::predict`] cannot.
     pub fn predict_next(&mut self, joints: &[f64]) -> Result<Prediction, RequestError> {
         let depth = self.history_depth();
-        let earlier: Vec<[f64; 6]> = self.history.iter().take(depth).copied().collect();
-        let p = self.predict_with_history(joints, &earlier, PredictOptions::default())?;
+        // On the stack: a closed loop calls this every control period.
+        let mut earlier = [[0.0; 6]; MAX_HISTORY];
+        let mut n = 0;
+        for (slot, h) in earlier.iter_mut().zip(self.history.iter().take(depth)) {
+            *slot = *h;
+            n += 1;
+        }
+        let p = self.predict_with_history(joints, &earlier[..n], PredictOptions::default())?;
         if depth > 0
             && let Ok(j) = <[f64; 6]>::try_from(joints)
         {

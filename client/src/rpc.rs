@@ -114,6 +114,8 @@ pub(crate) struct RpcClient {
     /// Recent round trips (exponentially weighted): how long spinning is worth it.
     recent_rtt: Duration,
     interrupt: Option<InterruptCheck>,
+    /// The last call got its answer (the daemon was there a moment ago).
+    answered_last: bool,
 }
 
 /// How often a blocked wait looks at the connection even without a wake-up (a restarted
@@ -122,7 +124,7 @@ const RECHECK: Duration = Duration::from_millis(20);
 /// How long a blocking call busy-polls for its answer before it sleeps on the reply event,
 /// at least; twice the recent round trip when that is longer, up to [`SPIN_MAX`] (an
 /// answer that comes after 35 µs should not pay for a 50 µs wake-up).
-const SPIN_FIRST: Duration = Duration::from_micros(30);
+pub const SPIN_FIRST: Duration = Duration::from_micros(30);
 /// The longest a blocking call busy-polls.
 const SPIN_MAX: Duration = Duration::from_micros(100);
 /// After this many answers in a row that did not come within [`SPIN_FIRST`], a blocking
@@ -131,6 +133,11 @@ const SPIN_MAX: Duration = Duration::from_micros(100);
 const SLOW_STREAK: u32 = 3;
 /// Every so many calls, a client that stopped spinning tries again (the load may be gone).
 const SPIN_PROBE_EVERY: u64 = 16;
+/// A waiting call looks at its connection, the clock and its interrupt check once per this
+/// many looks for the answer: each of them costs more than a look, and an answer usually
+/// comes within a few (a look is tens of nanoseconds, so the timeout still holds to within
+/// microseconds).
+const LOOKS_PER_CHECK: u32 = 16;
 
 /// A wake service that could not be opened: gone with its daemon, or unusable.
 fn wake_error(service: &str, e: &EventOpenError) -> ConnectError {
@@ -210,6 +217,7 @@ impl RpcClient {
             slow_streak: 0,
             recent_rtt: Duration::ZERO,
             interrupt: None,
+            answered_last: false,
         })
     }
 
@@ -252,13 +260,14 @@ impl RpcClient {
         self.factory.dynamic_config().number_of_servers()
     }
 
-    /// Sends `request` (its id is assigned here) and returns the daemon's one answer. An
-    /// error status becomes [`RequestError::Refused`].
-    pub(crate) fn call(
+    /// Sends `request` (its id is assigned here) and returns what `read` takes from the
+    /// daemon's one answer. An error status becomes [`RequestError::Refused`].
+    pub(crate) fn call<R>(
         &mut self,
         mut request: Request,
         timeout: Duration,
-    ) -> Result<Response, RequestError> {
+        read: fn(&Response) -> R,
+    ) -> Result<R, RequestError> {
         request.request_id = self.next_id;
         self.next_id += 1;
         if self.poll == Poll::Blocking {
@@ -269,22 +278,26 @@ impl RpcClient {
             request = request.with_timeout(timeout);
         }
         let deadline = Instant::now() + timeout;
-        let response = self.exchange(&request, deadline, timeout)?;
-        check(response)
+        self.exchange(&request, deadline, timeout, read)
     }
 
-    fn exchange(
+    fn exchange<R>(
         &mut self,
         request: &Request,
         deadline: Instant,
         timeout: Duration,
-    ) -> Result<Response, RequestError> {
+        read: fn(&Response) -> R,
+    ) -> Result<R, RequestError> {
         let mut resent = false;
         let mut asked = Instant::now();
+        // The servers are counted (iceoryx2 scans their slots: 0.2-0.5 µs, a fifth of a
+        // round trip) only when the last call found none or went unanswered, and on a
+        // resend. While a daemon answers, a request sent after it went away shows as a
+        // pending request without a server connection below, and is sent again from here.
+        let mut count_servers = !self.answered_last;
+        self.answered_last = false;
         'send: loop {
-            // Drop wake-ups meant for answers we no longer wait for.
-            let _ = self.reply.try_wait(|_| {});
-            while self.servers() == 0 {
+            while count_servers && self.servers() == 0 {
                 let now = Instant::now();
                 if now >= deadline {
                     return Err(RequestError::Timeout(timeout));
@@ -313,6 +326,12 @@ impl RpcClient {
                 || request.request_id.is_multiple_of(SPIN_PROBE_EVERY);
             let spin_for = (2 * self.recent_rtt).clamp(SPIN_FIRST, SPIN_MAX);
             let mut slept = false;
+            // Wake-ups of earlier answers are dropped just before the first sleep, not on
+            // every call: reading the listener is a system call, and an answer that comes
+            // while spinning needs none. (iceoryx2 sends one wake-up until it is read, so
+            // they do not pile up.)
+            let mut stale_dropped = false;
+            let mut looks: u32 = 0;
             loop {
                 match pending.receive() {
                     Ok(Some(response)) => {
@@ -323,10 +342,19 @@ impl RpcClient {
                         } else if spin {
                             self.slow_streak = self.slow_streak.saturating_add(1);
                         }
-                        return Ok(*response.payload());
+                        // Read where it lies: a prediction is 456 of the answer's 2616 bytes,
+                        // and each cache line not read is one the daemon's core keeps.
+                        let answer = response.payload();
+                        self.answered_last = true;
+                        return check_status(answer).map(|()| read(answer));
                     }
                     Ok(None) => {}
                     Err(e) => return Err(RequestError::Protocol(format!("receiving: {e:?}"))),
+                }
+                looks = looks.wrapping_add(1);
+                if !looks.is_multiple_of(LOOKS_PER_CHECK) {
+                    std::hint::spin_loop();
+                    continue;
                 }
                 if !pending.is_connected() || pending.number_of_server_connections() == 0 {
                     // The daemon went away with our request: send it again to its successor.
@@ -336,6 +364,7 @@ impl RpcClient {
                         );
                     }
                     resent = true;
+                    count_servers = true;
                     continue 'send;
                 }
                 let now = Instant::now();
@@ -348,8 +377,14 @@ impl RpcClient {
                 match self.poll {
                     // A fast answer comes within microseconds: look for it a little before
                     // paying for a sleep and a wake-up.
-                    Poll::Blocking if spin && sent.elapsed() < spin_for => {
+                    Poll::Blocking if spin && now.duration_since(sent) < spin_for => {
                         std::hint::spin_loop();
+                    }
+                    Poll::Blocking if !stale_dropped => {
+                        // Looked at again before sleeping: this may have taken the wake-up
+                        // of this very answer.
+                        stale_dropped = true;
+                        let _ = self.reply.try_wait(|_| {});
                     }
                     Poll::Blocking => {
                         slept = true;
@@ -362,9 +397,9 @@ impl RpcClient {
     }
 }
 
-/// The daemon's answer as a result: an error status becomes the matching [`RequestError`].
-/// The same over shared memory and over Zenoh.
-pub(crate) fn check(response: Response) -> Result<Response, RequestError> {
+/// The daemon's answer's status as a result: an error status becomes the matching
+/// [`RequestError`]. The same over shared memory and over Zenoh.
+pub(crate) fn check_status(response: &Response) -> Result<(), RequestError> {
     if response.version != CONTRACT_VERSION {
         return Err(RequestError::VersionMismatch {
             ours: CONTRACT_VERSION,
@@ -372,7 +407,7 @@ pub(crate) fn check(response: Response) -> Result<Response, RequestError> {
         });
     }
     match response.status_code() {
-        Ok(ErrorCode::Ok) => Ok(response),
+        Ok(ErrorCode::Ok) => Ok(()),
         Ok(ErrorCode::VersionMismatch) => Err(RequestError::VersionMismatch {
             ours: CONTRACT_VERSION,
             theirs: response.version,
@@ -415,10 +450,23 @@ impl Rpc {
         request: Request,
         timeout: Duration,
     ) -> Result<Response, RequestError> {
+        self.call_with(request, timeout, |r| *r)
+    }
+
+    /// [`Rpc::call`], returning only what `read` takes from the answer (read in place).
+    pub(crate) fn call_with<R>(
+        &mut self,
+        request: Request,
+        timeout: Duration,
+        read: fn(&Response) -> R,
+    ) -> Result<R, RequestError> {
         match self {
-            Rpc::Shm(c) => c.call(request, timeout),
+            Rpc::Shm(c) => c.call(request, timeout, read),
             #[cfg(feature = "zenoh")]
-            Rpc::Zenoh(c) => check(c.exchange(request, timeout)?),
+            Rpc::Zenoh(c) => {
+                let response = c.exchange(request, timeout)?;
+                check_status(&response).map(|()| read(&response))
+            }
         }
     }
 

@@ -489,10 +489,11 @@ impl Request {
 
     /// Sets `history` and `history_len` from the joints of earlier states, most recent first
     /// (at most [`MAX_HISTORY`] of them and [`MAX_JOINTS`] values each are taken).
-    pub fn with_history(mut self, history: &[&[f64]]) -> Self {
+    pub fn with_history<J: AsRef<[f64]>>(mut self, history: &[J]) -> Self {
         self.history = [[0.0; MAX_JOINTS]; MAX_HISTORY];
         let n = history.len().min(MAX_HISTORY);
         for (slot, joints) in self.history.iter_mut().zip(&history[..n]) {
+            let joints = joints.as_ref();
             let k = joints.len().min(MAX_JOINTS);
             slot[..k].copy_from_slice(&joints[..k]);
         }
