@@ -146,6 +146,15 @@ pub(crate) struct Hosted {
     split_logged: bool,
     /// This thread's buffers for the predictions it computes alone.
     scratch: Scratch,
+    /// The memory's heap bytes as last counted, with the applied record and the location
+    /// count they were counted at. Counting walks the search structures (every k-d tree
+    /// leaf), and the statistics are published after every round of requests: uncached it
+    /// was 7 % of a spinning memory thread's time at 10 000 locations, and it delayed the
+    /// next request of a closed loop. Reads change neither key nor the bytes.
+    memory_bytes: std::cell::Cell<Option<((u64, usize), u64)>>,
+    /// The client ports connected when the statistics were last computed (after every
+    /// round of work, and every tick): counting them costs about as much as a receive.
+    known_clients: std::cell::Cell<u32>,
 }
 
 /// The two wake listeners of a memory, owned apart from it (the WaitSet borrows them).
@@ -207,6 +216,8 @@ impl Hosted {
                 cost: Cost::default(),
                 split_logged: false,
                 scratch: Scratch::default(),
+                memory_bytes: std::cell::Cell::new(None),
+                known_clients: std::cell::Cell::new(u32::MAX),
             },
             Wakers {
                 rpc: rpc_wake,
@@ -301,10 +312,20 @@ impl Hosted {
         // receiving would let the clients that iceoryx2 looks at first re-ask before the
         // others are reached, and starve them (measured: 16 responses in 30 s for one of 16
         // clients, 700 000 for another).
+        // A client alone can starve nobody: its request is answered at once, without first
+        // the receive that finds no other (a quarter of a microsecond of its round trip,
+        // measured). The count is the one of the last statistics, which are computed after
+        // every round of work: a second client is seen by the round after its first request.
         let mut batch = std::mem::take(&mut self.batch);
+        let alone = self.known_clients.get() <= 1 && self.inbox.is_none();
         while batch.len() < MAX_BATCH {
             match self.rpc.server.receive() {
-                Ok(Some(incoming)) => batch.push(Incoming::Local(incoming)),
+                Ok(Some(incoming)) => {
+                    batch.push(Incoming::Local(incoming));
+                    if alone {
+                        break;
+                    }
+                }
                 Ok(None) => break,
                 Err(e) => {
                     tracing::warn!(memory = %self.name, error = ?e, "receiving a request failed");
@@ -475,7 +496,9 @@ impl Hosted {
         computed: Option<Result<WirePrediction, Refusal>>,
     ) {
         self.counters.requests += 1;
-        let request = *incoming.payload();
+        // Read where it lies: a prediction needs a few of the request's 18 cache lines, and
+        // copying it whole fetched every one from the client's core.
+        let request = incoming.payload();
         let op = match request.validate_envelope() {
             Ok(op) => op,
             Err(r) => return self.refuse(incoming, r.code, &r.message),
@@ -530,7 +553,7 @@ impl Hosted {
             Op::Predict => {
                 let answer = match computed {
                     Some(answer) => answer,
-                    None => predict_on(self.store.memory(), &request, &mut self.scratch),
+                    None => predict_on(self.store.memory(), request, &mut self.scratch),
                 };
                 match answer {
                     Ok(p) => {
@@ -600,7 +623,10 @@ impl Hosted {
                     }
                 }
             }
-            Op::Flush | Op::EndSequence => return self.barrier(incoming, request),
+            Op::Flush | Op::EndSequence => {
+                let request = *request;
+                return self.barrier(incoming, request);
+            }
             Op::Status | Op::ListMemories | Op::CreateMemory | Op::DropMemory => {
                 // Excluded by served_on_memory above; answered rather than dropped regardless.
                 response = request.refuse(ErrorCode::InvalidRequest, "not served here");
@@ -983,6 +1009,23 @@ impl Hosted {
         }
     }
 
+    /// The memory's heap bytes (locations × [`Memory::bytes_per_location`]), counted again
+    /// only when a record was applied since the last count.
+    ///
+    /// [`Memory::bytes_per_location`]: crate::engine::Memory::bytes_per_location
+    fn memory_bytes(&self) -> u64 {
+        let memory = self.store.memory();
+        let key = (self.store.applied_seq(), memory.len());
+        match self.memory_bytes.get() {
+            Some((at, bytes)) if at == key => bytes,
+            _ => {
+                let bytes = (memory.len() * memory.bytes_per_location()) as u64;
+                self.memory_bytes.set(Some((key, bytes)));
+                bytes
+            }
+        }
+    }
+
     /// The memory's statistics on the wire.
     pub(crate) fn stats(&self) -> WireStats {
         let memory = self.store.memory();
@@ -1010,13 +1053,14 @@ impl Hosted {
         s.snapshot_seq = self.store.snapshot_seq();
         s.snapshot_unix_ms = self.snapshot_unix_ms;
         s.uptime_ms = u64::try_from(self.loaded.elapsed().as_millis()).unwrap_or(u64::MAX);
-        s.memory_bytes = (memory.len() * memory.bytes_per_location()) as u64;
+        s.memory_bytes = self.memory_bytes();
         s.address_bits = match config.mode {
             crate::engine::Mode::Arithmetic => 0,
             _ => config.address_bits(),
         };
         s.streams = u32::try_from(self.streams.len()).unwrap_or(u32::MAX);
         s.clients = self.rpc.clients();
+        self.known_clients.set(s.clients);
         s.publishers = self.stream.publishers();
         s.state = self.state_code();
         s.max_step_limit = memory.max_step_limit().unwrap_or(f64::NAN);
@@ -1084,6 +1128,7 @@ impl Hosted {
                 tracing::info!(memory = %self.name, applied = store.applied_seq(), durable = store.durable_seq(),
                     "the memory serves again: reopened from its files after a storage failure ({failed})");
                 self.store = store;
+                self.memory_bytes.set(None);
                 true
             }
             Err(e) => {

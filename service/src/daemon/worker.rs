@@ -109,8 +109,14 @@ impl Stop {
 
 /// Milliseconds since the first call in this process: a clock that fits an atomic.
 fn now_ms() -> u64 {
+    ms_at(Instant::now())
+}
+
+/// [`now_ms`] as of `at`.
+fn ms_at(at: Instant) -> u64 {
     static BASE: OnceLock<Instant> = OnceLock::new();
-    u64::try_from(BASE.get_or_init(Instant::now).elapsed().as_millis()).unwrap_or(u64::MAX)
+    let base = *BASE.get_or_init(Instant::now);
+    u64::try_from(at.saturating_duration_since(base).as_millis()).unwrap_or(u64::MAX)
 }
 
 /// What a memory's thread and the control thread share.
@@ -480,9 +486,11 @@ impl Serving<'_> {
     /// Busy-polls the memory's ports: the lowest latency at the price of one core.
     fn run_spin(&mut self, wakers: &Wakers) {
         let mut last_drain = Instant::now();
+        let mut rounds: u32 = 0;
         while !self.stopping() {
             let busy = self.cycle();
-            if last_drain.elapsed() > Duration::from_millis(50) {
+            rounds = rounds.wrapping_add(1);
+            if rounds.is_multiple_of(1024) && last_drain.elapsed() > Duration::from_millis(50) {
                 // Clients still notify; keep their events from piling up.
                 drain(&wakers.rpc);
                 drain(&wakers.stream);
@@ -510,20 +518,25 @@ impl Serving<'_> {
 
     /// One round of requests and samples, then the timers. Returns whether work was done.
     fn cycle(&mut self) -> bool {
-        let sync_due = self.last_sync.elapsed() >= self.settings.durability.batch_window();
+        // One clock reading serves the whole round: a spinning thread goes round in a few
+        // hundred nanoseconds, and each reading is tens of them.
+        let now = Instant::now();
+        let sync_due =
+            now.duration_since(self.last_sync) >= self.settings.durability.batch_window();
         self.shared.doing(Activity::Serving);
         let busy = self.hosted.serve(&self.facts, sync_due);
         if sync_due {
-            self.last_sync = Instant::now();
+            self.last_sync = now;
         }
         self.dirty |= busy;
-        self.timers(busy);
+        self.timers(now, busy);
         busy
     }
 
-    fn timers(&mut self, busy: bool) {
-        let now = Instant::now();
-        self.shared.heartbeat_ms.store(now_ms(), Ordering::Relaxed);
+    fn timers(&mut self, now: Instant, busy: bool) {
+        self.shared
+            .heartbeat_ms
+            .store(ms_at(now), Ordering::Relaxed);
         if self.dirty && (!busy || now.duration_since(self.last_publish) >= PUBLISH_EVERY) {
             self.shared.publish(&self.hosted);
             self.dirty = false;
