@@ -6,13 +6,13 @@
 //! daemon's memory `arm` is filled by streaming demonstrations (windows of `--window` states,
 //! each followed by `flush`) until it holds `--locations` locations; then `--samples`
 //! predictions near the learnt paths are timed one by one (after `--warmup` untimed ones),
-//! and finally `--stream` new states are streamed, `--window` at a time, each window ended by
+//! in blocks of 1000 that alternate with blocks of the bare iceoryx2 round trip
+//! ([`crate::bare`]; the server not measured is paused), and finally `--stream` new states are streamed, `--window` at a time, each window ended by
 //! a `flush` (which returns once every state is applied and durable): states per second.
 //!
 //! The stream has a buffer of 256 samples and the publisher discards when it is full (it
 //! never blocks a controller), so a window must stay below 256: that is the flow control.
 
-use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -26,6 +26,11 @@ use crate::engine::ModeArg;
 use crate::report::{Table, count, print_json_lines, us};
 use crate::stats::{Latency, round3};
 use crate::workload::Trajectories;
+
+/// Round trips in a row before the daemon and the bare server trade places.
+const BLOCK: usize = 1000;
+/// Untimed round trips after a server is resumed (its caches and the core's are cold).
+const RESUMED_WARMUP: usize = 100;
 
 /// A wait strategy on both sides of the IPC.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -162,6 +167,8 @@ pub struct IpcRow {
     pub bare_rt_p50_us: f64,
     /// 99th percentile bare round trip, µs.
     pub bare_rt_p99_us: f64,
+    /// Bare round trips timed: as many as the daemon's, in the same blocks' turns.
+    pub bare_samples: u64,
     /// `overhead_p50_us / bare_rt_p50_us`: our overhead in units of the IPC floor (the
     /// issue's goal is at most 1.2).
     pub overhead_to_bare_p50: f64,
@@ -189,18 +196,8 @@ pub fn run(args: &IpcArgs) -> anyhow::Result<()> {
     }
     let mut rows = Vec::new();
     for &poll in &args.poll {
-        let mut row = measure(args, &sdmd, poll, pinned)
+        let row = measure(args, &sdmd, poll, pinned)
             .with_context(|| format!("ipc benchmark, {} mode", poll.as_str()))?;
-        let bare = crate::bare::round_trips(
-            poll,
-            pinned.then_some(args.daemon_cpu),
-            args.warmup,
-            args.samples,
-        )
-        .with_context(|| format!("bare iceoryx2 round trip, {} mode", poll.as_str()))?;
-        row.bare_rt_p50_us = bare.p50_us;
-        row.bare_rt_p99_us = bare.p99_us;
-        row.overhead_to_bare_p50 = round3(row.overhead_p50_us / bare.p50_us.max(1e-9));
         rows.push(row);
     }
     if args.json {
@@ -211,7 +208,8 @@ pub fn run(args: &IpcArgs) -> anyhow::Result<()> {
             "predict round trip in µs (client send → answer), over {} samples; engine = the \
              daemon's engine time; overhead = round trip − engine; bare = a bare iceoryx2 \
              round trip (same payloads, wake events, pinning and wait strategy, an echo \
-             server in place of sdmd), overhead/bare its ratio. stream = states/s streamed \
+             server in place of sdmd, taking turns with it in blocks of {BLOCK}), \
+             overhead/bare its ratio. stream = states/s streamed \
              {} per flush (applied and durable, fsync always).",
             args.samples, args.window
         );
@@ -364,7 +362,11 @@ fn measure(
         data_parent: args.data_parent.clone(),
         config: memory_config_toml_folds(args.mode, args.locations, args.folds),
     })?;
-    let result = measure_with(args, &daemon, poll, pinned);
+    let result = crate::bare::BareServer::start(poll, pinned.then_some(args.daemon_cpu))
+        .with_context(|| format!("the bare iceoryx2 server, {} mode", poll.as_str()))
+        .and_then(|bare| measure_with(args, &daemon, &bare, poll, pinned));
+    // A daemon left paused by a failed block would not see its SIGTERM.
+    daemon.signal(libc::SIGCONT);
     let stopped = daemon.stop();
     let row = result?;
     stopped.context("stopping the daemon")?;
@@ -374,6 +376,7 @@ fn measure(
 fn measure_with(
     args: &IpcArgs,
     daemon: &Daemon,
+    bare: &crate::bare::BareServer,
     poll: PollArg,
     pinned: bool,
 ) -> anyhow::Result<IpcRow> {
@@ -424,24 +427,57 @@ fn measure_with(
         .collect();
     anyhow::ensure!(!queries.is_empty(), "no states to query");
     let options = PredictOptions::default();
-    for k in 0..args.warmup {
-        let (q, earlier) = &queries[k % queries.len()];
-        black_box(client.predict_with_history(q, earlier, options)?);
-    }
-    let mut rt = Latency::new();
-    let mut engine = Latency::new();
-    let mut overhead = Latency::new();
-    for k in 0..args.samples {
+    let mut predict = |k: usize| -> anyhow::Result<(Duration, Duration)> {
         let (q, earlier) = &queries[k % queries.len()];
         let t = Instant::now();
         let p = client
             .predict_with_history(q, earlier, options)
             .context("predict")?;
-        let elapsed = t.elapsed();
-        rt.record(elapsed);
-        engine.record(p.engine_time);
-        overhead.record(elapsed.saturating_sub(p.engine_time));
-    }
+        Ok((t.elapsed(), p.engine_time))
+    };
+    let mut rt = Latency::new();
+    let mut engine = Latency::new();
+    let mut overhead = Latency::new();
+    let mut bare_rt = Latency::new();
+    // The daemon and the bare server take turns, in blocks, so that both meet the same
+    // machine: on a VM the floor moves by 2x over tens of seconds (1.8 against 3.7 µs
+    // spinning, in two runs minutes apart), which a daemon-then-bare order reads as ours.
+    // The one not measured is stopped (SIGSTOP), so that a spinning server leaves the
+    // shared core to the other.
+    bare.signal(libc::SIGSTOP);
+    let blocks = args.samples.div_ceil(BLOCK);
+    let mut k = 0;
+    let timed = (|| -> anyhow::Result<()> {
+        for _ in 0..args.warmup {
+            predict(k)?;
+            k += 1;
+        }
+        for b in 0..blocks {
+            let n = BLOCK.min(args.samples - b * BLOCK);
+            for _ in 0..n {
+                let (elapsed, engine_time) = predict(k)?;
+                k += 1;
+                rt.record(elapsed);
+                engine.record(engine_time);
+                overhead.record(elapsed.saturating_sub(engine_time));
+            }
+            daemon.signal(libc::SIGSTOP);
+            bare.signal(libc::SIGCONT);
+            for _ in 0..RESUMED_WARMUP {
+                bare.ask()?;
+            }
+            bare.time(n, &mut bare_rt)?;
+            bare.signal(libc::SIGSTOP);
+            daemon.signal(libc::SIGCONT);
+            for _ in 0..RESUMED_WARMUP {
+                predict(k)?;
+                k += 1;
+            }
+        }
+        Ok(())
+    })();
+    daemon.signal(libc::SIGCONT);
+    timed?;
 
     // Streamed writes into the full memory.
     let states =
@@ -469,6 +505,7 @@ fn measure_with(
     let r = rt.summary();
     let e = engine.summary();
     let o = overhead.summary();
+    let b = bare_rt.summary();
     Ok(IpcRow {
         poll: poll.as_str(),
         mode: sdm_service::engine::Mode::from(args.mode).as_str(),
@@ -490,8 +527,9 @@ fn measure_with(
         fill_s: round3(fill_s),
         early_flush_refusals: early_refusals,
         pinned,
-        bare_rt_p50_us: f64::NAN,
-        bare_rt_p99_us: f64::NAN,
-        overhead_to_bare_p50: f64::NAN,
+        bare_rt_p50_us: b.p50_us,
+        bare_rt_p99_us: b.p99_us,
+        bare_samples: b.count,
+        overhead_to_bare_p50: round3(o.p50_us / b.p50_us.max(1e-9)),
     })
 }

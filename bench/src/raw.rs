@@ -38,6 +38,9 @@ pub enum Wait {
     Poll,
     /// Busy-poll the pending response (as `Poll::Spin` clients do).
     Spin,
+    /// Busy-poll for this long, then sleep as [`Wait::Listener`] does: the wait of a
+    /// `Poll::Blocking` client (see [`sdm_client::SPIN_FIRST`]).
+    SpinThenListener(Duration),
 }
 
 /// One request-response client port with its wake notifier and reply listener.
@@ -49,9 +52,9 @@ pub struct RawRpc {
 
 /// What became of one request.
 #[derive(Debug, Clone)]
-pub enum Outcome {
-    /// The one answer.
-    Answered(Box<Response>),
+pub enum Outcome<R = Box<Response>> {
+    /// The one answer (or what was read of it, see [`RawRpc::exchange_read`]).
+    Answered(R),
     /// iceoryx2 refused to send (too many requests in flight, no memory): nothing reached
     /// the daemon.
     NotSent,
@@ -100,15 +103,38 @@ impl RawRpc {
     /// Sends `request` as it is (no field is touched), wakes the daemon and waits at most
     /// `wait` for the answer.
     pub fn exchange(&self, request: &Request, how: Wait, wait: Duration) -> Outcome {
-        let _ = self.reply.try_wait(|_| {});
+        self.exchange_read(request, how, wait, |r| Box::new(*r))
+    }
+
+    /// [`RawRpc::exchange`], taking only what `read` reads of the answer, where it lies in
+    /// shared memory.
+    pub fn exchange_read<R>(
+        &self,
+        request: &Request,
+        how: Wait,
+        wait: Duration,
+        read: fn(&Response) -> R,
+    ) -> Outcome<R> {
+        // Wake-ups of earlier answers: dropped now by a waiter that sleeps at once, before
+        // its first sleep by one that spins first (as `sdm_client` does), never by a
+        // spinner (nothing wakes it).
+        let mut stale_dropped = match how {
+            Wait::Listener => {
+                let _ = self.reply.try_wait(|_| {});
+                true
+            }
+            Wait::SpinThenListener(_) => false,
+            Wait::Poll | Wait::Spin => true,
+        };
         let Ok(pending) = self.client.send_copy(*request) else {
             return Outcome::NotSent;
         };
         let _ = self.wake.notify();
-        let deadline = Instant::now() + wait;
+        let sent = Instant::now();
+        let deadline = sent + wait;
         loop {
             match pending.receive() {
-                Ok(Some(r)) => return Outcome::Answered(Box::new(*r.payload())),
+                Ok(Some(r)) => return Outcome::Answered(read(r.payload())),
                 Ok(None) => {}
                 Err(_) => return Outcome::NoAnswer,
             }
@@ -117,7 +143,16 @@ impl RawRpc {
                 return Outcome::NoAnswer;
             }
             match how {
-                Wait::Listener => {
+                Wait::SpinThenListener(spin) if now.duration_since(sent) < spin => {
+                    std::hint::spin_loop();
+                }
+                Wait::SpinThenListener(_) if !stale_dropped => {
+                    // Looked at again before sleeping: this may have taken the wake-up of
+                    // this very answer.
+                    stale_dropped = true;
+                    let _ = self.reply.try_wait(|_| {});
+                }
+                Wait::Listener | Wait::SpinThenListener(_) => {
                     // A bounded sleep: a request whose reply_listener the daemon cannot wake
                     // is still looked at again.
                     let _ = self

@@ -185,7 +185,9 @@ fn ipc_runs_end_to_end_against_a_real_daemon() {
             ],
         );
         assert_eq!(r["samples"], 200, "{r}");
-        // The bare iceoryx2 floor was measured (an echo server answered every request).
+        // The bare iceoryx2 floor was measured as often, in turns with the daemon (an echo
+        // server answered every request).
+        assert_eq!(r["bare_samples"], 200, "{r}");
         let bare = r["bare_rt_p50_us"].as_f64().unwrap();
         assert!(
             bare > 0.0 && bare <= r["bare_rt_p99_us"].as_f64().unwrap(),
