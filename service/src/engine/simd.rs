@@ -106,17 +106,11 @@ fn detect() -> Level {
 
 /// Whether this CPU has AVX-512 VPOPCNTDQ (the popcount scans' AVX-512 path needs it; without
 /// it they run their AVX2 path at the AVX-512 level).
+#[cfg(target_arch = "x86_64")]
 pub(crate) fn has_vpopcntdq() -> bool {
     static DETECTED: OnceLock<bool> = OnceLock::new();
     *DETECTED.get_or_init(|| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            detected() == Level::Avx512 && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            false
-        }
+        detected() == Level::Avx512 && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
     })
 }
 
