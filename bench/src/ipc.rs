@@ -7,8 +7,9 @@
 //! each followed by `flush`) until it holds `--locations` locations; then `--samples`
 //! predictions near the learnt paths are timed one by one (after `--warmup` untimed ones),
 //! in blocks of 1000 that alternate with blocks of the bare iceoryx2 round trip
-//! ([`crate::bare`]; the server not measured is paused), and finally `--stream` new states are streamed, `--window` at a time, each window ended by
-//! a `flush` (which returns once every state is applied and durable): states per second.
+//! ([`crate::bare`]; the server not measured is paused), and finally `--stream` new states
+//! are streamed, `--window` at a time, each window ended by a `flush` (which returns once
+//! every state is applied and durable): states per second.
 //!
 //! The stream has a buffer of 256 samples and the publisher discards when it is full (it
 //! never blocks a controller), so a window must stay below 256: that is the flow control.

@@ -375,14 +375,8 @@ impl Client {
         joints: &[f64],
         options: PredictOptions,
     ) -> Result<Prediction, RequestError> {
-        let query = types::query(joints)?;
-        let flags = types::predict_flags(options);
-        let started = Instant::now();
-        let request = Request::predict(0, self.memory, query).with_flags(flags);
-        let wire = self
-            .rpc
-            .call_with(request, self.timeout, |r| r.prediction)?;
-        Ok(Prediction::from_wire(&wire, started.elapsed()))
+        const NO_HISTORY: &[[f64; 6]] = &[];
+        self.predict_with_history(joints, NO_HISTORY, options)
     }
 
     /// The memory's statistics.

@@ -78,6 +78,46 @@ fn streaming_then_predicting_matches_the_in_process_engine() {
     assert_eq!(client.stats().unwrap().locations, engine.len() as u64);
 }
 
+/// The daemon counts its heap bytes again only when a record was applied (counting walks
+/// the search structures): the count must still follow every write, and equal the
+/// engine's for the same states, across predictions in between.
+#[test]
+fn the_reported_heap_bytes_follow_the_writes_and_equal_the_engines() {
+    let domain = Domain::new("heapbytes");
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let mut client = connect(&daemon, "arm");
+    let mut engine = Memory::new(sdm_tests::arm_config()).unwrap();
+    let engine_bytes = |m: &Memory| (m.len() * m.bytes_per_location()) as u64;
+    let states = demo(6, 60);
+    let (first, second) = states.split_at(states.len() / 2);
+    let mut before = None;
+    for part in [first, second] {
+        for s in part {
+            client.stream(s).unwrap();
+            engine
+                .observe(&sdm_service::engine::State::new(
+                    s.seq_id, s.index, s.joints, s.pose,
+                ))
+                .unwrap();
+        }
+        let flushed = client.flush().unwrap().memory_bytes;
+        assert_eq!(flushed, engine_bytes(&engine), "after the flush");
+        for s in part.iter().step_by(5) {
+            client.predict(&s.joints).unwrap();
+        }
+        let after_reads = client.stats().unwrap().memory_bytes;
+        assert_eq!(after_reads, flushed, "predictions change no heap byte");
+        if let Some(b) = before {
+            assert!(
+                flushed > b,
+                "more locations, more bytes: {b} then {flushed}"
+            );
+        }
+        before = Some(flushed);
+    }
+}
+
 #[test]
 fn every_bad_input_class_gets_its_error_and_changes_nothing() {
     let domain = Domain::new("badinput");
