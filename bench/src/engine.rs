@@ -354,7 +354,7 @@ pub struct Filled {
     pub queries: Vec<[f64; 6]>,
     /// The same queries with the states before them (a history of `folds` states each,
     /// the query first), for k-fold predictions.
-    pub histories: Vec<Vec<[f64; 6]>>,
+    pub histories: Vec<Vec<[f64; sdm_service::engine::MAX_JOINTS]>>,
 }
 
 /// The configuration the benchmarks use for a mode and size: the paper's memory (no stream
@@ -438,13 +438,13 @@ pub fn filled_variant(
     let mut jitter = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let mut picked = Vec::with_capacity(queries);
     let mut histories = Vec::with_capacity(queries);
-    let mut recent: Vec<[f64; 6]> = Vec::with_capacity(depth);
+    let mut recent: Vec<[f64; sdm_service::engine::MAX_JOINTS]> = Vec::with_capacity(depth);
     for i in 0..fill.states as usize {
         let s = again.next_state();
         let q: [f64; 6] = std::array::from_fn(|j| {
             (s.joints[j] + jitter.random_range(-0.5..=0.5)).clamp(-180.0, 180.0)
         });
-        recent.insert(0, q);
+        recent.insert(0, sdm_service::engine::slots(q));
         recent.truncate(depth);
         if i % stride == 0 && picked.len() < queries {
             picked.push(q);

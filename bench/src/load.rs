@@ -617,7 +617,12 @@ fn write_stream(domain: &str, hz: u32, seed: u64, stop: &AtomicBool) -> anyhow::
     let mut next = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         let s = data.next_state();
-        let state = WireState::six(s.seq_id, s.index, s.joints, pose_of(&s.joints));
+        let state = WireState::six(
+            s.seq_id,
+            s.index,
+            crate::workload::six(&s.joints),
+            pose_of(&s.joints),
+        );
         if stream.send(StreamSample::new(stream_id, sent, state))? == 0 {
             discarded += 1;
         }

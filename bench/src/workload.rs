@@ -124,7 +124,7 @@ impl Trajectories {
         while out.len() < n {
             let next = self.next_state();
             if next.seq_id == prev.seq_id {
-                out.push((prev.joints, next));
+                out.push((six(&prev.joints), next));
             }
             prev = next;
         }
@@ -151,8 +151,13 @@ impl Trajectories {
     }
 }
 
+/// The first six joint slots of a state: the benchmark arm has six joints.
+pub fn six(joints: &[f64]) -> [f64; 6] {
+    std::array::from_fn(|j| joints.get(j).copied().unwrap_or(0.0))
+}
+
 /// A tool pose within the engine's default ranges, computed cheaply from the joints.
-pub fn pose_of(joints: &[f64; 6]) -> [f64; 6] {
+pub fn pose_of(joints: &[f64]) -> [f64; 6] {
     let r = |deg: f64| deg.to_radians();
     let reach = 0.4 + 0.3 * r(joints[1]).cos().abs();
     [

@@ -243,7 +243,7 @@ pub struct Client {
     settings: MemorySettings,
     daemon: DaemonInfo,
     /// The joints of the last queries of [`Client::predict_next`], most recent first.
-    history: VecDeque<[f64; 6]>,
+    history: VecDeque<[f64; MAX_JOINTS]>,
 }
 
 impl std::fmt::Debug for Client {
@@ -341,7 +341,7 @@ impl Client {
     }
 
     fn publish(&mut self, state: &State, flags: u32) -> Result<(), StreamError> {
-        let wire = state.to_wire();
+        let wire = self.fit(state).to_wire();
         let stream = self.stream.get_or_insert_with(Stream::new);
         stream.push(wire, flags)?;
         let deadline = Instant::now() + self.stream_wait;
@@ -359,7 +359,7 @@ impl Client {
     }
     /// Writes one state and waits until the daemon has applied it and made it durable.
     pub fn write(&mut self, state: &State) -> Result<(), RequestError> {
-        let wire = state.to_wire();
+        let wire = self.fit(state).to_wire();
         self.call(Request::write(0, self.memory, wire)).map(drop)
     }
 
@@ -375,7 +375,7 @@ impl Client {
         joints: &[f64],
         options: PredictOptions,
     ) -> Result<Prediction, RequestError> {
-        const NO_HISTORY: &[[f64; 6]] = &[];
+        const NO_HISTORY: &[[f64; MAX_JOINTS]] = &[];
         self.predict_with_history(joints, NO_HISTORY, options)
     }
 
@@ -394,13 +394,13 @@ impl Client {
     /// Predicts the next state from the current joints and the joints of earlier states
     /// (`earlier[0]` one step back), for a k-fold memory: fold j is addressed by the state
     /// j − 1 steps back. At most 7 earlier states are sent; a memory with k folds uses k − 1.
-    pub fn predict_with_history(
+    pub fn predict_with_history<J: AsRef<[f64]>>(
         &mut self,
         joints: &[f64],
-        earlier: &[[f64; 6]],
+        earlier: &[J],
         options: PredictOptions,
     ) -> Result<Prediction, RequestError> {
-        let query = types::query(joints)?;
+        let query = types::query(self.used_joints(joints))?;
         let request = Request::predict(0, self.memory, query)
             .with_flags(types::predict_flags(options))
             .with_history(earlier);
@@ -419,16 +419,16 @@ impl Client {
     pub fn predict_next(&mut self, joints: &[f64]) -> Result<Prediction, RequestError> {
         let depth = self.history_depth();
         // On the stack: a closed loop calls this every control period.
-        let mut earlier = [[0.0; 6]; MAX_HISTORY];
+        let mut earlier = [[0.0; MAX_JOINTS]; MAX_HISTORY];
         let mut n = 0;
         for (slot, h) in earlier.iter_mut().zip(self.history.iter().take(depth)) {
             *slot = *h;
             n += 1;
         }
         let p = self.predict_with_history(joints, &earlier[..n], PredictOptions::default())?;
-        if depth > 0
-            && let Ok(j) = <[f64; 6]>::try_from(joints)
-        {
+        if depth > 0 && joints.len() <= MAX_JOINTS {
+            let mut j = [0.0; MAX_JOINTS];
+            j[..joints.len()].copy_from_slice(joints);
             self.history.push_front(j);
             self.history.truncate(depth);
         }
@@ -442,8 +442,50 @@ impl Client {
 
     /// Starts the history of [`Client::predict_next`] from known earlier states (most recent
     /// first), e.g. the last samples before the arm was handed to the memory.
-    pub fn seed_history(&mut self, earlier: &[[f64; 6]]) {
-        self.history = earlier.iter().copied().take(self.history_depth()).collect();
+    pub fn seed_history<J: AsRef<[f64]>>(&mut self, earlier: &[J]) {
+        self.history = earlier
+            .iter()
+            .take(self.history_depth())
+            .map(|h| {
+                let mut j = [0.0; MAX_JOINTS];
+                for (slot, v) in j.iter_mut().zip(h.as_ref()) {
+                    *slot = *v;
+                }
+                j
+            })
+            .collect();
+    }
+
+    /// The memory's joint count, as the daemon reported it when connecting.
+    pub fn joint_count(&self) -> usize {
+        self.settings
+            .joints
+            .map_or(sdm_proto::DEFAULT_JOINT_COUNT as usize, |n| n as usize)
+    }
+
+    /// A state made from all [`MAX_JOINTS`] slots (an engine state's joints, say) with zero
+    /// past the memory's count, as a state of the memory's count; any other as given.
+    fn fit(&self, state: &State) -> State {
+        let n = self.joint_count();
+        let mut s = *state;
+        if s.joint_count == MAX_JOINTS && n <= MAX_JOINTS && s.joints[n..].iter().all(|&v| v == 0.0)
+        {
+            s.joint_count = n;
+        }
+        s
+    }
+
+    /// `joints` as the memory's joints: a [`State`]'s `joints` (every slot, zero past the
+    /// memory's count) is cut to the count; anything else goes as given, for the daemon to
+    /// judge.
+    fn used_joints<'a>(&self, joints: &'a [f64]) -> &'a [f64] {
+        let n = self.joint_count();
+        match joints.get(n..) {
+            Some(rest) if joints.len() == MAX_JOINTS && rest.iter().all(|&v| v == 0.0) => {
+                &joints[..n]
+            }
+            _ => joints,
+        }
     }
 
     /// How many earlier states the memory's folds use.

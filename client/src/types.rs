@@ -19,38 +19,84 @@ pub enum Poll {
 
 /// An arm state: joint angles in degrees, the tool pose (x, y, z in metres, then roll, pitch,
 /// yaw in degrees, R = Rz(yaw)·Ry(pitch)·Rx(roll)), the demonstration it belongs to and its
-/// index there.
+/// index there. An arm has 1 to [`MAX_JOINTS`](sdm_proto::MAX_JOINTS) joints; the memory it
+/// goes to must have as many (six by default), or the daemon answers `wrong-dimension`.
+///
+/// ```
+/// use sdm_client::State;
+///
+/// let panda = State::new(1, 0, [0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0], [0.0; 6]);
+/// assert_eq!(panda.angles().len(), 7);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct State {
     /// The demonstration (sequence).
     pub seq_id: u32,
     /// The sample's index in its sequence.
     pub index: u32,
-    /// Joint angles j1..j6 in degrees.
-    pub joints: [f64; 6],
+    /// Joint angles j1..jn in degrees, zero past `joint_count`.
+    pub joints: [f64; MAX_JOINTS],
+    /// How many of `joints` the arm has.
+    pub joint_count: usize,
     /// x, y, z (m), roll, pitch, yaw (°).
     pub pose: [f64; 6],
 }
 
 impl State {
-    /// A state from its parts.
-    pub fn new(seq_id: u32, index: u32, joints: [f64; 6], pose: [f64; 6]) -> Self {
+    /// A state of an arm of `N` joints (checked at compile time: `N` ≤ `MAX_JOINTS`).
+    pub fn new<const N: usize>(seq_id: u32, index: u32, joints: [f64; N], pose: [f64; 6]) -> Self {
+        const { assert!(N <= MAX_JOINTS, "a state holds at most MAX_JOINTS joints") };
+        let mut slots = [0.0; MAX_JOINTS];
+        slots[..N].copy_from_slice(&joints);
         Self {
             seq_id,
             index,
-            joints,
+            joints: slots,
+            joint_count: N,
             pose,
         }
     }
 
+    /// A state of as many joints as `joints` holds, for counts known only at run time.
+    pub fn from_slice(
+        seq_id: u32,
+        index: u32,
+        joints: &[f64],
+        pose: [f64; 6],
+    ) -> Result<Self, RequestError> {
+        let w = WireState::new(seq_id, index, joints, pose)
+            .map_err(|e| RequestError::InvalidInput(e.to_string()))?;
+        Ok(Self::from_wire(&w))
+    }
+
+    /// The arm's joint angles: the first `joint_count` slots.
+    pub fn angles(&self) -> &[f64] {
+        &self.joints[..self.joint_count.min(MAX_JOINTS)]
+    }
+
     pub(crate) fn to_wire(self) -> WireState {
-        WireState::six(self.seq_id, self.index, self.joints, self.pose)
+        let mut w = WireState::zeroed();
+        let n = self.joint_count.min(MAX_JOINTS);
+        w.seq_id = self.seq_id;
+        w.index = self.index;
+        w.joint_count = n as u32;
+        // Every slot: a value past the count is the daemon's to refuse, not ours to drop.
+        w.joints_deg = self.joints;
+        w.pose = self.pose;
+        w
     }
 
     pub(crate) fn from_wire(w: &WireState) -> Self {
-        let mut joints = [0.0; 6];
-        joints.copy_from_slice(&w.joints_deg[..6]);
-        Self::new(w.seq_id, w.index, joints, w.pose)
+        let used = w.joints();
+        let mut joints = [0.0; MAX_JOINTS];
+        joints[..used.len()].copy_from_slice(used);
+        Self {
+            seq_id: w.seq_id,
+            index: w.index,
+            joints,
+            joint_count: used.len(),
+            pose: w.pose,
+        }
     }
 }
 
@@ -201,8 +247,13 @@ pub struct MemorySettings {
     pub reallocation: Option<Reallocation>,
     /// Seed of the memory's RNG (`None`: 0).
     pub seed: Option<u64>,
+    /// Joints of every state, 1 to [`MAX_JOINTS`](sdm_proto::MAX_JOINTS) (`None`: six).
+    pub joints: Option<u32>,
     /// Quantisation of every joint: (min, max, resolution) in degrees.
     pub joint_range: Option<(f64, f64, f64)>,
+    /// Quantisation per joint, overriding `joint_range` for the joints given: the arm's own
+    /// limits (joint j is `per_joint[j]`; a `None` keeps the common range).
+    pub per_joint: Vec<Option<(f64, f64, f64)>>,
     /// k of a k-fold memory (1..=8): fold j is addressed by the state j − 1 steps back, so
     /// that paths that cross or recur are followed. Predictions then need history
     /// ([`Client::predict_next`](crate::Client::predict_next)).
@@ -256,8 +307,19 @@ impl MemorySettings {
         put(p, SPEC_READ_GAIN, &mut s.read_gain, self.read_gain);
         put(p, SPEC_MIN_STEP, &mut s.min_step, self.min_step);
         put(p, SPEC_MAX_STEP, &mut s.max_step, self.max_step);
-        if let Some((min, max, resolution)) = self.joint_range {
-            for j in 0..6 {
+        put(p, SPEC_JOINT_COUNT, &mut s.joint_count, self.joints);
+        let joints = self
+            .joints
+            .map_or(sdm_proto::DEFAULT_JOINT_COUNT as usize, |n| n as usize)
+            .min(MAX_JOINTS);
+        for j in 0..joints {
+            let range = self
+                .per_joint
+                .get(j)
+                .copied()
+                .flatten()
+                .or(self.joint_range);
+            if let Some((min, max, resolution)) = range {
                 s.fields[field::joint(j)] = WireField::new(min, max, resolution);
             }
         }
@@ -278,7 +340,23 @@ impl MemorySettings {
             fallback: s.fallback().ok().flatten(),
             reallocation: s.reallocation().ok().flatten(),
             seed: s.get(SPEC_SEED, s.seed),
+            joints: s.get(SPEC_JOINT_COUNT, s.joint_count),
             joint_range: (!j.is_default()).then_some((j.min, j.max, j.resolution)),
+            per_joint: {
+                let n = usize::try_from(s.joint_count).unwrap_or(0).min(MAX_JOINTS);
+                let all: Vec<_> = (0..n)
+                    .map(|k| {
+                        let f = &s.fields[field::joint(k)];
+                        (!f.is_default()).then_some((f.min, f.max, f.resolution))
+                    })
+                    .collect();
+                // Reported only when the joints differ: a common range is `joint_range`.
+                if all.windows(2).all(|w| w[0] == w[1]) {
+                    Vec::new()
+                } else {
+                    all
+                }
+            },
             folds: s.get(SPEC_FOLDS, s.folds),
             read_gain: s.get(SPEC_READ_GAIN, s.read_gain),
             min_step: s.get(SPEC_MIN_STEP, s.min_step),

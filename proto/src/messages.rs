@@ -194,8 +194,8 @@ pub struct WireState {
     pub seq_id: u32,
     /// Index of this sample in its sequence (increasing).
     pub index: u32,
-    /// How many of `joints_deg` are used (memories today use 6; a mismatch is answered with
-    /// [`ErrorCode::WrongDimension`]).
+    /// How many of `joints_deg` are used: the memory's joint count, 1..=8 (six by default;
+    /// a mismatch is answered with [`ErrorCode::WrongDimension`]).
     pub joint_count: u32,
     /// Padding; must be zero.
     pub _reserved: u32,

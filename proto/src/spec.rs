@@ -144,7 +144,7 @@ pub struct WireMemorySpec {
     /// k of a k-fold memory: fold j is addressed by the state j − 1 steps back
     /// ([`SPEC_FOLDS`]; default 1, unfolded).
     pub folds: u32,
-    /// Joints per state ([`SPEC_JOINT_COUNT`]; default 6, the only count served today).
+    /// Joints per state, 1..=8 ([`SPEC_JOINT_COUNT`]; default 6), fixed for the memory's life.
     pub joint_count: u32,
     /// Activation radius r (inclusive) in the mode's distance unit: degrees (Euclidean) for
     /// arithmetic, bits (Hamming) for binary and sum-code ([`SPEC_RADIUS`]).

@@ -87,20 +87,23 @@ impl Client {
         joints: &Bound<'_, PyAny>,
         pose_arg: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<State> {
-        let joints = values(py, joints, "joints")?.six(py, "joints")?;
-        Ok(State::new(seq_id, index, joints, pose(py, pose_arg)?))
+        let joints = values(py, joints, "joints")?;
+        State::from_slice(seq_id, index, joints.as_slice(), pose(py, pose_arg)?)
+            .map_err(|e| errors::request(py, &e))
     }
 }
 
-/// Reads a sequence of earlier joint vectors (six numbers each).
-fn history(py: Python<'_>, earlier: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; 6]>> {
+/// Reads a sequence of earlier joint vectors (as many numbers each as the memory's joints;
+/// the daemon checks the count).
+fn history(py: Python<'_>, earlier: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<f64>>> {
     let mut out = Vec::new();
     for item in earlier.try_iter()? {
         let item = item?;
         out.push(
             values(py, &item, "earlier joints")?
                 .finite(py, "earlier joints")?
-                .six(py, "earlier joints")?,
+                .as_slice()
+                .to_vec(),
         );
     }
     Ok(out)
@@ -241,16 +244,15 @@ impl Client {
         pose: Option<&Bound<'_, PyAny>>,
         #[pyo3(from_py_with = crate::args::flag)] last: bool,
     ) -> PyResult<()> {
-        let joints = values(py, joints, "joints")?
-            .finite(py, "joints")?
-            .six(py, "joints")?;
+        let joints = values(py, joints, "joints")?.finite(py, "joints")?;
         let pose = match pose {
             Some(p) if !p.is_none() => {
                 values(py, p, "pose")?.finite(py, "pose")?.six(py, "pose")?
             }
             _ => [0.0; 6],
         };
-        let state = State::new(seq_id, index, joints, pose);
+        let state = State::from_slice(seq_id, index, joints.as_slice(), pose)
+            .map_err(|e| errors::request(py, &e))?;
         let client = self.inner(py)?.here(py, WHAT)?;
         // Publishing is a copy into shared memory: too short to be worth releasing the GIL.
         let sent = if last {

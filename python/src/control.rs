@@ -124,7 +124,8 @@ impl Control {
     /// never). ``learning_rate``: arithmetic α. ``storage``: ``"single-bit"`` or
     /// ``"counters"``. ``read``: ``"mean"`` or ``"majority"``. ``fallback``: ``"nearest"`` or
     /// ``"none"``. ``reallocation``: ``"random"`` or ``"least-recently-used"``. ``seed``: the
-    /// memory's RNG seed (None: 0, as the daemon's default memory). ``joint_range``:
+    /// memory's RNG seed (None: 0, as the daemon's default memory). ``joints``: the joints of
+    /// every state, 1 to 8 (None: 6); a 7-joint arm needs a 7-joint memory. ``joint_range``:
     /// ``(min, max, resolution)`` in degrees for every joint.
     ///
     /// Beyond the paper: ``folds`` (1..8): k of a k-fold memory, fold j addressed by the
@@ -143,7 +144,7 @@ impl Control {
     #[pyo3(signature = (
         name, *, mode = None, radius = None, capacity = None, min_active = None, novelty = None,
         learning_rate = None, storage = None, read = None, fallback = None, reallocation = None,
-        seed = None, joint_range = None, folds = None, read_gain = None, min_step = None,
+        seed = None, joints = None, joint_range = None, folds = None, read_gain = None, min_step = None,
         max_step = None, jump = None
     ))]
     #[allow(
@@ -169,6 +170,7 @@ impl Control {
         #[pyo3(from_py_with = crate::args::opt_text)] fallback: Option<String>,
         #[pyo3(from_py_with = crate::args::opt_text)] reallocation: Option<String>,
         #[pyo3(from_py_with = crate::args::opt_u64)] seed: Option<u64>,
+        #[pyo3(from_py_with = crate::args::opt_uint)] joints: Option<u32>,
         #[pyo3(from_py_with = crate::args::opt_range)] joint_range: Option<(f64, f64, f64)>,
         #[pyo3(from_py_with = crate::args::opt_uint)] folds: Option<u32>,
         #[pyo3(from_py_with = crate::args::opt_real)] read_gain: Option<f64>,
@@ -225,6 +227,7 @@ impl Control {
             Reallocation::name,
         )?;
         settings.seed = seed;
+        settings.joints = joints;
         settings.joint_range = joint_range;
         settings.folds = folds;
         settings.read_gain = read_gain;

@@ -51,7 +51,7 @@ fn frozen_array(py: Python<'_>, values: &[f64]) -> Py<PyArray1<f64>> {
 impl Prediction {
     pub(crate) fn new(py: Python<'_>, p: &sdm_client::Prediction) -> Self {
         Self {
-            joints: p.state.map(|s| frozen_array(py, &s.joints)),
+            joints: p.state.map(|s| frozen_array(py, s.angles())),
             pose: p.state.map(|s| frozen_array(py, &s.pose)),
             seq_id: p.state.map(|s| s.seq_id),
             index: p.state.map(|s| s.index),

@@ -10,7 +10,7 @@ mod durable;
 
 use sdm_service::durability::{DurableMemory, Record, SimDisk};
 use sdm_service::engine::{
-    Derive, JOINTS, Memory, MemoryConfig, Mode, Observed, Scale, State, scale,
+    DEFAULT_JOINTS, Derive, Memory, MemoryConfig, Mode, Observed, Scale, State, scale,
 };
 
 const MODES: [Mode; 3] = [Mode::Arithmetic, Mode::Binary, Mode::SumCode];
@@ -33,7 +33,7 @@ fn take(seq_id: u32, n: u32, f: f64) -> Vec<State> {
                 0.0,
                 0.0,
             ];
-            let joints: [f64; JOINTS] = std::array::from_fn(|j| goal[j] + f * off[j]);
+            let joints: [f64; DEFAULT_JOINTS] = std::array::from_fn(|j| goal[j] + f * off[j]);
             State::new(seq_id, i, joints, [0.4, 0.1, 0.6, 0.0, 90.0, 0.0])
         })
         .collect()
@@ -200,7 +200,7 @@ fn the_paper_set_up_derives_nothing() {
 fn a_take_that_never_moves_gives_no_scale_and_is_learnt_at_the_provisional_values() {
     let mut m = Memory::new(MemoryConfig::defaults(Mode::Arithmetic)).unwrap();
     let still: Vec<State> = (0..10)
-        .map(|i| State::new(1, i, [5.0; JOINTS], [0.0; 6]))
+        .map(|i| State::new(1, i, [5.0; DEFAULT_JOINTS], [0.0; 6]))
         .collect();
     for s in &still {
         m.observe(s).unwrap();

@@ -2,7 +2,7 @@
 //! "The arm's heading"): beside a stroke going the other way, it follows its own.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions, State};
+use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions, State, slots};
 
 /// Up j1 from 0° to 20° (seq 1) and, 3° beside it in j2, back down (seq 2): the two
 /// strokes of a cusp, farther apart than the radius (a write of one does not reach the
@@ -47,7 +47,7 @@ fn beside_a_stroke_going_back_the_arm_keeps_its_heading() {
         let blind = m.predict(&here).unwrap().state.unwrap();
         // Coming up j1, the stroke going down is left out.
         let p = m
-            .predict_history(&[here, before], PredictOptions::default())
+            .predict_history(&[slots(here), slots(before)], PredictOptions::default())
             .unwrap()
             .state
             .unwrap();
@@ -65,7 +65,7 @@ fn beside_a_stroke_going_back_the_arm_keeps_its_heading() {
         // Coming down, the stroke going up is left out.
         let above = [11.0, 1.5, 90.0, 0.0, 45.0, 0.0];
         let p = m
-            .predict_history(&[here, above], PredictOptions::default())
+            .predict_history(&[slots(here), slots(above)], PredictOptions::default())
             .unwrap()
             .state
             .unwrap();
@@ -85,7 +85,7 @@ fn the_paper_read_takes_no_heading() {
     let before = [9.0, 1.5, 90.0, 0.0, 45.0, 0.0];
     let plain = m.predict(&here).unwrap().state.unwrap();
     let with = m
-        .predict_history(&[here, before], PredictOptions::default())
+        .predict_history(&[slots(here), slots(before)], PredictOptions::default())
         .unwrap()
         .state
         .unwrap();

@@ -393,8 +393,8 @@ fn max_bytes_bounds_a_full_memory() {
 /// quantisation steps (0.1° at the default fields) in the level modes.
 #[test]
 fn the_step_metric_is_degrees_or_levels_per_mode() {
-    let a = [0.0; 6];
-    let b = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+    let a = [0.0; 8];
+    let b = sdm_service::engine::slots([1.0, 1.0]);
     let arith = Memory::new(MemoryConfig::paper(Mode::Arithmetic)).unwrap();
     assert!((arith.step_distance(&a, &b) - joint_distance(&a, &b)).abs() < 1e-12);
     for mode in [Mode::Binary, Mode::SumCode] {
@@ -464,7 +464,7 @@ fn a_binary_read_with_a_gain_screens_out_data_from_elsewhere_on_the_path() {
         (1, 1),
         "take 1's intact transition carries it"
     );
-    let step = gain.step_distance(&q, &s.joints);
+    let step = gain.step_distance(&sdm_service::engine::slots(q), &s.joints);
     assert!(
         step <= 6.0 * 30.0 * 1.8,
         "a step along take 1, not a jump: {step}"

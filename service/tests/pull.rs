@@ -32,7 +32,7 @@ fn a_pull_towards_a_far_take_is_capped_at_the_limit_and_no_jump() {
     let p = m.predict(&far).unwrap();
     assert!(p.jump.is_none(), "{:?}", p.jump);
     let s = p.state.unwrap();
-    let step = m.step_distance(&far, &s.joints);
+    let step = m.step_distance(&sdm_service::engine::slots(far), &s.joints);
     assert!((step - 3.0).abs() < 1e-9, "capped at the limit: {step}");
     assert!(s.joints[1] < far[1], "towards the take: {:?}", s.joints);
 }

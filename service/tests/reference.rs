@@ -132,7 +132,7 @@ proptest! {
                 let options = sdm_service::engine::PredictOptions { mean_distance: sdm_service::engine::MeanDistance::Always, fallback: Some(fallback) };
                 let fast = memory.predict_with(q, options).unwrap();
                 let nb = memory.neighbourhood_of(q).unwrap();
-                let slow = reference.predict(q, fallback).unwrap();
+                let slow = reference.predict(&sdm_service::engine::slots(*q), fallback).unwrap();
                 assert_same(&fast, &nb, &slow);
             }
         }
@@ -152,7 +152,7 @@ proptest! {
             let mut reference = ReferenceMemory::from_memory(&memory).unwrap();
             let outcome = memory.write(&address, datum).unwrap();
             if outcome.allocated == 0 && outcome.reallocated == 0 {
-                let written = reference.write_existing(&address, datum).unwrap();
+                let written = reference.write_existing(&sdm_service::engine::slots(address), datum).unwrap();
                 prop_assert_eq!(written, outcome.active);
                 prop_assert!(reference.same_contents(&ReferenceMemory::from_memory(&memory).unwrap()));
                 compared += 1;
@@ -166,7 +166,7 @@ proptest! {
 fn the_default_sum_code_address_is_22200_bits() {
     let memory = Memory::new(MemoryConfig::defaults(Mode::SumCode)).unwrap();
     let reference = ReferenceMemory::from_memory(&memory).unwrap();
-    let code = reference.address_code(&[0.0; 6]).unwrap();
+    let code = reference.address_code(&[0.0; 8]).unwrap();
     assert_eq!(code.len(), 22_200);
     // 0° is level 1850 of 3700 in every joint: 1850 ones per field.
     assert_eq!(code.count_ones(), 6 * 1850);

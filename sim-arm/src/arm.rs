@@ -83,8 +83,8 @@ pub(crate) enum Geometry {
 ///
 /// The full transform is `base · T_1 ⋯ T_n · tool` for DH rows, and
 /// `O_1·M_1(q_1) ⋯ O_n·M_n(q_n)·tip` for a URDF chain (`O` a joint's origin, `M` its motion
-/// about or along its axis). Arms of 1 to [`MAX_JOINTS`] joints load and run kinematics; the
-/// task generator, the memory and the `Sample` type need exactly [`JOINTS`] joints.
+/// about or along its axis). Arms of 1 to [`MAX_JOINTS`] joints load, run kinematics, learn
+/// and follow; the built-in tasks need [`TASK_JOINTS`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ArmModel {
     name: String,
@@ -98,8 +98,9 @@ pub struct ArmModel {
 /// The most joints an arm may have (the wire's joint slots).
 pub const MAX_JOINTS: usize = 8;
 
-/// The joint count the memory (and [`crate::Sample`]) works with.
-pub const JOINTS: usize = 6;
+/// The joint count of the built-in tasks A–G (the PA10-6C's), and of a memory that does not
+/// say otherwise.
+pub const TASK_JOINTS: usize = 6;
 
 /// The shape of an arm TOML file, before validation.
 #[derive(Deserialize)]
@@ -398,7 +399,7 @@ impl ArmModel {
 
     /// Whether every joint value lies within its limits (and the count matches).
     pub fn within_limits(&self, joints_deg: &[f64]) -> bool {
-        joints_deg.len() == self.joints.len()
+        self.used_joints(joints_deg).is_ok()
             && self
                 .joints
                 .iter()

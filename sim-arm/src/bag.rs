@@ -22,11 +22,12 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+use crate::arm::MAX_JOINTS;
 use std::path::{Path, PathBuf};
 
 use byteorder::{BigEndian, LittleEndian};
 
-use crate::arm::{ArmModel, JOINTS, JointKind};
+use crate::arm::{ArmModel, JointKind};
 use crate::mcap_out::msg::JointState;
 use crate::trajectory::{Sample, Trajectory};
 
@@ -198,7 +199,7 @@ pub fn read_bag(
         Some(j) => j.clone(),
         None => arm.joint_names().iter().map(|n| (*n).to_owned()).collect(),
     };
-    if names.len() != JOINTS || arm.joints().len() != JOINTS {
+    if names.len() != arm.dof() || names.len() > MAX_JOINTS {
         return Err(ReadBagError::JointCount {
             given: names.len(),
             expected: arm.joints().len(),
@@ -227,7 +228,7 @@ pub fn read_bag(
         });
     }
     let kinds = arm.joint_kinds();
-    let mut points: Vec<(f64, [f64; JOINTS])> = Vec::with_capacity(messages.len());
+    let mut points: Vec<(f64, [f64; MAX_JOINTS])> = Vec::with_capacity(messages.len());
     for (n, (file, raw)) in messages.iter().enumerate() {
         let m = decode(&raw.data).map_err(|detail| ReadBagError::Decode {
             path: file.clone(),
@@ -235,7 +236,7 @@ pub fn read_bag(
             message: n,
             detail,
         })?;
-        let mut q = [0.0; JOINTS];
+        let mut q = [0.0; MAX_JOINTS];
         for (k, name) in names.iter().enumerate() {
             let at = m.name.iter().position(|x| x == name);
             let value = at.and_then(|i| m.position.get(i)).copied().ok_or_else(|| {
@@ -280,8 +281,8 @@ pub fn read_bag(
             .map(|(i, (t, q))| Sample::from_joints(arm, seq_id, i as u32, t - t0, *q))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|_| ReadBagError::JointCount {
-                given: JOINTS,
-                expected: arm.joints().len(),
+                given: names.len(),
+                expected: arm.dof(),
             })?;
         out.push(Trajectory { seq_id, samples });
     }
@@ -468,12 +469,13 @@ fn decode(bytes: &[u8]) -> Result<JointState, String> {
 /// one rest (where the arm starts to move) to the first of the next; a take of fewer than two
 /// samples, or one that does not move, is left out.
 fn split_at_rests(
-    points: &[(f64, [f64; JOINTS])],
+    points: &[(f64, [f64; MAX_JOINTS])],
     rest_s: f64,
     band: f64,
-) -> Vec<Vec<(f64, [f64; JOINTS])>> {
-    let near =
-        |a: &[f64; JOINTS], b: &[f64; JOINTS]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= band);
+) -> Vec<Vec<(f64, [f64; MAX_JOINTS])>> {
+    let near = |a: &[f64; MAX_JOINTS], b: &[f64; MAX_JOINTS]| {
+        a.iter().zip(b).all(|(x, y)| (x - y).abs() <= band)
+    };
     // Rests as index ranges [start, end] (inclusive), longest stretches within the band.
     let mut rests: Vec<(usize, usize)> = Vec::new();
     let mut start = 0;
@@ -504,7 +506,7 @@ fn split_at_rests(
         .collect()
 }
 
-fn moves(take: &[(f64, [f64; JOINTS])], band: f64) -> bool {
+fn moves(take: &[(f64, [f64; MAX_JOINTS])], band: f64) -> bool {
     take.iter()
         .any(|(_, q)| q.iter().zip(&take[0].1).any(|(x, y)| (x - y).abs() > band))
 }
@@ -513,8 +515,8 @@ fn moves(take: &[(f64, [f64; JOINTS])], band: f64) -> bool {
 mod tests {
     use super::*;
 
-    fn at(t: f64, x: f64) -> (f64, [f64; JOINTS]) {
-        (t, [x, 0.0, 0.0, 0.0, 0.0, 0.0])
+    fn at(t: f64, x: f64) -> (f64, [f64; MAX_JOINTS]) {
+        (t, [x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     }
 
     #[test]

@@ -1,9 +1,11 @@
-//! Trajectories as CSV: `seq_id,i,j1,j2,j3,j4,j5,j6,x,y,z,roll,pitch,yaw`.
+//! Trajectories as CSV: `seq_id,i,j1,…,jn,x,y,z,roll,pitch,yaw` for an arm of n joints
+//! (`seq_id,i,j1,j2,j3,j4,j5,j6,x,y,z,roll,pitch,yaw` for the PA10-6C).
 //!
-//! Joints in degrees, position in metres, roll/pitch/yaw in degrees (see [`Pose`]). Time is
-//! not a column — the memory never sees it — so samples read back have `t_s = NaN`.
+//! Joints in degrees (a prismatic joint in millimetres), position in metres, roll/pitch/yaw
+//! in degrees (see [`Pose`]). Time is not a column — the memory never sees it — so samples
+//! read back have `t_s = NaN`. The header must name exactly the arm's joints.
 //!
-//! On input the six pose columns may be left out (header `seq_id,i,j1,…,j6`); the pose is then
+//! On input the six pose columns may be left out (header `seq_id,i,j1,…,jn`); the pose is then
 //! the forward kinematics of the joints on the given arm. Whitespace around fields and blank
 //! lines are ignored. Rows of several `seq_id`s may be mixed; each becomes one [`Trajectory`]
 //! (in order of first appearance), and `i` must increase strictly within each.
@@ -15,18 +17,30 @@ use std::collections::HashMap;
 use std::io::{BufRead, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::{ArmModel, MAX_JOINTS};
 use crate::kinematics::DofMismatchError;
 use crate::pose::Pose;
 use crate::trajectory::{Sample, Trajectory};
 
-/// The full header, as written.
+/// The full header of a six-joint arm, as written.
 pub const CSV_HEADER: &str = "seq_id,i,j1,j2,j3,j4,j5,j6,x,y,z,roll,pitch,yaw";
 
-const COLUMNS: [&str; 14] = [
-    "seq_id", "i", "j1", "j2", "j3", "j4", "j5", "j6", "x", "y", "z", "roll", "pitch", "yaw",
-];
-const JOINT_ONLY_COLUMNS: usize = 2 + JOINTS;
+const JOINT_COLUMNS: [&str; MAX_JOINTS] = ["j1", "j2", "j3", "j4", "j5", "j6", "j7", "j8"];
+const POSE_COLUMNS: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
+/// The columns of an arm of `joints` joints (at most [`MAX_JOINTS`]), pose included.
+fn columns(joints: usize) -> Vec<&'static str> {
+    ["seq_id", "i"]
+        .into_iter()
+        .chain(JOINT_COLUMNS.into_iter().take(joints))
+        .chain(POSE_COLUMNS)
+        .collect()
+}
+
+/// The full header for an arm of `joints` joints, as written.
+pub fn csv_header(joints: usize) -> String {
+    columns(joints).join(",")
+}
 
 /// Why a trajectory CSV could not be read. Line numbers count from 1.
 #[derive(Debug, thiserror::Error)]
@@ -48,15 +62,23 @@ pub enum ReadCsvError {
         source: std::io::Error,
     },
     /// The input has no header line.
-    #[error("no header line (expected `{CSV_HEADER}` or its first 8 columns)")]
-    MissingHeader,
-    /// The header is neither the full header nor its joint-only first 8 columns.
-    #[error("line {line}: bad header `{found}` (expected `{CSV_HEADER}` or its first 8 columns)")]
+    #[error("no header line (expected `{expected}` or its columns up to the last joint)")]
+    MissingHeader {
+        /// The arm's full header.
+        expected: String,
+    },
+    /// The header is neither the arm's full header nor its columns up to the last joint.
+    #[error(
+        "line {line}: bad header `{found}` (expected `{expected}` or its columns up to the \
+         last joint)"
+    )]
     BadHeader {
         /// The header's line.
         line: usize,
         /// The header as found.
         found: String,
+        /// The arm's full header.
+        expected: String,
     },
     /// A row has a different number of fields than the header.
     #[error("line {line}: {found} fields, the header has {expected}")]
@@ -98,7 +120,7 @@ pub enum ReadCsvError {
         /// The index found.
         found: u32,
     },
-    /// Pose columns are missing and the arm cannot compute them (it has not 6 joints).
+    /// Pose columns are missing and the arm cannot compute them.
     #[error("line {line}: cannot compute the pose")]
     Kinematics {
         /// The row's line.
@@ -130,6 +152,18 @@ pub enum WriteCsvError {
         /// The sample's index.
         index: u32,
     },
+    /// A sample has a value in a joint slot past the arm's joints.
+    #[error("seq_id {seq_id}, i = {index}: j{joint} is set but the arm has {joints} joints")]
+    ExtraJoint {
+        /// The sample's sequence.
+        seq_id: u32,
+        /// The sample's index.
+        index: u32,
+        /// The joint (1-based).
+        joint: usize,
+        /// The arm's joint count.
+        joints: usize,
+    },
     /// A sample's `seq_id` differs from its trajectory's.
     #[error("trajectory {trajectory} holds a sample of seq_id {found}")]
     SeqIdMismatch {
@@ -154,6 +188,8 @@ pub enum WriteCsvError {
 pub fn read_csv(input: impl BufRead, arm: &ArmModel) -> Result<Vec<Trajectory>, ReadCsvError> {
     let mut trajectories: Vec<Trajectory> = Vec::new();
     let mut by_seq: HashMap<u32, usize> = HashMap::new();
+    let names = columns(arm.dof());
+    let joint_only = 2 + arm.dof();
     let mut columns = None;
     for (n, line) in input.lines().enumerate() {
         let line_no = n + 1;
@@ -167,12 +203,13 @@ pub fn read_csv(input: impl BufRead, arm: &ArmModel) -> Result<Vec<Trajectory>, 
         }
         let fields: Vec<&str> = text.split(',').map(str::trim).collect();
         let Some(ncols) = columns else {
-            let ok = (fields.len() == COLUMNS.len() || fields.len() == JOINT_ONLY_COLUMNS)
-                && fields.iter().zip(COLUMNS).all(|(f, c)| *f == c);
+            let ok = (fields.len() == names.len() || fields.len() == joint_only)
+                && fields.iter().zip(&names).all(|(f, c)| f == c);
             if !ok {
                 return Err(ReadCsvError::BadHeader {
                     line: line_no,
                     found: text.to_owned(),
+                    expected: names.join(","),
                 });
             }
             columns = Some(fields.len());
@@ -185,7 +222,7 @@ pub fn read_csv(input: impl BufRead, arm: &ArmModel) -> Result<Vec<Trajectory>, 
                 found: fields.len(),
             });
         }
-        let sample = parse_row(&fields, line_no, arm)?;
+        let sample = parse_row(&fields, &names, line_no, arm)?;
         let slot = *by_seq.entry(sample.seq_id).or_insert_with(|| {
             trajectories.push(Trajectory {
                 seq_id: sample.seq_id,
@@ -207,18 +244,25 @@ pub fn read_csv(input: impl BufRead, arm: &ArmModel) -> Result<Vec<Trajectory>, 
         traj.samples.push(sample);
     }
     if columns.is_none() {
-        return Err(ReadCsvError::MissingHeader);
+        return Err(ReadCsvError::MissingHeader {
+            expected: names.join(","),
+        });
     }
     Ok(trajectories)
 }
 
-fn parse_row(fields: &[&str], line: usize, arm: &ArmModel) -> Result<Sample, ReadCsvError> {
+fn parse_row(
+    fields: &[&str],
+    names: &[&'static str],
+    line: usize,
+    arm: &ArmModel,
+) -> Result<Sample, ReadCsvError> {
     let int = |k: usize| {
         fields[k]
             .parse::<u32>()
             .map_err(|_| ReadCsvError::BadNumber {
                 line,
-                column: COLUMNS[k],
+                column: names[k],
                 text: fields[k].to_owned(),
             })
     };
@@ -227,7 +271,7 @@ fn parse_row(fields: &[&str], line: usize, arm: &ArmModel) -> Result<Sample, Rea
             .parse::<f64>()
             .map_err(|_| ReadCsvError::BadNumber {
                 line,
-                column: COLUMNS[k],
+                column: names[k],
                 text: fields[k].to_owned(),
             })?;
         if v.is_finite() {
@@ -235,20 +279,22 @@ fn parse_row(fields: &[&str], line: usize, arm: &ArmModel) -> Result<Sample, Rea
         } else {
             Err(ReadCsvError::NonFinite {
                 line,
-                column: COLUMNS[k],
+                column: names[k],
             })
         }
     };
     let seq_id = int(0)?;
     let index = int(1)?;
-    let mut joints_deg = [0.0; JOINTS];
-    for (k, q) in joints_deg.iter_mut().enumerate() {
+    let n = arm.dof();
+    let mut joints_deg = [0.0; MAX_JOINTS];
+    for (k, q) in joints_deg.iter_mut().take(n).enumerate() {
         *q = float(2 + k)?;
     }
-    let pose = if fields.len() == COLUMNS.len() {
+    let p = 2 + n;
+    let pose = if fields.len() == names.len() {
         Pose::new(
-            [float(8)?, float(9)?, float(10)?],
-            [float(11)?, float(12)?, float(13)?],
+            [float(p)?, float(p + 1)?, float(p + 2)?],
+            [float(p + 3)?, float(p + 4)?, float(p + 5)?],
         )
     } else {
         arm.fk(&joints_deg)
@@ -276,10 +322,15 @@ pub fn read_csv_file(
     read_csv(std::io::BufReader::new(file), arm)
 }
 
-/// Writes trajectories as CSV with the full header, one row per sample, all trajectories in
-/// one table.
-pub fn write_csv(mut output: impl Write, trajectories: &[Trajectory]) -> Result<(), WriteCsvError> {
-    writeln!(output, "{CSV_HEADER}")?;
+/// Writes trajectories of `arm` as CSV with the full header, one row per sample, all
+/// trajectories in one table.
+pub fn write_csv(
+    mut output: impl Write,
+    trajectories: &[Trajectory],
+    arm: &ArmModel,
+) -> Result<(), WriteCsvError> {
+    let n = arm.dof().min(MAX_JOINTS);
+    writeln!(output, "{}", csv_header(n))?;
     for traj in trajectories {
         let mut previous: Option<u32> = None;
         for s in &traj.samples {
@@ -305,9 +356,16 @@ pub fn write_csv(mut output: impl Write, trajectories: &[Trajectory]) -> Result<
                     index: s.index,
                 });
             }
+            if let Some(k) = s.joints_deg[n..].iter().position(|&v| v != 0.0) {
+                return Err(WriteCsvError::ExtraJoint {
+                    seq_id: s.seq_id,
+                    index: s.index,
+                    joint: n + k + 1,
+                    joints: n,
+                });
+            }
             write!(output, "{},{}", s.seq_id, s.index)?;
-            for v in s
-                .joints_deg
+            for v in s.joints_deg[..n]
                 .iter()
                 .chain(&s.pose.xyz_m)
                 .chain(&s.pose.rpy_deg)
@@ -326,13 +384,14 @@ pub fn write_csv(mut output: impl Write, trajectories: &[Trajectory]) -> Result<
 pub fn write_csv_file(
     path: impl AsRef<Path>,
     trajectories: &[Trajectory],
+    arm: &ArmModel,
 ) -> Result<(), WriteCsvError> {
     let path = path.as_ref();
     let file = std::fs::File::create(path).map_err(|source| WriteCsvError::Create {
         path: path.to_owned(),
         source,
     })?;
-    write_csv(BufWriter::new(file), trajectories)
+    write_csv(BufWriter::new(file), trajectories, arm)
 }
 
 #[cfg(test)]
@@ -375,7 +434,7 @@ mod tests {
             },
         ];
         let mut buf = Vec::new();
-        write_csv(&mut buf, &trajs).unwrap();
+        write_csv(&mut buf, &trajs, &arm()).unwrap();
         let back = read_csv(buf.as_slice(), &arm()).unwrap();
         assert_eq!(back.len(), 2);
         for (a, b) in trajs.iter().zip(&back) {
@@ -481,7 +540,7 @@ mod tests {
 
     #[test]
     fn header_is_checked() {
-        assert!(matches!(read(""), Err(ReadCsvError::MissingHeader)));
+        assert!(matches!(read(""), Err(ReadCsvError::MissingHeader { .. })));
         assert!(matches!(
             read("seq,i,j1,j2,j3,j4,j5,j6\n"),
             Err(ReadCsvError::BadHeader { line: 1, .. })
@@ -494,7 +553,7 @@ mod tests {
     }
 
     #[test]
-    fn joint_only_rows_need_a_six_joint_arm() {
+    fn the_header_names_the_arms_joints() {
         let joints = arm().joints()[..5].to_vec();
         let five = ArmModel::new("five", Pose::IDENTITY, Pose::IDENTITY, joints).unwrap();
         let err = read_csv(
@@ -502,7 +561,23 @@ mod tests {
             &five,
         )
         .unwrap_err();
-        assert!(matches!(err, ReadCsvError::Kinematics { line: 2, .. }));
+        assert!(
+            matches!(&err, ReadCsvError::BadHeader { line: 1, expected, .. }
+                if expected == "seq_id,i,j1,j2,j3,j4,j5,x,y,z,roll,pitch,yaw"),
+            "{err}"
+        );
+        // Five joints read as five, their pose by the arm's kinematics, and written back
+        // with five joint columns.
+        let t = read_csv("seq_id,i,j1,j2,j3,j4,j5\n1,0,1,2,3,4,5\n".as_bytes(), &five).unwrap();
+        let s = &t[0].samples[0];
+        assert_eq!(s.joints_deg, [1.0, 2.0, 3.0, 4.0, 5.0, 0.0, 0.0, 0.0]);
+        assert_eq!(s.pose, five.fk(&[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap());
+        let mut out = Vec::new();
+        write_csv(&mut out, &t, &five).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert!(text.starts_with("seq_id,i,j1,j2,j3,j4,j5,x,y,z,roll,pitch,yaw\n1,0,1,2,3,4,5,"));
+        let back = read_csv(text.as_bytes(), &five).unwrap();
+        assert!(same_but_time(&back[0].samples[0], s));
     }
 
     #[test]
@@ -514,7 +589,7 @@ mod tests {
             samples: vec![s],
         };
         assert!(matches!(
-            write_csv(Vec::new(), &[t]),
+            write_csv(Vec::new(), &[t], &arm()),
             Err(WriteCsvError::NonFinite {
                 seq_id: 1,
                 index: 0
@@ -525,7 +600,7 @@ mod tests {
             samples: vec![sample(1, 0, [0.0; 6])],
         };
         assert!(matches!(
-            write_csv(Vec::new(), &[t]),
+            write_csv(Vec::new(), &[t], &arm()),
             Err(WriteCsvError::SeqIdMismatch { .. })
         ));
     }

@@ -10,7 +10,7 @@ use std::time::Duration;
 use sdm_client::{Client, Control, MemorySettings, Poll, RequestError, StreamError};
 use sdm_service::engine::{FieldRange, JumpPolicy, Mode, State};
 
-use crate::arm::JOINTS;
+use crate::arm::{MAX_JOINTS, TASK_JOINTS};
 use crate::eval::{Backend, BackendFactory, MemorySpec, PredictionInfo};
 
 /// Streamed samples between two flushes: well below the daemon's stream buffer (256), so that
@@ -58,6 +58,8 @@ impl DaemonError {
 pub struct DaemonBackend {
     client: Client,
     streamed: u64,
+    /// The memory's joint count: how many of a state's slots go on the wire.
+    joints: usize,
 }
 
 impl DaemonBackend {
@@ -83,9 +85,15 @@ impl DaemonBackend {
             b = b.zenoh_connect(e);
         }
         let client = b.connect()?;
+        let joints = client
+            .settings()
+            .joints
+            .map_or(TASK_JOINTS, |n| n as usize)
+            .min(MAX_JOINTS);
         Ok(Self {
             client,
             streamed: 0,
+            joints,
         })
     }
 
@@ -94,21 +102,30 @@ impl DaemonBackend {
         &mut self.client
     }
 
+    /// The memory's joint count.
+    pub fn joints(&self) -> usize {
+        self.joints
+    }
+
     /// Waits until everything streamed is applied and durable.
     pub fn flush(&mut self) -> Result<sdm_client::Stats, DaemonError> {
         Ok(self.client.flush()?)
     }
 }
 
-fn to_client(s: &State) -> sdm_client::State {
-    sdm_client::State::new(s.seq_id, s.index, s.joints, s.pose)
+/// A state for a memory of `joints` joints: every slot goes, so that a value past the count
+/// is refused by the daemon rather than dropped here.
+fn to_client(s: &State, joints: usize) -> sdm_client::State {
+    let mut c = sdm_client::State::new(s.seq_id, s.index, s.joints, s.pose);
+    c.joint_count = joints;
+    c
 }
 
 impl Backend for DaemonBackend {
     type Error = DaemonError;
 
     fn observe(&mut self, state: &State) -> Result<(), DaemonError> {
-        self.client.stream(&to_client(state))?;
+        self.client.stream(&to_client(state, self.joints))?;
         self.streamed += 1;
         if self.streamed.is_multiple_of(FLUSH_EVERY) {
             self.client.flush()?;
@@ -122,13 +139,16 @@ impl Backend for DaemonBackend {
         Ok(())
     }
 
-    fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, DaemonError> {
+    fn predict(&mut self, joints: &[f64; MAX_JOINTS]) -> Result<PredictionInfo, DaemonError> {
         // The client keeps the history a k-fold memory needs (one fold: a plain predict).
-        let p = self.client.predict_next(joints)?;
+        let p = self.client.predict_next(&joints[..self.joints])?;
         Ok(PredictionInfo {
-            state: p
-                .state
-                .map(|s| State::new(s.seq_id, s.index, s.joints, s.pose)),
+            state: p.state.map(|s| State {
+                seq_id: s.seq_id,
+                index: s.index,
+                joints: s.joints,
+                pose: s.pose,
+            }),
             fell_back: p.fell_back,
             neighbours: p.neighbours,
             nearest: p.nearest,
@@ -165,6 +185,7 @@ pub fn settings(spec: &MemorySpec) -> MemorySettings {
             JumpPolicy::Clamp => sdm_client::JumpPolicy::Clamp,
             JumpPolicy::Refuse => sdm_client::JumpPolicy::Refuse,
         }),
+        joints: (spec.joints != TASK_JOINTS as u32).then_some(spec.joints),
         joint_range: spec.joint_range.map(|r| (r.min, r.max, r.resolution)),
         ..MemorySettings::default()
     }
@@ -193,6 +214,7 @@ pub fn spec_of(s: &MemorySettings) -> MemorySpec {
             .joint_range
             .map(|(min, max, resolution)| FieldRange::new(min, max, resolution)),
         radius: s.radius,
+        joints: s.joints.unwrap_or(TASK_JOINTS as u32),
         ..MemorySpec::defaults(mode)
     }
 }

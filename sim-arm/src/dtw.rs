@@ -7,7 +7,7 @@
 //! then aligned by DTW with the Euclidean joint distance ([`dtw`]); the score is the aligned
 //! cost per point ([`dtw_per_point`]), in degrees.
 
-use crate::arm::JOINTS;
+use crate::arm::MAX_JOINTS;
 use crate::trajectory::joint_distance;
 
 /// The points the generalisation benchmark resamples every path to.
@@ -16,7 +16,7 @@ pub const RESAMPLE_POINTS: usize = 100;
 /// `n` points evenly spaced along the polyline `path` by joint-space arc length, the first
 /// and the last point of `path` included. A path of one point (or of zero length) gives `n`
 /// copies of its first point; an empty path or `n` = 0 gives nothing.
-pub fn resample_by_arc(path: &[[f64; JOINTS]], n: usize) -> Vec<[f64; JOINTS]> {
+pub fn resample_by_arc(path: &[[f64; MAX_JOINTS]], n: usize) -> Vec<[f64; MAX_JOINTS]> {
     let Some(first) = path.first() else {
         return Vec::new();
     };
@@ -59,19 +59,19 @@ pub fn resample_by_arc(path: &[[f64; JOINTS]], n: usize) -> Vec<[f64; JOINTS]> {
 /// ([`normalised_dtw_per_point`]), so that the same motion scaled about its goal by any
 /// factor is judged alike: scaling a path by F scales its extent by F. Joints that do not
 /// move add nothing. 0 for an empty path or a single point.
-pub fn extent(path: &[[f64; JOINTS]]) -> f64 {
+pub fn extent(path: &[[f64; MAX_JOINTS]]) -> f64 {
     let Some(first) = path.first() else {
         return 0.0;
     };
     let mut lo = *first;
     let mut hi = *first;
     for q in path {
-        for j in 0..JOINTS {
+        for j in 0..MAX_JOINTS {
             lo[j] = lo[j].min(q[j]);
             hi[j] = hi[j].max(q[j]);
         }
     }
-    (0..JOINTS)
+    (0..MAX_JOINTS)
         .map(|j| (hi[j] - lo[j]).powi(2))
         .sum::<f64>()
         .sqrt()
@@ -105,7 +105,7 @@ pub const THIN_FRACTION: f64 = 1.0 / 300.0;
 /// consecutive samples about 0.07° apart: the thinned take was a random walk some twenty
 /// times longer than the motion, and a prediction 0.2° along the path was judged a skip of
 /// four hundred samples.
-pub fn thin_spacing(reference: &[[f64; JOINTS]]) -> f64 {
+pub fn thin_spacing(reference: &[[f64; MAX_JOINTS]]) -> f64 {
     (THIN_FRACTION * extent(reference)).max(NOISE_SPACINGS * noise_sigma(reference))
 }
 
@@ -120,13 +120,13 @@ pub const NOISE_SPACINGS: f64 = 4.0;
 /// is 0.6745·√6·σ). A smooth motion sampled densely adds almost nothing to a second
 /// difference; one sampled sparsely adds its curvature, which only raises the floor where
 /// the samples lie far apart anyway. 0 for fewer than three points.
-pub fn noise_sigma(path: &[[f64; JOINTS]]) -> f64 {
+pub fn noise_sigma(path: &[[f64; MAX_JOINTS]]) -> f64 {
     if path.len() < 3 {
         return 0.0;
     }
     let mut d2: Vec<f64> = Vec::with_capacity(path.len() - 2);
     let mut sum_sq = 0.0;
-    for j in 0..JOINTS {
+    for j in 0..MAX_JOINTS {
         d2.clear();
         d2.extend(
             path.windows(3)
@@ -146,11 +146,11 @@ const MEDIAN_ABS_NORMAL: f64 = 0.674_489_750_196_081_7;
 /// The points of `path` that lie at least `spacing` (joint distance, degrees) from the
 /// previous point kept and from the last point; the first and the last point are always
 /// kept.
-pub fn thin(path: &[[f64; JOINTS]], spacing: f64) -> Vec<[f64; JOINTS]> {
+pub fn thin(path: &[[f64; MAX_JOINTS]], spacing: f64) -> Vec<[f64; MAX_JOINTS]> {
     let Some((last, rest)) = path.split_last() else {
         return Vec::new();
     };
-    let mut out: Vec<[f64; JOINTS]> = Vec::with_capacity(path.len());
+    let mut out: Vec<[f64; MAX_JOINTS]> = Vec::with_capacity(path.len());
     for p in rest {
         let apart = out
             .last()
@@ -166,7 +166,7 @@ pub fn thin(path: &[[f64; JOINTS]], spacing: f64) -> Vec<[f64; JOINTS]> {
 /// The dynamic time warping cost of aligning `a` with `b`: the least sum of Euclidean joint
 /// distances over monotone alignments that match first with first and last with last (each
 /// step advances in `a`, in `b`, or in both). `None` when either path is empty.
-pub fn dtw(a: &[[f64; JOINTS]], b: &[[f64; JOINTS]]) -> Option<f64> {
+pub fn dtw(a: &[[f64; MAX_JOINTS]], b: &[[f64; MAX_JOINTS]]) -> Option<f64> {
     if a.is_empty() || b.is_empty() {
         return None;
     }
@@ -200,7 +200,7 @@ pub fn dtw(a: &[[f64; JOINTS]], b: &[[f64; JOINTS]]) -> Option<f64> {
 /// cost divided by that number — the mean distance, in degrees, of a point of one path to
 /// the point of the other it is aligned with. 0 for the same path at any speed or sampling
 /// rate. `None` when either path is empty.
-pub fn dtw_per_point(path: &[[f64; JOINTS]], reference: &[[f64; JOINTS]]) -> Option<f64> {
+pub fn dtw_per_point(path: &[[f64; MAX_JOINTS]], reference: &[[f64; MAX_JOINTS]]) -> Option<f64> {
     let spacing = thin_spacing(reference);
     let a = resample_by_arc(&thin(path, spacing), RESAMPLE_POINTS);
     let b = resample_by_arc(&thin(reference, spacing), RESAMPLE_POINTS);
@@ -211,8 +211,8 @@ pub fn dtw_per_point(path: &[[f64; JOINTS]], reference: &[[f64; JOINTS]]) -> Opt
 /// size, the same for a motion and its copy scaled about any point. `None` when either
 /// path is empty or the reference does not move.
 pub fn normalised_dtw_per_point(
-    path: &[[f64; JOINTS]],
-    reference: &[[f64; JOINTS]],
+    path: &[[f64; MAX_JOINTS]],
+    reference: &[[f64; MAX_JOINTS]],
 ) -> Option<f64> {
     let e = extent(reference);
     if e > 0.0 {
@@ -228,7 +228,7 @@ mod tests {
     use rand::{RngExt as _, SeedableRng as _};
 
     /// 7° along j2 and j3 in `n` samples, each joint with Gaussian noise of `sigma`.
-    fn noisy_line(n: usize, sigma: f64) -> Vec<[f64; JOINTS]> {
+    fn noisy_line(n: usize, sigma: f64) -> Vec<[f64; MAX_JOINTS]> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut gauss = move || {
             // Box–Muller, one variate per call.
@@ -239,7 +239,7 @@ mod tests {
         (0..n)
             .map(|k| {
                 let f = k as f64 / (n - 1) as f64;
-                let mut q = [0.0; JOINTS];
+                let mut q = [0.0; MAX_JOINTS];
                 q[1] = 5.0 * f;
                 q[2] = 5.0 * f;
                 q.map(|x| x + sigma * gauss())
@@ -269,14 +269,14 @@ mod tests {
         assert!((thin_spacing(&clean) - THIN_FRACTION * extent(&clean)).abs() < 1e-12);
     }
 
-    fn p(x: f64) -> [f64; JOINTS] {
-        [x, 0.0, 0.0, 0.0, 0.0, 0.0]
+    fn p(x: f64) -> [f64; MAX_JOINTS] {
+        [x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     }
 
     #[test]
     fn resampling_spaces_points_evenly_along_the_path() {
         // An L: 3 along j1, then 1 along j2; 5 points are 1 apart.
-        let l = [p(0.0), p(3.0), [3.0, 1.0, 0.0, 0.0, 0.0, 0.0]];
+        let l = [p(0.0), p(3.0), [3.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]];
         let r = resample_by_arc(&l, 5);
         assert_eq!(r.len(), 5);
         let expect = [
@@ -284,7 +284,7 @@ mod tests {
             p(1.0),
             p(2.0),
             p(3.0),
-            [3.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            [3.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         ];
         for (got, want) in r.iter().zip(&expect) {
             assert!(joint_distance(got, want) < 1e-12, "{got:?} vs {want:?}");
@@ -346,13 +346,13 @@ mod tests {
     /// its slow part ten times as long as it is. (150° of extent thin it to 0.5°; on a
     /// motion of 30° the spacing, 0.1°, would be the noise's own — the noise floor of
     /// small motions.)
-    fn slow_then_fast_with_noise() -> Vec<[f64; JOINTS]> {
+    fn slow_then_fast_with_noise() -> Vec<[f64; MAX_JOINTS]> {
         let mut out = Vec::new();
         let mut x = 0.0;
         let mut k = 0u32;
         while x < 150.0 {
             let noise = if k.is_multiple_of(2) { 0.05 } else { -0.05 };
-            out.push([x, noise, 0.0, 0.0, 0.0, 0.0]);
+            out.push([x, noise, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
             x += if x < 10.0 { 0.01 } else { 0.5 };
             k += 1;
         }
@@ -382,7 +382,10 @@ mod tests {
     #[test]
     fn the_score_is_the_offset_of_a_parallel_path() {
         let a: Vec<_> = (0..50).map(|k| p(f64::from(k))).collect();
-        let b: Vec<_> = a.iter().map(|q| [q[0], 2.0, 0.0, 0.0, 0.0, 0.0]).collect();
+        let b: Vec<_> = a
+            .iter()
+            .map(|q| [q[0], 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            .collect();
         let s = dtw_per_point(&a, &b).unwrap();
         assert!((s - 2.0).abs() < 1e-9, "{s}");
         assert!(dtw_per_point(&a, &a).unwrap() < 1e-12);

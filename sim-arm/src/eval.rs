@@ -28,6 +28,7 @@
 //! # }
 //! ```
 
+use crate::arm::MAX_JOINTS;
 use std::time::{Duration, Instant};
 
 use sdm_service::engine::follow::{Answer, FollowOptions, follow_answers, nearest_index};
@@ -37,7 +38,7 @@ use sdm_service::engine::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::{ArmModel, TASK_JOINTS};
 use crate::perturb::{PerturbError, perturbed_start};
 use crate::tracking::tracking;
 pub use crate::tracking::{PathPoint, Tracking, nearest_on_path};
@@ -100,7 +101,7 @@ pub trait Backend {
     /// Predicts the next state from six joint angles. A backend of a k-fold memory keeps
     /// the last k − 1 queries since [`Backend::begin_run`] as the history the folds read
     /// (a closed loop's queries are its own earlier predictions).
-    fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, Self::Error>;
+    fn predict(&mut self, joints: &[f64; MAX_JOINTS]) -> Result<PredictionInfo, Self::Error>;
 
     /// A new closed-loop run begins: forget the history of earlier queries.
     fn begin_run(&mut self) {}
@@ -133,6 +134,13 @@ pub struct MemorySpec {
     /// arm's limits give it ([`MemorySpec::for_arm`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint_range: Option<FieldRange>,
+    /// Joints of every state (the arm's; [`TASK_JOINTS`] by default).
+    #[serde(default = "task_joints")]
+    pub joints: u32,
+}
+
+fn task_joints() -> u32 {
+    TASK_JOINTS as u32
 }
 
 /// The quantisation step of a memory whose joint range comes from an arm's limits (0.1°,
@@ -161,13 +169,16 @@ impl MemorySpec {
             max_step: None,
             jump: None,
             joint_range: None,
+            joints: task_joints(),
         }
     }
 
-    /// With the joint quantisation of `arm` ([`ArmModel::memory_joint_range`]): a URDF
-    /// arm's span of limits; unchanged for DH arms.
+    /// With the joint count of `arm` and its joint quantisation
+    /// ([`ArmModel::memory_joint_range`]): a URDF arm's span of limits; unchanged for DH
+    /// arms.
     pub fn for_arm(self, arm: &ArmModel) -> Self {
         Self {
+            joints: arm.dof() as u32,
             joint_range: arm
                 .memory_joint_range()
                 .map(|(lo, hi)| FieldRange::new(lo, hi, ARM_JOINT_RESOLUTION)),
@@ -202,7 +213,8 @@ impl MemorySpec {
     pub fn config(&self) -> Result<MemoryConfig, ConfigError> {
         let mut b = MemoryConfig::builder(self.mode)
             .seed(self.seed)
-            .folds(self.folds);
+            .folds(self.folds)
+            .joints(self.joints);
         if let Some(r) = self.radius {
             b = b.radius(r);
         }
@@ -243,7 +255,7 @@ pub trait BackendFactory {
 pub struct InProcess {
     memory: Memory,
     /// The queries of this run, newest first, at most `folds` of them.
-    history: Vec<[f64; JOINTS]>,
+    history: Vec<[f64; MAX_JOINTS]>,
 }
 
 /// Why the in-process engine refused something.
@@ -288,7 +300,7 @@ impl Backend for InProcess {
         Ok(())
     }
 
-    fn predict(&mut self, joints: &[f64; JOINTS]) -> Result<PredictionInfo, Self::Error> {
+    fn predict(&mut self, joints: &[f64; MAX_JOINTS]) -> Result<PredictionInfo, Self::Error> {
         // At least the query before this one: a one-fold memory's read with a gain takes
         // the arm's heading from it.
         let depth = self.memory.config().folds.max(2) as usize;
@@ -369,7 +381,11 @@ impl Placement {
     };
 
     /// The joints of this placement on `demo`.
-    pub fn joints(&self, arm: &ArmModel, demo: &Trajectory) -> Result<[f64; JOINTS], PerturbError> {
+    pub fn joints(
+        &self,
+        arm: &ArmModel,
+        demo: &Trajectory,
+    ) -> Result<[f64; MAX_JOINTS], PerturbError> {
         perturbed_start(arm, demo, self.start_index, self.offset_deg, self.seed)
     }
 
@@ -488,9 +504,9 @@ pub struct Table1Metrics {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TraceStep {
     /// The joints asked from.
-    pub query: [f64; JOINTS],
+    pub query: [f64; MAX_JOINTS],
     /// The predicted joints (`None`: nothing to follow).
-    pub predicted: Option<[f64; JOINTS]>,
+    pub predicted: Option<[f64; MAX_JOINTS]>,
     /// Index of the demonstrated sample nearest to the query.
     pub current_index: u32,
     /// Index of the demonstrated sample nearest to the prediction.
@@ -515,7 +531,7 @@ pub struct RunReport {
     /// Samples of the demonstration followed.
     pub demo_samples: usize,
     /// Where the run started.
-    pub start: [f64; JOINTS],
+    pub start: [f64; MAX_JOINTS],
     /// Index of the demonstrated sample nearest to the start.
     pub start_index: u32,
     /// Predictions made.
@@ -552,7 +568,7 @@ pub struct RunReport {
     /// Every step.
     pub trace: Vec<TraceStep>,
     /// The followed joint path: the start, then every predicted state.
-    pub followed: Vec<[f64; JOINTS]>,
+    pub followed: Vec<[f64; MAX_JOINTS]>,
     /// Tool centre point of every followed state (forward kinematics), metres.
     pub followed_tcp_m: Vec<[f64; 3]>,
 }
@@ -590,9 +606,9 @@ impl RunReport {
 pub fn evaluate<E>(
     arm: &ArmModel,
     demo: &Trajectory,
-    start: [f64; JOINTS],
+    start: [f64; MAX_JOINTS],
     options: &RunOptions,
-    mut predict: impl FnMut(&[f64; JOINTS]) -> Result<PredictionInfo, E>,
+    mut predict: impl FnMut(&[f64; MAX_JOINTS]) -> Result<PredictionInfo, E>,
 ) -> Result<RunReport, E> {
     let mut states = trajectory_states(demo);
     let last = states.last().map(|s| s.index);
@@ -606,7 +622,7 @@ pub fn evaluate<E>(
         states.push(State::new(
             demo.seq_id,
             last.saturating_add(1),
-            [f64::NAN; JOINTS],
+            [f64::NAN; MAX_JOINTS],
             [f64::NAN; 6],
         ));
     }
@@ -824,7 +840,7 @@ mod tests {
     fn a_k_fold_backend_sends_its_queries_as_history() {
         let arm = ArmModel::pa10_6c();
         let demo = TaskSpec::new(TaskId::D).generate(&arm).unwrap();
-        let q: Vec<[f64; JOINTS]> = demo.samples.iter().map(|s| s.joints_deg).collect();
+        let q: Vec<[f64; MAX_JOINTS]> = demo.samples.iter().map(|s| s.joints_deg).collect();
         for folds in [1, 2, 3] {
             let spec = MemorySpec::new(Mode::Arithmetic, 10.0).with_folds(folds);
             let mut backend = InProcess::new(&spec).unwrap();
@@ -833,7 +849,7 @@ mod tests {
             for k in 0..6 {
                 let got = backend.predict(&q[k]).unwrap();
                 // history[0] = the current query, then the earlier ones, at most k of them.
-                let history: Vec<[f64; JOINTS]> =
+                let history: Vec<[f64; MAX_JOINTS]> =
                     (0..=k).rev().take(folds as usize).map(|i| q[i]).collect();
                 let want = reference
                     .predict_history(&history, PredictOptions::default())

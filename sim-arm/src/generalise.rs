@@ -61,13 +61,14 @@
 //!   scores worse than replay (2.1° against 1.4°) for that reason alone. Kept because the
 //!   issue names it; the arc-aligned mean is the fair average.
 
+use crate::arm::MAX_JOINTS;
 use std::fmt::Write as _;
 
 use anyhow::Context as _;
 use sdm_service::engine::Mode;
 use serde::Serialize;
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::ArmModel;
 use crate::dtw::{
     RESAMPLE_POINTS, THIN_FRACTION, dtw_per_point, extent, resample_by_arc, thin, thin_spacing,
 };
@@ -283,15 +284,15 @@ pub fn demos_of(
     .with_context(|| format!("recording task {task}"))
 }
 
-fn joints_of(t: &Trajectory) -> Vec<[f64; JOINTS]> {
+fn joints_of(t: &Trajectory) -> Vec<[f64; MAX_JOINTS]> {
     t.samples.iter().map(|s| s.joints_deg).collect()
 }
 
-fn score(path: &[[f64; JOINTS]], reference: &Trajectory) -> f64 {
+fn score(path: &[[f64; MAX_JOINTS]], reference: &Trajectory) -> f64 {
     dtw_per_point(path, &joints_of(reference)).unwrap_or(f64::NAN)
 }
 
-fn final_error(path: &[[f64; JOINTS]], reference: &Trajectory) -> f64 {
+fn final_error(path: &[[f64; MAX_JOINTS]], reference: &Trajectory) -> f64 {
     match (path.last(), reference.samples.last()) {
         (Some(a), Some(b)) => joint_distance(a, &b.joints_deg),
         _ => f64::NAN,
@@ -304,11 +305,14 @@ fn final_error(path: &[[f64; JOINTS]], reference: &Trajectory) -> f64 {
 /// take from a start it did not have would do: blend the offset out along the way, so as
 /// to start where it is and still reach the demonstrated goal. A path of zero length is
 /// shifted by `w = 1` at its only point and left alone elsewhere.
-pub fn decaying_shift(path: &[[f64; JOINTS]], start: &[f64; JOINTS]) -> Vec<[f64; JOINTS]> {
+pub fn decaying_shift(
+    path: &[[f64; MAX_JOINTS]],
+    start: &[f64; MAX_JOINTS],
+) -> Vec<[f64; MAX_JOINTS]> {
     let Some(first) = path.first() else {
         return Vec::new();
     };
-    let offset: [f64; JOINTS] = std::array::from_fn(|j| start[j] - first[j]);
+    let offset: [f64; MAX_JOINTS] = std::array::from_fn(|j| start[j] - first[j]);
     let mut arc = Vec::with_capacity(path.len());
     let mut acc = 0.0;
     arc.push(0.0);
@@ -333,7 +337,10 @@ pub fn decaying_shift(path: &[[f64; JOINTS]], start: &[f64; JOINTS]) -> Vec<[f64
 }
 
 /// The demonstration whose first sample is nearest to `start` (the first on a tie).
-fn nearest_start<'a>(demos: &[&'a Trajectory], start: &[f64; JOINTS]) -> Option<&'a Trajectory> {
+fn nearest_start<'a>(
+    demos: &[&'a Trajectory],
+    start: &[f64; MAX_JOINTS],
+) -> Option<&'a Trajectory> {
     let d = |t: &Trajectory| {
         t.samples
             .first()
@@ -433,8 +440,8 @@ pub fn judge_options(judged: &Trajectory) -> RunOptions {
 /// The demonstrations thinned (each to [`thin_spacing`] of its own extent) and resampled
 /// to [`RESAMPLE_POINTS`] points evenly along their joint arc (as [`dtw_per_point`] does)
 /// and averaged point by point.
-pub fn arc_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
-    let mut sum = vec![[0.0; JOINTS]; RESAMPLE_POINTS];
+pub fn arc_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; MAX_JOINTS]> {
+    let mut sum = vec![[0.0; MAX_JOINTS]; RESAMPLE_POINTS];
     let mut n = 0.0;
     for d in demos {
         let joints = joints_of(d);
@@ -443,7 +450,7 @@ pub fn arc_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
             continue;
         }
         for (acc, q) in sum.iter_mut().zip(&path) {
-            for j in 0..JOINTS {
+            for j in 0..MAX_JOINTS {
                 acc[j] += q[j];
             }
         }
@@ -457,8 +464,8 @@ pub fn arc_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
 
 /// The demonstrations resampled to [`RESAMPLE_POINTS`] points evenly in time and averaged
 /// point by point. Time is the samples' `t_s` where every one is known, else the index.
-pub fn time_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
-    let mut sum = vec![[0.0; JOINTS]; RESAMPLE_POINTS];
+pub fn time_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; MAX_JOINTS]> {
+    let mut sum = vec![[0.0; MAX_JOINTS]; RESAMPLE_POINTS];
     let mut n = 0.0;
     for d in demos {
         let s = &d.samples;
@@ -482,7 +489,7 @@ pub fn time_aligned_mean(demos: &[&Trajectory]) -> Vec<[f64; JOINTS]> {
                 0.0
             };
             let (a, b) = (&s[k].joints_deg, &s[k1].joints_deg);
-            for j in 0..JOINTS {
+            for j in 0..MAX_JOINTS {
                 acc[j] += a[j] + (b[j] - a[j]) * f;
             }
         }
@@ -1161,10 +1168,10 @@ mod tests {
 
     #[test]
     fn the_decaying_shift_starts_at_the_start_and_ends_at_the_goal() {
-        let path: Vec<[f64; JOINTS]> = (0..=10)
-            .map(|k| [f64::from(k), 0.0, 0.0, 0.0, 0.0, 0.0])
+        let path: Vec<[f64; MAX_JOINTS]> = (0..=10)
+            .map(|k| [f64::from(k), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
             .collect();
-        let start = [0.0, 4.0, 0.0, 0.0, 0.0, 0.0];
+        let start = [0.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let s = decaying_shift(&path, &start);
         assert_eq!(s[0], start);
         assert_eq!(s[10], path[10]);
@@ -1177,7 +1184,7 @@ mod tests {
     fn the_nearest_start_is_chosen() {
         let a = traj(1, &[(0.0, 0.0), (1.0, 10.0)]);
         let b = traj(2, &[(0.0, 3.0), (1.0, 10.0)]);
-        let start = [2.5, 10.0, 90.0, 0.0, 40.0, 0.0];
+        let start = [2.5, 10.0, 90.0, 0.0, 40.0, 0.0, 0.0, 0.0];
         assert_eq!(nearest_start(&[&a, &b], &start).map(|t| t.seq_id), Some(2));
     }
 

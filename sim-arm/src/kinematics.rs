@@ -129,12 +129,23 @@ fn chain_frames(c: &Chain, joints: &[f64]) -> (Vec<JointAxis>, Isometry3<f64>) {
 }
 
 impl ArmModel {
-    fn check_dof(&self, joints_deg: &[f64]) -> Result<(), DofMismatchError> {
-        if joints_deg.len() == self.dof() {
-            Ok(())
+    /// The arm's joints of `joints_deg`: exactly [`ArmModel::dof`] values, or all
+    /// [`MAX_JOINTS`](crate::MAX_JOINTS) slots of a [`crate::Sample`] with zero past the
+    /// arm's joints.
+    pub(crate) fn used_joints<'a>(
+        &self,
+        joints_deg: &'a [f64],
+    ) -> Result<&'a [f64], DofMismatchError> {
+        let n = self.dof();
+        let slots = joints_deg.len() == crate::MAX_JOINTS
+            && joints_deg
+                .get(n..)
+                .is_some_and(|rest| rest.iter().all(|&v| v == 0.0));
+        if joints_deg.len() == n || slots {
+            Ok(&joints_deg[..n])
         } else {
             Err(DofMismatchError {
-                expected: self.dof(),
+                expected: n,
                 found: joints_deg.len(),
             })
         }
@@ -174,8 +185,8 @@ impl ArmModel {
 
     /// The tool pose in the world frame as a rigid transform; joints in degrees.
     pub fn fk_isometry(&self, joints_deg: &[f64]) -> Result<Isometry3<f64>, DofMismatchError> {
-        self.check_dof(joints_deg)?;
-        Ok(self.frames(joints_deg).1)
+        let q = self.used_joints(joints_deg)?;
+        Ok(self.frames(q).1)
     }
 
     /// The tool pose in the world frame as a homogeneous 4×4 matrix; joints in degrees.
@@ -194,8 +205,8 @@ impl ArmModel {
     /// (rad per rad). Columns are per **radian** even though joints are given in degrees
     /// (a prismatic joint's column: per **metre**, though its values are millimetres).
     pub fn jacobian(&self, joints_deg: &[f64]) -> Result<Matrix6xX<f64>, DofMismatchError> {
-        self.check_dof(joints_deg)?;
-        let (frames, tool) = self.frames(joints_deg);
+        let q = self.used_joints(joints_deg)?;
+        let (frames, tool) = self.frames(q);
         Ok(self.jacobian_of(&frames, &tool))
     }
 
@@ -237,7 +248,7 @@ impl ArmModel {
         seed: &[f64],
         opts: &IkOptions,
     ) -> Result<Vec<f64>, IkError> {
-        self.check_dof(seed)?;
+        let seed = self.used_joints(seed)?;
         let finite = target.translation.vector.iter().all(|v| v.is_finite())
             && target.rotation.coords.iter().all(|v| v.is_finite())
             && seed.iter().all(|v| v.is_finite());

@@ -49,7 +49,7 @@
 //! let traj = TaskSpec::new(TaskId::C).with_seq_id(3).with_seed(42).generate(&arm)?;
 //! assert!((30..=120).contains(&traj.samples.len()));
 //! let mut csv = Vec::new();
-//! write_csv(&mut csv, &[traj])?;
+//! write_csv(&mut csv, &[traj], &arm)?;
 //! assert!(csv.starts_with(b"seq_id,i,j1,j2,j3,j4,j5,j6,x,y,z,roll,pitch,yaw\n"));
 //! # Ok(())
 //! # }
@@ -76,11 +76,12 @@ mod urdf;
 mod variation;
 
 pub use arm::{
-    ArmModel, ArmToTomlError, Chain, ChainJoint, InvalidArmError, JOINTS, Joint, JointKind,
-    LoadArmError, MAX_JOINTS,
+    ArmModel, ArmToTomlError, Chain, ChainJoint, InvalidArmError, Joint, JointKind, LoadArmError,
+    MAX_JOINTS, TASK_JOINTS,
 };
 pub use csv::{
-    CSV_HEADER, ReadCsvError, WriteCsvError, read_csv, read_csv_file, write_csv, write_csv_file,
+    CSV_HEADER, ReadCsvError, WriteCsvError, csv_header, read_csv, read_csv_file, write_csv,
+    write_csv_file,
 };
 pub use kinematics::{DofMismatchError, IkError, IkOptions};
 pub use perturb::{PerturbError, perturb_joints, perturbed_start};
@@ -88,14 +89,14 @@ pub use pose::Pose;
 pub use tasks::{
     ParseTaskIdError, PlanarShape, QUANTISATION_RANGE_DEG, TaskError, TaskId, TaskSpec,
 };
-pub use trajectory::{Sample, Trajectory, joint_distance};
+pub use trajectory::{Sample, Trajectory, joint_distance, joint_slots};
 pub use urdf::{ChainEnds, LinkRole, UrdfError};
 pub use variation::{RelativeVariation, Variation};
 
 /// The types and functions most users need, in one `use`.
 pub mod prelude {
     pub use crate::{
-        ArmModel, IkOptions, JOINTS, Pose, Sample, TaskId, TaskSpec, Trajectory, joint_distance,
-        perturbed_start, read_csv, read_csv_file, write_csv, write_csv_file,
+        ArmModel, IkOptions, MAX_JOINTS, Pose, Sample, TASK_JOINTS, TaskId, TaskSpec, Trajectory,
+        joint_distance, perturbed_start, read_csv, read_csv_file, write_csv, write_csv_file,
     };
 }

@@ -3,19 +3,13 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::{ArmModel, MAX_JOINTS};
 use crate::tasks::QUANTISATION_RANGE_DEG;
 use crate::trajectory::Trajectory;
 
 /// Why no perturbed start could be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PerturbError {
-    /// The arm does not have six joints.
-    #[error("perturbation needs a {JOINTS}-joint arm, this one has {found}")]
-    WrongDof {
-        /// The arm's joint count.
-        found: usize,
-    },
     /// The offset is negative or not finite.
     #[error("invalid offset {offset_deg} deg")]
     InvalidOffset {
@@ -35,29 +29,28 @@ pub enum PerturbError {
 /// `joints` moved by `offset_deg` (Euclidean, degrees) in a random direction drawn from
 /// `seed`, kept within the joint limits and the ±185° quantisation range.
 ///
-/// The direction is uniform on the 6-sphere. A component that would leave the allowed range
+/// The direction is uniform on the sphere of the arm's joint space. A component that would leave the allowed range
 /// is mirrored (its sign flipped), which keeps the distance exact; only if the range is
 /// narrower than the offset on both sides is the joint clamped and the distance shorter.
 pub fn perturb_joints(
     arm: &ArmModel,
-    joints: &[f64; JOINTS],
+    joints: &[f64; MAX_JOINTS],
     offset_deg: f64,
     seed: u64,
-) -> Result<[f64; JOINTS], PerturbError> {
-    if arm.dof() != JOINTS {
-        return Err(PerturbError::WrongDof { found: arm.dof() });
-    }
+) -> Result<[f64; MAX_JOINTS], PerturbError> {
     if !(offset_deg.is_finite() && offset_deg >= 0.0) {
         return Err(PerturbError::InvalidOffset { offset_deg });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let dir = loop {
         // Gaussian components make the direction uniform; Box–Muller keeps us on `rand` alone.
-        let v: [f64; JOINTS] = std::array::from_fn(|_| {
+        // One draw per joint of the arm: a six-joint arm's stream is what it always was.
+        let mut v = [0.0; MAX_JOINTS];
+        for x in v.iter_mut().take(arm.dof()) {
             let u1 = 1.0 - rng.random::<f64>();
             let u2 = rng.random::<f64>();
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        });
+            *x = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        }
         let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
         if n > 1e-6 {
             break v.map(|x| x / n);
@@ -84,7 +77,7 @@ pub fn perturbed_start(
     k: usize,
     offset_deg: f64,
     seed: u64,
-) -> Result<[f64; JOINTS], PerturbError> {
+) -> Result<[f64; MAX_JOINTS], PerturbError> {
     let sample = trajectory
         .samples
         .get(k)
@@ -103,7 +96,7 @@ mod tests {
     #[test]
     fn offset_is_exact_and_within_limits() {
         let arm = ArmModel::pa10_6c();
-        let q = [0.0, 45.0, 90.0, 0.0, 45.0, 0.0];
+        let q = [0.0, 45.0, 90.0, 0.0, 45.0, 0.0, 0.0, 0.0];
         for seed in 0..50 {
             let p = perturb_joints(&arm, &q, 10.0, seed).unwrap();
             assert!((joint_distance(&p, &q) - 10.0).abs() < 1e-9);
@@ -122,7 +115,7 @@ mod tests {
     #[test]
     fn mirrors_at_the_limits() {
         let arm = ArmModel::pa10_6c();
-        let q = [177.0, 91.0, -137.0, 185.0, 165.0, -185.0];
+        let q = [177.0, 91.0, -137.0, 185.0, 165.0, -185.0, 0.0, 0.0];
         for seed in 0..50 {
             let p = perturb_joints(&arm, &q, 8.0, seed).unwrap();
             assert!(arm.within_limits(&p));
@@ -140,7 +133,7 @@ mod tests {
             Err(PerturbError::NoSuchSample { k: 0, len: 0 })
         );
         assert!(matches!(
-            perturb_joints(&arm, &[0.0; 6], -1.0, 0),
+            perturb_joints(&arm, &[0.0; 8], -1.0, 0),
             Err(PerturbError::InvalidOffset { .. })
         ));
     }

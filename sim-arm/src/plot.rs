@@ -13,7 +13,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::ArmModel;
 use crate::eval::{RunReport, nearest_on_path};
 use crate::trajectory::Trajectory;
 
@@ -88,14 +88,14 @@ pub fn plot_run(
     ))
     .map_err(err)?;
     let (top, bottom) = body.split_vertically(640);
-    let joint_panels = top.split_evenly((2, 3));
+    let joint_panels = top.split_evenly((2, arm.dof().div_ceil(2).max(3)));
     let progress: Vec<f64> = report
         .followed
         .iter()
         .map(|q| nearest_on_path(demo, q).map_or(f64::NAN, |p| p.progress))
         .collect();
     let n = demo.samples.len().max(2) as f64 - 1.0;
-    for (j, panel) in joint_panels.iter().enumerate().take(JOINTS) {
+    for (j, panel) in joint_panels.iter().enumerate().take(arm.dof()) {
         let demo_pts: Vec<(f64, f64)> = demo
             .samples
             .iter()

@@ -12,7 +12,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::{ArmModel, TASK_JOINTS};
 use crate::kinematics::{IkError, IkOptions};
 use crate::pose::Pose;
 use crate::timing::{TimeLaw, TimedPath};
@@ -459,7 +459,7 @@ impl TaskSpec {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TaskError {
     /// The tasks are defined for six-joint arms only.
-    #[error("tasks need a {JOINTS}-joint arm, this one has {found}")]
+    #[error("tasks need a {TASK_JOINTS}-joint arm, this one has {found}")]
     WrongDof {
         /// The arm's joint count.
         found: usize,
@@ -538,7 +538,7 @@ pub enum TaskError {
 // Geometry (documented on `TaskId`).
 
 /// Where A and B end: elbow folded, hand 0.33 m in front of the base at z = 0.49 m.
-const PARK: [f64; JOINTS] = [0.0, -10.0, 125.0, 0.0, 85.0, 0.0];
+const PARK: [f64; TASK_JOINTS] = [0.0, -10.0, 125.0, 0.0, 85.0, 0.0];
 /// Table top height; the hand pushes 5 cm above it.
 const TABLE_Z: f64 = 0.22;
 /// Floor height (the PA10 base plate is 0.50 m above the floor).
@@ -578,7 +578,7 @@ type PathFn = Box<dyn Fn(f64) -> Isometry3<f64>>;
 /// A task's joint path before timing: nodes, the node indices where legs join (to be
 /// blended), and the time law.
 struct Plan {
-    nodes: Vec<[f64; JOINTS]>,
+    nodes: Vec<[f64; TASK_JOINTS]>,
     corners: Vec<usize>,
     law: TimeLaw,
 }
@@ -597,21 +597,21 @@ fn ik_opts() -> IkOptions {
     }
 }
 
-fn to_array(v: &[f64]) -> [f64; JOINTS] {
-    let mut a = [0.0; JOINTS];
-    a.copy_from_slice(&v[..JOINTS]);
+fn to_array(v: &[f64]) -> [f64; TASK_JOINTS] {
+    let mut a = [0.0; TASK_JOINTS];
+    a.copy_from_slice(&v[..TASK_JOINTS]);
     a
 }
 
 struct Planner<'a> {
     arm: &'a ArmModel,
     task: TaskId,
-    nodes: Vec<[f64; JOINTS]>,
+    nodes: Vec<[f64; TASK_JOINTS]>,
     corners: Vec<usize>,
 }
 
 impl<'a> Planner<'a> {
-    fn new(arm: &'a ArmModel, task: TaskId, start: [f64; JOINTS]) -> Self {
+    fn new(arm: &'a ArmModel, task: TaskId, start: [f64; TASK_JOINTS]) -> Self {
         Self {
             arm,
             task,
@@ -620,17 +620,17 @@ impl<'a> Planner<'a> {
         }
     }
 
-    fn q(&self) -> [f64; JOINTS] {
+    fn q(&self) -> [f64; TASK_JOINTS] {
         // `nodes` starts with the start pose and only grows.
-        self.nodes.last().copied().unwrap_or([0.0; JOINTS])
+        self.nodes.last().copied().unwrap_or([0.0; TASK_JOINTS])
     }
 
     fn ik(
         &self,
         step: &'static str,
         target: &Isometry3<f64>,
-        seed: &[f64; JOINTS],
-    ) -> Result<[f64; JOINTS], TaskError> {
+        seed: &[f64; TASK_JOINTS],
+    ) -> Result<[f64; TASK_JOINTS], TaskError> {
         self.arm
             .ik_isometry(target, seed, &ik_opts())
             .map(|q| to_array(&q))
@@ -649,7 +649,7 @@ impl<'a> Planner<'a> {
     }
 
     /// Appends a leg (its points after the current one); the junction becomes a corner.
-    fn push_leg(&mut self, points: impl IntoIterator<Item = [f64; JOINTS]>) {
+    fn push_leg(&mut self, points: impl IntoIterator<Item = [f64; TASK_JOINTS]>) {
         if self.nodes.len() > 1 {
             self.corners.push(self.nodes.len() - 1);
         }
@@ -657,7 +657,7 @@ impl<'a> Planner<'a> {
     }
 
     /// A straight joint-space move.
-    fn joint_to(&mut self, to: [f64; JOINTS]) {
+    fn joint_to(&mut self, to: [f64; TASK_JOINTS]) {
         let from = self.q();
         let n = (joint_distance(&from, &to) / JOINT_LEG_SPACING_DEG).ceil() as usize;
         let n = n.max(1);
@@ -673,7 +673,7 @@ impl<'a> Planner<'a> {
         step: &'static str,
         target: [f64; 3],
         rpy: [f64; 3],
-        guess: [f64; JOINTS],
+        guess: [f64; TASK_JOINTS],
     ) -> Result<(), TaskError> {
         let q = self.ik(step, &iso(target, rpy), &guess)?;
         self.joint_to(q);
@@ -707,7 +707,7 @@ impl<'a> Planner<'a> {
     }
 
     /// A joint-space curve `f(u)`, u ∈ [0, 1], starting at the current joints.
-    fn joint_curve(&mut self, f: impl Fn(f64) -> [f64; JOINTS], points: usize) {
+    fn joint_curve(&mut self, f: impl Fn(f64) -> [f64; TASK_JOINTS], points: usize) {
         self.push_leg((1..=points).map(|k| f(k as f64 / points as f64)));
     }
 
@@ -721,7 +721,7 @@ impl<'a> Planner<'a> {
 }
 
 fn plan_task(arm: &ArmModel, task: TaskId) -> Result<Plan, TaskError> {
-    if arm.dof() != JOINTS {
+    if arm.dof() != TASK_JOINTS {
         return Err(TaskError::WrongDof { found: arm.dof() });
     }
     match task {
@@ -860,7 +860,7 @@ fn plan_e(arm: &ArmModel) -> Plan {
     let mut p = Planner::new(arm, TaskId::E, [0.0, -25.0, 120.0, 0.0, 60.0, 0.0]);
     p.joint_to(raised);
     let cycles = 4;
-    let loop_at = move |u: f64| -> [f64; JOINTS] {
+    let loop_at = move |u: f64| -> [f64; TASK_JOINTS] {
         let phi = TAU * f64::from(cycles) * u;
         let curl = (1.0 - phi.cos()) / 2.0;
         let mut q = raised;
@@ -879,7 +879,7 @@ fn plan_e(arm: &ArmModel) -> Plan {
 
 /// Where every planar shape is centred: S2 20°, E1 95°, the rest still (W1 50°, far from
 /// its singular 0).
-const PLANAR_CENTRE: [f64; JOINTS] = [0.0, 20.0, 95.0, 0.0, 50.0, 0.0];
+const PLANAR_CENTRE: [f64; TASK_JOINTS] = [0.0, 20.0, 95.0, 0.0, 50.0, 0.0];
 /// The two joints a planar shape is drawn in: S2 (x) and E1 (y).
 const PLANAR_JOINTS: [usize; 2] = [1, 2];
 /// Cruise speed of a planar shape, °/s (a hand writing a letter, not a brisk teach-in).
@@ -987,7 +987,7 @@ fn planar_geometry(shape: PlanarShape) -> ([f64; 2], Vec<Stroke2>, [f64; 2]) {
 /// A planar shape drawn in S2 and E1 about [`PLANAR_CENTRE`], each leg its own stroke.
 fn plan_planar(arm: &ArmModel, shape: PlanarShape) -> Plan {
     let (first, legs, [w, h]) = planar_geometry(shape);
-    let at = move |p: [f64; 2]| -> [f64; JOINTS] {
+    let at = move |p: [f64; 2]| -> [f64; TASK_JOINTS] {
         let mut q = PLANAR_CENTRE;
         q[PLANAR_JOINTS[0]] += p[0] - w / 2.0;
         q[PLANAR_JOINTS[1]] += p[1] - h / 2.0;
@@ -1009,7 +1009,7 @@ fn plan_planar(arm: &ArmModel, shape: PlanarShape) -> Plan {
 }
 
 /// Checks the timed joint path against the ±185° range.
-fn check_range(task: TaskId, nodes: &[[f64; JOINTS]]) -> Result<(), TaskError> {
+fn check_range(task: TaskId, nodes: &[[f64; TASK_JOINTS]]) -> Result<(), TaskError> {
     for q in nodes {
         for (joint, &v) in q.iter().enumerate() {
             if v.abs() > QUANTISATION_RANGE_DEG {
@@ -1025,7 +1025,7 @@ fn check_range(task: TaskId, nodes: &[[f64; JOINTS]]) -> Result<(), TaskError> {
 }
 
 /// `q` scaled about `goal` by `scale`, in place.
-fn scale_about(q: &mut [f64; JOINTS], goal: &[f64; JOINTS], scale: f64) {
+fn scale_about(q: &mut [f64; TASK_JOINTS], goal: &[f64; TASK_JOINTS], scale: f64) {
     for (v, g) in q.iter_mut().zip(goal) {
         *v = g + scale * (*v - g);
     }
@@ -1037,7 +1037,7 @@ fn check_scaled(
     arm: &ArmModel,
     task: TaskId,
     scale: f64,
-    nodes: &[[f64; JOINTS]],
+    nodes: &[[f64; TASK_JOINTS]],
 ) -> Result<(), TaskError> {
     let Some(goal) = nodes.last() else {
         return Ok(());
@@ -1079,7 +1079,7 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 /// Cumulative arc length of a polyline as a fraction of its length (0 … 1).
-fn arc_fractions(nodes: &[[f64; JOINTS]]) -> Vec<f64> {
+fn arc_fractions(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
     let mut arc = vec![0.0; nodes.len()];
     for k in 1..nodes.len() {
         arc[k] = arc[k - 1] + joint_distance(&nodes[k - 1], &nodes[k]);
@@ -1111,7 +1111,7 @@ fn record(
     let mut noise = ChaCha8Rng::seed_from_u64(spec.seed);
     noise.set_stream(1);
 
-    let goal = path.nodes().last().copied().unwrap_or([0.0; JOINTS]);
+    let goal = path.nodes().last().copied().unwrap_or([0.0; TASK_JOINTS]);
     let mut samples: Vec<Sample> = Vec::new();
     let mut t = 0.0;
     loop {
@@ -1142,7 +1142,7 @@ fn record(
                 seq_id: spec.seq_id,
                 index: samples.len() as u32,
                 t_s: t,
-                joints_deg: q,
+                joints_deg: crate::trajectory::joint_slots(&q),
                 pose,
             });
         }

@@ -2,7 +2,7 @@
 //! and moved along at a brisk, nearly constant speed, limited by the joints' speed limits, a
 //! tangential and a normal acceleration bound, starting and ending at rest.
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::{ArmModel, TASK_JOINTS};
 use crate::trajectory::joint_distance;
 
 /// Spacing of the nodes of a timed path along its joint-space arc length, degrees.
@@ -27,7 +27,7 @@ pub(crate) struct TimeLaw {
 /// A joint path with its time law applied: nodes, their arc length, speed and time.
 #[derive(Debug, Clone)]
 pub(crate) struct TimedPath {
-    nodes: Vec<[f64; JOINTS]>,
+    nodes: Vec<[f64; TASK_JOINTS]>,
     time: Vec<f64>,
 }
 
@@ -36,7 +36,7 @@ impl TimedPath {
     /// at [`NODE_SPACING_DEG`] and computes the speed profile and the time of every node.
     pub(crate) fn new(
         arm: &ArmModel,
-        nodes: &[[f64; JOINTS]],
+        nodes: &[[f64; TASK_JOINTS]],
         corners: &[usize],
         law: &TimeLaw,
     ) -> Self {
@@ -61,7 +61,7 @@ impl TimedPath {
                 if k >= n - 1 || seg[k] <= 0.0 {
                     continue;
                 }
-                for (j, joint) in arm.joints().iter().enumerate().take(JOINTS) {
+                for (j, joint) in arm.joints().iter().enumerate().take(TASK_JOINTS) {
                     let dir = (nodes[k + 1][j] - nodes[k][j]).abs() / seg[k];
                     if dir > 1e-12 {
                         cap = cap.min(law.speed_margin * joint.max_speed_deg_s / dir);
@@ -116,10 +116,10 @@ impl TimedPath {
     }
 
     /// The joints at time `t` (clamped to the motion's start and end).
-    pub(crate) fn joints_at(&self, t: f64) -> [f64; JOINTS] {
+    pub(crate) fn joints_at(&self, t: f64) -> [f64; TASK_JOINTS] {
         let n = self.nodes.len();
         if n == 0 {
-            return [0.0; JOINTS];
+            return [0.0; TASK_JOINTS];
         }
         if t <= 0.0 || n == 1 {
             return self.nodes[0];
@@ -135,7 +135,7 @@ impl TimedPath {
     }
 
     /// The nodes of the blended path.
-    pub(crate) fn nodes(&self) -> &[[f64; JOINTS]] {
+    pub(crate) fn nodes(&self) -> &[[f64; TASK_JOINTS]] {
         &self.nodes
     }
 
@@ -157,9 +157,9 @@ impl TimedPath {
 }
 
 /// Angle (radians) between the chords a→b and b→c.
-fn turn_angle(a: &[f64; JOINTS], b: &[f64; JOINTS], c: &[f64; JOINTS]) -> f64 {
-    let u: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
-    let w: [f64; JOINTS] = std::array::from_fn(|j| c[j] - b[j]);
+fn turn_angle(a: &[f64; TASK_JOINTS], b: &[f64; TASK_JOINTS], c: &[f64; TASK_JOINTS]) -> f64 {
+    let u: [f64; TASK_JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+    let w: [f64; TASK_JOINTS] = std::array::from_fn(|j| c[j] - b[j]);
     let dot: f64 = u.iter().zip(&w).map(|(x, y)| x * y).sum();
     let nu = u.iter().map(|x| x * x).sum::<f64>().sqrt();
     let nw = w.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -170,7 +170,7 @@ fn turn_angle(a: &[f64; JOINTS], b: &[f64; JOINTS], c: &[f64; JOINTS]) -> f64 {
 }
 
 /// Cumulative arc length of a polyline.
-fn arc_lengths(nodes: &[[f64; JOINTS]]) -> Vec<f64> {
+fn arc_lengths(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
     let mut s = Vec::with_capacity(nodes.len());
     let mut acc = 0.0;
     for (i, q) in nodes.iter().enumerate() {
@@ -183,7 +183,7 @@ fn arc_lengths(nodes: &[[f64; JOINTS]]) -> Vec<f64> {
 }
 
 /// The point at arc length `at` of a polyline with cumulative lengths `s`.
-fn point_at(nodes: &[[f64; JOINTS]], s: &[f64], at: f64) -> [f64; JOINTS] {
+fn point_at(nodes: &[[f64; TASK_JOINTS]], s: &[f64], at: f64) -> [f64; TASK_JOINTS] {
     let n = nodes.len();
     let k = s.partition_point(|&x| x <= at);
     if k == 0 {
@@ -198,7 +198,7 @@ fn point_at(nodes: &[[f64; JOINTS]], s: &[f64], at: f64) -> [f64; JOINTS] {
     std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f)
 }
 
-fn push_distinct(out: &mut Vec<[f64; JOINTS]>, q: [f64; JOINTS]) {
+fn push_distinct(out: &mut Vec<[f64; TASK_JOINTS]>, q: [f64; TASK_JOINTS]) {
     if out.last().is_none_or(|p| joint_distance(p, &q) > 1e-9) {
         out.push(q);
     }
@@ -206,7 +206,7 @@ fn push_distinct(out: &mut Vec<[f64; JOINTS]>, q: [f64; JOINTS]) {
 
 /// Rounds every corner with a quadratic Bézier from `b` before it to `b` after it (control
 /// point: the corner), `b` = `blend` or less where the neighbouring legs are short.
-fn blend(nodes: &[[f64; JOINTS]], corners: &[usize], blend: f64) -> Vec<[f64; JOINTS]> {
+fn blend(nodes: &[[f64; TASK_JOINTS]], corners: &[usize], blend: f64) -> Vec<[f64; TASK_JOINTS]> {
     if nodes.len() < 3 || corners.is_empty() || blend <= 0.0 {
         return nodes.to_vec();
     }
@@ -262,14 +262,14 @@ fn blend(nodes: &[[f64; JOINTS]], corners: &[usize], blend: f64) -> Vec<[f64; JO
 }
 
 /// The polyline resampled at equal arc-length steps of `h` (the last step may be shorter).
-fn resample(nodes: &[[f64; JOINTS]], h: f64) -> Vec<[f64; JOINTS]> {
+fn resample(nodes: &[[f64; TASK_JOINTS]], h: f64) -> Vec<[f64; TASK_JOINTS]> {
     if nodes.len() < 2 {
         return nodes.to_vec();
     }
     let s = arc_lengths(nodes);
     let total = s[s.len() - 1];
     let count = (total / h).floor() as usize;
-    let mut out: Vec<[f64; JOINTS]> = (0..=count)
+    let mut out: Vec<[f64; TASK_JOINTS]> = (0..=count)
         .map(|k| point_at(nodes, &s, k as f64 * h))
         .collect();
     if total - count as f64 * h > 1e-9 {
@@ -292,7 +292,7 @@ mod tests {
         }
     }
 
-    fn line(from: [f64; JOINTS], to: [f64; JOINTS], n: usize) -> Vec<[f64; JOINTS]> {
+    fn line(from: [f64; TASK_JOINTS], to: [f64; TASK_JOINTS], n: usize) -> Vec<[f64; TASK_JOINTS]> {
         (0..=n)
             .map(|k| {
                 let f = k as f64 / n as f64;

@@ -2,9 +2,10 @@
 //! demonstrated joint path (consecutive samples joined linearly), in joint degrees and at
 //! the tool.
 
+use crate::arm::MAX_JOINTS;
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::ArmModel;
 use crate::trajectory::{Trajectory, joint_distance};
 
 /// How far the followed states are from the demonstration.
@@ -46,13 +47,13 @@ pub struct PathPoint {
     /// Joint distance from `q`, degrees.
     pub distance_deg: f64,
     /// The joints of the nearest point.
-    pub joints: [f64; JOINTS],
+    pub joints: [f64; MAX_JOINTS],
     /// Fractional sample index: `k + f` for the point `f` of the way from sample k to k+1.
     pub progress: f64,
 }
 
 /// The nearest point of `demo`'s joint path to `q` (`None` for an empty demonstration).
-pub fn nearest_on_path(demo: &Trajectory, q: &[f64; JOINTS]) -> Option<PathPoint> {
+pub fn nearest_on_path(demo: &Trajectory, q: &[f64; MAX_JOINTS]) -> Option<PathPoint> {
     let samples = &demo.samples;
     let first = samples.first()?;
     let mut best = PathPoint {
@@ -62,15 +63,15 @@ pub fn nearest_on_path(demo: &Trajectory, q: &[f64; JOINTS]) -> Option<PathPoint
     };
     for (k, w) in samples.windows(2).enumerate() {
         let (a, b) = (&w[0].joints_deg, &w[1].joints_deg);
-        let ab: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+        let ab: [f64; MAX_JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
         let len2: f64 = ab.iter().map(|x| x * x).sum();
         let f = if len2 > 0.0 {
-            let t: f64 = (0..JOINTS).map(|j| (q[j] - a[j]) * ab[j]).sum::<f64>() / len2;
+            let t: f64 = (0..MAX_JOINTS).map(|j| (q[j] - a[j]) * ab[j]).sum::<f64>() / len2;
             t.clamp(0.0, 1.0)
         } else {
             0.0
         };
-        let p: [f64; JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
+        let p: [f64; MAX_JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
         let d = joint_distance(&p, q);
         if d < best.distance_deg {
             best = PathPoint {
@@ -83,7 +84,7 @@ pub fn nearest_on_path(demo: &Trajectory, q: &[f64; JOINTS]) -> Option<PathPoint
     Some(best)
 }
 
-fn tcp_mm(arm: &ArmModel, a: &[f64; JOINTS], b_xyz: &[f64; 3]) -> f64 {
+fn tcp_mm(arm: &ArmModel, a: &[f64; MAX_JOINTS], b_xyz: &[f64; 3]) -> f64 {
     match arm.fk(a) {
         Ok(p) => {
             let d: f64 = (0..3).map(|k| (p.xyz_m[k] - b_xyz[k]).powi(2)).sum();
@@ -93,7 +94,11 @@ fn tcp_mm(arm: &ArmModel, a: &[f64; JOINTS], b_xyz: &[f64; 3]) -> f64 {
     }
 }
 
-pub(crate) fn tracking(arm: &ArmModel, demo: &Trajectory, followed: &[[f64; JOINTS]]) -> Tracking {
+pub(crate) fn tracking(
+    arm: &ArmModel,
+    demo: &Trajectory,
+    followed: &[[f64; MAX_JOINTS]],
+) -> Tracking {
     let mut t = Tracking {
         points: followed.len(),
         ..Tracking::default()
@@ -142,7 +147,7 @@ mod tests {
         let arm = ArmModel::pa10_6c();
         let demo = TaskSpec::new(TaskId::A).generate(&arm).unwrap();
         let (a, b) = (&demo.samples[3].joints_deg, &demo.samples[4].joints_deg);
-        let mid: [f64; JOINTS] = std::array::from_fn(|j| 0.5 * (a[j] + b[j]));
+        let mid: [f64; MAX_JOINTS] = std::array::from_fn(|j| 0.5 * (a[j] + b[j]));
         let p = nearest_on_path(&demo, &mid).unwrap();
         assert!(p.distance_deg < 1e-9);
         assert!((p.progress - 3.5).abs() < 1e-9);

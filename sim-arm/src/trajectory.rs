@@ -1,6 +1,7 @@
 //! Samples and trajectories: what the memory learns from.
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::ArmModel;
+use crate::arm::MAX_JOINTS;
 use crate::kinematics::DofMismatchError;
 use crate::pose::Pose;
 
@@ -16,26 +17,28 @@ pub struct Sample {
     /// read from CSV have `NaN` here.
     pub t_s: f64,
     /// Joint angles in degrees.
-    pub joints_deg: [f64; JOINTS],
+    pub joints_deg: [f64; MAX_JOINTS],
     /// Tool pose, normally the forward kinematics of `joints_deg`.
     pub pose: Pose,
 }
 
 impl Sample {
-    /// A sample whose pose is the forward kinematics of `joints_deg` on `arm`.
+    /// A sample whose pose is the forward kinematics of `joints_deg` on `arm`: the arm's
+    /// joints, or all [`MAX_JOINTS`] slots with zero past them.
     pub fn from_joints(
         arm: &ArmModel,
         seq_id: u32,
         index: u32,
         t_s: f64,
-        joints_deg: [f64; JOINTS],
+        joints_deg: impl AsRef<[f64]>,
     ) -> Result<Self, DofMismatchError> {
+        let q = joints_deg.as_ref();
         Ok(Self {
             seq_id,
             index,
             t_s,
-            joints_deg,
-            pose: arm.fk(&joints_deg)?,
+            pose: arm.fk(q)?,
+            joints_deg: joint_slots(q),
         })
     }
 }
@@ -60,8 +63,18 @@ impl Trajectory {
     }
 }
 
-/// Euclidean distance between two joint vectors, in degrees (the memory's metric).
-pub fn joint_distance(a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+/// Joint values as a [`Sample`]'s slots: the first [`MAX_JOINTS`] of `joints`, zero after.
+pub fn joint_slots(joints: &[f64]) -> [f64; MAX_JOINTS] {
+    let mut out = [0.0; MAX_JOINTS];
+    for (o, v) in out.iter_mut().zip(joints) {
+        *o = *v;
+    }
+    out
+}
+
+/// Euclidean distance between two joint vectors, in degrees (the memory's metric), over the
+/// slots both have (unused slots are zero in both and add nothing).
+pub fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
         .map(|(x, y)| (x - y) * (x - y))

@@ -30,7 +30,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{ArmModel, JOINTS};
+use crate::arm::{ArmModel, TASK_JOINTS};
 
 /// How far demonstrations differ, and the seed that picks one of them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -165,7 +165,7 @@ impl Variation {
         &self,
         rel: &RelativeVariation,
         arm: &ArmModel,
-        nodes: &mut [[f64; JOINTS]],
+        nodes: &mut [[f64; TASK_JOINTS]],
     ) {
         let n = nodes.len();
         if n < 2 {
@@ -174,26 +174,26 @@ impl Variation {
         let mut lo = nodes[0];
         let mut hi = nodes[0];
         for q in nodes.iter() {
-            for j in 0..JOINTS {
+            for j in 0..TASK_JOINTS {
                 lo[j] = lo[j].min(q[j]);
                 hi[j] = hi[j].max(q[j]);
             }
         }
-        let range: [f64; JOINTS] = std::array::from_fn(|j| hi[j] - lo[j]);
+        let range: [f64; TASK_JOINTS] = std::array::from_fn(|j| hi[j] - lo[j]);
         let extent = range.iter().map(|r| r * r).sum::<f64>().sqrt();
         let mut rng = self.rng();
         // A direction weighted by each joint's range: a still joint does not move.
         let raw = unit_vector(&mut rng);
-        let weighted: [f64; JOINTS] = std::array::from_fn(|j| raw[j] * range[j]);
+        let weighted: [f64; TASK_JOINTS] = std::array::from_fn(|j| raw[j] * range[j]);
         let wn = weighted.iter().map(|x| x * x).sum::<f64>().sqrt();
         let dir = if wn > 0.0 {
             weighted.map(|x| x / wn)
         } else {
-            [0.0; JOINTS]
+            [0.0; TASK_JOINTS]
         };
         let offset = rel.start * extent * rng.random_range(0.0..=1.0);
         let fade_len = rng.random_range(0.3..=1.0);
-        let mut harmonics = [[(0.0, 0.0); 3]; JOINTS];
+        let mut harmonics = [[(0.0, 0.0); 3]; TASK_JOINTS];
         for joint in &mut harmonics {
             for (h, c) in joint.iter_mut().enumerate() {
                 let amp = rng.random_range(-1.0..=1.0) / (h as f64 + 1.0);
@@ -207,7 +207,7 @@ impl Variation {
             let u = s / total;
             let fade = 1.0 - smoothstep(u / fade_len);
             let envelope = (PI * u).sin();
-            for j in 0..JOINTS {
+            for j in 0..TASK_JOINTS {
                 let shape: f64 = harmonics[j]
                     .iter()
                     .enumerate()
@@ -226,7 +226,7 @@ impl Variation {
     pub(crate) fn stroke_profile(
         &self,
         arm: &ArmModel,
-        nodes: &[[f64; JOINTS]],
+        nodes: &[[f64; TASK_JOINTS]],
         breaks: &[f64],
         nominal_s: f64,
     ) -> Option<StrokeProfile> {
@@ -260,14 +260,14 @@ impl Variation {
         let t_min: Vec<f64> = strokes
             .iter()
             .map(|&(a, b)| {
-                let mut slope = [0.0f64; JOINTS];
+                let mut slope = [0.0f64; TASK_JOINTS];
                 for (k, w2) in nodes.windows(2).enumerate() {
                     if arc[k + 1] < a || arc[k] > b {
                         continue;
                     }
                     let ds = arc[k + 1] - arc[k];
                     if ds > 0.0 {
-                        for j in 0..JOINTS {
+                        for j in 0..TASK_JOINTS {
                             slope[j] = slope[j].max((w2[1][j] - w2[0][j]).abs() / ds);
                         }
                     }
@@ -347,7 +347,7 @@ impl Variation {
 
     /// Deforms a planned joint path: start offset fading out, smooth shape deviation
     /// vanishing at both ends; every node clamped into the joint limits.
-    pub(crate) fn deform(&self, arm: &ArmModel, nodes: &mut [[f64; JOINTS]]) {
+    pub(crate) fn deform(&self, arm: &ArmModel, nodes: &mut [[f64; TASK_JOINTS]]) {
         if let Some(rel) = self.relative {
             self.deform_relative(&rel, arm, nodes);
             return;
@@ -359,7 +359,7 @@ impl Variation {
         let mut rng = self.rng();
         let dir = unit_vector(&mut rng);
         // Three harmonics per joint, random amplitude and phase.
-        let mut harmonics = [[(0.0, 0.0); 3]; JOINTS];
+        let mut harmonics = [[(0.0, 0.0); 3]; TASK_JOINTS];
         for joint in &mut harmonics {
             for (h, c) in joint.iter_mut().enumerate() {
                 let amp = rng.random_range(-1.0..=1.0) / (h as f64 + 1.0);
@@ -377,7 +377,7 @@ impl Variation {
             let u = s / total;
             let fade = 1.0 - smoothstep(u / Self::START_FADE);
             let envelope = (PI * u).sin();
-            for j in 0..JOINTS {
+            for j in 0..TASK_JOINTS {
                 let shape: f64 = harmonics[j]
                     .iter()
                     .enumerate()
@@ -462,7 +462,7 @@ fn minimum_jerk(tau: f64) -> f64 {
 }
 
 /// Cumulative arc length of a polyline.
-fn arc_of(nodes: &[[f64; JOINTS]]) -> Vec<f64> {
+fn arc_of(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
     let mut arc = vec![0.0; nodes.len()];
     for k in 1..nodes.len() {
         arc[k] = arc[k - 1] + crate::trajectory::joint_distance(&nodes[k - 1], &nodes[k]);
@@ -471,9 +471,9 @@ fn arc_of(nodes: &[[f64; JOINTS]]) -> Vec<f64> {
 }
 
 /// A uniformly random direction in joint space.
-fn unit_vector(rng: &mut ChaCha8Rng) -> [f64; JOINTS] {
+fn unit_vector(rng: &mut ChaCha8Rng) -> [f64; TASK_JOINTS] {
     loop {
-        let v: [f64; JOINTS] = std::array::from_fn(|_| rng.random_range(-1.0..=1.0));
+        let v: [f64; TASK_JOINTS] = std::array::from_fn(|_| rng.random_range(-1.0..=1.0));
         let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
         // Rejection sampling in the unit ball makes the direction uniform.
         if norm > 1e-6 && norm <= 1.0 {
@@ -515,7 +515,7 @@ mod tests {
     #[test]
     fn the_deformation_moves_the_start_keeps_the_goal() {
         let arm = ArmModel::pa10_6c();
-        let line: Vec<[f64; JOINTS]> = (0..=100)
+        let line: Vec<[f64; TASK_JOINTS]> = (0..=100)
             .map(|k| {
                 let f = f64::from(k) / 100.0;
                 [0.0, 10.0 + 20.0 * f, 90.0, 0.0, 40.0, 0.0]

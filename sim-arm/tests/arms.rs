@@ -1,8 +1,8 @@
 //! The shipped arm files.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use sim_arm::TaskError;
 use sim_arm::prelude::*;
-use sim_arm::{PerturbError, TaskError};
 
 fn arms_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("arms")
@@ -27,10 +27,11 @@ fn other_joint_counts_load_and_run_kinematics() {
         TaskSpec::new(TaskId::A).generate(&arm),
         Err(TaskError::WrongDof { found: 3 })
     ));
-    assert!(matches!(
-        sim_arm::perturb_joints(&arm, &[0.0; 6], 1.0, 0),
-        Err(PerturbError::WrongDof { found: 3 })
-    ));
+    // A three-joint start moves by exactly the offset, in its three joints only.
+    let start = sim_arm::joint_slots(&[10.0, 20.0, 30.0]);
+    let moved = sim_arm::perturb_joints(&arm, &start, 1.0, 0).unwrap();
+    assert!((sim_arm::joint_distance(&moved, &start) - 1.0).abs() < 1e-9);
+    assert!(moved[3..].iter().all(|&v| v == 0.0), "{moved:?}");
 }
 
 #[test]

@@ -350,7 +350,8 @@ fn record_several_demonstrations_at_a_controller_rate() {
         );
     }
     // The demonstrations differ: different lengths or different starts.
-    let starts: Vec<[f64; 6]> = demos.iter().map(|d| d.samples[0].joints_deg).collect();
+    let starts: Vec<[f64; sim_arm::MAX_JOINTS]> =
+        demos.iter().map(|d| d.samples[0].joints_deg).collect();
     assert!(joint_distance(&starts[0], &starts[1]) > 0.5);
     // A rate of 0 is bad input.
     let err = bad_input(&["record", "--task", "C", "--csv", p, "--rate-hz", "0"]);
@@ -381,8 +382,7 @@ fn run_from_given_joints_with_a_step_limit_writes_the_followed_states() {
     let csv = dir.path().join("c.csv");
     ok(&["record", "--task", "C", "--csv", csv.to_str().unwrap()]);
     let demo = &read(&csv)[0];
-    let start: Vec<String> = demo.samples[3]
-        .joints_deg
+    let start: Vec<String> = demo.samples[3].joints_deg[..6]
         .iter()
         .map(|v| (v + 1.0).to_string())
         .collect();
@@ -415,7 +415,7 @@ fn run_from_given_joints_with_a_step_limit_writes_the_followed_states() {
     assert_eq!(followed[0].samples.len() as u64, steps + 1);
     let first = followed[0].samples[0].joints_deg;
     let expect: Vec<f64> = start.split(',').map(|s| s.parse().unwrap()).collect();
-    assert_eq!(first.to_vec(), expect);
+    assert_eq!(first[..6].to_vec(), expect);
     // Outside the joint limits, or the wrong count: bad input.
     let err = bad_input(&[
         "run",

@@ -45,14 +45,14 @@ proptest! {
                     seq_id,
                     index: u32::try_from(k * 3).unwrap(),
                     t_s: 0.0,
-                    joints_deg: j,
+                    joints_deg: sim_arm::joint_slots(&j),
                     pose: Pose::new(xyz, rpy),
                 })
                 .collect();
             trajs.push(Trajectory { seq_id, samples });
         }
         let mut buf = Vec::new();
-        write_csv(&mut buf, &trajs).unwrap();
+        write_csv(&mut buf, &trajs, &ArmModel::pa10_6c()).unwrap();
         let back = read_csv(buf.as_slice(), &ArmModel::pa10_6c()).unwrap();
         let nonempty: Vec<&Trajectory> = trajs.iter().filter(|t| !t.samples.is_empty()).collect();
         prop_assert_eq!(back.len(), nonempty.len());
@@ -83,7 +83,7 @@ fn generated_tasks_round_trip_through_a_file() {
         .collect();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tasks.csv");
-    write_csv_file(&path, &trajs).unwrap();
+    write_csv_file(&path, &trajs, &arm).unwrap();
     let back = read_csv_file(&path, &arm).unwrap();
     assert_eq!(back.len(), trajs.len());
     for (a, b) in trajs.iter().zip(&back) {

@@ -96,7 +96,10 @@ fn a_run_reads_back_with_its_topics_schemas_counts_and_values() {
     for (s, (.., log_time, data)) in demo.samples.iter().zip(&all[DEMONSTRATION_JOINTS]) {
         let m: msg::JointState = from_cdr(data).unwrap();
         assert_eq!(m.name, names);
-        let rad: Vec<f64> = s.joints_deg.iter().map(|q| q.to_radians()).collect();
+        let rad: Vec<f64> = s.joints_deg[..arm.dof()]
+            .iter()
+            .map(|q| q.to_radians())
+            .collect();
         assert_close(&m.position, &rad, 1e-15);
         let t = s.t_s - demo.samples[0].t_s;
         assert_eq!(*log_time, (t * 1e9).round() as u64);
@@ -131,7 +134,7 @@ fn a_run_reads_back_with_its_topics_schemas_counts_and_values() {
     }
     for (q, (.., data)) in report.followed.iter().zip(&all[FOLLOWED_JOINTS]) {
         let m: msg::JointState = from_cdr(data).unwrap();
-        let rad: Vec<f64> = q.iter().map(|q| q.to_radians()).collect();
+        let rad: Vec<f64> = q[..arm.dof()].iter().map(|q| q.to_radians()).collect();
         assert_close(&m.position, &rad, 1e-15);
     }
     // Predictions: the predicted joints and the flags in `effort`.
@@ -140,9 +143,9 @@ fn a_run_reads_back_with_its_topics_schemas_counts_and_values() {
         report.trace.iter().zip(&all[PREDICTION_JOINTS]).enumerate()
     {
         let m: msg::JointState = from_cdr(data).unwrap();
-        let rad: Vec<f64> = s
-            .predicted
-            .map_or_else(Vec::new, |p| p.iter().map(|q| q.to_radians()).collect());
+        let rad: Vec<f64> = s.predicted.map_or_else(Vec::new, |p| {
+            p[..arm.dof()].iter().map(|q| q.to_radians()).collect()
+        });
         assert_close(&m.position, &rad, 1e-15);
         let b = |v: bool| f64::from(u8::from(v));
         let flags = [
@@ -212,7 +215,7 @@ fn a_urdf_arm_is_written_in_ros_units_with_its_names_and_base_link() {
         .collect();
     let urdf = format!(r#"<robot name="six">{links}{joints}</robot>"#);
     let arm = ArmModel::from_urdf_str(&urdf, &sim_arm::ChainEnds::default()).unwrap();
-    let qs = [
+    let qs: [[f64; 6]; 2] = [
         [10.0, 20.0, 30.0, -40.0, 50.0, 125.0],
         [11.0, 21.0, 31.0, -41.0, 51.0, 130.0],
     ];

@@ -16,7 +16,7 @@ fn every_planar_shape_spans_10_to_30_degrees_in_two_joints() {
             .with_min_step_deg(0.0)
             .generate(&arm)
             .unwrap();
-        for j in 0..JOINTS {
+        for j in 0..TASK_JOINTS {
             let (lo, hi) = t
                 .samples
                 .iter()

@@ -7,7 +7,7 @@ use sim_arm::dtw::{extent, normalised_dtw_per_point};
 use sim_arm::prelude::*;
 use sim_arm::{TaskError, Variation};
 
-fn joints(t: &Trajectory) -> Vec<[f64; JOINTS]> {
+fn joints(t: &Trajectory) -> Vec<[f64; MAX_JOINTS]> {
     t.samples.iter().map(|s| s.joints_deg).collect()
 }
 

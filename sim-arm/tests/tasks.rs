@@ -2,7 +2,7 @@
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sim_arm::prelude::*;
-use sim_arm::{QUANTISATION_RANGE_DEG, Variation};
+use sim_arm::{QUANTISATION_RANGE_DEG, Variation, joint_slots};
 
 const SEEDS: [u64; 4] = [0, 1, 7, 12345];
 
@@ -287,7 +287,7 @@ fn sampling_rate_and_dead_band_are_validated() {
 
 // ---- geometry of the demonstrated joint path (samples joined linearly) ------------------
 
-type Q = [f64; 6];
+type Q = [f64; MAX_JOINTS];
 
 fn sub(a: &Q, b: &Q) -> Q {
     std::array::from_fn(|i| a[i] - b[i])
@@ -385,10 +385,10 @@ fn beckoning_repeats() {
             }
             runs
         };
-        assert_eq!(passes(&curled).len(), 4, "seed {seed}");
+        assert_eq!(passes(&joint_slots(&curled)).len(), 4, "seed {seed}");
         // Between strokes the path passes through the raised pose; the first and the last
         // pass are rounded off by the blends into and out of the gesture.
-        let between = passes(&raised);
+        let between = passes(&joint_slots(&raised));
         assert_eq!(between.len(), 3, "seed {seed}: {between:?}");
         // Every sample of the second stroke lies on the path of the third.
         let second = &s[between[0] + 1..=between[1]];

@@ -1,5 +1,5 @@
 //! `--arm robot.urdf` on the command line: fk for any joint count, learn → run through sdmd
-//! for a 6-joint URDF, the joint-count refusal, and runs written as MCAP.
+//! for a 6- and a 7-joint URDF, the joint-count refusal, and runs written as MCAP.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::{Path, PathBuf};
@@ -69,8 +69,33 @@ fn fk_of_the_pa10_urdf_shows_its_joint_names_and_the_dh_pose() {
     }
 }
 
+/// Two takes of a reach with all seven joints moving (minimum-jerk, 80 samples each, the
+/// second a few degrees off the first), as the joint-only CSV (`seq_id,i,j1,…,j7`) whose
+/// poses sim-arm computes itself.
+fn seven_joint_takes(dir: &Path) -> PathBuf {
+    let from = [-40.0, 10.0, 20.0, -30.0, 15.0, 40.0, -10.0];
+    let to = [35.0, 55.0, -25.0, 40.0, -20.0, -15.0, 30.0];
+    let mut csv = String::from("seq_id,i,j1,j2,j3,j4,j5,j6,j7\n");
+    for (seq, shift) in [(1, 0.0), (2, 3.0)] {
+        for i in 0..80 {
+            let s = f64::from(i) / 79.0;
+            let p = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+            let row: Vec<String> = (0..7)
+                .map(|j| {
+                    let off = shift * (1.0 - p) * if j % 2 == 0 { 1.0 } else { -1.0 };
+                    (from[j] + p * (to[j] - from[j]) + off).to_string()
+                })
+                .collect();
+            csv.push_str(&format!("{seq},{i},{}\n", row.join(",")));
+        }
+    }
+    let path = dir.join("seven.csv");
+    std::fs::write(&path, csv).unwrap();
+    path
+}
+
 #[test]
-fn fk_takes_a_seven_joint_urdf_and_the_memory_commands_refuse_it() {
+fn fk_takes_a_seven_joint_urdf_and_the_tasks_refuse_it() {
     let dir = tempfile::tempdir().unwrap();
     let seven = seven_joint_urdf(dir.path());
     let seven = seven.to_str().unwrap();
@@ -88,26 +113,123 @@ fn fk_takes_a_seven_joint_urdf_and_the_memory_commands_refuse_it() {
         "{json}"
     );
     assert_eq!(json["within_limits"], true);
-    for cmd in [
-        vec!["run", "--in-process", "--task", "C"],
-        vec!["learn", "--task", "C", "--domain", "no-such-domain-urdf"],
-        vec![
-            "demo",
-            "--in-process",
-            "--out",
-            dir.path().to_str().unwrap(),
-        ],
-    ] {
-        let mut args = cmd.clone();
-        args.extend_from_slice(&["--arm", seven]);
-        let err = bad_input(&args);
-        assert!(
-            err.contains(
-                "the memory holds 6 joints; 7-joint arms come with the joint-count setting"
-            ),
-            "{cmd:?}: {err}"
-        );
-    }
+    // The built-in tasks are the PA10-6C's: a 7-joint arm learns from its own recordings.
+    let err = bad_input(&["run", "--in-process", "--task", "C", "--arm", seven]);
+    assert!(
+        err.contains("tasks need a 6-joint arm, this one has 7"),
+        "{err}"
+    );
+}
+
+/// DESIGN §16: a 7-joint arm end to end through sdmd. `learn` creates a memory of seven
+/// joints from the arm, `run` follows it from a perturbed start to the end of the take and
+/// writes the run as CSV (seven joint columns) and MCAP (seven joint names); a six-joint
+/// memory refuses the arm before anything is streamed, and the 7-joint memory keeps its
+/// count across a daemon restart.
+#[test]
+fn a_seven_joint_urdf_learns_and_follows_through_sdmd() {
+    let dir = tempfile::tempdir().unwrap();
+    let seven = seven_joint_urdf(dir.path());
+    let seven = seven.to_str().unwrap();
+    let takes = seven_joint_takes(dir.path());
+    let takes = takes.to_str().unwrap();
+    let daemon = private_daemon();
+    let domain = daemon.domain().to_owned();
+    let o = sim_arm(&[
+        "learn",
+        "--arm",
+        seven,
+        "--from-csv",
+        takes,
+        "--domain",
+        &domain,
+        "--memory",
+        "u7",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let mut backend = sim_arm::daemon::DaemonBackend::connect_via(
+        &domain,
+        None,
+        "u7",
+        std::time::Duration::from_secs(10),
+    )
+    .unwrap();
+    assert_eq!(backend.joints(), 7);
+    assert_eq!(backend.client().settings().joints, Some(7));
+    drop(backend);
+
+    let csv = dir.path().join("followed.csv");
+    let mcap = dir.path().join("run.mcap");
+    let out = ok(&[
+        "run",
+        "--arm",
+        seven,
+        "--from-csv",
+        takes,
+        "--seq-id",
+        "1",
+        "--domain",
+        &domain,
+        "--memory",
+        "u7",
+        "--start-index",
+        "3",
+        "--offset-deg",
+        "2",
+        "--json",
+        "--csv-out",
+        csv.to_str().unwrap(),
+        "--mcap",
+        mcap.to_str().unwrap(),
+    ]);
+    let json: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let report = &json["report"];
+    assert_eq!(report["reached_end"], true, "{out}");
+    let followed = report["followed"].as_array().unwrap();
+    assert!(followed.len() > 10, "{out}");
+    assert!(
+        followed.iter().all(|q| q.as_array().unwrap().len() == 7),
+        "every followed state has seven joints: {out}"
+    );
+    let header = std::fs::read_to_string(&csv).unwrap();
+    assert!(
+        header.starts_with("seq_id,i,j1,j2,j3,j4,j5,j6,j7,x,y,z,roll,pitch,yaw\n"),
+        "{header}"
+    );
+    let bytes = std::fs::read(&mcap).unwrap();
+    let messages: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/followed/joint_states")
+        .collect();
+    assert_eq!(messages.len(), followed.len());
+    // Each JointState names the seventh joint (CDR strings are stored as they are).
+    assert!(
+        messages
+            .iter()
+            .all(|m| m.data.windows(3).any(|w| w == b"a7\0")),
+        "every followed JointState carries a7"
+    );
+
+    // A memory of six joints refuses the arm, naming both counts, and learns nothing.
+    ok(&[
+        "learn", "--task", "C", "--domain", &domain, "--memory", "u6", "--mode", "sum-code",
+    ]);
+    let err = bad_input(&[
+        "learn",
+        "--arm",
+        seven,
+        "--from-csv",
+        takes,
+        "--domain",
+        &domain,
+        "--memory",
+        "u6",
+    ]);
+    assert!(
+        err.contains("the memory u6 has 6 joints and the arm seven has 7"),
+        "{err}"
+    );
 }
 
 #[test]

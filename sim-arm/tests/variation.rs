@@ -7,7 +7,7 @@ use sim_arm::Variation;
 use sim_arm::dtw::extent;
 use sim_arm::prelude::*;
 
-fn joints(t: &Trajectory) -> Vec<[f64; JOINTS]> {
+fn joints(t: &Trajectory) -> Vec<[f64; MAX_JOINTS]> {
     t.samples.iter().map(|s| s.joints_deg).collect()
 }
 

@@ -310,7 +310,8 @@ impl RawStream {
         s: &sdm_client::State,
         edit: impl FnOnce(&mut wire::StreamSample),
     ) {
-        let w = wire::WireState::six(s.seq_id, s.index, s.joints, s.pose);
+        let w =
+            wire::WireState::new(s.seq_id, s.index, s.angles(), s.pose).expect("at most 8 joints");
         let mut sample = wire::StreamSample::new(self.id, stream_seq, w);
         edit(&mut sample);
         let delivered = self.publisher.send_copy(sample).expect("send the sample");

@@ -145,7 +145,7 @@ fn what_sim_arm_learnt_survives_a_kill_9_of_the_daemon() {
         .with_seq_id(1)
         .generate(&sim_arm::ArmModel::pa10_6c())
         .unwrap();
-    let probes: Vec<[f64; 6]> = demo
+    let probes: Vec<[f64; 8]> = demo
         .samples
         .iter()
         .map(|s| {

@@ -95,7 +95,7 @@ impl Ctx {
 }
 
 fn wire_state(s: &State) -> WireState {
-    WireState::six(s.seq_id, s.index, s.joints, s.pose)
+    WireState::new(s.seq_id, s.index, s.angles(), s.pose).unwrap()
 }
 
 /// A state of sequence `seq` that stays well inside the default field ranges.
@@ -566,14 +566,28 @@ fn rows() -> Vec<Row> {
             },
         },
         Row {
-            case: "CreateMemory with joint_count 7",
+            case: "CreateMemory of 5 joints with a field of the sixth",
             code: ErrorCode::WrongDimension,
             run: |c| {
                 Answer::of(c.create(
-                    "seven",
+                    "five",
                     spec(|s| {
                         s.present = SPEC_JOINT_COUNT;
-                        s.joint_count = 7;
+                        s.joint_count = 5;
+                        s.fields[5] = WireField::new(-90.0, 90.0, 0.5);
+                    }),
+                ))
+            },
+        },
+        Row {
+            case: "CreateMemory with joint_count 9",
+            code: ErrorCode::OutOfRange,
+            run: |c| {
+                Answer::of(c.create(
+                    "nine",
+                    spec(|s| {
+                        s.present = SPEC_JOINT_COUNT;
+                        s.joint_count = 9;
                     }),
                 ))
             },

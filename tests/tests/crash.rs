@@ -44,7 +44,7 @@ impl Rng {
     }
 }
 
-fn probes() -> Vec<[f64; 6]> {
+fn probes() -> Vec<[f64; 8]> {
     (0..40)
         .map(|k| {
             let mut j = state(k * 17).joints;

@@ -67,7 +67,7 @@ fn streaming_then_predicting_matches_the_in_process_engine() {
         let local = engine.predict_with(&q, EngineOptions::default()).unwrap();
         let local_state = local
             .state
-            .map(|s| State::new(s.seq_id, s.index, s.joints, s.pose));
+            .map(|s| State::from_slice(s.seq_id, s.index, &s.joints[..6], s.pose).unwrap());
         assert_eq!(remote.state, local_state, "query {k}");
         assert_eq!(remote.neighbours, local.diagnostics.neighbours);
         assert_eq!(remote.nearest, local.diagnostics.nearest);

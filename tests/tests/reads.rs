@@ -53,14 +53,14 @@ fn walk(rng: &mut Rng, seq_id: u32, n: u32) -> Vec<State> {
 /// the memory must have been at (`lo`: covered by a flush that had returned before the
 /// request was sent; `hi`: streamed before the answer came).
 struct Seen {
-    query: [f64; 6],
+    query: [f64; 8],
     bits: Vec<u64>,
     lo: usize,
     hi: usize,
 }
 
 /// The bits of an in-process prediction, as [`sdm_tests::bits`] gives them of the daemon's.
-fn local_bits(m: &Memory, q: &[f64; 6]) -> Vec<u64> {
+fn local_bits(m: &Memory, q: &[f64; 8]) -> Vec<u64> {
     match m.predict_history_in(&[*q], PredictOptions::default(), &mut Scratch::default()) {
         Ok(p) => engine_bits(&p),
         Err(e) => panic!("the model refused a query: {e}"),
@@ -68,7 +68,7 @@ fn local_bits(m: &Memory, q: &[f64; 6]) -> Vec<u64> {
 }
 
 fn engine_state(s: &State) -> sdm_service::engine::State {
-    sdm_service::engine::State::new(s.seq_id, s.index, s.joints, s.pose)
+    sdm_service::engine::State::from_slice(s.seq_id, s.index, s.angles(), s.pose).unwrap()
 }
 
 fn one_case(seed: u64) {
@@ -93,7 +93,7 @@ fn one_case(seed: u64) {
     }
     // Then more takes stream in while readers ask.
     let streamed: Vec<State> = (13..=16).flat_map(|s| walk(&mut rng, s, 60)).collect();
-    let queries: Vec<[f64; 6]> = (0..64)
+    let queries: Vec<[f64; 8]> = (0..64)
         .map(|_| {
             let take = &base[(rng.next() % base.len() as u64) as usize];
             let mut q = take[(rng.next() % take.len() as u64) as usize].joints;

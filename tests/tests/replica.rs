@@ -77,7 +77,7 @@ fn assert_same_memory(leader: &str, follower: &str, taught: &[State], at: &str) 
     let (mut l, mut f) = (client(leader, "arm"), client(follower, "arm"));
     for s in taught {
         for offset in [0.0, 0.7, -1.3] {
-            let q: Vec<f64> = s.joints.iter().map(|j| j + offset).collect();
+            let q: Vec<f64> = s.angles().iter().map(|j| j + offset).collect();
             assert_eq!(
                 bits(&l.predict(&q).unwrap()),
                 bits(&f.predict(&q).unwrap()),

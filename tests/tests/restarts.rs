@@ -282,7 +282,7 @@ fn a_repeated_write_is_answered_as_a_repeat_and_counted() {
     let memory = wire::WireName::new("arm").unwrap();
     let states = demo(6, 2);
     let write = |id: u64, s: &State| {
-        let w = wire::WireState::six(s.seq_id, s.index, s.joints, s.pose);
+        let w = wire::WireState::new(s.seq_id, s.index, s.angles(), s.pose).unwrap();
         raw.call(wire::Request::write(id, memory, w))
     };
     let first = write(1, &states[0]);

@@ -120,6 +120,9 @@ enum Command {
         /// RNG seed (default 0).
         #[arg(long)]
         seed: Option<u64>,
+        /// Joints of every state, 1..=8 (default 6): a 7-joint arm needs a 7-joint memory.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=8))]
+        joints: Option<u32>,
         /// Quantisation of every joint: min,max,resolution in degrees, e.g. -185,185,0.1.
         #[arg(long, value_delimiter = ',', num_args = 1, allow_hyphen_values = true)]
         joint_range: Option<Vec<f64>>,
@@ -461,6 +464,7 @@ fn run(cli: &Cli) -> Result<(), Failure> {
             fallback,
             reallocation,
             seed,
+            joints,
             joint_range,
             folds,
             read_gain,
@@ -510,7 +514,9 @@ fn run(cli: &Cli) -> Result<(), Failure> {
                     ReallocationArg::LeastRecentlyUsed => Reallocation::LeastRecentlyUsed,
                 }),
                 seed: *seed,
+                joints: *joints,
                 joint_range,
+                per_joint: Vec::new(),
                 folds: *folds,
                 read_gain: *read_gain,
                 min_step: *min_step,
@@ -606,7 +612,9 @@ fn settings_json(s: &MemorySettings) -> Value {
         "fallback": s.fallback.map(|m| m.name()),
         "reallocation": s.reallocation.map(|m| m.name()),
         "seed": s.seed,
+        "joints": s.joints,
         "joint_range": s.joint_range.map(|(a, b, c)| [a, b, c]),
+        "per_joint": s.per_joint.iter().map(|r| r.map(|(a, b, c)| [a, b, c])).collect::<Vec<_>>(),
         "folds": s.folds,
         "read_gain": s.read_gain,
         "min_step": s.min_step,

@@ -9,7 +9,7 @@ use sdm_proto::{
 };
 
 use crate::engine::{
-    ConfigError, Fallback, FieldRange, JOINTS, JumpPolicy, MemoryConfig, Mode, PredictError,
+    ConfigError, Fallback, FieldRange, JumpPolicy, MemoryConfig, Mode, POSE_START, PredictError,
     Prediction, Read, Reallocation, State, Storage, ValueError, WriteError,
 };
 
@@ -24,46 +24,59 @@ fn unknown_code(what: &str, e: impl std::fmt::Display) -> Refusal {
     refusal(ErrorCode::InvalidRequest, format!("{what}: {e}"))
 }
 
-/// The engine's view of a wire state: exactly six joints.
-pub(crate) fn state_from_wire(w: &WireState) -> Result<State, Refusal> {
-    joints_from_wire(w).map(|joints| State::new(w.seq_id, w.index, joints, w.pose))
+/// The engine's view of a wire state of a memory of `joints` joints.
+pub(crate) fn state_from_wire(w: &WireState, joints: usize) -> Result<State, Refusal> {
+    joints_from_wire(w, joints).map(|slots| State {
+        seq_id: w.seq_id,
+        index: w.index,
+        joints: slots,
+        pose: w.pose,
+    })
 }
 
-/// The six joints of a wire state; any other joint count, or a value in a slot past the
-/// sixth, is a wrong dimension: a sender that fills a seventh slot has an arm with more
-/// joints than the memory, whatever `joint_count` says, and the same rule holds for
-/// `Request::history`.
-pub(crate) fn joints_from_wire(w: &WireState) -> Result<[f64; JOINTS], Refusal> {
-    if w.joint_count != DEFAULT_JOINT_COUNT {
+/// The joints of a wire state for a memory of `joints` joints: another `joint_count`, or a
+/// value in a slot past the count, is a wrong dimension — a sender that fills a slot past
+/// the count has an arm with more joints than the memory, whatever `joint_count` says, and
+/// the same rule holds for `Request::history`.
+pub(crate) fn joints_from_wire(w: &WireState, joints: usize) -> Result<[f64; MAX_JOINTS], Refusal> {
+    if usize::try_from(w.joint_count).ok() != Some(joints) {
         return Err(refusal(
             ErrorCode::WrongDimension,
             format!(
-                "this memory's states have {JOINTS} joints, the request has {}",
+                "this memory's states have {joints} joints, the request has {}",
                 w.joint_count
             ),
         ));
     }
-    if let Some(slot) = w.joints_deg[JOINTS..].iter().position(|&v| v != 0.0) {
-        return Err(refusal(
+    slots_past(&w.joints_deg, joints).map_err(|slot| {
+        refusal(
             ErrorCode::WrongDimension,
             format!(
-                "joints_deg[{}] holds {} but a state of {JOINTS} joints leaves it zero",
-                JOINTS + slot,
-                w.joints_deg[JOINTS + slot]
+                "joints_deg[{slot}] holds {} but a state of {joints} joints leaves it zero",
+                w.joints_deg[slot]
             ),
-        ));
-    }
-    let mut joints = [0.0; JOINTS];
-    joints.copy_from_slice(&w.joints_deg[..JOINTS]);
-    Ok(joints)
+        )
+    })
 }
 
-/// The query and the history of a predict: the current joints first, then the earlier
-/// states, most recent first, each with the query's joint count. Entries past
-/// `history_len` must be zero, like unused joint slots: values there mean a sender whose
-/// count and data disagree, and a silently shorter history would read other folds.
-pub(crate) fn history_from_wire(r: &Request) -> Result<Vec<[f64; JOINTS]>, Refusal> {
-    let current = joints_from_wire(&r.state)?;
+/// The slots, if every one from `joints` on is zero; else the first that is not.
+fn slots_past(slots: &[f64; MAX_JOINTS], joints: usize) -> Result<[f64; MAX_JOINTS], usize> {
+    match slots.iter().skip(joints).position(|&v| v != 0.0) {
+        Some(k) => Err(joints + k),
+        None => Ok(*slots),
+    }
+}
+
+/// The query and the history of a predict for a memory of `joints` joints: the current
+/// joints first, then the earlier states, most recent first, each with the query's joint
+/// count. Entries past `history_len` must be zero, like unused joint slots: values there
+/// mean a sender whose count and data disagree, and a silently shorter history would read
+/// other folds.
+pub(crate) fn history_from_wire(
+    r: &Request,
+    joints: usize,
+) -> Result<Vec<[f64; MAX_JOINTS]>, Refusal> {
+    let current = joints_from_wire(&r.state, joints)?;
     let used = r.history().len();
     if let Some(k) = r.history[used..]
         .iter()
@@ -81,22 +94,26 @@ pub(crate) fn history_from_wire(r: &Request) -> Result<Vec<[f64; JOINTS]>, Refus
     let mut out = Vec::with_capacity(1 + used);
     out.push(current);
     for (k, h) in r.history().iter().enumerate() {
-        let mut joints = [0.0; JOINTS];
-        joints.copy_from_slice(&h[..JOINTS]);
-        if h[JOINTS..].iter().any(|&v| v != 0.0) {
-            return Err(refusal(
+        let slots = slots_past(h, joints).map_err(|_| {
+            refusal(
                 ErrorCode::WrongDimension,
-                format!("history[{k}] has values past joint {JOINTS}"),
-            ));
-        }
-        out.push(joints);
+                format!("history[{k}] has values past joint {joints}"),
+            )
+        })?;
+        out.push(slots);
     }
     Ok(out)
 }
 
-/// An engine state on the wire.
-pub(crate) fn state_to_wire(s: &State) -> WireState {
-    WireState::six(s.seq_id, s.index, s.joints, s.pose)
+/// An engine state of a memory of `joints` joints on the wire.
+pub(crate) fn state_to_wire(s: &State, joints: usize) -> WireState {
+    let mut w = WireState::zeroed();
+    w.seq_id = s.seq_id;
+    w.index = s.index;
+    w.joint_count = joints as u32;
+    w.joints_deg = s.joints;
+    w.pose = s.pose;
+    w
 }
 
 /// A prediction on the wire; undefined distances are NaN. `limit` is the jump limit in force,
@@ -104,6 +121,7 @@ pub(crate) fn state_to_wire(s: &State) -> WireState {
 /// there is one; a jump's own step takes its place.
 pub(crate) fn prediction_to_wire(
     p: &Prediction,
+    joints: usize,
     limit: Option<f64>,
     step: Option<f64>,
 ) -> WirePrediction {
@@ -122,7 +140,7 @@ pub(crate) fn prediction_to_wire(
     }
     if let Some(s) = &p.state {
         w.has_state = 1;
-        w.state = state_to_wire(s);
+        w.state = state_to_wire(s, joints);
     }
     w.fell_back = u32::from(p.fell_back);
     w.neighbours = p.diagnostics.neighbours;
@@ -137,6 +155,7 @@ fn value_refusal(e: &ValueError) -> Refusal {
     let code = match e {
         ValueError::NotFinite { .. } => ErrorCode::InvalidNumber,
         ValueError::OutOfRange { .. } => ErrorCode::OutOfRange,
+        ValueError::Unused { .. } => ErrorCode::WrongDimension,
     };
     refusal(code, e.to_string())
 }
@@ -210,7 +229,7 @@ pub(crate) fn config_to_spec(c: &MemoryConfig) -> WireMemorySpec {
     s.capacity = c.capacity;
     s.min_active = c.min_active;
     s.folds = c.folds;
-    s.joint_count = DEFAULT_JOINT_COUNT;
+    s.joint_count = c.joints;
     s.radius = c.radius;
     s.learning_rate = c.learning_rate;
     s.seed = c.seed;
@@ -221,11 +240,11 @@ pub(crate) fn config_to_spec(c: &MemoryConfig) -> WireMemorySpec {
         s.present |= SPEC_MAX_STEP;
         s.max_step = m;
     }
-    for j in 0..JOINTS {
+    for j in 0..c.joint_count() {
         s.fields[field::joint(j)] = field_to_wire(&c.fields[j]);
     }
     for k in 0..6 {
-        s.fields[field::X + k] = field_to_wire(&c.fields[JOINTS + k]);
+        s.fields[field::X + k] = field_to_wire(&c.fields[POSE_START + k]);
     }
     s
 }
@@ -268,15 +287,16 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
             ),
         ));
     }
-    if let Some(n) = s.get(SPEC_JOINT_COUNT, s.joint_count)
-        && n != DEFAULT_JOINT_COUNT
-    {
+    let joints = s
+        .get(SPEC_JOINT_COUNT, s.joint_count)
+        .unwrap_or(DEFAULT_JOINT_COUNT);
+    if !(1..=MAX_JOINTS as u32).contains(&joints) {
         return Err(refusal(
-            ErrorCode::WrongDimension,
-            format!("memories have {JOINTS} joints, the spec asks for {n}"),
+            ErrorCode::OutOfRange,
+            format!("a memory has 1 to {MAX_JOINTS} joints, the spec asks for {joints}"),
         ));
     }
-    let mut b = MemoryConfig::builder(mode);
+    let mut b = MemoryConfig::builder(mode).joints(joints);
     if let Some(st) = s.storage().map_err(|e| unknown_code("storage", e))? {
         b = b.storage(match st {
             sdm_proto::Storage::SingleBit => Storage::SingleBit,
@@ -371,10 +391,14 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
         if f.is_default() {
             continue;
         }
-        if j >= JOINTS {
+        if j >= config.joint_count() {
             return Err(refusal(
                 ErrorCode::WrongDimension,
-                format!("field j{} is set but memories have {JOINTS} joints", j + 1),
+                format!(
+                    "field j{} is set but the memory has {} joints",
+                    j + 1,
+                    config.joints
+                ),
             ));
         }
         config.fields[j] = FieldRange::new(f.min, f.max, f.resolution);
@@ -382,7 +406,7 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
     for k in 0..6 {
         let f = &s.fields[field::X + k];
         if !f.is_default() {
-            config.fields[JOINTS + k] = FieldRange::new(f.min, f.max, f.resolution);
+            config.fields[POSE_START + k] = FieldRange::new(f.min, f.max, f.resolution);
         }
     }
     config.validate().map_err(|e| config_refusal(&e))?;
@@ -411,6 +435,7 @@ pub(crate) fn config_refusal(e: &ConfigError) -> Refusal {
         | ConfigError::MinStep(_)
         | ConfigError::MaxStep(_)
         | ConfigError::LearningRate(_)
+        | ConfigError::Joints(_)
         | ConfigError::Field { .. } => ErrorCode::OutOfRange,
     };
     refusal(code, e.to_string())
@@ -491,9 +516,28 @@ mod tests {
         assert_eq!(code(folds), ErrorCode::OutOfRange);
         let joints = |s: &mut WireMemorySpec| {
             s.present = SPEC_JOINT_COUNT;
-            s.joint_count = 7;
+            s.joint_count = 9;
         };
-        assert_eq!(code(joints), ErrorCode::WrongDimension);
+        assert_eq!(code(joints), ErrorCode::OutOfRange);
+        let none = |s: &mut WireMemorySpec| {
+            s.present = SPEC_JOINT_COUNT;
+            s.joint_count = 0;
+        };
+        assert_eq!(code(none), ErrorCode::OutOfRange);
+        let past = |s: &mut WireMemorySpec| {
+            s.present = SPEC_JOINT_COUNT;
+            s.joint_count = 5;
+            s.fields[field::joint(5)] = WireField {
+                min: -10.0,
+                max: 10.0,
+                resolution: 1.0,
+            };
+        };
+        assert_eq!(code(past), ErrorCode::WrongDimension);
+        let mut seven = WireMemorySpec::zeroed();
+        seven.present = SPEC_JOINT_COUNT;
+        seven.joint_count = 7;
+        assert_eq!(spec_to_config(&seven).map(|c| c.joints), Ok(7));
         let nan = |s: &mut WireMemorySpec| {
             s.present = SPEC_RADIUS;
             s.radius = f64::NAN;
@@ -565,18 +609,23 @@ mod tests {
     }
 
     #[test]
-    fn a_state_needs_six_joints() {
+    fn a_state_needs_the_memorys_joint_count() {
         let mut w = WireState::six(1, 2, [1.0; 6], [0.0; 6]);
-        assert!(state_from_wire(&w).is_ok());
-        w.joint_count = 7;
+        assert!(state_from_wire(&w, 6).is_ok());
         assert_eq!(
-            state_from_wire(&w).unwrap_err().code,
+            state_from_wire(&w, 7).unwrap_err().code,
             ErrorCode::WrongDimension
         );
-        w.joint_count = 6;
-        w.joints_deg[6] = 1.0;
+        w.joint_count = 7;
         assert_eq!(
-            state_from_wire(&w).unwrap_err().code,
+            state_from_wire(&w, 6).unwrap_err().code,
+            ErrorCode::WrongDimension
+        );
+        w.joints_deg[6] = 2.0;
+        assert_eq!(state_from_wire(&w, 7).map(|s| s.joints[6]), Ok(2.0));
+        w.joint_count = 6;
+        assert_eq!(
+            state_from_wire(&w, 6).unwrap_err().code,
             ErrorCode::WrongDimension,
             "an unused slot must be zero, in a state as in a history"
         );
@@ -587,17 +636,17 @@ mod tests {
         let arm = sdm_proto::WireName::new("arm").unwrap();
         let query = WireState::six(1, 2, [1.0; 6], [0.0; 6]);
         let good = Request::predict(1, arm, query).with_history(&[&[2.0; 6]]);
-        assert_eq!(history_from_wire(&good).unwrap().len(), 2);
+        assert_eq!(history_from_wire(&good, 6).unwrap().len(), 2);
         let mut past_len = good;
         past_len.history[3][0] = 5.0;
         assert_eq!(
-            history_from_wire(&past_len).unwrap_err().code,
+            history_from_wire(&past_len, 6).unwrap_err().code,
             ErrorCode::WrongDimension
         );
         let mut past_joints = good;
         past_joints.history[0][7] = 5.0;
         assert_eq!(
-            history_from_wire(&past_joints).unwrap_err().code,
+            history_from_wire(&past_joints, 6).unwrap_err().code,
             ErrorCode::WrongDimension
         );
     }

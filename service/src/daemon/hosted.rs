@@ -565,7 +565,8 @@ impl Hosted {
                 }
             }
             Op::Write => {
-                let state = match state_from_wire(&request.state) {
+                let state = match state_from_wire(&request.state, self.store.memory().joint_count())
+                {
                     Ok(s) => s,
                     Err(r) => return self.refuse(incoming, r.code, &r.message),
                 };
@@ -864,7 +865,7 @@ impl Hosted {
             return self.refuse_sample(stream_id, seq, "the memory is a read-only replica");
         }
         let resent = sample.flags & STREAM_FLAG_RESENT != 0;
-        let state = match state_from_wire(&sample.state) {
+        let state = match state_from_wire(&sample.state, self.store.memory().joint_count()) {
             Ok(s) => s,
             Err(r) => return self.refuse_sample(stream_id, seq, &r.message),
         };

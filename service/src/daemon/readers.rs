@@ -137,7 +137,7 @@ pub(crate) fn predict_on(
     request: &Request,
     scratch: &mut Scratch,
 ) -> Result<WirePrediction, Refusal> {
-    let history = history_from_wire(request)?;
+    let history = history_from_wire(request, memory.joint_count())?;
     let options = PredictOptions {
         // validate_envelope has refused both bits together.
         mean_distance: if request.flags & REQUEST_FLAG_SKIP_MEAN_DISTANCE != 0 {
@@ -159,7 +159,12 @@ pub(crate) fn predict_on(
         (None, Some(s)) => Some(memory.step_distance(&history[0], &s.joints)),
         (None, None) => None,
     };
-    Ok(prediction_to_wire(&p, memory.max_step_limit(), step))
+    Ok(prediction_to_wire(
+        &p,
+        memory.joint_count(),
+        memory.max_step_limit(),
+        step,
+    ))
 }
 
 /// The running mean of one memory's engine time per prediction, which decides whether a

@@ -1,6 +1,6 @@
 //! Byte layouts of log segments, records and snapshots (documented in the module docs).
 
-use crate::engine::{DATUM_FIELDS, Memory, State};
+use crate::engine::{DATUM_FIELDS, DEFAULT_JOINTS, MAX_JOINTS, Memory, State};
 
 use super::error::Damage;
 
@@ -24,7 +24,12 @@ pub(crate) const SNAPSHOT_HEADER_LEN: usize = 40;
 
 const TAG_OBSERVE_V1: u8 = 1;
 const TAG_END_SEQUENCE_V1: u8 = 2;
-const OBSERVE_V1_LEN: usize = 1 + 4 + 4 + DATUM_FIELDS * 8;
+/// A state of up to eight joints: every joint slot, then the pose.
+const TAG_OBSERVE_V2: u8 = 3;
+/// Six joints and the pose: how a state with nothing past its sixth joint is still logged,
+/// so that a six-joint memory's log is byte for byte what it was.
+const OBSERVE_V1_LEN: usize = 1 + 4 + 4 + (DEFAULT_JOINTS + 6) * 8;
+const OBSERVE_V2_LEN: usize = 1 + 4 + 4 + DATUM_FIELDS * 8;
 const END_SEQUENCE_V1_LEN: usize = 1 + 4;
 
 /// One logical operation of the write-ahead log.
@@ -44,10 +49,12 @@ impl Record {
     fn encode(&self, out: &mut Vec<u8>) {
         match self {
             Record::Observe(s) => {
-                out.push(TAG_OBSERVE_V1);
+                let six = s.used_joints() <= DEFAULT_JOINTS;
+                out.push(if six { TAG_OBSERVE_V1 } else { TAG_OBSERVE_V2 });
                 out.extend_from_slice(&s.seq_id.to_le_bytes());
                 out.extend_from_slice(&s.index.to_le_bytes());
-                for v in s.values() {
+                let joints = if six { DEFAULT_JOINTS } else { MAX_JOINTS };
+                for v in s.joints[..joints].iter().chain(&s.pose) {
                     out.extend_from_slice(&v.to_bits().to_le_bytes());
                 }
             }
@@ -74,15 +81,23 @@ impl Record {
             }
         };
         match tag {
-            TAG_OBSERVE_V1 => {
-                expect(OBSERVE_V1_LEN)?;
-                let seq_id = u32_at(payload, 1);
-                let index = u32_at(payload, 5);
-                let mut values = [0.0; DATUM_FIELDS];
-                for (k, v) in values.iter_mut().enumerate() {
-                    *v = f64::from_bits(u64_at(payload, 9 + 8 * k));
+            TAG_OBSERVE_V1 | TAG_OBSERVE_V2 => {
+                let joints = if tag == TAG_OBSERVE_V1 {
+                    expect(OBSERVE_V1_LEN)?;
+                    DEFAULT_JOINTS
+                } else {
+                    expect(OBSERVE_V2_LEN)?;
+                    MAX_JOINTS
+                };
+                let value = |k: usize| f64::from_bits(u64_at(payload, 9 + 8 * k));
+                let mut state = State::new(u32_at(payload, 1), u32_at(payload, 5), [], [0.0; 6]);
+                for (k, j) in state.joints[..joints].iter_mut().enumerate() {
+                    *j = value(k);
                 }
-                Ok(Record::Observe(State::from_values(seq_id, index, &values)))
+                for (k, p) in state.pose.iter_mut().enumerate() {
+                    *p = value(joints + k);
+                }
+                Ok(Record::Observe(state))
             }
             TAG_END_SEQUENCE_V1 => {
                 expect(END_SEQUENCE_V1_LEN)?;

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::state::{DATUM_FIELDS, FIELD_NAMES, JOINTS};
+use super::state::{DATUM_FIELDS, DEFAULT_JOINTS, FIELD_NAMES, MAX_JOINTS, POSE_START};
 
 /// How addresses and data are represented, and which distance compares them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -190,8 +190,11 @@ pub const DEFAULT_Z_RANGE: FieldRange = FieldRange::new(-1.0, 2.0, 0.001);
 /// Default range of roll, pitch and yaw: ±180° at 0.1°.
 pub const DEFAULT_ANGLE_RANGE: FieldRange = FieldRange::new(-180.0, 180.0, 0.1);
 
-/// The default quantisation of all twelve fields, suited to a PA10-6C-sized arm.
+/// The default quantisation of every field, suited to a PA10-6C-sized arm (joint slots
+/// past a memory's joint count are not used).
 pub const DEFAULT_FIELDS: [FieldRange; DATUM_FIELDS] = [
+    DEFAULT_JOINT_RANGE,
+    DEFAULT_JOINT_RANGE,
     DEFAULT_JOINT_RANGE,
     DEFAULT_JOINT_RANGE,
     DEFAULT_JOINT_RANGE,
@@ -244,8 +247,12 @@ pub struct MemoryConfig {
     pub read: Read,
     /// What to answer when the neighbourhood is empty.
     pub fallback: Fallback,
-    /// Quantisation of j1..j6, x, y, z, roll, pitch, yaw. In arithmetic mode only the ranges
-    /// are used, to refuse values outside them.
+    /// Joints of every state, `1..=MAX_JOINTS` (DESIGN §16): the address is this many joint
+    /// angles. Fixed when the memory is created; a state with more is refused.
+    pub joints: u32,
+    /// Quantisation of j1..j8, x, y, z, roll, pitch, yaw; the joint slots past `joints` are
+    /// not used (but must still be valid ranges). In arithmetic mode only the ranges are
+    /// used, to refuse values outside them.
     pub fields: [FieldRange; DATUM_FIELDS],
     /// Seed of the memory's ChaCha8 random number generator.
     pub seed: u64,
@@ -390,6 +397,7 @@ impl MemoryConfig {
                 Read::Mean
             },
             fallback: Fallback::Nearest,
+            joints: DEFAULT_JOINTS as u32,
             fields: DEFAULT_FIELDS,
             seed: 0,
             folds: 1,
@@ -484,11 +492,15 @@ impl MemoryConfig {
         if self.mode == Mode::Binary && self.read == Read::Mean {
             return Err(ConfigError::BinaryMeanRead);
         }
+        if !(1..=MAX_JOINTS as u32).contains(&self.joints) {
+            return Err(ConfigError::Joints(self.joints));
+        }
         for (i, f) in self.fields.iter().enumerate() {
             validate_field(FIELD_NAMES[i], f)?;
         }
         if self.mode == Mode::Binary {
-            let bits: u32 = self.fields[..JOINTS]
+            let bits: u32 = self
+                .joint_fields()
                 .iter()
                 .map(FieldRange::binary_width)
                 .sum();
@@ -499,11 +511,26 @@ impl MemoryConfig {
         Ok(())
     }
 
+    /// The number of joints, as an index bound.
+    pub fn joint_count(&self) -> usize {
+        (self.joints as usize).min(MAX_JOINTS)
+    }
+
+    /// The quantisation of the joints in use.
+    pub fn joint_fields(&self) -> &[FieldRange] {
+        &self.fields[..self.joint_count()]
+    }
+
+    /// The datum fields in use, in datum order: the joints, then the pose.
+    pub fn used_fields(&self) -> impl Iterator<Item = usize> + use<> {
+        (0..self.joint_count()).chain(POSE_START..DATUM_FIELDS)
+    }
+
     /// Width of an address in bits (binary and sum-code), or the number of joints (arithmetic).
     pub fn address_bits(&self) -> u32 {
-        let joints = &self.fields[..JOINTS];
+        let joints = self.joint_fields();
         match self.mode {
-            Mode::Arithmetic => JOINTS as u32,
+            Mode::Arithmetic => self.joints,
             Mode::Binary => joints.iter().map(FieldRange::binary_width).sum(),
             Mode::SumCode => joints.iter().map(FieldRange::levels).sum(),
         }
@@ -517,7 +544,8 @@ impl MemoryConfig {
     /// budget before creating a memory, so it errs high (the tree is counted at twice its
     /// points, for leaves half full after removals).
     pub fn max_bytes(&self) -> u64 {
-        let joints = JOINTS as u64;
+        let joints = u64::from(self.joints);
+        // Rows of data keep every slot (see `DATUM_FIELDS`); address columns only the used.
         let (addr, data, packed, tree) = match self.mode {
             Mode::Arithmetic => (joints * 8, DATUM_FIELDS as u64 * 8, 0, 2 * (joints * 8 + 4)),
             Mode::Binary => {
@@ -555,7 +583,8 @@ impl MemoryConfig {
         // seq_id, index, last_used.
         let per_location = addr + data + 16 + packed + tree + nodes + recency;
         let level_sums = match self.mode {
-            Mode::SumCode => self.fields[..JOINTS]
+            Mode::SumCode => self
+                .joint_fields()
                 .iter()
                 .map(|f| u64::from(f.levels()) * 16)
                 .sum(),
@@ -570,9 +599,12 @@ impl MemoryConfig {
     /// Width of a datum in bits (binary and sum-code), or the number of fields (arithmetic).
     pub fn datum_bits(&self) -> u32 {
         match self.mode {
-            Mode::Arithmetic => DATUM_FIELDS as u32,
-            Mode::Binary => self.fields.iter().map(FieldRange::binary_width).sum(),
-            Mode::SumCode => self.fields.iter().map(FieldRange::levels).sum(),
+            Mode::Arithmetic => self.joints + 6,
+            Mode::Binary => self
+                .used_fields()
+                .map(|f| self.fields[f].binary_width())
+                .sum(),
+            Mode::SumCode => self.used_fields().map(|f| self.fields[f].levels()).sum(),
         }
     }
 }
@@ -663,9 +695,14 @@ impl MemoryConfigBuilder {
         self.config.fallback = fallback;
         self
     }
-    /// Quantisation of all six joints.
+    /// Number of joints of every state, 1 to [`MAX_JOINTS`].
+    pub fn joints(mut self, joints: u32) -> Self {
+        self.config.joints = joints;
+        self
+    }
+    /// Quantisation of every joint.
     pub fn joint_range(mut self, range: FieldRange) -> Self {
-        self.config.fields[..JOINTS].fill(range);
+        self.config.fields[..MAX_JOINTS].fill(range);
         self
     }
     /// Quantisation of all fields.
@@ -704,9 +741,13 @@ impl MemoryConfigBuilder {
         self.config.jump = policy;
         self
     }
-    /// The validated configuration.
-    pub fn build(self) -> Result<MemoryConfig, ConfigError> {
+    /// The validated configuration. The joint slots past the joint count take the default
+    /// range, whatever was set for them: they are not used, and a memory's configuration
+    /// is then the same however it was built (or read back from the wire).
+    pub fn build(mut self) -> Result<MemoryConfig, ConfigError> {
         self.config.validate()?;
+        let used = self.config.joint_count();
+        self.config.fields[used..MAX_JOINTS].fill(DEFAULT_JOINT_RANGE);
         Ok(self.config)
     }
 }
@@ -758,10 +799,13 @@ pub enum ConfigError {
     /// Binary mode reads by majority; a mean of natural-binary bits is not a value.
     #[error("binary mode reads by per-bit majority; read = \"mean\" applies to sum-code only")]
     BinaryMeanRead,
+    /// The joint count is 0 or above [`MAX_JOINTS`].
+    #[error("joints must lie in 1..={MAX_JOINTS}, got {0}")]
+    Joints(u32),
     /// A quantisation range is unusable.
     #[error("field {field}: {reason}")]
     Field {
-        /// The field's name (j1..j6, x, y, z, roll, pitch, yaw).
+        /// The field's name (j1..j8, x, y, z, roll, pitch, yaw).
         field: &'static str,
         /// What is wrong with it.
         reason: &'static str,

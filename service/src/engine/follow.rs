@@ -1,7 +1,7 @@
 //! Closed-loop following of a demonstration, and the error count of the evaluation: the
 //! paper's (Table I: stuck or backwards) extended by jumps and skips (DESIGN §8).
 
-use super::state::{JOINTS, State, joint_distance};
+use super::state::{MAX_JOINTS, State, joint_distance};
 
 /// Limits of one closed-loop run, and what counts as a skip or a jump.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,7 +136,7 @@ pub struct Answer<P> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowStep<P> {
     /// The joints the prediction was asked from.
-    pub query: [f64; JOINTS],
+    pub query: [f64; MAX_JOINTS],
     /// What the predictor answered (`None`: nothing to follow).
     pub predicted: Option<State>,
     /// The predictor's full answer, e.g. with diagnostics.
@@ -180,7 +180,7 @@ pub struct FollowReport<P> {
 
 /// The index of the demonstrated sample nearest (Euclidean over the joints) to `joints`;
 /// ties go to the earlier sample.
-pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
+pub fn nearest_index(demo: &[State], joints: &[f64; MAX_JOINTS]) -> Option<u32> {
     let mut best: Option<(f64, u32)> = None;
     for s in demo {
         let d = joint_distance(&s.joints, joints);
@@ -211,7 +211,7 @@ pub fn nearest_index(demo: &[State], joints: &[f64; JOINTS]) -> Option<u32> {
 /// or NaN joints).
 pub fn monotone_index(
     demo: &[State],
-    joints: &[f64; JOINTS],
+    joints: &[f64; MAX_JOINTS],
     from: u32,
     tolerance: f64,
 ) -> Option<u32> {
@@ -224,15 +224,18 @@ pub fn monotone_index(
         .windows(2)
         .map(|w| {
             let (a, b) = (&w[0].joints, &w[1].joints);
-            let ab: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+            let ab: [f64; MAX_JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
             let len2: f64 = ab.iter().map(|x| x * x).sum();
             let f = if len2 > 0.0 {
-                let t: f64 = (0..JOINTS).map(|j| (joints[j] - a[j]) * ab[j]).sum::<f64>() / len2;
+                let t: f64 = (0..MAX_JOINTS)
+                    .map(|j| (joints[j] - a[j]) * ab[j])
+                    .sum::<f64>()
+                    / len2;
                 t.clamp(0.0, 1.0)
             } else {
                 0.0
             };
-            let p: [f64; JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
+            let p: [f64; MAX_JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
             let nearer = if joint_distance(a, joints) <= joint_distance(b, joints) {
                 w[0].index
             } else {
@@ -288,7 +291,7 @@ fn match_tolerance(demo: &[State]) -> f64 {
 /// Where along the demonstrated joint path (consecutive samples joined linearly) the point
 /// nearest to `joints` lies, as a fractional sample index: `i_k + f·(i_k+1 − i_k)` for the
 /// point `f` of the way from sample k to k + 1. `None` for an empty demonstration.
-pub fn path_progress(demo: &[State], joints: &[f64; JOINTS]) -> Option<f64> {
+pub fn path_progress(demo: &[State], joints: &[f64; MAX_JOINTS]) -> Option<f64> {
     let first = demo.first()?;
     let mut best = (
         joint_distance(&first.joints, joints),
@@ -296,15 +299,18 @@ pub fn path_progress(demo: &[State], joints: &[f64; JOINTS]) -> Option<f64> {
     );
     for w in demo.windows(2) {
         let (a, b) = (&w[0].joints, &w[1].joints);
-        let ab: [f64; JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
+        let ab: [f64; MAX_JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
         let len2: f64 = ab.iter().map(|x| x * x).sum();
         let f = if len2 > 0.0 {
-            let t: f64 = (0..JOINTS).map(|j| (joints[j] - a[j]) * ab[j]).sum::<f64>() / len2;
+            let t: f64 = (0..MAX_JOINTS)
+                .map(|j| (joints[j] - a[j]) * ab[j])
+                .sum::<f64>()
+                / len2;
             t.clamp(0.0, 1.0)
         } else {
             0.0
         };
-        let p: [f64; JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
+        let p: [f64; MAX_JOINTS] = std::array::from_fn(|j| a[j] + ab[j] * f);
         let d = joint_distance(&p, joints);
         if d < best.0 {
             let (i0, i1) = (f64::from(w[0].index), f64::from(w[1].index));
@@ -338,9 +344,9 @@ fn end_zone(demo: &[State], arc_deg: f64) -> Option<u32> {
 /// keep.
 pub fn follow<P, E>(
     demo: &[State],
-    start: &[f64; JOINTS],
+    start: &[f64; MAX_JOINTS],
     options: FollowOptions,
-    mut predict: impl FnMut(&[f64; JOINTS]) -> Result<(Option<State>, P), E>,
+    mut predict: impl FnMut(&[f64; MAX_JOINTS]) -> Result<(Option<State>, P), E>,
 ) -> Result<FollowReport<P>, E> {
     follow_answers(demo, start, options, |q| {
         predict(q).map(|(state, extra)| Answer {
@@ -364,9 +370,9 @@ pub fn follow<P, E>(
 /// counts as reached only when no step was a jump or a skip.
 pub fn follow_answers<P, E>(
     demo: &[State],
-    start: &[f64; JOINTS],
+    start: &[f64; MAX_JOINTS],
     options: FollowOptions,
-    mut predict: impl FnMut(&[f64; JOINTS]) -> Result<Answer<P>, E>,
+    mut predict: impl FnMut(&[f64; MAX_JOINTS]) -> Result<Answer<P>, E>,
 ) -> Result<FollowReport<P>, E> {
     let mut report = FollowReport {
         steps: Vec::new(),
@@ -382,7 +388,7 @@ pub fn follow_answers<P, E>(
     };
     let end_zone = end_zone(demo, options.end_arc_deg).unwrap_or(last);
     let tolerance = match_tolerance(demo);
-    let at = |joints: &[f64; JOINTS], progress: u32| {
+    let at = |joints: &[f64; MAX_JOINTS], progress: u32| {
         if options.monotone {
             monotone_index(demo, joints, progress, tolerance)
         } else {
@@ -461,12 +467,13 @@ pub fn follow_answers<P, E>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::state::pad;
 
     /// A straight demonstration along j1, `n` samples `step` degrees apart.
     fn line(n: u32, step: f64) -> Vec<State> {
         (0..n)
             .map(|i| {
-                let mut j = [0.0; JOINTS];
+                let mut j = [0.0; MAX_JOINTS];
                 j[0] = f64::from(i) * step;
                 State::new(1, i, j, [0.0; 6])
             })
@@ -474,7 +481,7 @@ mod tests {
     }
 
     /// A predictor that moves `by` samples ahead of the query's nearest sample.
-    fn ahead(demo: &[State], by: u32) -> impl FnMut(&[f64; JOINTS]) -> Result<Answer<()>, ()> {
+    fn ahead(demo: &[State], by: u32) -> impl FnMut(&[f64; MAX_JOINTS]) -> Result<Answer<()>, ()> {
         move |q| {
             let i = nearest_index(demo, q).unwrap_or(0);
             let last = demo.len() as u32 - 1;
@@ -491,7 +498,7 @@ mod tests {
     fn recurring() -> Vec<State> {
         (0..30u32)
             .map(|i| {
-                let mut j = [0.0; JOINTS];
+                let mut j = [0.0; MAX_JOINTS];
                 if i < 24 {
                     let phi = std::f64::consts::TAU * f64::from(i % 12) / 12.0;
                     j[0] = 20.0 * phi.cos();
@@ -506,7 +513,10 @@ mod tests {
     }
 
     /// A predictor that walks the demonstration sample by sample, whatever it is asked.
-    fn walker(demo: &[State], then: u32) -> impl FnMut(&[f64; JOINTS]) -> Result<Answer<()>, ()> {
+    fn walker(
+        demo: &[State],
+        then: u32,
+    ) -> impl FnMut(&[f64; MAX_JOINTS]) -> Result<Answer<()>, ()> {
         let mut next = 0usize;
         let order: Vec<State> = demo
             .iter()
@@ -561,7 +571,7 @@ mod tests {
         // Up j1 by 1° a sample to 10°, then back down along j2 = 0.5°: a cusp at sample 10.
         let demo: Vec<State> = (0..21u32)
             .map(|i| {
-                let mut j = [0.0; JOINTS];
+                let mut j = [0.0; MAX_JOINTS];
                 if i <= 10 {
                     j[0] = f64::from(i);
                 } else {
@@ -572,15 +582,11 @@ mod tests {
             })
             .collect();
         // Straight up to 7°, across to the return stroke, then down along it.
-        let path: Vec<[f64; JOINTS]> = (0..=7)
-            .map(|i| [f64::from(i), 0.0, 0.0, 0.0, 0.0, 0.0])
-            .chain(
-                (0..=7)
-                    .rev()
-                    .map(|i| [f64::from(i), 0.5, 0.0, 0.0, 0.0, 0.0]),
-            )
+        let path: Vec<[f64; MAX_JOINTS]> = (0..=7)
+            .map(|i| pad(&[f64::from(i), 0.0]))
+            .chain((0..=7).rev().map(|i| pad(&[f64::from(i), 0.5])))
             .collect();
-        let walk = |q: &[f64; JOINTS]| {
+        let walk = |q: &[f64; MAX_JOINTS]| {
             let k = path
                 .iter()
                 .position(|p| p == q)
@@ -708,7 +714,7 @@ mod tests {
     fn progress_on_the_path_counts_advances_shorter_than_a_sample() {
         let demo = line(10, 8.0);
         // A predictor that moves 3° along the line: a sample every 2–3 steps.
-        let step = |q: &[f64; JOINTS]| {
+        let step = |q: &[f64; MAX_JOINTS]| {
             let mut next = *q;
             next[0] = (q[0] + 3.0).min(72.0);
             Ok::<_, ()>(Answer {
@@ -727,10 +733,7 @@ mod tests {
         let on_path = follow_answers(&demo, &demo[0].joints, opts, step).unwrap();
         assert_eq!(on_path.errors, 0);
         assert!(on_path.reached_end);
-        assert_eq!(
-            path_progress(&demo, &[12.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-            Some(1.5)
-        );
+        assert_eq!(path_progress(&demo, &pad(&[12.0])), Some(1.5));
     }
 
     #[test]
@@ -739,11 +742,11 @@ mod tests {
         // second-to-last is at the goal.
         let mut demo = line(10, 8.0);
         for (k, d) in [72.05, 72.08, 72.1].into_iter().enumerate() {
-            let mut j = [0.0; JOINTS];
+            let mut j = [0.0; MAX_JOINTS];
             j[0] = d;
             demo.push(State::new(1, 10 + k as u32, j, [0.0; 6]));
         }
-        let stop_short = |q: &[f64; JOINTS]| {
+        let stop_short = |q: &[f64; MAX_JOINTS]| {
             let mut next = *q;
             next[0] = (q[0] + 8.0).min(72.08);
             Ok::<_, ()>(Answer {

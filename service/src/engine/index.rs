@@ -23,7 +23,7 @@
 //! Every node keeps the bounding box of its points, which is what the search prunes with:
 //! a cell crossed by a trajectory is mostly empty, its box a thin sliver around the path.
 
-use super::state::JOINTS;
+use super::state::MAX_JOINTS;
 
 /// Points per leaf before it splits (a leaf of identical points never splits).
 const BUCKET: usize = 16;
@@ -39,13 +39,13 @@ pub(crate) trait Space {
     /// A per-dimension distance from the query to a cell (a lower bound on the point's).
     type Off: Copy + Default + std::fmt::Debug;
     /// The distance as the brute-force scan computes it, bit for bit.
-    fn distance(p: &[Self::C; JOINTS], q: &[Self::C; JOINTS]) -> f64;
+    fn distance(p: &[Self::C; MAX_JOINTS], q: &[Self::C; MAX_JOINTS]) -> f64;
     /// `hi − lo` for `lo ≤ hi`, computed as the distance computes a coordinate difference
     /// (the offset of a query from a box face, a lower bound on a point's difference).
     fn offset(lo: Self::C, hi: Self::C) -> Self::Off;
     /// True when every point whose per-dimension differences from the query are at least
     /// `off` lies farther than `t` (so a box with these offsets can be skipped).
-    fn exceeds(off: &[Self::Off; JOINTS], t: f64) -> bool;
+    fn exceeds(off: &[Self::Off; MAX_JOINTS], t: f64) -> bool;
     /// A split value strictly inside `(lo, hi)`, if the cell can still be halved.
     fn midpoint(lo: Self::C, hi: Self::C) -> Option<Self::C>;
     /// Width of a cell dimension, to choose the dimension to split.
@@ -61,9 +61,9 @@ impl Space for Euclid {
     type Off = f64;
 
     #[inline]
-    fn distance(p: &[f64; JOINTS], q: &[f64; JOINTS]) -> f64 {
+    fn distance(p: &[f64; MAX_JOINTS], q: &[f64; MAX_JOINTS]) -> f64 {
         let mut s = 0.0;
-        for f in 0..JOINTS {
+        for f in 0..MAX_JOINTS {
             let d = p[f] - q[f];
             s += d * d;
         }
@@ -82,7 +82,7 @@ impl Space for Euclid {
     /// cell is skipped only when the bound is strictly above `t`: a location at exactly
     /// `d == r` is always reached.
     #[inline]
-    fn exceeds(off: &[f64; JOINTS], t: f64) -> bool {
+    fn exceeds(off: &[f64; MAX_JOINTS], t: f64) -> bool {
         let mut s = 0.0;
         for &o in off {
             s += o * o;
@@ -111,9 +111,9 @@ impl Space for Manhattan {
     type Off = u32;
 
     #[inline]
-    fn distance(p: &[u16; JOINTS], q: &[u16; JOINTS]) -> f64 {
+    fn distance(p: &[u16; MAX_JOINTS], q: &[u16; MAX_JOINTS]) -> f64 {
         let mut s = 0u32;
-        for f in 0..JOINTS {
+        for f in 0..MAX_JOINTS {
             s += u32::from(p[f].abs_diff(q[f]));
         }
         f64::from(s)
@@ -125,7 +125,7 @@ impl Space for Manhattan {
     }
 
     #[inline]
-    fn exceeds(off: &[u32; JOINTS], t: f64) -> bool {
+    fn exceeds(off: &[u32; MAX_JOINTS], t: f64) -> bool {
         f64::from(off.iter().sum::<u32>()) > t
     }
 
@@ -150,7 +150,7 @@ enum Node<C> {
     },
     Leaf {
         ids: Vec<u32>,
-        pts: Vec<[C; JOINTS]>,
+        pts: Vec<[C; MAX_JOINTS]>,
     },
 }
 
@@ -223,7 +223,7 @@ impl TwoNearest {
 }
 
 struct Search<'a, S: Space> {
-    q: [S::C; JOINTS],
+    q: [S::C; MAX_JOINTS],
     r: f64,
     nb: &'a mut Vec<(u32, f64)>,
     /// `None`: the neighbourhood only.
@@ -245,12 +245,12 @@ impl<S: Space> Search<'_, S> {
 /// which is still a valid bound), and is recomputed exactly when a leaf splits or merges.
 #[derive(Debug, Clone, Copy)]
 struct Bounds<C> {
-    lo: [C; JOINTS],
-    hi: [C; JOINTS],
+    lo: [C; MAX_JOINTS],
+    hi: [C; MAX_JOINTS],
 }
 
 impl<C: Copy + PartialOrd> Bounds<C> {
-    fn grow(&mut self, p: &[C; JOINTS]) {
+    fn grow(&mut self, p: &[C; MAX_JOINTS]) {
         for ((&x, lo), hi) in p.iter().zip(&mut self.lo).zip(&mut self.hi) {
             if x < *lo {
                 *lo = x;
@@ -272,8 +272,8 @@ pub(crate) struct KdTree<S: Space> {
     boxes: Vec<Bounds<S::C>>,
     /// Slots of merged-away nodes, reused before the vector grows.
     free: Vec<u32>,
-    lo: [S::C; JOINTS],
-    hi: [S::C; JOINTS],
+    lo: [S::C; MAX_JOINTS],
+    hi: [S::C; MAX_JOINTS],
     len: usize,
     /// Reused by removals.
     path: Vec<u32>,
@@ -281,7 +281,7 @@ pub(crate) struct KdTree<S: Space> {
 
 impl<S: Space> KdTree<S> {
     /// An empty tree whose root cell is `[lo, hi]` (every point must lie inside it).
-    pub(crate) fn new(lo: [S::C; JOINTS], hi: [S::C; JOINTS]) -> Self {
+    pub(crate) fn new(lo: [S::C; MAX_JOINTS], hi: [S::C; MAX_JOINTS]) -> Self {
         let mut t = Self {
             nodes: Vec::new(),
             boxes: Vec::new(),
@@ -296,8 +296,8 @@ impl<S: Space> KdTree<S> {
     }
 
     /// Whether `p` lies in the root cell (a point outside it cannot be indexed).
-    pub(crate) fn contains(&self, p: &[S::C; JOINTS]) -> bool {
-        (0..JOINTS).all(|f| self.lo[f] <= p[f] && p[f] <= self.hi[f])
+    pub(crate) fn contains(&self, p: &[S::C; MAX_JOINTS]) -> bool {
+        (0..MAX_JOINTS).all(|f| self.lo[f] <= p[f] && p[f] <= self.hi[f])
     }
 
     /// Heap bytes held by the tree.
@@ -307,7 +307,7 @@ impl<S: Space> KdTree<S> {
             .iter()
             .map(|n| match n {
                 Node::Leaf { ids, pts } => {
-                    ids.capacity() * 4 + pts.capacity() * std::mem::size_of::<[S::C; JOINTS]>()
+                    ids.capacity() * 4 + pts.capacity() * std::mem::size_of::<[S::C; MAX_JOINTS]>()
                 }
                 Node::Inner { .. } => 0,
             })
@@ -321,12 +321,16 @@ impl<S: Space> KdTree<S> {
 
     /// The exact bounding box of `pts` (an inverted, empty box for none: it bounds every
     /// query away, as far as the root cell allows).
-    fn bounds_of(&self, pts: &[[S::C; JOINTS]]) -> Bounds<S::C> {
+    fn bounds_of(&self, pts: &[[S::C; MAX_JOINTS]]) -> Bounds<S::C> {
         Self::bounds_in(self.lo, self.hi, pts)
     }
 
     /// [`KdTree::bounds_of`] for a root cell `[lo, hi]`.
-    fn bounds_in(lo: [S::C; JOINTS], hi: [S::C; JOINTS], pts: &[[S::C; JOINTS]]) -> Bounds<S::C> {
+    fn bounds_in(
+        lo: [S::C; MAX_JOINTS],
+        hi: [S::C; MAX_JOINTS],
+        pts: &[[S::C; MAX_JOINTS]],
+    ) -> Bounds<S::C> {
         let mut b = Bounds { lo: hi, hi: lo };
         for p in pts {
             b.grow(p);
@@ -335,7 +339,7 @@ impl<S: Space> KdTree<S> {
     }
 
     /// A new leaf holding these points.
-    fn alloc(&mut self, ids: Vec<u32>, pts: Vec<[S::C; JOINTS]>) -> u32 {
+    fn alloc(&mut self, ids: Vec<u32>, pts: Vec<[S::C; MAX_JOINTS]>) -> u32 {
         let b = self.bounds_of(&pts);
         let node = Node::Leaf { ids, pts };
         if let Some(i) = self.free.pop() {
@@ -350,7 +354,7 @@ impl<S: Space> KdTree<S> {
     }
 
     /// Adds location `id` at `p` (which must lie in the root cell).
-    pub(crate) fn insert(&mut self, id: u32, p: [S::C; JOINTS]) {
+    pub(crate) fn insert(&mut self, id: u32, p: [S::C; MAX_JOINTS]) {
         let (mut lo, mut hi) = (self.lo, self.hi);
         let mut node = 0u32;
         loop {
@@ -398,9 +402,9 @@ impl<S: Space> KdTree<S> {
     /// search is exact whatever the shape, and later inserts and removals work on it as on
     /// any other tree.
     pub(crate) fn from_points(
-        lo: [S::C; JOINTS],
-        hi: [S::C; JOINTS],
-        mut points: Vec<(u32, [S::C; JOINTS])>,
+        lo: [S::C; MAX_JOINTS],
+        hi: [S::C; MAX_JOINTS],
+        mut points: Vec<(u32, [S::C; MAX_JOINTS])>,
     ) -> Option<Self> {
         let mut t = Self::new(lo, hi);
         if !points.iter().all(|(_, p)| t.contains(p)) {
@@ -423,7 +427,7 @@ impl<S: Space> KdTree<S> {
             // The points differ in `d` exactly when their box has a width there.
             let mut best: Option<(usize, S::C, f64)> = None;
             if cell.len() > BUCKET {
-                for d in 0..JOINTS {
+                for d in 0..MAX_JOINTS {
                     if b.lo[d] == b.hi[d] {
                         continue;
                     }
@@ -474,14 +478,14 @@ impl<S: Space> KdTree<S> {
     }
 
     /// Splits an overfull leaf, and its children while they are overfull and splittable.
-    fn split(&mut self, node: u32, lo: [S::C; JOINTS], hi: [S::C; JOINTS]) {
+    fn split(&mut self, node: u32, lo: [S::C; MAX_JOINTS], hi: [S::C; MAX_JOINTS]) {
         let Node::Leaf { pts, .. } = &self.nodes[node as usize] else {
             return;
         };
         let Some(first) = pts.first() else { return };
         // The widest cell dimension in which the points differ and the cell can be halved.
         let mut best: Option<(usize, S::C, f64)> = None;
-        for d in 0..JOINTS {
+        for d in 0..MAX_JOINTS {
             let differ = pts.iter().any(|p| p[d] != first[d]);
             if !differ {
                 continue;
@@ -540,7 +544,7 @@ impl<S: Space> KdTree<S> {
     }
 
     /// Removes location `id`, which was inserted at `p`. Returns whether it was found.
-    pub(crate) fn remove(&mut self, id: u32, p: &[S::C; JOINTS]) -> bool {
+    pub(crate) fn remove(&mut self, id: u32, p: &[S::C; MAX_JOINTS]) -> bool {
         let mut path = std::mem::take(&mut self.path);
         path.clear();
         let (lo, hi) = (self.lo, self.hi);
@@ -629,7 +633,7 @@ impl<S: Space> KdTree<S> {
     /// and, if `two` is given, records the two nearest locations there.
     pub(crate) fn search(
         &self,
-        q: &[S::C; JOINTS],
+        q: &[S::C; MAX_JOINTS],
         r: f64,
         nb: &mut Vec<(u32, f64)>,
         two: Option<&mut TwoNearest>,
@@ -656,9 +660,9 @@ impl<S: Space> KdTree<S> {
 
     /// Whether every point below `node` lies farther than `t` from `q`.
     #[inline]
-    fn box_exceeds(&self, node: u32, q: &[S::C; JOINTS], t: f64) -> bool {
+    fn box_exceeds(&self, node: u32, q: &[S::C; MAX_JOINTS], t: f64) -> bool {
         let b = &self.boxes[node as usize];
-        let mut off = [S::Off::default(); JOINTS];
+        let mut off = [S::Off::default(); MAX_JOINTS];
         for (f, o) in off.iter_mut().enumerate() {
             let q = q[f];
             if q < b.lo[f] {
@@ -679,7 +683,7 @@ impl<S: Space> KdTree<S> {
     /// makes it visit them all: at worst the whole tree, slower than a scan.
     pub(crate) fn nearest_where(
         &self,
-        q: &[S::C; JOINTS],
+        q: &[S::C; MAX_JOINTS],
         mut accept: impl FnMut(u32) -> bool,
     ) -> Option<(u32, f64)> {
         let mut best = None;
@@ -692,7 +696,7 @@ impl<S: Space> KdTree<S> {
     fn visit_nearest(
         &self,
         node: u32,
-        q: &[S::C; JOINTS],
+        q: &[S::C; MAX_JOINTS],
         accept: &mut impl FnMut(u32) -> bool,
         best: &mut Option<(u32, f64)>,
     ) {
@@ -774,26 +778,26 @@ impl<S: Space> KdTree<S> {
 #[derive(Debug, Clone)]
 pub(crate) struct LevelSums {
     /// 1-based Fenwick arrays (index 0 unused), one per joint.
-    counts: [Vec<u64>; JOINTS],
-    sums: [Vec<u64>; JOINTS],
+    counts: [Vec<u64>; MAX_JOINTS],
+    sums: [Vec<u64>; MAX_JOINTS],
     total: u64,
-    total_levels: [u64; JOINTS],
+    total_levels: [u64; MAX_JOINTS],
 }
 
 impl LevelSums {
     /// Empty sums over `levels[f]` levels per joint.
-    pub(crate) fn new(levels: &[u32; JOINTS]) -> Self {
+    pub(crate) fn new(levels: &[u32; MAX_JOINTS]) -> Self {
         Self {
             counts: std::array::from_fn(|f| vec![0; levels[f] as usize + 1]),
             sums: std::array::from_fn(|f| vec![0; levels[f] as usize + 1]),
             total: 0,
-            total_levels: [0; JOINTS],
+            total_levels: [0; MAX_JOINTS],
         }
     }
 
     /// Adds (`add`) or removes one location's levels. Removal uses wrapping arithmetic: the
     /// prefix sums of the remaining locations are exact.
-    pub(crate) fn update(&mut self, q: &[u16; JOINTS], add: bool) {
+    pub(crate) fn update(&mut self, q: &[u16; MAX_JOINTS], add: bool) {
         for (f, &q) in q.iter().enumerate() {
             let level = u64::from(q);
             let (dc, ds) = if add {
@@ -829,7 +833,7 @@ impl LevelSums {
     }
 
     /// Σ over all locations of the L1 distance to `q`, exactly.
-    pub(crate) fn distance_sum(&self, q: &[u16; JOINTS]) -> u64 {
+    pub(crate) fn distance_sum(&self, q: &[u16; MAX_JOINTS]) -> u64 {
         let mut total = 0u64;
         for (f, &level) in q.iter().enumerate() {
             let qv = u64::from(level);
@@ -955,8 +959,8 @@ mod tests {
     use proptest::prelude::*;
 
     fn brute<S: Space>(
-        pts: &[(u32, [S::C; JOINTS])],
-        q: &[S::C; JOINTS],
+        pts: &[(u32, [S::C; MAX_JOINTS])],
+        q: &[S::C; MAX_JOINTS],
         r: f64,
     ) -> (Vec<(u32, f64)>, Nearest) {
         let mut two = TwoNearest::default();
@@ -972,7 +976,11 @@ mod tests {
         (nb, two.result())
     }
 
-    fn indexed<S: Space>(t: &KdTree<S>, q: &[S::C; JOINTS], r: f64) -> (Vec<(u32, f64)>, Nearest) {
+    fn indexed<S: Space>(
+        t: &KdTree<S>,
+        q: &[S::C; MAX_JOINTS],
+        r: f64,
+    ) -> (Vec<(u32, f64)>, Nearest) {
         let mut nb = Vec::new();
         let mut two = TwoNearest::default();
         t.search(q, r, &mut nb, Some(&mut two));
@@ -989,9 +997,9 @@ mod tests {
 
     /// The tree of `pts` in the root cell `[lo, hi]`, built in bulk or one insert at a time.
     fn built<S: Space>(
-        lo: [S::C; JOINTS],
-        hi: [S::C; JOINTS],
-        pts: &[(u32, [S::C; JOINTS])],
+        lo: [S::C; MAX_JOINTS],
+        hi: [S::C; MAX_JOINTS],
+        pts: &[(u32, [S::C; MAX_JOINTS])],
         bulk: bool,
     ) -> KdTree<S> {
         if bulk {
@@ -1010,19 +1018,19 @@ mod tests {
         /// Integer-grid real points: many ties and many points at exactly the radius.
         #[test]
         fn euclid_tree_equals_brute_force_built_either_way_and_under_moves(
-            raw in proptest::collection::vec(proptest::array::uniform6(-6i32..=6), 1..300),
-            moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform6(-6i32..=6)), 0..100),
-            queries in proptest::collection::vec(proptest::array::uniform6(-6i32..=6), 1..20),
+            raw in proptest::collection::vec(proptest::array::uniform8(-6i32..=6), 1..300),
+            moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform8(-6i32..=6)), 0..100),
+            queries in proptest::collection::vec(proptest::array::uniform8(-6i32..=6), 1..20),
             r2 in 0u32..40,
             bulk in any::<bool>(),
         ) {
             // A root cell aligned with the grid: split planes (0, ±4, ±2, ±6, ±1, …) carry
             // points, so a bound that rounds the wrong way or a pruning test at `d == r`
             // loses locations.
-            let lo = [-8.0; JOINTS];
-            let hi = [8.0; JOINTS];
-            let to = |a: [i32; 6]| a.map(f64::from);
-            let mut pts: Vec<(u32, [f64; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, to(*a))).collect();
+            let lo = [-8.0; MAX_JOINTS];
+            let hi = [8.0; MAX_JOINTS];
+            let to = |a: [i32; 8]| a.map(f64::from);
+            let mut pts: Vec<(u32, [f64; MAX_JOINTS])> = raw.iter().enumerate().map(|(i, a)| (i as u32, to(*a))).collect();
             let mut t = built::<Euclid>(lo, hi, &pts, bulk);
             for (k, p) in &moves {
                 let k = k.index(pts.len());
@@ -1041,14 +1049,14 @@ mod tests {
 
         #[test]
         fn manhattan_tree_equals_brute_force_built_either_way_and_under_moves(
-            raw in proptest::collection::vec(proptest::array::uniform6(0u16..40), 1..300),
-            moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform6(0u16..40)), 0..100),
-            queries in proptest::collection::vec(proptest::array::uniform6(0u16..40), 1..20),
+            raw in proptest::collection::vec(proptest::array::uniform8(0u16..40), 1..300),
+            moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform8(0u16..40)), 0..100),
+            queries in proptest::collection::vec(proptest::array::uniform8(0u16..40), 1..20),
             r in 0u32..60,
             bulk in any::<bool>(),
         ) {
-            let mut pts: Vec<(u32, [u16; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
-            let mut t = built::<Manhattan>([0; JOINTS], [40; JOINTS], &pts, bulk);
+            let mut pts: Vec<(u32, [u16; MAX_JOINTS])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
+            let mut t = built::<Manhattan>([0; MAX_JOINTS], [40; MAX_JOINTS], &pts, bulk);
             for (k, p) in &moves {
                 let k = k.index(pts.len());
                 let (id, old) = pts[k];
@@ -1066,15 +1074,15 @@ mod tests {
         /// with an arbitrary filter, through moves and removals.
         #[test]
         fn the_nearest_accepted_location_equals_the_scan(
-            raw in proptest::collection::vec(proptest::array::uniform6(0u16..12), 1..300),
-            moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform6(0u16..12)), 0..60),
+            raw in proptest::collection::vec(proptest::array::uniform8(0u16..12), 1..300),
+            moves in proptest::collection::vec((any::<prop::sample::Index>(), proptest::array::uniform8(0u16..12)), 0..60),
             removals in 0usize..40,
-            queries in proptest::collection::vec(proptest::array::uniform6(0u16..12), 1..20),
+            queries in proptest::collection::vec(proptest::array::uniform8(0u16..12), 1..20),
             filter in any::<u64>(),
             bulk in any::<bool>(),
         ) {
-            let mut pts: Vec<(u32, [u16; 6])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
-            let mut t = built::<Manhattan>([0; JOINTS], [12; JOINTS], &pts, bulk);
+            let mut pts: Vec<(u32, [u16; MAX_JOINTS])> = raw.iter().enumerate().map(|(i, a)| (i as u32, *a)).collect();
+            let mut t = built::<Manhattan>([0; MAX_JOINTS], [12; MAX_JOINTS], &pts, bulk);
             for (k, p) in &moves {
                 let k = k.index(pts.len());
                 let (id, old) = pts[k];
@@ -1101,11 +1109,11 @@ mod tests {
 
         #[test]
         fn level_sums_equal_the_sum_of_distances(
-            raw in proptest::collection::vec(proptest::array::uniform6(0u16..50), 0..100),
+            raw in proptest::collection::vec(proptest::array::uniform8(0u16..50), 0..100),
             removed in proptest::collection::vec(any::<prop::sample::Index>(), 0..30),
-            q in proptest::array::uniform6(0u16..50),
+            q in proptest::array::uniform8(0u16..50),
         ) {
-            let mut sums = LevelSums::new(&[50; JOINTS]);
+            let mut sums = LevelSums::new(&[50; MAX_JOINTS]);
             let mut pts = raw.clone();
             for p in &pts {
                 sums.update(p, true);
@@ -1144,11 +1152,11 @@ mod tests {
     /// {−2, …, 2}^6 at every radius √k: points lie on cell boundaries at exactly the radius.
     #[test]
     fn a_dense_grid_on_the_split_planes_is_searched_exactly() {
-        let mut t = KdTree::<Euclid>::new([-8.0; JOINTS], [8.0; JOINTS]);
+        let mut t = KdTree::<Euclid>::new([-8.0; MAX_JOINTS], [8.0; MAX_JOINTS]);
         let mut pts = Vec::new();
         for k in 0..729u32 {
             let mut v = k;
-            let p: [f64; JOINTS] = std::array::from_fn(|_| {
+            let p: [f64; MAX_JOINTS] = std::array::from_fn(|_| {
                 let x = f64::from(v % 3) - 1.0;
                 v /= 3;
                 x
@@ -1157,10 +1165,11 @@ mod tests {
             pts.push((k, p));
         }
         let bulk =
-            KdTree::<Euclid>::from_points([-8.0; JOINTS], [8.0; JOINTS], pts.clone()).unwrap();
+            KdTree::<Euclid>::from_points([-8.0; MAX_JOINTS], [8.0; MAX_JOINTS], pts.clone())
+                .unwrap();
         for k in 0..400u32 {
             let mut v = k.wrapping_mul(2_654_435_761);
-            let q: [f64; JOINTS] = std::array::from_fn(|_| {
+            let q: [f64; MAX_JOINTS] = std::array::from_fn(|_| {
                 let x = f64::from(v % 5) - 2.0;
                 v /= 5;
                 x
@@ -1180,10 +1189,10 @@ mod tests {
 
     #[test]
     fn sequential_insertion_along_a_line_keeps_the_tree_shallow() {
-        let mut t = KdTree::<Euclid>::new([-185.0; JOINTS], [185.0; JOINTS]);
+        let mut t = KdTree::<Euclid>::new([-185.0; MAX_JOINTS], [185.0; MAX_JOINTS]);
         for i in 0..100_000u32 {
             let x = -180.0 + f64::from(i) * 0.0036;
-            t.insert(i, [x, 0.5 * x, 10.0, 0.0, -x, 3.0]);
+            t.insert(i, [x, 0.5 * x, 10.0, 0.0, -x, 3.0, 0.0, 0.0]);
         }
         let depth = t.depth(0);
         assert!(depth < 120, "depth {depth}");
@@ -1191,65 +1200,78 @@ mod tests {
 
     #[test]
     fn a_tree_built_in_bulk_along_a_line_is_shallow_and_complete() {
-        let pts: Vec<(u32, [f64; JOINTS])> = (0..100_000u32)
+        let pts: Vec<(u32, [f64; MAX_JOINTS])> = (0..100_000u32)
             .map(|i| {
                 let x = -180.0 + f64::from(i) * 0.0036;
-                (i, [x, 0.5 * x, 10.0, 0.0, -x, 3.0])
+                (i, [x, 0.5 * x, 10.0, 0.0, -x, 3.0, 0.0, 0.0])
             })
             .collect();
         let t =
-            KdTree::<Euclid>::from_points([-185.0; JOINTS], [185.0; JOINTS], pts.clone()).unwrap();
+            KdTree::<Euclid>::from_points([-185.0; MAX_JOINTS], [185.0; MAX_JOINTS], pts.clone())
+                .unwrap();
         assert_eq!(t.len, pts.len());
         let depth = t.depth(0);
         assert!(depth < 120, "depth {depth}");
-        let q = [0.0, 0.0, 10.0, 0.0, 0.0, 3.0];
+        let q = [0.0, 0.0, 10.0, 0.0, 0.0, 3.0, 0.0, 0.0];
         assert_eq!(indexed(&t, &q, 1.0), brute::<Euclid>(&pts, &q, 1.0));
     }
 
     #[test]
     fn no_tree_is_built_in_bulk_around_a_point_outside_its_cell() {
-        let inside = (0, [1u16; JOINTS]);
-        let outside = (1, [1, 1, 1, 1, 1, 41]);
+        let inside = (0, [1u16; MAX_JOINTS]);
+        let outside = (1, [1, 1, 1, 1, 1, 41, 1, 1]);
         assert!(
-            KdTree::<Manhattan>::from_points([0; JOINTS], [40; JOINTS], vec![inside]).is_some()
+            KdTree::<Manhattan>::from_points([0; MAX_JOINTS], [40; MAX_JOINTS], vec![inside])
+                .is_some()
         );
         assert!(
-            KdTree::<Manhattan>::from_points([0; JOINTS], [40; JOINTS], vec![inside, outside])
+            KdTree::<Manhattan>::from_points(
+                [0; MAX_JOINTS],
+                [40; MAX_JOINTS],
+                vec![inside, outside]
+            )
+            .is_none()
+        );
+        let nan = (2, [0.0, 0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0]);
+        assert!(
+            KdTree::<Euclid>::from_points([-1.0; MAX_JOINTS], [1.0; MAX_JOINTS], vec![nan])
                 .is_none()
         );
-        let nan = (2, [0.0, 0.0, 0.0, 0.0, 0.0, f64::NAN]);
-        assert!(KdTree::<Euclid>::from_points([-1.0; JOINTS], [1.0; JOINTS], vec![nan]).is_none());
     }
 
     #[test]
     fn identical_points_built_in_bulk_share_one_leaf_and_can_be_removed() {
-        let pts: Vec<(u32, [u16; JOINTS])> = (0..100).map(|i| (i, [5; JOINTS])).collect();
-        let mut t = KdTree::<Manhattan>::from_points([0; JOINTS], [100; JOINTS], pts).unwrap();
+        let pts: Vec<(u32, [u16; MAX_JOINTS])> = (0..100).map(|i| (i, [5; MAX_JOINTS])).collect();
+        let mut t =
+            KdTree::<Manhattan>::from_points([0; MAX_JOINTS], [100; MAX_JOINTS], pts).unwrap();
         assert_eq!(t.depth(0), 0);
         let mut nb = Vec::new();
-        t.search(&[5; JOINTS], 0.0, &mut nb, None);
+        t.search(&[5; MAX_JOINTS], 0.0, &mut nb, None);
         assert_eq!(nb.len(), 100);
         for i in 0..100 {
-            assert!(t.remove(i, &[5; JOINTS]));
+            assert!(t.remove(i, &[5; MAX_JOINTS]));
         }
         assert_eq!(t.len, 0);
-        t.insert(7, [6; JOINTS]);
-        assert_eq!(t.nearest_where(&[5; JOINTS], |_| true), Some((7, 6.0)));
+        t.insert(7, [6; MAX_JOINTS]);
+        assert_eq!(
+            t.nearest_where(&[5; MAX_JOINTS], |_| true),
+            Some((7, MAX_JOINTS as f64))
+        );
     }
 
     #[test]
     fn identical_points_share_one_leaf_and_are_all_found() {
-        let mut t = KdTree::<Manhattan>::new([0; JOINTS], [100; JOINTS]);
+        let mut t = KdTree::<Manhattan>::new([0; MAX_JOINTS], [100; MAX_JOINTS]);
         for i in 0..100 {
-            t.insert(i, [5; JOINTS]);
+            t.insert(i, [5; MAX_JOINTS]);
         }
         let mut nb = Vec::new();
-        t.search(&[5; JOINTS], 0.0, &mut nb, None);
+        t.search(&[5; MAX_JOINTS], 0.0, &mut nb, None);
         assert_eq!(nb.len(), 100);
         for i in 0..100 {
-            assert!(t.remove(i, &[5; JOINTS]));
+            assert!(t.remove(i, &[5; MAX_JOINTS]));
         }
-        assert!(!t.remove(0, &[5; JOINTS]));
+        assert!(!t.remove(0, &[5; MAX_JOINTS]));
         assert_eq!(t.len, 0);
     }
 }

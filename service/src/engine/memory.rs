@@ -15,7 +15,7 @@ use super::modes::{
 };
 use super::quant::{Codec, ValueError};
 use super::scale::Scale;
-use super::state::{DATUM_FIELDS, JOINTS, State};
+use super::state::{DATUM_FIELDS, MAX_JOINTS, State};
 use super::store::{Addresses, Data, Store};
 use super::stream::{Ended, JUMP_FACTOR, JUMP_QUANTILE, Steps, Stream};
 
@@ -437,7 +437,7 @@ impl Memory {
     }
 
     /// Distance between two joint vectors in the step metric of [`Mode::step_unit`](crate::engine::Mode::step_unit).
-    pub fn step_distance(&self, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+    pub fn step_distance(&self, a: &[f64; MAX_JOINTS], b: &[f64; MAX_JOINTS]) -> f64 {
         dispatch!(&self.mode, m => m.step_distance(&self.codec, a, b))
     }
 
@@ -448,8 +448,8 @@ impl Memory {
     /// joints, 355 KB with the default fields) and are not counted.
     pub fn bytes_per_location(&self) -> usize {
         let addr = match &self.store.addr {
-            Addresses::Real(_) => JOINTS * 8,
-            Addresses::Levels(_) => JOINTS * 2,
+            Addresses::Real(_) => MAX_JOINTS * 8,
+            Addresses::Levels(_) => MAX_JOINTS * 2,
         };
         let data = match &self.store.data {
             Data::Real(_) => DATUM_FIELDS * 8,
@@ -490,15 +490,16 @@ impl Memory {
     }
 
     /// Writes one transition: `datum` is stored at the locations within the radius of
-    /// `address` (six joint angles), allocating locations as needed.
+    /// `address` (the memory's joint angles), allocating locations as needed.
     pub fn write(&mut self, address: &[f64], datum: &State) -> Result<WriteOutcome, WriteError> {
-        let address: [f64; JOINTS] =
-            address.try_into().map_err(|_| WriteError::WrongDimension {
-                expected: JOINTS,
+        let address = self
+            .joint_slots(address)
+            .ok_or_else(|| WriteError::WrongDimension {
+                expected: self.joint_count(),
                 got: address.len(),
             })?;
+        self.check_state(datum)?;
         let values = datum.values();
-        self.codec.check_datum(&values)?;
         let query = self.query(&address)?;
         // Validated: nothing below can fail, so a refused write leaves the memory unchanged.
         self.tick += 1;
@@ -565,7 +566,7 @@ impl Memory {
 
     /// The address of fold 1's location `i` in joint degrees (binary and sum-code: the
     /// centres of its levels), for tools and tests; `None` beyond the locations.
-    pub fn location_address(&self, i: usize) -> Option<[f64; JOINTS]> {
+    pub fn location_address(&self, i: usize) -> Option<[f64; MAX_JOINTS]> {
         if i >= self.store.len() {
             return None;
         }
@@ -580,13 +581,12 @@ impl Memory {
     /// The neighbourhood of six joint angles: (location, distance) of every location within
     /// the radius, in location order. For tools and tests; [`Memory::predict`] reports |NB|.
     pub fn neighbourhood_of(&self, joints: &[f64]) -> Result<Vec<(u32, f64)>, PredictError> {
-        let joints: [f64; JOINTS] =
-            joints
-                .try_into()
-                .map_err(|_| PredictError::WrongDimension {
-                    expected: JOINTS,
-                    got: joints.len(),
-                })?;
+        let joints = self
+            .joint_slots(joints)
+            .ok_or_else(|| PredictError::WrongDimension {
+                expected: self.joint_count(),
+                got: joints.len(),
+            })?;
         let query = self.query(&joints)?;
         let mut nb = Vec::new();
         self.within(&query, &mut nb);
@@ -597,10 +597,12 @@ impl Memory {
     /// query (with the previous ones as the history of the folds), `steps` times or until a
     /// prediction has no state.
     pub fn follow(&mut self, start: &[f64], steps: usize) -> Result<Vec<Prediction>, PredictError> {
-        let start: [f64; JOINTS] = start.try_into().map_err(|_| PredictError::WrongDimension {
-            expected: JOINTS,
-            got: start.len(),
-        })?;
+        let start = self
+            .joint_slots(start)
+            .ok_or_else(|| PredictError::WrongDimension {
+                expected: self.joint_count(),
+                got: start.len(),
+            })?;
         let mut out = Vec::with_capacity(steps);
         let mut history = vec![start];
         let k = self.config.folds as usize;
@@ -618,9 +620,33 @@ impl Memory {
         Ok(out)
     }
 
-    // ---- internals -------------------------------------------------------------------------
+    /// The number of joints of the memory's states.
+    pub fn joint_count(&self) -> usize {
+        self.config.joint_count()
+    }
 
     // ---- internals -------------------------------------------------------------------------
+
+    /// Joint values as the memory's slots: exactly [`Memory::joint_count`] values, or all
+    /// [`MAX_JOINTS`] slots (a [`State`]'s `joints`) with zero past the count.
+    pub(super) fn joint_slots(&self, v: &[f64]) -> Option<[f64; MAX_JOINTS]> {
+        let n = self.joint_count();
+        let fits = v.len() == n || (v.len() == MAX_JOINTS && v[n..].iter().all(|&x| x == 0.0));
+        fits.then(|| super::state::pad(v))
+    }
+
+    /// A state the memory can hold: no joint past its count, every value in range.
+    pub(super) fn check_state(&self, s: &State) -> Result<(), WriteError> {
+        let used = s.used_joints();
+        if used > self.joint_count() {
+            return Err(WriteError::WrongDimension {
+                expected: self.joint_count(),
+                got: used,
+            });
+        }
+        self.codec.check_datum(&s.values())?;
+        Ok(())
+    }
 
     /// Configuration, quantisers and locations, for the reference implementation.
     pub(crate) fn parts(&self) -> (&MemoryConfig, &Codec, &Store) {
@@ -636,7 +662,7 @@ impl Memory {
         }
     }
 
-    pub(super) fn query(&self, joints: &[f64; JOINTS]) -> Result<Query, ValueError> {
+    pub(super) fn query(&self, joints: &[f64; MAX_JOINTS]) -> Result<Query, ValueError> {
         dispatch!(&self.mode, m => m.encode(&self.codec, joints))
     }
 

@@ -62,4 +62,7 @@ pub use memory::{
 };
 pub use quant::ValueError;
 pub use scale::{Scale, Source};
-pub use state::{DATUM_FIELDS, FIELD_NAMES, JOINTS, State, joint_distance};
+pub use state::{
+    DATUM_FIELDS, DEFAULT_JOINTS, FIELD_NAMES, MAX_JOINTS, POSE_START, State, TooManyJoints,
+    joint_distance, slots,
+};

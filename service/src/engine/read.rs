@@ -9,24 +9,25 @@ use super::memory::{
     Scratch,
 };
 use super::modes::{Buffers, Ctx, Representation as _, dispatch};
-use super::state::{DATUM_FIELDS, JOINTS, State};
+use super::state::{DATUM_FIELDS, MAX_JOINTS, State};
 use super::store::Addresses;
 use super::stream::JUMP_QUANTILE;
 
 impl Memory {
-    /// Predicts the next state from six joint angles (paper eqs. 6–7): a history of one.
+    /// Predicts the next state from the memory's joint angles (paper eqs. 6–7): a history
+    /// of one. `joints` holds [`Memory::joint_count`] values (or all the slots of a
+    /// [`State`], zero past the count).
     pub fn predict_with(
         &mut self,
         joints: &[f64],
         options: PredictOptions,
     ) -> Result<Prediction, PredictError> {
-        let joints: [f64; JOINTS] =
-            joints
-                .try_into()
-                .map_err(|_| PredictError::WrongDimension {
-                    expected: JOINTS,
-                    got: joints.len(),
-                })?;
+        let joints = self
+            .joint_slots(joints)
+            .ok_or_else(|| PredictError::WrongDimension {
+                expected: self.joint_count(),
+                got: joints.len(),
+            })?;
         self.predict_history(&[joints], options)
     }
 
@@ -70,7 +71,7 @@ impl Memory {
     /// long as a stroke, which a history of joints a few steps back is not.
     pub fn predict_history(
         &mut self,
-        history: &[[f64; JOINTS]],
+        history: &[[f64; MAX_JOINTS]],
         options: PredictOptions,
     ) -> Result<Prediction, PredictError> {
         let mut scratch = std::mem::take(&mut self.scratch);
@@ -84,7 +85,7 @@ impl Memory {
     /// [`Scratch`]. The answer is the same bit for bit.
     pub fn predict_history_in(
         &self,
-        history: &[[f64; JOINTS]],
+        history: &[[f64; MAX_JOINTS]],
         options: PredictOptions,
         scratch: &mut Scratch,
     ) -> Result<Prediction, PredictError> {
@@ -93,12 +94,21 @@ impl Memory {
         // with no values.
         let Some(current) = history.first() else {
             return Err(PredictError::WrongDimension {
-                expected: JOINTS,
+                expected: self.joint_count(),
                 got: 0,
             });
         };
+        if let Some(h) = history
+            .iter()
+            .find(|h| super::state::used(h) > self.joint_count())
+        {
+            return Err(PredictError::WrongDimension {
+                expected: self.joint_count(),
+                got: super::state::used(h),
+            });
+        }
         let used = history.len().min(1 + self.folds.len());
-        let mut queries = [Query::Real([0.0; JOINTS]); MAX_FOLDS as usize];
+        let mut queries = [Query::Real([0.0; MAX_JOINTS]); MAX_FOLDS as usize];
         queries[0] = self.query(current)?;
         for (j, h) in history.iter().enumerate().take(used).skip(1) {
             queries[j] = self.folds[j - 1].query(h)?;
@@ -179,7 +189,7 @@ impl Memory {
     fn vote(
         &self,
         queries: &[Query],
-        history: &[[f64; JOINTS]],
+        history: &[[f64; MAX_JOINTS]],
         mut nb: Vec<(u32, f64)>,
         context: &[Vec<(u32, f64)>],
         scratch: &mut Scratch,
@@ -294,8 +304,8 @@ impl Memory {
     /// arm before the take it follows turns. A member without a held step stays.
     ///
     /// [`held_motion`]: super::modes::Representation::held_motion
-    fn retain_heading(&self, heading: &[f64; JOINTS], members: &mut Vec<(u32, f64)>) {
-        let norm = |v: &[f64; JOINTS]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    fn retain_heading(&self, heading: &[f64; MAX_JOINTS], members: &mut Vec<(u32, f64)>) {
+        let norm = |v: &[f64; MAX_JOINTS]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
         let h = norm(heading);
         let along = |m: &(u32, f64)| {
             let Some(d) = dispatch!(&self.mode, r => r.held_motion(self.ctx(), m.0 as usize))
@@ -317,7 +327,7 @@ impl Memory {
     /// [`held_motion`]: super::modes::Representation::held_motion
     /// [`Mode::step_unit`]: super::config::Mode::step_unit
     fn held_step_of(&self, members: &[(u32, f64)]) -> Option<f64> {
-        let mut sum = [0.0; JOINTS];
+        let mut sum = [0.0; MAX_JOINTS];
         for m in members {
             let d = dispatch!(&self.mode, r => r.held_motion(self.ctx(), m.0 as usize))?;
             for (s, v) in sum.iter_mut().zip(d) {
@@ -325,10 +335,10 @@ impl Memory {
             }
         }
         let n = members.len() as f64;
-        let mean: [f64; JOINTS] = sum.map(|v| v / n);
+        let mean: [f64; MAX_JOINTS] = sum.map(|v| v / n);
         // The step metric of joint vectors: from a state to that state moved by the mean.
         let from = self.location_address(members.first()?.0 as usize)?;
-        let to: [f64; JOINTS] = std::array::from_fn(|j| from[j] + mean[j]);
+        let to: [f64; MAX_JOINTS] = std::array::from_fn(|j| from[j] + mean[j]);
         Some(self.step_distance(&from, &to))
     }
 
@@ -392,7 +402,7 @@ impl Memory {
     fn read_members(
         &self,
         query: &Query,
-        joints: &[f64; JOINTS],
+        joints: &[f64; MAX_JOINTS],
         members: &[(u32, f64)],
         scratch: &mut Scratch,
     ) -> Option<Read1> {
@@ -428,7 +438,11 @@ impl Memory {
 
     /// The jump a predicted state makes from `current`, if it is one, with the joints moved
     /// back along the step to the limit.
-    fn guard(&self, current: &[f64; JOINTS], state: State) -> Option<(Jump, [f64; JOINTS])> {
+    fn guard(
+        &self,
+        current: &[f64; MAX_JOINTS],
+        state: State,
+    ) -> Option<(Jump, [f64; MAX_JOINTS])> {
         let limit = self.max_step_limit()?;
         let step = self.step_distance(current, &state.joints);
         if step <= limit {
@@ -452,10 +466,10 @@ impl Memory {
     fn read_fold(
         &self,
         query: &Query,
-        joints: &[f64; JOINTS],
+        joints: &[f64; MAX_JOINTS],
         mean_distance: MeanDistance,
         fallback: Fallback,
-        heading: Option<&[f64; JOINTS]>,
+        heading: Option<&[f64; MAX_JOINTS]>,
         scratch: &mut Scratch,
     ) -> (FoldRead, Vec<(u32, f64)>) {
         let mean_distance = match mean_distance {
@@ -545,7 +559,7 @@ impl Memory {
     fn apply_gain(
         &self,
         query: &Query,
-        joints: &[f64; JOINTS],
+        joints: &[f64; MAX_JOINTS],
         nb: &[(u32, f64)],
         values: &mut [f64; DATUM_FIELDS],
     ) {
@@ -553,7 +567,7 @@ impl Memory {
         let n = nb.len() as f64;
         match (query, &self.store.addr) {
             (Query::Real(q), Addresses::Real(cols)) => {
-                for f in 0..JOINTS {
+                for f in 0..self.codec.joints {
                     let mean: f64 = nb.iter().map(|&(i, _)| cols[f][i as usize]).sum::<f64>() / n;
                     let r = &self.codec.fields[f];
                     values[f] = (values[f] + kappa * (q[f] - mean)).clamp(r.min, r.max);
@@ -562,7 +576,7 @@ impl Memory {
             (Query::Levels(q, _), Addresses::Levels(cols)) => {
                 // Binary's Hamming distance does not follow the levels: see the docs above.
                 let fractional = dispatch!(&self.mode, r => r.gain_from_unrounded_level());
-                for f in 0..JOINTS {
+                for f in 0..self.codec.joints {
                     let mean: f64 = nb
                         .iter()
                         .map(|&(i, _)| f64::from(cols[f][i as usize]))
@@ -610,8 +624,8 @@ impl Memory {
 const TURN_LIMIT_COS: f64 = -0.5;
 
 /// The arm's last step, `current − previous`; `None` when it did not move (no heading).
-fn heading(previous: &[f64; JOINTS], current: &[f64; JOINTS]) -> Option<[f64; JOINTS]> {
-    let h: [f64; JOINTS] = std::array::from_fn(|j| current[j] - previous[j]);
+fn heading(previous: &[f64; MAX_JOINTS], current: &[f64; MAX_JOINTS]) -> Option<[f64; MAX_JOINTS]> {
+    let h: [f64; MAX_JOINTS] = std::array::from_fn(|j| current[j] - previous[j]);
     (h.iter().any(|&x| x != 0.0) && h.iter().all(|x| x.is_finite())).then_some(h)
 }
 

@@ -10,7 +10,7 @@
 use super::config::{Fallback, Mode, Read, Storage};
 use super::memory::Memory;
 use super::quant::{Codec, ValueError};
-use super::state::{DATUM_FIELDS, JOINTS, State};
+use super::state::{DATUM_FIELDS, MAX_JOINTS, State};
 use super::store::{Addresses, Data};
 
 /// A fixed-width vector of bits.
@@ -133,7 +133,7 @@ impl ReferenceMemory {
             index: store.index.clone(),
         };
         for i in 0..store.len() {
-            let q: [u16; JOINTS] = std::array::from_fn(|f| cols[f][i]);
+            let q: [u16; MAX_JOINTS] = std::array::from_fn(|f| cols[f][i]);
             r.addresses.push(r.encode(&q));
             match &store.data {
                 Data::Levels(rows) => r.data.push(r.encode(&rows[i])),
@@ -151,7 +151,7 @@ impl ReferenceMemory {
     fn width(&self, f: usize) -> usize {
         match self.mode {
             Mode::Binary => self.codec.widths[f] as usize,
-            _ => self.codec.levels[f] as usize,
+            _ => self.codec.sum_width(f),
         }
     }
 
@@ -175,7 +175,7 @@ impl ReferenceMemory {
     }
 
     /// The literal address code of six joint angles.
-    pub fn address_code(&self, joints: &[f64; JOINTS]) -> Result<BitVector, ValueError> {
+    pub fn address_code(&self, joints: &[f64; MAX_JOINTS]) -> Result<BitVector, ValueError> {
         Ok(self.encode(&self.codec.joint_levels(joints)?))
     }
 
@@ -199,7 +199,7 @@ impl ReferenceMemory {
     /// Predicts bit by bit.
     pub fn predict(
         &self,
-        joints: &[f64; JOINTS],
+        joints: &[f64; MAX_JOINTS],
         fallback: Fallback,
     ) -> Result<ReferencePrediction, ValueError> {
         let query = self.address_code(joints)?;
@@ -295,7 +295,7 @@ impl ReferenceMemory {
     /// Returns the number of locations written.
     pub fn write_existing(
         &mut self,
-        address: &[f64; JOINTS],
+        address: &[f64; MAX_JOINTS],
         datum: &State,
     ) -> Result<u32, ValueError> {
         let query = self.address_code(address)?;

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{Derive, FieldRange, MemoryConfig, Mode};
 use super::quant::Codec;
-use super::state::{JOINTS, State};
+use super::state::{MAX_JOINTS, State};
 
 /// Arithmetic: a take's Euclidean joint extent over the conditioning step. The PA10 tasks
 /// span 150–220° (Euclidean norm of the per-joint ranges). Measured with `sim-arm
@@ -86,7 +86,7 @@ pub const MAX_HELD_STATES: usize = 1 << 16;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Scale {
     /// Range (largest minus smallest value) of each joint over the take, degrees.
-    pub extent: [f64; JOINTS],
+    pub extent: [f64; MAX_JOINTS],
     /// The take's sequence id.
     pub seq_id: u32,
     /// States of the take.
@@ -100,12 +100,12 @@ impl Scale {
         let mut lo = first.joints;
         let mut hi = first.joints;
         for s in take {
-            for j in 0..JOINTS {
+            for j in 0..MAX_JOINTS {
                 lo[j] = lo[j].min(s.joints[j]);
                 hi[j] = hi[j].max(s.joints[j]);
             }
         }
-        let extent: [f64; JOINTS] = std::array::from_fn(|j| hi[j] - lo[j]);
+        let extent: [f64; MAX_JOINTS] = std::array::from_fn(|j| hi[j] - lo[j]);
         let moved = extent.iter().any(|&e| e > 0.0);
         (take.len() >= 2 && moved).then(|| Self {
             extent,
@@ -170,7 +170,7 @@ pub(crate) fn derived_settings(
     take: &[State],
 ) -> (f64, f64) {
     let Derive { radius, min_step } = config.derive;
-    let fields = &config.fields[..JOINTS];
+    let fields = &config.fields[..MAX_JOINTS];
     let step = if min_step {
         match config.mode {
             Mode::Arithmetic => scale.euclidean() / ARITHMETIC_STEPS_PER_EXTENT,
@@ -201,14 +201,14 @@ pub(crate) fn derived_settings(
 /// kept states' natural-binary codes, their quantile less one bit.
 fn binary_radius(codec: &Codec, take: &[State], step: f64) -> f64 {
     // The take's states were validated when they were held.
-    let level = |s: &State| -> [u32; JOINTS] {
+    let level = |s: &State| -> [u32; MAX_JOINTS] {
         std::array::from_fn(|j| u32::from(codec.level(j, s.joints[j])))
     };
-    let mut kept: Vec<[u32; JOINTS]> = Vec::new();
+    let mut kept: Vec<[u32; MAX_JOINTS]> = Vec::new();
     for s in take {
         let q = level(s);
-        let far = kept.last().is_none_or(|k: &[u32; JOINTS]| {
-            let l1: u32 = (0..JOINTS).map(|j| k[j].abs_diff(q[j])).sum();
+        let far = kept.last().is_none_or(|k: &[u32; MAX_JOINTS]| {
+            let l1: u32 = (0..MAX_JOINTS).map(|j| k[j].abs_diff(q[j])).sum();
             f64::from(l1) >= step
         });
         if far {
@@ -218,9 +218,9 @@ fn binary_radius(codec: &Codec, take: &[State], step: f64) -> f64 {
     // Bounded work: a take conditioned at its own step keeps a few dozen states, but a
     // step set explicitly near 0 could keep thousands.
     let stride = kept.len().div_ceil(512).max(1);
-    let kept: Vec<[u32; JOINTS]> = kept.into_iter().step_by(stride).collect();
-    let hamming = |a: &[u32; JOINTS], b: &[u32; JOINTS]| -> u32 {
-        (0..JOINTS).map(|j| (a[j] ^ b[j]).count_ones()).sum()
+    let kept: Vec<[u32; MAX_JOINTS]> = kept.into_iter().step_by(stride).collect();
+    let hamming = |a: &[u32; MAX_JOINTS], b: &[u32; MAX_JOINTS]| -> u32 {
+        (0..MAX_JOINTS).map(|j| (a[j] ^ b[j]).count_ones()).sum()
     };
     let mut bits: Vec<u32> = kept
         .iter()

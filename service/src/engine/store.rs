@@ -2,16 +2,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::state::{DATUM_FIELDS, JOINTS};
+use super::state::{DATUM_FIELDS, MAX_JOINTS};
 
 /// Addresses of the hard locations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) enum Addresses {
     /// Arithmetic mode: joint angles in degrees, one column per joint.
-    Real([Vec<f64>; JOINTS]),
+    Real([Vec<f64>; MAX_JOINTS]),
     /// Binary and sum-code modes: quantisation levels, one column per joint. (Binary mode
     /// also keeps the packed natural-binary words in the memory as a derived cache.)
-    Levels([Vec<u16>; JOINTS]),
+    Levels([Vec<u16>; MAX_JOINTS]),
 }
 
 /// Data of the hard locations.

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::memory::{Memory, Observed, WriteError, WriteOutcome};
 use super::scale::{MAX_HELD_STATES, Scale};
-use super::state::{DATUM_FIELDS, JOINTS, State};
+use super::state::{DATUM_FIELDS, MAX_JOINTS, State};
 use super::store::{Addresses, Data, Store};
 
 impl Memory {
@@ -17,7 +17,7 @@ impl Memory {
     /// the transition (address = previous joints, datum = this state), in every fold that has
     /// the history for it — unless conditioning holds it back ([`MemoryConfig::min_step`]).
     pub fn observe(&mut self, state: &State) -> Result<Observed, WriteError> {
-        self.codec.check_datum(&state.values())?;
+        self.check_state(state)?;
         if self.awaits_scale() {
             return self.hold(state);
         }
@@ -193,7 +193,7 @@ impl Memory {
     /// written as in fold 1.
     fn write_context(
         &mut self,
-        address: &[f64; JOINTS],
+        address: &[f64; MAX_JOINTS],
         datum: &State,
     ) -> Result<WriteOutcome, WriteError> {
         if !matches!(self.store.data, Data::Levels(_)) {
@@ -218,7 +218,7 @@ impl Memory {
 /// A context fold's location as it was before a write (see `Memory::write_context`).
 struct Held {
     location: usize,
-    address: [u16; JOINTS],
+    address: [u16; MAX_JOINTS],
     datum: [u16; DATUM_FIELDS],
     seq: u32,
     index: u32,
@@ -246,7 +246,7 @@ impl Held {
         let (Addresses::Levels(cols), Data::Levels(rows)) = (&store.addr, &mut store.data) else {
             return;
         };
-        if (0..JOINTS).any(|f| cols[f][i] != self.address[f]) {
+        if (0..MAX_JOINTS).any(|f| cols[f][i] != self.address[f]) {
             return;
         }
         rows[i] = self.datum;

@@ -2,7 +2,7 @@
 #![allow(dead_code, unreachable_pub, clippy::expect_used)]
 
 use sdm_service::engine::follow::{FollowOptions, FollowReport, follow, nearest_index};
-use sdm_service::engine::{JOINTS, Memory, Prediction, State, joint_distance};
+use sdm_service::engine::{MAX_JOINTS, Memory, Prediction, State, joint_distance};
 
 /// A smooth, non-self-intersecting 6-joint path of `n` samples (about 1° per sample).
 pub fn trajectory(seq_id: u32, n: usize) -> Vec<State> {
@@ -41,7 +41,11 @@ pub fn learn(memory: &mut Memory, demo: &[State]) {
 }
 
 /// Follows the demonstration in closed loop from `start`.
-pub fn run(memory: &mut Memory, demo: &[State], start: &[f64; JOINTS]) -> FollowReport<Prediction> {
+pub fn run(
+    memory: &mut Memory,
+    demo: &[State],
+    start: &[f64; MAX_JOINTS],
+) -> FollowReport<Prediction> {
     follow(demo, start, FollowOptions::for_demo(demo.len()), |q| {
         memory.predict(q).map(|p| (p.state, p))
     })
@@ -49,14 +53,21 @@ pub fn run(memory: &mut Memory, demo: &[State], start: &[f64; JOINTS]) -> Follow
 }
 
 /// `joints` moved by `degrees` along a fixed diagonal direction.
-pub fn offset(joints: &[f64; JOINTS], degrees: f64) -> [f64; JOINTS] {
-    let dir = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0];
+pub fn offset<const N: usize>(joints: &[f64; N], degrees: f64) -> [f64; N] {
+    let dir = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 0.0, 0.0];
     let norm = (6.0f64).sqrt();
     std::array::from_fn(|k| joints[k] + degrees * dir[k] / norm)
 }
 
 /// Distance from `joints` to the nearest demonstrated sample.
-pub fn distance_to_path(demo: &[State], joints: &[f64; JOINTS]) -> f64 {
+pub fn distance_to_path(demo: &[State], joints: &[f64; MAX_JOINTS]) -> f64 {
     let i = nearest_index(demo, joints).expect("non-empty demo") as usize;
     joint_distance(&demo[i].joints, joints)
+}
+
+/// Joint values as a state's slots, zero past them.
+pub fn slots_of(q: &[f64]) -> [f64; MAX_JOINTS] {
+    let mut out = [0.0; MAX_JOINTS];
+    out[..q.len()].copy_from_slice(q);
+    out
 }

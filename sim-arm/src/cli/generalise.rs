@@ -229,7 +229,7 @@ fn export(arm: &ArmModel, plans: &[GeneralisePlan], dir: &Path) -> anyhow::Resul
             for (k, d) in demos_of(arm, plan, task)?.iter().enumerate() {
                 let file = format!("{stem}-take{}.csv", k + 1);
                 let path = dir.join(&file);
-                write_csv_file(&path, std::slice::from_ref(d))
+                write_csv_file(&path, std::slice::from_ref(d), arm)
                     .with_context(|| format!("writing {}", path.display()))?;
                 index.push_str(&format!(
                     "{file},{stem},{task},{},{},{},{}\n",

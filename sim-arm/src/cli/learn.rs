@@ -4,10 +4,10 @@
 
 use anyhow::{Context as _, anyhow};
 use clap::Args;
-use sdm_service::engine::{DEFAULT_FIELDS, FieldRange};
+use sdm_service::engine::{DATUM_FIELDS, DEFAULT_FIELDS, FIELD_NAMES, FieldRange};
 use sim_arm::daemon::{DaemonBackend, DaemonError};
 use sim_arm::eval::{Backend as _, MemorySpec, sample_to_state};
-use sim_arm::{ArmModel, JOINTS, TaskSpec, Trajectory, read_csv_file};
+use sim_arm::{ArmModel, TASK_JOINTS, TaskSpec, Trajectory, read_csv_file};
 
 use super::{
     ArmArg, BagArgs, DaemonArgs, DemoSource, Failure, MemoryArgs, bag_demos, daemon_failure,
@@ -83,24 +83,27 @@ fn demonstrations(arm: &ArmModel, a: &LearnArgs) -> Result<Vec<(String, Trajecto
 
 /// The field ranges of a daemon memory: the engine's defaults, with the memory's joint
 /// quantisation where it has one.
-fn field_ranges(settings: &sdm_client::MemorySettings) -> [FieldRange; 12] {
+fn field_ranges(settings: &sdm_client::MemorySettings) -> [FieldRange; DATUM_FIELDS] {
     let mut fields = DEFAULT_FIELDS;
-    if let Some((min, max, resolution)) = settings.joint_range {
-        for f in fields.iter_mut().take(JOINTS) {
+    let joints = settings.joints.map_or(TASK_JOINTS, |n| n as usize);
+    for (j, f) in fields.iter_mut().take(joints).enumerate() {
+        let range = settings
+            .per_joint
+            .get(j)
+            .copied()
+            .flatten()
+            .or(settings.joint_range);
+        if let Some((min, max, resolution)) = range {
             *f = FieldRange::new(min, max, resolution);
         }
     }
     fields
 }
 
-const FIELD_NAMES: [&str; 12] = [
-    "j1", "j2", "j3", "j4", "j5", "j6", "x", "y", "z", "roll", "pitch", "yaw",
-];
-
 /// Every sample within the arm's joint limits and the memory's ranges, or why not.
 fn check_rows(
     arm: &ArmModel,
-    fields: &[FieldRange; 12],
+    fields: &[FieldRange; DATUM_FIELDS],
     demos: &[(String, Trajectory)],
 ) -> Result<(), Failure> {
     for (label, d) in demos {
@@ -259,6 +262,16 @@ pub(super) fn learn(a: &LearnArgs) -> Result<(), Failure> {
     let mut backend = DaemonBackend::connect_via(&domain, zenoh, &a.memory, a.daemon.timeout())
         .map_err(daemon_failure)?;
     let settings = backend.client().settings().clone();
+    if backend.joints() != arm.dof() {
+        return Err(Failure::Input(anyhow!(
+            "the memory {} has {} joints and the arm {} has {}: a memory keeps the joint count \
+             it was created with (learn into another --memory); nothing was streamed",
+            a.memory,
+            backend.joints(),
+            arm.name(),
+            arm.dof()
+        )));
+    }
     if exists {
         check_settings(&a.memory, &settings, &given, &spec)?;
     }

@@ -16,7 +16,7 @@ use sdm_service::engine::{JumpPolicy, Mode};
 use sdm_service::launch::{Sdmd, SdmdBuilder, find_sdmd};
 use sim_arm::daemon::DaemonError;
 use sim_arm::eval::{InProcessError, MemorySpec};
-use sim_arm::{ArmModel, ChainEnds, JOINTS, TaskError, TaskId, TaskSpec, Trajectory};
+use sim_arm::{ArmModel, ChainEnds, TaskError, TaskId, TaskSpec, Trajectory};
 
 const EXIT_CODES: &str = "\
 Exit codes:
@@ -120,20 +120,10 @@ impl ArmArg {
             .map_err(Failure::Input)
     }
 
-    /// The arm, for a command that gives its joints to a memory: exactly [`JOINTS`] of them.
+    /// The arm, for a command that gives its joints to a memory (a memory has as many
+    /// joints as its arm: 1 to [`sim_arm::MAX_JOINTS`]).
     fn load_for_memory(&self) -> Result<ArmModel, Failure> {
-        let arm = self.load()?;
-        if arm.dof() == JOINTS {
-            Ok(arm)
-        } else {
-            Err(Failure::Input(anyhow::anyhow!(
-                "the arm {} has {} joints: the memory holds {JOINTS} joints; {}-joint arms \
-                 come with the joint-count setting",
-                arm.name(),
-                arm.dof(),
-                arm.dof()
-            )))
-        }
+        self.load()
     }
 }
 

@@ -146,7 +146,7 @@ pub(super) fn record(a: &RecordArgs) -> Result<(), Failure> {
             .map_err(Failure::Runtime)?
     };
     if let Some(path) = &a.csv {
-        write_csv_file(path, &demos)
+        write_csv_file(path, &demos, &arm)
             .with_context(|| format!("writing {}", path.display()))
             .map_err(Failure::Runtime)?;
     }

@@ -11,7 +11,8 @@ use sim_arm::daemon::DaemonBackend;
 use sim_arm::eval::{Backend, InProcess, Placement, RunOptions, RunReport, evaluate, learn};
 use sim_arm::plot::plot_run;
 use sim_arm::{
-    ArmModel, JOINTS, Sample, TaskSpec, Trajectory, joint_distance, read_csv_file, write_csv_file,
+    ArmModel, MAX_JOINTS, Sample, TaskSpec, Trajectory, joint_distance, joint_slots, read_csv_file,
+    write_csv_file,
 };
 
 use super::{
@@ -135,7 +136,7 @@ fn demonstrations(arm: &ArmModel, a: &RunArgs) -> Result<Vec<(String, Trajectory
 
 /// The learnt demonstration a run from `start` is scored against: the one with the sample
 /// nearest to the start (the first on a tie).
-fn nearest_demo(demos: &[(String, Trajectory)], start: &[f64; JOINTS]) -> usize {
+fn nearest_demo(demos: &[(String, Trajectory)], start: &[f64; MAX_JOINTS]) -> usize {
     let dist = |t: &Trajectory| {
         t.samples
             .iter()
@@ -172,14 +173,17 @@ fn start_of(
     arm: &ArmModel,
     a: &RunArgs,
     demos: &[(String, Trajectory)],
-) -> Result<([f64; JOINTS], String, Option<Placement>), Failure> {
+) -> Result<([f64; MAX_JOINTS], String, Option<Placement>), Failure> {
     if let Some(JointList(q)) = &a.start_joints {
-        let joints: [f64; JOINTS] = q.as_slice().try_into().map_err(|_| {
-            Failure::Input(anyhow!(
-                "--start-joints needs {JOINTS} values, got {}",
+        if q.len() != arm.dof() {
+            return Err(Failure::Input(anyhow!(
+                "--start-joints needs {} values (the joints of {}), got {}",
+                arm.dof(),
+                arm.name(),
                 q.len()
-            ))
-        })?;
+            )));
+        }
+        let joints = joint_slots(q);
         if !arm.within_limits(&joints) {
             return Err(Failure::Input(anyhow!(
                 "--start-joints {q:?} lies outside the joint limits of {}",
@@ -215,12 +219,32 @@ fn start_of(
     Ok((joints, placement.label(), Some(placement)))
 }
 
+/// The report's joint vectors hold every slot a state has (`MAX_JOINTS`); its JSON shows
+/// the arm's joints only, as the CSV does.
+fn only_the_arms_joints(report: &mut serde_json::Value, dof: usize) {
+    let cut = |v: &mut serde_json::Value| {
+        if let Some(a) = v.as_array_mut() {
+            a.truncate(dof);
+        }
+    };
+    cut(&mut report["start"]);
+    if let Some(followed) = report["followed"].as_array_mut() {
+        followed.iter_mut().for_each(cut);
+    }
+    if let Some(trace) = report["trace"].as_array_mut() {
+        for step in trace {
+            cut(&mut step["query"]);
+            cut(&mut step["predicted"]);
+        }
+    }
+}
+
 /// Follows from `start` with any backend.
 fn follow_with<B: Backend>(
     backend: &mut B,
     arm: &ArmModel,
     demo: &Trajectory,
-    start: [f64; JOINTS],
+    start: [f64; MAX_JOINTS],
     options: &RunOptions,
 ) -> anyhow::Result<RunReport> {
     backend.begin_run();
@@ -266,6 +290,15 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
             a.daemon.timeout(),
         )
         .map_err(daemon_failure)?;
+        if backend.joints() != arm.dof() {
+            return Err(Failure::Input(anyhow!(
+                "the memory {} has {} joints and the arm {} has {}",
+                a.memory,
+                backend.joints(),
+                arm.name(),
+                arm.dof()
+            )));
+        }
         spec = sim_arm::daemon::spec_of(backend.client().settings());
         // The radius in force, also where the memory derives it from its data.
         let stats = backend
@@ -306,7 +339,11 @@ pub(super) fn run(a: &RunArgs) -> Result<(), Failure> {
             placement,
             report: &report,
         };
-        let text = serde_json::to_string_pretty(&json)
+        let mut value = serde_json::to_value(&json)
+            .context("encoding the report as JSON")
+            .map_err(Failure::Runtime)?;
+        only_the_arms_joints(&mut value["report"], arm.dof());
+        let text = serde_json::to_string_pretty(&value)
             .context("encoding the report as JSON")
             .map_err(Failure::Runtime)?;
         print_stdout(&format!("{text}\n"))?;
@@ -335,7 +372,7 @@ fn write_followed(path: &Path, arm: &ArmModel, report: &RunReport) -> Result<(),
         .context("forward kinematics of the followed states")
         .map_err(Failure::Runtime)?;
     let t = Trajectory { seq_id: 0, samples };
-    write_csv_file(path, std::slice::from_ref(&t))
+    write_csv_file(path, std::slice::from_ref(&t), arm)
         .with_context(|| format!("writing {}", path.display()))
         .map_err(Failure::Runtime)?;
     eprintln!("sim-arm: followed states written to {}", path.display());

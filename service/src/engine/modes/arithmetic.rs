@@ -10,7 +10,7 @@ use crate::engine::config::MemoryConfig;
 use crate::engine::index::{Euclid, KdTree, TwoNearest};
 use crate::engine::quant::{Codec, ValueError};
 use crate::engine::simd::{self, Level};
-use crate::engine::state::{DATUM_FIELDS, JOINTS, joint_distance};
+use crate::engine::state::{DATUM_FIELDS, MAX_JOINTS, joint_distance};
 use crate::engine::store::{Addresses, Data};
 
 /// Arithmetic mode with its k-d tree over the joint coordinates.
@@ -19,13 +19,13 @@ pub(crate) struct Arithmetic {
     /// `None` while some stored address lies outside the configured joint range (only a
     /// damaged snapshot holds one): every query then scans, with the same answers.
     tree: Option<KdTree<Euclid>>,
-    lo: [f64; JOINTS],
-    hi: [f64; JOINTS],
+    lo: [f64; MAX_JOINTS],
+    hi: [f64; MAX_JOINTS],
 }
 
 impl Arithmetic {
     pub(super) fn new(config: &MemoryConfig) -> Self {
-        let joints = &config.fields[..JOINTS];
+        let joints = &config.fields[..MAX_JOINTS];
         let lo = std::array::from_fn(|f| joints[f].min);
         let hi = std::array::from_fn(|f| joints[f].max);
         Self {
@@ -36,7 +36,7 @@ impl Arithmetic {
     }
 }
 
-fn cols<'a>(ctx: &Ctx<'a>) -> Option<&'a [Vec<f64>; JOINTS]> {
+fn cols<'a>(ctx: &Ctx<'a>) -> Option<&'a [Vec<f64>; MAX_JOINTS]> {
     match &ctx.store.addr {
         Addresses::Real(cols) => Some(cols),
         Addresses::Levels(_) => None,
@@ -44,7 +44,7 @@ fn cols<'a>(ctx: &Ctx<'a>) -> Option<&'a [Vec<f64>; JOINTS]> {
 }
 
 impl Representation for Arithmetic {
-    fn encode(&self, codec: &Codec, joints: &[f64; JOINTS]) -> Result<Query, ValueError> {
+    fn encode(&self, codec: &Codec, joints: &[f64; MAX_JOINTS]) -> Result<Query, ValueError> {
         for (f, &v) in joints.iter().enumerate() {
             codec.check(f, v)?;
         }
@@ -54,7 +54,7 @@ impl Representation for Arithmetic {
     fn position(&self, ctx: Ctx<'_>, i: usize) -> Query {
         match cols(&ctx) {
             Some(cols) => Query::Real(std::array::from_fn(|f| cols[f][i])),
-            None => Query::Real([0.0; JOINTS]),
+            None => Query::Real([0.0; MAX_JOINTS]),
         }
     }
 
@@ -63,7 +63,7 @@ impl Representation for Arithmetic {
         match (query, cols(&ctx)) {
             (Query::Real(q), Some(cols)) => {
                 let mut s = 0.0;
-                for f in 0..JOINTS {
+                for f in 0..MAX_JOINTS {
                     let d = cols[f][i] - q[f];
                     s += d * d;
                 }
@@ -74,7 +74,7 @@ impl Representation for Arithmetic {
         }
     }
 
-    fn step_distance(&self, _codec: &Codec, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+    fn step_distance(&self, _codec: &Codec, a: &[f64; MAX_JOINTS], b: &[f64; MAX_JOINTS]) -> f64 {
         joint_distance(a, b)
     }
 
@@ -149,7 +149,7 @@ impl Representation for Arithmetic {
         out
     }
 
-    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; MAX_JOINTS]> {
         let (Data::Real(rows), Addresses::Real(cols)) = (&ctx.store.data, &ctx.store.addr) else {
             return None;
         };
@@ -164,8 +164,10 @@ impl Representation for Arithmetic {
         };
         let r = ctx.config.radius;
         for _ in 0..TRIES {
-            let mut v = [0.0; JOINTS];
-            for x in &mut v {
+            let mut v = [0.0; MAX_JOINTS];
+            // Only the memory's joints: the other slots stay zero, and the random stream of
+            // a six-joint memory is what it always was.
+            for x in v.iter_mut().take(ctx.codec.joints) {
                 *x = rng.random_range(-1.0..=1.0);
             }
             let norm2: f64 = v.iter().map(|x| x * x).sum();
@@ -174,7 +176,7 @@ impl Representation for Arithmetic {
             }
             // A hair inside the radius so that rounding never puts it outside.
             let scale = r * (1.0 - 1e-9);
-            let p: [f64; JOINTS] = std::array::from_fn(|f| q[f] + scale * v[f]);
+            let p: [f64; MAX_JOINTS] = std::array::from_fn(|f| q[f] + scale * v[f]);
             if p.iter()
                 .enumerate()
                 .all(|(f, &x)| ctx.codec.check(f, x).is_ok())
@@ -217,7 +219,7 @@ impl Representation for Arithmetic {
 /// The sum of the distances from `q` to the first `n` locations of `cols`, computed exactly
 /// as the scan does (same distance operations, same [`Lanes`] order of summation), at the
 /// [`simd::level`].
-fn sum_distances(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+fn sum_distances(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_at(simd::level(), cols, n, q)
 }
 
@@ -225,7 +227,12 @@ fn sum_distances(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 
 /// runs the same operations in the same order (IEEE additions, multiplications and square
 /// roots, none fused), so the sums are bit for bit the same; wider registers only take more
 /// of the eight lanes per instruction.
-fn sum_distances_at(level: Level, cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+fn sum_distances_at(
+    level: Level,
+    cols: &[Vec<f64>; MAX_JOINTS],
+    n: usize,
+    q: &[f64; MAX_JOINTS],
+) -> f64 {
     match level.min(simd::detected()) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the detected AVX-512 level includes avx512f.
@@ -239,27 +246,27 @@ fn sum_distances_at(level: Level, cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64;
 
 /// Not inlined, so that it is compiled on its own, with its lanes in registers.
 #[inline(never)]
-fn sum_distances_portable(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+fn sum_distances_portable(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_body(cols, n, q)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn sum_distances_avx2(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+fn sum_distances_avx2(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_body(cols, n, q)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn sum_distances_avx512(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
+fn sum_distances_avx512(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_body(cols, n, q)
 }
 
 /// Eight locations at a time, so that the distances and square roots vectorise and overlap:
 /// the loop runs at about the throughput of the square-root unit.
 #[inline(always)]
-fn sum_distances_body(cols: &[Vec<f64>; JOINTS], n: usize, q: &[f64; JOINTS]) -> f64 {
-    let split: [(&[[f64; LANES]], &[f64]); JOINTS] =
+fn sum_distances_body(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
+    let split: [(&[[f64; LANES]], &[f64]); MAX_JOINTS] =
         std::array::from_fn(|f| cols[f][..n].as_chunks::<LANES>());
     let mut lanes = Lanes::default();
     for j in 0..n / LANES {
@@ -294,7 +301,7 @@ mod tests {
     use super::*;
 
     /// Σ_f (cols[f][i] − q[f])², summed in joint order (as the scan does).
-    fn squared_distance(cols: &[Vec<f64>; JOINTS], i: usize, q: &[f64; JOINTS]) -> f64 {
+    fn squared_distance(cols: &[Vec<f64>; MAX_JOINTS], i: usize, q: &[f64; MAX_JOINTS]) -> f64 {
         cols.iter()
             .zip(q)
             .map(|(c, &qf)| (c[i] - qf) * (c[i] - qf))
@@ -318,8 +325,8 @@ mod tests {
                 x ^= x << 13; x ^= x >> 7; x ^= x << 17;
                 ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * scale
             };
-            let cols: [Vec<f64>; JOINTS] = std::array::from_fn(|_| (0..n + 3).map(|_| next()).collect());
-            let q: [f64; JOINTS] = std::array::from_fn(|_| next());
+            let cols: [Vec<f64>; MAX_JOINTS] = std::array::from_fn(|_| (0..n + 3).map(|_| next()).collect());
+            let q: [f64; MAX_JOINTS] = std::array::from_fn(|_| next());
             let mut lanes = Lanes::default();
             for (i, s) in (0..n).map(|i| squared_distance(&cols, i, &q)).enumerate() {
                 lanes.add(i, s.sqrt());

@@ -23,7 +23,7 @@ use crate::engine::config::MemoryConfig;
 use crate::engine::index::{KdTree, Manhattan, TwoNearest};
 use crate::engine::popcount::{self, Visit};
 use crate::engine::quant::{Codec, ValueError};
-use crate::engine::state::{DATUM_FIELDS, JOINTS};
+use crate::engine::state::{DATUM_FIELDS, MAX_JOINTS};
 use crate::engine::store::{Addresses, Data};
 
 /// Binary mode with the packed natural-binary address of every location.
@@ -45,7 +45,7 @@ pub(crate) struct Binary {
     /// fallback scans.
     tree: Option<KdTree<Manhattan>>,
     /// Levels per joint: the tree's root cell.
-    levels: [u16; JOINTS],
+    levels: [u16; MAX_JOINTS],
     width: u32,
     capacity: u32,
     /// Use the index whatever it costs (for the tests of the index inside a memory).
@@ -77,7 +77,8 @@ impl Binary {
             wide: width > 64,
             mih: (config.capacity >= INDEX_MIN_CAPACITY && width <= MAX_WIDTH)
                 .then(|| Mih::new(width, config.capacity)),
-            tree: (config.capacity >= INDEX_MIN_CAPACITY).then(|| KdTree::new([0; JOINTS], levels)),
+            tree: (config.capacity >= INDEX_MIN_CAPACITY)
+                .then(|| KdTree::new([0; MAX_JOINTS], levels)),
             levels,
             width,
             capacity: config.capacity,
@@ -154,7 +155,7 @@ impl Binary {
 }
 
 impl Representation for Binary {
-    fn encode(&self, codec: &Codec, joints: &[f64; JOINTS]) -> Result<Query, ValueError> {
+    fn encode(&self, codec: &Codec, joints: &[f64; MAX_JOINTS]) -> Result<Query, ValueError> {
         let q = codec.joint_levels(joints)?;
         Ok(Query::Levels(q, codec.pack(&q)))
     }
@@ -175,7 +176,7 @@ impl Representation for Binary {
         f64::from((ctx.codec.pack(&levels) ^ word).count_ones())
     }
 
-    fn step_distance(&self, codec: &Codec, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+    fn step_distance(&self, codec: &Codec, a: &[f64; MAX_JOINTS], b: &[f64; MAX_JOINTS]) -> f64 {
         level_step(codec, a, b)
     }
 
@@ -243,7 +244,7 @@ impl Representation for Binary {
         // A level outside the cell is not reachable with validated snapshots; the fallback
         // then scans.
         self.tree = keeps_tree
-            .then(|| KdTree::from_points([0; JOINTS], self.levels, points))
+            .then(|| KdTree::from_points([0; MAX_JOINTS], self.levels, points))
             .flatten();
         self.mih = self.indexed().then(|| {
             let mut mih = Mih::new(self.width, self.capacity);
@@ -371,7 +372,7 @@ impl Representation for Binary {
         };
         let a = levels_at(ctx.store, i);
         f64::from(
-            (0..JOINTS)
+            (0..MAX_JOINTS)
                 .map(|f| u32::from(q[f].abs_diff(a[f])))
                 .sum::<u32>(),
         )
@@ -384,7 +385,7 @@ impl Representation for Binary {
         true
     }
 
-    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; MAX_JOINTS]> {
         // Counters decode field by field here, as `held_step` reads them.
         let a = levels_at(ctx.store, i);
         Some(std::array::from_fn(|f| {
@@ -395,7 +396,7 @@ impl Representation for Binary {
     fn held_step(&self, ctx: Ctx<'_>, i: usize) -> f64 {
         let a = levels_at(ctx.store, i);
         f64::from(
-            (0..JOINTS)
+            (0..MAX_JOINTS)
                 .map(|f| datum_level(ctx, i, f).abs_diff(u32::from(a[f])))
                 .sum::<u32>(),
         )
@@ -722,7 +723,9 @@ mod tests {
         for (k, a) in addresses.iter().enumerate().step_by(37) {
             let shifted = a.map(|x| (x + 0.5 * (k % 3) as f64).clamp(-20.0, 20.0));
             for q in [*a, shifted, a.map(|x| -x)] {
-                let query = b.encode(&memory.codec, &q).unwrap();
+                let query = b
+                    .encode(&memory.codec, &crate::engine::state::pad(&q))
+                    .unwrap();
                 for limit in [0.0, 2.0, 6.0, 20.0, 1e9] {
                     let fast = b.nearest_intact(ctx, &query, limit, false);
                     let scan = b.nearest_intact(ctx, &query, limit, true);

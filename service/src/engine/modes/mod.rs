@@ -30,16 +30,16 @@ pub(super) fn mih_max_bytes(width: u32, capacity: u32) -> u64 {
 use super::config::{MemoryConfig, Mode, Storage};
 use super::index::TwoNearest;
 use super::quant::{Codec, ValueError};
-use super::state::{DATUM_FIELDS, JOINTS};
+use super::state::{DATUM_FIELDS, MAX_JOINTS};
 use super::store::{Addresses, Data, Store};
 
 /// A query in the representation of the memory's mode.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Query {
     /// Arithmetic: the joint angles in degrees.
-    Real([f64; JOINTS]),
+    Real([f64; MAX_JOINTS]),
     /// Binary and sum-code: the joint levels and their packed natural-binary word.
-    Levels([u16; JOINTS], u128),
+    Levels([u16; MAX_JOINTS], u128),
 }
 
 /// The read-only parts of a memory a mode works on.
@@ -67,7 +67,7 @@ pub(super) struct Buffers<'a> {
 /// search structure (never saved, rebuilt from the store on load).
 pub(super) trait Representation {
     /// The query of six joint angles (checked against their ranges).
-    fn encode(&self, codec: &Codec, joints: &[f64; JOINTS]) -> Result<Query, ValueError>;
+    fn encode(&self, codec: &Codec, joints: &[f64; MAX_JOINTS]) -> Result<Query, ValueError>;
 
     /// The address of location `i` as a query.
     fn position(&self, ctx: Ctx<'_>, i: usize) -> Query;
@@ -77,7 +77,7 @@ pub(super) trait Representation {
     fn distance(&self, ctx: Ctx<'_>, query: &Query, i: usize) -> f64;
 
     /// The distance of two joint vectors in the step metric of [`Mode::step_unit`].
-    fn step_distance(&self, codec: &Codec, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64;
+    fn step_distance(&self, codec: &Codec, a: &[f64; MAX_JOINTS], b: &[f64; MAX_JOINTS]) -> f64;
 
     /// Fills `nb` with the locations within the radius (in any order) and feeds `two` with
     /// at least every location that could be one of the two nearest, from the search
@@ -146,7 +146,7 @@ pub(super) trait Representation {
     /// degrees: where the take it belongs to went next from there. `None` where the mode
     /// cannot tell without decoding a whole code (sum-code counters); the heading screen of
     /// the read with a gain then keeps every member.
-    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+    fn held_motion(&self, ctx: Ctx<'_>, i: usize) -> Option<[f64; MAX_JOINTS]> {
         levels_motion(ctx, i)
     }
 
@@ -247,12 +247,12 @@ pub(super) fn empty_store(config: &MemoryConfig) -> Store {
 pub(super) fn set_address(addr: &mut Addresses, i: usize, position: &Query) {
     match (addr, position) {
         (Addresses::Real(cols), Query::Real(p)) => {
-            for f in 0..JOINTS {
+            for f in 0..MAX_JOINTS {
                 set_or_push(&mut cols[f], i, p[f]);
             }
         }
         (Addresses::Levels(cols), Query::Levels(q, _)) => {
-            for f in 0..JOINTS {
+            for f in 0..MAX_JOINTS {
                 set_or_push(&mut cols[f], i, q[f]);
             }
         }
@@ -271,16 +271,16 @@ fn set_or_push<T>(col: &mut Vec<T>, i: usize, v: T) {
 
 /// The levels of location `i` in a levels store (zeros in a real one, which a levels mode
 /// never has).
-pub(super) fn levels_at(store: &Store, i: usize) -> [u16; JOINTS] {
+pub(super) fn levels_at(store: &Store, i: usize) -> [u16; MAX_JOINTS] {
     match &store.addr {
         Addresses::Levels(cols) => std::array::from_fn(|f| cols[f][i]),
-        Addresses::Real(_) => [0; JOINTS],
+        Addresses::Real(_) => [0; MAX_JOINTS],
     }
 }
 
 /// [`Representation::held_motion`] of a quantised mode storing single-bit data: the
 /// datum's levels less the address's, in degrees.
-pub(super) fn levels_motion(ctx: Ctx<'_>, i: usize) -> Option<[f64; JOINTS]> {
+pub(super) fn levels_motion(ctx: Ctx<'_>, i: usize) -> Option<[f64; MAX_JOINTS]> {
     let Data::Levels(rows) = &ctx.store.data else {
         return None;
     };
@@ -336,8 +336,8 @@ pub(super) fn update_levels_datum(
 
 /// The L1 distance of two joint vectors in quantisation levels: the step metric of binary
 /// and sum-code memories.
-pub(super) fn level_step(codec: &Codec, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
-    (0..JOINTS)
+pub(super) fn level_step(codec: &Codec, a: &[f64; MAX_JOINTS], b: &[f64; MAX_JOINTS]) -> f64 {
+    (0..MAX_JOINTS)
         .map(|f| (a[f] - b[f]).abs() / codec.fields[f].resolution)
         .sum()
 }

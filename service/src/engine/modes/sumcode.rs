@@ -13,7 +13,7 @@ use super::{
 use crate::engine::config::{MemoryConfig, Read};
 use crate::engine::index::{KdTree, LevelSums, Manhattan, TwoNearest};
 use crate::engine::quant::{Codec, ValueError};
-use crate::engine::state::{DATUM_FIELDS, JOINTS};
+use crate::engine::state::{DATUM_FIELDS, MAX_JOINTS};
 use crate::engine::store::Data;
 
 /// Sum-code mode with its k-d tree over the joint levels and the per-joint level sums that
@@ -23,12 +23,12 @@ pub(crate) struct SumCode {
     /// `None` if a stored level lies outside the tree's root cell (not reachable with
     /// validated snapshots): every query then scans.
     index: Option<(KdTree<Manhattan>, LevelSums)>,
-    levels: [u32; JOINTS],
+    levels: [u32; MAX_JOINTS],
 }
 
 impl SumCode {
     pub(super) fn new(codec: &Codec) -> Self {
-        let levels: [u32; JOINTS] = std::array::from_fn(|f| codec.levels[f]);
+        let levels: [u32; MAX_JOINTS] = std::array::from_fn(|f| codec.levels[f]);
         Self {
             index: Some(Self::empty(&levels)),
             levels,
@@ -36,14 +36,14 @@ impl SumCode {
     }
 
     /// The tree's root cell: every level of every joint.
-    fn cell(levels: &[u32; JOINTS]) -> ([u16; JOINTS], [u16; JOINTS]) {
+    fn cell(levels: &[u32; MAX_JOINTS]) -> ([u16; MAX_JOINTS], [u16; MAX_JOINTS]) {
         (
-            [0; JOINTS],
+            [0; MAX_JOINTS],
             levels.map(|l| l.min(u32::from(u16::MAX)) as u16),
         )
     }
 
-    fn empty(levels: &[u32; JOINTS]) -> (KdTree<Manhattan>, LevelSums) {
+    fn empty(levels: &[u32; MAX_JOINTS]) -> (KdTree<Manhattan>, LevelSums) {
         let (lo, hi) = Self::cell(levels);
         (KdTree::<Manhattan>::new(lo, hi), LevelSums::new(levels))
     }
@@ -54,7 +54,7 @@ impl Representation for SumCode {
         true
     }
 
-    fn encode(&self, codec: &Codec, joints: &[f64; JOINTS]) -> Result<Query, ValueError> {
+    fn encode(&self, codec: &Codec, joints: &[f64; MAX_JOINTS]) -> Result<Query, ValueError> {
         let q = codec.joint_levels(joints)?;
         Ok(Query::Levels(q, codec.pack(&q)))
     }
@@ -72,14 +72,14 @@ impl Representation for SumCode {
         };
         let mut s = 0u32;
         if let crate::engine::store::Addresses::Levels(cols) = &ctx.store.addr {
-            for f in 0..JOINTS {
+            for f in 0..MAX_JOINTS {
                 s += u32::from(cols[f][i].abs_diff(q[f]));
             }
         }
         f64::from(s)
     }
 
-    fn step_distance(&self, codec: &Codec, a: &[f64; JOINTS], b: &[f64; JOINTS]) -> f64 {
+    fn step_distance(&self, codec: &Codec, a: &[f64; MAX_JOINTS], b: &[f64; MAX_JOINTS]) -> f64 {
         level_step(codec, a, b)
     }
 
@@ -172,7 +172,7 @@ impl Representation for SumCode {
             Data::Counters { stride, counters } => {
                 let mut offset = 0;
                 for (f, o) in out.iter_mut().enumerate() {
-                    let l = codec.levels[f] as usize;
+                    let l = codec.sum_width(f);
                     let level = match ctx.config.read {
                         // Each location's counters are non-increasing along a thermometer
                         // field (every write adds +1 below its level and −1 from it on, and
@@ -222,7 +222,7 @@ impl Representation for SumCode {
         }
         let steps = rng.random_range(1..=max_steps);
         for _ in 0..steps {
-            let f = rng.random_range(0..JOINTS);
+            let f = rng.random_range(0..ctx.codec.joints);
             let top = (ctx.codec.levels[f] - 1) as u16;
             let up = rng.random_bool(0.5);
             q[f] = match (up, q[f]) {
@@ -248,7 +248,7 @@ impl Representation for SumCode {
             data,
             i,
             datum.levels,
-            |f| codec.levels[f] as usize,
+            |f| codec.sum_width(f),
             |_, q, b| b < q,
         );
         // The datum overwrites (or is counted into) every active location.

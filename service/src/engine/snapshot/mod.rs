@@ -1,22 +1,25 @@
-//! The memory as bytes: the current snapshot format (3) and the earlier ones (2 and 1),
-//! which still load as the memories they were.
+//! The memory as bytes: the current snapshot format (4) and the earlier ones (3, 2 and 1,
+//! in `legacy`), which still load as the memories they were.
+
+mod legacy;
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{
-    Derive, Fallback, FieldRange, JumpPolicy, MemoryConfig, Mode, Read, Reallocation, Storage,
-};
+use super::config::MemoryConfig;
 use super::memory::{History, Memory, SnapshotError};
 use super::scale::Scale;
-use super::state::{DATUM_FIELDS, JOINTS, State};
 use super::store::{Addresses, Data, Store};
 use super::stream::{Ended, Steps, Stream};
+use legacy::{SnapshotV1, SnapshotV2, SnapshotV3};
 
 const SNAPSHOT_MAGIC: u32 = 0x5344_4d31; // "SDM1"
+/// Format 4: format 3 with the memory's joint count (DESIGN §16), and every state, address
+/// and datum with all [`super::state::MAX_JOINTS`] joint slots.
+const SNAPSHOT_FORMAT: u32 = 4;
 /// Format 3: format 2 and the settings that follow the data (DESIGN §14): which are
 /// derived, the memory's scale, and the states held while it waits for its first take.
-const SNAPSHOT_FORMAT: u32 = 3;
+const SNAPSHOT_FORMAT_V3: u32 = 3;
 /// Format 2: folds, conditioning state, the ended-sequence table and the transition-length
 /// histogram, and a configuration with the settings of DESIGN §8–9.
 const SNAPSHOT_FORMAT_V2: u32 = 2;
@@ -40,8 +43,9 @@ struct FoldImage {
     steps: Steps,
 }
 
+/// Format 4, the current one.
 #[derive(Serialize, Deserialize)]
-struct SnapshotV3 {
+struct Snapshot {
     magic: u32,
     format: u32,
     config: MemoryConfig,
@@ -50,188 +54,6 @@ struct SnapshotV3 {
     streams: Vec<(u32, Stream)>,
     ended: Vec<(u32, u32)>,
     scale: Option<Scale>,
-}
-
-/// Format 2, frozen: its configuration had no derived settings, its open sequences no
-/// held states.
-#[derive(Serialize, Deserialize)]
-struct SnapshotV2 {
-    magic: u32,
-    format: u32,
-    config: ConfigV2,
-    folds: Vec<FoldImage>,
-    streams: Vec<(u32, StreamV2)>,
-    ended: Vec<(u32, u32)>,
-}
-
-/// The configuration as format 2 stored it.
-#[derive(Serialize, Deserialize)]
-struct ConfigV2 {
-    mode: Mode,
-    radius: f64,
-    capacity: u32,
-    min_active: u32,
-    novelty: Option<f64>,
-    reallocation: Reallocation,
-    learning_rate: f64,
-    storage: Storage,
-    read: Read,
-    fallback: Fallback,
-    fields: [FieldRange; DATUM_FIELDS],
-    seed: u64,
-    folds: u32,
-    read_gain: f64,
-    min_step: f64,
-    max_step: Option<f64>,
-    jump: JumpPolicy,
-}
-
-/// An open sequence as format 2 stored it.
-#[derive(Serialize, Deserialize)]
-struct StreamV2 {
-    kept: Vec<State>,
-    pending: Option<State>,
-}
-
-impl SnapshotV2 {
-    /// The same memory in format 3: every setting as given (nothing derived), no scale.
-    fn upgrade(self) -> SnapshotV3 {
-        let c = self.config;
-        SnapshotV3 {
-            magic: SNAPSHOT_MAGIC,
-            format: SNAPSHOT_FORMAT,
-            config: MemoryConfig {
-                mode: c.mode,
-                radius: c.radius,
-                capacity: c.capacity,
-                min_active: c.min_active,
-                novelty: c.novelty,
-                reallocation: c.reallocation,
-                learning_rate: c.learning_rate,
-                storage: c.storage,
-                read: c.read,
-                fallback: c.fallback,
-                fields: c.fields,
-                seed: c.seed,
-                folds: c.folds,
-                read_gain: c.read_gain,
-                min_step: c.min_step,
-                max_step: c.max_step,
-                jump: c.jump,
-                derive: Derive::NONE,
-            },
-            folds: self.folds,
-            streams: self
-                .streams
-                .into_iter()
-                .map(|(id, st)| {
-                    (
-                        id,
-                        Stream {
-                            kept: st.kept,
-                            pending: st.pending,
-                            held: Vec::new(),
-                        },
-                    )
-                })
-                .collect(),
-            ended: self.ended,
-            scale: None,
-        }
-    }
-}
-
-/// The configuration as format 1 stored it: frozen, never to change. (Serialize only so
-/// that the tests can write format-1 bytes.)
-#[derive(Serialize, Deserialize)]
-struct ConfigV1 {
-    mode: Mode,
-    radius: f64,
-    capacity: u32,
-    min_active: u32,
-    novelty: Option<f64>,
-    reallocation: Reallocation,
-    learning_rate: f64,
-    storage: Storage,
-    read: Read,
-    fallback: Fallback,
-    fields: [FieldRange; DATUM_FIELDS],
-    seed: u64,
-}
-
-/// The history as format 1 stored it.
-#[derive(Serialize, Deserialize)]
-struct HistoryV1 {
-    writes: u64,
-    allocations: u64,
-    reallocations: u64,
-}
-
-/// Format 1, as the first engine wrote it.
-#[derive(Serialize, Deserialize)]
-struct SnapshotV1 {
-    magic: u32,
-    format: u32,
-    config: ConfigV1,
-    store: Store,
-    rng: ChaCha8Rng,
-    tick: u64,
-    streams: Vec<State>,
-    history: HistoryV1,
-}
-
-impl SnapshotV1 {
-    /// The same memory in format 3: one fold, no conditioning, the paper's read, a jump
-    /// limit derived from the data and only flagged — the behaviour it had (a format-1
-    /// memory never flagged; its histogram starts empty, so it flags nothing until it
-    /// learns again).
-    fn upgrade(self) -> SnapshotV3 {
-        let c = self.config;
-        let config = MemoryConfig {
-            mode: c.mode,
-            radius: c.radius,
-            capacity: c.capacity,
-            min_active: c.min_active,
-            novelty: c.novelty,
-            reallocation: c.reallocation,
-            learning_rate: c.learning_rate,
-            storage: c.storage,
-            read: c.read,
-            fallback: c.fallback,
-            fields: c.fields,
-            seed: c.seed,
-            folds: 1,
-            read_gain: 0.0,
-            min_step: 0.0,
-            max_step: None,
-            jump: JumpPolicy::Flag,
-            derive: Derive::NONE,
-        };
-        SnapshotV3 {
-            magic: SNAPSHOT_MAGIC,
-            format: SNAPSHOT_FORMAT,
-            config,
-            folds: vec![FoldImage {
-                store: self.store,
-                rng: self.rng,
-                tick: self.tick,
-                history: History {
-                    writes: self.history.writes,
-                    allocations: self.history.allocations,
-                    reallocations: self.history.reallocations,
-                    merged: 0,
-                },
-                steps: Steps::default(),
-            }],
-            streams: self
-                .streams
-                .into_iter()
-                .map(|s| (s.seq_id, Stream::start(s)))
-                .collect(),
-            ended: Vec::new(),
-            scale: None,
-        }
-    }
 }
 
 impl Memory {
@@ -246,7 +68,7 @@ impl Memory {
             history: m.history,
             steps: m.steps.clone(),
         };
-        let snapshot = SnapshotV3 {
+        let snapshot = Snapshot {
             magic: SNAPSHOT_MAGIC,
             format: SNAPSHOT_FORMAT,
             config: self.config.clone(),
@@ -268,9 +90,9 @@ impl Memory {
         )?)
     }
 
-    /// A memory from [`Memory::to_bytes`] (format 2) or from the first engine's snapshots
-    /// (format 1, loaded with the settings that reproduce its behaviour); damaged or
-    /// inconsistent bytes give an error.
+    /// A memory from [`Memory::to_bytes`] (format 4), from the six-joint formats before it
+    /// (3 and 2), or from the first engine's snapshots (format 1, loaded with the settings
+    /// that reproduce its behaviour); damaged or inconsistent bytes give an error.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
         let standard = bincode::config::standard();
         let (header, _): (Header, usize) = bincode::serde::decode_from_slice(bytes, standard)?;
@@ -278,17 +100,22 @@ impl Memory {
             return Err(SnapshotError::Format(header.format));
         }
         let s = match header.format {
-            SNAPSHOT_FORMAT => {
-                bincode::serde::decode_from_slice::<SnapshotV3, _>(bytes, standard)?.0
+            SNAPSHOT_FORMAT => bincode::serde::decode_from_slice::<Snapshot, _>(bytes, standard)?.0,
+            SNAPSHOT_FORMAT_V3 => {
+                bincode::serde::decode_from_slice::<SnapshotV3, _>(bytes, standard)?
+                    .0
+                    .upgrade()
             }
             SNAPSHOT_FORMAT_V2 => {
                 bincode::serde::decode_from_slice::<SnapshotV2, _>(bytes, standard)?
                     .0
                     .upgrade()
+                    .upgrade()
             }
             SNAPSHOT_FORMAT_V1 => {
                 bincode::serde::decode_from_slice::<SnapshotV1, _>(bytes, standard)?
                     .0
+                    .upgrade()
                     .upgrade()
             }
             other => return Err(SnapshotError::Format(other)),
@@ -396,7 +223,7 @@ fn load_fold(memory: &mut Memory, image: FoldImage) -> Result<(), SnapshotError>
             .all(|(col, f)| col.iter().all(|&q| u32::from(q) < codec.levels[f]))
     };
     match (&store.addr, &store.data) {
-        (Addresses::Levels(cols), _) if !levels_ok(cols, 0..JOINTS) => {
+        (Addresses::Levels(cols), _) if !levels_ok(cols, 0..cols.len()) => {
             return Err(SnapshotError::Inconsistent(
                 "an address level is out of range",
             ));
@@ -433,7 +260,10 @@ fn load_fold(memory: &mut Memory, image: FoldImage) -> Result<(), SnapshotError>
 
 #[cfg(test)]
 mod tests {
+    use super::super::config::Mode;
     use super::super::memory::fold_config;
+    use super::super::state::State;
+    use super::legacy::{ConfigV1, HistoryV1, StateV3, StoreV3, narrow_fields};
     use super::*;
 
     #[test]
@@ -467,16 +297,16 @@ mod tests {
                 storage: c.storage,
                 read: c.read,
                 fallback: c.fallback,
-                fields: c.fields,
+                fields: narrow_fields(&c.fields),
                 seed: c.seed,
             },
-            store: m.store.clone(),
+            store: StoreV3::narrow(&m.store),
             rng: m.rng.clone(),
             tick: m.tick,
             streams: m
                 .streams
                 .values()
-                .filter_map(|s| s.last().copied())
+                .filter_map(|s| s.last().map(StateV3::narrow))
                 .collect(),
             history: HistoryV1 {
                 writes: m.history.writes,
@@ -534,16 +364,55 @@ mod tests {
         }
     }
 
+    /// A six-joint memory saved in format 3 (before joint counts) loads as the memory it
+    /// was: the same locations, streams and scale, and the same answers bit for bit.
+    #[test]
+    fn a_format_3_snapshot_loads_as_the_six_joint_memory_it_was() {
+        for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
+            for folds in [1, 2] {
+                let config = MemoryConfig::builder(mode)
+                    .folds(folds)
+                    .min_active(2)
+                    .build()
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let mut m = Memory::new(config).unwrap_or_else(|e| panic!("{e}"));
+                let state = |seq: u32, i: u32| {
+                    let t = f64::from(i);
+                    State::new(seq, i, [t, -t / 2.0, 30.0, 0.0, 10.0 + t, 5.0], [0.1; 6])
+                };
+                for i in 0..40 {
+                    m.observe(&state(1, i)).unwrap_or_else(|e| panic!("{e}"));
+                }
+                m.end_sequence(1);
+                for i in 0..5 {
+                    m.observe(&state(2, i)).unwrap_or_else(|e| panic!("{e}"));
+                }
+                let v3 =
+                    bincode::serde::encode_to_vec(legacy::v3_of(&m), bincode::config::standard())
+                        .unwrap_or_else(|e| panic!("{e}"));
+                let mut loaded = Memory::from_bytes(&v3).unwrap_or_else(|e| panic!("{e}"));
+                assert!(loaded == m, "{mode:?}, {folds} folds");
+                assert_eq!(loaded.joint_count(), 6);
+                for i in 0..40 {
+                    let q = state(1, i).joints;
+                    let a = m.predict(&q).unwrap_or_else(|e| panic!("{e}"));
+                    let b = loaded.predict(&q).unwrap_or_else(|e| panic!("{e}"));
+                    assert_eq!(a.state, b.state);
+                }
+            }
+        }
+    }
+
     #[test]
     fn an_unknown_format_is_refused() {
         let m = Memory::new(MemoryConfig::paper(Mode::SumCode)).unwrap_or_else(|e| panic!("{e}"));
         let mut bytes = m.to_bytes().unwrap_or_else(|e| panic!("{e}"));
-        // The format is the second varint: 3 → 4.
-        assert_eq!(bytes[5], 3);
-        bytes[5] = 4;
+        // The format is the second varint: 4 → 5.
+        assert_eq!(bytes[5], 4);
+        bytes[5] = 5;
         assert!(matches!(
             Memory::from_bytes(&bytes),
-            Err(SnapshotError::Format(4))
+            Err(SnapshotError::Format(5))
         ));
     }
 }
