@@ -38,8 +38,9 @@ pub(crate) trait Space {
     type C: Copy + PartialOrd + std::fmt::Debug;
     /// A per-dimension distance from the query to a cell (a lower bound on the point's).
     type Off: Copy + Default + std::fmt::Debug;
-    /// The distance as the brute-force scan computes it, bit for bit.
-    fn distance(p: &[Self::C; MAX_JOINTS], q: &[Self::C; MAX_JOINTS]) -> f64;
+    /// The distance over the first `dims` coordinates (the memory's joints: the others are
+    /// zero in every point and query) as the brute-force scan computes it, bit for bit.
+    fn distance(p: &[Self::C; MAX_JOINTS], q: &[Self::C; MAX_JOINTS], dims: usize) -> f64;
     /// `hi − lo` for `lo ≤ hi`, computed as the distance computes a coordinate difference
     /// (the offset of a query from a box face, a lower bound on a point's difference).
     fn offset(lo: Self::C, hi: Self::C) -> Self::Off;
@@ -61,9 +62,9 @@ impl Space for Euclid {
     type Off = f64;
 
     #[inline]
-    fn distance(p: &[f64; MAX_JOINTS], q: &[f64; MAX_JOINTS]) -> f64 {
+    fn distance(p: &[f64; MAX_JOINTS], q: &[f64; MAX_JOINTS], dims: usize) -> f64 {
         let mut s = 0.0;
-        for f in 0..MAX_JOINTS {
+        for f in 0..dims.min(MAX_JOINTS) {
             let d = p[f] - q[f];
             s += d * d;
         }
@@ -111,9 +112,9 @@ impl Space for Manhattan {
     type Off = u32;
 
     #[inline]
-    fn distance(p: &[u16; MAX_JOINTS], q: &[u16; MAX_JOINTS]) -> f64 {
+    fn distance(p: &[u16; MAX_JOINTS], q: &[u16; MAX_JOINTS], dims: usize) -> f64 {
         let mut s = 0u32;
-        for f in 0..MAX_JOINTS {
+        for f in 0..dims.min(MAX_JOINTS) {
             s += u32::from(p[f].abs_diff(q[f]));
         }
         f64::from(s)
@@ -274,6 +275,8 @@ pub(crate) struct KdTree<S: Space> {
     free: Vec<u32>,
     lo: [S::C; MAX_JOINTS],
     hi: [S::C; MAX_JOINTS],
+    /// Coordinates the distance looks at (see [`Space::distance`]).
+    dims: usize,
     len: usize,
     /// Reused by removals.
     path: Vec<u32>,
@@ -288,11 +291,19 @@ impl<S: Space> KdTree<S> {
             free: Vec::new(),
             lo,
             hi,
+            dims: MAX_JOINTS,
             len: 0,
             path: Vec::new(),
         };
         t.alloc(Vec::new(), Vec::new());
         t
+    }
+
+    /// The tree with distances over the first `dims` coordinates only: a memory's joints,
+    /// the slots past them being zero everywhere.
+    pub(crate) fn with_dims(mut self, dims: usize) -> Self {
+        self.dims = dims.min(MAX_JOINTS);
+        self
     }
 
     /// Whether `p` lies in the root cell (a point outside it cannot be indexed).
@@ -703,7 +714,7 @@ impl<S: Space> KdTree<S> {
         match &self.nodes[node as usize] {
             Node::Leaf { ids, pts } => {
                 for (&id, p) in ids.iter().zip(pts) {
-                    let d = S::distance(p, q);
+                    let d = S::distance(p, q, self.dims);
                     let better = best.is_none_or(|(bi, bd)| d < bd || (d == bd && id < bi));
                     if better && accept(id) {
                         *best = Some((id, d));
@@ -730,7 +741,7 @@ impl<S: Space> KdTree<S> {
         match &self.nodes[node as usize] {
             Node::Leaf { ids, pts } => {
                 for (&id, p) in ids.iter().zip(pts) {
-                    let d = S::distance(p, &s.q);
+                    let d = S::distance(p, &s.q, self.dims);
                     if d <= s.r {
                         s.nb.push((id, d));
                     }
@@ -966,7 +977,7 @@ mod tests {
         let mut two = TwoNearest::default();
         let mut nb = Vec::new();
         for &(id, p) in pts {
-            let d = S::distance(&p, q);
+            let d = S::distance(&p, q, MAX_JOINTS);
             if d <= r {
                 nb.push((id, d));
             }
@@ -1101,7 +1112,7 @@ mod tests {
                 let want = pts
                     .iter()
                     .filter(|&&(id, _)| accepts(id))
-                    .map(|&(id, p)| (id, Manhattan::distance(&p, q)))
+                    .map(|&(id, p)| (id, Manhattan::distance(&p, q, MAX_JOINTS)))
                     .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
                 prop_assert_eq!(t.nearest_where(q, accepts), want);
             }
@@ -1123,7 +1134,7 @@ mod tests {
                 let p = pts.swap_remove(k.index(pts.len()));
                 sums.update(&p, false);
             }
-            let want: u64 = pts.iter().map(|p| Manhattan::distance(p, &q) as u64).sum();
+            let want: u64 = pts.iter().map(|p| Manhattan::distance(p, &q, MAX_JOINTS) as u64).sum();
             prop_assert_eq!(sums.distance_sum(&q), want);
         }
 

@@ -29,7 +29,7 @@ impl Arithmetic {
         let lo = std::array::from_fn(|f| joints[f].min);
         let hi = std::array::from_fn(|f| joints[f].max);
         Self {
-            tree: Some(KdTree::new(lo, hi)),
+            tree: Some(KdTree::new(lo, hi).with_dims(config.joint_count())),
             lo,
             hi,
         }
@@ -63,7 +63,7 @@ impl Representation for Arithmetic {
         match (query, cols(&ctx)) {
             (Query::Real(q), Some(cols)) => {
                 let mut s = 0.0;
-                for f in 0..MAX_JOINTS {
+                for f in 0..ctx.codec.joints {
                     let d = cols[f][i] - q[f];
                     s += d * d;
                 }
@@ -91,7 +91,7 @@ impl Representation for Arithmetic {
         };
         tree.search(q, ctx.config.radius, nb, two);
         Some(if with_sum {
-            sum_distances(cols, ctx.store.len(), q)
+            sum_distances(&cols[..ctx.codec.joints], ctx.store.len(), q)
         } else {
             0.0
         })
@@ -105,7 +105,8 @@ impl Representation for Arithmetic {
             .collect();
         // A snapshot may hold addresses outside the range (or not finite): those memories
         // keep scanning (no tree), with the same answers.
-        self.tree = KdTree::from_points(self.lo, self.hi, points);
+        self.tree =
+            KdTree::from_points(self.lo, self.hi, points).map(|t| t.with_dims(ctx.codec.joints));
     }
 
     fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {
@@ -219,7 +220,7 @@ impl Representation for Arithmetic {
 /// The sum of the distances from `q` to the first `n` locations of `cols`, computed exactly
 /// as the scan does (same distance operations, same [`Lanes`] order of summation), at the
 /// [`simd::level`].
-fn sum_distances(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
+fn sum_distances(cols: &[Vec<f64>], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_at(simd::level(), cols, n, q)
 }
 
@@ -227,12 +228,7 @@ fn sum_distances(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS])
 /// runs the same operations in the same order (IEEE additions, multiplications and square
 /// roots, none fused), so the sums are bit for bit the same; wider registers only take more
 /// of the eight lanes per instruction.
-fn sum_distances_at(
-    level: Level,
-    cols: &[Vec<f64>; MAX_JOINTS],
-    n: usize,
-    q: &[f64; MAX_JOINTS],
-) -> f64 {
+fn sum_distances_at(level: Level, cols: &[Vec<f64>], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     match level.min(simd::detected()) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the detected AVX-512 level includes avx512f.
@@ -246,28 +242,33 @@ fn sum_distances_at(
 
 /// Not inlined, so that it is compiled on its own, with its lanes in registers.
 #[inline(never)]
-fn sum_distances_portable(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
+fn sum_distances_portable(cols: &[Vec<f64>], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_body(cols, n, q)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn sum_distances_avx2(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
+fn sum_distances_avx2(cols: &[Vec<f64>], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_body(cols, n, q)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn sum_distances_avx512(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
+fn sum_distances_avx512(cols: &[Vec<f64>], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
     sum_distances_body(cols, n, q)
 }
 
 /// Eight locations at a time, so that the distances and square roots vectorise and overlap:
 /// the loop runs at about the throughput of the square-root unit.
 #[inline(always)]
-fn sum_distances_body(cols: &[Vec<f64>; MAX_JOINTS], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
-    let split: [(&[[f64; LANES]], &[f64]); MAX_JOINTS] =
-        std::array::from_fn(|f| cols[f][..n].as_chunks::<LANES>());
+fn sum_distances_body(cols: &[Vec<f64>], n: usize, q: &[f64; MAX_JOINTS]) -> f64 {
+    // The memory's joints only (`cols` holds their columns): the slots past them are zero.
+    let used = cols.len().min(MAX_JOINTS);
+    let split: [(&[[f64; LANES]], &[f64]); MAX_JOINTS] = std::array::from_fn(|f| {
+        cols.get(f)
+            .map_or((&[][..], &[][..]), |c| c[..n].as_chunks::<LANES>())
+    });
+    let split = &split[..used];
     let mut lanes = Lanes::default();
     for j in 0..n / LANES {
         let mut s = [0.0f64; LANES];

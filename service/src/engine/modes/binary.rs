@@ -78,7 +78,7 @@ impl Binary {
             mih: (config.capacity >= INDEX_MIN_CAPACITY && width <= MAX_WIDTH)
                 .then(|| Mih::new(width, config.capacity)),
             tree: (config.capacity >= INDEX_MIN_CAPACITY)
-                .then(|| KdTree::new([0; MAX_JOINTS], levels)),
+                .then(|| KdTree::new([0; MAX_JOINTS], levels).with_dims(codec.joints)),
             levels,
             width,
             capacity: config.capacity,
@@ -244,7 +244,10 @@ impl Representation for Binary {
         // A level outside the cell is not reachable with validated snapshots; the fallback
         // then scans.
         self.tree = keeps_tree
-            .then(|| KdTree::from_points([0; MAX_JOINTS], self.levels, points))
+            .then(|| {
+                KdTree::from_points([0; MAX_JOINTS], self.levels, points)
+                    .map(|t| t.with_dims(ctx.codec.joints))
+            })
             .flatten();
         self.mih = self.indexed().then(|| {
             let mut mih = Mih::new(self.width, self.capacity);

@@ -24,14 +24,17 @@ pub(crate) struct SumCode {
     /// validated snapshots): every query then scans.
     index: Option<(KdTree<Manhattan>, LevelSums)>,
     levels: [u32; MAX_JOINTS],
+    /// The memory's joints: what the distances look at.
+    joints: usize,
 }
 
 impl SumCode {
     pub(super) fn new(codec: &Codec) -> Self {
         let levels: [u32; MAX_JOINTS] = std::array::from_fn(|f| codec.levels[f]);
         Self {
-            index: Some(Self::empty(&levels)),
+            index: Some(Self::empty(&levels, codec.joints)),
             levels,
+            joints: codec.joints,
         }
     }
 
@@ -43,9 +46,12 @@ impl SumCode {
         )
     }
 
-    fn empty(levels: &[u32; MAX_JOINTS]) -> (KdTree<Manhattan>, LevelSums) {
+    fn empty(levels: &[u32; MAX_JOINTS], joints: usize) -> (KdTree<Manhattan>, LevelSums) {
         let (lo, hi) = Self::cell(levels);
-        (KdTree::<Manhattan>::new(lo, hi), LevelSums::new(levels))
+        (
+            KdTree::<Manhattan>::new(lo, hi).with_dims(joints),
+            LevelSums::new(levels),
+        )
     }
 }
 
@@ -72,7 +78,7 @@ impl Representation for SumCode {
         };
         let mut s = 0u32;
         if let crate::engine::store::Addresses::Levels(cols) = &ctx.store.addr {
-            for f in 0..MAX_JOINTS {
+            for f in 0..ctx.codec.joints {
                 s += u32::from(cols[f][i].abs_diff(q[f]));
             }
         }
@@ -114,7 +120,8 @@ impl Representation for SumCode {
         }
         // A level outside the tree's cell (not reachable with validated snapshots): scan.
         let (lo, hi) = Self::cell(&self.levels);
-        self.index = KdTree::from_points(lo, hi, points).map(|tree| (tree, sums));
+        self.index =
+            KdTree::from_points(lo, hi, points).map(|tree| (tree.with_dims(self.joints), sums));
     }
 
     fn index(&mut self, _ctx: Ctx<'_>, i: usize, position: &Query, old: Option<&Query>) {
@@ -151,6 +158,10 @@ impl Representation for SumCode {
         match &ctx.store.data {
             Data::Levels(rows) => {
                 for (f, o) in out.iter_mut().enumerate() {
+                    if !codec.used(f) {
+                        // A joint slot past the memory's joints: zero, as every datum has it.
+                        continue;
+                    }
                     let level = match ctx.config.read {
                         Read::Mean => {
                             let sum: u64 = nb
