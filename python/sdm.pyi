@@ -242,6 +242,7 @@ class Control:
         fallback: Optional[Literal["nearest", "none"]] = None,
         reallocation: Optional[Literal["random", "least-recently-used"]] = None,
         seed: Optional[int] = None,
+        joints: Optional[int] = None,
         joint_range: Optional[Tuple[float, float, float]] = None,
         folds: Optional[int] = None,
         read_gain: Optional[float] = None,

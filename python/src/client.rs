@@ -244,7 +244,10 @@ impl Client {
         pose: Option<&Bound<'_, PyAny>>,
         #[pyo3(from_py_with = crate::args::flag)] last: bool,
     ) -> PyResult<()> {
-        let joints = values(py, joints, "joints")?.finite(py, "joints")?;
+        let n = self.inner(py)?.here(py, WHAT)?.joint_count();
+        let joints = values(py, joints, "joints")?
+            .finite(py, "joints")?
+            .exactly(py, n, "joints")?;
         let pose = match pose {
             Some(p) if !p.is_none() => {
                 values(py, p, "pose")?.finite(py, "pose")?.six(py, "pose")?
@@ -395,7 +398,19 @@ impl Client {
     /// first (e.g. the last samples before the arm was handed to the memory).
     fn seed_history(&mut self, py: Python<'_>, earlier: &Bound<'_, PyAny>) -> PyResult<()> {
         let earlier = history(py, earlier)?;
-        self.inner(py)?.here(py, WHAT)?.seed_history(&earlier);
+        let client = self.inner(py)?.here(py, WHAT)?;
+        let n = client.joint_count();
+        if let Some(bad) = earlier.iter().find(|h| h.len() != n) {
+            return Err(errors::invalid_input(
+                py,
+                ErrorCode::WrongDimension,
+                format!(
+                    "earlier joints must have {n} values (the memory's joints), got {}",
+                    bad.len()
+                ),
+            ));
+        }
+        client.seed_history(&earlier);
         Ok(())
     }
 

@@ -23,7 +23,9 @@ pub(crate) fn settings<'py>(py: Python<'py>, s: &MemorySettings) -> PyResult<Bou
     d.set_item("fallback", s.fallback.map(|m| m.name()))?;
     d.set_item("reallocation", s.reallocation.map(|m| m.name()))?;
     d.set_item("seed", s.seed)?;
+    d.set_item("joints", s.joints)?;
     d.set_item("joint_range", s.joint_range)?;
+    d.set_item("per_joint", s.per_joint.clone())?;
     d.set_item("folds", s.folds)?;
     d.set_item("read_gain", s.read_gain)?;
     d.set_item("min_step", s.min_step)?;

@@ -22,6 +22,23 @@ impl Values {
         &self.buf[..self.len]
     }
 
+    /// Exactly `n` values (a memory's joints), or `wrong-dimension` naming `what`: for calls
+    /// that get no answer from the daemon to say so.
+    pub(crate) fn exactly(self, py: Python<'_>, n: usize, what: &str) -> PyResult<Self> {
+        if self.len == n {
+            Ok(self)
+        } else {
+            Err(errors::invalid_input(
+                py,
+                ErrorCode::WrongDimension,
+                format!(
+                    "{what} must have {n} values (the memory's joints), got {}",
+                    self.len
+                ),
+            ))
+        }
+    }
+
     /// Exactly six values, or `wrong-dimension` naming `what`.
     pub(crate) fn six(&self, py: Python<'_>, what: &str) -> PyResult<[f64; 6]> {
         <[f64; 6]>::try_from(self.as_slice()).map_err(|_| {

@@ -435,3 +435,32 @@ def test_the_stubs_name_what_the_module_has():
     for cls in (sdm.Client, sdm.Control, sdm.Prediction):
         members = {n for n in dir(cls) if not n.startswith("_")}
         assert members == {n for n in declared[cls.__name__] if not n.startswith("_")}, cls
+
+
+def test_a_seven_joint_memory_learns_and_answers_seven_joints(daemon):
+    """DESIGN §16: a memory of seven joints, created, taught and read from Python."""
+    with sdm.Control(domain=daemon.domain) as control:
+        created = control.create("seven", mode="sum-code", joints=7)
+        assert created["settings"]["joints"] == 7
+    try:
+        with sdm.Client(domain=daemon.domain, memory="seven") as c:
+            assert c.settings["joints"] == 7
+            take = [
+                (1, i, [1.5 * i, 30.0, -20.0 + 0.5 * i, 0.0, 45.0, 10.0, -5.0 + i], [0.1, -0.6, 0.2, 180.0, 0.0, 90.0])
+                for i in range(40)
+            ]
+            teach(c, take)
+            c.end_sequence(1)
+            p = c.predict(take[5][2])
+            assert p.joints is not None and len(p.joints) == 7
+            # Six joints are the wrong dimension for this memory, and nothing changes.
+            before = c.stats()["writes"]
+            with pytest.raises(sdm.RefusedError) as e:
+                c.predict(take[5][2][:6])
+            refused(e, "wrong-dimension", 5)
+            with pytest.raises(sdm.RefusedError):
+                c.write(2, 0, take[5][2][:6])
+            assert c.stats()["writes"] == before
+    finally:
+        with sdm.Control(domain=daemon.domain) as control:
+            control.drop("seven")

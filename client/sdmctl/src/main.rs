@@ -769,7 +769,7 @@ fn opt(x: Option<f64>) -> String {
 fn print_prediction(as_json: bool, p: &Prediction) {
     if as_json {
         let state = p.state.map(
-            |s| json!({ "seq_id": s.seq_id, "index": s.index, "joints": s.joints, "pose": s.pose }),
+            |s| json!({ "seq_id": s.seq_id, "index": s.index, "joints": s.angles(), "pose": s.pose }),
         );
         outln!(
             "{}",
@@ -789,7 +789,7 @@ fn print_prediction(as_json: bool, p: &Prediction) {
     }
     match &p.state {
         Some(s) => {
-            let j: Vec<String> = s.joints.iter().map(|v| format!("{v:.2}")).collect();
+            let j: Vec<String> = s.angles().iter().map(|v| format!("{v:.2}")).collect();
             outln!(
                 "next: joints [{}] deg  (sequence {}, sample {}){}",
                 j.join(", "),
