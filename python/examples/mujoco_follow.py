@@ -22,8 +22,9 @@ Run a daemon first (``sdmd --domain demo --data-dir /tmp/sdm-demo``), then
 
 ``--arm robot.urdf`` simulates your own arm instead: MuJoCo reads the URDF (links without an
 inertial get a small mass; meshes must be where the URDF says), the example adds a position
-servo on each of its six revolute joints (the memory holds six), gravity compensation and a
-tool site on the last moving link, and plans its waypoints inside the joint limits.
+servo on each of its revolute joints (1 to 8: the memory is created with the arm's count),
+gravity compensation and a tool site on the last moving link, and plans its waypoints inside
+the joint limits.
 """
 
 import argparse
@@ -191,8 +192,8 @@ def urdf_model(path: str) -> mujoco.MjModel:
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     joints = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE]
     others = [j.name for j in spec.joints if j.type != mujoco.mjtJoint.mjJNT_HINGE]
-    if others or len(joints) != 6:
-        raise ArmError(f"{path}: the example drives six revolute joints (the memory holds six); "
+    if others or not 1 <= len(joints) <= sdm.MAX_JOINTS:
+        raise ArmError(f"{path}: the example drives 1 to {sdm.MAX_JOINTS} revolute joints; "
                        f"this arm has {len(joints)} revolute and {len(others)} other joint(s)")
     for body in spec.bodies:
         body.gravcomp = 1.0
@@ -223,7 +224,10 @@ def urdf_waypoints(model: mujoco.MjModel) -> List[Sequence[float]]:
     free = lo >= hi
     lo[free], hi[free] = -180.0, 180.0
     mid, half = (lo + hi) / 2, np.minimum((hi - lo) / 2, 40.0)
-    return [tuple(mid + half * np.array(f)) for f in URDF_WAYPOINTS]
+    # The six fractions repeat over an arm of more joints, and the first ones serve fewer.
+    n = len(lo)
+    return [tuple(mid + half * np.array([f[j % len(f)] for j in range(n)]))
+            for f in URDF_WAYPOINTS]
 
 
 class Arm:
@@ -375,7 +379,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument("--keep", action="store_true", help="keep the memory afterwards")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--arm", metavar="ROBOT.urdf",
-                        help="simulate this URDF arm (six revolute joints) instead of the PA10-6C")
+                        help="simulate this URDF arm (1 to 8 revolute joints) instead of the PA10-6C")
     args = parser.parse_args(argv)
 
     try:
@@ -395,7 +399,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             control.drop(args.memory)
         # min_step=0: the example keyframes the demonstration itself (--step-deg, 2° by
         # default), and the daemon's default conditioning (6°) would merge most keyframes.
-        control.create(args.memory, mode="arithmetic", radius=args.radius, min_step=0.0)
+        control.create(args.memory, mode="arithmetic", radius=args.radius, min_step=0.0,
+                       joints=arm.model.njnt)
     try:
         with sdm.Client(domain=args.domain, memory=args.memory, timeout=10.0) as client:
             for i, k in enumerate(streamed):
@@ -403,7 +408,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             taught = client.flush()
 
             rng = np.random.default_rng(args.seed)
-            direction = rng.normal(size=6)
+            direction = rng.normal(size=arm.model.njnt)
             start = demo_joints[0] + direction / np.linalg.norm(direction) * args.offset_deg
             max_ticks = 3 * len(streamed)
             joints, poses, queries, answers, indices = follow(arm, client, start, every,
@@ -482,7 +487,7 @@ def plot(path: str, demo_joints, joints, demo_poses, poses) -> None:
         return np.concatenate([[0.0], np.cumsum(steps)])
 
     s_demo, s_follow = travelled(demo_joints), travelled(joints)
-    for j in range(6):
+    for j in range(demo_joints.shape[1]):
         line, = axes[0].plot(s_demo, demo_joints[:, j], lw=1, alpha=0.6)
         axes[0].plot(s_follow, joints[:, j], "--", color=line.get_color(), lw=1.5,
                      label=f"j{j + 1}")

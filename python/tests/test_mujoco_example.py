@@ -120,18 +120,43 @@ def test_the_example_follows_with_a_urdf_arm(daemon):
     assert summary["tcp_error_mean_mm"] < 5.0
 
 
+def seven_joint_urdf(path):
+    """A 7-joint arm: alternating z and y axes, 0.2 m apart, no inertials."""
+    links = "".join(f'<link name="l{k}"/>' for k in range(8))
+    joints = "".join(
+        f'<joint name="a{k + 1}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
+        f'<origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="{"0 0 1" if k % 2 == 0 else "0 1 0"}"/>'
+        '<limit lower="-2.9" upper="2.9" effort="80" velocity="2.0"/></joint>'
+        for k in range(7))
+    path.write_text(f'<?xml version="1.0"?><robot name="seven">{links}{joints}</robot>')
+    return path
+
+
+def test_the_example_follows_with_a_seven_joint_urdf_arm(daemon, tmp_path):
+    """DESIGN §16: the memory is created with the arm's seven joints and followed."""
+    done = subprocess.run(
+        [sys.executable, str(EXAMPLES / "mujoco_follow.py"), "--domain", daemon.domain,
+         "--no-plot", "--json", "--arm", str(seven_joint_urdf(tmp_path / "seven.urdf"))],
+        capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["reached_end"] is True
+    assert summary["joint_error_mean_deg"] < 1.5
+
+
 def test_a_urdf_arm_the_example_cannot_drive_is_refused(daemon, tmp_path):
-    two = tmp_path / "two.urdf"
-    two.write_text("""<robot name="two">
+    two = tmp_path / "slide.urdf"
+    two.write_text("""<robot name="slide">
   <link name="base"/><link name="a"/><link name="b"/>
   <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
-  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.3"/>
-    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="prismatic"><parent link="a"/><child link="b"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 0 1"/><limit lower="0" upper="0.2" effort="1" velocity="1"/></joint>
 </robot>""")
     done = subprocess.run(
         [sys.executable, str(EXAMPLES / "mujoco_follow.py"), "--domain", daemon.domain,
          "--no-plot", "--arm", str(two)],
         capture_output=True, text=True)
     assert done.returncode == 2, done.stdout + done.stderr
-    assert "six revolute joints" in done.stderr and "has 2 revolute" in done.stderr, done.stderr
+    assert "1 to 8 revolute joints" in done.stderr, done.stderr
+    assert "has 1 revolute and 1 other" in done.stderr, done.stderr
