@@ -76,10 +76,10 @@ def joint_state(t, names, degrees):
         velocity=np.array([], dtype=np.float64), effort=np.array([], dtype=np.float64))
 
 
-def write_bag(path: Path, points, storage, little_endian=True):
+def write_bag(path: Path, points, storage, little_endian=True, joints=PA10):
     """A bag with /joint_states (joint names in reverse order, so that they must be picked by
     name) and an unrelated /chatter topic interleaved."""
-    names = list(reversed(PA10))
+    names = list(reversed(joints))
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=8, storage_plugin=plugin) as w:
         joints = w.add_connection("/joint_states", JOINT_STATE, typestore=TS)
@@ -204,3 +204,47 @@ def test_read_bag_errors_are_invalid_input(take, tmp_path):
     truncated.write_bytes(data.read_bytes()[: data.stat().st_size * 6 // 10])
     with pytest.raises(sdm.InvalidInputError):
         sdm.read_bag(truncated, PA10)
+
+
+SEVEN = [f"a{k}" for k in range(1, 8)]
+
+
+def seven_joint_urdf(path: Path) -> Path:
+    """A 7-joint arm: alternating z and y axes, 0.2 m apart."""
+    links = "".join(f'<link name="l{k}"/>' for k in range(8))
+    joints = "".join(
+        f'<joint name="{SEVEN[k]}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
+        f'<origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="{"0 0 1" if k % 2 == 0 else "0 1 0"}"/>'
+        '<limit lower="-2.9" upper="2.9" effort="80" velocity="2.0"/></joint>'
+        for k in range(7))
+    path.write_text(f'<?xml version="1.0"?><robot name="seven">{links}{joints}</robot>')
+    return path
+
+
+def test_a_seven_joint_arm_learns_from_a_bag_and_follows(daemon, tmp_path):
+    """DESIGN §16: a 7-joint URDF arm, its takes recorded in a bag, learnt into a memory of
+    seven joints and followed from a perturbed start to the end."""
+    urdf = seven_joint_urdf(tmp_path / "seven.urdf")
+    start = np.array([-40.0, 10.0, 20.0, -30.0, 15.0, 40.0, -10.0])
+    goal = np.array([35.0, 55.0, -25.0, 40.0, -20.0, -15.0, 30.0])
+    bags = []
+    for k, shift in enumerate([0.0, 3.0]):
+        take = []
+        for i in range(120):
+            s = i / 119
+            p = s ** 3 * (10 - 15 * s + 6 * s * s)
+            signs = np.array([1 if j % 2 == 0 else -1 for j in range(7)])
+            take.append(list(start + p * (goal - start) + shift * (1 - p) * signs))
+        bags.append(write_bag(tmp_path / f"seven{k}", one_take(take), "mcap", joints=SEVEN))
+    args = [a for b in bags for a in ("--from-bag", str(b))]
+    learnt = sim_arm("learn", "--arm", str(urdf), *args, "--domain", daemon.domain,
+                     "--memory", "bag7")
+    assert learnt.returncode == 0, learnt.stderr
+    with sdm.Client(domain=daemon.domain, memory="bag7", timeout=10.0) as c:
+        assert c.settings["joints"] == 7
+        assert c.stats()["writes"] > 0
+    followed = sim_arm("run", "--arm", str(urdf), *args, "--domain", daemon.domain,
+                       "--memory", "bag7", "--start-index", "3", "--offset-deg", "2")
+    out = followed.stdout + followed.stderr
+    assert followed.returncode == 0, out
+    assert "end reached" in out and "NOT reached" not in out, out
