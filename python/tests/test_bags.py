@@ -164,11 +164,27 @@ def test_bad_bags_are_clear_errors_not_panics(daemon, take, tmp_path):
     garbage = tmp_path / "garbage.db3"
     garbage.write_bytes(b"not a database" * 100)
     cases["not sqlite"] = (["--from-bag", str(garbage)], "not a readable rosbag2 SQLite3 file")
+    errors = {}
     for case, (args, needle) in cases.items():
         r = sim_arm("learn", *args, "--domain", daemon.domain, "--memory", "bad")
         assert r.returncode == 2, (case, r.returncode, r.stderr)
         assert needle in r.stderr, (case, r.stderr)
         assert "panicked" not in r.stderr, (case, r.stderr)
+        errors[case] = r.stderr
+    # The errors say where: the byte offset of the message's record, or of the chunk that
+    # holds it (opcode 0x05 and 0x06 of the MCAP spec), or the record that could not be read.
+    import re
+    found = re.search(r"\((at byte|in the chunk at byte) (\d+)\)", errors["missing joint"])
+    assert found, errors["missing joint"]
+    opcode = data.read_bytes()[int(found.group(2))]
+    assert opcode == (0x05 if found.group(1) == "at byte" else 0x06), (found.group(0), opcode)
+    found = re.search(r"corrupt or truncated MCAP at byte (\d+)", errors["truncated"])
+    assert found and int(found.group(1)) < truncated.stat().st_size, errors["truncated"]
+    # In SQLite3, the row of the messages table.
+    db = write_bag(tmp_path / "dbbag", timeline(take), "sqlite3")
+    r = sim_arm("learn", "--from-bag", str(db), "--joints", "S1,S2,E1,E2,W1,XX",
+                "--domain", daemon.domain, "--memory", "bad")
+    assert r.returncode == 2 and re.search(r"message 0 of /joint_states \(row \d+ of messages\)", r.stderr), r.stderr
 
 
 @pytest.mark.parametrize("storage,little", [("mcap", True), ("sqlite3", True), ("mcap", False)],

@@ -60,8 +60,30 @@ impl Default for BagOptions {
     }
 }
 
+/// Where a message is stored, for errors: a byte offset in an MCAP file (of the message's
+/// record, or of the compressed chunk that holds it), or a row of a SQLite3 file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Place {
+    /// The message record starts at this byte of the file.
+    Byte(u64),
+    /// The message is in the chunk record that starts at this byte of the file.
+    Chunk(u64),
+    /// The row id in the `messages` table.
+    Row(i64),
+}
+
+impl std::fmt::Display for Place {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Place::Byte(b) => write!(f, "at byte {b}"),
+            Place::Chunk(b) => write!(f, "in the chunk at byte {b}"),
+            Place::Row(r) => write!(f, "row {r} of messages"),
+        }
+    }
+}
+
 /// Why a bag could not be read. Message numbers count the topic's messages from 0, in the
-/// order they are stored.
+/// order they are stored; `at` says where in the file.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadBagError {
     /// A file or directory could not be read.
@@ -85,12 +107,17 @@ pub enum ReadBagError {
         path: PathBuf,
     },
     /// The MCAP file is corrupt or truncated.
-    #[error("{path}: corrupt or truncated MCAP after {messages} message(s) of {topic}: {detail}")]
+    #[error(
+        "{path}: corrupt or truncated MCAP at byte {offset} (the record there), after \
+         {messages} message(s) of {topic}: {detail}"
+    )]
     Mcap {
         /// The file.
         path: PathBuf,
         /// The topic read.
         topic: String,
+        /// Where the record that could not be read starts.
+        offset: u64,
         /// Messages of the topic read before the fault.
         messages: usize,
         /// The reader's error.
@@ -125,7 +152,7 @@ pub enum ReadBagError {
         found: String,
     },
     /// A message is not a CDR-encoded `JointState`.
-    #[error("{path}: message {message} of {topic} is not a CDR JointState: {detail}")]
+    #[error("{path}: message {message} of {topic} ({at}) is not a CDR JointState: {detail}")]
     Decode {
         /// The file.
         path: PathBuf,
@@ -133,11 +160,13 @@ pub enum ReadBagError {
         topic: String,
         /// The message's number.
         message: usize,
+        /// Where it is stored.
+        at: Place,
         /// Why.
         detail: String,
     },
     /// A joint of the arm is not in a message.
-    #[error("{path}: message {message} of {topic} has no joint {joint} (it has: {})", present.join(", "))]
+    #[error("{path}: message {message} of {topic} ({at}) has no joint {joint} (it has: {})", present.join(", "))]
     MissingJoint {
         /// The file.
         path: PathBuf,
@@ -145,6 +174,8 @@ pub enum ReadBagError {
         topic: String,
         /// The message's number.
         message: usize,
+        /// Where it is stored.
+        at: Place,
         /// The joint looked for.
         joint: String,
         /// The names in the message.
@@ -167,7 +198,9 @@ pub enum ReadBagError {
         topic: String,
     },
     /// A position is not finite, or outside the arm's joint limits.
-    #[error("{path}: message {message} of {topic}: {joint} = {value} is not a usable position")]
+    #[error(
+        "{path}: message {message} of {topic} ({at}): {joint} = {value} is not a usable position"
+    )]
     Position {
         /// The file.
         path: PathBuf,
@@ -175,6 +208,8 @@ pub enum ReadBagError {
         topic: String,
         /// The message's number.
         message: usize,
+        /// Where it is stored.
+        at: Place,
         /// The joint.
         joint: String,
         /// The value, in the arm's units.
@@ -186,6 +221,7 @@ pub enum ReadBagError {
 struct Raw {
     t_ns: u64,
     data: Vec<u8>,
+    at: Place,
 }
 
 /// Reads the demonstrations on `options.topic` of the bag at `path` (a rosbag2 directory or
@@ -234,6 +270,7 @@ pub fn read_bag(
             path: file.clone(),
             topic: options.topic.clone(),
             message: n,
+            at: raw.at,
             detail,
         })?;
         let mut q = [0.0; MAX_JOINTS];
@@ -244,6 +281,7 @@ pub fn read_bag(
                     path: file.clone(),
                     topic: options.topic.clone(),
                     message: n,
+                    at: raw.at,
                     joint: name.clone(),
                     present: m.name.clone(),
                 }
@@ -258,6 +296,7 @@ pub fn read_bag(
                     path: file.clone(),
                     topic: options.topic.clone(),
                     message: n,
+                    at: raw.at,
                     joint: name.clone(),
                     value: q[k],
                 });
@@ -331,44 +370,113 @@ fn data_files(path: &Path) -> Result<Vec<PathBuf>, ReadBagError> {
 
 /// The topics of an MCAP file and the messages of `topic`.
 fn read_mcap(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Raw>), ReadBagError> {
+    use mcap::records::Record;
     let bytes = std::fs::read(path).map_err(|source| ReadBagError::Io {
         path: path.to_owned(),
         source,
     })?;
-    let corrupt = |messages: usize, e: mcap::McapError| ReadBagError::Mcap {
+    let corrupt = |offset: u64, messages: usize, e: mcap::McapError| ReadBagError::Mcap {
         path: path.to_owned(),
         topic: topic.to_owned(),
+        offset,
         messages,
         detail: e.to_string(),
     };
+    // Owned schemas: a chunk's records borrow its decompressed bytes, which go with it.
+    let mut channels: mcap::read::ChannelAccumulator<'static> = Default::default();
     let mut topics = Vec::new();
     let mut out = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).map_err(|e| corrupt(0, e))? {
-        let m = m.map_err(|e| corrupt(out.len(), e))?;
-        if !topics.contains(&m.channel.topic) {
-            topics.push(m.channel.topic.clone());
+    // The records one by one, so that each has its byte offset: the crate's reader checks
+    // and parses them, the offset is the sum of the record lengths before (MCAP's framing:
+    // opcode, u64 length, body; the file starts with 8 magic bytes).
+    let mut next_at = mcap::MAGIC.len() as u64;
+    let mut take = |channels: &mcap::read::ChannelAccumulator<'static>,
+                    header: mcap::records::MessageHeader,
+                    data: &[u8],
+                    at: Place,
+                    record: u64,
+                    out: &mut Vec<Raw>|
+     -> Result<(), ReadBagError> {
+        let Some(channel) = channels.get(header.channel_id) else {
+            return Err(corrupt(
+                record,
+                out.len(),
+                mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
+            ));
+        };
+        if !topics.contains(&channel.topic) {
+            topics.push(channel.topic.clone());
         }
-        if m.channel.topic != topic {
-            continue;
+        if channel.topic != topic {
+            return Ok(());
         }
-        let schema = m.channel.schema.as_ref().map(|s| s.name.as_str());
-        if schema != Some(JOINT_STATE) || m.channel.message_encoding != "cdr" {
+        let schema = channel.schema.as_ref().map(|s| s.name.as_str());
+        if schema != Some(JOINT_STATE) || channel.message_encoding != "cdr" {
             return Err(ReadBagError::WrongType {
                 path: path.to_owned(),
                 topic: topic.to_owned(),
                 found: format!(
                     "{} ({})",
                     schema.unwrap_or("no schema"),
-                    m.channel.message_encoding
+                    channel.message_encoding
                 ),
             });
         }
         out.push(Raw {
-            t_ns: m.log_time,
-            data: m.data.into_owned(),
+            t_ns: header.log_time,
+            data: data.to_vec(),
+            at,
         });
+        Ok(())
+    };
+    let records = mcap::read::LinearReader::new(&bytes).map_err(|e| corrupt(0, 0, e))?;
+    for record in records {
+        let at = next_at;
+        let record = record.map_err(|e| corrupt(at, out.len(), e))?;
+        next_at = record_end(&bytes, at);
+        match record {
+            Record::Schema { header, data } => channels
+                .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))
+                .map_err(|e| corrupt(at, out.len(), e))?,
+            Record::Channel(c) => channels
+                .add_channel(c)
+                .map_err(|e| corrupt(at, out.len(), e))?,
+            Record::Message { header, data } => {
+                take(&channels, header, &data, Place::Byte(at), at, &mut out)?;
+            }
+            Record::Chunk { header, data } => {
+                let inner = mcap::read::ChunkReader::new(header, &data)
+                    .map_err(|e| corrupt(at, out.len(), e))?;
+                for record in inner {
+                    match record.map_err(|e| corrupt(at, out.len(), e))? {
+                        Record::Schema { header, data } => channels
+                            .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))
+                            .map_err(|e| corrupt(at, out.len(), e))?,
+                        Record::Channel(c) => channels
+                            .add_channel(c)
+                            .map_err(|e| corrupt(at, out.len(), e))?,
+                        Record::Message { header, data } => {
+                            take(&channels, header, &data, Place::Chunk(at), at, &mut out)?;
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            _ => {}
+        }
     }
     Ok((topics, out))
+}
+
+/// The byte after the MCAP record that starts at `at`: its opcode, its u64 length and the
+/// body. (Only called for a record the reader has just read in full.)
+fn record_end(bytes: &[u8], at: u64) -> u64 {
+    let len = usize::try_from(at)
+        .ok()
+        .and_then(|a| bytes.get(a + 1..a + 9))
+        .and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map_or(0, u64::from_le_bytes);
+    at.saturating_add(9).saturating_add(len)
 }
 
 /// The topics of a rosbag2 SQLite3 file and the messages of `topic`, by time.
@@ -423,17 +531,26 @@ fn read_sqlite(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Raw>), Read
         });
     }
     let mut q = db
-        .prepare("SELECT timestamp, data FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id")
+        .prepare(
+            "SELECT timestamp, data, id FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id",
+        )
         .map_err(fail)?;
     let rows = q
-        .query_map([id], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, Vec<u8>>(1)?)))
+        .query_map([id], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, Vec<u8>>(1)?,
+                r.get::<_, i64>(2)?,
+            ))
+        })
         .map_err(fail)?;
     let mut out = Vec::new();
     for row in rows {
-        let (t, data) = row.map_err(fail)?;
+        let (t, data, row) = row.map_err(fail)?;
         out.push(Raw {
             t_ns: u64::try_from(t).unwrap_or(0),
             data,
+            at: Place::Row(row),
         });
     }
     Ok((topics, out))
