@@ -58,7 +58,8 @@ def read_bag(path, joints, *, topic="/joint_states", rest_s=1.0, rest_band=0.05,
                 for j in joints:
                     if j not in names:
                         raise InvalidInputError(
-                            f"{path}: message {n} of {topic} has no joint {j} (it has: {', '.join(names)})")
+                            f"{path}: message {n} of {topic} (logged at {t_ns} ns) has no joint {j} "
+                            f"(it has: {', '.join(names)})")
                     v = float(m.position[names.index(j)])
                     q.append(v * 1000.0 if j in prismatic else math.degrees(v))
                 stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec

@@ -209,7 +209,7 @@ def test_read_bag_splits_as_sim_arm_does_and_its_takes_teach_a_memory(daemon, ta
 
 def test_read_bag_errors_are_invalid_input(take, tmp_path):
     bag = write_bag(tmp_path / "bag", timeline(take), "mcap")
-    with pytest.raises(sdm.InvalidInputError, match="has no joint XX"):
+    with pytest.raises(sdm.InvalidInputError, match=r"message 0 of /joint_states \(logged at \d+ ns\) has no joint XX"):
         sdm.read_bag(bag, PA10[:5] + ["XX"])
     with pytest.raises(sdm.InvalidInputError, match="carries std_msgs/msg/String"):
         sdm.read_bag(bag, PA10, topic="/chatter")

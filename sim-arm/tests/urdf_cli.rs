@@ -124,8 +124,8 @@ fn fk_takes_a_seven_joint_urdf_and_the_tasks_refuse_it() {
 /// DESIGN §16: a 7-joint arm end to end through sdmd. `learn` creates a memory of seven
 /// joints from the arm, `run` follows it from a perturbed start to the end of the take and
 /// writes the run as CSV (seven joint columns) and MCAP (seven joint names); a six-joint
-/// memory refuses the arm before anything is streamed, and the 7-joint memory keeps its
-/// count across a daemon restart.
+/// memory refuses the arm before anything is streamed. (Across a daemon restart:
+/// `tests/tests/daemon.rs`.)
 #[test]
 fn a_seven_joint_urdf_learns_and_follows_through_sdmd() {
     let dir = tempfile::tempdir().unwrap();

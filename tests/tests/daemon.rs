@@ -713,3 +713,77 @@ fn an_arithmetic_memory_above_the_limit_answers_the_mean_distance_only_when_aske
     assert!(asked.mean_distance.is_some());
     assert_eq!(asked.mean_distance, local.diagnostics.mean_distance);
 }
+
+/// DESIGN §16: a memory of seven joints, created over the control connection, keeps its
+/// count and its answers across a daemon restart, and refuses six-joint states before and
+/// after.
+#[test]
+fn a_seven_joint_memory_keeps_its_joints_and_answers_across_a_restart() {
+    let domain = Domain::new("sevenrestart");
+    let dir = tempfile::tempdir().unwrap();
+    let mut daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let settings = sdm_client::MemorySettings {
+        joints: Some(7),
+        radius: Some(6.0),
+        min_step: Some(0.0),
+        ..Default::default()
+    };
+    let mut control = sdm_client::Control::connect(domain.name()).unwrap();
+    control.create("seven", &settings).unwrap();
+    let take: Vec<State> = demo(1, 30)
+        .iter()
+        .map(|s| {
+            let mut q = [0.0; 7];
+            q[..6].copy_from_slice(&s.joints[..6]);
+            q[6] = -20.0 + 1.2 * f64::from(s.index);
+            State::new(s.seq_id, s.index, q, s.pose)
+        })
+        .collect();
+    let mut client = connect(&daemon, "seven");
+    assert_eq!(client.joint_count(), 7);
+    for s in &take {
+        client.write(s).unwrap();
+    }
+    let probes: Vec<[f64; 7]> = take
+        .iter()
+        .step_by(4)
+        .map(|s| {
+            let mut q = [0.0; 7];
+            q.copy_from_slice(&s.joints[..7]);
+            q[6] += 0.8;
+            q
+        })
+        .collect();
+    let before: Vec<_> = probes
+        .iter()
+        .map(|q| client.predict(q).unwrap().state)
+        .collect();
+    assert!(before.iter().all(|s| s.is_some_and(|s| s.joint_count == 7)));
+    let six = demo(2, 1)[0];
+    assert!(matches!(
+        client.write(&six),
+        Err(RequestError::Refused {
+            code: ErrorCode::WrongDimension,
+            ..
+        })
+    ));
+    drop(client);
+    drop(control);
+    daemon.stop();
+
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let mut client = connect(&daemon, "seven");
+    assert_eq!(client.settings().joints, Some(7));
+    let after: Vec<_> = probes
+        .iter()
+        .map(|q| client.predict(q).unwrap().state)
+        .collect();
+    assert_eq!(after, before, "the same answers after the restart");
+    assert!(matches!(
+        client.predict(&six.joints[..6]),
+        Err(RequestError::Refused {
+            code: ErrorCode::WrongDimension,
+            ..
+        })
+    ));
+}

@@ -7,8 +7,8 @@ use clap::{Parser, ValueEnum};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::{
-    ConfigError, Fallback, FieldRange, JumpPolicy, MemoryConfig, MemoryConfigBuilder, Mode, Read,
-    Reallocation, Storage,
+    ConfigError, Fallback, FieldRange, JumpPolicy, MemoryConfig, MemoryConfigBuilder, Mode,
+    POSE_START, Read, Reallocation, Storage,
 };
 
 /// How the daemon waits for work.
@@ -191,6 +191,9 @@ pub struct MemorySpec {
     /// Activation radius in the mode's unit.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub radius: Option<f64>,
+    /// Joints of every state, 1..=8 (default 6), fixed for the memory's life.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joints: Option<u32>,
     /// Maximum number of hard locations.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub capacity: Option<u32>,
@@ -258,6 +261,7 @@ impl MemorySpec {
             name: name.to_owned(),
             mode: config.mode,
             radius: (!config.derive.radius).then_some(config.radius),
+            joints: Some(config.joints),
             capacity: Some(config.capacity),
             min_active: Some(config.min_active),
             novelty: Some(config.novelty.unwrap_or(-1.0)),
@@ -274,12 +278,12 @@ impl MemorySpec {
             jump: Some(config.jump),
             fields: Some(FieldsSpec {
                 joints: Some(f[0]),
-                x: Some(f[6]),
-                y: Some(f[7]),
-                z: Some(f[8]),
-                roll: Some(f[9]),
-                pitch: Some(f[10]),
-                yaw: Some(f[11]),
+                x: Some(f[POSE_START]),
+                y: Some(f[POSE_START + 1]),
+                z: Some(f[POSE_START + 2]),
+                roll: Some(f[POSE_START + 3]),
+                pitch: Some(f[POSE_START + 4]),
+                yaw: Some(f[POSE_START + 5]),
             }),
         }
     }
@@ -301,6 +305,7 @@ impl MemorySpec {
             b = b.read(Read::Majority);
         }
         b = set(b, self.radius, MemoryConfigBuilder::radius);
+        b = set(b, self.joints, MemoryConfigBuilder::joints);
         b = set(b, self.capacity, MemoryConfigBuilder::capacity);
         b = set(b, self.min_active, MemoryConfigBuilder::min_active);
         if let Some(n) = self.novelty {
@@ -322,14 +327,15 @@ impl MemorySpec {
         let mut config = b.build()?;
         if let Some(f) = &self.fields {
             if let Some(j) = f.joints {
-                config.fields[..6].fill(j);
+                let n = config.joint_count();
+                config.fields[..n].fill(j);
             }
             for (k, v) in [f.x, f.y, f.z, f.roll, f.pitch, f.yaw]
                 .into_iter()
                 .enumerate()
             {
                 if let Some(v) = v {
-                    config.fields[6 + k] = v;
+                    config.fields[POSE_START + k] = v;
                 }
             }
             config.validate()?;
@@ -800,4 +806,36 @@ pub fn to_toml(config: &DaemonConfig) -> Result<String, LoadError> {
         *m = MemorySpec::from_config(&m.name, &c);
     }
     toml::to_string(&explicit).map_err(|e| LoadError::Invalid(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A memory's settings as a `[[memory]]` table and back are the same settings: every
+    /// joint count, with the pose fields where the datum keeps them.
+    #[test]
+    fn a_memory_spec_states_every_setting_of_its_config() {
+        for joints in [1, 6, 7, 8] {
+            for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
+                let mut c = MemoryConfig::builder(mode)
+                    .joints(joints)
+                    .joint_range(FieldRange::new(-90.0, 90.0, 0.5))
+                    .radius(4.0)
+                    .min_step(1.0)
+                    .build()
+                    .unwrap_or_else(|e| panic!("{e}"));
+                c.fields[POSE_START] = FieldRange::new(-0.5, 0.5, 0.001);
+                c.fields[POSE_START + 5] = FieldRange::new(-90.0, 90.0, 0.1);
+                let spec = MemorySpec::from_config("m", &c);
+                assert_eq!(spec.joints, Some(joints));
+                let back = spec.to_memory_config().unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(back, c, "{joints} joints, {mode:?}");
+            }
+        }
+        let arm = MemorySpec::default_arm()
+            .to_memory_config()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(arm.fields, crate::engine::DEFAULT_FIELDS);
+    }
 }
