@@ -544,8 +544,9 @@ impl MemoryConfig {
     /// budget before creating a memory, so it errs high (the tree is counted at twice its
     /// points, for leaves half full after removals).
     pub fn max_bytes(&self) -> u64 {
-        let joints = u64::from(self.joints);
-        // Rows of data keep every slot (see `DATUM_FIELDS`); address columns only the used.
+        // Every joint slot is stored (see `DATUM_FIELDS`), in the address columns, the data
+        // rows and the tree's points alike, whatever the memory's joint count.
+        let joints = MAX_JOINTS as u64;
         let (addr, data, packed, tree) = match self.mode {
             Mode::Arithmetic => (joints * 8, DATUM_FIELDS as u64 * 8, 0, 2 * (joints * 8 + 4)),
             Mode::Binary => {
