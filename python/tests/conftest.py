@@ -264,3 +264,16 @@ def teach(c: sdm.Client, states) -> dict:
     for seq_id, i, joints, pose in states:
         c.stream(seq_id, i, joints, pose)
     return c.flush()
+
+
+def seven_joint_urdf(path):
+    """A 7-joint arm written to `path`: joints a1..a7 on alternating z and y axes, 0.2 m
+    apart, limits ±2.9 rad, no inertials."""
+    links = "".join(f'<link name="l{k}"/>' for k in range(8))
+    joints = "".join(
+        f'<joint name="a{k + 1}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
+        f'<origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="{"0 0 1" if k % 2 == 0 else "0 1 0"}"/>'
+        '<limit lower="-2.9" upper="2.9" effort="80" velocity="2.0"/></joint>'
+        for k in range(7))
+    path.write_text(f'<?xml version="1.0"?><robot name="seven">{links}{joints}</robot>')
+    return path

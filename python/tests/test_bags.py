@@ -15,7 +15,7 @@ from rosbags.typesys import Stores, get_typestore
 
 import sdm
 
-from conftest import binary
+from conftest import binary, seven_joint_urdf
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -222,19 +222,7 @@ def test_read_bag_errors_are_invalid_input(take, tmp_path):
         sdm.read_bag(truncated, PA10)
 
 
-SEVEN = [f"a{k}" for k in range(1, 8)]
-
-
-def seven_joint_urdf(path: Path) -> Path:
-    """A 7-joint arm: alternating z and y axes, 0.2 m apart."""
-    links = "".join(f'<link name="l{k}"/>' for k in range(8))
-    joints = "".join(
-        f'<joint name="{SEVEN[k]}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
-        f'<origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="{"0 0 1" if k % 2 == 0 else "0 1 0"}"/>'
-        '<limit lower="-2.9" upper="2.9" effort="80" velocity="2.0"/></joint>'
-        for k in range(7))
-    path.write_text(f'<?xml version="1.0"?><robot name="seven">{links}{joints}</robot>')
-    return path
+SEVEN = [f"a{k}" for k in range(1, 8)]  # the joints of seven_joint_urdf
 
 
 def test_a_seven_joint_arm_learns_from_a_bag_and_follows(daemon, tmp_path):

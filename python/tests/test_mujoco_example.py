@@ -10,7 +10,7 @@ import pytest
 
 import sdm
 
-from conftest import binary
+from conftest import binary, seven_joint_urdf
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -118,18 +118,6 @@ def test_the_example_follows_with_a_urdf_arm(daemon):
     assert summary["reached_end"] is True
     assert summary["joint_error_mean_deg"] < 1.5
     assert summary["tcp_error_mean_mm"] < 5.0
-
-
-def seven_joint_urdf(path):
-    """A 7-joint arm: alternating z and y axes, 0.2 m apart, no inertials."""
-    links = "".join(f'<link name="l{k}"/>' for k in range(8))
-    joints = "".join(
-        f'<joint name="a{k + 1}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
-        f'<origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="{"0 0 1" if k % 2 == 0 else "0 1 0"}"/>'
-        '<limit lower="-2.9" upper="2.9" effort="80" velocity="2.0"/></joint>'
-        for k in range(7))
-    path.write_text(f'<?xml version="1.0"?><robot name="seven">{links}{joints}</robot>')
-    return path
 
 
 def test_the_example_follows_with_a_seven_joint_urdf_arm(daemon, tmp_path):

@@ -370,51 +370,110 @@ fn data_files(path: &Path) -> Result<Vec<PathBuf>, ReadBagError> {
 
 /// The topics of an MCAP file and the messages of `topic`.
 fn read_mcap(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Raw>), ReadBagError> {
-    use mcap::records::Record;
     let bytes = std::fs::read(path).map_err(|source| ReadBagError::Io {
         path: path.to_owned(),
         source,
     })?;
-    let corrupt = |offset: u64, messages: usize, e: mcap::McapError| ReadBagError::Mcap {
-        path: path.to_owned(),
-        topic: topic.to_owned(),
-        offset,
-        messages,
-        detail: e.to_string(),
+    let mut scan = McapScan {
+        path,
+        topic,
+        channels: Default::default(),
+        topics: Vec::new(),
+        out: Vec::new(),
     };
-    // Owned schemas: a chunk's records borrow its decompressed bytes, which go with it.
-    let mut channels: mcap::read::ChannelAccumulator<'static> = Default::default();
-    let mut topics = Vec::new();
-    let mut out = Vec::new();
     // The records one by one, so that each has its byte offset: the crate's reader checks
     // and parses them, the offset is the sum of the record lengths before (MCAP's framing:
     // opcode, u64 length, body; the file starts with 8 magic bytes).
     let mut next_at = mcap::MAGIC.len() as u64;
-    let mut take = |channels: &mcap::read::ChannelAccumulator<'static>,
-                    header: mcap::records::MessageHeader,
-                    data: &[u8],
-                    at: Place,
-                    record: u64,
-                    out: &mut Vec<Raw>|
-     -> Result<(), ReadBagError> {
-        let Some(channel) = channels.get(header.channel_id) else {
-            return Err(corrupt(
-                record,
-                out.len(),
-                mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
+    let records = mcap::read::LinearReader::new(&bytes).map_err(|e| scan.corrupt(0, &e))?;
+    for record in records {
+        let at = next_at;
+        let record = record.map_err(|e| scan.corrupt(at, &e))?;
+        next_at = record_end(&bytes, at);
+        if let mcap::records::Record::Chunk { header, data } = record {
+            let inner =
+                mcap::read::ChunkReader::new(header, &data).map_err(|e| scan.corrupt(at, &e))?;
+            for record in inner {
+                let record = record.map_err(|e| scan.corrupt(at, &e))?;
+                scan.record(record, Place::Chunk(at), at)?;
+            }
+        } else {
+            scan.record(record, Place::Byte(at), at)?;
+        }
+    }
+    Ok((scan.topics, scan.out))
+}
+
+/// What reading an MCAP file has gathered so far.
+struct McapScan<'p> {
+    path: &'p Path,
+    topic: &'p str,
+    /// Owned schemas: a chunk's records borrow its decompressed bytes, which go with it.
+    channels: mcap::read::ChannelAccumulator<'static>,
+    /// The topics with messages, in the order first seen.
+    topics: Vec<String>,
+    /// The messages of `topic`.
+    out: Vec<Raw>,
+}
+
+impl McapScan<'_> {
+    /// The record at byte `at` cannot be read.
+    fn corrupt(&self, at: u64, e: &mcap::McapError) -> ReadBagError {
+        ReadBagError::Mcap {
+            path: self.path.to_owned(),
+            topic: self.topic.to_owned(),
+            offset: at,
+            messages: self.out.len(),
+            detail: e.to_string(),
+        }
+    }
+
+    /// One record, stored at `place` (inside the record at byte `at`).
+    fn record(
+        &mut self,
+        record: mcap::records::Record<'_>,
+        place: Place,
+        at: u64,
+    ) -> Result<(), ReadBagError> {
+        use mcap::records::Record;
+        match record {
+            Record::Schema { header, data } => self
+                .channels
+                .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))
+                .map_err(|e| self.corrupt(at, &e)),
+            Record::Channel(c) => self
+                .channels
+                .add_channel(c)
+                .map_err(|e| self.corrupt(at, &e)),
+            Record::Message { header, data } => self.message(&header, &data, place, at),
+            _ => Ok(()),
+        }
+    }
+
+    fn message(
+        &mut self,
+        header: &mcap::records::MessageHeader,
+        data: &[u8],
+        place: Place,
+        at: u64,
+    ) -> Result<(), ReadBagError> {
+        let Some(channel) = self.channels.get(header.channel_id) else {
+            return Err(self.corrupt(
+                at,
+                &mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
             ));
         };
-        if !topics.contains(&channel.topic) {
-            topics.push(channel.topic.clone());
+        if !self.topics.contains(&channel.topic) {
+            self.topics.push(channel.topic.clone());
         }
-        if channel.topic != topic {
+        if channel.topic != self.topic {
             return Ok(());
         }
         let schema = channel.schema.as_ref().map(|s| s.name.as_str());
         if schema != Some(JOINT_STATE) || channel.message_encoding != "cdr" {
             return Err(ReadBagError::WrongType {
-                path: path.to_owned(),
-                topic: topic.to_owned(),
+                path: self.path.to_owned(),
+                topic: self.topic.to_owned(),
                 found: format!(
                     "{} ({})",
                     schema.unwrap_or("no schema"),
@@ -422,50 +481,13 @@ fn read_mcap(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Raw>), ReadBa
                 ),
             });
         }
-        out.push(Raw {
+        self.out.push(Raw {
             t_ns: header.log_time,
             data: data.to_vec(),
-            at,
+            at: place,
         });
         Ok(())
-    };
-    let records = mcap::read::LinearReader::new(&bytes).map_err(|e| corrupt(0, 0, e))?;
-    for record in records {
-        let at = next_at;
-        let record = record.map_err(|e| corrupt(at, out.len(), e))?;
-        next_at = record_end(&bytes, at);
-        match record {
-            Record::Schema { header, data } => channels
-                .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))
-                .map_err(|e| corrupt(at, out.len(), e))?,
-            Record::Channel(c) => channels
-                .add_channel(c)
-                .map_err(|e| corrupt(at, out.len(), e))?,
-            Record::Message { header, data } => {
-                take(&channels, header, &data, Place::Byte(at), at, &mut out)?;
-            }
-            Record::Chunk { header, data } => {
-                let inner = mcap::read::ChunkReader::new(header, &data)
-                    .map_err(|e| corrupt(at, out.len(), e))?;
-                for record in inner {
-                    match record.map_err(|e| corrupt(at, out.len(), e))? {
-                        Record::Schema { header, data } => channels
-                            .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))
-                            .map_err(|e| corrupt(at, out.len(), e))?,
-                        Record::Channel(c) => channels
-                            .add_channel(c)
-                            .map_err(|e| corrupt(at, out.len(), e))?,
-                        Record::Message { header, data } => {
-                            take(&channels, header, &data, Place::Chunk(at), at, &mut out)?;
-                        }
-                        _ => {}
-                    }
-                }
-            }
-            _ => {}
-        }
     }
-    Ok((topics, out))
 }
 
 /// The byte after the MCAP record that starts at `at`: its opcode, its u64 length and the

@@ -581,12 +581,7 @@ impl Memory {
     /// The neighbourhood of six joint angles: (location, distance) of every location within
     /// the radius, in location order. For tools and tests; [`Memory::predict`] reports |NB|.
     pub fn neighbourhood_of(&self, joints: &[f64]) -> Result<Vec<(u32, f64)>, PredictError> {
-        let joints = self
-            .joint_slots(joints)
-            .ok_or_else(|| PredictError::WrongDimension {
-                expected: self.joint_count(),
-                got: joints.len(),
-            })?;
+        let joints = self.query_slots(joints)?;
         let query = self.query(&joints)?;
         let mut nb = Vec::new();
         self.within(&query, &mut nb);
@@ -597,12 +592,7 @@ impl Memory {
     /// query (with the previous ones as the history of the folds), `steps` times or until a
     /// prediction has no state.
     pub fn follow(&mut self, start: &[f64], steps: usize) -> Result<Vec<Prediction>, PredictError> {
-        let start = self
-            .joint_slots(start)
-            .ok_or_else(|| PredictError::WrongDimension {
-                expected: self.joint_count(),
-                got: start.len(),
-            })?;
+        let start = self.query_slots(start)?;
         let mut out = Vec::with_capacity(steps);
         let mut history = vec![start];
         let k = self.config.folds as usize;
@@ -633,6 +623,15 @@ impl Memory {
         let n = self.joint_count();
         let fits = v.len() == n || (v.len() == MAX_JOINTS && v[n..].iter().all(|&x| x == 0.0));
         fits.then(|| super::state::pad(v))
+    }
+
+    /// [`Memory::joint_slots`] of a query, or why not.
+    pub(super) fn query_slots(&self, v: &[f64]) -> Result<[f64; MAX_JOINTS], PredictError> {
+        self.joint_slots(v)
+            .ok_or_else(|| PredictError::WrongDimension {
+                expected: self.joint_count(),
+                got: v.len(),
+            })
     }
 
     /// A state the memory can hold: no joint past its count, every value in range.

@@ -22,12 +22,7 @@ impl Memory {
         joints: &[f64],
         options: PredictOptions,
     ) -> Result<Prediction, PredictError> {
-        let joints = self
-            .joint_slots(joints)
-            .ok_or_else(|| PredictError::WrongDimension {
-                expected: self.joint_count(),
-                got: joints.len(),
-            })?;
+        let joints = self.query_slots(joints)?;
         self.predict_history(&[joints], options)
     }
 
