@@ -466,11 +466,9 @@ impl Client {
     /// A state made from all [`MAX_JOINTS`] slots (an engine state's joints, say) with zero
     /// past the memory's count, as a state of the memory's count; any other as given.
     fn fit(&self, state: &State) -> State {
-        let n = self.joint_count();
         let mut s = *state;
-        if s.joint_count == MAX_JOINTS && n <= MAX_JOINTS && s.joints[n..].iter().all(|&v| v == 0.0)
-        {
-            s.joint_count = n;
+        if s.joint_count == MAX_JOINTS {
+            s.joint_count = self.used_joints(&s.joints).len();
         }
         s
     }

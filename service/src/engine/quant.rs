@@ -53,13 +53,17 @@ impl Codec {
     pub(crate) fn new(config: &MemoryConfig) -> Self {
         let fields = config.fields;
         let joints = config.joint_count();
-        let used = |f: usize| f < joints || f >= POSE_START;
-        Self {
+        let mut codec = Self {
             fields,
-            levels: std::array::from_fn(|f| if used(f) { fields[f].levels() } else { 1 }),
-            widths: std::array::from_fn(|f| if used(f) { fields[f].binary_width() } else { 0 }),
+            levels: [1; DATUM_FIELDS],
+            widths: [0; DATUM_FIELDS],
             joints,
+        };
+        for f in config.used_fields() {
+            codec.levels[f] = fields[f].levels();
+            codec.widths[f] = fields[f].binary_width();
         }
+        codec
     }
 
     /// Width of field `f`'s sum code (thermometer): its levels, 0 for an unused joint slot.
