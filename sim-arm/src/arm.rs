@@ -84,7 +84,8 @@ pub(crate) enum Geometry {
 /// The full transform is `base · T_1 ⋯ T_n · tool` for DH rows, and
 /// `O_1·M_1(q_1) ⋯ O_n·M_n(q_n)·tip` for a URDF chain (`O` a joint's origin, `M` its motion
 /// about or along its axis). Arms of 1 to [`MAX_JOINTS`] joints load, run kinematics, learn
-/// and follow; the built-in tasks need [`TASK_JOINTS`].
+/// and follow; the built-in tasks are the PA10-6C's, carried over to other arms
+/// ([`crate::TaskId`], "Other arms").
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ArmModel {
     name: String,
@@ -98,8 +99,8 @@ pub struct ArmModel {
 /// The most joints an arm may have (the wire's joint slots).
 pub const MAX_JOINTS: usize = 8;
 
-/// The joint count of the built-in tasks A–G (the PA10-6C's), and of a memory that does not
-/// say otherwise.
+/// The joint count the built-in tasks are designed for (the PA10-6C's), and of a memory that
+/// does not say otherwise.
 pub const TASK_JOINTS: usize = 6;
 
 /// The shape of an arm TOML file, before validation.

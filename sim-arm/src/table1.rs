@@ -17,7 +17,7 @@
 //! # Units
 //!
 //! The radius and every distance are in the mode's unit ([`Mode::distance_unit`]):
-//! arithmetic — degrees, Euclidean over the six joints; binary (the paper's "bitwise") —
+//! arithmetic — degrees, Euclidean over the joints; binary (the paper's "bitwise") —
 //! bits, Hamming over the 6 × 12-bit natural-binary joint codes; sum-code — bits, Hamming
 //! over the 6 × 3700-bit thermometer codes, i.e. 0.1° quantisation steps summed over the
 //! joints (L1). The same r = 10 is therefore 10° in arithmetic mode, 10 bits in binary mode
@@ -25,7 +25,7 @@
 
 use std::fmt::Write as _;
 
-use sdm_service::engine::Mode;
+use sdm_service::engine::{DEFAULT_JOINT_RANGE, Mode};
 use serde::{Deserialize, Serialize};
 
 use crate::arm::ArmModel;
@@ -354,7 +354,8 @@ pub fn run_table1<F: BackendFactory>(
             .with_context(|| format!("recording task {task}"))?;
         let spec = MemorySpec::paper(mode, radius)
             .with_seed(plan.memory_seed)
-            .with_folds(plan.folds);
+            .with_folds(plan.folds)
+            .for_arm(arm);
         let name = format!("table1-{task}-{}-r{radius}", mode.as_str());
         let report = learn_and_run(
             factory,
@@ -413,8 +414,13 @@ fn time_us(us: f64) -> String {
 }
 
 /// The rows as Markdown: one table per radius, ours beside the paper's `(in brackets)`, then
-/// notes on units and protocol.
-pub fn render_markdown(rows: &[Table1Row]) -> String {
+/// notes on units (the codes of `arm`'s joints) and protocol.
+pub fn render_markdown(rows: &[Table1Row], arm: &ArmModel) -> String {
+    let joints = arm.dof();
+    let field = MemorySpec::defaults(Mode::Binary)
+        .for_arm(arm)
+        .joint_range
+        .unwrap_or(DEFAULT_JOINT_RANGE);
     let mut out = String::new();
     let mut radii: Vec<f64> = Vec::new();
     for r in rows {
@@ -468,17 +474,20 @@ pub fn render_markdown(rows: &[Table1Row]) -> String {
     }
     let _ = writeln!(
         out,
-        "Units: arithmetic — degrees (Euclidean over the six joints); binary (the paper's \
-         \"bitwise\") — bits (Hamming over 6 × 12-bit natural-binary joint codes); sum-code \
-         — bits (Hamming over 6 × 3700-bit thermometer codes = 0.1° steps summed over the \
-         joints). \"–\": the increment is undefined because every query hit a location \
+        "Units: arithmetic — degrees (Euclidean over the joints); binary (the paper's \
+         \"bitwise\") — bits (Hamming over {joints} × {}-bit natural-binary joint codes); \
+         sum-code — bits (Hamming over {joints} × {}-bit thermometer codes = {}° steps \
+         summed over the joints). \"–\": the increment is undefined because every query hit a location \
          exactly (closest distance 0). Protocol: 30 closed-loop predictions from the first \
          sample, not stopping at errors or at the end of the demonstration (a prediction at \
          the end repeats it: an error). \"Reached sample\": the furthest demonstrated sample \
          reached (the demonstration's last index in brackets); \"Skipped\": samples jumped \
          over (not errors in the paper's sense). Our times are per prediction as the caller \
          saw them: the engine call in process, the whole IPC round trip through sdmd; the \
-         paper's are per prediction on its 2009 robot PC."
+         paper's are per prediction on its 2009 robot PC.",
+        field.binary_width(),
+        field.levels(),
+        field.resolution,
     );
     out
 }
@@ -595,7 +604,9 @@ mod tests {
         assert_eq!(lines[1].split(',').count(), columns);
         assert!(lines[1].starts_with("A,sum-code,10,40,30,0.0000,5.0000,,9.0000,,0,"));
         assert!(lines[1].ends_with(",0,41"));
-        let md = render_markdown(&rows);
+        let md = render_markdown(&rows, &ArmModel::pa10_6c());
         assert!(md.contains("| A | sum-code | 0.00 (8.37) |"), "{md}");
+        assert!(md.contains("6 × 12-bit natural-binary joint codes"), "{md}");
+        assert!(md.contains("6 × 3700-bit thermometer codes = 0.1° steps"), "{md}");
     }
 }

@@ -12,11 +12,11 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{ArmModel, TASK_JOINTS};
+use crate::arm::{ArmModel, MAX_JOINTS, TASK_JOINTS};
 use crate::kinematics::{IkError, IkOptions};
 use crate::pose::Pose;
 use crate::timing::{TimeLaw, TimedPath};
-use crate::trajectory::{Sample, Trajectory, joint_distance};
+use crate::trajectory::{Sample, Slots, Trajectory, joint_distance, joint_slots, six};
 use crate::variation::Variation;
 
 /// The memory's default quantisation range: every joint of a generated task stays within
@@ -80,6 +80,34 @@ pub const QUANTISATION_RANGE_DEG: f64 = 185.0;
 /// The paths avoid hairpins (two branches of the path within the activation radius of each
 /// other away from a corner): a memory of first-order transitions cannot tell such branches
 /// apart. D and E cross and repeat themselves on purpose.
+///
+/// # Other arms
+///
+/// The tasks are designed for the PA10-6C: their targets are places in its workspace and
+/// their IK seeds its joint values. They are planned as above on any arm with the
+/// PA10-6C's kinematics ([`has_pa10_kinematics`]: the built-in model, its URDF). On any
+/// other arm — of 1 to 8 joints, six included — a task is the PA10-6C's joint path carried
+/// over joint by joint: each joint of the arm goes through the same fraction of its own
+/// range as the PA10-6C joint it follows goes through of the PA10-6C's, and a joint that
+/// follows none holds the middle of its range. Which joint follows which:
+///
+/// | joints | follow S1, S2, E1, E2, W1, W2 (PA10-6C joints 1–6) |
+/// |---|---|
+/// | 1 | S2 |
+/// | 2 | S2, E1 (the planar family is drawn as on the PA10-6C) |
+/// | 3 | S1, S2, E1 |
+/// | 4 | S1, S2, E1, W1 |
+/// | 5 | S1, S2, E1, W1, W2 |
+/// | 6 | S1, S2, E1, E2, W1, W2 |
+/// | 7 | S1, S2, —, E1, E2, W1, W2 (the shoulder–elbow–wrist layout of the Franka Panda and the KUKA iiwa; the upper-arm roll holds still) |
+/// | 8 | as 7, and the eighth joint holds still |
+///
+/// So the carried-over path stays within the arm's limits and keeps its shape in joint
+/// space (corners, D's crossings, E's repeated loops), its time law and its variation; the
+/// Cartesian meaning of A–D (the table, the bin, the drawing plane) does not carry over. A
+/// joint that follows a still PA10-6C joint is still too, so with fewer joints a task can
+/// lose a leg (the planar N on one joint is its strokes along S2). To teach an arm a task of
+/// its own, record it and learn from the recording (`sim-arm learn --from-bag|--from-csv`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum TaskId {
     /// Table push: from a rest pose far on the left, swing over the table to
@@ -118,6 +146,9 @@ pub enum TaskId {
 /// plane — about the centre `(0, 20, 95, 0, 50, 0)°`. There S2 stays within 5–35° (limit
 /// ±91°), E1 within 80–110° (limit ±137°, singular at 0) and W1 at 50° (singular at 0), so
 /// that even starts a quarter of the extent away stay far from limits and singularities.
+///
+/// On an arm other than the PA10-6C the shapes are carried over like every task (see
+/// [`TaskId`], "Other arms"): with two or more joints, in the joints that follow S2 and E1.
 ///
 /// Each shape spans 10–30° per joint at scale 1 (so with a path scale anything), is drawn
 /// from its first point to its last without an approach leg, and ends at its own goal,
@@ -426,7 +457,7 @@ impl TaskSpec {
             }
         }
         let timed = TimedPath::new(arm, &plan.nodes, &plan.corners, &plan.law);
-        check_range(self.task, timed.nodes())?;
+        check_range(arm, self.task, timed.nodes())?;
         check_scaled(arm, self.task, self.scale, timed.nodes())?;
         let profile = self.variation.as_ref().and_then(|v| {
             // The relative model's strokes end at the planned corners, found on the timed
@@ -458,8 +489,9 @@ impl TaskSpec {
 /// Why a task could not be generated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TaskError {
-    /// The tasks are defined for six-joint arms only.
-    #[error("tasks need a {TASK_JOINTS}-joint arm, this one has {found}")]
+    /// A recorded state does not fit the arm's joints. Not expected: the planner works in
+    /// the arm's own joints.
+    #[error("a recorded state does not fit the arm's {found} joints")]
     WrongDof {
         /// The arm's joint count.
         found: usize,
@@ -520,17 +552,22 @@ pub enum TaskError {
         /// What the IK reported.
         source: IkError,
     },
-    /// The planned path leaves the memory's ±185° quantisation range.
+    /// The planned path leaves the memory's quantisation range (±185° for a DH arm, the
+    /// span of the joint limits for a URDF arm: [`ArmModel::memory_joint_range`]).
     #[error(
-        "task {task}: joint {joint} reaches {value_deg:.1} deg, outside ±{QUANTISATION_RANGE_DEG} deg"
+        "task {task}: joint {joint} reaches {value_deg:.1}, outside the memory's range [{min}, {max}]"
     )]
     OutOfRange {
         /// The task.
         task: TaskId,
         /// Joint index, from 0.
         joint: usize,
-        /// The offending value.
+        /// The offending value (degrees, or millimetres for a prismatic joint).
         value_deg: f64,
+        /// The range's lower end.
+        min: f64,
+        /// The range's upper end.
+        max: f64,
     },
 }
 
@@ -538,7 +575,7 @@ pub enum TaskError {
 // Geometry (documented on `TaskId`).
 
 /// Where A and B end: elbow folded, hand 0.33 m in front of the base at z = 0.49 m.
-const PARK: [f64; TASK_JOINTS] = [0.0, -10.0, 125.0, 0.0, 85.0, 0.0];
+const PARK: Slots = six([0.0, -10.0, 125.0, 0.0, 85.0, 0.0]);
 /// Table top height; the hand pushes 5 cm above it.
 const TABLE_Z: f64 = 0.22;
 /// Floor height (the PA10 base plate is 0.50 m above the floor).
@@ -578,7 +615,7 @@ type PathFn = Box<dyn Fn(f64) -> Isometry3<f64>>;
 /// A task's joint path before timing: nodes, the node indices where legs join (to be
 /// blended), and the time law.
 struct Plan {
-    nodes: Vec<[f64; TASK_JOINTS]>,
+    nodes: Vec<Slots>,
     corners: Vec<usize>,
     law: TimeLaw,
 }
@@ -597,21 +634,15 @@ fn ik_opts() -> IkOptions {
     }
 }
 
-fn to_array(v: &[f64]) -> [f64; TASK_JOINTS] {
-    let mut a = [0.0; TASK_JOINTS];
-    a.copy_from_slice(&v[..TASK_JOINTS]);
-    a
-}
-
 struct Planner<'a> {
     arm: &'a ArmModel,
     task: TaskId,
-    nodes: Vec<[f64; TASK_JOINTS]>,
+    nodes: Vec<Slots>,
     corners: Vec<usize>,
 }
 
 impl<'a> Planner<'a> {
-    fn new(arm: &'a ArmModel, task: TaskId, start: [f64; TASK_JOINTS]) -> Self {
+    fn new(arm: &'a ArmModel, task: TaskId, start: Slots) -> Self {
         Self {
             arm,
             task,
@@ -620,20 +651,20 @@ impl<'a> Planner<'a> {
         }
     }
 
-    fn q(&self) -> [f64; TASK_JOINTS] {
+    fn q(&self) -> Slots {
         // `nodes` starts with the start pose and only grows.
-        self.nodes.last().copied().unwrap_or([0.0; TASK_JOINTS])
+        self.nodes.last().copied().unwrap_or([0.0; MAX_JOINTS])
     }
 
     fn ik(
         &self,
         step: &'static str,
         target: &Isometry3<f64>,
-        seed: &[f64; TASK_JOINTS],
-    ) -> Result<[f64; TASK_JOINTS], TaskError> {
+        seed: &Slots,
+    ) -> Result<Slots, TaskError> {
         self.arm
             .ik_isometry(target, seed, &ik_opts())
-            .map(|q| to_array(&q))
+            .map(|q| joint_slots(&q))
             .map_err(|source| TaskError::Unreachable {
                 task: self.task,
                 step,
@@ -642,14 +673,14 @@ impl<'a> Planner<'a> {
     }
 
     fn pose(&self) -> Isometry3<f64> {
-        // The arm was checked to have six joints, so this cannot fail.
+        // The nodes are the arm's joints in their slots, so this cannot fail.
         self.arm
             .fk_isometry(&self.q())
             .unwrap_or_else(|_| Isometry3::identity())
     }
 
     /// Appends a leg (its points after the current one); the junction becomes a corner.
-    fn push_leg(&mut self, points: impl IntoIterator<Item = [f64; TASK_JOINTS]>) {
+    fn push_leg(&mut self, points: impl IntoIterator<Item = Slots>) {
         if self.nodes.len() > 1 {
             self.corners.push(self.nodes.len() - 1);
         }
@@ -657,7 +688,7 @@ impl<'a> Planner<'a> {
     }
 
     /// A straight joint-space move.
-    fn joint_to(&mut self, to: [f64; TASK_JOINTS]) {
+    fn joint_to(&mut self, to: Slots) {
         let from = self.q();
         let n = (joint_distance(&from, &to) / JOINT_LEG_SPACING_DEG).ceil() as usize;
         let n = n.max(1);
@@ -673,7 +704,7 @@ impl<'a> Planner<'a> {
         step: &'static str,
         target: [f64; 3],
         rpy: [f64; 3],
-        guess: [f64; TASK_JOINTS],
+        guess: Slots,
     ) -> Result<(), TaskError> {
         let q = self.ik(step, &iso(target, rpy), &guess)?;
         self.joint_to(q);
@@ -707,7 +738,7 @@ impl<'a> Planner<'a> {
     }
 
     /// A joint-space curve `f(u)`, u ∈ [0, 1], starting at the current joints.
-    fn joint_curve(&mut self, f: impl Fn(f64) -> [f64; TASK_JOINTS], points: usize) {
+    fn joint_curve(&mut self, f: impl Fn(f64) -> Slots, points: usize) {
         self.push_leg((1..=points).map(|k| f(k as f64 / points as f64)));
     }
 
@@ -720,10 +751,104 @@ impl<'a> Planner<'a> {
     }
 }
 
+/// The task's joint path on `arm`: planned on the arm itself when it is the PA10-6C
+/// ([`has_pa10_kinematics`]), otherwise planned on the PA10-6C and carried over
+/// ([`carry_over`]).
 fn plan_task(arm: &ArmModel, task: TaskId) -> Result<Plan, TaskError> {
-    if arm.dof() != TASK_JOINTS {
-        return Err(TaskError::WrongDof { found: arm.dof() });
+    if has_pa10_kinematics(arm) {
+        return plan_native(arm, task);
     }
+    let pa10 = ArmModel::pa10_6c();
+    let plan = plan_native(&pa10, task)?;
+    Ok(carry_over(&pa10, arm, plan))
+}
+
+/// Whether the tasks are planned on `arm` as designed: it has six joints and the PA10-6C's
+/// forward kinematics (the built-in model, its URDF, or a copy with other limits or names),
+/// checked at configurations spread over the joint space. The tasks' targets are places in
+/// the PA10-6C's workspace, and its IK seeds are PA10-6C joint values; on another six-joint
+/// arm they would be out of reach or reached in some other way.
+pub fn has_pa10_kinematics(arm: &ArmModel) -> bool {
+    const PROBES: [[f64; 6]; 4] = [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [30.0, -45.0, 100.0, 20.0, 60.0, -90.0],
+        [-120.0, 70.0, -30.0, -150.0, -100.0, 170.0],
+        [75.0, 15.0, 135.0, 90.0, 25.0, 40.0],
+    ];
+    let pa10 = ArmModel::pa10_6c();
+    arm.dof() == TASK_JOINTS
+        && PROBES
+            .iter()
+            .all(|q| match (arm.fk_isometry(q), pa10.fk_isometry(q)) {
+                (Ok(a), Ok(b)) => {
+                    (a.translation.vector - b.translation.vector).norm() < 1e-6
+                        && a.rotation.angle_to(&b.rotation) < 1e-6
+                }
+                _ => false,
+            })
+}
+
+/// Which PA10-6C joint each joint of an arm of `dof` joints follows when a task is carried
+/// over (`None`: held still). The PA10-6C's joints are S1 (base turn), S2 (shoulder), E1
+/// (elbow), E2 (forearm roll), W1 (wrist bend), W2 (flange roll). Fewer joints keep the ones
+/// that move the most: one joint follows S2, two follow S2 and E1 (so the planar family is
+/// drawn as on the PA10), three S1, S2 and E1, four add W1, five W2. Seven joints are taken
+/// to be the shoulder–elbow–wrist layout of the Franka Panda and the KUKA iiwa: S1, S2, an
+/// upper-arm roll held still, E1, E2, W1, W2; an eighth joint is held still too.
+fn carried_joints(dof: usize) -> [Option<usize>; MAX_JOINTS] {
+    let table: &[Option<usize>] = match dof {
+        1 => &[Some(1)],
+        2 => &[Some(1), Some(2)],
+        3 => &[Some(0), Some(1), Some(2)],
+        4 => &[Some(0), Some(1), Some(2), Some(4)],
+        5 => &[Some(0), Some(1), Some(2), Some(4), Some(5)],
+        6 => &[Some(0), Some(1), Some(2), Some(3), Some(4), Some(5)],
+        _ => &[
+            Some(0),
+            Some(1),
+            None,
+            Some(2),
+            Some(3),
+            Some(4),
+            Some(5),
+            None,
+        ],
+    };
+    let mut out = [None; MAX_JOINTS];
+    for (o, t) in out.iter_mut().zip(table).take(dof) {
+        *o = *t;
+    }
+    out
+}
+
+/// A PA10-6C plan carried over to `arm`, joint by joint ([`carried_joints`]): each joint
+/// goes through the same fraction of its own range as the PA10-6C joint it follows does of
+/// the PA10-6C's, and a joint that follows none holds the middle of its range. So the path
+/// stays within the arm's limits and keeps its shape in joint space — its corners, its
+/// crossings (D), its repeated loops (E) — while the Cartesian meaning of A–D (the table,
+/// the bin, the drawing plane) is the PA10-6C's and does not carry over. Corners and time
+/// law are kept.
+fn carry_over(pa10: &ArmModel, arm: &ArmModel, plan: Plan) -> Plan {
+    let from = pa10.joints();
+    let map = carried_joints(arm.dof());
+    let nodes = plan
+        .nodes
+        .iter()
+        .map(|q| {
+            let mut out = [0.0; MAX_JOINTS];
+            for ((o, joint), source) in out.iter_mut().zip(arm.joints()).zip(map) {
+                let fraction = source
+                    .and_then(|i| Some((q.get(i)?, from.get(i)?)))
+                    .map_or(0.5, |(v, p)| (v - p.min_deg) / (p.max_deg - p.min_deg));
+                *o = joint.min_deg + fraction * (joint.max_deg - joint.min_deg);
+            }
+            out
+        })
+        .collect();
+    Plan { nodes, ..plan }
+}
+
+fn plan_native(arm: &ArmModel, task: TaskId) -> Result<Plan, TaskError> {
     match task {
         TaskId::A => plan_a(arm),
         TaskId::B => plan_b(arm),
@@ -736,14 +861,14 @@ fn plan_task(arm: &ArmModel, task: TaskId) -> Result<Plan, TaskError> {
 
 /// A: table push, from a rest pose on the left to the park pose.
 fn plan_a(arm: &ArmModel) -> Result<Plan, TaskError> {
-    let mut p = Planner::new(arm, TaskId::A, [-95.0, -15.0, 125.0, 0.0, 90.0, 60.0]);
+    let mut p = Planner::new(arm, TaskId::A, six([-95.0, -15.0, 125.0, 0.0, 90.0, 60.0]));
     let (y, hover, touch) = (-0.55, TABLE_Z + 0.25, TABLE_Z + 0.05);
     let (x0, x1) = (-0.30, 0.30);
     p.joint_to_pose(
         "reach above the table",
         [x0, y, hover],
         DOWN_RPY,
-        [-25.0, 20.0, 100.0, 0.0, 80.0, 0.0],
+        six([-25.0, 20.0, 100.0, 0.0, 80.0, 0.0]),
     )?;
     p.line_to("lower to the table", [x0, y, touch], DOWN_RPY)?;
     p.line_to("push aside", [x1, y, touch], DOWN_RPY)?;
@@ -757,7 +882,7 @@ fn plan_a(arm: &ArmModel) -> Result<Plan, TaskError> {
 /// draws a "W": a swoop down onto the rim, an arch up and over to the place spot, a swoop
 /// back up, so that no branch comes close to another except where two meet at a corner.
 fn plan_b(arm: &ArmModel) -> Result<Plan, TaskError> {
-    let mut p = Planner::new(arm, TaskId::B, [50.0, -5.0, 120.0, 0.0, 85.0, 0.0]);
+    let mut p = Planner::new(arm, TaskId::B, six([50.0, -5.0, 120.0, 0.0, 85.0, 0.0]));
     let [x, y, rim] = BIN_RIM;
     let (reach_x, reach_z) = (0.25, 0.22);
     let (carry, lift) = (0.22, 0.25);
@@ -767,7 +892,7 @@ fn plan_b(arm: &ArmModel) -> Result<Plan, TaskError> {
         "above the bin",
         [x - reach_x, y, rim + reach_z],
         DOWN_RPY,
-        [-15.0, 40.0, 110.0, 0.0, 50.0, 0.0],
+        six([-15.0, 40.0, 110.0, 0.0, 50.0, 0.0]),
     )?;
     // Down, curving to arrive horizontally at the rim ("grip").
     let swoop_in: PathFn = Box::new(move |s| {
@@ -798,7 +923,7 @@ fn plan_b(arm: &ArmModel) -> Result<Plan, TaskError> {
 
 /// C: the U, in the plane y = DRAW_Y: left arm down, half circle, right arm up.
 fn plan_c(arm: &ArmModel) -> Result<Plan, TaskError> {
-    let mut p = Planner::new(arm, TaskId::C, [-80.0, 0.0, 115.0, 0.0, -55.0, -60.0]);
+    let mut p = Planner::new(arm, TaskId::C, six([-80.0, 0.0, 115.0, 0.0, -55.0, -60.0]));
     let r = 0.20;
     let top = DRAW_Z + 0.22;
     let centre_z = DRAW_Z - 0.05;
@@ -822,17 +947,21 @@ fn plan_c(arm: &ArmModel) -> Result<Plan, TaskError> {
         "start of the U",
         [-r, DRAW_Y, top],
         DRAW_RPY,
-        [-15.0, 20.0, 100.0, 0.0, -60.0, 0.0],
+        six([-15.0, 20.0, 100.0, 0.0, -60.0, 0.0]),
     )?;
     p.path("draw the U", &u_path)?;
-    p.joint_to([80.0, 0.0, 115.0, 0.0, -55.0, 60.0]);
+    p.joint_to(six([80.0, 0.0, 115.0, 0.0, -55.0, 60.0]));
     Ok(p.finish(60.0))
 }
 
 /// D: the 8, `x = w·sin 2φ`, `z = DRAW_Z + h·sin φ` for φ from π/2 (top) once round, so the
 /// centre (φ = π and 2π) is crossed twice and the drawing ends where it began.
 fn plan_d(arm: &ArmModel) -> Result<Plan, TaskError> {
-    let mut p = Planner::new(arm, TaskId::D, [-50.0, -10.0, 120.0, 0.0, -50.0, -45.0]);
+    let mut p = Planner::new(
+        arm,
+        TaskId::D,
+        six([-50.0, -10.0, 120.0, 0.0, -50.0, -45.0]),
+    );
     let (w, h) = (0.15, 0.20);
     let rot = iso([0.0; 3], DRAW_RPY).rotation;
     let eight: PathFn = Box::new(move |s| {
@@ -846,21 +975,21 @@ fn plan_d(arm: &ArmModel) -> Result<Plan, TaskError> {
         "top of the 8",
         [0.0, DRAW_Y, DRAW_Z + h],
         DRAW_RPY,
-        [0.0, 20.0, 100.0, 0.0, -60.0, 0.0],
+        six([0.0, 20.0, 100.0, 0.0, -60.0, 0.0]),
     )?;
     p.path("draw the 8", &eight)?;
-    p.joint_to([50.0, -10.0, 120.0, 0.0, -50.0, 45.0]);
+    p.joint_to(six([50.0, -10.0, 120.0, 0.0, -50.0, 45.0]));
     Ok(p.finish(60.0))
 }
 
 /// E: beckoning, a gesture and therefore planned in joint space: raise the hand, curl elbow
 /// and wrist in four identical loops, lower the hand.
 fn plan_e(arm: &ArmModel) -> Plan {
-    let raised = [0.0, 5.0, 80.0, 0.0, 30.0, 0.0];
-    let mut p = Planner::new(arm, TaskId::E, [0.0, -25.0, 120.0, 0.0, 60.0, 0.0]);
+    let raised = six([0.0, 5.0, 80.0, 0.0, 30.0, 0.0]);
+    let mut p = Planner::new(arm, TaskId::E, six([0.0, -25.0, 120.0, 0.0, 60.0, 0.0]));
     p.joint_to(raised);
     let cycles = 4;
-    let loop_at = move |u: f64| -> [f64; TASK_JOINTS] {
+    let loop_at = move |u: f64| -> Slots {
         let phi = TAU * f64::from(cycles) * u;
         let curl = (1.0 - phi.cos()) / 2.0;
         let mut q = raised;
@@ -870,7 +999,7 @@ fn plan_e(arm: &ArmModel) -> Plan {
         q
     };
     p.joint_curve(loop_at, 400 * cycles as usize);
-    p.joint_to([0.0, -20.0, 125.0, 0.0, 55.0, 0.0]);
+    p.joint_to(six([0.0, -20.0, 125.0, 0.0, 55.0, 0.0]));
     p.finish(60.0)
 }
 
@@ -879,7 +1008,7 @@ fn plan_e(arm: &ArmModel) -> Plan {
 
 /// Where every planar shape is centred: S2 20°, E1 95°, the rest still (W1 50°, far from
 /// its singular 0).
-const PLANAR_CENTRE: [f64; TASK_JOINTS] = [0.0, 20.0, 95.0, 0.0, 50.0, 0.0];
+const PLANAR_CENTRE: Slots = six([0.0, 20.0, 95.0, 0.0, 50.0, 0.0]);
 /// The two joints a planar shape is drawn in: S2 (x) and E1 (y).
 const PLANAR_JOINTS: [usize; 2] = [1, 2];
 /// Cruise speed of a planar shape, °/s (a hand writing a letter, not a brisk teach-in).
@@ -987,7 +1116,7 @@ fn planar_geometry(shape: PlanarShape) -> ([f64; 2], Vec<Stroke2>, [f64; 2]) {
 /// A planar shape drawn in S2 and E1 about [`PLANAR_CENTRE`], each leg its own stroke.
 fn plan_planar(arm: &ArmModel, shape: PlanarShape) -> Plan {
     let (first, legs, [w, h]) = planar_geometry(shape);
-    let at = move |p: [f64; 2]| -> [f64; TASK_JOINTS] {
+    let at = move |p: [f64; 2]| -> Slots {
         let mut q = PLANAR_CENTRE;
         q[PLANAR_JOINTS[0]] += p[0] - w / 2.0;
         q[PLANAR_JOINTS[1]] += p[1] - h / 2.0;
@@ -1008,15 +1137,25 @@ fn plan_planar(arm: &ArmModel, shape: PlanarShape) -> Plan {
     plan
 }
 
-/// Checks the timed joint path against the ±185° range.
-fn check_range(task: TaskId, nodes: &[[f64; TASK_JOINTS]]) -> Result<(), TaskError> {
+/// The quantisation range of a memory of the arm's joints (see
+/// [`ArmModel::memory_joint_range`]).
+fn memory_range(arm: &ArmModel) -> (f64, f64) {
+    arm.memory_joint_range()
+        .unwrap_or((-QUANTISATION_RANGE_DEG, QUANTISATION_RANGE_DEG))
+}
+
+/// Checks the timed joint path against the memory's range.
+fn check_range(arm: &ArmModel, task: TaskId, nodes: &[Slots]) -> Result<(), TaskError> {
+    let (min, max) = memory_range(arm);
     for q in nodes {
-        for (joint, &v) in q.iter().enumerate() {
-            if v.abs() > QUANTISATION_RANGE_DEG {
+        for (joint, &v) in q.iter().enumerate().take(arm.dof()) {
+            if v < min || v > max {
                 return Err(TaskError::OutOfRange {
                     task,
                     joint,
                     value_deg: v,
+                    min,
+                    max,
                 });
             }
         }
@@ -1025,7 +1164,7 @@ fn check_range(task: TaskId, nodes: &[[f64; TASK_JOINTS]]) -> Result<(), TaskErr
 }
 
 /// `q` scaled about `goal` by `scale`, in place.
-fn scale_about(q: &mut [f64; TASK_JOINTS], goal: &[f64; TASK_JOINTS], scale: f64) {
+fn scale_about(q: &mut Slots, goal: &Slots, scale: f64) {
     for (v, g) in q.iter_mut().zip(goal) {
         *v = g + scale * (*v - g);
     }
@@ -1037,7 +1176,7 @@ fn check_scaled(
     arm: &ArmModel,
     task: TaskId,
     scale: f64,
-    nodes: &[[f64; TASK_JOINTS]],
+    nodes: &[Slots],
 ) -> Result<(), TaskError> {
     let Some(goal) = nodes.last() else {
         return Ok(());
@@ -1045,11 +1184,12 @@ fn check_scaled(
     if scale == 1.0 {
         return Ok(());
     }
+    let (min, max) = memory_range(arm);
     for q in nodes {
         let mut s = *q;
         scale_about(&mut s, goal, scale);
         for (joint, (&v, limits)) in s.iter().zip(arm.joints()).enumerate() {
-            if v < limits.min_deg || v > limits.max_deg || v.abs() > QUANTISATION_RANGE_DEG {
+            if v < limits.min_deg || v > limits.max_deg || v < min || v > max {
                 return Err(TaskError::ScaledOutOfLimits {
                     task,
                     scale,
@@ -1079,7 +1219,7 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 /// Cumulative arc length of a polyline as a fraction of its length (0 … 1).
-fn arc_fractions(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
+fn arc_fractions(nodes: &[Slots]) -> Vec<f64> {
     let mut arc = vec![0.0; nodes.len()];
     for k in 1..nodes.len() {
         arc[k] = arc[k - 1] + joint_distance(&nodes[k - 1], &nodes[k]);
@@ -1111,7 +1251,7 @@ fn record(
     let mut noise = ChaCha8Rng::seed_from_u64(spec.seed);
     noise.set_stream(1);
 
-    let goal = path.nodes().last().copied().unwrap_or([0.0; TASK_JOINTS]);
+    let goal = path.nodes().last().copied().unwrap_or([0.0; MAX_JOINTS]);
     let mut samples: Vec<Sample> = Vec::new();
     let mut t = 0.0;
     loop {
@@ -1121,7 +1261,7 @@ fn record(
             scale_about(&mut q, &goal, spec.scale);
         }
         if spec.noise_sigma_deg > 0.0 {
-            for v in &mut q {
+            for v in q.iter_mut().take(arm.dof()) {
                 *v += spec.noise_sigma_deg * gaussian(&mut noise);
             }
             arm.clamp_to_limits(&mut q);
@@ -1200,5 +1340,104 @@ mod tests {
                 t += 0.01;
             }
         }
+    }
+
+    /// An arm of `dof` joints with asymmetric limits of different widths, so that a joint
+    /// carried over from the PA10-6C is stretched and shifted.
+    fn arm_of(dof: usize) -> ArmModel {
+        let joints = (0..dof)
+            .map(|k| {
+                let x = k as f64;
+                crate::arm::Joint {
+                    name: format!("J{k}"),
+                    theta_offset_deg: 0.0,
+                    d_m: 0.0,
+                    a_m: 0.2,
+                    alpha_deg: if k.is_multiple_of(2) { 90.0 } else { 0.0 },
+                    min_deg: -120.0 + 10.0 * x,
+                    max_deg: 60.0 + 15.0 * x,
+                    max_speed_deg_s: 90.0,
+                }
+            })
+            .collect();
+        ArmModel::new(
+            format!("arm{dof}"),
+            Pose::default(),
+            Pose::default(),
+            joints,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_carried_over_task_keeps_each_joints_fraction_of_its_range() {
+        let pa10 = ArmModel::pa10_6c();
+        for dof in 1..=MAX_JOINTS {
+            let arm = arm_of(dof);
+            let map = carried_joints(dof);
+            for task in [TaskId::A, TaskId::E, TaskId::Planar(PlanarShape::N)] {
+                let native = plan_native(&pa10, task).unwrap();
+                let carried = plan_task(&arm, task).unwrap();
+                assert_eq!(carried.nodes.len(), native.nodes.len());
+                assert_eq!(carried.corners, native.corners);
+                for (c, n) in carried.nodes.iter().zip(&native.nodes) {
+                    for (j, joint) in arm.joints().iter().enumerate() {
+                        let f = (c[j] - joint.min_deg) / (joint.max_deg - joint.min_deg);
+                        let want = map[j].map_or(0.5, |i| {
+                            let p = &pa10.joints()[i];
+                            (n[i] - p.min_deg) / (p.max_deg - p.min_deg)
+                        });
+                        assert!((f - want).abs() < 1e-12, "{dof} joints, {task}, joint {j}");
+                    }
+                    assert!(c[dof..].iter().all(|&v| v == 0.0));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_task_records_on_arms_of_one_to_eight_joints() {
+        let tasks = TaskId::ALL.into_iter().chain(TaskId::planar_family());
+        for task in tasks {
+            for dof in 1..=MAX_JOINTS {
+                let arm = arm_of(dof);
+                for spec in [
+                    TaskSpec::new(task),
+                    TaskSpec::new(task)
+                        .with_rate_hz(100.0, 100.0)
+                        .with_min_step_deg(0.0)
+                        .with_variation(Variation::human(3)),
+                ] {
+                    let take = spec.generate(&arm).unwrap();
+                    assert!(take.samples.len() >= 3, "{task} on {dof} joints");
+                    for s in &take.samples {
+                        assert!(arm.within_limits(&s.joints_deg), "{task} on {dof} joints");
+                    }
+                    // The carried-over path moves: its first and last states differ, or it
+                    // is a closed loop (D) that travels.
+                    let travel: f64 = take.joint_steps().iter().sum();
+                    assert!(travel > 5.0, "{task} on {dof} joints: {travel}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_pa10_plans_the_tasks_itself_another_six_joint_arm_carries_them_over() {
+        // The PA10-6C's tasks on the PA10-6C are its own plans, not carried over; a
+        // six-joint arm of another geometry gets them carried over.
+        let pa10 = ArmModel::pa10_6c();
+        assert!(has_pa10_kinematics(&pa10));
+        for task in [TaskId::A, TaskId::E] {
+            let native = plan_native(&pa10, task).unwrap();
+            assert_eq!(plan_task(&pa10, task).unwrap().nodes, native.nodes);
+        }
+        let other = arm_of(6);
+        assert!(!has_pa10_kinematics(&other));
+        let carried = plan_task(&other, TaskId::A).unwrap();
+        assert_eq!(
+            carried.nodes,
+            carry_over(&pa10, &other, plan_native(&pa10, TaskId::A).unwrap()).nodes
+        );
     }
 }

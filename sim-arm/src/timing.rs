@@ -2,7 +2,8 @@
 //! and moved along at a brisk, nearly constant speed, limited by the joints' speed limits, a
 //! tangential and a normal acceleration bound, starting and ending at rest.
 
-use crate::arm::{ArmModel, TASK_JOINTS};
+use crate::arm::{ArmModel, MAX_JOINTS};
+use crate::trajectory::Slots;
 use crate::trajectory::joint_distance;
 
 /// Spacing of the nodes of a timed path along its joint-space arc length, degrees.
@@ -27,19 +28,14 @@ pub(crate) struct TimeLaw {
 /// A joint path with its time law applied: nodes, their arc length, speed and time.
 #[derive(Debug, Clone)]
 pub(crate) struct TimedPath {
-    nodes: Vec<[f64; TASK_JOINTS]>,
+    nodes: Vec<Slots>,
     time: Vec<f64>,
 }
 
 impl TimedPath {
     /// Blends `nodes` at the `corners` (node indices where legs join), resamples the result
     /// at [`NODE_SPACING_DEG`] and computes the speed profile and the time of every node.
-    pub(crate) fn new(
-        arm: &ArmModel,
-        nodes: &[[f64; TASK_JOINTS]],
-        corners: &[usize],
-        law: &TimeLaw,
-    ) -> Self {
+    pub(crate) fn new(arm: &ArmModel, nodes: &[Slots], corners: &[usize], law: &TimeLaw) -> Self {
         let blended = blend(nodes, corners, law.blend_deg);
         let nodes = resample(&blended, NODE_SPACING_DEG);
         let n = nodes.len();
@@ -61,7 +57,7 @@ impl TimedPath {
                 if k >= n - 1 || seg[k] <= 0.0 {
                     continue;
                 }
-                for (j, joint) in arm.joints().iter().enumerate().take(TASK_JOINTS) {
+                for (j, joint) in arm.joints().iter().enumerate() {
                     let dir = (nodes[k + 1][j] - nodes[k][j]).abs() / seg[k];
                     if dir > 1e-12 {
                         cap = cap.min(law.speed_margin * joint.max_speed_deg_s / dir);
@@ -116,10 +112,10 @@ impl TimedPath {
     }
 
     /// The joints at time `t` (clamped to the motion's start and end).
-    pub(crate) fn joints_at(&self, t: f64) -> [f64; TASK_JOINTS] {
+    pub(crate) fn joints_at(&self, t: f64) -> Slots {
         let n = self.nodes.len();
         if n == 0 {
-            return [0.0; TASK_JOINTS];
+            return [0.0; MAX_JOINTS];
         }
         if t <= 0.0 || n == 1 {
             return self.nodes[0];
@@ -135,7 +131,7 @@ impl TimedPath {
     }
 
     /// The nodes of the blended path.
-    pub(crate) fn nodes(&self) -> &[[f64; TASK_JOINTS]] {
+    pub(crate) fn nodes(&self) -> &[Slots] {
         &self.nodes
     }
 
@@ -157,9 +153,9 @@ impl TimedPath {
 }
 
 /// Angle (radians) between the chords a→b and b→c.
-fn turn_angle(a: &[f64; TASK_JOINTS], b: &[f64; TASK_JOINTS], c: &[f64; TASK_JOINTS]) -> f64 {
-    let u: [f64; TASK_JOINTS] = std::array::from_fn(|j| b[j] - a[j]);
-    let w: [f64; TASK_JOINTS] = std::array::from_fn(|j| c[j] - b[j]);
+fn turn_angle(a: &Slots, b: &Slots, c: &Slots) -> f64 {
+    let u: Slots = std::array::from_fn(|j| b[j] - a[j]);
+    let w: Slots = std::array::from_fn(|j| c[j] - b[j]);
     let dot: f64 = u.iter().zip(&w).map(|(x, y)| x * y).sum();
     let nu = u.iter().map(|x| x * x).sum::<f64>().sqrt();
     let nw = w.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -170,7 +166,7 @@ fn turn_angle(a: &[f64; TASK_JOINTS], b: &[f64; TASK_JOINTS], c: &[f64; TASK_JOI
 }
 
 /// Cumulative arc length of a polyline.
-fn arc_lengths(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
+fn arc_lengths(nodes: &[Slots]) -> Vec<f64> {
     let mut s = Vec::with_capacity(nodes.len());
     let mut acc = 0.0;
     for (i, q) in nodes.iter().enumerate() {
@@ -183,7 +179,7 @@ fn arc_lengths(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
 }
 
 /// The point at arc length `at` of a polyline with cumulative lengths `s`.
-fn point_at(nodes: &[[f64; TASK_JOINTS]], s: &[f64], at: f64) -> [f64; TASK_JOINTS] {
+fn point_at(nodes: &[Slots], s: &[f64], at: f64) -> Slots {
     let n = nodes.len();
     let k = s.partition_point(|&x| x <= at);
     if k == 0 {
@@ -198,7 +194,7 @@ fn point_at(nodes: &[[f64; TASK_JOINTS]], s: &[f64], at: f64) -> [f64; TASK_JOIN
     std::array::from_fn(|j| a[j] + (b[j] - a[j]) * f)
 }
 
-fn push_distinct(out: &mut Vec<[f64; TASK_JOINTS]>, q: [f64; TASK_JOINTS]) {
+fn push_distinct(out: &mut Vec<Slots>, q: Slots) {
     if out.last().is_none_or(|p| joint_distance(p, &q) > 1e-9) {
         out.push(q);
     }
@@ -206,7 +202,7 @@ fn push_distinct(out: &mut Vec<[f64; TASK_JOINTS]>, q: [f64; TASK_JOINTS]) {
 
 /// Rounds every corner with a quadratic Bézier from `b` before it to `b` after it (control
 /// point: the corner), `b` = `blend` or less where the neighbouring legs are short.
-fn blend(nodes: &[[f64; TASK_JOINTS]], corners: &[usize], blend: f64) -> Vec<[f64; TASK_JOINTS]> {
+fn blend(nodes: &[Slots], corners: &[usize], blend: f64) -> Vec<Slots> {
     if nodes.len() < 3 || corners.is_empty() || blend <= 0.0 {
         return nodes.to_vec();
     }
@@ -262,14 +258,14 @@ fn blend(nodes: &[[f64; TASK_JOINTS]], corners: &[usize], blend: f64) -> Vec<[f6
 }
 
 /// The polyline resampled at equal arc-length steps of `h` (the last step may be shorter).
-fn resample(nodes: &[[f64; TASK_JOINTS]], h: f64) -> Vec<[f64; TASK_JOINTS]> {
+fn resample(nodes: &[Slots], h: f64) -> Vec<Slots> {
     if nodes.len() < 2 {
         return nodes.to_vec();
     }
     let s = arc_lengths(nodes);
     let total = s[s.len() - 1];
     let count = (total / h).floor() as usize;
-    let mut out: Vec<[f64; TASK_JOINTS]> = (0..=count)
+    let mut out: Vec<Slots> = (0..=count)
         .map(|k| point_at(nodes, &s, k as f64 * h))
         .collect();
     if total - count as f64 * h > 1e-9 {
@@ -281,6 +277,7 @@ fn resample(nodes: &[[f64; TASK_JOINTS]], h: f64) -> Vec<[f64; TASK_JOINTS]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::trajectory::six;
 
     fn law() -> TimeLaw {
         TimeLaw {
@@ -292,7 +289,8 @@ mod tests {
         }
     }
 
-    fn line(from: [f64; TASK_JOINTS], to: [f64; TASK_JOINTS], n: usize) -> Vec<[f64; TASK_JOINTS]> {
+    fn line(from: [f64; 6], to: [f64; 6], n: usize) -> Vec<Slots> {
+        let (from, to) = (six(from), six(to));
         (0..=n)
             .map(|k| {
                 let f = k as f64 / n as f64;
@@ -317,7 +315,7 @@ mod tests {
             "{}",
             p.duration_s()
         );
-        assert_eq!(p.joints_at(0.0), a);
+        assert_eq!(p.joints_at(0.0), six(a));
         let end = p.joints_at(p.duration_s() + 1.0);
         assert!(joint_distance(&end, &b) < 1e-9);
     }

@@ -63,6 +63,22 @@ impl Trajectory {
     }
 }
 
+/// A joint vector in all [`MAX_JOINTS`] slots, zero past the arm's joints: what the task
+/// planner, the time law and the variation work in, so that one code path serves every joint
+/// count. Zero slots add nothing to a distance, a sum or a scaling.
+pub(crate) type Slots = [f64; MAX_JOINTS];
+
+/// Six joint values (the PA10-6C's) in the slots.
+pub(crate) const fn six(q: [f64; 6]) -> Slots {
+    let mut out = [0.0; MAX_JOINTS];
+    let mut i = 0;
+    while i < 6 {
+        out[i] = q[i];
+        i += 1;
+    }
+    out
+}
+
 /// Joint values as a [`Sample`]'s slots: the first [`MAX_JOINTS`] of `joints`, zero after.
 pub fn joint_slots(joints: &[f64]) -> [f64; MAX_JOINTS] {
     let mut out = [0.0; MAX_JOINTS];

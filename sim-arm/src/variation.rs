@@ -30,7 +30,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::arm::{ArmModel, TASK_JOINTS};
+use crate::arm::{ArmModel, MAX_JOINTS};
+use crate::trajectory::Slots;
 
 /// How far demonstrations differ, and the seed that picks one of them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -161,40 +162,36 @@ impl Variation {
     /// The relative deformation: start offset and shape deviation as fractions of each
     /// joint's range over `nodes` (see [`RelativeVariation`]); every node clamped into the
     /// joint limits.
-    fn deform_relative(
-        &self,
-        rel: &RelativeVariation,
-        arm: &ArmModel,
-        nodes: &mut [[f64; TASK_JOINTS]],
-    ) {
+    fn deform_relative(&self, rel: &RelativeVariation, arm: &ArmModel, nodes: &mut [Slots]) {
         let n = nodes.len();
         if n < 2 {
             return;
         }
+        let dof = arm.dof();
         let mut lo = nodes[0];
         let mut hi = nodes[0];
         for q in nodes.iter() {
-            for j in 0..TASK_JOINTS {
+            for j in 0..dof {
                 lo[j] = lo[j].min(q[j]);
                 hi[j] = hi[j].max(q[j]);
             }
         }
-        let range: [f64; TASK_JOINTS] = std::array::from_fn(|j| hi[j] - lo[j]);
+        let range: Slots = std::array::from_fn(|j| hi[j] - lo[j]);
         let extent = range.iter().map(|r| r * r).sum::<f64>().sqrt();
         let mut rng = self.rng();
         // A direction weighted by each joint's range: a still joint does not move.
-        let raw = unit_vector(&mut rng);
-        let weighted: [f64; TASK_JOINTS] = std::array::from_fn(|j| raw[j] * range[j]);
+        let raw = unit_vector(&mut rng, dof);
+        let weighted: Slots = std::array::from_fn(|j| raw[j] * range[j]);
         let wn = weighted.iter().map(|x| x * x).sum::<f64>().sqrt();
         let dir = if wn > 0.0 {
             weighted.map(|x| x / wn)
         } else {
-            [0.0; TASK_JOINTS]
+            [0.0; MAX_JOINTS]
         };
         let offset = rel.start * extent * rng.random_range(0.0..=1.0);
         let fade_len = rng.random_range(0.3..=1.0);
-        let mut harmonics = [[(0.0, 0.0); 3]; TASK_JOINTS];
-        for joint in &mut harmonics {
+        let mut harmonics = [[(0.0, 0.0); 3]; MAX_JOINTS];
+        for joint in harmonics.iter_mut().take(dof) {
             for (h, c) in joint.iter_mut().enumerate() {
                 let amp = rng.random_range(-1.0..=1.0) / (h as f64 + 1.0);
                 *c = (amp, rng.random_range(0.0..TAU));
@@ -207,7 +204,7 @@ impl Variation {
             let u = s / total;
             let fade = 1.0 - smoothstep(u / fade_len);
             let envelope = (PI * u).sin();
-            for j in 0..TASK_JOINTS {
+            for j in 0..dof {
                 let shape: f64 = harmonics[j]
                     .iter()
                     .enumerate()
@@ -226,11 +223,12 @@ impl Variation {
     pub(crate) fn stroke_profile(
         &self,
         arm: &ArmModel,
-        nodes: &[[f64; TASK_JOINTS]],
+        nodes: &[Slots],
         breaks: &[f64],
         nominal_s: f64,
     ) -> Option<StrokeProfile> {
         let rel = self.relative?;
+        let dof = arm.dof();
         let arc = arc_of(nodes);
         let total = arc.last().copied().unwrap_or(0.0);
         let mut rng = self.rng();
@@ -260,14 +258,14 @@ impl Variation {
         let t_min: Vec<f64> = strokes
             .iter()
             .map(|&(a, b)| {
-                let mut slope = [0.0f64; TASK_JOINTS];
+                let mut slope = [0.0f64; MAX_JOINTS];
                 for (k, w2) in nodes.windows(2).enumerate() {
                     if arc[k + 1] < a || arc[k] > b {
                         continue;
                     }
                     let ds = arc[k + 1] - arc[k];
                     if ds > 0.0 {
-                        for j in 0..TASK_JOINTS {
+                        for j in 0..dof {
                             slope[j] = slope[j].max((w2[1][j] - w2[0][j]).abs() / ds);
                         }
                     }
@@ -347,7 +345,7 @@ impl Variation {
 
     /// Deforms a planned joint path: start offset fading out, smooth shape deviation
     /// vanishing at both ends; every node clamped into the joint limits.
-    pub(crate) fn deform(&self, arm: &ArmModel, nodes: &mut [[f64; TASK_JOINTS]]) {
+    pub(crate) fn deform(&self, arm: &ArmModel, nodes: &mut [Slots]) {
         if let Some(rel) = self.relative {
             self.deform_relative(&rel, arm, nodes);
             return;
@@ -356,11 +354,12 @@ impl Variation {
         if n < 2 {
             return;
         }
+        let dof = arm.dof();
         let mut rng = self.rng();
-        let dir = unit_vector(&mut rng);
+        let dir = unit_vector(&mut rng, dof);
         // Three harmonics per joint, random amplitude and phase.
-        let mut harmonics = [[(0.0, 0.0); 3]; TASK_JOINTS];
-        for joint in &mut harmonics {
+        let mut harmonics = [[(0.0, 0.0); 3]; MAX_JOINTS];
+        for joint in harmonics.iter_mut().take(dof) {
             for (h, c) in joint.iter_mut().enumerate() {
                 let amp = rng.random_range(-1.0..=1.0) / (h as f64 + 1.0);
                 *c = (amp, rng.random_range(0.0..TAU));
@@ -377,7 +376,7 @@ impl Variation {
             let u = s / total;
             let fade = 1.0 - smoothstep(u / Self::START_FADE);
             let envelope = (PI * u).sin();
-            for j in 0..TASK_JOINTS {
+            for j in 0..dof {
                 let shape: f64 = harmonics[j]
                     .iter()
                     .enumerate()
@@ -462,7 +461,7 @@ fn minimum_jerk(tau: f64) -> f64 {
 }
 
 /// Cumulative arc length of a polyline.
-fn arc_of(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
+fn arc_of(nodes: &[Slots]) -> Vec<f64> {
     let mut arc = vec![0.0; nodes.len()];
     for k in 1..nodes.len() {
         arc[k] = arc[k - 1] + crate::trajectory::joint_distance(&nodes[k - 1], &nodes[k]);
@@ -470,10 +469,14 @@ fn arc_of(nodes: &[[f64; TASK_JOINTS]]) -> Vec<f64> {
     arc
 }
 
-/// A uniformly random direction in joint space.
-fn unit_vector(rng: &mut ChaCha8Rng) -> [f64; TASK_JOINTS] {
+/// A uniformly random direction in the space of the first `dof` joints (one draw per
+/// joint, so a six-joint arm draws what it always drew).
+fn unit_vector(rng: &mut ChaCha8Rng, dof: usize) -> Slots {
     loop {
-        let v: [f64; TASK_JOINTS] = std::array::from_fn(|_| rng.random_range(-1.0..=1.0));
+        let mut v = [0.0; MAX_JOINTS];
+        for x in v.iter_mut().take(dof) {
+            *x = rng.random_range(-1.0..=1.0);
+        }
         let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
         // Rejection sampling in the unit ball makes the direction uniform.
         if norm > 1e-6 && norm <= 1.0 {
@@ -515,10 +518,10 @@ mod tests {
     #[test]
     fn the_deformation_moves_the_start_keeps_the_goal() {
         let arm = ArmModel::pa10_6c();
-        let line: Vec<[f64; TASK_JOINTS]> = (0..=100)
+        let line: Vec<Slots> = (0..=100)
             .map(|k| {
                 let f = f64::from(k) / 100.0;
-                [0.0, 10.0 + 20.0 * f, 90.0, 0.0, 40.0, 0.0]
+                crate::trajectory::six([0.0, 10.0 + 20.0 * f, 90.0, 0.0, 40.0, 0.0])
             })
             .collect();
         let mut nodes = line.clone();

@@ -1,7 +1,6 @@
 //! The shipped arm files.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use sim_arm::TaskError;
 use sim_arm::prelude::*;
 
 fn arms_dir() -> std::path::PathBuf {
@@ -23,10 +22,20 @@ fn other_joint_counts_load_and_run_kinematics() {
     let p = arm.fk(&[90.0, 0.0, 0.0]).unwrap();
     assert!((p.xyz_m[1] - 0.8).abs() < 1e-12 && (p.rpy_deg[2] - 90.0).abs() < 1e-9);
     assert_eq!(arm.jacobian(&[10.0, 20.0, 30.0]).unwrap().ncols(), 3);
-    assert!(matches!(
-        TaskSpec::new(TaskId::A).generate(&arm),
-        Err(TaskError::WrongDof { found: 3 })
-    ));
+    // The tasks are carried over to its three joints (S1, S2, E1), within their limits.
+    let take = TaskSpec::new(TaskId::A).generate(&arm).unwrap();
+    assert!(take.samples.len() > 20);
+    assert!(
+        take.samples
+            .iter()
+            .all(|s| arm.within_limits(&s.joints_deg))
+    );
+    assert!(
+        take.samples
+            .iter()
+            .all(|s| s.joints_deg[3..].iter().all(|&v| v == 0.0))
+    );
+    assert!(!sim_arm::has_pa10_kinematics(&arm));
     // A three-joint start moves by exactly the offset, in its three joints only.
     let start = sim_arm::joint_slots(&[10.0, 20.0, 30.0]);
     let moved = sim_arm::perturb_joints(&arm, &start, 1.0, 0).unwrap();

@@ -293,6 +293,8 @@ fn the_pa10_urdf_equals_the_dh_model_over_1000_configurations() {
 fn the_pa10_urdf_records_the_same_task_and_its_limits_give_the_memory_range() {
     let urdf = ArmModel::from_urdf_file(pa10_urdf_path(), &ChainEnds::default()).unwrap();
     let dh = ArmModel::pa10_6c();
+    // The URDF has the PA10-6C's kinematics, so the task is planned on it, not carried over.
+    assert!(sim_arm::has_pa10_kinematics(&urdf));
     let a = TaskSpec::new(TaskId::C).generate(&urdf).unwrap();
     let b = TaskSpec::new(TaskId::C).generate(&dh).unwrap();
     assert_eq!(a.samples.len(), b.samples.len());
@@ -347,10 +349,14 @@ fn a_seven_joint_urdf_runs_kinematics() {
         .unwrap();
     let (dp, dr) = arm.fk(&sol).unwrap().distance(&target);
     assert!(dp < 1e-6 && dr < 1e-4);
-    assert!(matches!(
-        TaskSpec::new(TaskId::A).generate(&arm),
-        Err(sim_arm::TaskError::WrongDof { found: 7 })
-    ));
+    // The tasks are carried over to the seven joints, within their limits.
+    let take = TaskSpec::new(TaskId::A).generate(&arm).unwrap();
+    assert!(take.samples.len() > 20);
+    assert!(
+        take.samples
+            .iter()
+            .all(|s| arm.within_limits(&s.joints_deg))
+    );
 }
 
 /// A hand with two fingers on a side branch: the default tip is the hand (where the chain

@@ -113,12 +113,25 @@ fn fk_takes_a_seven_joint_urdf_and_the_tasks_refuse_it() {
         "{json}"
     );
     assert_eq!(json["within_limits"], true);
-    // The built-in tasks are the PA10-6C's: a 7-joint arm learns from its own recordings.
-    let err = bad_input(&["run", "--in-process", "--task", "C", "--arm", seven]);
-    assert!(
-        err.contains("tasks need a 6-joint arm, this one has 7"),
-        "{err}"
-    );
+    // The built-in tasks are the PA10-6C's, carried over to the seven joints: the U is
+    // recorded, learnt and followed from a perturbed start to its end.
+    let run: serde_json::Value = serde_json::from_str(&ok(&[
+        "run",
+        "--in-process",
+        "--task",
+        "C",
+        "--arm",
+        seven,
+        "--start-index",
+        "3",
+        "--offset-deg",
+        "2",
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(run["report"]["reached_end"], true, "{}", run["report"]);
+    assert_eq!(run["report"]["jumps"], 0);
+    assert!(run["report"]["demo_samples"].as_u64().unwrap() > 20);
 }
 
 /// DESIGN §16: a 7-joint arm end to end through sdmd. `learn` creates a memory of seven
@@ -336,4 +349,83 @@ fn a_urdf_arm_learns_and_runs_through_sdmd_and_writes_mcap() {
         backend.client().settings().joint_range,
         Some((-255.0, 255.0, 0.1))
     );
+}
+
+fn panda_urdf() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("urdf/panda_arm.urdf")
+        .to_str()
+        .unwrap()
+        .to_owned()
+}
+
+/// DESIGN §16 "tasks for any joint count": on a 7-joint arm that is not the PA10-6C (the
+/// Panda's kinematics) every subcommand that takes a task runs: `record` writes seven joint
+/// columns and says the task is carried over, `table1` reports seven joint codes and
+/// reaches each demonstration's end in some cell, `generalise` follows held-out takes and
+/// `demo` plots a run per task and mode.
+#[test]
+fn the_built_in_tasks_run_on_a_seven_joint_arm_in_every_subcommand() {
+    let dir = tempfile::tempdir().unwrap();
+    let panda = panda_urdf();
+    let csv = dir.path().join("e.csv");
+    let o = sim_arm(&[
+        "record",
+        "--arm",
+        &panda,
+        "--task",
+        "E",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("carried"), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(
+        text.starts_with("seq_id,i,j1,j2,j3,j4,j5,j6,j7,x,"),
+        "{}",
+        &text[..80]
+    );
+    assert!(text.lines().count() > 30);
+
+    let table = ok(&[
+        "table1",
+        "--in-process",
+        "--arm",
+        &panda,
+        "--tasks",
+        "A,C",
+        "--radius",
+        "10",
+    ]);
+    assert!(table.contains("7 × 12-bit natural-binary"), "{table}");
+    let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("| A |")).collect();
+    assert_eq!(rows.len(), 3, "{table}");
+
+    let grid = ok(&["generalise", "--arm", &panda, "--task", "C", "--demos", "3"]);
+    let all = grid
+        .lines()
+        .find(|l| l.starts_with("| C | arithmetic |"))
+        .unwrap_or_else(|| panic!("{grid}"));
+    // Every held-out take of the U reaches its goal in arithmetic mode.
+    assert!(all.contains("| 3/3 |"), "{all}");
+
+    let out = dir.path().join("demo");
+    let o = sim_arm(&[
+        "demo",
+        "--arm",
+        &panda,
+        "--in-process",
+        "--tasks",
+        "C",
+        "--modes",
+        "arithmetic,sum-code",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for mode in ["arithmetic", "sum-code"] {
+        let png = out.join(format!("C-{mode}.png"));
+        assert!(std::fs::metadata(&png).unwrap().len() > 10_000, "{png:?}");
+    }
 }

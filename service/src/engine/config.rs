@@ -34,15 +34,15 @@ impl Mode {
     /// measured in levels there too.
     pub fn step_unit(self) -> &'static str {
         match self {
-            Mode::Arithmetic => "degrees (Euclidean over the six joints)",
-            Mode::Binary | Mode::SumCode => "quantisation levels (L1 over the six joints)",
+            Mode::Arithmetic => "degrees (Euclidean over the joints)",
+            Mode::Binary | Mode::SumCode => "quantisation levels (L1 over the joints)",
         }
     }
 
     /// The unit of the activation radius and of every distance this mode reports.
     pub fn distance_unit(self) -> &'static str {
         match self {
-            Mode::Arithmetic => "degrees (Euclidean over the six joints)",
+            Mode::Arithmetic => "degrees (Euclidean over the joints)",
             Mode::Binary => "bits (Hamming over the natural-binary joint codes)",
             Mode::SumCode => {
                 "bits (Hamming over the sum-code joint codes = quantisation steps, L1)"

@@ -26,7 +26,7 @@ Exit codes:
      missing or malformed CSV or arm file)
 
 Units: joints in degrees, positions in metres, roll/pitch/yaw in degrees. The activation
-radius is in the memory mode's unit: arithmetic — degrees (Euclidean over the six joints);
+radius is in the memory mode's unit: arithmetic — degrees (Euclidean over the joints);
 binary — bits (Hamming over natural-binary joint codes); sum-code — bits (0.1° joint steps,
 summed over the joints).";
 

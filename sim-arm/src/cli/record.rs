@@ -162,6 +162,15 @@ pub(super) fn record(a: &RecordArgs) -> Result<(), Failure> {
         .collect();
     let written = written.join(", ");
     let duration = |t: &Trajectory| t.samples.last().map_or(0.0, |s| s.t_s);
+    if !sim_arm::has_pa10_kinematics(&arm) {
+        eprintln!(
+            "sim-arm: {} is not the PA10-6C: task {} is the PA10-6C's joint path carried \
+             over joint by joint, by fraction of each joint's range (see TaskId, \"Other \
+             arms\"); to teach your own task, record it and learn --from-bag or --from-csv",
+            arm.name(),
+            a.task
+        );
+    }
     if let [t] = demos.as_slice() {
         eprintln!(
             "sim-arm: task {} ({}): {} samples over {:.2} s, seq_id {} -> {}",

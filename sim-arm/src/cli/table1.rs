@@ -68,7 +68,7 @@ pub(super) fn table1(a: &Table1Args) -> Result<(), Failure> {
     let text = if a.csv {
         render_csv(&rows)
     } else {
-        render_markdown(&rows)
+        render_markdown(&rows, &arm)
     };
     print_stdout(&text)
 }
