@@ -244,6 +244,7 @@ class Control:
         seed: Optional[int] = None,
         joints: Optional[int] = None,
         joint_range: Optional[Tuple[float, float, float]] = None,
+        per_joint: Optional[Sequence[Optional[Tuple[float, float, float]]]] = None,
         folds: Optional[int] = None,
         read_gain: Optional[float] = None,
         min_step: Optional[float] = None,

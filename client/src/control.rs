@@ -243,6 +243,16 @@ impl Control {
     pub fn create(&mut self, name: &str, settings: &MemorySettings) -> Result<Stats, RequestError> {
         let wire = WireName::new(name)
             .map_err(|e| RequestError::InvalidInput(format!("memory name {name:?}: {e}")))?;
+        // The wire has a range per joint of the memory: more would be dropped unseen.
+        let joints = settings
+            .joints
+            .map_or(sdm_proto::DEFAULT_JOINT_COUNT as usize, |n| n as usize);
+        if settings.per_joint.len() > joints {
+            return Err(RequestError::InvalidInput(format!(
+                "per_joint gives {} ranges for a memory of {joints} joints",
+                settings.per_joint.len()
+            )));
+        }
         let r = self.rpc.call(
             Request::create_memory(0, wire, settings.to_wire()),
             self.timeout,

@@ -44,6 +44,7 @@ const REAL: &str = "a real number";
 const FLAG: &str = "True or False";
 const TEXT: &str = "a str";
 const RANGE: &str = "a (min, max, resolution) tuple of real numbers";
+const RANGES: &str = "a list of (min, max, resolution) tuples or None, one per joint";
 
 pub(crate) fn uint(obj: &Bound<'_, PyAny>) -> PyResult<u32> {
     convert(obj, UINT)
@@ -74,4 +75,18 @@ pub(crate) fn opt_text(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
 }
 pub(crate) fn opt_range(obj: &Bound<'_, PyAny>) -> PyResult<Option<(f64, f64, f64)>> {
     optional(obj, RANGE)
+}
+/// A joint's quantisation, `(min, max, resolution)`.
+pub(crate) type Range = (f64, f64, f64);
+
+pub(crate) fn opt_ranges(obj: &Bound<'_, PyAny>) -> PyResult<Option<Vec<Option<Range>>>> {
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        // A str is a sequence too, of one-character strs: never ranges.
+        return Err(errors::invalid_input(
+            obj.py(),
+            ErrorCode::InvalidRequest,
+            format!("expected {RANGES}, got a str"),
+        ));
+    }
+    optional(obj, RANGES)
 }

@@ -126,7 +126,9 @@ impl Control {
     /// ``"none"``. ``reallocation``: ``"random"`` or ``"least-recently-used"``. ``seed``: the
     /// memory's RNG seed (None: 0, as the daemon's default memory). ``joints``: the joints of
     /// every state, 1 to 8 (None: 6); a 7-joint arm needs a 7-joint memory. ``joint_range``:
-    /// ``(min, max, resolution)`` in degrees for every joint.
+    /// ``(min, max, resolution)`` in degrees for every joint. ``per_joint``: a list of such
+    /// ranges (or None for the common one), one per joint, e.g. the arm's own limits; at most
+    /// ``joints`` of them.
     ///
     /// Beyond the paper: ``folds`` (1..8): k of a k-fold memory, fold j addressed by the
     /// state j − 1 steps back, so that paths which cross or recur are followed (predict with
@@ -144,8 +146,8 @@ impl Control {
     #[pyo3(signature = (
         name, *, mode = None, radius = None, capacity = None, min_active = None, novelty = None,
         learning_rate = None, storage = None, read = None, fallback = None, reallocation = None,
-        seed = None, joints = None, joint_range = None, folds = None, read_gain = None, min_step = None,
-        max_step = None, jump = None
+        seed = None, joints = None, joint_range = None, per_joint = None, folds = None,
+        read_gain = None, min_step = None, max_step = None, jump = None
     ))]
     #[allow(
         clippy::too_many_arguments,
@@ -172,6 +174,9 @@ impl Control {
         #[pyo3(from_py_with = crate::args::opt_u64)] seed: Option<u64>,
         #[pyo3(from_py_with = crate::args::opt_uint)] joints: Option<u32>,
         #[pyo3(from_py_with = crate::args::opt_range)] joint_range: Option<(f64, f64, f64)>,
+        #[pyo3(from_py_with = crate::args::opt_ranges)] per_joint: Option<
+            Vec<Option<crate::args::Range>>,
+        >,
         #[pyo3(from_py_with = crate::args::opt_uint)] folds: Option<u32>,
         #[pyo3(from_py_with = crate::args::opt_real)] read_gain: Option<f64>,
         #[pyo3(from_py_with = crate::args::opt_real)] min_step: Option<f64>,
@@ -229,6 +234,7 @@ impl Control {
         settings.seed = seed;
         settings.joints = joints;
         settings.joint_range = joint_range;
+        settings.per_joint = per_joint.unwrap_or_default();
         settings.folds = folds;
         settings.read_gain = read_gain;
         settings.min_step = min_step;

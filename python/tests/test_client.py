@@ -464,3 +464,33 @@ def test_a_seven_joint_memory_learns_and_answers_seven_joints(daemon):
     finally:
         with sdm.Control(domain=daemon.domain) as control:
             control.drop("seven")
+
+
+def test_a_memory_takes_each_joints_own_range(daemon):
+    """DESIGN §16: joint limits feed the quantisation, joint by joint (``per_joint``)."""
+    limits = [(-166.0, 166.0, 0.1), (-101.0, 101.0, 0.1), None]
+    with sdm.Control(domain=daemon.domain) as control:
+        created = control.create("limits", mode="sum-code", joints=3, per_joint=limits)
+        s = created["settings"]
+        # The third joint keeps the common range, the default ±185°.
+        assert s["per_joint"] == [(-166.0, 166.0, 0.1), (-101.0, 101.0, 0.1), (-185.0, 185.0, 0.1)]
+        # More ranges than joints would be dropped unseen, and a str is not a list of ranges.
+        with pytest.raises(sdm.InvalidInputError) as e:
+            control.create("too-many", joints=2, per_joint=limits)
+        assert "3 ranges for a memory of 2 joints" in str(e.value)
+        with pytest.raises(sdm.InvalidInputError):
+            control.create("text", joints=3, per_joint="(-1, 1, 0.1)")
+        assert "too-many" not in control.list() and "text" not in control.list()
+    try:
+        with sdm.Client(domain=daemon.domain, memory="limits") as c:
+            take = [(1, i, [2.0 * i, 50.0 - i, 170.0], [0.1, -0.6, 0.2, 180.0, 0.0, 90.0]) for i in range(30)]
+            teach(c, take)
+            c.end_sequence(1)
+            assert c.predict(take[3][2]).joints is not None
+            # Joint 2 keeps the common ±185°, joint 1 its ±101°: 120° is out of its range.
+            with pytest.raises(sdm.RefusedError) as e:
+                c.predict([0.0, 120.0, 170.0])
+            refused(e, "out-of-range", 4)
+    finally:
+        with sdm.Control(domain=daemon.domain) as control:
+            control.drop("limits")

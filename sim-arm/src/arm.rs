@@ -369,23 +369,20 @@ impl ArmModel {
         self.joints.iter().map(|j| j.name.as_str()).collect()
     }
 
-    /// The quantisation range `(min, max)` a memory of this arm's joints should have, in
-    /// the joints' units: for a URDF arm the span of its joint limits, widened to whole
-    /// units; `None` for DH arms, which keep the engine's default (±185°) so that the
-    /// PA10-6C's memories and figures stay as they were.
-    pub fn memory_joint_range(&self) -> Option<(f64, f64)> {
+    /// The quantisation range `(min, max)` of each joint of a memory of this arm, in the
+    /// joints' units: for a URDF arm each joint's limits, widened to whole units; `None` for
+    /// DH arms, which keep the engine's default (±185°) so that the PA10-6C's memories and
+    /// figures stay as they were. A joint's own range rather than one span for all keeps a
+    /// sum-code address short (one bit per 0.1° of each joint's travel) and refuses a state
+    /// outside the joint's limits as out of range.
+    pub fn memory_joint_ranges(&self) -> Option<Vec<(f64, f64)>> {
         self.chain()?;
-        let lo = self
-            .joints
-            .iter()
-            .map(|j| j.min_deg)
-            .fold(f64::INFINITY, f64::min);
-        let hi = self
-            .joints
-            .iter()
-            .map(|j| j.max_deg)
-            .fold(f64::NEG_INFINITY, f64::max);
-        Some((lo.floor(), hi.ceil()))
+        Some(
+            self.joints
+                .iter()
+                .map(|j| (j.min_deg.floor(), j.max_deg.ceil()))
+                .collect(),
+        )
     }
 
     /// The joints, from the base outwards.

@@ -187,6 +187,15 @@ pub fn settings(spec: &MemorySpec) -> MemorySettings {
         }),
         joints: (spec.joints != TASK_JOINTS as u32).then_some(spec.joints),
         joint_range: spec.joint_range.map(|r| (r.min, r.max, r.resolution)),
+        per_joint: if spec.per_joint.iter().any(Option::is_some) {
+            spec.per_joint
+                .iter()
+                .take(spec.joints as usize)
+                .map(|r| r.map(|r| (r.min, r.max, r.resolution)))
+                .collect()
+        } else {
+            Vec::new()
+        },
         ..MemorySettings::default()
     }
 }
@@ -213,6 +222,13 @@ pub fn spec_of(s: &MemorySettings) -> MemorySpec {
         joint_range: s
             .joint_range
             .map(|(min, max, resolution)| FieldRange::new(min, max, resolution)),
+        per_joint: {
+            let mut per_joint = [None; MAX_JOINTS];
+            for (p, r) in per_joint.iter_mut().zip(&s.per_joint) {
+                *p = r.map(|(min, max, resolution)| FieldRange::new(min, max, resolution));
+            }
+            per_joint
+        },
         radius: s.radius,
         joints: s.joints.unwrap_or(TASK_JOINTS as u32),
         ..MemorySpec::defaults(mode)

@@ -33,8 +33,8 @@ use std::time::{Duration, Instant};
 
 use sdm_service::engine::follow::{Answer, FollowOptions, follow_answers, nearest_index};
 use sdm_service::engine::{
-    ConfigError, FieldRange, JumpPolicy, Memory, MemoryConfig, Mode, PredictError, PredictOptions,
-    Prediction, State, WriteError,
+    ConfigError, DEFAULT_FIELDS, DEFAULT_JOINT_RANGE, FieldRange, JumpPolicy, Memory, MemoryConfig,
+    Mode, PredictError, PredictOptions, Prediction, State, WriteError,
 };
 use serde::{Deserialize, Serialize};
 
@@ -130,10 +130,13 @@ pub struct MemorySpec {
     pub max_step: Option<f64>,
     /// What a jump does.
     pub jump: Option<JumpPolicy>,
-    /// Quantisation of every joint (`None`: the engine's default, ±185° at 0.1°); a URDF
-    /// arm's limits give it ([`MemorySpec::for_arm`]).
+    /// Quantisation of every joint (`None`: the engine's default, ±185° at 0.1°).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint_range: Option<FieldRange>,
+    /// Quantisation of joint j, overriding `joint_range` where given: a URDF arm's limits
+    /// ([`MemorySpec::for_arm`]).
+    #[serde(default, skip_serializing_if = "no_joint_ranges")]
+    pub per_joint: [Option<FieldRange>; MAX_JOINTS],
     /// Joints of every state (the arm's; [`TASK_JOINTS`] by default).
     #[serde(default = "task_joints")]
     pub joints: u32,
@@ -141,6 +144,10 @@ pub struct MemorySpec {
 
 fn task_joints() -> u32 {
     TASK_JOINTS as u32
+}
+
+fn no_joint_ranges(ranges: &[Option<FieldRange>; MAX_JOINTS]) -> bool {
+    ranges.iter().all(Option::is_none)
 }
 
 /// The quantisation step of a memory whose joint range comes from an arm's limits (0.1°,
@@ -169,21 +176,38 @@ impl MemorySpec {
             max_step: None,
             jump: None,
             joint_range: None,
+            per_joint: [None; MAX_JOINTS],
             joints: task_joints(),
         }
     }
 
     /// With the joint count of `arm` and its joint quantisation
-    /// ([`ArmModel::memory_joint_range`]): a URDF arm's span of limits; unchanged for DH
-    /// arms.
+    /// ([`ArmModel::memory_joint_ranges`]): a URDF arm's limits, joint by joint; unchanged
+    /// for DH arms.
     pub fn for_arm(self, arm: &ArmModel) -> Self {
+        let mut per_joint = [None; MAX_JOINTS];
+        if let Some(ranges) = arm.memory_joint_ranges() {
+            for (p, (lo, hi)) in per_joint.iter_mut().zip(ranges) {
+                *p = Some(FieldRange::new(lo, hi, ARM_JOINT_RESOLUTION));
+            }
+        }
         Self {
             joints: arm.dof() as u32,
-            joint_range: arm
-                .memory_joint_range()
-                .map(|(lo, hi)| FieldRange::new(lo, hi, ARM_JOINT_RESOLUTION)),
+            joint_range: None,
+            per_joint,
             ..self
         }
+    }
+
+    /// The quantisation of joint `j`: its own range, the common one or the engine's
+    /// default.
+    pub fn joint_field(&self, j: usize) -> FieldRange {
+        self.per_joint
+            .get(j)
+            .copied()
+            .flatten()
+            .or(self.joint_range)
+            .unwrap_or(DEFAULT_JOINT_RANGE)
     }
 
     /// The paper's memory, stated explicitly so that a change of the engine's defaults
@@ -230,8 +254,12 @@ impl MemorySpec {
         if let Some(j) = self.jump {
             b = b.jump(j);
         }
-        if let Some(r) = self.joint_range {
-            b = b.joint_range(r);
+        if self.joint_range.is_some() || !no_joint_ranges(&self.per_joint) {
+            let mut fields = DEFAULT_FIELDS;
+            for (j, f) in fields.iter_mut().take(MAX_JOINTS).enumerate() {
+                *f = self.joint_field(j);
+            }
+            b = b.fields(fields);
         }
         b.build()
     }

@@ -25,7 +25,7 @@
 
 use std::fmt::Write as _;
 
-use sdm_service::engine::{DEFAULT_JOINT_RANGE, Mode};
+use sdm_service::engine::{FieldRange, Mode};
 use serde::{Deserialize, Serialize};
 
 use crate::arm::ArmModel;
@@ -413,14 +413,49 @@ fn time_us(us: f64) -> String {
     }
 }
 
+/// How the joints of `arm`'s memories are coded, in words.
+struct JointCodes {
+    binary: String,
+    sum_code: String,
+}
+
+fn joint_codes(arm: &ArmModel) -> JointCodes {
+    let spec = MemorySpec::defaults(Mode::Binary).for_arm(arm);
+    let fields: Vec<FieldRange> = (0..arm.dof()).map(|j| spec.joint_field(j)).collect();
+    let n = fields.len();
+    let same = fields.windows(2).all(|w| w[0] == w[1]);
+    let step = fields.first().map_or(0.1, |f| f.resolution);
+    let steps = if fields.iter().all(|f| f.resolution == step) {
+        format!("{step}° steps")
+    } else {
+        "quantisation steps".to_owned()
+    };
+    match fields.first() {
+        Some(f) if same => JointCodes {
+            binary: format!("{n} × {}-bit natural-binary joint codes", f.binary_width()),
+            sum_code: format!(
+                "{n} × {}-bit thermometer codes = {steps} summed over the joints",
+                f.levels()
+            ),
+        },
+        _ => JointCodes {
+            binary: format!(
+                "{n} natural-binary joint codes, one per joint's range, {} bits in all",
+                fields.iter().map(FieldRange::binary_width).sum::<u32>()
+            ),
+            sum_code: format!(
+                "{n} thermometer codes, one per joint's range, {} bits in all = {steps} \
+                 summed over the joints",
+                fields.iter().map(FieldRange::levels).sum::<u32>()
+            ),
+        },
+    }
+}
+
 /// The rows as Markdown: one table per radius, ours beside the paper's `(in brackets)`, then
 /// notes on units (the codes of `arm`'s joints) and protocol.
 pub fn render_markdown(rows: &[Table1Row], arm: &ArmModel) -> String {
-    let joints = arm.dof();
-    let field = MemorySpec::defaults(Mode::Binary)
-        .for_arm(arm)
-        .joint_range
-        .unwrap_or(DEFAULT_JOINT_RANGE);
+    let codes = joint_codes(arm);
     let mut out = String::new();
     let mut radii: Vec<f64> = Vec::new();
     for r in rows {
@@ -475,9 +510,8 @@ pub fn render_markdown(rows: &[Table1Row], arm: &ArmModel) -> String {
     let _ = writeln!(
         out,
         "Units: arithmetic — degrees (Euclidean over the joints); binary (the paper's \
-         \"bitwise\") — bits (Hamming over {joints} × {}-bit natural-binary joint codes); \
-         sum-code — bits (Hamming over {joints} × {}-bit thermometer codes = {}° steps \
-         summed over the joints). \"–\": the increment is undefined because every query hit a location \
+         \"bitwise\") — bits (Hamming over {}); sum-code — bits (Hamming over {}). \
+         \"–\": the increment is undefined because every query hit a location \
          exactly (closest distance 0). Protocol: 30 closed-loop predictions from the first \
          sample, not stopping at errors or at the end of the demonstration (a prediction at \
          the end repeats it: an error). \"Reached sample\": the furthest demonstrated sample \
@@ -485,9 +519,7 @@ pub fn render_markdown(rows: &[Table1Row], arm: &ArmModel) -> String {
          over (not errors in the paper's sense). Our times are per prediction as the caller \
          saw them: the engine call in process, the whole IPC round trip through sdmd; the \
          paper's are per prediction on its 2009 robot PC.",
-        field.binary_width(),
-        field.levels(),
-        field.resolution,
+        codes.binary, codes.sum_code,
     );
     out
 }
@@ -607,6 +639,9 @@ mod tests {
         let md = render_markdown(&rows, &ArmModel::pa10_6c());
         assert!(md.contains("| A | sum-code | 0.00 (8.37) |"), "{md}");
         assert!(md.contains("6 × 12-bit natural-binary joint codes"), "{md}");
-        assert!(md.contains("6 × 3700-bit thermometer codes = 0.1° steps"), "{md}");
+        assert!(
+            md.contains("6 × 3700-bit thermometer codes = 0.1° steps"),
+            "{md}"
+        );
     }
 }

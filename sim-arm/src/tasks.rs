@@ -553,7 +553,7 @@ pub enum TaskError {
         source: IkError,
     },
     /// The planned path leaves the memory's quantisation range (±185° for a DH arm, the
-    /// span of the joint limits for a URDF arm: [`ArmModel::memory_joint_range`]).
+    /// joint's limits for a URDF arm: [`ArmModel::memory_joint_ranges`]).
     #[error(
         "task {task}: joint {joint} reaches {value_deg:.1}, outside the memory's range [{min}, {max}]"
     )]
@@ -1137,18 +1137,18 @@ fn plan_planar(arm: &ArmModel, shape: PlanarShape) -> Plan {
     plan
 }
 
-/// The quantisation range of a memory of the arm's joints (see
-/// [`ArmModel::memory_joint_range`]).
-fn memory_range(arm: &ArmModel) -> (f64, f64) {
-    arm.memory_joint_range()
-        .unwrap_or((-QUANTISATION_RANGE_DEG, QUANTISATION_RANGE_DEG))
+/// The quantisation range of each joint of a memory of the arm (see
+/// [`ArmModel::memory_joint_ranges`]).
+fn memory_ranges(arm: &ArmModel) -> Vec<(f64, f64)> {
+    arm.memory_joint_ranges()
+        .unwrap_or_else(|| vec![(-QUANTISATION_RANGE_DEG, QUANTISATION_RANGE_DEG); arm.dof()])
 }
 
-/// Checks the timed joint path against the memory's range.
+/// Checks the timed joint path against the memory's ranges.
 fn check_range(arm: &ArmModel, task: TaskId, nodes: &[Slots]) -> Result<(), TaskError> {
-    let (min, max) = memory_range(arm);
+    let ranges = memory_ranges(arm);
     for q in nodes {
-        for (joint, &v) in q.iter().enumerate().take(arm.dof()) {
+        for (joint, (&v, &(min, max))) in q.iter().zip(&ranges).enumerate() {
             if v < min || v > max {
                 return Err(TaskError::OutOfRange {
                     task,
@@ -1184,11 +1184,13 @@ fn check_scaled(
     if scale == 1.0 {
         return Ok(());
     }
-    let (min, max) = memory_range(arm);
+    let ranges = memory_ranges(arm);
     for q in nodes {
         let mut s = *q;
         scale_about(&mut s, goal, scale);
-        for (joint, (&v, limits)) in s.iter().zip(arm.joints()).enumerate() {
+        for (joint, ((&v, limits), &(min, max))) in
+            s.iter().zip(arm.joints()).zip(&ranges).enumerate()
+        {
             if v < limits.min_deg || v > limits.max_deg || v < min || v > max {
                 return Err(TaskError::ScaledOutOfLimits {
                     task,

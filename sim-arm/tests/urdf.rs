@@ -301,13 +301,28 @@ fn the_pa10_urdf_records_the_same_task_and_its_limits_give_the_memory_range() {
     for (x, y) in a.samples.iter().zip(&b.samples) {
         assert!(joint_distance(&x.joints_deg, &y.joints_deg) < 1e-6);
     }
-    // The DH arm keeps the engine's default range; the URDF's limits span ±255°.
+    // The DH arm keeps the engine's default range; each joint of the URDF gets its own
+    // limits, widened to whole degrees.
     let spec = MemorySpec::new(sdm_service::engine::Mode::SumCode, 10.0);
     assert_eq!(spec.for_arm(&dh).joint_range, None);
-    let r = spec.for_arm(&urdf).joint_range.unwrap();
-    assert_eq!((r.min, r.max, r.resolution), (-255.0, 255.0, 0.1));
-    let config = spec.for_arm(&urdf).config().unwrap();
-    assert_eq!(config.fields[0], r);
+    assert!(spec.for_arm(&dh).per_joint.iter().all(Option::is_none));
+    assert_eq!(
+        spec.for_arm(&dh).config().unwrap().fields,
+        spec.config().unwrap().fields
+    );
+    let urdf_spec = spec.for_arm(&urdf);
+    let config = urdf_spec.config().unwrap();
+    let limits = [177.0, 91.0, 137.0, 255.0, 165.0, 255.0];
+    for (j, limit) in limits.into_iter().enumerate() {
+        let r = urdf_spec.per_joint[j].unwrap();
+        assert_eq!(
+            (r.min, r.max, r.resolution),
+            (-limit, limit, 0.1),
+            "joint {j}"
+        );
+        assert_eq!(config.fields[j], r);
+    }
+    assert!(urdf_spec.per_joint[6..].iter().all(Option::is_none));
 }
 
 #[test]

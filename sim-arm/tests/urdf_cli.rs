@@ -337,7 +337,7 @@ fn a_urdf_arm_learns_and_runs_through_sdmd_and_writes_mcap() {
         .filter(|m| m.as_ref().unwrap().channel.topic == "/followed/joint_states")
         .count();
     assert_eq!(n, followed);
-    // The memory's joint range is the URDF's.
+    // The memory's joint ranges are the URDF's limits, joint by joint.
     let mut backend = sim_arm::daemon::DaemonBackend::connect_via(
         &domain,
         None,
@@ -345,10 +345,10 @@ fn a_urdf_arm_learns_and_runs_through_sdmd_and_writes_mcap() {
         std::time::Duration::from_secs(10),
     )
     .unwrap();
-    assert_eq!(
-        backend.client().settings().joint_range,
-        Some((-255.0, 255.0, 0.1))
-    );
+    let settings = backend.client().settings();
+    let limits = [177.0, 91.0, 137.0, 255.0, 165.0, 255.0];
+    let want: Vec<_> = limits.iter().map(|&l| Some((-l, l, 0.1))).collect();
+    assert_eq!(settings.per_joint, want);
 }
 
 fn panda_urdf() -> String {
@@ -398,7 +398,10 @@ fn the_built_in_tasks_run_on_a_seven_joint_arm_in_every_subcommand() {
         "--radius",
         "10",
     ]);
-    assert!(table.contains("7 × 12-bit natural-binary"), "{table}");
+    assert!(
+        table.contains("7 natural-binary joint codes, one per joint's range"),
+        "{table}"
+    );
     let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("| A |")).collect();
     assert_eq!(rows.len(), 3, "{table}");
 
