@@ -271,9 +271,10 @@ def read_bag(
     rest_band: float = 0.05,
     prismatic: Sequence[str] = (),
 ) -> List[List[Tuple[float, List[float]]]]:
-    """Demonstrations of a rosbag2 recording (MCAP or SQLite3; needs `pip install rosbags`):
-    the JointState messages of `topic`, `joints` picked by name in that order, degrees (mm for
+    """Demonstrations of a rosbag2 recording (MCAP or SQLite3), read by sim-arm's reader: the
+    JointState messages of `topic`, `joints` picked by name in that order, degrees (mm for
     `prismatic`), split where the arm rests longer than `rest_s`. Each take is a list of
     (seconds from its start, joints). Raises InvalidInputError for a missing topic or joint,
-    another message type, a corrupt file."""
+    another message type, a corrupt file, naming where the message is stored (byte offset of
+    its MCAP record or chunk, or SQLite3 row)."""
     ...

@@ -44,6 +44,8 @@ const REAL: &str = "a real number";
 const FLAG: &str = "True or False";
 const TEXT: &str = "a str";
 const RANGE: &str = "a (min, max, resolution) tuple of real numbers";
+const PATH: &str = "a str or os.PathLike path";
+const NAMES: &str = "a list of str";
 const RANGES: &str = "a list of (min, max, resolution) tuples or None, one per joint";
 
 pub(crate) fn uint(obj: &Bound<'_, PyAny>) -> PyResult<u32> {
@@ -89,4 +91,18 @@ pub(crate) fn opt_ranges(obj: &Bound<'_, PyAny>) -> PyResult<Option<Vec<Option<R
         ));
     }
     optional(obj, RANGES)
+}
+pub(crate) fn path(obj: &Bound<'_, PyAny>) -> PyResult<std::path::PathBuf> {
+    convert(obj, PATH)
+}
+pub(crate) fn names(obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        // A str is a sequence of one-character strs: never a list of names.
+        return Err(errors::invalid_input(
+            obj.py(),
+            ErrorCode::InvalidRequest,
+            format!("expected {NAMES}, got a str"),
+        ));
+    }
+    convert(obj, NAMES)
 }

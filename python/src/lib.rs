@@ -9,6 +9,7 @@
 //! connection refuses threads other than its own ([`owned::Owned`]).
 
 mod args;
+mod bags;
 mod client;
 mod control;
 mod dicts;
@@ -35,15 +36,6 @@ fn sdm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<control::Control>()?;
     m.add_class::<prediction::Prediction>()?;
     errors::register(m)?;
-    register_bags(m)?;
+    m.add_function(wrap_pyfunction!(bags::read_bag, m)?)?;
     Ok(())
-}
-
-/// `sdm.read_bag`, written in Python (`bags.py`): it reads bags through the `rosbags`
-/// package, which the extension does not link.
-fn register_bags(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    let code = std::ffi::CString::new(include_str!("bags.py"))
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-    let bags = PyModule::from_code(m.py(), &code, c"sdm/bags.py", c"sdm._bags")?;
-    m.add("read_bag", bags.getattr("read_bag")?)
 }

@@ -209,8 +209,15 @@ def test_read_bag_splits_as_sim_arm_does_and_its_takes_teach_a_memory(daemon, ta
 
 def test_read_bag_errors_are_invalid_input(take, tmp_path):
     bag = write_bag(tmp_path / "bag", timeline(take), "mcap")
-    with pytest.raises(sdm.InvalidInputError, match=r"message 0 of /joint_states \(logged at \d+ ns\) has no joint XX"):
+    # The same reader as sim-arm's: the message's place in the file.
+    with pytest.raises(sdm.InvalidInputError, match=r"message 0 of /joint_states \((in the chunk )?at byte \d+\) has no joint XX"):
         sdm.read_bag(bag, PA10[:5] + ["XX"])
+    with pytest.raises(sdm.InvalidInputError, match="expected a list of str, got a str"):
+        sdm.read_bag(bag, "S1")
+    with pytest.raises(sdm.InvalidInputError, match="rest_s = -1 is not a non-negative number"):
+        sdm.read_bag(bag, PA10, rest_s=-1.0)
+    with pytest.raises(sdm.InvalidInputError, match="prismatic names XX"):
+        sdm.read_bag(bag, PA10, prismatic=["XX"])
     with pytest.raises(sdm.InvalidInputError, match="carries std_msgs/msg/String"):
         sdm.read_bag(bag, PA10, topic="/chatter")
     with pytest.raises(sdm.InvalidInputError, match="no topic /nothere"):
@@ -218,8 +225,11 @@ def test_read_bag_errors_are_invalid_input(take, tmp_path):
     (data,) = bag.glob("*.mcap")
     truncated = tmp_path / "truncated.mcap"
     truncated.write_bytes(data.read_bytes()[: data.stat().st_size * 6 // 10])
-    with pytest.raises(sdm.InvalidInputError):
+    with pytest.raises(sdm.InvalidInputError, match=r"corrupt or truncated MCAP at byte \d+"):
         sdm.read_bag(truncated, PA10)
+    db = write_bag(tmp_path / "dbbag", timeline(take), "sqlite3")
+    with pytest.raises(sdm.InvalidInputError, match=r"message 0 of /joint_states \(row \d+ of messages\) has no joint XX"):
+        sdm.read_bag(db, PA10[:5] + ["XX"])
 
 
 SEVEN = [f"a{k}" for k in range(1, 8)]  # the joints of seven_joint_urdf

@@ -261,7 +261,7 @@ fn bag_demos(
 ) -> Result<Vec<(String, Trajectory)>, Failure> {
     let options = sim_arm::bag::BagOptions {
         topic: args.topic.clone(),
-        joints: (!args.joints.is_empty()).then(|| args.joints.clone()),
+        names: (!args.joints.is_empty()).then(|| args.joints.clone()),
         rest_s: args.rest_s,
         ..sim_arm::bag::BagOptions::default()
     };

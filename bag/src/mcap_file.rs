@@ -1,0 +1,139 @@
+//! MCAP storage: the file read record by record, so that every message has the byte offset
+//! of its record, or of the chunk that holds it.
+
+use std::path::Path;
+
+use crate::{JOINT_STATE, Place, Raw, ReadBagError};
+
+/// The topics of an MCAP file and the messages of `topic`.
+pub(crate) fn read_mcap(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Raw>), ReadBagError> {
+    let bytes = std::fs::read(path).map_err(|source| ReadBagError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let mut scan = McapScan {
+        path,
+        topic,
+        channels: Default::default(),
+        topics: Vec::new(),
+        out: Vec::new(),
+    };
+    // The records one by one, so that each has its byte offset: the crate's reader checks
+    // and parses them, the offset is the sum of the record lengths before (MCAP's framing:
+    // opcode, u64 length, body; the file starts with 8 magic bytes).
+    let mut next_at = mcap::MAGIC.len() as u64;
+    let records = mcap::read::LinearReader::new(&bytes).map_err(|e| scan.corrupt(0, &e))?;
+    for record in records {
+        let at = next_at;
+        let record = record.map_err(|e| scan.corrupt(at, &e))?;
+        next_at = record_end(&bytes, at);
+        if let mcap::records::Record::Chunk { header, data } = record {
+            let inner =
+                mcap::read::ChunkReader::new(header, &data).map_err(|e| scan.corrupt(at, &e))?;
+            for record in inner {
+                let record = record.map_err(|e| scan.corrupt(at, &e))?;
+                scan.record(record, Place::Chunk(at), at)?;
+            }
+        } else {
+            scan.record(record, Place::Byte(at), at)?;
+        }
+    }
+    Ok((scan.topics, scan.out))
+}
+
+/// What reading an MCAP file has gathered so far.
+struct McapScan<'p> {
+    path: &'p Path,
+    topic: &'p str,
+    /// Owned schemas: a chunk's records borrow its decompressed bytes, which go with it.
+    channels: mcap::read::ChannelAccumulator<'static>,
+    /// The topics with messages, in the order first seen.
+    topics: Vec<String>,
+    /// The messages of `topic`.
+    out: Vec<Raw>,
+}
+
+impl McapScan<'_> {
+    /// The record at byte `at` cannot be read.
+    fn corrupt(&self, at: u64, e: &mcap::McapError) -> ReadBagError {
+        ReadBagError::Mcap {
+            path: self.path.to_owned(),
+            topic: self.topic.to_owned(),
+            offset: at,
+            messages: self.out.len(),
+            detail: e.to_string(),
+        }
+    }
+
+    /// One record, stored at `place` (inside the record at byte `at`).
+    fn record(
+        &mut self,
+        record: mcap::records::Record<'_>,
+        place: Place,
+        at: u64,
+    ) -> Result<(), ReadBagError> {
+        use mcap::records::Record;
+        match record {
+            Record::Schema { header, data } => self
+                .channels
+                .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))
+                .map_err(|e| self.corrupt(at, &e)),
+            Record::Channel(c) => self
+                .channels
+                .add_channel(c)
+                .map_err(|e| self.corrupt(at, &e)),
+            Record::Message { header, data } => self.message(&header, &data, place, at),
+            _ => Ok(()),
+        }
+    }
+
+    fn message(
+        &mut self,
+        header: &mcap::records::MessageHeader,
+        data: &[u8],
+        place: Place,
+        at: u64,
+    ) -> Result<(), ReadBagError> {
+        let Some(channel) = self.channels.get(header.channel_id) else {
+            return Err(self.corrupt(
+                at,
+                &mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
+            ));
+        };
+        if !self.topics.contains(&channel.topic) {
+            self.topics.push(channel.topic.clone());
+        }
+        if channel.topic != self.topic {
+            return Ok(());
+        }
+        let schema = channel.schema.as_ref().map(|s| s.name.as_str());
+        if schema != Some(JOINT_STATE) || channel.message_encoding != "cdr" {
+            return Err(ReadBagError::WrongType {
+                path: self.path.to_owned(),
+                topic: self.topic.to_owned(),
+                found: format!(
+                    "{} ({})",
+                    schema.unwrap_or("no schema"),
+                    channel.message_encoding
+                ),
+            });
+        }
+        self.out.push(Raw {
+            t_ns: header.log_time,
+            data: data.to_vec(),
+            at: place,
+        });
+        Ok(())
+    }
+}
+
+/// The byte after the MCAP record that starts at `at`: its opcode, its u64 length and the
+/// body. (Only called for a record the reader has just read in full.)
+fn record_end(bytes: &[u8], at: u64) -> u64 {
+    let len = usize::try_from(at)
+        .ok()
+        .and_then(|a| bytes.get(a + 1..a + 9))
+        .and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map_or(0, u64::from_le_bytes);
+    at.saturating_add(9).saturating_add(len)
+}
