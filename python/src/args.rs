@@ -81,28 +81,27 @@ pub(crate) fn opt_range(obj: &Bound<'_, PyAny>) -> PyResult<Option<(f64, f64, f6
 /// A joint's quantisation, `(min, max, resolution)`.
 pub(crate) type Range = (f64, f64, f64);
 
-pub(crate) fn opt_ranges(obj: &Bound<'_, PyAny>) -> PyResult<Option<Vec<Option<Range>>>> {
+/// A str is a sequence too, of one-character strs: never a list of anything this module
+/// reads, though PyO3 would take it as one.
+fn not_a_str(obj: &Bound<'_, PyAny>, expected: &str) -> PyResult<()> {
     if obj.is_instance_of::<pyo3::types::PyString>() {
-        // A str is a sequence too, of one-character strs: never ranges.
         return Err(errors::invalid_input(
             obj.py(),
             ErrorCode::InvalidRequest,
-            format!("expected {RANGES}, got a str"),
+            format!("expected {expected}, got a str"),
         ));
     }
+    Ok(())
+}
+
+pub(crate) fn opt_ranges(obj: &Bound<'_, PyAny>) -> PyResult<Option<Vec<Option<Range>>>> {
+    not_a_str(obj, RANGES)?;
     optional(obj, RANGES)
 }
 pub(crate) fn path(obj: &Bound<'_, PyAny>) -> PyResult<std::path::PathBuf> {
     convert(obj, PATH)
 }
 pub(crate) fn names(obj: &Bound<'_, PyAny>) -> PyResult<Vec<String>> {
-    if obj.is_instance_of::<pyo3::types::PyString>() {
-        // A str is a sequence of one-character strs: never a list of names.
-        return Err(errors::invalid_input(
-            obj.py(),
-            ErrorCode::InvalidRequest,
-            format!("expected {NAMES}, got a str"),
-        ));
-    }
+    not_a_str(obj, NAMES)?;
     convert(obj, NAMES)
 }

@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use sdm_client::{Control, ErrorCode, State, Stats};
+use sdm_client::{Client, Control, ErrorCode, MemorySettings, Mode, State, Stats};
 use sdm_tests::{
     Daemon, DaemonOptions, Domain, bin, bits, client, demo, eventually, free_endpoint, run, teach,
 };
@@ -48,14 +48,19 @@ fn stats_of(domain: &str, memory: &str) -> Option<Stats> {
 }
 
 /// Waits until the follower has applied everything the leader has, then checks that both
-/// hold the same memory: the same counts and the same predictions, bit for bit, at the
+/// hold the same memory "arm": the same counts and the same predictions, bit for bit, at the
 /// taught states and between them.
 fn assert_same_memory(leader: &str, follower: &str, taught: &[State], at: &str) {
-    let want = stats_of(leader, "arm").unwrap();
+    assert_same(leader, follower, "arm", taught, at);
+}
+
+/// [`assert_same_memory`] for `memory`.
+fn assert_same(leader: &str, follower: &str, memory: &str, taught: &[State], at: &str) {
+    let want = stats_of(leader, memory).unwrap();
     let caught_up = eventually(PATIENCE, || {
-        stats_of(follower, "arm").is_some_and(|s| s.applied_seq == want.applied_seq)
+        stats_of(follower, memory).is_some_and(|s| s.applied_seq == want.applied_seq)
     });
-    let got = stats_of(follower, "arm");
+    let got = stats_of(follower, memory);
     assert!(
         caught_up,
         "{at}: the follower did not reach operation {} (it is at {:?})",
@@ -74,7 +79,8 @@ fn assert_same_memory(leader: &str, follower: &str, taught: &[State], at: &str) 
         want.replica.is_none(),
         "{at}: the leader's memory is no replica"
     );
-    let (mut l, mut f) = (client(leader, "arm"), client(follower, "arm"));
+    assert_eq!(got.settings, want.settings, "{at}: the replica's settings");
+    let (mut l, mut f) = (client(leader, memory), client(follower, memory));
     for s in taught {
         for offset in [0.0, 0.7, -1.3] {
             let q: Vec<f64> = s.angles().iter().map(|j| j + offset).collect();
@@ -144,6 +150,62 @@ fn a_follower_reaches_the_leaders_exact_state_after_kill_9_of_either() {
         f.log()
     );
     drop(l);
+}
+
+/// DESIGN §16 on the remote paths: a memory of seven joints, each joint in its own range,
+/// created and taught over Zenoh, is followed by a replica with its joint count and ranges,
+/// which answers seven joints as the leader does, bit for bit.
+#[test]
+fn a_seven_joint_memory_taught_over_zenoh_is_followed_with_its_joints_and_ranges() {
+    let (ld, fd) = (Domain::new("r7lead"), Domain::new("r7foll"));
+    let (ldir, fdir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let endpoint = free_endpoint();
+    let _l = leader(ld.name(), ldir.path(), &endpoint);
+    let _f = follower(fd.name(), fdir.path(), &endpoint, ld.name());
+    let limits = [166.0, 101.0, 166.0, 176.0, 166.0, 215.0, 166.0];
+    let settings = MemorySettings {
+        mode: Some(Mode::SumCode),
+        joints: Some(7),
+        per_joint: limits.iter().map(|&l| Some((-l, l, 0.1))).collect(),
+        ..MemorySettings::default()
+    };
+    let timeout = Duration::from_secs(10);
+    Control::connect_zenoh(&endpoint, ld.name(), timeout)
+        .unwrap()
+        .create("seven", &settings)
+        .unwrap();
+    let mut c = Client::builder()
+        .domain(ld.name())
+        .memory("seven")
+        .zenoh_connect(endpoint.clone())
+        .timeout(timeout)
+        .connect()
+        .unwrap();
+    assert_eq!(c.joint_count(), 7);
+    let taught: Vec<State> = (0..60)
+        .map(|i| {
+            let t = f64::from(i);
+            let q = [
+                -60.0 + 2.0 * t,
+                10.0 + t,
+                30.0 - 1.5 * t,
+                -90.0 + 0.5 * t,
+                15.0,
+                100.0 - t,
+                -20.0 + 1.2 * t,
+            ];
+            State::from_slice(1, i, &q, [0.3, -0.4, 0.5, 10.0, 20.0, 30.0]).unwrap()
+        })
+        .collect();
+    teach(&mut c, &taught);
+    assert_same(ld.name(), fd.name(), "seven", &taught, "seven joints");
+    let replica = stats_of(fd.name(), "seven").unwrap();
+    assert_eq!(replica.settings.joints, Some(7));
+    assert_eq!(replica.settings.per_joint, settings.per_joint);
+    let p = client(fd.name(), "seven")
+        .predict(taught[10].angles())
+        .unwrap();
+    assert_eq!(p.state.map(|s| s.angles().len()), Some(7));
 }
 
 #[test]
