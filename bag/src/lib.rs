@@ -9,9 +9,9 @@
 //! CDR, little- or big-endian as its encapsulation header says. The joints are picked from
 //! each message by name ([`BagJoint::name`], or [`BagOptions::names`]), so the order in the
 //! bag does not matter; positions are converted from radians to degrees (revolute) or metres
-//! to millimetres (prismatic). Where every joint rests longer than [`BagOptions::rest_s`] one
-//! demonstration ends and the next begins, each its own [`Take`]; the rests themselves are
-//! left out. Every error names the file, the topic, the message's number and where it is
+//! to millimetres (prismatic). Where every joint rests longer than [`BagOptions::rest_s`], or
+//! no message came for that long, one demonstration ends and the next begins, each its own
+//! [`Take`]; the rests themselves are left out. Every error names the file, the topic, the message's number and where it is
 //! stored ([`Place`]: the byte offset of its MCAP record or of the chunk that holds it, or
 //! its SQLite3 row).
 //!
@@ -478,11 +478,27 @@ fn decode(bytes: &[u8]) -> Result<JointState, String> {
     Ok(m)
 }
 
+/// The demonstrations between rests and gaps. A gap is a stretch of at least `rest_s` seconds
+/// with no message (the recorder was paused, or the file holds takes one after another):
+/// one take ends before it and the next begins after it. Within the stretches between gaps,
+/// see [`split_within`].
+fn split_at_rests(points: &[(f64, Vec<f64>)], rest_s: f64, band: f64) -> Vec<Vec<(f64, Vec<f64>)>> {
+    let mut out = Vec::new();
+    let mut from = 0;
+    for i in 1..=points.len() {
+        if i == points.len() || (rest_s > 0.0 && points[i].0 - points[i - 1].0 >= rest_s) {
+            out.extend(split_within(&points[from..i], rest_s, band));
+            from = i;
+        }
+    }
+    out
+}
+
 /// The demonstrations between rests: a rest is a stretch of at least `rest_s` seconds in which
 /// every joint stays within `band` of where it began. Each take runs from the last sample of
 /// one rest (where the arm starts to move) to the first of the next; a take of fewer than two
 /// samples, or one that does not move, is left out.
-fn split_at_rests(points: &[(f64, Vec<f64>)], rest_s: f64, band: f64) -> Vec<Vec<(f64, Vec<f64>)>> {
+fn split_within(points: &[(f64, Vec<f64>)], rest_s: f64, band: f64) -> Vec<Vec<(f64, Vec<f64>)>> {
     let near = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= band);
     // Rests as index ranges [start, end] (inclusive), longest stretches within the band.
     let mut rests: Vec<(usize, usize)> = Vec::new();
@@ -562,6 +578,26 @@ mod tests {
         assert_eq!(takes[1].last().unwrap().1[0], 0.0);
         // The 0.4 s pause inside the first take is kept.
         assert!(takes[0].iter().filter(|s| s.1[0] == 5.0).count() >= 4);
+    }
+
+    #[test]
+    fn a_gap_without_messages_splits_takes_that_never_rest() {
+        // Two motions with no rest at either end, 1.5 s of silence between them (a paused
+        // recorder, or takes written one after another).
+        let mut p: Vec<_> = (0..=10)
+            .map(|k| at(f64::from(k) * 0.1, f64::from(k)))
+            .collect();
+        p.extend((0..=10).map(|k| at(2.5 + f64::from(k) * 0.1, 20.0 - f64::from(k))));
+        let takes = split_at_rests(&p, 1.0, 0.05);
+        assert_eq!(takes.len(), 2, "{takes:?}");
+        assert_eq!((takes[0].len(), takes[1].len()), (11, 11));
+        assert_eq!(takes[1][0].1[0], 20.0);
+        // A shorter pause is no split.
+        let mut q: Vec<_> = (0..=10)
+            .map(|k| at(f64::from(k) * 0.1, f64::from(k)))
+            .collect();
+        q.extend((0..=10).map(|k| at(1.5 + f64::from(k) * 0.1, 20.0 - f64::from(k))));
+        assert_eq!(split_at_rests(&q, 1.0, 0.05).len(), 1);
     }
 
     #[test]

@@ -25,7 +25,9 @@
 //!
 //! Time stamps (header and log time, nanoseconds from 0): a demonstrated sample at its
 //! sample time (`t_s`), or at index × 0.125 s when the trajectory has none (one read from
-//! CSV); several demonstrations follow one another, 1 s apart. A run has no clock of its
+//! CSV); several demonstrations follow one another, 2 s apart (so that `learn --from-bag`,
+//! which splits where no message came for its `--rest-s`, 1 s, reads them back as the takes
+//! they were). A run has no clock of its
 //! own: followed state k and the prediction asked from it are stamped k × the
 //! demonstration's mean sample interval.
 
@@ -68,8 +70,9 @@ pub const PREDICTION_FLAGS: [&str; 7] = [
 /// 6–10 Hz).
 pub const UNTIMED_INTERVAL_S: f64 = 0.125;
 
-/// The gap between consecutive demonstrations of one recording.
-const DEMO_GAP_S: f64 = 1.0;
+/// The gap between consecutive demonstrations of one recording: longer than the bag
+/// reader's default rest (1 s), so that reading the file back splits them.
+const DEMO_GAP_S: f64 = 2.0;
 
 /// `sensor_msgs/msg/JointState` as `ros2msg` schema text, with its dependencies.
 pub const JOINT_STATE_SCHEMA: &str = "\

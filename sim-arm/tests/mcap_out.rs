@@ -178,11 +178,26 @@ fn a_recording_of_several_demonstrations_follows_one_after_the_other() {
     );
     let times: Vec<u64> = all[DEMONSTRATION_POSE].iter().map(|m| m.3).collect();
     assert!(times.windows(2).all(|w| w[0] <= w[1]), "times go forward");
-    // The second demonstration starts 1 s after the first ends.
+    // The second demonstration starts 2 s after the first ends.
     let first = &demos[0].samples;
     let end = first[first.len() - 1].t_s - first[0].t_s;
     let second_start = times[first.len()];
-    assert_eq!(second_start, ((end + 1.0) * 1e9).round() as u64);
+    assert_eq!(second_start, ((end + 2.0) * 1e9).round() as u64);
+    // Read back as a bag, the file gives the demonstrations they were: as many, each with
+    // its samples, joints and times.
+    let options = sim_arm::bag::BagOptions {
+        topic: DEMONSTRATION_JOINTS.into(),
+        ..Default::default()
+    };
+    let back = sim_arm::bag::read_bag(&path, &arm, &options).unwrap();
+    assert_eq!(back.len(), demos.len());
+    for (b, d) in back.iter().zip(&demos) {
+        assert_eq!(b.samples.len(), d.samples.len());
+        for (x, y) in b.samples.iter().zip(&d.samples) {
+            assert!(joint_distance(&x.joints_deg, &y.joints_deg) < 1e-9);
+            assert!((x.t_s - (y.t_s - d.samples[0].t_s)).abs() < 1e-6);
+        }
+    }
 }
 
 #[test]
