@@ -11,9 +11,12 @@
 //! bag does not matter; positions are converted from radians to degrees (revolute) or metres
 //! to millimetres (prismatic). Where every joint rests longer than [`BagOptions::rest_s`], or
 //! no message came for that long, one demonstration ends and the next begins, each its own
-//! [`Take`]; the rests themselves are left out. Every error names the file, the topic, the message's number and where it is
-//! stored ([`Place`]: the byte offset of its MCAP record or of the chunk that holds it, or
-//! its SQLite3 row).
+//! [`Take`]; the rests themselves are left out. A message on the topic that names none of
+//! the joints (another device's, such as a gripper's own `JointState` on `/joint_states`) is
+//! skipped; one that names some of them but not all is an error. Times are the messages'
+//! header stamps when every message has one, else the times the bag received them. Every
+//! error names the file, the topic, the message's number and where it is stored ([`Place`]:
+//! the byte offset of its MCAP record or of the chunk that holds it, or its SQLite3 row).
 //!
 //! ```no_run
 //! use sdm_bag::{BagJoint, BagOptions, read_bag};
@@ -260,9 +263,9 @@ pub enum ReadBagError {
         /// The names in the message.
         present: Vec<String>,
     },
-    /// [`BagOptions::names`] does not name one joint per joint asked for, or no joint is
-    /// asked for.
-    #[error("--joints names {given} joint(s); the arm has {expected}")]
+    /// [`BagOptions::names`] (`sim-arm --joints`) does not name one joint per joint asked
+    /// for, or no joint is asked for.
+    #[error("{given} joint name(s) given for {expected} joint(s){}", if *expected == 0 { " (name at least one)" } else { "" })]
     JointCount {
         /// Names given.
         given: usize,
@@ -356,7 +359,11 @@ pub fn read_bag(
             topics,
         });
     }
-    let mut points: Vec<(f64, Vec<f64>)> = Vec::with_capacity(messages.len());
+    // (header stamp if the recorder set one, receive time, joints) of every message that
+    // names the joints; a message naming none of them is another device's on the same topic
+    // (a gripper's own JointState on /joint_states) and is skipped.
+    let mut kept: Vec<(Option<u64>, u64, Vec<f64>)> = Vec::with_capacity(messages.len());
+    let mut first_skipped = None;
     for (n, (file, raw)) in messages.iter().enumerate() {
         let m = decode(&raw.data).map_err(|detail| ReadBagError::Decode {
             path: file.clone(),
@@ -365,19 +372,25 @@ pub fn read_bag(
             at: raw.at,
             detail,
         })?;
+        let missing = |name: &String| ReadBagError::MissingJoint {
+            path: file.clone(),
+            topic: options.topic.clone(),
+            message: n,
+            at: raw.at,
+            joint: name.clone(),
+            present: m.name.clone(),
+        };
+        if !names.iter().any(|name| m.name.contains(name)) {
+            first_skipped = first_skipped.or_else(|| names.first().map(missing));
+            continue;
+        }
         let mut q = Vec::with_capacity(joints.len());
         for (joint, name) in joints.iter().zip(&names) {
             let at = m.name.iter().position(|x| x == name);
-            let value = at.and_then(|i| m.position.get(i)).copied().ok_or_else(|| {
-                ReadBagError::MissingJoint {
-                    path: file.clone(),
-                    topic: options.topic.clone(),
-                    message: n,
-                    at: raw.at,
-                    joint: name.clone(),
-                    present: m.name.clone(),
-                }
-            })?;
+            let value = at
+                .and_then(|i| m.position.get(i))
+                .copied()
+                .ok_or_else(|| missing(name))?;
             let v = joint.convert(value);
             let within = joint
                 .limits
@@ -394,12 +407,28 @@ pub fn read_bag(
             }
             q.push(v);
         }
-        let stamp = u64::try_from(m.header.stamp.sec).unwrap_or(0) * 1_000_000_000
-            + u64::from(m.header.stamp.nanosec);
-        // The header's stamp when the recorder set one, else when the bag received it.
-        let t_ns = if stamp > 0 { stamp } else { raw.t_ns };
-        points.push((t_ns as f64 * 1e-9, q));
+        let stamp = u64::try_from(m.header.stamp.sec)
+            .ok()
+            .map(|sec| sec * 1_000_000_000 + u64::from(m.header.stamp.nanosec))
+            .filter(|&t| t > 0);
+        kept.push((stamp, raw.t_ns, q));
     }
+    if kept.is_empty()
+        && let Some(e) = first_skipped
+    {
+        // Every message on the topic is another device's: none names the joints asked for.
+        return Err(e);
+    }
+    // One time base for the whole bag: the header stamps when the recorder set them all,
+    // else the receive times (mixing the two would put sim time beside wall time).
+    let stamped = kept.iter().all(|(stamp, _, _)| stamp.is_some());
+    let mut points: Vec<(f64, Vec<f64>)> = kept
+        .into_iter()
+        .map(|(stamp, received, q)| {
+            let t_ns = stamp.filter(|_| stamped).unwrap_or(received);
+            (t_ns as f64 * 1e-9, q)
+        })
+        .collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
     let takes: Vec<Take> = split_at_rests(&points, options.rest_s, options.rest_band)
         .into_iter()

@@ -1,16 +1,22 @@
 //! MCAP storage: the file read record by record, so that every message has the byte offset
 //! of its record, or of the chunk that holds it.
 
+use std::io::Read as _;
 use std::path::Path;
+
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use crate::{JOINT_STATE, Place, Raw, ReadBagError};
 
-/// The topics of an MCAP file and the messages of `topic`.
+/// The topics of an MCAP file and the messages of `topic`. The file is read as a stream, one
+/// record at a time, so that a bag with camera topics takes the memory of its largest record
+/// (or chunk), not of the file; only the messages of `topic` are kept.
 pub(crate) fn read_mcap(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Raw>), ReadBagError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadBagError::Io {
+    let io = |source| ReadBagError::Io {
         path: path.to_owned(),
         source,
-    })?;
+    };
+    let mut file = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
     let mut scan = McapScan {
         path,
         topic,
@@ -18,24 +24,45 @@ pub(crate) fn read_mcap(path: &Path, topic: &str) -> Result<(Vec<String>, Vec<Ra
         topics: Vec::new(),
         out: Vec::new(),
     };
-    // The records one by one, so that each has its byte offset: the crate's reader checks
-    // and parses them, the offset is the sum of the record lengths before (MCAP's framing:
-    // opcode, u64 length, body; the file starts with 8 magic bytes).
+    // Whole chunk records, decompressed here, so that a message in a chunk is named by the
+    // chunk's offset. Each record's offset is the sum of the records before it (MCAP's
+    // framing: opcode, u64 length, body, after 8 magic bytes).
+    let mut reader =
+        LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
     let mut next_at = mcap::MAGIC.len() as u64;
-    let records = mcap::read::LinearReader::new(&bytes).map_err(|e| scan.corrupt(0, &e))?;
-    for record in records {
-        let at = next_at;
-        let record = record.map_err(|e| scan.corrupt(at, &e))?;
-        next_at = record_end(&bytes, at);
-        if let mcap::records::Record::Chunk { header, data } = record {
-            let inner =
-                mcap::read::ChunkReader::new(header, &data).map_err(|e| scan.corrupt(at, &e))?;
-            for record in inner {
-                let record = record.map_err(|e| scan.corrupt(at, &e))?;
-                scan.record(record, Place::Chunk(at), at)?;
+    let mut any = false;
+    while let Some(event) = reader.next_event() {
+        let event = event.map_err(|e| {
+            // A file that does not start as MCAP is corrupt at its first byte.
+            let at = if any || !matches!(e, mcap::McapError::BadMagic) {
+                next_at
+            } else {
+                0
+            };
+            scan.corrupt(at, &e)
+        })?;
+        match event {
+            LinearReadEvent::ReadRequest(n) => {
+                let buf = reader.insert(n);
+                let read = file.read(buf).map_err(io)?;
+                reader.notify_read(read);
             }
-        } else {
-            scan.record(record, Place::Byte(at), at)?;
+            LinearReadEvent::Record { data, opcode } => {
+                let at = next_at;
+                any = true;
+                next_at = at.saturating_add(9).saturating_add(data.len() as u64);
+                let record = mcap::parse_record(opcode, data).map_err(|e| scan.corrupt(at, &e))?;
+                if let mcap::records::Record::Chunk { header, data } = record {
+                    let inner = mcap::read::ChunkReader::new(header, &data)
+                        .map_err(|e| scan.corrupt(at, &e))?;
+                    for record in inner {
+                        let record = record.map_err(|e| scan.corrupt(at, &e))?;
+                        scan.record(record, Place::Chunk(at), at)?;
+                    }
+                } else {
+                    scan.record(record, Place::Byte(at), at)?;
+                }
+            }
         }
     }
     Ok((scan.topics, scan.out))
@@ -125,15 +152,4 @@ impl McapScan<'_> {
         });
         Ok(())
     }
-}
-
-/// The byte after the MCAP record that starts at `at`: its opcode, its u64 length and the
-/// body. (Only called for a record the reader has just read in full.)
-fn record_end(bytes: &[u8], at: u64) -> u64 {
-    let len = usize::try_from(at)
-        .ok()
-        .and_then(|a| bytes.get(a + 1..a + 9))
-        .and_then(|b| <[u8; 8]>::try_from(b).ok())
-        .map_or(0, u64::from_le_bytes);
-    at.saturating_add(9).saturating_add(len)
 }

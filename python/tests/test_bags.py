@@ -76,9 +76,11 @@ def joint_state(t, names, degrees):
         velocity=np.array([], dtype=np.float64), effort=np.array([], dtype=np.float64))
 
 
-def write_bag(path: Path, points, storage, little_endian=True, joints=PA10):
+def write_bag(path: Path, points, storage, little_endian=True, joints=PA10, gripper=False):
     """A bag with /joint_states (joint names in reverse order, so that they must be picked by
-    name) and an unrelated /chatter topic interleaved."""
+    name) and an unrelated /chatter topic interleaved; with ``gripper``, a gripper's own
+    JointState (its two fingers) on /joint_states too, as a robot driver beside a gripper
+    driver publishes."""
     names = list(reversed(joints))
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=8, storage_plugin=plugin) as w:
@@ -88,6 +90,9 @@ def write_bag(path: Path, points, storage, little_endian=True, joints=PA10):
             t_ns = int(round(t * 1e9)) + 1
             msg = joint_state(t, names, list(reversed(q)))
             w.write(joints, t_ns, bytes(TS.serialize_cdr(msg, JOINT_STATE, little_endian=little_endian)))
+            if gripper and k % 3 == 0:
+                fingers = joint_state(t, ["finger_joint1", "finger_joint2"], [1.0, 1.0])
+                w.write(joints, t_ns + 1, bytes(TS.serialize_cdr(fingers, JOINT_STATE)))
             if k % 25 == 0:
                 text = TS.types["std_msgs/msg/String"](data=f"tick {k}")
                 w.write(chatter, t_ns, bytes(TS.serialize_cdr(text, "std_msgs/msg/String")))
@@ -207,6 +212,22 @@ def test_read_bag_splits_as_sim_arm_does_and_its_takes_teach_a_memory(daemon, ta
         assert c.flush()["writes"] > 0
 
 
+def test_a_grippers_joint_states_on_the_same_topic_are_skipped(daemon, take, tmp_path):
+    """A gripper's JointState messages on /joint_states name none of the arm's joints: they
+    are skipped, by sim-arm and by read_bag, and the takes are those of the bag without
+    them."""
+    plain = sdm.read_bag(write_bag(tmp_path / "plain", timeline(take), "mcap"), PA10)
+    bag = write_bag(tmp_path / "gripper", timeline(take), "mcap", gripper=True)
+    assert sdm.read_bag(bag, PA10) == plain
+    learnt = sim_arm("learn", "--from-bag", str(bag), "--domain", daemon.domain, "--memory", "grip")
+    said = learnt.stdout + learnt.stderr
+    assert learnt.returncode == 0, said
+    assert f"learned {sum(len(t) for t in plain)} samples" in said, said
+    # A message that names some of the joints but not all is still an error.
+    with pytest.raises(sdm.InvalidInputError, match="has no joint XX"):
+        sdm.read_bag(bag, PA10[:5] + ["XX"])
+
+
 def test_read_bag_errors_are_invalid_input(take, tmp_path):
     bag = write_bag(tmp_path / "bag", timeline(take), "mcap")
     # The same reader as sim-arm's: the message's place in the file.
@@ -218,6 +239,8 @@ def test_read_bag_errors_are_invalid_input(take, tmp_path):
         sdm.read_bag(bag, PA10, rest_s=-1.0)
     with pytest.raises(sdm.InvalidInputError, match="prismatic names XX"):
         sdm.read_bag(bag, PA10, prismatic=["XX"])
+    with pytest.raises(sdm.InvalidInputError, match="name at least one"):
+        sdm.read_bag(bag, [])
     with pytest.raises(sdm.InvalidInputError, match="carries std_msgs/msg/String"):
         sdm.read_bag(bag, PA10, topic="/chatter")
     with pytest.raises(sdm.InvalidInputError, match="no topic /nothere"):
