@@ -328,6 +328,21 @@ impl MemorySettings {
 
     pub(crate) fn from_wire(s: &WireMemorySpec) -> Self {
         let j = &s.fields[field::joint(0)];
+        let per_joint = {
+            let n = usize::try_from(s.joint_count).unwrap_or(0).min(MAX_JOINTS);
+            let all: Vec<_> = (0..n)
+                .map(|k| {
+                    let f = &s.fields[field::joint(k)];
+                    (!f.is_default()).then_some((f.min, f.max, f.resolution))
+                })
+                .collect();
+            // Reported only when the joints differ: a common range is `joint_range`.
+            if all.windows(2).all(|w| w[0] == w[1]) {
+                Vec::new()
+            } else {
+                all
+            }
+        };
         Self {
             mode: s.mode().ok().flatten(),
             radius: s.get(SPEC_RADIUS, s.radius),
@@ -341,22 +356,14 @@ impl MemorySettings {
             reallocation: s.reallocation().ok().flatten(),
             seed: s.get(SPEC_SEED, s.seed),
             joints: s.get(SPEC_JOINT_COUNT, s.joint_count),
-            joint_range: (!j.is_default()).then_some((j.min, j.max, j.resolution)),
-            per_joint: {
-                let n = usize::try_from(s.joint_count).unwrap_or(0).min(MAX_JOINTS);
-                let all: Vec<_> = (0..n)
-                    .map(|k| {
-                        let f = &s.fields[field::joint(k)];
-                        (!f.is_default()).then_some((f.min, f.max, f.resolution))
-                    })
-                    .collect();
-                // Reported only when the joints differ: a common range is `joint_range`.
-                if all.windows(2).all(|w| w[0] == w[1]) {
-                    Vec::new()
-                } else {
-                    all
-                }
-            },
+            // A common range is `joint_range`; joints that differ are `per_joint` (and then
+            // there is no common range to report).
+            joint_range: per_joint
+                .is_empty()
+                .then_some(j)
+                .filter(|j| !j.is_default())
+                .map(|j| (j.min, j.max, j.resolution)),
+            per_joint,
             folds: s.get(SPEC_FOLDS, s.folds),
             read_gain: s.get(SPEC_READ_GAIN, s.read_gain),
             min_step: s.get(SPEC_MIN_STEP, s.min_step),

@@ -385,6 +385,33 @@ impl ArmModel {
         )
     }
 
+    /// Each joint's range a memory of this arm takes: [`ArmModel::memory_joint_ranges`], or
+    /// the engine's default ±185° for a DH arm.
+    pub(crate) fn memory_ranges_or_default(&self) -> Vec<(f64, f64)> {
+        let default = crate::tasks::QUANTISATION_RANGE_DEG;
+        self.memory_joint_ranges()
+            .unwrap_or_else(|| vec![(-default, default); self.dof()])
+    }
+
+    /// Each joint's range where the arm may go and its memory can hold a state: its limits
+    /// within [`ArmModel::memory_ranges_or_default`]. Where the two do not overlap (a DH
+    /// joint entirely beyond ±185°), the limits: a state there is refused by the memory,
+    /// with its own error, rather than moved.
+    pub(crate) fn usable_ranges(&self) -> Vec<(f64, f64)> {
+        self.joints
+            .iter()
+            .zip(self.memory_ranges_or_default())
+            .map(|(j, (lo, hi))| {
+                let (a, b) = (j.min_deg.max(lo), j.max_deg.min(hi));
+                if a <= b {
+                    (a, b)
+                } else {
+                    (j.min_deg, j.max_deg)
+                }
+            })
+            .collect()
+    }
+
     /// The joints, from the base outwards.
     pub fn joints(&self) -> &[Joint] {
         &self.joints

@@ -4,7 +4,6 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::arm::{ArmModel, MAX_JOINTS};
-use crate::tasks::QUANTISATION_RANGE_DEG;
 use crate::trajectory::Trajectory;
 
 /// Why no perturbed start could be made.
@@ -57,9 +56,7 @@ pub fn perturb_joints(
         }
     };
     let mut out = *joints;
-    for ((q, d), j) in out.iter_mut().zip(dir).zip(arm.joints()) {
-        let lo = j.min_deg.max(-QUANTISATION_RANGE_DEG);
-        let hi = j.max_deg.min(QUANTISATION_RANGE_DEG);
+    for ((q, d), (lo, hi)) in out.iter_mut().zip(dir).zip(arm.usable_ranges()) {
         let step = offset_deg * d;
         let mut v = *q + step;
         if !(lo..=hi).contains(&v) {
@@ -119,7 +116,10 @@ mod tests {
         for seed in 0..50 {
             let p = perturb_joints(&arm, &q, 8.0, seed).unwrap();
             assert!(arm.within_limits(&p));
-            assert!(p.iter().all(|v| v.abs() <= QUANTISATION_RANGE_DEG));
+            assert!(
+                p.iter()
+                    .all(|v| v.abs() <= crate::tasks::QUANTISATION_RANGE_DEG)
+            );
             assert!((joint_distance(&p, &q) - 8.0).abs() < 1e-9);
         }
     }

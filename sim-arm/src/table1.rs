@@ -18,10 +18,12 @@
 //!
 //! The radius and every distance are in the mode's unit ([`Mode::distance_unit`]):
 //! arithmetic — degrees, Euclidean over the joints; binary (the paper's "bitwise") —
-//! bits, Hamming over the 6 × 12-bit natural-binary joint codes; sum-code — bits, Hamming
-//! over the 6 × 3700-bit thermometer codes, i.e. 0.1° quantisation steps summed over the
-//! joints (L1). The same r = 10 is therefore 10° in arithmetic mode, 10 bits in binary mode
-//! and 1.0° of summed joint steps in sum-code mode.
+//! bits, Hamming over the natural-binary joint codes (the PA10-6C's: 6 × 12 bits); sum-code
+//! — bits, Hamming over the thermometer codes (the PA10-6C's: 6 × 3700 bits), i.e. 0.1°
+//! quantisation steps summed over the joints (L1). The same r = 10 is therefore 10° in
+//! arithmetic mode, 10 bits in binary mode and 1.0° of summed joint steps in sum-code mode.
+//! A URDF arm's joints are coded over their own limits, so its code widths differ by joint
+//! (the table's notes give them).
 
 use std::fmt::Write as _;
 
@@ -425,10 +427,13 @@ fn joint_codes(arm: &ArmModel) -> JointCodes {
     let n = fields.len();
     let same = fields.windows(2).all(|w| w[0] == w[1]);
     let step = fields.first().map_or(0.1, |f| f.resolution);
-    let steps = if fields.iter().all(|f| f.resolution == step) {
-        format!("{step}° steps")
-    } else {
-        "quantisation steps".to_owned()
+    let prismatic = arm
+        .joint_kinds()
+        .contains(&crate::arm::JointKind::Prismatic);
+    let steps = match (fields.iter().all(|f| f.resolution == step), prismatic) {
+        (true, false) => format!("{step}° steps"),
+        (true, true) => format!("{step} steps (degrees, millimetres on prismatic joints)"),
+        _ => "quantisation steps".to_owned(),
     };
     match fields.first() {
         Some(f) if same => JointCodes {

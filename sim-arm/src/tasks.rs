@@ -822,8 +822,9 @@ fn carried_joints(dof: usize) -> [Option<usize>; MAX_JOINTS] {
 }
 
 /// A PA10-6C plan carried over to `arm`, joint by joint ([`carried_joints`]): each joint
-/// goes through the same fraction of its own range as the PA10-6C joint it follows does of
-/// the PA10-6C's, and a joint that follows none holds the middle of its range. So the path
+/// goes through the same fraction of its own range (its limits, within what the memory
+/// holds: ±185° for a DH arm) as the PA10-6C joint it follows does of the PA10-6C's, and a
+/// joint that follows none holds the middle of its range. So the path
 /// stays within the arm's limits and keeps its shape in joint space — its corners, its
 /// crossings (D), its repeated loops (E) — while the Cartesian meaning of A–D (the table,
 /// the bin, the drawing plane) is the PA10-6C's and does not carry over. Corners and time
@@ -831,16 +832,17 @@ fn carried_joints(dof: usize) -> [Option<usize>; MAX_JOINTS] {
 fn carry_over(pa10: &ArmModel, arm: &ArmModel, plan: Plan) -> Plan {
     let from = pa10.joints();
     let map = carried_joints(arm.dof());
+    let to = arm.usable_ranges();
     let nodes = plan
         .nodes
         .iter()
         .map(|q| {
             let mut out = [0.0; MAX_JOINTS];
-            for ((o, joint), source) in out.iter_mut().zip(arm.joints()).zip(map) {
+            for ((o, &(lo, hi)), source) in out.iter_mut().zip(&to).zip(map) {
                 let fraction = source
                     .and_then(|i| Some((q.get(i)?, from.get(i)?)))
                     .map_or(0.5, |(v, p)| (v - p.min_deg) / (p.max_deg - p.min_deg));
-                *o = joint.min_deg + fraction * (joint.max_deg - joint.min_deg);
+                *o = lo + fraction * (hi - lo);
             }
             out
         })
@@ -1137,16 +1139,9 @@ fn plan_planar(arm: &ArmModel, shape: PlanarShape) -> Plan {
     plan
 }
 
-/// The quantisation range of each joint of a memory of the arm (see
-/// [`ArmModel::memory_joint_ranges`]).
-fn memory_ranges(arm: &ArmModel) -> Vec<(f64, f64)> {
-    arm.memory_joint_ranges()
-        .unwrap_or_else(|| vec![(-QUANTISATION_RANGE_DEG, QUANTISATION_RANGE_DEG); arm.dof()])
-}
-
 /// Checks the timed joint path against the memory's ranges.
 fn check_range(arm: &ArmModel, task: TaskId, nodes: &[Slots]) -> Result<(), TaskError> {
-    let ranges = memory_ranges(arm);
+    let ranges = arm.memory_ranges_or_default();
     for q in nodes {
         for (joint, (&v, &(min, max))) in q.iter().zip(&ranges).enumerate() {
             if v < min || v > max {
@@ -1184,7 +1179,7 @@ fn check_scaled(
     if scale == 1.0 {
         return Ok(());
     }
-    let ranges = memory_ranges(arm);
+    let ranges = arm.memory_ranges_or_default();
     for q in nodes {
         let mut s = *q;
         scale_about(&mut s, goal, scale);
@@ -1347,6 +1342,11 @@ mod tests {
     /// An arm of `dof` joints with asymmetric limits of different widths, so that a joint
     /// carried over from the PA10-6C is stretched and shifted.
     fn arm_of(dof: usize) -> ArmModel {
+        arm_with(dof, |k| (-120.0 + 10.0 * k, 60.0 + 15.0 * k))
+    }
+
+    /// An arm of `dof` DH joints with the limits `limits(k)` of joint k.
+    fn arm_with(dof: usize, limits: impl Fn(f64) -> (f64, f64)) -> ArmModel {
         let joints = (0..dof)
             .map(|k| {
                 let x = k as f64;
@@ -1356,8 +1356,8 @@ mod tests {
                     d_m: 0.0,
                     a_m: 0.2,
                     alpha_deg: if k.is_multiple_of(2) { 90.0 } else { 0.0 },
-                    min_deg: -120.0 + 10.0 * x,
-                    max_deg: 60.0 + 15.0 * x,
+                    min_deg: limits(x).0,
+                    max_deg: limits(x).1,
                     max_speed_deg_s: 90.0,
                 }
             })
@@ -1394,6 +1394,32 @@ mod tests {
                     assert!(c[dof..].iter().all(|&v| v == 0.0));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_task_carried_over_to_joints_wider_than_the_memory_stays_within_it() {
+        // A DH arm with ±360° joints (a UR-style arm described in TOML): its memory keeps
+        // the default ±185°, so the task is carried over into that part of the limits.
+        for dof in [6, 7] {
+            let arm = arm_with(dof, |_| (-360.0, 360.0));
+            for task in TaskId::ALL.into_iter().chain(TaskId::planar_family()) {
+                let take = TaskSpec::new(task).generate(&arm).unwrap();
+                for s in &take.samples {
+                    assert!(
+                        s.joints_deg
+                            .iter()
+                            .all(|v| v.abs() <= QUANTISATION_RANGE_DEG),
+                        "{task} on {dof} joints: {:?}",
+                        s.joints_deg
+                    );
+                }
+            }
+            let start = crate::perturb::perturb_joints(&arm, &six([184.0; 6]), 5.0, 1).unwrap();
+            assert!(
+                start.iter().all(|v| v.abs() <= QUANTISATION_RANGE_DEG),
+                "{start:?}"
+            );
         }
     }
 

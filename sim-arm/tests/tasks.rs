@@ -474,3 +474,57 @@ fn an_invalid_variation_is_refused() {
         Err(sim_arm::TaskError::InvalidVariation { .. })
     ));
 }
+
+/// FNV-1a over the bits of every number of every sample (time, joint slots, pose).
+fn fingerprint(takes: &[Trajectory]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: u64| {
+        for b in x.to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    for t in takes {
+        for s in &t.samples {
+            eat(u64::from(s.index));
+            eat(s.t_s.to_bits());
+            for v in s
+                .joints_deg
+                .iter()
+                .chain(&s.pose.xyz_m)
+                .chain(&s.pose.rpy_deg)
+            {
+                eat(v.to_bits());
+            }
+        }
+    }
+    h
+}
+
+/// The PA10-6C's recordings do not change when the task code changes (DESIGN §16: "the
+/// PA10-6C stays the default and its figures do not change"): every task, plain, with each
+/// variation model, scaled and at a fixed rate, bit for bit as at `a1aeeae` (before the
+/// tasks were carried over to other arms). A change that means to alter them updates the
+/// fingerprint and says why.
+#[test]
+fn the_pa10_recordings_are_bit_for_bit_what_they_were() {
+    let arm = arm();
+    let mut takes = Vec::new();
+    let tasks = TaskId::ALL.into_iter().chain(TaskId::planar_family());
+    for task in tasks {
+        let spec = TaskSpec::new(task).with_seed(3);
+        takes.push(spec.generate(&arm).unwrap());
+        takes.extend(spec.generate_demos(&arm, 2).unwrap());
+        let human = spec
+            .with_rate_hz(100.0, 100.0)
+            .with_min_step_deg(0.0)
+            .with_variation(Variation::human(5));
+        takes.extend(human.generate_demos(&arm, 2).unwrap());
+        takes.extend(human.with_scale(0.2).generate_demos(&arm, 2).unwrap());
+    }
+    assert_eq!(
+        fingerprint(&takes),
+        3_184_150_084_485_082_490,
+        "{} takes",
+        takes.len()
+    );
+}

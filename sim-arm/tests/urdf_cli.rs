@@ -95,7 +95,7 @@ fn seven_joint_takes(dir: &Path) -> PathBuf {
 }
 
 #[test]
-fn fk_takes_a_seven_joint_urdf_and_the_tasks_refuse_it() {
+fn fk_takes_a_seven_joint_urdf_and_the_tasks_are_carried_over_to_it() {
     let dir = tempfile::tempdir().unwrap();
     let seven = seven_joint_urdf(dir.path());
     let seven = seven.to_str().unwrap();
@@ -295,8 +295,8 @@ fn urdf_problems_are_bad_input_with_their_reason() {
     assert!(err.contains("is a TOML arm"), "{err}");
 }
 
-/// The PA10-6C's URDF through sdmd: learn creates a memory whose joint range is the URDF's
-/// limits (±255°), run follows it from a perturbed start to the end and writes the run as
+/// The PA10-6C's URDF through sdmd: learn creates a memory whose joint ranges are the URDF's
+/// limits, joint by joint (±177° … ±255°), run follows it from a perturbed start to the end and writes the run as
 /// MCAP.
 #[test]
 fn a_urdf_arm_learns_and_runs_through_sdmd_and_writes_mcap() {

@@ -547,8 +547,7 @@ fn generate(arm: &ArmModel, spec: &TaskSpec) -> Result<Trajectory, Failure> {
     spec.generate(arm).map_err(|e| {
         let input = matches!(
             e,
-            TaskError::WrongDof { .. }
-                | TaskError::InvalidRate { .. }
+            TaskError::InvalidRate { .. }
                 | TaskError::InvalidNoise { .. }
                 | TaskError::InvalidMinStep { .. }
                 | TaskError::InvalidVariation { .. }
