@@ -273,7 +273,8 @@ def read_bag(
 ) -> List[List[Tuple[float, List[float]]]]:
     """Demonstrations of a rosbag2 recording (MCAP or SQLite3), read by sim-arm's reader: the
     JointState messages of `topic`, `joints` picked by name in that order, degrees (mm for
-    `prismatic`), split where the arm rests longer than `rest_s`. Each take is a list of
+    `prismatic`), split where the arm rests longer than `rest_s` or no message came for that
+    long; messages naming none of `joints` are skipped. Each take is a list of
     (seconds from its start, joints). Raises InvalidInputError for a missing topic or joint,
     another message type, a corrupt file, naming where the message is stored (byte offset of
     its MCAP record or chunk, or SQLite3 row)."""

@@ -17,7 +17,9 @@ type Take = Vec<(f64, Vec<f64>)>;
 /// one ``.mcap`` / ``.db3`` file): the ``sensor_msgs/msg/JointState`` messages of ``topic``,
 /// ``joints`` picked by name in that order, radians to degrees (metres to millimetres for the
 /// names in ``prismatic``), split where every joint stays within ``rest_band`` for longer
-/// than ``rest_s`` seconds. Returns a list of takes, each a list of ``(t_s, [q1, …])``.
+/// than ``rest_s`` seconds or no message came for that long. Messages naming none of
+/// ``joints`` (another device's on the topic) are skipped. Returns a list of takes, each a
+/// list of ``(t_s, [q1, …])``.
 ///
 /// Raises ``sdm.InvalidInputError`` for a missing topic or joint, another message type on
 /// the topic, a corrupt or truncated file, or a bad argument; the message names the file,

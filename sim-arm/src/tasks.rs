@@ -106,7 +106,9 @@ pub const QUANTISATION_RANGE_DEG: f64 = 185.0;
 /// space (corners, D's crossings, E's repeated loops), its time law and its variation; the
 /// Cartesian meaning of A–D (the table, the bin, the drawing plane) does not carry over. A
 /// joint that follows a still PA10-6C joint is still too, so with fewer joints a task can
-/// lose a leg (the planar N on one joint is its strokes along S2). To teach an arm a task of
+/// lose a leg (the planar N on one joint is its strokes along S2). On one joint every
+/// corner is a reversal, a hairpin, which a memory of first-order transitions cannot tell
+/// apart from the way back: there a failed run says more about the task than the memory. To teach an arm a task of
 /// its own, record it and learn from the recording (`sim-arm learn --from-bag|--from-csv`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum TaskId {
