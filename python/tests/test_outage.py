@@ -43,6 +43,25 @@ def reference_writes(daemon, demo):
         return r.stats()["writes"], [r.predict(j).joints.tolist() for (_, _, j) in demo]
 
 
+def stopped(pid, within_s=5.0):
+    """Waits until every thread of `pid` is stopped (SIGSTOP stops the threads as each next
+    enters the kernel: kill() returns before the last of them has)."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        states = []
+        for task in os.listdir(f"/proc/{pid}/task"):
+            try:
+                with open(f"/proc/{pid}/task/{task}/stat") as f:
+                    # The state follows the command name, which is in parentheses.
+                    states.append(f.read().rsplit(")", 1)[1].split()[0])
+            except (FileNotFoundError, IndexError):
+                continue
+        if states and all(s in ("T", "t") for s in states):
+            return
+        time.sleep(0.001)
+    pytest.fail(f"sdmd ({pid}) did not stop within {within_s} s of SIGSTOP")
+
+
 @pytest.mark.parametrize("outage", ["term", "kill", "stop"])
 def test_states_streamed_through_an_outage_are_applied_exactly_once(daemon, outage):
     demo = states(4, 30)
@@ -57,17 +76,21 @@ def test_states_streamed_through_an_outage_are_applied_exactly_once(daemon, outa
             daemon.kill()
         else:
             os.kill(pid, signal.SIGSTOP)
-        stream_all(c, demo, 5, 20)
-        started = time.monotonic()
-        with pytest.raises((sdm.NotDeliveredError, sdm.TimeoutError)) as away:
-            c.flush()
-        assert time.monotonic() - started < timeout + 1.0, "flush answers within its timeout"
+            stopped(pid)
+        try:
+            stream_all(c, demo, 5, 20)
+            started = time.monotonic()
+            with pytest.raises((sdm.NotDeliveredError, sdm.TimeoutError)) as away:
+                c.flush()
+            assert time.monotonic() - started < timeout + 1.0, "flush answers within its timeout"
+        finally:
+            if outage == "stop":
+                # Also when the test fails: a stopped daemon cannot take the fixture's SIGTERM.
+                os.kill(pid, signal.SIGCONT)
         if outage == "term":
             assert isinstance(away.value, sdm.NotDeliveredError)
             assert away.value.count == 15 and away.value.stream_seq == 5
-        if outage == "stop":
-            os.kill(pid, signal.SIGCONT)
-        else:
+        if outage != "stop":
             daemon.start()
         stream_all(c, demo, 20, 30)
         started = time.monotonic()
@@ -122,6 +145,7 @@ def _ctrl_c_interrupts(daemon):
         pid = daemon.process.pid
         os.kill(pid, signal.SIGSTOP)
         try:
+            stopped(pid)
             for call in (lambda: c.predict([0.0] * 6), lambda: (c.stream(1, 1, [1.0] * 6), c.flush())):
                 timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
                 started = time.monotonic()

@@ -140,9 +140,21 @@ impl Daemon {
         self.inner.wait_for(needle, timeout)
     }
 
-    /// Sends a signal to the daemon.
+    /// Sends a signal to the daemon. For SIGSTOP, returns once every thread of it is
+    /// stopped: kill(2) returns before the last of them has, and a test that then expects
+    /// no answer would race the daemon's last microseconds.
+    ///
+    /// # Panics
+    /// When the daemon is not stopped within 5 s of a SIGSTOP.
     pub fn signal(&self, signal: i32) {
         self.inner.signal(signal);
+        if signal == libc::SIGSTOP {
+            let pid = self.inner.pid();
+            assert!(
+                eventually(Duration::from_secs(5), || all_threads_stopped(pid)),
+                "sdmd ({pid}) did not stop within 5 s of SIGSTOP"
+            );
+        }
     }
 
     /// SIGTERM, then waits for the exit (at most 20 s).
@@ -555,4 +567,27 @@ pub fn term_and_await_shutdown(
             .expect("waiting on the listener");
     }
     ids
+}
+
+/// Whether every thread of process `pid` is stopped (state `T` or `t` in
+/// `/proc/<pid>/task/<tid>/stat`).
+fn all_threads_stopped(pid: u32) -> bool {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return false;
+    };
+    let mut any = false;
+    for task in tasks.flatten() {
+        let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else {
+            continue;
+        };
+        // The state follows the command name, which is in parentheses.
+        let state = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next());
+        if !matches!(state, Some("T" | "t")) {
+            return false;
+        }
+        any = true;
+    }
+    any
 }
