@@ -7,12 +7,18 @@ use std::path::{Path, PathBuf};
 mod common;
 use common::{bad_input, ok, private_daemon, sim_arm, stderr};
 
-fn pa10_urdf() -> String {
+/// A URDF shipped in `sim-arm/urdf/`.
+fn shipped_urdf(file: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("urdf/pa10_6c.urdf")
+        .join("urdf")
+        .join(file)
         .to_str()
         .unwrap()
         .to_owned()
+}
+
+fn pa10_urdf() -> String {
+    shipped_urdf("pa10_6c.urdf")
 }
 
 /// A 7-joint arm (alternating z and y axes, 0.2 m apart) with a hand, written to `dir`.
@@ -351,14 +357,6 @@ fn a_urdf_arm_learns_and_runs_through_sdmd_and_writes_mcap() {
     assert_eq!(settings.per_joint, want);
 }
 
-fn panda_urdf() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("urdf/panda_arm.urdf")
-        .to_str()
-        .unwrap()
-        .to_owned()
-}
-
 /// DESIGN §16 "tasks for any joint count": on a 7-joint arm that is not the PA10-6C (the
 /// Panda's kinematics) every subcommand that takes a task runs: `record` writes seven joint
 /// columns and says the task is carried over, `table1` reports seven joint codes and
@@ -367,7 +365,7 @@ fn panda_urdf() -> String {
 #[test]
 fn the_built_in_tasks_run_on_a_seven_joint_arm_in_every_subcommand() {
     let dir = tempfile::tempdir().unwrap();
-    let panda = panda_urdf();
+    let panda = shipped_urdf("panda_arm.urdf");
     let csv = dir.path().join("e.csv");
     let o = sim_arm(&[
         "record",
