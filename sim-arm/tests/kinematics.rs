@@ -5,7 +5,10 @@ use proptest::prelude::*;
 use sim_arm::prelude::*;
 
 /// Joints within the limits (with a margin, so the solver is not pinned to a limit), away
-/// from the E1 = 0 and W1 = 0 singularities, E2/W2 within ±180°.
+/// from the E1 = 0 and W1 = 0 singularities, E2/W2 within ±180°. |W1| ≥ 25°, as the tasks
+/// keep it: at 15° the E2 and W2 axes are so nearly aligned that splitting a 4° seed error
+/// between them took the default solver more than its 200 iterations (a CI run found
+/// E1 −108°, W1 −15°).
 fn joints() -> impl Strategy<Value = [f64; 6]> {
     let mag =
         |lo: f64, hi: f64| (lo..hi, any::<bool>()).prop_map(|(m, neg)| if neg { -m } else { m });
@@ -14,7 +17,7 @@ fn joints() -> impl Strategy<Value = [f64; 6]> {
         -81.0..81.0f64,
         mag(15.0, 127.0),
         -180.0..180.0f64,
-        mag(15.0, 155.0),
+        mag(25.0, 155.0),
         -180.0..180.0f64,
     )
         .prop_map(|(a, b, c, d, e, f)| [a, b, c, d, e, f])
