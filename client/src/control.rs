@@ -3,7 +3,7 @@
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
-use iceoryx2::prelude::ipc_threadsafe;
+use iceoryx2::prelude::ipc;
 use sdm_proto::prelude::*;
 
 use crate::DEFAULT_TIMEOUT;
@@ -30,10 +30,14 @@ pub struct Control {
     timeout: Duration,
 }
 
+// SAFETY: as for `Client` (lib.rs): the node and every port made from it stay inside this
+// value, which is `!Sync`; moving it moves every `Rc` of the node together.
+unsafe impl Send for Control {}
+
 /// How a [`Control`] and its clients reach the daemon.
 pub(crate) enum Link {
     /// Shared memory on this host.
-    Shm(Node<ipc_threadsafe::Service>),
+    Shm(Node<ipc::Service>),
     /// A Zenoh session to the daemon's endpoints.
     #[cfg(feature = "zenoh")]
     Zenoh(crate::remote::Remote),
@@ -62,7 +66,7 @@ impl Control {
     }
 
     pub(crate) fn with_node(
-        node: Node<ipc_threadsafe::Service>,
+        node: Node<ipc::Service>,
         domain: &str,
         timeout: Duration,
         poll: Poll,
@@ -131,8 +135,16 @@ impl Control {
         self.rpc.set_interrupt_check(check);
     }
 
-    pub(crate) fn link(&self) -> &Link {
-        &self.link
+    /// A link of its own for a memory's client: over shared memory a new node, so that the
+    /// client's ports share no state with this connection's (the client hands this
+    /// connection out as `&mut`, and it may be moved away from them); over Zenoh the same
+    /// session.
+    pub(crate) fn link_for_client(&self, domain: &str) -> Result<Link, ConnectError> {
+        match &self.link {
+            Link::Shm(_) => Ok(Link::Shm(crate::rpc::node(domain)?)),
+            #[cfg(feature = "zenoh")]
+            Link::Zenoh(r) => Ok(Link::Zenoh(r.clone())),
+        }
     }
 
     /// Checks the contract version and, if `memory` is given, that the daemon serves it,

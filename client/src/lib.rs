@@ -198,7 +198,8 @@ impl ClientBuilder {
                 name: self.memory.clone(),
                 reason: e.to_string(),
             })?;
-        let rpc = match control.link() {
+        let link = control.link_for_client(&self.domain)?;
+        let rpc = match &link {
             Link::Shm(node) => Rpc::Shm(RpcClient::open(node, &services.rpc, self.poll)?),
             #[cfg(feature = "zenoh")]
             Link::Zenoh(remote) => Rpc::Zenoh(remote.memory(&self.memory)),
@@ -207,6 +208,7 @@ impl ClientBuilder {
             memory,
             name: self.memory,
             rpc,
+            link,
             stream: None,
             services,
             timeout: self.timeout,
@@ -237,6 +239,8 @@ pub struct Client {
     control: Control,
     rpc: Rpc,
     stream: Option<Stream>,
+    /// What `rpc` and `stream` were made from, apart from `control`'s (see the `Send` below).
+    link: Link,
     services: MemoryServices,
     timeout: Duration,
     stream_wait: Duration,
@@ -346,9 +350,7 @@ impl Client {
         stream.push(wire, flags)?;
         let deadline = Instant::now() + self.stream_wait;
         // Not taken within the bound: it stays queued, in order, for the next call.
-        stream
-            .pump(&self.control, &self.services, deadline)
-            .map(drop)
+        stream.pump(&self.link, &self.services, deadline).map(drop)
     }
 
     /// A sequence id no other demonstration of this memory uses (nor was handed out
@@ -401,14 +403,13 @@ impl Client {
         options: PredictOptions,
     ) -> Result<Prediction, RequestError> {
         let query = types::query(self.used_joints(joints))?;
-        let request = Request::predict(0, self.memory, query)
-            .with_flags(types::predict_flags(options))
-            .with_history(earlier);
-        let started = Instant::now();
-        let wire = self
+        let mut request =
+            Request::predict(0, self.memory, query).with_flags(types::predict_flags(options));
+        request.set_history(earlier);
+        let (wire, round_trip) = self
             .rpc
-            .call_with(request, self.timeout, |r| r.prediction)?;
-        Ok(Prediction::from_wire(&wire, started.elapsed()))
+            .call_with(&mut request, self.timeout, |r| r.prediction)?;
+        Ok(Prediction::from_wire(&wire, round_trip))
     }
 
     /// Closed loop on a k-fold memory: predicts from `joints` with the history this client
@@ -530,7 +531,7 @@ impl Client {
                 return self.call(request);
             };
             let delivered = stream
-                .pump(&self.control, &self.services, deadline)
+                .pump(&self.link, &self.services, deadline)
                 .map_err(|e| RequestError::Protocol(e.to_string()))?;
             if !delivered {
                 return Err(not_delivered(stream, self.timeout));
@@ -610,6 +611,19 @@ fn not_delivered(stream: &Stream, timeout: Duration) -> RequestError {
         None => RequestError::Timeout(timeout),
     }
 }
+
+// SAFETY: a client's shared-memory ports are iceoryx2's single-threaded kind (`ipc`), which
+// share their node's state through `Rc`s: neither `Send` nor `Sync`. Every one of those
+// handles (node, port factories, ports, a pending answer) is made from the node in `link`
+// and kept inside this value, none is handed out, and a pending answer lives within one call.
+// `control` has a node of its own (it is handed out as `&mut` and may be swapped away, with
+// all of its handles: `Control`'s own `Send`). Moving the whole value moves every `Rc` of its node together, so no
+// reference count is ever touched from two threads. The value stays `!Sync` (its fields
+// are), so two threads can never use it at once. iceoryx2 keeps no thread-bound state in
+// these ports (no thread ids, thread-locals or thread-owned locks). The mutex-protected
+// kind (`ipc_threadsafe`) would make this automatic at the price of a lock around every port
+// operation: 0.1-0.15 us of a 1 us round trip (BENCHMARKS.md, "The IPC floor, profiled").
+unsafe impl Send for Client {}
 
 /// A [`Client`] can move to the thread that runs the control loop.
 const _: () = {

@@ -9,7 +9,7 @@ use iceoryx2::port::event_id::EventId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::{
-    FileDescriptorBased as _, FileName, SemanticString, SignalHandlingMode, ipc_threadsafe,
+    FileDescriptorBased as _, FileName, SemanticString, SignalHandlingMode, ipc,
 };
 use iceoryx2::service::builder::event::EventOpenError;
 use iceoryx2::service::port_factory::PortFactory as _;
@@ -38,7 +38,7 @@ pub(crate) fn interrupted(check: &Option<InterruptCheck>, last: &mut Instant) ->
 }
 
 /// A node in the domain's iceoryx2 prefix. Signal handling stays with the application.
-pub(crate) fn node(domain: &str) -> Result<Node<ipc_threadsafe::Service>, ConnectError> {
+pub(crate) fn node(domain: &str) -> Result<Node<ipc::Service>, ConnectError> {
     if !names::valid_domain(domain) {
         return Err(ConnectError::InvalidName {
             name: domain.to_owned(),
@@ -51,7 +51,7 @@ pub(crate) fn node(domain: &str) -> Result<Node<ipc_threadsafe::Service>, Connec
     NodeBuilder::new()
         .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc_threadsafe::Service>()
+        .create::<ipc::Service>()
         .map_err(|e| {
             permission_problem(domain)
                 .unwrap_or_else(|| ConnectError::Ipc(format!("creating a node: {e:?}")))
@@ -103,10 +103,10 @@ pub(crate) fn random_stream_id() -> u64 {
 }
 
 pub(crate) struct RpcClient {
-    factory: PortFactory<ipc_threadsafe::Service, Request, (), Response, ()>,
-    client: IpcClient<ipc_threadsafe::Service, Request, (), Response, ()>,
-    wake: Notifier<ipc_threadsafe::Service>,
-    reply: Listener<ipc_threadsafe::Service>,
+    factory: PortFactory<ipc::Service, Request, (), Response, ()>,
+    client: IpcClient<ipc::Service, Request, (), Response, ()>,
+    wake: Notifier<ipc::Service>,
+    reply: Listener<ipc::Service>,
     poll: Poll,
     next_id: u64,
     /// Blocking calls in a row whose answer did not come while spinning.
@@ -149,7 +149,7 @@ fn wake_error(service: &str, e: &EventOpenError) -> ConnectError {
 
 impl RpcClient {
     pub(crate) fn open(
-        node: &Node<ipc_threadsafe::Service>,
+        node: &Node<ipc::Service>,
         services: &RpcServices,
         poll: Poll,
     ) -> Result<Self, ConnectError> {
@@ -261,35 +261,39 @@ impl RpcClient {
     }
 
     /// Sends `request` (its id is assigned here) and returns what `read` takes from the
-    /// daemon's one answer. An error status becomes [`RequestError::Refused`].
+    /// daemon's one answer, and the round trip. An error status becomes
+    /// [`RequestError::Refused`].
     pub(crate) fn call<R>(
         &mut self,
-        mut request: Request,
+        request: &mut Request,
         timeout: Duration,
         read: fn(&Response) -> R,
-    ) -> Result<R, RequestError> {
+    ) -> Result<(R, Duration), RequestError> {
         request.request_id = self.next_id;
         self.next_id += 1;
         if self.poll == Poll::Blocking {
-            request = request.with_reply_listener(self.reply.id().value());
+            request.set_reply_listener(self.reply.id().value());
         }
         // A barrier sets its own (shorter) wait for the daemon.
         if request.timeout_ms == 0 {
-            request = request.with_timeout(timeout);
+            request.set_timeout(timeout);
         }
-        let deadline = Instant::now() + timeout;
-        self.exchange(&request, deadline, timeout, read)
+        self.exchange(request, timeout, read)
     }
 
     fn exchange<R>(
         &mut self,
         request: &Request,
-        deadline: Instant,
         timeout: Duration,
         read: fn(&Response) -> R,
-    ) -> Result<R, RequestError> {
+    ) -> Result<(R, Duration), RequestError> {
+        // One clock reading before and one after, on the path of an answer that comes at
+        // once: each costs tens of nanoseconds of a round trip of about one microsecond.
+        let started = Instant::now();
+        let deadline = started + timeout;
         let mut resent = false;
-        let mut asked = Instant::now();
+        let mut asked = started;
+        let mut sent = started;
         // The servers are counted (iceoryx2 scans their slots: 0.2-0.5 µs, a fifth of a
         // round trip) only when the last call found none or went unanswered, and on a
         // resend. While a daemon answers, a request sent after it went away shows as a
@@ -321,7 +325,6 @@ impl RpcClient {
             if let Err(e) = self.wake.notify() {
                 tracing::debug!(error = ?e, "waking the daemon failed");
             }
-            let sent = Instant::now();
             let spin = self.slow_streak < SLOW_STREAK
                 || request.request_id.is_multiple_of(SPIN_PROBE_EVERY);
             let spin_for = (2 * self.recent_rtt).clamp(SPIN_FIRST, SPIN_MAX);
@@ -335,7 +338,7 @@ impl RpcClient {
             loop {
                 match pending.receive() {
                     Ok(Some(response)) => {
-                        let rtt = sent.elapsed();
+                        let rtt = started.elapsed();
                         self.recent_rtt = (self.recent_rtt * 7 + rtt) / 8;
                         if !slept {
                             self.slow_streak = 0;
@@ -346,7 +349,7 @@ impl RpcClient {
                         // and each cache line not read is one the daemon's core keeps.
                         let answer = response.payload();
                         self.answered_last = true;
-                        return check_status(answer).map(|()| read(answer));
+                        return check_status(answer).map(|()| (read(answer), rtt));
                     }
                     Ok(None) => {}
                     Err(e) => return Err(RequestError::Protocol(format!("receiving: {e:?}"))),
@@ -365,6 +368,7 @@ impl RpcClient {
                     }
                     resent = true;
                     count_servers = true;
+                    sent = Instant::now();
                     continue 'send;
                 }
                 let now = Instant::now();
@@ -447,25 +451,28 @@ impl Rpc {
     /// error status becomes [`RequestError::Refused`] and its kin.
     pub(crate) fn call(
         &mut self,
-        request: Request,
+        mut request: Request,
         timeout: Duration,
     ) -> Result<Response, RequestError> {
-        self.call_with(request, timeout, |r| *r)
+        self.call_with(&mut request, timeout, |r| *r)
+            .map(|(r, _)| r)
     }
 
-    /// [`Rpc::call`], returning only what `read` takes from the answer (read in place).
+    /// [`Rpc::call`], returning only what `read` takes from the answer (read in place), and
+    /// the round trip.
     pub(crate) fn call_with<R>(
         &mut self,
-        request: Request,
+        request: &mut Request,
         timeout: Duration,
         read: fn(&Response) -> R,
-    ) -> Result<R, RequestError> {
+    ) -> Result<(R, Duration), RequestError> {
         match self {
             Rpc::Shm(c) => c.call(request, timeout, read),
             #[cfg(feature = "zenoh")]
             Rpc::Zenoh(c) => {
-                let response = c.exchange(request, timeout)?;
-                check_status(&response).map(|()| read(&response))
+                let started = Instant::now();
+                let response = c.exchange(*request, timeout)?;
+                check_status(&response).map(|()| (read(&response), started.elapsed()))
             }
         }
     }

@@ -17,14 +17,14 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::CallbackProgression;
-use iceoryx2::prelude::ipc_threadsafe;
+use iceoryx2::prelude::ipc;
 use iceoryx2::service::builder::event::EventOpenError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as StreamFactory;
 use sdm_proto::prelude::*;
 
-use crate::control::{Control, Link};
+use crate::control::Link;
 use crate::error::StreamError;
 use crate::types::StreamQueue;
 
@@ -163,12 +163,12 @@ impl Stream {
     /// Returns whether all were taken; what was not stays queued.
     pub(crate) fn pump(
         &mut self,
-        control: &Control,
+        link: &Link,
         services: &MemoryServices,
         deadline: Instant,
     ) -> Result<bool, StreamError> {
         #[cfg(feature = "zenoh")]
-        if let Link::Zenoh(r) = control.link() {
+        if let Link::Zenoh(r) = link {
             // Zenoh takes every sample (congestion control `Block`); whether a daemon got
             // them, and which it owes, the next barrier says.
             let _ = deadline;
@@ -187,7 +187,7 @@ impl Stream {
             }
             if self.ports.is_none() {
                 // No stream service: no daemon serves the memory now; the samples wait.
-                self.ports = open_stream(control, services)?;
+                self.ports = open_stream(link, services)?;
                 if self.ports.is_none() {
                     let now = Instant::now();
                     if now >= deadline {
@@ -247,9 +247,9 @@ impl Stream {
 }
 
 struct StreamPorts {
-    factory: StreamFactory<ipc_threadsafe::Service, StreamSample, ()>,
-    publisher: Publisher<ipc_threadsafe::Service, StreamSample, ()>,
-    wake: Notifier<ipc_threadsafe::Service>,
+    factory: StreamFactory<ipc::Service, StreamSample, ()>,
+    publisher: Publisher<ipc::Service, StreamSample, ()>,
+    wake: Notifier<ipc::Service>,
     /// The daemon subscribers the queue was handed to: when they change, the daemon
     /// restarted and what it had not confirmed is sent again before anything new.
     subscribers: Vec<UniqueSubscriberId>,
@@ -267,7 +267,7 @@ impl StreamPorts {
 }
 
 /// Connects the subscriber of a daemon that started since the last send.
-fn connect(publisher: &Publisher<ipc_threadsafe::Service, StreamSample, ()>) {
+fn connect(publisher: &Publisher<ipc::Service, StreamSample, ()>) {
     if let Err(e) = publisher.update_connections() {
         tracing::debug!(error = ?e, "connecting the publisher failed");
     }
@@ -308,13 +308,10 @@ fn remote_stream<'a>(
 
 /// The stream's ports, or `None` while the daemon's stream service does not exist (it
 /// creates it; a client never does).
-fn open_stream(
-    control: &Control,
-    services: &MemoryServices,
-) -> Result<Option<StreamPorts>, StreamError> {
+fn open_stream(link: &Link, services: &MemoryServices) -> Result<Option<StreamPorts>, StreamError> {
     // A single arm without the `zenoh` feature.
     #[allow(clippy::infallible_destructuring_match)]
-    let node = match control.link() {
+    let node = match link {
         Link::Shm(node) => node,
         #[cfg(feature = "zenoh")]
         Link::Zenoh(_) => {

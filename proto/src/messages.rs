@@ -477,19 +477,35 @@ impl Request {
 
     /// Sets `reply_listener` from a listener id (`listener.id().value()`).
     pub const fn with_reply_listener(mut self, listener_id: u128) -> Self {
-        self.reply_listener = [listener_id as u64, (listener_id >> 64) as u64];
+        self.set_reply_listener(listener_id);
         self
+    }
+
+    /// [`Request::with_reply_listener`] in place (a request is 1144 bytes: not moved).
+    pub const fn set_reply_listener(&mut self, listener_id: u128) {
+        self.reply_listener = [listener_id as u64, (listener_id >> 64) as u64];
     }
 
     /// Sets `timeout_ms` (saturating at `u32::MAX` ms).
     pub fn with_timeout(mut self, timeout: std::time::Duration) -> Self {
-        self.timeout_ms = u32::try_from(timeout.as_millis()).unwrap_or(u32::MAX);
+        self.set_timeout(timeout);
         self
+    }
+
+    /// [`Request::with_timeout`] in place.
+    pub fn set_timeout(&mut self, timeout: std::time::Duration) {
+        self.timeout_ms = u32::try_from(timeout.as_millis()).unwrap_or(u32::MAX);
     }
 
     /// Sets `history` and `history_len` from the joints of earlier states, most recent first
     /// (at most [`MAX_HISTORY`] of them and [`MAX_JOINTS`] values each are taken).
     pub fn with_history<J: AsRef<[f64]>>(mut self, history: &[J]) -> Self {
+        self.set_history(history);
+        self
+    }
+
+    /// [`Request::with_history`] in place.
+    pub fn set_history<J: AsRef<[f64]>>(&mut self, history: &[J]) {
         self.history = [[0.0; MAX_JOINTS]; MAX_HISTORY];
         let n = history.len().min(MAX_HISTORY);
         for (slot, joints) in self.history.iter_mut().zip(&history[..n]) {
@@ -498,7 +514,6 @@ impl Request {
             slot[..k].copy_from_slice(&joints[..k]);
         }
         self.history_len = n as u32;
-        self
     }
 
     /// The used history entries (`history_len` clamped to [`MAX_HISTORY`]).

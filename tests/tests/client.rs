@@ -41,6 +41,35 @@ fn a_client_built_in_main_works_in_the_control_thread() {
     assert_eq!(joined.state.map(|s| s.index), Some(1));
 }
 
+/// `Client::control` hands the control connection out as `&mut`, so it can be swapped out of
+/// a client and moved to another thread. The client's own ports come from a node of their
+/// own (the `Send` of sdm_client's `Client`), so both go on working: the control connection
+/// asked 200 times on the other thread while the client streams and predicts on this one.
+#[test]
+fn a_control_connection_taken_from_a_client_works_on_another_thread() {
+    let domain = Domain::new("swap");
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+    let mut client = Client::builder().domain(daemon.domain()).connect().unwrap();
+    let replacement = sdm_client::Control::connect(daemon.domain()).unwrap();
+    let taken = std::mem::replace(client.control(), replacement);
+    let other = std::thread::spawn(move || {
+        let mut taken = taken;
+        (0..200)
+            .map(|_| taken.status().unwrap().pid)
+            .collect::<Vec<_>>()
+    });
+    for i in 0..100 {
+        client.stream(&state(3, i)).unwrap();
+        client.predict(&state(3, 0).joints).unwrap();
+    }
+    let pids = other.join().unwrap();
+    assert!(pids.iter().all(|&p| p == daemon.pid()), "{pids:?}");
+    let stats = client.flush().unwrap();
+    assert_eq!((stats.stream_samples, stats.predictions), (100, 100));
+    assert!(client.control().status().is_ok());
+}
+
 /// The state letter of a process (`T`: stopped), from /proc.
 fn process_state(pid: u32) -> Option<char> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
