@@ -1,11 +1,11 @@
 //! Translation between the wire contract (`sdm_proto`) and the engine.
 
 use sdm_proto::{
-    DEFAULT_JOINT_COUNT, ErrorCode, MAX_JOINTS, PREDICTION_FLAG_CLAMPED, PREDICTION_FLAG_JUMP,
-    PREDICTION_FLAG_REFUSED, Refusal, Request, SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT,
-    SPEC_LEARNING_RATE, SPEC_MAX_STEP, SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY,
-    SPEC_PRESENT_KNOWN, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED, WireField, WireMemorySpec,
-    WirePrediction, WireState, field,
+    DEFAULT_JOINT_COUNT, ErrorCode, MAX_HISTORY, MAX_JOINTS, PREDICTION_FLAG_CLAMPED,
+    PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, Refusal, Request, SPEC_CAPACITY, SPEC_FOLDS,
+    SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP, SPEC_MIN_ACTIVE, SPEC_MIN_STEP,
+    SPEC_NOVELTY, SPEC_PRESENT_KNOWN, SPEC_RADIUS, SPEC_READ_GAIN, SPEC_SEED, WireField,
+    WireMemorySpec, WirePrediction, WireState, field,
 };
 
 use crate::engine::{
@@ -67,15 +67,29 @@ fn slots_past(slots: &[f64; MAX_JOINTS], joints: usize) -> Result<[f64; MAX_JOIN
     }
 }
 
+/// A prediction's query and the states before it, as taken off the wire (`[0]` the query).
+/// On the stack: a request carries at most 1 + [`MAX_HISTORY`] of them, and a `Vec` was an
+/// allocation and a free on every prediction's path.
+#[derive(Debug)]
+pub(crate) struct History {
+    rows: [[f64; MAX_JOINTS]; 1 + MAX_HISTORY],
+    len: usize,
+}
+
+impl std::ops::Deref for History {
+    type Target = [[f64; MAX_JOINTS]];
+
+    fn deref(&self) -> &Self::Target {
+        &self.rows[..self.len]
+    }
+}
+
 /// The query and the history of a predict for a memory of `joints` joints: the current
 /// joints first, then the earlier states, most recent first, each with the query's joint
 /// count. Entries past `history_len` must be zero, like unused joint slots: values there
 /// mean a sender whose count and data disagree, and a silently shorter history would read
 /// other folds.
-pub(crate) fn history_from_wire(
-    r: &Request,
-    joints: usize,
-) -> Result<Vec<[f64; MAX_JOINTS]>, Refusal> {
+pub(crate) fn history_from_wire(r: &Request, joints: usize) -> Result<History, Refusal> {
     let current = joints_from_wire(&r.state, joints)?;
     let used = r.history().len();
     if let Some(k) = r.history[used..]
@@ -91,16 +105,18 @@ pub(crate) fn history_from_wire(
             ),
         ));
     }
-    let mut out = Vec::with_capacity(1 + used);
-    out.push(current);
+    let mut out = History {
+        rows: [[0.0; MAX_JOINTS]; 1 + MAX_HISTORY],
+        len: 1 + used,
+    };
+    out.rows[0] = current;
     for (k, h) in r.history().iter().enumerate() {
-        let slots = slots_past(h, joints).map_err(|_| {
+        out.rows[1 + k] = slots_past(h, joints).map_err(|_| {
             refusal(
                 ErrorCode::WrongDimension,
                 format!("history[{k}] has values past joint {joints}"),
             )
         })?;
-        out.push(slots);
     }
     Ok(out)
 }
