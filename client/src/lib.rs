@@ -616,13 +616,14 @@ fn not_delivered(stream: &Stream, timeout: Duration) -> RequestError {
 // share their node's state through `Rc`s: neither `Send` nor `Sync`. Every one of those
 // handles (node, port factories, ports, a pending answer) is made from the node in `link`
 // and kept inside this value, none is handed out, and a pending answer lives within one call.
-// `control` has a node of its own (it is handed out as `&mut` and may be swapped away, with
-// all of its handles: `Control`'s own `Send`). Moving the whole value moves every `Rc` of its node together, so no
-// reference count is ever touched from two threads. The value stays `!Sync` (its fields
-// are), so two threads can never use it at once. iceoryx2 keeps no thread-bound state in
-// these ports (no thread ids, thread-locals or thread-owned locks). The mutex-protected
-// kind (`ipc_threadsafe`) would make this automatic at the price of a lock around every port
-// operation: 0.1-0.15 us of a 1 us round trip (BENCHMARKS.md, "The IPC floor, profiled").
+// `control` has a node of its own: it is handed out as `&mut` and may be swapped away, with
+// all of its handles (`Control`'s own `Send`). Moving the whole value moves every `Rc` of its
+// node together, so no reference count is ever touched from two threads. The value stays
+// `!Sync` (its fields are), so two threads can never use it at once. iceoryx2 keeps no
+// thread-bound state in these ports (no thread ids, thread-locals or thread-owned locks).
+// The mutex-protected kind (`ipc_threadsafe`) would make this automatic at the price of a
+// lock around every port operation: 0.27 us of a spinning round trip of 2.1 us
+// (BENCHMARKS.md, "The IPC floor, profiled").
 unsafe impl Send for Client {}
 
 /// A [`Client`] can move to the thread that runs the control loop.
