@@ -622,8 +622,9 @@ fn not_delivered(stream: &Stream, timeout: Duration) -> RequestError {
 // `!Sync` (its fields are), so two threads can never use it at once. iceoryx2 keeps no
 // thread-bound state in these ports (no thread ids, thread-locals or thread-owned locks).
 // The mutex-protected kind (`ipc_threadsafe`) would make this automatic at the price of a
-// lock around every port operation: 0.27 us of a spinning round trip of 2.1 us
-// (BENCHMARKS.md, "The IPC floor, profiled").
+// lock around every port operation (leaving it, with four fewer clock readings per call,
+// took 0.27 us off a spinning round trip of 2.4 us: BENCHMARKS.md, "The IPC floor,
+// profiled").
 unsafe impl Send for Client {}
 
 /// A [`Client`] can move to the thread that runs the control loop.
