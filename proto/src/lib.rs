@@ -85,9 +85,9 @@ pub use messages::{
 };
 pub use name::{NAME_CAPACITY, NAME_MAX_LEN, NameError, WireName, validate_name};
 pub use spec::{
-    SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE, SPEC_MAX_STEP,
-    SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY, SPEC_PRESENT_KNOWN, SPEC_RADIUS, SPEC_READ_GAIN,
-    SPEC_SEED, WireField, WireMemorySpec, field,
+    DERIVED_RESOLUTION, SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE,
+    SPEC_MAX_STEP, SPEC_MIN_ACTIVE, SPEC_MIN_STEP, SPEC_NOVELTY, SPEC_PRESENT_KNOWN, SPEC_RADIUS,
+    SPEC_READ_GAIN, SPEC_SEED, WireField, WireMemorySpec, field,
 };
 
 /// The version of this contract, carried as the first field of every message. Bump it (and
@@ -100,10 +100,10 @@ pub mod prelude {
     pub use crate::names::{self, MemoryServices, RpcServices};
     pub use crate::qos::{self, wake_id};
     pub use crate::{
-        Allocation, CONTRACT_VERSION, DaemonState, ErrorCode, FIELD_COUNT, Fallback, JumpPolicy,
-        MAX_HISTORY, MAX_JOINTS, MAX_MEMORIES, MAX_NAMES, MEAN_DISTANCE_EXACT_LIMIT,
-        MEMORY_ROLE_PRIMARY, MEMORY_ROLE_REPLICA, MESSAGE_CAPACITY, MemoryState, Mode,
-        NAME_MAX_LEN, NameError, Op, OpScope, POSE_LEN, PREDICTION_FLAG_CLAMPED,
+        Allocation, CONTRACT_VERSION, DERIVED_RESOLUTION, DaemonState, ErrorCode, FIELD_COUNT,
+        Fallback, JumpPolicy, MAX_HISTORY, MAX_JOINTS, MAX_MEMORIES, MAX_NAMES,
+        MEAN_DISTANCE_EXACT_LIMIT, MEMORY_ROLE_PRIMARY, MEMORY_ROLE_REPLICA, MESSAGE_CAPACITY,
+        MemoryState, Mode, NAME_MAX_LEN, NameError, Op, OpScope, POSE_LEN, PREDICTION_FLAG_CLAMPED,
         PREDICTION_FLAG_JUMP, PREDICTION_FLAG_REFUSED, REQUEST_FLAG_MEAN_DISTANCE,
         REQUEST_FLAG_NO_FALLBACK, REQUEST_FLAG_SKIP_MEAN_DISTANCE, ReadRule, Reallocation, Refusal,
         Request, Response, SPEC_CAPACITY, SPEC_FOLDS, SPEC_JOINT_COUNT, SPEC_LEARNING_RATE,

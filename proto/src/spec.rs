@@ -103,6 +103,11 @@ pub const SPEC_MIN_STEP: u32 = 1 << 8;
 pub const SPEC_MAX_STEP: u32 = 1 << 9;
 /// `WireMemorySpec::present` bit: `joint_count` is set.
 pub const SPEC_JOINT_COUNT: u32 = 1 << 10;
+/// `WireStats::derived` bit (never a `present` bit): the joints' resolution in
+/// `WireStats::spec.fields` follows the data. A binary or sum-code memory created without
+/// joint fields, radius, `min_step` or `max_step` derives it from its first take, as it
+/// derives the radius and the step; before that take ends the fields hold the default 0.1°.
+pub const DERIVED_RESOLUTION: u32 = 1 << 16;
 /// Every `WireMemorySpec::present` bit this contract version defines; other bits are refused
 /// with [`ErrorCode::InvalidRequest`](crate::ErrorCode::InvalidRequest).
 pub const SPEC_PRESENT_KNOWN: u32 = (1 << 11) - 1;

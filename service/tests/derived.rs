@@ -114,51 +114,133 @@ fn a_default_memory_holds_its_first_take_until_it_ends_then_derives_its_settings
 #[test]
 fn the_derived_settings_scale_with_the_motion() {
     for mode in MODES {
-        // The base take (×1) is one above the quantised modes' floor: sum-code's L1 / 220
-        // reaches 4 levels at about 880 levels of L1 extent, three times this 32° take.
-        let base = if mode == Mode::SumCode { 3.0 } else { 1.0 };
+        // The quantised modes' level follows the motion too, so their step and radius in
+        // levels stay the same and their step in degrees scales.
         let at = |f: f64| {
-            let m = learnt(MemoryConfig::defaults(mode), &[take(1, 1000, base * f)]);
-            (m.config().radius, m.config().min_step, m.len())
+            let m = learnt(MemoryConfig::defaults(mode), &[take(1, 1000, f)]);
+            let c = m.config();
+            (c.radius, c.min_step, m.len(), c.fields[1].resolution)
         };
-        let (r1, s1, n1) = at(1.0);
-        // Joint 2 spans 20° × the factor from 30°: beyond 8 it leaves the ±185° range.
-        for f in [0.1, 0.2, 0.5, 2.0, 4.0]
-            .into_iter()
-            .filter(|f| base * f <= 8.0)
-        {
-            let (r, s, n) = at(f);
-            // The step follows the motion exactly (up to rounding of the extent in levels),
-            // down to a quantised mode's floor of a few levels, below which two samples of
-            // a resting arm differ by quantisation and noise alone.
-            let floor = match mode {
-                Mode::Arithmetic => 0.0,
-                Mode::SumCode => scale::SUM_CODE_MIN_STEP_LEVELS,
-                Mode::Binary => scale::BINARY_MIN_STEP_LEVELS,
-            };
-            assert!(s1 > floor, "{mode:?}: the ×1 take is above the floor");
-            let expected = (s1 * f).max(floor);
-            assert!(
-                (s - expected).abs() / expected < 1e-9,
-                "{mode:?} ×{f}: step {s}, expected {expected} (×1: {s1})"
-            );
-            if mode == Mode::Arithmetic {
-                assert!(
-                    (r - r1 * f).abs() / (r1 * f) < 1e-9,
-                    "{mode:?} ×{f}: radius {r} vs {r1}"
-                );
+        let (r1, s1, n1, q1) = at(1.0);
+        // Below ×0.5 this 32° take's L1 extent over 1600 levels is finer than the ±185°
+        // range holds in 65535 levels, above ×5 coarser than 0.1° (see the test below).
+        for f in [0.5, 2.0, 4.0] {
+            let (r, s, n, q) = at(f);
+            match mode {
+                Mode::Arithmetic => {
+                    assert!(
+                        (s - s1 * f).abs() / (s1 * f) < 1e-9,
+                        "×{f}: step {s} vs {s1}"
+                    );
+                    assert!(
+                        (r - r1 * f).abs() / (r1 * f) < 1e-9,
+                        "×{f}: radius {r} vs {r1}"
+                    );
+                    assert_eq!(q, q1, "arithmetic keeps its fields");
+                }
+                Mode::Binary | Mode::SumCode => {
+                    // Up to the rounding of the range to whole levels (370° in thousands).
+                    assert!(
+                        (q - q1 * f).abs() / (q1 * f) < 1e-3,
+                        "{mode:?} ×{f}: {q} vs {q1}"
+                    );
+                    assert!(
+                        (s - s1).abs() / s1 < 1e-2,
+                        "{mode:?} ×{f}: {s} levels vs {s1}"
+                    );
+                    // A radius in bits: the same or a bit apart (a natural-binary code's
+                    // bits are not its levels).
+                    assert!((r - r1).abs() <= 1.0, "{mode:?} ×{f}: radius {r} vs {r1}");
+                }
             }
-            // And so the take keeps about as many states at every scale — down to where a
-            // quantised mode's step stops at its floor: ×0.1 of this 32° take spans 32
-            // levels, a handful of steps of 4 or 6 levels.
+            // And so the take keeps about as many states at every scale.
             let ratio = n as f64 / n1 as f64;
-            let at_floor = s > s1 * f * (1.0 + 1e-9);
             assert!(
-                at_floor || (0.75..=1.35).contains(&ratio),
+                (0.75..=1.35).contains(&ratio),
                 "{mode:?} ×{f}: {n} locations against {n1} at ×1"
             );
         }
     }
+}
+
+/// The derived resolution of binary and sum-code: the take's L1 extent over 1600 levels,
+/// each joint's range cut into whole levels — at most 65535, so a motion too small for
+/// that in its range gets the finest level the range has, never an invalid one; and never
+/// coarser than the configured 0.1°, which a large motion keeps.
+#[test]
+fn the_derived_resolution_follows_the_take_down_to_the_finest_level_of_the_range() {
+    for mode in [Mode::Binary, Mode::SumCode] {
+        let provisional = MemoryConfig::defaults(mode);
+        assert!(provisional.derive.resolution, "{mode:?}");
+        let m = learnt(provisional.clone(), &[take(1, 1000, 1.0)]);
+        let l1: f64 = m.scale().unwrap().extent.iter().sum();
+        for f in &m.config().fields[..DEFAULT_JOINTS] {
+            let levels = f64::from(f.levels());
+            assert!(((f.max - f.min) / levels - f.resolution).abs() < 1e-12);
+            let want = l1 / scale::RESOLUTION_LEVELS_PER_EXTENT;
+            assert!((f.resolution - want).abs() / want < 1e-3, "{mode:?}: {f:?}");
+        }
+        // The pose fields are not joints: as configured.
+        assert_eq!(
+            m.config().fields[DEFAULT_JOINTS + 2..],
+            provisional.fields[DEFAULT_JOINTS + 2..]
+        );
+        let tiny = learnt(MemoryConfig::defaults(mode), &[take(1, 1000, 0.05)]);
+        for f in &tiny.config().fields[..DEFAULT_JOINTS] {
+            assert_eq!(f.levels(), 65535, "{mode:?}: {f:?}");
+        }
+        // Still a memory that follows its take.
+        assert!(tiny.len() >= 15, "{mode:?}: {} locations", tiny.len());
+        // ×8: an L1 extent of 256°, 0.16° a level over 1600 levels; 0.1° is kept.
+        let large = learnt(MemoryConfig::defaults(mode), &[take(1, 1000, 8.0)]);
+        assert_eq!(large.config().fields, provisional.fields, "{mode:?}");
+        assert!(
+            large.config().derive.resolution,
+            "{mode:?}: derived, as 0.1°"
+        );
+    }
+}
+
+/// What fixes a level keeps it: joint fields, a radius, a step or a jump limit given (all
+/// in levels or bits), counter storage (its size is a counter per level), arithmetic mode.
+#[test]
+fn a_setting_counted_in_levels_keeps_the_resolution_as_given() {
+    use sdm_service::engine::{DEFAULT_FIELDS, Storage};
+    for mode in [Mode::Binary, Mode::SumCode] {
+        let fixed = [
+            MemoryConfig::builder(mode).radius(3.0).build().unwrap(),
+            MemoryConfig::builder(mode).min_step(5.0).build().unwrap(),
+            MemoryConfig::builder(mode)
+                .max_step(Some(50.0))
+                .build()
+                .unwrap(),
+            MemoryConfig::builder(mode)
+                .fields(DEFAULT_FIELDS)
+                .build()
+                .unwrap(),
+            MemoryConfig::builder(mode)
+                .storage(Storage::Counters)
+                .build()
+                .unwrap(),
+        ];
+        for config in fixed {
+            assert!(!config.derive.resolution, "{mode:?}: {config:?}");
+            let m = learnt(config.clone(), &[take(1, 400, 1.0)]);
+            assert_eq!(m.config().fields, config.fields, "{mode:?}");
+        }
+        // Left at its defaults, the level follows the take.
+        let m = learnt(MemoryConfig::defaults(mode), &[take(1, 400, 1.0)]);
+        assert_ne!(
+            m.config().fields[1].resolution,
+            DEFAULT_FIELDS[1].resolution
+        );
+    }
+    assert!(!MemoryConfig::defaults(Mode::Arithmetic).derive.resolution);
+    let all = MemoryConfig::builder(Mode::Arithmetic)
+        .derive(Derive::ALL)
+        .build()
+        .unwrap();
+    assert!(!all.derive.resolution, "arithmetic has no level to derive");
 }
 
 #[test]

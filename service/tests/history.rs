@@ -450,7 +450,10 @@ fn a_binary_read_with_a_gain_screens_out_data_from_elsewhere_on_the_path() {
     };
     let q = at_levels(take1[1]);
     let mut paper = learn(MemoryConfig::paper(Mode::Binary));
-    let mut gain = learn(MemoryConfig::defaults(Mode::Binary));
+    // At the fixed 0.1° levels the codes above are built in.
+    let mut defaults = MemoryConfig::defaults(Mode::Binary);
+    defaults.fix_levels();
+    let mut gain = learn(defaults);
     assert_eq!(gain.neighbourhood_of(&q).unwrap().len(), 2);
 
     let p = paper.predict(&q).unwrap();

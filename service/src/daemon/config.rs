@@ -277,7 +277,7 @@ impl MemorySpec {
             max_step: config.max_step,
             jump: Some(config.jump),
             fields: Some(FieldsSpec {
-                joints: Some(f[0]),
+                joints: (!config.derive.resolution).then_some(f[0]),
                 x: Some(f[POSE_START]),
                 y: Some(f[POSE_START + 1]),
                 z: Some(f[POSE_START + 2]),
@@ -329,6 +329,7 @@ impl MemorySpec {
             if let Some(j) = f.joints {
                 let n = config.joint_count();
                 config.fields[..n].fill(j);
+                config.fix_levels();
             }
             for (k, v) in [f.x, f.y, f.z, f.roll, f.pitch, f.yaw]
                 .into_iter()

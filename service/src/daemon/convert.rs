@@ -277,6 +277,9 @@ pub(crate) fn derived_bits(c: &MemoryConfig) -> u32 {
     if c.max_step.is_none() {
         bits |= SPEC_MAX_STEP;
     }
+    if c.derive.resolution {
+        bits |= sdm_proto::DERIVED_RESOLUTION;
+    }
     bits
 }
 
@@ -418,6 +421,7 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
             ));
         }
         config.fields[j] = FieldRange::new(f.min, f.max, f.resolution);
+        config.fix_levels();
     }
     for k in 0..6 {
         let f = &s.fields[field::X + k];

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime};
 
-use crate::engine::{FIELD_NAMES, Memory, MemoryConfig, Observed, State};
+use crate::engine::{FIELD_NAMES, MAX_JOINTS, Memory, MemoryConfig, Observed, State};
 
 use super::error::{
     ApplyError, ConfigConflict, ConfigDifference, CreateError, Damage, ObserveError, OpenError,
@@ -706,6 +706,12 @@ pub fn config_differences(
         name(&stored.fallback),
         name(&requested.fallback),
     );
+    let levels = |derived: bool| if derived { "derived" } else { "as given" }.to_string();
+    check(
+        "resolution".into(),
+        levels(stored.derive.resolution),
+        levels(requested.derive.resolution),
+    );
     for (f, (a, b)) in stored.fields.iter().zip(&requested.fields).enumerate() {
         let field = FIELD_NAMES[f];
         check(
@@ -718,10 +724,12 @@ pub fn config_differences(
             a.max.to_string(),
             b.max.to_string(),
         );
+        // A derived joint resolution is the data's; that it is derived is checked above.
+        let derived_joint = f < MAX_JOINTS && stored.derive.resolution;
         check(
             format!("fields[{field}].resolution"),
-            a.resolution.to_string(),
-            b.resolution.to_string(),
+            setting(derived_joint, a.resolution),
+            setting(derived_joint && requested.derive.resolution, b.resolution),
         );
     }
     check(

@@ -304,8 +304,9 @@ pub struct MemoryConfig {
     pub max_step: Option<f64>,
     /// What a jump does.
     pub jump: JumpPolicy,
-    /// Which of `radius` and `min_step` follow the data (see [`Derive`]). Set by
-    /// [`MemoryConfig::defaults`]; the builder's `radius` and `min_step` clear their flag.
+    /// Which of `radius`, `min_step` and the joints' resolution follow the data (see
+    /// [`Derive`]). Set by [`MemoryConfig::defaults`]; the builder's setters clear their
+    /// flag.
     pub derive: Derive,
 }
 
@@ -320,6 +321,13 @@ pub struct Derive {
     pub radius: bool,
     /// The stream conditioning step follows the data.
     pub min_step: bool,
+    /// Binary and sum-code: the joints' quantisation step follows the data (their ranges
+    /// stay as configured; see [`super::scale::RESOLUTION_LEVELS_PER_EXTENT`]). Cleared by
+    /// anything that fixes what a level is: the joints' fields given, or a setting counted
+    /// in levels or bits (radius, conditioning step, jump limit) given. Never set in
+    /// arithmetic mode, whose addresses are not quantised, nor with counter storage, whose
+    /// size follows the number of levels.
+    pub resolution: bool,
 }
 
 impl Derive {
@@ -327,16 +335,27 @@ impl Derive {
     pub const ALL: Self = Self {
         radius: true,
         min_step: true,
+        resolution: true,
     };
     /// Every setting is as given (the paper's set-up, and every snapshot before format 3).
     pub const NONE: Self = Self {
         radius: false,
         min_step: false,
+        resolution: false,
     };
 
     /// Whether anything is derived.
     pub fn any(self) -> bool {
-        self.radius || self.min_step
+        self.radius || self.min_step || self.resolution
+    }
+
+    /// [`Derive::ALL`] as far as `mode` has the setting: no quantisation to derive in
+    /// arithmetic mode.
+    pub fn all_for(mode: Mode) -> Self {
+        Self {
+            resolution: mode != Mode::Arithmetic,
+            ..Self::ALL
+        }
     }
 }
 
@@ -409,7 +428,7 @@ impl MemoryConfig {
             },
             max_step: None,
             jump: JumpPolicy::Flag,
-            derive: Derive::ALL,
+            derive: Derive::all_for(mode),
         }
     }
 
@@ -514,6 +533,13 @@ impl MemoryConfig {
     /// The number of joints, as an index bound.
     pub fn joint_count(&self) -> usize {
         (self.joints as usize).min(MAX_JOINTS)
+    }
+
+    /// Keeps the joints' quantisation as configured ([`Derive::resolution`] cleared): a
+    /// setting counted in levels or bits, or the joints' fields, has been given, and a level
+    /// must stay what it was when they were given.
+    pub fn fix_levels(&mut self) {
+        self.derive.resolution = false;
     }
 
     /// The quantisation of the joints in use.
@@ -648,6 +674,7 @@ impl MemoryConfigBuilder {
     pub fn radius(mut self, radius: f64) -> Self {
         self.config.radius = radius;
         self.config.derive.radius = false;
+        self.config.fix_levels();
         self
     }
     /// Which settings follow the data ([`Derive`]); a later `radius` or `min_step` still
@@ -709,6 +736,7 @@ impl MemoryConfigBuilder {
     /// Quantisation of all fields.
     pub fn fields(mut self, fields: [FieldRange; DATUM_FIELDS]) -> Self {
         self.config.fields = fields;
+        self.config.fix_levels();
         self
     }
     /// Seed of the memory's random number generator.
@@ -730,11 +758,15 @@ impl MemoryConfigBuilder {
     pub fn min_step(mut self, step: f64) -> Self {
         self.config.min_step = step;
         self.config.derive.min_step = false;
+        self.config.fix_levels();
         self
     }
     /// Jump limit (`None`: derived from the data).
     pub fn max_step(mut self, limit: Option<f64>) -> Self {
         self.config.max_step = limit;
+        if limit.is_some() {
+            self.config.fix_levels();
+        }
         self
     }
     /// What a jump does.
@@ -747,6 +779,12 @@ impl MemoryConfigBuilder {
     /// is then the same however it was built (or read back from the wire).
     pub fn build(mut self) -> Result<MemoryConfig, ConfigError> {
         self.config.validate()?;
+        // An arithmetic address is not quantised: nothing to derive, whatever `derive` said.
+        // Counter storage keeps a counter per level, so its size, checked against the
+        // limits here, must not change with the data.
+        if self.config.mode == Mode::Arithmetic || self.config.storage == Storage::Counters {
+            self.config.fix_levels();
+        }
         let used = self.config.joint_count();
         self.config.fields[used..MAX_JOINTS].fill(DEFAULT_JOINT_RANGE);
         Ok(self.config)

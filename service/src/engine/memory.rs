@@ -357,6 +357,21 @@ impl Memory {
     /// Takes `scale` as the memory's (from `take`'s states) and puts the derived settings
     /// in force, in every fold; the search structures are rebuilt for the new radius.
     pub(super) fn adopt_scale(&mut self, scale: Scale, take: &[State]) {
+        // The codec first: the step and the radius are counted in its levels. A memory
+        // that has only held its states has encoded nothing yet; one written directly
+        // ([`Memory::write`]) before its first take ended keeps the levels its locations
+        // were placed in.
+        if !self.is_empty() {
+            self.config.fix_levels();
+        }
+        if let Some(fields) = super::scale::derived_fields(&self.config, &scale) {
+            self.config.fields[..fields.len()].copy_from_slice(&fields);
+            self.codec = Codec::new(&self.config);
+            for fold in &mut self.folds {
+                fold.config.fields = self.config.fields;
+                fold.codec = Codec::new(&fold.config);
+            }
+        }
         let (min_step, radius) =
             super::scale::derived_settings(&self.config, &self.codec, &scale, take);
         self.config.min_step = min_step;

@@ -77,6 +77,29 @@ pub const BINARY_RADIUS_QUANTILE: f64 = 0.1;
 /// Binary: the fraction of the take's nearest-neighbour Hamming distance the radius is
 /// (see [`BINARY_RADIUS_QUANTILE`]).
 pub const BINARY_RADIUS_FRACTION: f64 = 0.25;
+/// Binary and sum-code: a take's L1 joint extent (degrees, summed over the joints) over the
+/// derived quantisation step, so that a motion spans the same number of levels at any
+/// scale. At the fixed 0.1° a planar motion of 10–30° in two joints spans 400 levels at ×1
+/// and 80 at ×0.2, where one level is 1.5 % of the motion and the quantised modes fell
+/// behind replay (binary 1.38×, sum-code 1.15× the decaying replay over the grid's ×0.2
+/// half). On the issue-22 grid (`sim-arm generalise --grid`, grid mean of the normalised
+/// DTW, goals of 504, with the noise floors below), binary / sum-code: 400 levels 2.82 /
+/// 2.34 %; 800 2.36 / 2.31 %; 1600 2.30 / 2.30 %; 3200 and 6400 the same as 1600, against
+/// 2.73 / 2.47 % at the fixed 0.1°.
+pub const RESOLUTION_LEVELS_PER_EXTENT: f64 = 1600.0;
+/// Sum-code with a derived resolution: the smallest conditioning step is this many times
+/// the take's sensor noise, summed over the joints in levels ([`noise_levels_l1`]). A
+/// level of a derived resolution is no longer a fixed number of degrees, so the floor of
+/// [`SUM_CODE_MIN_STEP_LEVELS`] cannot be either: it is there to keep the noise of a
+/// resting arm from being learnt as motion, and the noise is measured on the take itself.
+/// On the grid (binary at 1×): 1× the noise 10.1 % (every noisy sample kept, the memory full
+/// of noise), 2× 2.34 % and 484 goals, 2.5× 2.33 % and 483, 3× 2.33 % and 480, 5× 2.38 %
+/// and 436. (4 levels at 0.1° was 3.3× the grid's 0.02° noise.)
+pub const SUM_CODE_NOISE_FLOOR: f64 = 2.5;
+/// Binary with a derived resolution: the smallest conditioning step in noise units (see
+/// [`SUM_CODE_NOISE_FLOOR`]). On the grid (sum-code at 2.5×): 0.7× 2.28 % and 490 goals, 1×
+/// 2.28 % and 490, 1.5× 2.27 % and 490, 3× 2.30 % and 478, 7.5× 2.45 % and 382.
+pub const BINARY_NOISE_FLOOR: f64 = 1.0;
 /// A take is held back until it ends; past this many states held back in all open
 /// sequences together the scale is taken from the largest of them, so that a stream that
 /// never ends cannot hold the memory's heap.
@@ -129,6 +152,60 @@ impl Scale {
     }
 }
 
+/// The joints' quantisation a memory derives from `scale` ([`Derive::resolution`]): each
+/// joint keeps its range, cut into whole levels ([`super::config::FieldRange::levels`]) as
+/// near as they come to the take's L1 extent over [`RESOLUTION_LEVELS_PER_EXTENT`], but
+/// never fewer than the configured levels (0.1° by default) nor more than 65535. Finer
+/// only: the PA10 tasks (150–350° of L1 extent) keep the 0.1° their settings were fitted
+/// at — a coarser 0.2° level lost to replay on tasks A–C with takes 3° apart (binary 1.48°
+/// against 1.41° at 10 Hz, `sim-arm/tests/generalisation.rs`) — while a motion of less
+/// than 160° gets finer levels, as many per extent at any scale. `None` when nothing is to
+/// be derived.
+pub(crate) fn derived_fields(config: &MemoryConfig, scale: &Scale) -> Option<Vec<FieldRange>> {
+    if !config.derive.resolution || config.mode == Mode::Arithmetic {
+        return None;
+    }
+    let joints = config.joint_count();
+    let l1: f64 = scale.extent[..joints].iter().sum();
+    let target = l1 / RESOLUTION_LEVELS_PER_EXTENT;
+    (target > 0.0 && target.is_finite()).then(|| {
+        config.fields[..joints]
+            .iter()
+            .map(|f| {
+                let span = f.max - f.min;
+                let levels = (span / target)
+                    .round()
+                    .clamp(f64::from(f.levels()), 65535.0);
+                FieldRange::new(f.min, f.max, span / levels)
+            })
+            .collect()
+    })
+}
+
+/// The take's sensor noise, summed over the joints, in levels of `codec`: per joint the
+/// median absolute second difference of its samples, scaled to a standard deviation
+/// (×1.4826 for a normal law, /√6 because a second difference of white noise has six times
+/// its variance). A smooth motion's own second differences are small beside the noise at
+/// dense rates; at 10 Hz they add to it, which only raises the floor a little.
+pub(crate) fn noise_levels_l1(take: &[State], codec: &Codec) -> f64 {
+    let mut total = 0.0;
+    let mut d: Vec<f64> = Vec::with_capacity(take.len());
+    for j in 0..codec.joints {
+        d.clear();
+        d.extend(
+            take.windows(3)
+                .map(|w| (w[2].joints[j] - 2.0 * w[1].joints[j] + w[0].joints[j]).abs()),
+        );
+        if d.is_empty() {
+            continue;
+        }
+        let mid = d.len() / 2;
+        let (_, median, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+        total += 1.4826 * *median / 6f64.sqrt() / codec.fields[j].resolution;
+    }
+    total
+}
+
 /// Where a setting's value in force came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -169,17 +246,27 @@ pub(crate) fn derived_settings(
     scale: &Scale,
     take: &[State],
 ) -> (f64, f64) {
-    let Derive { radius, min_step } = config.derive;
+    let Derive {
+        radius,
+        min_step,
+        resolution,
+    } = config.derive;
     let fields = &config.fields[..MAX_JOINTS];
+    // A floor in levels where a level is 0.1°; in noise units where a level follows the data.
+    let floor = |levels: f64, noise: f64| {
+        if resolution {
+            (noise * noise_levels_l1(take, codec)).max(1.0)
+        } else {
+            levels
+        }
+    };
     let step = if min_step {
         match config.mode {
             Mode::Arithmetic => scale.euclidean() / ARITHMETIC_STEPS_PER_EXTENT,
-            Mode::SumCode => {
-                (scale.levels_l1(fields) / SUM_CODE_STEPS_PER_EXTENT).max(SUM_CODE_MIN_STEP_LEVELS)
-            }
-            Mode::Binary => {
-                (scale.levels_l1(fields) / BINARY_STEPS_PER_EXTENT).max(BINARY_MIN_STEP_LEVELS)
-            }
+            Mode::SumCode => (scale.levels_l1(fields) / SUM_CODE_STEPS_PER_EXTENT)
+                .max(floor(SUM_CODE_MIN_STEP_LEVELS, SUM_CODE_NOISE_FLOOR)),
+            Mode::Binary => (scale.levels_l1(fields) / BINARY_STEPS_PER_EXTENT)
+                .max(floor(BINARY_MIN_STEP_LEVELS, BINARY_NOISE_FLOOR)),
         }
     } else {
         config.min_step

@@ -1,5 +1,6 @@
-//! The snapshot formats before joint counts (1 to 3), frozen: six joints everywhere, twelve
-//! datum fields. Each loads as the six-joint memory it was.
+//! The snapshot formats before the current one, frozen: format 4 (joint counts, no derived
+//! resolution), and before joint counts (1 to 3) six joints everywhere, twelve datum
+//! fields. Each loads as the memory it was.
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -13,6 +14,141 @@ use super::super::state::{DATUM_FIELDS, DEFAULT_JOINTS, MAX_JOINTS, POSE_START, 
 use super::super::store::{Addresses, Data, Store};
 use super::super::stream::{Steps, Stream};
 use super::{FoldImage, SNAPSHOT_FORMAT, SNAPSHOT_MAGIC, Snapshot};
+
+/// Which settings followed the data, as formats 3 and 4 stored it: no resolution was
+/// derived before format 5.
+#[derive(Serialize, Deserialize)]
+struct DeriveV4 {
+    radius: bool,
+    min_step: bool,
+}
+
+impl DeriveV4 {
+    fn upgrade(self) -> Derive {
+        Derive {
+            radius: self.radius,
+            min_step: self.min_step,
+            resolution: false,
+        }
+    }
+}
+
+/// The configuration as format 4 stored it.
+#[derive(Serialize, Deserialize)]
+struct ConfigV4 {
+    mode: Mode,
+    radius: f64,
+    capacity: u32,
+    min_active: u32,
+    novelty: Option<f64>,
+    reallocation: Reallocation,
+    learning_rate: f64,
+    storage: Storage,
+    read: Read,
+    fallback: Fallback,
+    joints: u32,
+    fields: [FieldRange; DATUM_FIELDS],
+    seed: u64,
+    folds: u32,
+    read_gain: f64,
+    min_step: f64,
+    max_step: Option<f64>,
+    jump: JumpPolicy,
+    derive: DeriveV4,
+}
+
+/// Format 4: format 3 with joint counts; the same as format 5 but for its configuration.
+#[derive(Serialize, Deserialize)]
+pub(super) struct SnapshotV4 {
+    magic: u32,
+    format: u32,
+    config: ConfigV4,
+    folds: Vec<FoldImage>,
+    streams: Vec<(u32, Stream)>,
+    ended: Vec<(u32, u32)>,
+    scale: Option<Scale>,
+}
+
+impl SnapshotV4 {
+    /// The same memory in the current format: its resolution as it was.
+    pub(super) fn upgrade(self) -> Snapshot {
+        let c = self.config;
+        Snapshot {
+            magic: SNAPSHOT_MAGIC,
+            format: SNAPSHOT_FORMAT,
+            config: MemoryConfig {
+                mode: c.mode,
+                radius: c.radius,
+                capacity: c.capacity,
+                min_active: c.min_active,
+                novelty: c.novelty,
+                reallocation: c.reallocation,
+                learning_rate: c.learning_rate,
+                storage: c.storage,
+                read: c.read,
+                fallback: c.fallback,
+                joints: c.joints,
+                fields: c.fields,
+                seed: c.seed,
+                folds: c.folds,
+                read_gain: c.read_gain,
+                min_step: c.min_step,
+                max_step: c.max_step,
+                jump: c.jump,
+                derive: c.derive.upgrade(),
+            },
+            folds: self.folds,
+            streams: self.streams,
+            ended: self.ended,
+            scale: self.scale,
+        }
+    }
+}
+
+/// A memory as format 4 wrote it (for the test that loads format 4).
+#[cfg(test)]
+pub(super) fn v4_of(m: &super::super::memory::Memory) -> SnapshotV4 {
+    let c = &m.config;
+    let fold = |f: &super::super::memory::Memory| FoldImage {
+        store: f.store.clone(),
+        rng: f.rng.clone(),
+        tick: f.tick,
+        history: f.history,
+        steps: f.steps.clone(),
+    };
+    SnapshotV4 {
+        magic: SNAPSHOT_MAGIC,
+        format: 4,
+        config: ConfigV4 {
+            mode: c.mode,
+            radius: c.radius,
+            capacity: c.capacity,
+            min_active: c.min_active,
+            novelty: c.novelty,
+            reallocation: c.reallocation,
+            learning_rate: c.learning_rate,
+            storage: c.storage,
+            read: c.read,
+            fallback: c.fallback,
+            joints: c.joints,
+            fields: c.fields,
+            seed: c.seed,
+            folds: c.folds,
+            read_gain: c.read_gain,
+            min_step: c.min_step,
+            max_step: c.max_step,
+            jump: c.jump,
+            derive: DeriveV4 {
+                radius: c.derive.radius,
+                min_step: c.derive.min_step,
+            },
+        },
+        folds: std::iter::once(m).chain(&m.folds).map(fold).collect(),
+        streams: m.streams.iter().map(|(&id, s)| (id, s.clone())).collect(),
+        ended: m.ended.to_vec(),
+        scale: m.scale,
+    }
+}
 
 /// Joints of every memory before format 4.
 const J: usize = DEFAULT_JOINTS;
@@ -195,7 +331,7 @@ struct ConfigV3 {
     min_step: f64,
     max_step: Option<f64>,
     jump: JumpPolicy,
-    derive: Derive,
+    derive: DeriveV4,
 }
 
 /// Format 3: format 2 and the settings that follow the data (DESIGN §14).
@@ -236,7 +372,7 @@ impl SnapshotV3 {
                 min_step: c.min_step,
                 max_step: c.max_step,
                 jump: c.jump,
-                derive: c.derive,
+                derive: c.derive.upgrade(),
             },
             folds: self
                 .folds
@@ -339,7 +475,10 @@ impl SnapshotV2 {
                 min_step: c.min_step,
                 max_step: c.max_step,
                 jump: c.jump,
-                derive: Derive::NONE,
+                derive: DeriveV4 {
+                    radius: false,
+                    min_step: false,
+                },
             },
             folds: self.folds,
             streams: self
@@ -429,7 +568,10 @@ impl SnapshotV1 {
                 min_step: 0.0,
                 max_step: None,
                 jump: JumpPolicy::Flag,
-                derive: Derive::NONE,
+                derive: DeriveV4 {
+                    radius: false,
+                    min_step: false,
+                },
             },
             folds: vec![FoldImageV3 {
                 store: self.store,
@@ -504,7 +646,10 @@ pub(super) fn v3_of(m: &super::super::memory::Memory) -> SnapshotV3 {
             min_step: c.min_step,
             max_step: c.max_step,
             jump: c.jump,
-            derive: c.derive,
+            derive: DeriveV4 {
+                radius: c.derive.radius,
+                min_step: c.derive.min_step,
+            },
         },
         folds: std::iter::once(m).chain(&m.folds).map(fold).collect(),
         streams: m

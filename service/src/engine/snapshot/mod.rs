@@ -1,5 +1,5 @@
-//! The memory as bytes: the current snapshot format (4) and the earlier ones (3, 2 and 1,
-//! in `legacy`), which still load as the memories they were.
+//! The memory as bytes: the current snapshot format (5) and the earlier ones (4, 3, 2 and
+//! 1, in `legacy`), which still load as the memories they were.
 
 mod legacy;
 
@@ -11,12 +11,14 @@ use super::memory::{History, Memory, SnapshotError};
 use super::scale::Scale;
 use super::store::{Addresses, Data, Store};
 use super::stream::{Ended, Steps, Stream};
-use legacy::{SnapshotV1, SnapshotV2, SnapshotV3};
+use legacy::{SnapshotV1, SnapshotV2, SnapshotV3, SnapshotV4};
 
 const SNAPSHOT_MAGIC: u32 = 0x5344_4d31; // "SDM1"
+/// Format 5: format 4 with a resolution that may follow the data ([`super::Derive`]).
+const SNAPSHOT_FORMAT: u32 = 5;
 /// Format 4: format 3 with the memory's joint count (DESIGN §16), and every state, address
 /// and datum with all [`super::state::MAX_JOINTS`] joint slots.
-const SNAPSHOT_FORMAT: u32 = 4;
+const SNAPSHOT_FORMAT_V4: u32 = 4;
 /// Format 3: format 2 and the settings that follow the data (DESIGN §14): which are
 /// derived, the memory's scale, and the states held while it waits for its first take.
 const SNAPSHOT_FORMAT_V3: u32 = 3;
@@ -43,7 +45,7 @@ struct FoldImage {
     steps: Steps,
 }
 
-/// Format 4, the current one.
+/// Format 5, the current one.
 #[derive(Serialize, Deserialize)]
 struct Snapshot {
     magic: u32,
@@ -90,7 +92,8 @@ impl Memory {
         )?)
     }
 
-    /// A memory from [`Memory::to_bytes`] (format 4), from the six-joint formats before it
+    /// A memory from [`Memory::to_bytes`] (format 5), from format 4 (its resolution as
+    /// given), from the six-joint formats before it
     /// (3 and 2), or from the first engine's snapshots (format 1, loaded with the settings
     /// that reproduce its behaviour); damaged or inconsistent bytes give an error.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, SnapshotError> {
@@ -101,6 +104,11 @@ impl Memory {
         }
         let s = match header.format {
             SNAPSHOT_FORMAT => bincode::serde::decode_from_slice::<Snapshot, _>(bytes, standard)?.0,
+            SNAPSHOT_FORMAT_V4 => {
+                bincode::serde::decode_from_slice::<SnapshotV4, _>(bytes, standard)?
+                    .0
+                    .upgrade()
+            }
             SNAPSHOT_FORMAT_V3 => {
                 bincode::serde::decode_from_slice::<SnapshotV3, _>(bytes, standard)?
                     .0
@@ -260,7 +268,7 @@ fn load_fold(memory: &mut Memory, image: FoldImage) -> Result<(), SnapshotError>
 
 #[cfg(test)]
 mod tests {
-    use super::super::config::Mode;
+    use super::super::config::{Derive, Mode};
     use super::super::memory::fold_config;
     use super::super::state::State;
     use super::legacy::{ConfigV1, HistoryV1, StateV3, StoreV3, narrow_fields};
@@ -370,35 +378,92 @@ mod tests {
     fn a_format_3_snapshot_loads_as_the_six_joint_memory_it_was() {
         for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
             for folds in [1, 2] {
-                let config = MemoryConfig::builder(mode)
-                    .folds(folds)
-                    .min_active(2)
-                    .build()
-                    .unwrap_or_else(|e| panic!("{e}"));
-                let mut m = Memory::new(config).unwrap_or_else(|e| panic!("{e}"));
-                let state = |seq: u32, i: u32| {
-                    let t = f64::from(i);
-                    State::new(seq, i, [t, -t / 2.0, 30.0, 0.0, 10.0 + t, 5.0], [0.1; 6])
-                };
-                for i in 0..40 {
-                    m.observe(&state(1, i)).unwrap_or_else(|e| panic!("{e}"));
-                }
-                m.end_sequence(1);
-                for i in 0..5 {
-                    m.observe(&state(2, i)).unwrap_or_else(|e| panic!("{e}"));
-                }
+                let mut m = learnt(mode, folds, false);
                 let v3 =
                     bincode::serde::encode_to_vec(legacy::v3_of(&m), bincode::config::standard())
                         .unwrap_or_else(|e| panic!("{e}"));
                 let mut loaded = Memory::from_bytes(&v3).unwrap_or_else(|e| panic!("{e}"));
                 assert!(loaded == m, "{mode:?}, {folds} folds");
                 assert_eq!(loaded.joint_count(), 6);
-                for i in 0..40 {
-                    let q = state(1, i).joints;
-                    let a = m.predict(&q).unwrap_or_else(|e| panic!("{e}"));
-                    let b = loaded.predict(&q).unwrap_or_else(|e| panic!("{e}"));
-                    assert_eq!(a.state, b.state);
-                }
+                same_answers(&mut m, &mut loaded);
+            }
+        }
+    }
+
+    /// A memory learnt with its settings derived but its resolution fixed, as every
+    /// memory before format 5 (`resolution` false), or with everything derived.
+    fn learnt(mode: Mode, folds: u32, derive_resolution: bool) -> Memory {
+        let config = MemoryConfig::builder(mode)
+            .folds(folds)
+            .min_active(2)
+            .derive(Derive {
+                resolution: derive_resolution,
+                ..Derive::ALL
+            })
+            .build()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut m = Memory::new(config).unwrap_or_else(|e| panic!("{e}"));
+        for i in 0..40 {
+            m.observe(&ramp(1, i)).unwrap_or_else(|e| panic!("{e}"));
+        }
+        m.end_sequence(1);
+        for i in 0..5 {
+            m.observe(&ramp(2, i)).unwrap_or_else(|e| panic!("{e}"));
+        }
+        m
+    }
+
+    fn ramp(seq: u32, i: u32) -> State {
+        let t = f64::from(i);
+        State::new(seq, i, [t, -t / 2.0, 30.0, 0.0, 10.0 + t, 5.0], [0.1; 6])
+    }
+
+    fn same_answers(a: &mut Memory, b: &mut Memory) {
+        for i in 0..40 {
+            let q = ramp(1, i).joints;
+            let x = a.predict(&q).unwrap_or_else(|e| panic!("{e}"));
+            let y = b.predict(&q).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(x.state, y.state);
+        }
+    }
+
+    /// A format-4 snapshot (before derived resolutions) loads as the memory it was, its
+    /// resolution as given.
+    #[test]
+    fn a_format_4_snapshot_loads_as_the_memory_it_was() {
+        for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
+            for folds in [1, 2] {
+                let mut m = learnt(mode, folds, false);
+                let v4 =
+                    bincode::serde::encode_to_vec(legacy::v4_of(&m), bincode::config::standard())
+                        .unwrap_or_else(|e| panic!("{e}"));
+                let mut loaded = Memory::from_bytes(&v4).unwrap_or_else(|e| panic!("{e}"));
+                assert!(loaded == m, "{mode:?}, {folds} folds");
+                assert!(!loaded.config().derive.resolution);
+                same_answers(&mut m, &mut loaded);
+            }
+        }
+    }
+
+    /// A derived resolution survives the current format bit for bit: the same fields, and
+    /// the same answers.
+    #[test]
+    fn a_derived_resolution_survives_a_snapshot() {
+        for mode in [Mode::Binary, Mode::SumCode] {
+            for folds in [1, 2] {
+                let mut m = learnt(mode, folds, true);
+                assert!(m.config().derive.resolution);
+                assert_ne!(
+                    m.config().fields[0].resolution,
+                    0.1,
+                    "{mode:?}: not derived"
+                );
+                let bytes = m.to_bytes().unwrap_or_else(|e| panic!("{e}"));
+                let mut loaded = Memory::from_bytes(&bytes).unwrap_or_else(|e| panic!("{e}"));
+                assert!(loaded == m, "{mode:?}, {folds} folds");
+                let bits = |m: &Memory| m.config().fields.map(|f| f.resolution.to_bits());
+                assert_eq!(bits(&loaded), bits(&m));
+                same_answers(&mut m, &mut loaded);
             }
         }
     }
@@ -407,12 +472,12 @@ mod tests {
     fn an_unknown_format_is_refused() {
         let m = Memory::new(MemoryConfig::paper(Mode::SumCode)).unwrap_or_else(|e| panic!("{e}"));
         let mut bytes = m.to_bytes().unwrap_or_else(|e| panic!("{e}"));
-        // The format is the second varint: 4 → 5.
-        assert_eq!(bytes[5], 4);
-        bytes[5] = 5;
+        // The format is the second varint: 5 → 6.
+        assert_eq!(bytes[5], 5);
+        bytes[5] = 6;
         assert!(matches!(
             Memory::from_bytes(&bytes),
-            Err(SnapshotError::Format(5))
+            Err(SnapshotError::Format(6))
         ));
     }
 }
