@@ -483,6 +483,9 @@ pub struct EffectiveSettings {
     pub min_step: Effective,
     /// Jump limit (derived from the transitions written unless set).
     pub max_step: Effective,
+    /// The first joint's quantisation step, degrees (binary and sum-code; every joint's is
+    /// in the memory's fields). Derived where nothing counted in levels was given.
+    pub resolution: Effective,
     /// The memory's scale, once it has learnt a take (`None` also when nothing is derived).
     pub scale: Option<TakeScale>,
 }
@@ -512,6 +515,10 @@ impl EffectiveSettings {
                     (true, Some(_)) => SettingSource::Derived,
                     (true, None) => SettingSource::Provisional,
                 },
+            },
+            resolution: Effective {
+                value: Some(s.spec.fields[field::joint(0)].resolution),
+                source: source(DERIVED_RESOLUTION),
             },
             scale: scaled.then(|| {
                 let joints = match s.spec.joint_count {

@@ -93,6 +93,7 @@ fn effective<'py>(py: Python<'py>, e: &EffectiveSettings) -> PyResult<Bound<'py,
         ("radius", &e.radius),
         ("min_step", &e.min_step),
         ("max_step", &e.max_step),
+        ("resolution", &e.resolution),
     ] {
         let one = PyDict::new(py);
         one.set_item("value", x.value)?;

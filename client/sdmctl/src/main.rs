@@ -663,6 +663,7 @@ fn effective_json(e: &EffectiveSettings) -> Value {
         "radius": one(&e.radius),
         "min_step": one(&e.min_step),
         "max_step": one(&e.max_step),
+        "resolution": one(&e.resolution),
         "scale": e.scale.as_ref().map(|t| json!({
             "seq_id": t.seq_id,
             "states": t.states,
@@ -696,6 +697,12 @@ fn print_stats(as_json: bool, memory: &str, s: &Stats) {
         effective_line(&e.min_step),
         effective_line(&e.max_step)
     );
+    if st.mode.is_some_and(|m| m != Mode::Arithmetic) {
+        outln!(
+            "  levels          resolution {}, degrees per level",
+            effective_line(&e.resolution)
+        );
+    }
     match &e.scale {
         Some(t) => {
             let extent: Vec<String> = t.extent.iter().map(|x| format!("{x:.3}")).collect();
