@@ -11,8 +11,14 @@
 //! following the flow of the takes near the arm, draws one zig more or less than the
 //! held-out take; the hook and the L, where the decaying arc mean (every take averaged by
 //! phase, then shifted onto the start) is closer in all 6 cells; N, S, W in one or two
-//! cells each. Binary and sum-code are about 1.2× and 1.15× the replay over the grid and
-//! are not held to it here (BENCHMARKS.md, issue 22).
+//! cells each.
+//!
+//! Binary and sum-code, since their level follows the data (`scale::RESOLUTION_LEVELS_PER_EXTENT`),
+//! are about level with the decaying replay over the grid (1.00× and 1.02×: 2.28 % and
+//! 2.33 % against 2.28 %), not a tenth ahead of it; what is asserted for them is what holds:
+//! closer than the nearest-take replay over the grid (2.51 %), no jump, at least 95 % of the
+//! goals (489 and 483 of 504). At the fixed 0.1° they were 2.73 % and 2.47 %, binary behind
+//! the nearest replay, with 432 and 480 goals.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
@@ -93,4 +99,40 @@ fn arithmetic_at_its_defaults_is_a_tenth_closer_than_replay_over_the_grid() {
         "{goals} of {} goals",
         of_mode.len()
     );
+}
+
+/// Binary and sum-code at their defaults over the same grid: each mode's grid mean is at
+/// most the nearest-take replay's, computed in the same run, with no jump and at least 95 %
+/// of the goals reached.
+#[test]
+fn the_quantised_modes_at_their_defaults_are_closer_than_nearest_replay_over_the_grid() {
+    for mode in [Mode::Binary, Mode::SumCode] {
+        let runs = grid(mode);
+        let memory = grid_mean(&runs, Method::Memory(mode)).unwrap();
+        let replay = grid_mean(&runs, Method::NearestReplay).unwrap();
+        let of_mode: Vec<&GeneraliseRun> = runs
+            .iter()
+            .filter(|r| r.method == Method::Memory(mode))
+            .collect();
+        let goals = of_mode
+            .iter()
+            .filter(|r| r.reached_end == Some(true))
+            .count();
+        let jumps: u32 = of_mode.iter().filter_map(|r| r.jumps).sum();
+        println!(
+            "{mode:?} {:.3} % against the nearest replay's {:.3} % ({:.3}x), goals {goals}/{}, \
+             jumps {jumps}",
+            100.0 * memory,
+            100.0 * replay,
+            memory / replay,
+            of_mode.len(),
+        );
+        assert!(memory <= replay, "{mode:?}: {memory} > {replay}");
+        assert_eq!(jumps, 0, "{mode:?}");
+        assert!(
+            goals * 100 >= of_mode.len() * 95,
+            "{mode:?}: {goals} of {} goals",
+            of_mode.len()
+        );
+    }
 }
