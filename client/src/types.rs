@@ -249,10 +249,12 @@ pub struct MemorySettings {
     pub seed: Option<u64>,
     /// Joints of every state, 1 to [`MAX_JOINTS`](sdm_proto::MAX_JOINTS) (`None`: six).
     pub joints: Option<u32>,
-    /// Quantisation of every joint: (min, max, resolution) in degrees.
+    /// Quantisation of every joint: (min, max, resolution) in degrees; resolution 0 gives the
+    /// range only and leaves the level to the data (binary, sum-code).
     pub joint_range: Option<(f64, f64, f64)>,
     /// Quantisation per joint, overriding `joint_range` for the joints given: the arm's own
-    /// limits (joint j is `per_joint[j]`; a `None` keeps the common range).
+    /// limits (joint j is `per_joint[j]`; a `None` keeps the common range). A resolution of 0
+    /// gives the range only and leaves the level to the data (binary, sum-code).
     pub per_joint: Vec<Option<(f64, f64, f64)>>,
     /// k of a k-fold memory (1..=8): fold j is addressed by the state j − 1 steps back, so
     /// that paths that cross or recur are followed. Predictions then need history

@@ -126,7 +126,8 @@ impl Control {
     /// ``"none"``. ``reallocation``: ``"random"`` or ``"least-recently-used"``. ``seed``: the
     /// memory's RNG seed (None: 0, as the daemon's default memory). ``joints``: the joints of
     /// every state, 1 to 8 (None: 6); a 7-joint arm needs a 7-joint memory. ``joint_range``:
-    /// ``(min, max, resolution)`` in degrees for every joint. ``per_joint``: a list of such
+    /// ``(min, max, resolution)`` in degrees for every joint; resolution 0 gives the range only
+    /// and leaves the level to the data (binary, sum-code). ``per_joint``: a list of such
     /// ranges (or None for the common one), one per joint, e.g. the arm's own limits; at most
     /// ``joints`` of them.
     ///

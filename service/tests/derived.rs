@@ -201,6 +201,42 @@ fn the_derived_resolution_follows_the_take_down_to_the_finest_level_of_the_range
     }
 }
 
+/// A joint range given without a resolution ([`FieldRange::derived`], resolution 0) keeps
+/// its range and leaves its level to the data: provisionally the levels nearest to 0.1°,
+/// then the take's. A URDF arm's limits come this way.
+#[test]
+fn a_range_given_without_a_resolution_leaves_the_level_to_the_data() {
+    use sdm_service::engine::{DEFAULT_FIELDS, FieldRange};
+    for mode in [Mode::Binary, Mode::SumCode] {
+        let mut fields = DEFAULT_FIELDS;
+        for f in &mut fields[..DEFAULT_JOINTS] {
+            *f = FieldRange::derived(-120.0, 120.0);
+        }
+        let config = MemoryConfig::builder(mode).fields(fields).build().unwrap();
+        assert!(config.derive.resolution, "{mode:?}");
+        assert_eq!(
+            config.fields[0].levels(),
+            2400,
+            "{mode:?}: 0.1° until the take ends"
+        );
+        let m = learnt(config.clone(), &[take(1, 1000, 1.0)]);
+        let f = m.config().fields[1];
+        assert_eq!((f.min, f.max), (-120.0, 120.0));
+        let l1: f64 = m.scale().unwrap().extent.iter().sum();
+        let want = l1 / scale::RESOLUTION_LEVELS_PER_EXTENT;
+        assert!((f.resolution - want).abs() / want < 1e-3, "{mode:?}: {f:?}");
+        // A setting counted in levels still fixes it, at the provisional 0.1°.
+        let fixed = MemoryConfig::builder(mode)
+            .radius(3.0)
+            .fields(fields)
+            .build()
+            .unwrap();
+        let m = learnt(fixed.clone(), &[take(1, 400, 1.0)]);
+        assert_eq!(m.config().fields, fixed.fields);
+        assert_eq!(m.config().fields[0].levels(), 2400);
+    }
+}
+
 /// What fixes a level keeps it: joint fields, a radius, a step or a jump limit given (all
 /// in levels or bits), counter storage (its size is a counter per level), arithmetic mode.
 #[test]

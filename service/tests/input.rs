@@ -150,8 +150,18 @@ fn nonsense_configurations_are_refused() {
         field(FieldRange::new(10.0, -10.0, 0.1)),
         Err(ConfigError::Field { .. })
     ));
+    // Resolution 0 gives the range only (the level follows the data, 0.1° until then); a
+    // negative one, or 0 on an empty range, is refused.
+    assert_eq!(
+        field(FieldRange::new(-10.0, 10.0, 0.0)).map(|c| c.fields[0].levels()),
+        Ok(200)
+    );
     assert!(matches!(
-        field(FieldRange::new(-10.0, 10.0, 0.0)),
+        field(FieldRange::new(-10.0, 10.0, -0.1)),
+        Err(ConfigError::Field { .. })
+    ));
+    assert!(matches!(
+        field(FieldRange::new(10.0, 10.0, 0.0)),
         Err(ConfigError::Field { .. })
     ));
     assert!(

@@ -150,10 +150,6 @@ fn no_joint_ranges(ranges: &[Option<FieldRange>; MAX_JOINTS]) -> bool {
     ranges.iter().all(Option::is_none)
 }
 
-/// The quantisation step of a memory whose joint range comes from an arm's limits (0.1°,
-/// or 0.1 mm for a prismatic joint, as the engine's default range).
-pub const ARM_JOINT_RESOLUTION: f64 = 0.1;
-
 impl MemorySpec {
     /// A spec with this radius, seed 0, one fold and the engine's defaults for the rest.
     pub fn new(mode: Mode, radius: f64) -> Self {
@@ -182,13 +178,15 @@ impl MemorySpec {
     }
 
     /// With the joint count of `arm` and its joint quantisation
-    /// ([`ArmModel::memory_joint_ranges`]): a URDF arm's limits, joint by joint; unchanged
-    /// for DH arms.
+    /// ([`ArmModel::memory_joint_ranges`]): a URDF arm's limits, joint by joint, each level
+    /// left to the data ([`FieldRange::derived`]: provisionally 0.1°, or 0.1 mm on a
+    /// prismatic joint, and finer on a small motion unless a setting counted in levels is
+    /// given); unchanged for DH arms.
     pub fn for_arm(self, arm: &ArmModel) -> Self {
         let mut per_joint = [None; MAX_JOINTS];
         if let Some(ranges) = arm.memory_joint_ranges() {
             for (p, (lo, hi)) in per_joint.iter_mut().zip(ranges) {
-                *p = Some(FieldRange::new(lo, hi, ARM_JOINT_RESOLUTION));
+                *p = Some(FieldRange::derived(lo, hi));
             }
         }
         Self {

@@ -423,7 +423,9 @@ struct JointCodes {
 
 fn joint_codes(arm: &ArmModel) -> JointCodes {
     let spec = MemorySpec::defaults(Mode::Binary).for_arm(arm);
-    let fields: Vec<FieldRange> = (0..arm.dof()).map(|j| spec.joint_field(j)).collect();
+    let fields: Vec<FieldRange> = (0..arm.dof())
+        .map(|j| spec.joint_field(j).resolved())
+        .collect();
     let n = fields.len();
     let same = fields.windows(2).all(|w| w[0] == w[1]);
     let step = fields.first().map_or(0.1, |f| f.resolution);

@@ -314,14 +314,26 @@ fn the_pa10_urdf_records_the_same_task_and_its_limits_give_the_memory_range() {
     let config = urdf_spec.config().unwrap();
     let limits = [177.0, 91.0, 137.0, 255.0, 165.0, 255.0];
     for (j, limit) in limits.into_iter().enumerate() {
+        // The range from the limits; the level left to the data (resolution 0), so 0.1° in
+        // the configuration until a take says otherwise (here the radius fixes it).
         let r = urdf_spec.per_joint[j].unwrap();
         assert_eq!(
             (r.min, r.max, r.resolution),
-            (-limit, limit, 0.1),
+            (-limit, limit, 0.0),
             "joint {j}"
         );
-        assert_eq!(config.fields[j], r);
+        assert_eq!(config.fields[j], r.resolved());
+        assert!(
+            (config.fields[j].resolution - 0.1).abs() < 1e-12,
+            "joint {j}"
+        );
     }
+    assert!(
+        !config.derive.resolution,
+        "a radius in bits fixes the level"
+    );
+    let derived = MemorySpec::defaults(sdm_service::engine::Mode::SumCode).for_arm(&urdf);
+    assert!(derived.config().unwrap().derive.resolution);
     assert!(urdf_spec.per_joint[6..].iter().all(Option::is_none));
 }
 

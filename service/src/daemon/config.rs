@@ -327,9 +327,9 @@ impl MemorySpec {
         let mut config = b.build()?;
         if let Some(f) = &self.fields {
             if let Some(j) = f.joints {
-                let n = config.joint_count();
-                config.fields[..n].fill(j);
-                config.fix_levels();
+                for k in 0..config.joint_count() {
+                    config.set_joint_field(k, j);
+                }
             }
             for (k, v) in [f.x, f.y, f.z, f.roll, f.pitch, f.yaw]
                 .into_iter()

@@ -420,8 +420,7 @@ pub(crate) fn spec_to_config(s: &WireMemorySpec) -> Result<MemoryConfig, Refusal
                 ),
             ));
         }
-        config.fields[j] = FieldRange::new(f.min, f.max, f.resolution);
-        config.fix_levels();
+        config.set_joint_field(j, FieldRange::new(f.min, f.max, f.resolution));
     }
     for k in 0..6 {
         let f = &s.fields[field::X + k];
@@ -558,6 +557,23 @@ mod tests {
         seven.present = SPEC_JOINT_COUNT;
         seven.joint_count = 7;
         assert_eq!(spec_to_config(&seven).map(|c| c.joints), Ok(7));
+        // A joint range with resolution 0 keeps the level to the data (binary, sum-code);
+        // with a resolution it is fixed; resolution 0 on an empty range is refused.
+        let mut ranged = WireMemorySpec::zeroed();
+        ranged.mode = 3;
+        ranged.fields[field::joint(0)] = WireField::new(-100.0, 100.0, 0.0);
+        let c = spec_to_config(&ranged).unwrap_or_else(|e| panic!("{e:?}"));
+        assert!(c.derive.resolution);
+        assert_eq!((c.fields[0].min, c.fields[0].levels()), (-100.0, 2000));
+        assert_ne!(derived_bits(&c) & sdm_proto::DERIVED_RESOLUTION, 0);
+        ranged.fields[field::joint(0)].resolution = 0.5;
+        let c = spec_to_config(&ranged).unwrap_or_else(|e| panic!("{e:?}"));
+        assert!(!c.derive.resolution);
+        assert_eq!(derived_bits(&c) & sdm_proto::DERIVED_RESOLUTION, 0);
+        let empty = |s: &mut WireMemorySpec| {
+            s.fields[field::joint(0)] = WireField::new(5.0, 5.0, 0.0);
+        };
+        assert_eq!(code(empty), ErrorCode::OutOfRange);
         let nan = |s: &mut WireMemorySpec| {
             s.present = SPEC_RADIUS;
             s.radius = f64::NAN;

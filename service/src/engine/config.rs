@@ -155,6 +155,27 @@ impl FieldRange {
         }
     }
 
+    /// A joint's range whose quantisation step follows the data ([`Derive::resolution`]):
+    /// `resolution` 0 (see [`MemoryConfig::set_joint_field`]).
+    pub const fn derived(min: f64, max: f64) -> Self {
+        Self::new(min, max, 0.0)
+    }
+
+    /// The quantisation in force until the data says otherwise: for a range whose level
+    /// follows the data ([`FieldRange::derived`]) the whole number of levels nearest to 0.1°;
+    /// any other range as it is.
+    pub fn resolved(self) -> Self {
+        let span = self.max - self.min;
+        if self.resolution == 0.0 && span.is_finite() && span > 0.0 {
+            let levels = (span / DEFAULT_JOINT_RANGE.resolution)
+                .round()
+                .clamp(2.0, 65535.0);
+            Self::new(self.min, self.max, span / levels)
+        } else {
+            self
+        }
+    }
+
     /// Number of quantisation levels. Only meaningful on a validated range.
     pub fn levels(&self) -> u32 {
         // Validation guarantees the quotient is within 1e-6 of an integer in 2..=65535.
@@ -535,6 +556,18 @@ impl MemoryConfig {
         (self.joints as usize).min(MAX_JOINTS)
     }
 
+    /// Sets joint `j`'s quantisation. A range with `resolution` 0 ([`FieldRange::derived`])
+    /// leaves the level to the data: it takes the whole number of levels nearest to 0.1° until
+    /// the memory derives its own, unless something else fixes the level. Any other
+    /// resolution fixes it ([`MemoryConfig::fix_levels`]), as a range given whole does.
+    pub fn set_joint_field(&mut self, j: usize, f: FieldRange) {
+        let resolved = f.resolved();
+        if resolved == f {
+            self.fix_levels();
+        }
+        self.fields[j] = resolved;
+    }
+
     /// Keeps the joints' quantisation as configured ([`Derive::resolution`] cleared): a
     /// setting counted in levels or bits, or the joints' fields, has been given, and a level
     /// must stay what it was when they were given.
@@ -728,15 +761,26 @@ impl MemoryConfigBuilder {
         self.config.joints = joints;
         self
     }
-    /// Quantisation of every joint.
+    /// Quantisation of every joint; with `resolution` 0 the range is given and the level left
+    /// to the data ([`MemoryConfig::set_joint_field`]).
     pub fn joint_range(mut self, range: FieldRange) -> Self {
-        self.config.fields[..MAX_JOINTS].fill(range);
+        for j in 0..MAX_JOINTS {
+            self.config.set_joint_field(j, range);
+        }
         self
     }
-    /// Quantisation of all fields.
+    /// Quantisation of all fields; a joint's range with `resolution` 0 leaves its level to
+    /// the data ([`MemoryConfig::set_joint_field`]). Set [`MemoryConfigBuilder::joints`]
+    /// first: the slots past the joint count are not the memory's and fix nothing.
     pub fn fields(mut self, fields: [FieldRange; DATUM_FIELDS]) -> Self {
         self.config.fields = fields;
-        self.config.fix_levels();
+        for (j, f) in fields
+            .into_iter()
+            .enumerate()
+            .take(self.config.joint_count())
+        {
+            self.config.set_joint_field(j, f);
+        }
         self
     }
     /// Seed of the memory's random number generator.
