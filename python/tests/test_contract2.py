@@ -213,6 +213,27 @@ def test_a_default_memory_derives_its_settings_from_its_first_take(daemon):
         want = [max(q[k] for q in joints) - min(q[k] for q in joints) for k in range(6)]
         assert e["scale"]["extent_deg"] == pytest.approx(want)
         assert stats["writes"] > 0
+        # Arithmetic addresses are not quantised: their fields are as given.
+        assert e["resolution"] == {"value": 0.1, "source": "set"}
+
+
+def test_a_quantised_memory_derives_its_level_unless_a_level_setting_is_given(daemon):
+    """DESIGN §14: a sum-code memory at its defaults derives its joints' quantisation from its
+    first take (never coarser than 0.1°); one given a radius in bits keeps 0.1°."""
+    with sdm.Control(domain=daemon.domain) as control:
+        created = control.create("levels", mode="sum-code")
+        assert created["effective"]["resolution"] == {"value": 0.1, "source": "provisional"}
+        fixed = control.create("fixed", mode="sum-code", radius=10.0)
+        assert fixed["effective"]["resolution"] == {"value": 0.1, "source": "set"}
+    # A small motion: 0.05° a state over 40 states in one joint, 2° in all.
+    states = [(1, i, [10.0 + 0.05 * i, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 6) for i in range(40)]
+    with sdm.Client(domain=daemon.domain, memory="levels") as c:
+        teach(c, states)
+        c.end_sequence(1)
+        e = c.stats()["effective"]
+        assert e["resolution"]["source"] == "derived"
+        # 1.95° over 1600 levels is finer than ±185° holds in 65535: the finest level.
+        assert e["resolution"]["value"] == pytest.approx(370.0 / 65535)
 
 
 def test_one_client_more_than_the_limit_is_limit_reached():

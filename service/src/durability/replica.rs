@@ -277,6 +277,11 @@ mod tests {
             f.memory().config().radius.to_bits(),
             l.memory().config().radius.to_bits()
         );
+        // The level too: sum-code at its defaults derives it from the same take.
+        assert!(l.memory().config().derive.resolution);
+        let levels =
+            |m: &DurableMemory<SimDisk>| m.memory().config().fields.map(|r| r.resolution.to_bits());
+        assert_eq!(levels(&f), levels(&l));
         assert_eq!(f.memory().to_bytes().expect("encode"), copy_of(&l));
     }
 
