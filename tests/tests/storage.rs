@@ -236,7 +236,22 @@ fn with_on_storage_failure_exit_a_failed_memory_makes_sdmd_exit_1() {
         c.stream(&state(seq, i)).unwrap();
     }
     let err = c.flush().expect_err("the log cannot hold them");
-    assert_eq!(err.code(), Some(ErrorCode::StorageFailure), "{err}");
+    // The daemon exits as soon as the memory fails. A flush parked there gets
+    // `storage-failure`; when the client was still handing samples over at that moment (the
+    // daemon kept up with it), the rest never reach a daemon and the flush says which: the
+    // tail of the stream, still queued. Either way nothing is reported durable that is not.
+    // Which one happens is a race between the client's streaming and the daemon's log.
+    match &err {
+        sdm_client::RequestError::NotDelivered {
+            last_stream_seq,
+            count,
+            ..
+        } => {
+            assert_eq!(*last_stream_seq, 39_999, "{err}");
+            assert!(*count > 0, "{err}");
+        }
+        _ => assert_eq!(err.code(), Some(ErrorCode::StorageFailure), "{err}"),
+    }
     let status = daemon
         .wait(Duration::from_secs(10))
         .expect("sdmd exits on its own");
