@@ -105,8 +105,9 @@ pub const SPEC_MAX_STEP: u32 = 1 << 9;
 pub const SPEC_JOINT_COUNT: u32 = 1 << 10;
 /// `WireStats::derived` bit (never a `present` bit): the joints' resolution in
 /// `WireStats::spec.fields` follows the data. A binary or sum-code memory created without
-/// joint fields, radius, `min_step` or `max_step` derives it from its first take, as it
-/// derives the radius and the step; before that take ends the fields hold the default 0.1°.
+/// joint fields that carry a resolution (a joint's field with resolution 0 gives its range
+/// only), radius, `min_step` or `max_step` derives it from its first take, as it derives the
+/// radius and the step; before that take ends the fields hold the levels nearest to 0.1°.
 pub const DERIVED_RESOLUTION: u32 = 1 << 16;
 /// Every `WireMemorySpec::present` bit this contract version defines; other bits are refused
 /// with [`ErrorCode::InvalidRequest`](crate::ErrorCode::InvalidRequest).

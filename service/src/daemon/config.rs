@@ -277,7 +277,13 @@ impl MemorySpec {
             max_step: config.max_step,
             jump: Some(config.jump),
             fields: Some(FieldsSpec {
-                joints: (!config.derive.resolution).then_some(f[0]),
+                // A level that follows the data is written as the range alone (resolution 0),
+                // which reads back the same way.
+                joints: Some(if config.derive.resolution {
+                    FieldRange::derived(f[0].min, f[0].max)
+                } else {
+                    f[0]
+                }),
                 x: Some(f[POSE_START]),
                 y: Some(f[POSE_START + 1]),
                 z: Some(f[POSE_START + 2]),
@@ -833,6 +839,19 @@ mod tests {
                 let back = spec.to_memory_config().unwrap_or_else(|e| panic!("{e}"));
                 assert_eq!(back, c, "{joints} joints, {mode:?}");
             }
+        }
+        // A range whose level follows the data prints as the range alone and reads back so.
+        for mode in [Mode::Binary, Mode::SumCode] {
+            let c = MemoryConfig::builder(mode)
+                .joint_range(FieldRange::derived(-90.0, 90.0))
+                .build()
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert!(c.derive.resolution);
+            let spec = MemorySpec::from_config("m", &c);
+            let joints = spec.fields.as_ref().and_then(|f| f.joints);
+            assert_eq!(joints, Some(FieldRange::derived(-90.0, 90.0)), "{mode:?}");
+            let back = spec.to_memory_config().unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(back, c, "{mode:?}");
         }
         let arm = MemorySpec::default_arm()
             .to_memory_config()

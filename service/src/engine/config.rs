@@ -167,13 +167,18 @@ impl FieldRange {
     pub fn resolved(self) -> Self {
         let span = self.max - self.min;
         if self.resolution == 0.0 && span.is_finite() && span > 0.0 {
-            let levels = (span / DEFAULT_JOINT_RANGE.resolution)
-                .round()
-                .clamp(2.0, 65535.0);
-            Self::new(self.min, self.max, span / levels)
+            self.cut_near(DEFAULT_JOINT_RANGE.resolution, 2.0)
         } else {
             self
         }
+    }
+
+    /// This range cut into the whole number of levels nearest to `step` each, at least
+    /// `fewest` and at most 65535, so that it validates.
+    pub(crate) fn cut_near(self, step: f64, fewest: f64) -> Self {
+        let span = self.max - self.min;
+        let levels = (span / step).round().clamp(fewest, 65535.0);
+        Self::new(self.min, self.max, span / levels)
     }
 
     /// Number of quantisation levels. Only meaningful on a validated range.
@@ -344,8 +349,9 @@ pub struct Derive {
     pub min_step: bool,
     /// Binary and sum-code: the joints' quantisation step follows the data (their ranges
     /// stay as configured; see [`super::scale::RESOLUTION_LEVELS_PER_EXTENT`]). Cleared by
-    /// anything that fixes what a level is: the joints' fields given, or a setting counted
-    /// in levels or bits (radius, conditioning step, jump limit) given. Never set in
+    /// anything that fixes what a level is: the joints' fields given with a resolution (a
+    /// range with resolution 0 gives only the range, [`FieldRange::derived`]), or a setting
+    /// counted in levels or bits (radius, conditioning step, jump limit) given. Never set in
     /// arithmetic mode, whose addresses are not quantised, nor with counter storage, whose
     /// size follows the number of levels.
     pub resolution: bool,

@@ -171,13 +171,7 @@ pub(crate) fn derived_fields(config: &MemoryConfig, scale: &Scale) -> Option<Vec
     (target > 0.0 && target.is_finite()).then(|| {
         config.fields[..joints]
             .iter()
-            .map(|f| {
-                let span = f.max - f.min;
-                let levels = (span / target)
-                    .round()
-                    .clamp(f64::from(f.levels()), 65535.0);
-                FieldRange::new(f.min, f.max, span / levels)
-            })
+            .map(|f| f.cut_near(target, f64::from(f.levels())))
             .collect()
     })
 }
