@@ -616,13 +616,25 @@ impl Request {
     /// Numbers, ranges, dimensions and whether the op belongs on the service it arrived on
     /// are the daemon's to check.
     pub fn validate_envelope(&self) -> Result<Op, Refusal> {
+        self.validate_envelope_named(None)
+    }
+
+    /// [`Request::validate_envelope`] on the service of one memory, whose name `served` is
+    /// known to be valid: a `memory` equal to it byte for byte is valid too, and is not
+    /// looked at again (a prediction's path saves checking 64 bytes). The verdict is the
+    /// one of [`Request::validate_envelope`].
+    pub fn validate_envelope_on(&self, served: &WireName) -> Result<Op, Refusal> {
+        self.validate_envelope_named(Some(served))
+    }
+
+    fn validate_envelope_named(&self, served: Option<&WireName>) -> Result<Op, Refusal> {
         check_version(self.version)?;
         let op = self
             .op()
             .map_err(|e| Refusal::new(ErrorCode::InvalidRequest, e.to_string()))?;
         check_reserved("_reserved", self._reserved)?;
         check_reserved("state._reserved", self.state._reserved)?;
-        if op.needs_memory_name() {
+        if op.needs_memory_name() && served != Some(&self.memory) {
             self.memory
                 .as_str()
                 .map_err(|e| Refusal::new(ErrorCode::InvalidRequest, format!("{op}: {e}")))?;

@@ -546,6 +546,41 @@ fn request_builders_and_envelope() {
 }
 
 #[test]
+fn the_envelope_on_a_memory_s_service_has_the_verdict_of_the_general_check() {
+    let arm = WireName::new("arm").unwrap();
+    let state = WireState::six(1, 0, [1.0; 6], [0.0; 6]);
+    let good = Request::predict(1, arm, state);
+    let mut padded = good;
+    padded.memory.bytes[10] = b'x';
+    let mut slash = good;
+    slash.memory.bytes[0] = b'/';
+    let mut too_long = good;
+    too_long.memory.len = 200;
+    let cases = [
+        good,
+        good.with_memory(WireName::new("other").unwrap()),
+        good.with_memory(WireName::EMPTY),
+        padded,
+        slash,
+        too_long,
+        Request { version: 2, ..good },
+        Request::hello(2),
+        Request::write(3, arm, state),
+        good.with_flags(8),
+    ];
+    for served in [arm, WireName::new("other").unwrap()] {
+        for r in cases {
+            assert_eq!(
+                r.validate_envelope_on(&served),
+                r.validate_envelope(),
+                "memory {:?} on the service of {served}",
+                r.memory
+            );
+        }
+    }
+}
+
+#[test]
 fn stream_sample_envelope() {
     let state = WireState::six(1, 0, [0.0; 6], [0.0; 6]);
     let s = StreamSample::new(42, 0, state);

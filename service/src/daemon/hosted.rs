@@ -63,6 +63,26 @@ const MAX_BARRIER_WAIT: Duration = Duration::from_secs(60);
 const MAX_PARKED: usize = 64;
 /// Requests taken per round; more wait for the next round.
 const MAX_BATCH: usize = 64;
+
+/// What one round of [`Hosted::serve`] does besides taking the requests.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Round {
+    /// Sync the log whether or not an answer waits for it (the batch window has passed).
+    pub(crate) sync: bool,
+    /// Drain the stream even if no request came; it is always drained before a request.
+    pub(crate) stream: bool,
+    /// Tell the pacer when requests arrived (it is only asked by a thread that sleeps).
+    pub(crate) pace: bool,
+}
+
+impl Round {
+    /// A round that looks at everything.
+    pub(crate) const FULL: Round = Round {
+        sync: false,
+        stream: true,
+        pace: true,
+    };
+}
 /// Stream samples applied per round.
 const MAX_STREAM_ROUND: usize = 1024;
 /// Rounds of [`MAX_STREAM_ROUND`] a barrier drains before it decides what has arrived: every
@@ -300,13 +320,17 @@ impl Hosted {
         busy
     }
 
-    /// Serves one round: first the stream (so that a flush or an end of sequence sees every
-    /// sample sent before it), then the requests waiting now, then the barriers whose samples
-    /// have arrived. Answers that promise durability are sent after one sync of the log
-    /// (group commit). Returns whether anything was done; the caller repeats while it is.
-    pub(crate) fn serve(&mut self, facts: &DaemonFacts, sync_now: bool) -> bool {
+    /// Serves one round: the stream and the requests waiting now, then the barriers whose
+    /// samples have arrived. The stream is drained before any request other than a
+    /// prediction is handled, so that a write, a flush or an end of sequence sees every
+    /// sample sent before it. Answers that promise
+    /// durability are sent after one sync of the log (group commit). Returns whether
+    /// anything was done; the caller repeats while it is.
+    pub(crate) fn serve(&mut self, facts: &DaemonFacts, round: Round) -> bool {
         let mut busy = self.apply_replicated();
-        busy |= self.drain_stream();
+        if round.stream {
+            busy |= self.drain_stream();
+        }
         // Everything waiting is taken first and answered after: a client has at most a few
         // requests in flight, so each round holds every waiting client once. Answering while
         // receiving would let the clients that iceoryx2 looks at first re-ask before the
@@ -340,7 +364,18 @@ impl Hosted {
             batch.push(Incoming::Remote(remote));
         }
         busy |= !batch.is_empty();
-        if !batch.is_empty() {
+        // A prediction promises nothing about samples still on their way (a client that
+        // wants its streamed states read flushes first), so a round of predictions alone
+        // leaves the stream to the next round that looks at it: the look costs a spinning
+        // client's round trip about a tenth of a microsecond.
+        if !round.stream
+            && batch
+                .iter()
+                .any(|incoming| incoming.payload().op != Op::Predict.code())
+        {
+            busy |= self.drain_stream();
+        }
+        if round.pace && !batch.is_empty() {
             let now = Instant::now();
             // Only local clients are anticipated: a remote one's rhythm is the network's.
             for origin in batch.iter().filter_map(Incoming::origin) {
@@ -367,7 +402,7 @@ impl Hosted {
         if self.failed.is_some() {
             return busy;
         }
-        if !self.deferred.is_empty() || sync_now || self.replica_unsynced {
+        if !self.deferred.is_empty() || round.sync || self.replica_unsynced {
             self.sync();
         } else if self.store.buffered_bytes() > 0 {
             // Into the page cache at once: a crash of this process (kill -9) then loses
@@ -499,7 +534,7 @@ impl Hosted {
         // Read where it lies: a prediction needs a few of the request's 18 cache lines, and
         // copying it whole fetched every one from the client's core.
         let request = incoming.payload();
-        let op = match request.validate_envelope() {
+        let op = match request.validate_envelope_on(&self.wire_name) {
             Ok(op) => op,
             Err(r) => return self.refuse(incoming, r.code, &r.message),
         };

@@ -18,7 +18,7 @@ use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder,
 use sdm_proto::prelude::*;
 
 use super::config::{DurabilityConfig, FsyncMode, OnStorageFailure, Poll};
-use super::hosted::{DaemonFacts, Hosted, Wakers};
+use super::hosted::{DaemonFacts, Hosted, Round, Wakers};
 use super::inbox::Inboxes;
 use super::ports::{PortError, drain, ipc_error, wait_precisely};
 use super::readers::ReadPool;
@@ -35,6 +35,17 @@ pub(crate) const TICK: Duration = Duration::from_millis(100);
 const LINGER: Duration = Duration::from_micros(50);
 /// How long statistics may lag behind a memory that is busy without a pause.
 const PUBLISH_EVERY: Duration = Duration::from_millis(5);
+/// How long a memory is quiet before its statistics are published: longer than a client's
+/// turn between an answer and its next request, so that the publication (several hundred
+/// nanoseconds) is not in the way of a client that asks back to back.
+const PUBLISH_QUIET: Duration = Duration::from_micros(20);
+/// A spinning thread drains the stream every this many rounds when no request came (and
+/// always before a request): a look at a port is about a tenth of a microsecond, and a
+/// request waits on average half a round before it is seen.
+const SPIN_STREAM_EVERY: u32 = 4;
+/// A spinning thread reads the clock and runs its timers every this many idle rounds (a
+/// few microseconds; the timers count in milliseconds), and after every round of work.
+const SPIN_TIMERS_EVERY: u32 = 16;
 /// How long a new memory's thread may take to open its ports.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
 /// How often the manifest records the durable point while it moves (one small synced file
@@ -369,6 +380,7 @@ fn serve_memory(
         last_sync: Instant::now(),
         last_facts: Instant::now(),
         last_publish: Instant::now(),
+        last_busy: Instant::now(),
         last_checkpoint: Instant::now(),
         dirty: false,
     };
@@ -395,6 +407,8 @@ struct Serving<'a> {
     last_sync: Instant,
     last_facts: Instant,
     last_publish: Instant,
+    /// When a round last did work.
+    last_busy: Instant,
     last_checkpoint: Instant,
     /// Work was done since the statistics were last published.
     dirty: bool,
@@ -455,7 +469,7 @@ impl Serving<'_> {
             drain(&wakers.stream);
             let mut last_work = Instant::now();
             loop {
-                if self.cycle() {
+                if self.cycle(true, true) {
                     last_work = Instant::now();
                 }
                 if self.stopping() {
@@ -477,7 +491,7 @@ impl Serving<'_> {
     /// The fallback when no WaitSet can be had: serve, then sleep a millisecond.
     fn run_polling(&mut self) {
         while !self.stopping() {
-            if !self.cycle() {
+            if !self.cycle(true, true) {
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
@@ -488,8 +502,8 @@ impl Serving<'_> {
         let mut last_drain = Instant::now();
         let mut rounds: u32 = 0;
         while !self.stopping() {
-            let busy = self.cycle();
             rounds = rounds.wrapping_add(1);
+            let busy = self.spin_round(rounds);
             if rounds.is_multiple_of(1024) && last_drain.elapsed() > Duration::from_millis(50) {
                 // Clients still notify; keep their events from piling up.
                 drain(&wakers.rpc);
@@ -500,6 +514,28 @@ impl Serving<'_> {
                 std::hint::spin_loop();
             }
         }
+    }
+
+    /// Round `rounds` of a spinning thread. A request waits on average half a round before
+    /// it is seen, so most rounds only look at the requests: the stream every
+    /// [`SPIN_STREAM_EVERY`] rounds (and before any request but a prediction), the clock and
+    /// the timers every [`SPIN_TIMERS_EVERY`] and after work. Nothing waits for the pacer.
+    fn spin_round(&mut self, rounds: u32) -> bool {
+        let stream = rounds.is_multiple_of(SPIN_STREAM_EVERY);
+        if rounds.is_multiple_of(SPIN_TIMERS_EVERY) {
+            return self.cycle(stream, false);
+        }
+        let round = Round {
+            sync: false,
+            stream,
+            pace: false,
+        };
+        let busy = self.hosted.serve(&self.facts, round);
+        if busy {
+            self.dirty = true;
+            self.timers(Instant::now(), true);
+        }
+        busy
     }
 
     /// How long the thread may sleep: until its next timer, at most [`TICK`].
@@ -516,15 +552,21 @@ impl Serving<'_> {
         t.max(Duration::from_micros(100))
     }
 
-    /// One round of requests and samples, then the timers. Returns whether work was done.
-    fn cycle(&mut self) -> bool {
+    /// One round of requests and samples (the stream only before a request unless
+    /// `stream`), then the timers. Returns whether work was done.
+    fn cycle(&mut self, stream: bool, pace: bool) -> bool {
         // One clock reading serves the whole round: a spinning thread goes round in a few
         // hundred nanoseconds, and each reading is tens of them.
         let now = Instant::now();
         let sync_due =
             now.duration_since(self.last_sync) >= self.settings.durability.batch_window();
         self.shared.doing(Activity::Serving);
-        let busy = self.hosted.serve(&self.facts, sync_due);
+        let round = Round {
+            sync: sync_due,
+            stream,
+            pace,
+        };
+        let busy = self.hosted.serve(&self.facts, round);
         if sync_due {
             self.last_sync = now;
         }
@@ -537,7 +579,11 @@ impl Serving<'_> {
         self.shared
             .heartbeat_ms
             .store(ms_at(now), Ordering::Relaxed);
-        if self.dirty && (!busy || now.duration_since(self.last_publish) >= PUBLISH_EVERY) {
+        if busy {
+            self.last_busy = now;
+        }
+        let quiet = !busy && now.duration_since(self.last_busy) >= PUBLISH_QUIET;
+        if self.dirty && (quiet || now.duration_since(self.last_publish) >= PUBLISH_EVERY) {
             self.shared.publish(&self.hosted);
             self.dirty = false;
             self.last_publish = now;
@@ -621,7 +667,11 @@ impl Serving<'_> {
     fn shut_down(&mut self) {
         let stopping = Instant::now();
         // Requests that arrived before the signal still get their answers.
-        while self.hosted.serve(&self.facts, true) {}
+        let round = Round {
+            sync: true,
+            ..Round::FULL
+        };
+        while self.hosted.serve(&self.facts, round) {}
         self.hosted.rpc.notify_shutdown();
         self.hosted
             .refuse_parked(ErrorCode::ShuttingDown, "the daemon is stopping");
