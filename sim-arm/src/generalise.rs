@@ -28,8 +28,10 @@
 //!   judge's sample-based figures (the skip limit in samples, the matching tolerance of half
 //!   the median step) the same fractions of the motion at every rate and scale;
 //! - a prediction that advances more than [`SKIP_FRACTION`] of the extent along h, and
-//!   moves the arm at least [`MIN_SKIP_FRACTION`] of it, is a skip (a short step that lands
-//!   far along h crossed a cusp of h's path, it passed over nothing); the end counts as
+//!   moves the arm at least [`MIN_SKIP_FRACTION`] of it and more than [`SKIP_STEP_FACTOR`]
+//!   × the largest step between two samples of the learnt takes, is a skip (a short step
+//!   that lands far along h crossed a cusp of h's path, and a step no longer than the takes'
+//!   own passed over nothing they hold); the end counts as
 //!   reached within the last [`END_FRACTION`] of it; stuck is judged by progress along h's
 //!   path, which has no threshold;
 //! - errors are counted but do not end the run: the followed path is scored whole, as the
@@ -205,7 +207,7 @@ pub fn run_generalise<F: BackendFactory>(
                 backend.begin_run();
                 // Judged against a take the memory never saw, at its own speed: progress
                 // along its path, not its sample indices, tells stuck from moving on.
-                let options = judge_options(&judged);
+                let options = judge_options(&judged, &train);
                 let report = evaluate(arm, &judged, start, &options, |q| backend.predict(q))
                     .with_context(|| {
                         format!("following task {task} from seq_id {}", held.seq_id)
@@ -404,11 +406,38 @@ pub fn judged_take(arm: &ArmModel, t: &Trajectory) -> Trajectory {
     }
 }
 
-/// How a run is judged against `judged` (from [`judged_take`]): the engine's
-/// `FollowOptions::for_states` (three traversals' worth of steps, patience 3, monotone
-/// matching), stuck judged by progress along the take's path (it has its own speed), the
-/// skip limit [`SKIP_FRACTION`] and the end zone [`END_FRACTION`] of the take's extent.
-pub fn judge_options(judged: &Trajectory) -> RunOptions {
+/// A prediction that moves the arm no farther than this many times the largest step
+/// between two samples of the takes the memory learnt is no skip (with
+/// [`MIN_SKIP_FRACTION`], whichever is larger): the memory steps from sample to sample of
+/// what it learnt, and a take recorded at 10 Hz steps up to 0.18 of the motion's extent
+/// between two samples. At a corner such a step, the takes' own chord across it, lands
+/// farther along the held-out take's arc than [`SKIP_FRACTION`], and the takes themselves,
+/// replayed, would be judged to skip there. A quarter more than the largest step: a read
+/// averages the successors of several neighbours around the arm, not one sample's.
+pub const SKIP_STEP_FACTOR: f64 = 1.25;
+
+/// The largest step between consecutive samples of any of `takes` (Euclidean over the
+/// joints, degrees); 0 for takes of fewer than two samples.
+pub fn largest_step(takes: &[&Trajectory]) -> f64 {
+    takes
+        .iter()
+        .flat_map(|t| {
+            joints_of(t)
+                .windows(2)
+                .map(|w| joint_distance(&w[0], &w[1]))
+                .collect::<Vec<_>>()
+        })
+        .filter(|d| d.is_finite())
+        .fold(0.0, f64::max)
+}
+
+/// How a run is judged against `judged` (from [`judged_take`]) for a memory that learnt
+/// `learnt`: the engine's `FollowOptions::for_states` (three traversals' worth of steps,
+/// patience 3, monotone matching), stuck judged by progress along the take's path (it has
+/// its own speed), the skip limit [`SKIP_FRACTION`] of the take's extent for a prediction
+/// that moves at least [`MIN_SKIP_FRACTION`] of it and [`SKIP_STEP_FACTOR`] × the learnt
+/// takes' largest step, and the end zone [`END_FRACTION`] of the extent.
+pub fn judge_options(judged: &Trajectory, learnt: &[&Trajectory]) -> RunOptions {
     let mut options = RunOptions::for_demo(judged);
     options.follow.progress_on_path = true;
     // The judged take is spaced evenly (at `THIN_FRACTION` of its extent, or the noise
@@ -427,7 +456,8 @@ pub fn judge_options(judged: &Trajectory) -> RunOptions {
         SKIP_FRACTION / THIN_FRACTION
     };
     options.follow.max_advance = advance.ceil().max(1.0) as u32;
-    options.follow.min_skip_deg = MIN_SKIP_FRACTION * extent_deg;
+    options.follow.min_skip_deg =
+        (MIN_SKIP_FRACTION * extent_deg).max(SKIP_STEP_FACTOR * largest_step(learnt));
     options.follow.end_arc_deg = END_FRACTION * extent_deg;
     // The run is scored whole, as the baselines' paths are: a stretch the judge calls
     // stuck or backwards (an arm on a take whose stroke is shorter than h's, the same
@@ -1051,6 +1081,77 @@ mod tests {
                 })
                 .collect(),
         }
+    }
+
+    /// An L drawn in two joints, sparsely: 5° between samples, as at 10 Hz.
+    fn sparse_l() -> Trajectory {
+        let arm = ArmModel::pa10_6c();
+        let mut points: Vec<(f64, f64)> = (0..=4).map(|k| (5.0 * f64::from(k), 10.0)).collect();
+        points.extend((1..=4).map(|k| (20.0, 10.0 + 5.0 * f64::from(k))));
+        Trajectory {
+            seq_id: 1,
+            samples: points
+                .iter()
+                .enumerate()
+                .map(|(i, &(a, b))| {
+                    Sample::from_joints(
+                        &arm,
+                        1,
+                        i as u32,
+                        i as f64 * 0.1,
+                        [a, b, 90.0, 0.0, 40.0, 0.0],
+                    )
+                    .unwrap()
+                })
+                .collect(),
+        }
+    }
+
+    /// Follows `take` judged against itself, learnt, each prediction given by `next`.
+    fn judge_self(
+        take: &Trajectory,
+        mut next: impl FnMut(&[f64; MAX_JOINTS]) -> [f64; MAX_JOINTS],
+    ) -> crate::eval::RunReport {
+        let arm = ArmModel::pa10_6c();
+        let judged = judged_take(&arm, take);
+        let options = judge_options(&judged, &[take]);
+        let start = take.samples[0].joints_deg;
+        crate::eval::evaluate(&arm, &judged, start, &options, |q| {
+            let to = next(q);
+            let state = Sample::from_joints(&arm, 1, 0, f64::NAN, &to[..6])
+                .map(|s| crate::eval::sample_to_state(&s));
+            Ok::<_, std::convert::Infallible>(crate::eval::PredictionInfo {
+                state: state.ok(),
+                fell_back: false,
+                neighbours: 1,
+                nearest: Some(0.0),
+                second_nearest: None,
+                mean_distance: None,
+                predict_time: std::time::Duration::ZERO,
+                jump: false,
+            })
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_step_as_long_as_the_learnt_takes_own_is_no_skip_and_a_leap_to_the_goal_is() {
+        let take = sparse_l();
+        let joints = joints_of(&take);
+        // Every step, 5°, is more than a sixth of the extent (28.3°): judged by the extent
+        // alone, the take replayed would skip at every sample.
+        assert!(5.0 > SKIP_FRACTION * extent(&joints));
+        let mut k = 0;
+        let replayed = judge_self(&take, |_| {
+            k = (k + 1).min(joints.len() - 1);
+            joints[k]
+        });
+        assert!(replayed.reached_end, "{}", replayed.trace_text());
+        assert_eq!(replayed.skipped, 0, "{}", replayed.trace_text());
+        let goal = joints[joints.len() - 1];
+        let leapt = judge_self(&take, |_| goal);
+        assert!(leapt.skipped > 0, "{}", leapt.trace_text());
+        assert!(!leapt.reached_end);
     }
 
     #[test]

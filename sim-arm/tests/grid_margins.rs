@@ -3,10 +3,11 @@
 //! and 1000 Hz, tasks A–C and the planar family, 7 human takes each, leave-one-out.
 //!
 //! What holds, and is asserted, for arithmetic: over the grid its mean normalised DTW is at
-//! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, and at
-//! least 99 % of the held-out goals are reached (503 of 504 when this was written: 2.04 %
-//! against 2.28 %, 0.894×). What does not hold yet, and is printed (`generalise::margins`,
-//! 25 violations): the per-cell margins on the zigzag (8 cells and the one missed goal),
+//! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, and every
+//! held-out goal is reached (504 of 504 since the judge lets a prediction step as far as the
+//! learnt takes' own samples, `generalise::SKIP_STEP_FACTOR`; 2.04 % against 2.28 %, 0.894×).
+//! What does not hold yet, and is printed (`generalise::margins`, 24 violations): the
+//! per-cell margins on the zigzag (8 cells),
 //! whose strokes a start a quarter of the motion away lands between, so that the memory,
 //! following the flow of the takes near the arm, draws one zig more or less than the
 //! held-out take; the hook and the L, where the decaying arc mean (every take averaged by
@@ -16,9 +17,10 @@
 //! Binary and sum-code, since their level follows the data (`scale::RESOLUTION_LEVELS_PER_EXTENT`),
 //! are about level with the decaying replay over the grid (1.00× and 1.02×: 2.28 % and
 //! 2.33 % against 2.28 %), not a tenth ahead of it; what is asserted for them is what holds:
-//! closer than the nearest-take replay over the grid (2.51 %), no jump, at least 95 % of the
-//! goals (489 and 483 of 504). At the fixed 0.1° they were 2.73 % and 2.47 %, binary behind
-//! the nearest replay, with 432 and 480 goals.
+//! closer than the nearest-take replay over the grid (2.51 %), no jump, at least 99 % of the
+//! goals (502 and 503 of 504; 489 and 483 when a 10 Hz take's own step at a corner was judged
+//! a skip). At the fixed 0.1° they were 2.73 % and 2.47 %, binary behind the nearest replay,
+//! with 432 and 480 goals.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
@@ -61,7 +63,7 @@ fn grid(mode: Mode) -> Vec<GeneraliseRun> {
 }
 
 #[test]
-fn arithmetic_at_its_defaults_is_a_tenth_closer_than_replay_over_the_grid() {
+fn arithmetic_at_its_defaults_reaches_every_goal_a_tenth_closer_than_replay_over_the_grid() {
     let mode = Mode::Arithmetic;
     let runs = grid(mode);
     let memory = grid_mean(&runs, Method::Memory(mode)).unwrap();
@@ -94,15 +96,11 @@ fn arithmetic_at_its_defaults_is_a_tenth_closer_than_replay_over_the_grid() {
         "{memory} > {GRID_REPLAY_MARGIN} × {replay}"
     );
     assert_eq!(jumps, 0);
-    assert!(
-        goals * 100 >= of_mode.len() * 99,
-        "{goals} of {} goals",
-        of_mode.len()
-    );
+    assert_eq!(goals, of_mode.len(), "{goals} of {} goals", of_mode.len());
 }
 
 /// Binary and sum-code at their defaults over the same grid: each mode's grid mean is at
-/// most the nearest-take replay's, computed in the same run, with no jump and at least 95 %
+/// most the nearest-take replay's, computed in the same run, with no jump and at least 99 %
 /// of the goals reached.
 #[test]
 fn the_quantised_modes_at_their_defaults_are_closer_than_nearest_replay_over_the_grid() {
@@ -130,7 +128,7 @@ fn the_quantised_modes_at_their_defaults_are_closer_than_nearest_replay_over_the
         assert!(memory <= replay, "{mode:?}: {memory} > {replay}");
         assert_eq!(jumps, 0, "{mode:?}");
         assert!(
-            goals * 100 >= of_mode.len() * 95,
+            goals * 100 >= of_mode.len() * 99,
             "{mode:?}: {goals} of {} goals",
             of_mode.len()
         );
