@@ -7,7 +7,7 @@
 use std::time::{Duration, Instant};
 
 use sdm_client::{Client, ConnectError, MemorySettings, Poll, RequestError, State};
-use sdm_tests::{Daemon, DaemonOptions, Domain, eventually};
+use sdm_tests::{Daemon, DaemonOptions, Domain, eventually, process_state};
 
 fn state(seq_id: u32, i: u32) -> State {
     let t = f64::from(i);
@@ -68,13 +68,6 @@ fn a_control_connection_taken_from_a_client_works_on_another_thread() {
     let stats = client.flush().unwrap();
     assert_eq!((stats.stream_samples, stats.predictions), (100, 100));
     assert!(client.control().status().is_ok());
-}
-
-/// The state letter of a process (`T`: stopped), from /proc.
-fn process_state(pid: u32) -> Option<char> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // "pid (comm) S ...": the comm may hold spaces, the state follows its last ')'.
-    stat.rsplit_once(')')?.1.trim_start().chars().next()
 }
 
 /// How far past a 1 ms timeout each of `n` predicts returns (all must time out).

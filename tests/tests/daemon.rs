@@ -8,7 +8,7 @@ use std::time::Duration;
 use sdm_client::{Client, ErrorCode, RequestError, State};
 use sdm_proto::prelude as wire;
 use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions as EngineOptions};
-use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, demo, eventually, run};
+use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, demo, eventually, process_state, run};
 
 fn connect(d: &Daemon, memory: &str) -> Client {
     Client::builder()
@@ -76,6 +76,87 @@ fn streaming_then_predicting_matches_the_in_process_engine() {
         assert_eq!(remote.fell_back, local.fell_back);
     }
     assert_eq!(client.stats().unwrap().locations, engine.len() as u64);
+}
+
+/// A spinning memory looks at its stream only every few rounds and before every request but
+/// a prediction, and publishes its statistics once it is quiet: it must learn and answer
+/// what a sleeping one does. States of a take are streamed to a paused daemon and the next
+/// one written with `Write` behind them; resumed, the daemon finds both in one round, and
+/// pairs them in order only if it takes the stream first.
+#[test]
+fn a_spinning_daemon_learns_and_answers_what_a_sleeping_one_does() {
+    let states = demo(4, 60);
+    let mut engine = Memory::new(sdm_tests::arm_config()).unwrap();
+    for s in &states {
+        engine
+            .observe(&sdm_service::engine::State::new(
+                s.seq_id, s.index, s.joints, s.pose,
+            ))
+            .unwrap();
+    }
+    for poll in ["blocking", "spin"] {
+        let domain = Domain::new(&format!("poll{poll}"));
+        let dir = tempfile::tempdir().unwrap();
+        let options = DaemonOptions {
+            args: vec!["--poll".into(), poll.into()],
+            ..DaemonOptions::default()
+        };
+        let daemon = Daemon::start(domain.name(), dir.path(), &options);
+        let mut client = connect(&daemon, "arm");
+        // Three times: paused, so that streamed states and the write behind them wait for
+        // the same round.
+        for round in 0..3 {
+            daemon.signal(libc::SIGSTOP);
+            assert!(eventually(Duration::from_secs(5), || process_state(
+                daemon.pid()
+            ) == Some('T')));
+            for s in &states[11 * round..11 * round + 10] {
+                client.stream(s).unwrap();
+            }
+            assert_eq!(client.stream_queue().undelivered, 0, "{poll}: all sent");
+            let behind = states[11 * round + 10];
+            let writer = std::thread::spawn(move || {
+                let result = client.write(&behind);
+                (client, result)
+            });
+            std::thread::sleep(Duration::from_millis(100));
+            daemon.signal(libc::SIGCONT);
+            let result;
+            (client, result) = writer.join().unwrap();
+            result.unwrap_or_else(|e| panic!("{poll}, round {round}: {e}"));
+        }
+        for s in &states[33..] {
+            client.write(s).unwrap();
+        }
+        let stats = client.flush().unwrap();
+        assert_eq!(stats.writes, engine.history().writes, "{poll}");
+        assert_eq!(stats.locations, engine.len() as u64, "{poll}");
+        for (k, s) in states.iter().enumerate().step_by(5) {
+            let mut q = s.joints;
+            q[k % 6] += 1.25;
+            let remote = client.predict(&q).unwrap();
+            let local = engine.predict_with(&q, EngineOptions::default()).unwrap();
+            let local_state = local
+                .state
+                .map(|s| State::from_slice(s.seq_id, s.index, &s.joints[..6], s.pose).unwrap());
+            assert_eq!(remote.state, local_state, "{poll}: query {k}");
+            assert_eq!(remote.neighbours, local.diagnostics.neighbours, "{poll}");
+        }
+        // The control service reports what the memory's thread last published; the
+        // memory's own answer is computed as it is asked.
+        let now = client.stats().unwrap();
+        assert!(now.predictions >= 12, "{poll}: {now:?}");
+        let mut control = sdm_client::Control::connect(daemon.domain()).unwrap();
+        assert!(
+            eventually(Duration::from_secs(5), || control
+                .memory_stats("arm")
+                .is_ok_and(
+                    |st| st.predictions == now.predictions && st.writes == engine.history().writes
+                )),
+            "{poll}: published {:?}",
+            control.memory_stats("arm")
+        );
+    }
 }
 
 /// The daemon counts its heap bytes again only when a record was applied (counting walks

@@ -320,17 +320,14 @@ impl Hosted {
         busy
     }
 
-    /// Serves one round: the stream and the requests waiting now, then the barriers whose
-    /// samples have arrived. The stream is drained before any request other than a
-    /// prediction is handled, so that a write, a flush or an end of sequence sees every
-    /// sample sent before it. Answers that promise
-    /// durability are sent after one sync of the log (group commit). Returns whether
-    /// anything was done; the caller repeats while it is.
+    /// Serves one round: the requests waiting now and the stream, then the barriers whose
+    /// samples have arrived. The stream is drained after the requests are taken and before
+    /// any of them but a prediction is handled, so that a write, a flush or an end of
+    /// sequence sees every sample sent before it. Answers that promise durability are sent
+    /// after one sync of the log (group commit). Returns whether anything was done; the
+    /// caller repeats while it is.
     pub(crate) fn serve(&mut self, facts: &DaemonFacts, round: Round) -> bool {
         let mut busy = self.apply_replicated();
-        if round.stream {
-            busy |= self.drain_stream();
-        }
         // Everything waiting is taken first and answered after: a client has at most a few
         // requests in flight, so each round holds every waiting client once. Answering while
         // receiving would let the clients that iceoryx2 looks at first re-ask before the
@@ -364,12 +361,16 @@ impl Hosted {
             batch.push(Incoming::Remote(remote));
         }
         busy |= !batch.is_empty();
-        // A prediction promises nothing about samples still on their way (a client that
-        // wants its streamed states read flushes first), so a round of predictions alone
-        // leaves the stream to the next round that looks at it: the look costs a spinning
-        // client's round trip about a tenth of a microsecond.
-        if !round.stream
-            && batch
+        // The stream after the requests: a sample sent before a request was in its queue
+        // when the request was taken, so it is applied before the request is handled.
+        // Drained before the requests were taken, the samples that came between the two
+        // were applied after the round's writes (`a_spinning_daemon_learns_and_answers_what_
+        // a_sleeping_one_does` caught it). A prediction promises nothing about samples on
+        // their way (a client that wants its streamed states read flushes first), so a round
+        // of predictions alone leaves the stream to the next round whose turn it is: the
+        // look costs a spinning client's round trip about a tenth of a microsecond.
+        if round.stream
+            || batch
                 .iter()
                 .any(|incoming| incoming.payload().op != Op::Predict.code())
         {

@@ -39,9 +39,9 @@ const PUBLISH_EVERY: Duration = Duration::from_millis(5);
 /// turn between an answer and its next request, so that the publication (several hundred
 /// nanoseconds) is not in the way of a client that asks back to back.
 const PUBLISH_QUIET: Duration = Duration::from_micros(20);
-/// A spinning thread drains the stream every this many rounds when no request came (and
-/// always before a request): a look at a port is about a tenth of a microsecond, and a
-/// request waits on average half a round before it is seen.
+/// A spinning thread drains the stream every this many rounds when no request came, and in
+/// every round with a request other than a prediction: a look at a port is about a tenth of
+/// a microsecond, and a request waits on average half a round before it is seen.
 const SPIN_STREAM_EVERY: u32 = 4;
 /// A spinning thread reads the clock and runs its timers every this many idle rounds (a
 /// few microseconds; the timers count in milliseconds), and after every round of work.
