@@ -323,7 +323,8 @@ impl Hosted {
     /// Serves one round: the requests waiting now and the stream, then the barriers whose
     /// samples have arrived. The stream is drained after the requests are taken and before
     /// any of them but a prediction is handled, so that a write, a flush or an end of
-    /// sequence sees every sample sent before it. Answers that promise durability are sent
+    /// sequence sees every sample sent before it; a round of predictions alone drains it
+    /// after answering them. Answers that promise durability are sent
     /// after one sync of the log (group commit). Returns whether anything was done; the
     /// caller repeats while it is.
     pub(crate) fn serve(&mut self, facts: &DaemonFacts, round: Round) -> bool {
@@ -367,13 +368,13 @@ impl Hosted {
         // were applied after the round's writes (`a_spinning_daemon_learns_and_answers_what_
         // a_sleeping_one_does` caught it). A prediction promises nothing about samples on
         // their way (a client that wants its streamed states read flushes first), so a round
-        // of predictions alone leaves the stream to the next round whose turn it is: the
-        // look costs a spinning client's round trip about a tenth of a microsecond.
-        if round.stream
-            || batch
-                .iter()
-                .any(|incoming| incoming.payload().op != Op::Predict.code())
-        {
+        // of predictions alone is answered first and looks at the stream after, if it is
+        // the stream's turn: the look costs a client's round trip about a tenth of a
+        // microsecond.
+        let ordered = batch
+            .iter()
+            .any(|incoming| incoming.payload().op != Op::Predict.code());
+        if ordered {
             busy |= self.drain_stream();
         }
         if round.pace && !batch.is_empty() {
@@ -397,6 +398,9 @@ impl Hosted {
         self.answer_run(&mut run, facts);
         self.run = run;
         self.batch = batch;
+        if round.stream && !ordered {
+            busy |= self.drain_stream();
+        }
         if !self.parked.is_empty() {
             self.check_parked();
         }
