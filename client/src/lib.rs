@@ -300,6 +300,8 @@ impl Client {
     /// previous state of its sequence and writes the transition. Samples are applied in
     /// order; [`Client::flush`] returns once all are applied and durable, and reports every
     /// sample the daemon refused (NaN, out of range, a sequence open on another stream).
+    /// A [`Client::write`] sees every sample streamed before it; a prediction may not yet
+    /// (flush first to read what was just streamed).
     ///
     /// Never blocks for longer than the builder's
     /// [`stream_wait`](ClientBuilder::stream_wait) (1 ms by default): when no daemon takes
