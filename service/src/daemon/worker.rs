@@ -552,8 +552,8 @@ impl Serving<'_> {
         t.max(Duration::from_micros(100))
     }
 
-    /// One round of requests and samples (the stream only before a request unless
-    /// `stream`), then the timers. Returns whether work was done.
+    /// One round of requests and samples (the stream before any request but a prediction,
+    /// and in any case when `stream`), then the timers. Returns whether work was done.
     fn cycle(&mut self, stream: bool, pace: bool) -> bool {
         // One clock reading serves the whole round: a spinning thread goes round in a few
         // hundred nanoseconds, and each reading is tens of them.
