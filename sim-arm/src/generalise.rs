@@ -421,13 +421,13 @@ pub const SKIP_STEP_FACTOR: f64 = 1.25;
 pub fn largest_step(takes: &[&Trajectory]) -> f64 {
     takes
         .iter()
-        .flat_map(|t| {
+        .map(|t| {
             joints_of(t)
                 .windows(2)
                 .map(|w| joint_distance(&w[0], &w[1]))
-                .collect::<Vec<_>>()
+                .filter(|d| d.is_finite())
+                .fold(0.0, f64::max)
         })
-        .filter(|d| d.is_finite())
         .fold(0.0, f64::max)
 }
 

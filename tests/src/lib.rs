@@ -527,6 +527,22 @@ pub fn arm_config() -> sdm_service::engine::MemoryConfig {
     config
 }
 
+/// The engine's memory of [`arm_config`] after observing `states` in order: what sdmd's
+/// built-in memory `arm` holds once they were streamed (its conditioning merges states
+/// closer than its `min_step`, so its writes are the engine's count, not one per pair).
+pub fn arm_memory_of(states: &[sdm_client::State]) -> sdm_service::engine::Memory {
+    let mut m = sdm_service::engine::Memory::new(arm_config())
+        .unwrap_or_else(|e| panic!("the arm configuration is valid: {e}"));
+    for s in states {
+        if let Err(e) = m.observe(&sdm_service::engine::State::new(
+            s.seq_id, s.index, s.joints, s.pose,
+        )) {
+            panic!("observing {s:?}: {e}");
+        }
+    }
+    m
+}
+
 /// A client's predictions along [`demo`]`(1, 30)`, as one line of their [`bits`]: two
 /// clients that print the same line got the same answers, bit for bit.
 ///

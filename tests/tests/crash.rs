@@ -11,8 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use sdm_client::{Client, State};
-use sdm_service::engine::Memory;
-use sdm_tests::{Daemon, DaemonOptions, Domain, bin, run};
+use sdm_tests::{Daemon, DaemonOptions, Domain, arm_memory_of, bin, run};
 
 /// The i-th state of a long, wandering demonstration (every address distinct).
 fn state(i: u32) -> State {
@@ -124,14 +123,7 @@ fn no_acknowledged_write_is_lost_when_sdmd_is_killed_at_random_moments() {
         acked.len() as u64,
         "every acknowledged write is present, none twice"
     );
-    let mut model = Memory::new(sdm_tests::arm_config()).unwrap();
-    for s in &acked {
-        model
-            .observe(&sdm_service::engine::State::new(
-                s.seq_id, s.index, s.joints, s.pose,
-            ))
-            .unwrap();
-    }
+    let mut model = arm_memory_of(&acked);
     // One write per kept pair: the default memory conditions the stream.
     assert_eq!(stats.writes, model.history().writes);
     assert_eq!(stats.locations, model.len() as u64);
@@ -163,20 +155,6 @@ fn tree_digest(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
     }
     out.sort();
     out
-}
-
-/// The writes the daemon's default memory (the engine's default arithmetic memory) makes of
-/// these states: its stream conditioning merges samples closer than its `min_step`, so
-/// the count is the engine's, not one per pair.
-fn default_writes(states: &[State]) -> u64 {
-    let mut m = Memory::new(sdm_tests::arm_config()).unwrap();
-    for s in states {
-        m.observe(&sdm_service::engine::State::new(
-            s.seq_id, s.index, s.joints, s.pose,
-        ))
-        .unwrap();
-    }
-    m.history().writes
 }
 
 #[test]
@@ -236,5 +214,8 @@ fn a_restart_whose_configuration_conflicts_with_the_stored_memory_is_refused() {
     let _daemon = Daemon::start(domain.name(), &data, &options);
     let mut client = Client::builder().domain(domain.name()).connect().unwrap();
     let states: Vec<State> = (0..25).map(state).collect();
-    assert_eq!(client.stats().unwrap().writes, default_writes(&states));
+    assert_eq!(
+        client.stats().unwrap().writes,
+        arm_memory_of(&states).history().writes
+    );
 }

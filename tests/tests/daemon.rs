@@ -8,7 +8,9 @@ use std::time::Duration;
 use sdm_client::{Client, ErrorCode, RequestError, State};
 use sdm_proto::prelude as wire;
 use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions as EngineOptions};
-use sdm_tests::{Daemon, DaemonOptions, Domain, Raw, bin, demo, eventually, process_state, run};
+use sdm_tests::{
+    Daemon, DaemonOptions, Domain, Raw, arm_memory_of, bin, demo, eventually, process_state, run,
+};
 
 fn connect(d: &Daemon, memory: &str) -> Client {
     Client::builder()
@@ -19,18 +21,47 @@ fn connect(d: &Daemon, memory: &str) -> Client {
         .unwrap()
 }
 
-/// The writes the daemon's default memory (the engine's default arithmetic memory) makes of
-/// these states: its stream conditioning merges samples closer than its `min_step`, so
-/// the count is the engine's, not one per pair.
+/// The writes the daemon's default memory makes of these states (see [`arm_memory_of`]).
 fn default_writes(states: &[State]) -> u64 {
-    let mut m = Memory::new(sdm_tests::arm_config()).unwrap();
-    for s in states {
-        m.observe(&sdm_service::engine::State::new(
-            s.seq_id, s.index, s.joints, s.pose,
-        ))
-        .unwrap();
+    arm_memory_of(states).history().writes
+}
+
+/// The daemon's answers from near every `every`-th of `states` equal the engine's, field by
+/// field.
+fn assert_predicts_as(
+    client: &mut Client,
+    engine: &mut Memory,
+    states: &[State],
+    every: usize,
+    what: &str,
+) {
+    for (k, s) in states.iter().enumerate().step_by(every) {
+        let mut q = s.joints;
+        q[k % 6] += 1.25;
+        let remote = client.predict(&q).unwrap();
+        let local = engine.predict_with(&q, EngineOptions::default()).unwrap();
+        let local_state = local
+            .state
+            .map(|s| State::from_slice(s.seq_id, s.index, &s.joints[..6], s.pose).unwrap());
+        assert_eq!(remote.state, local_state, "{what}: query {k}");
+        assert_eq!(
+            remote.neighbours, local.diagnostics.neighbours,
+            "{what}: query {k}"
+        );
+        assert_eq!(
+            remote.nearest, local.diagnostics.nearest,
+            "{what}: query {k}"
+        );
+        assert_eq!(
+            remote.second_nearest, local.diagnostics.second_nearest,
+            "{what}: query {k}"
+        );
+        assert_eq!(
+            remote.mean_distance, local.diagnostics.mean_distance,
+            "{what}: query {k}"
+        );
+        assert_eq!(remote.fell_back, local.fell_back, "{what}: query {k}");
     }
-    m.history().writes
 }
 
 #[test]
@@ -52,29 +83,8 @@ fn streaming_then_predicting_matches_the_in_process_engine() {
     assert_eq!(stats.durable_seq, stats.applied_seq);
 
     // The daemon's default memory is the engine's default arithmetic memory.
-    let mut engine = Memory::new(sdm_tests::arm_config()).unwrap();
-    for s in &states {
-        engine
-            .observe(&sdm_service::engine::State::new(
-                s.seq_id, s.index, s.joints, s.pose,
-            ))
-            .unwrap();
-    }
-    for (k, s) in states.iter().enumerate().step_by(7) {
-        let mut q = s.joints;
-        q[k % 6] += 1.25;
-        let remote = client.predict(&q).unwrap();
-        let local = engine.predict_with(&q, EngineOptions::default()).unwrap();
-        let local_state = local
-            .state
-            .map(|s| State::from_slice(s.seq_id, s.index, &s.joints[..6], s.pose).unwrap());
-        assert_eq!(remote.state, local_state, "query {k}");
-        assert_eq!(remote.neighbours, local.diagnostics.neighbours);
-        assert_eq!(remote.nearest, local.diagnostics.nearest);
-        assert_eq!(remote.second_nearest, local.diagnostics.second_nearest);
-        assert_eq!(remote.mean_distance, local.diagnostics.mean_distance);
-        assert_eq!(remote.fell_back, local.fell_back);
-    }
+    let mut engine = arm_memory_of(&states);
+    assert_predicts_as(&mut client, &mut engine, &states, 7, "streamed");
     assert_eq!(client.stats().unwrap().locations, engine.len() as u64);
 }
 
@@ -86,14 +96,7 @@ fn streaming_then_predicting_matches_the_in_process_engine() {
 #[test]
 fn a_spinning_daemon_learns_and_answers_what_a_sleeping_one_does() {
     let states = demo(4, 60);
-    let mut engine = Memory::new(sdm_tests::arm_config()).unwrap();
-    for s in &states {
-        engine
-            .observe(&sdm_service::engine::State::new(
-                s.seq_id, s.index, s.joints, s.pose,
-            ))
-            .unwrap();
-    }
+    let mut engine = arm_memory_of(&states);
     for poll in ["blocking", "spin"] {
         let domain = Domain::new(&format!("poll{poll}"));
         let dir = tempfile::tempdir().unwrap();
@@ -131,17 +134,7 @@ fn a_spinning_daemon_learns_and_answers_what_a_sleeping_one_does() {
         let stats = client.flush().unwrap();
         assert_eq!(stats.writes, engine.history().writes, "{poll}");
         assert_eq!(stats.locations, engine.len() as u64, "{poll}");
-        for (k, s) in states.iter().enumerate().step_by(5) {
-            let mut q = s.joints;
-            q[k % 6] += 1.25;
-            let remote = client.predict(&q).unwrap();
-            let local = engine.predict_with(&q, EngineOptions::default()).unwrap();
-            let local_state = local
-                .state
-                .map(|s| State::from_slice(s.seq_id, s.index, &s.joints[..6], s.pose).unwrap());
-            assert_eq!(remote.state, local_state, "{poll}: query {k}");
-            assert_eq!(remote.neighbours, local.diagnostics.neighbours, "{poll}");
-        }
+        assert_predicts_as(&mut client, &mut engine, &states, 5, poll);
         // The control service reports what the memory's thread last published; the
         // memory's own answer is computed as it is asked.
         let now = client.stats().unwrap();
