@@ -23,7 +23,7 @@
 //! assert!(memory.scale().is_some());
 //! let next = memory.predict(&[10.0, 40.0, 90.0, 0.0, 45.0, 5.0])?;
 //! let state = next.state.expect("the memory has learnt this path");
-//! assert_eq!((state.seq_id, state.index), (7, 11));
+//! assert_eq!((state.seq_id, state.index), (7, 12));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 

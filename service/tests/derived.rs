@@ -307,6 +307,63 @@ fn explicit_settings_are_kept_and_nothing_is_held() {
     }
 }
 
+/// A memory whose radius follows the data writes a transition only at the location at its
+/// own address: a second write near the first leaves the first location's datum as it was,
+/// so a read over both averages the two continuations. Given a radius, the memory writes as
+/// the paper does: the second write overwrites (sum-code) or moves by α (arithmetic) the
+/// first location, which lies within its radius.
+#[test]
+fn a_memory_whose_radius_follows_the_data_writes_at_its_own_address_only() {
+    let a = [10.0, 30.0, 80.0, 0.0, 40.0, 0.0];
+    let mut b = a;
+    b[1] += 0.3;
+    let next = |from: &[f64; 6], by: f64, index: u32| {
+        let mut j = *from;
+        j[1] += by;
+        State::new(1, index, j, [0.4, 0.1, 0.6, 0.0, 90.0, 0.0])
+    };
+    let (d1, d2) = (next(&a, 2.0, 1), next(&a, 4.0, 2));
+    for mode in [Mode::Arithmetic, Mode::SumCode] {
+        let read_at_a = |mut config: MemoryConfig| {
+            // The paper's read (the neighbourhood's mean) shows what each location holds.
+            config.read_gain = 0.0;
+            let mut m = Memory::new(config).unwrap();
+            let first = m.write(&a, &d1).unwrap();
+            let second = m.write(&b, &d2).unwrap();
+            assert_eq!((first.allocated, second.allocated), (1, 1), "{mode:?}");
+            assert_eq!(
+                second.active, 1,
+                "{mode:?}: the first location lies within the radius"
+            );
+            assert_eq!(m.neighbourhood_of(&a).unwrap().len(), 2, "{mode:?}");
+            m.predict(&a).unwrap().state.unwrap().joints[1]
+        };
+        let derived = MemoryConfig::defaults(mode);
+        assert!(derived.writes_locally());
+        let local = read_at_a(derived);
+        let given = MemoryConfig::builder(mode).radius(10.0).build().unwrap();
+        assert!(!given.writes_locally());
+        let paper = read_at_a(given);
+        let (x1, x2) = (d1.joints[1], d2.joints[1]);
+        let mean = (x1 + x2) / 2.0;
+        // Sum-code decodes the mean level to its centre: within half a 0.1° level.
+        let tolerance = if mode == Mode::SumCode { 0.05 } else { 0.0 } + 1e-9;
+        assert!(
+            (local - mean).abs() <= tolerance,
+            "{mode:?}: {local} vs {mean}"
+        );
+        let overwritten = match mode {
+            Mode::SumCode => x2,
+            _ => (x1 + 0.02 * (x2 - x1) + x2) / 2.0,
+        };
+        assert!(
+            (paper - overwritten).abs() <= tolerance,
+            "{mode:?}: {paper} vs {overwritten}"
+        );
+        assert_ne!(local, paper, "{mode:?}");
+    }
+}
+
 #[test]
 fn the_paper_set_up_derives_nothing() {
     for mode in MODES {

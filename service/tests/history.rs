@@ -413,9 +413,9 @@ fn code_distance(a: [u16; 6], b: [u16; 6]) -> u32 {
     a.iter().zip(&b).map(|(x, y)| (x ^ y).count_ones()).sum()
 }
 
-/// Binary mode at its defaults (κ 0.8): take 1 moves 30 levels per joint per sample; take 2
-/// is take 1's samples 1 and 2 with joint 1's top bit flipped — one bit from them, 204.8°
-/// away. Its write at the flipped sample 1 overwrites take 1's location at sample 1 with
+/// Binary mode at its defaults (κ 0.8) with a radius of one bit given: take 1 moves 30
+/// levels per joint per sample; take 2 is take 1's samples 1 and 2 with joint 1's top bit
+/// flipped — one bit from them, 204.8° away. Its write at the flipped sample 1 overwrites take 1's location at sample 1 with
 /// take 2's continuation (the paper's write), so a query at take 1's sample 1 activates
 /// only that location and take 2's. The paper's read answers take 2's continuation, a
 /// jump; the read with a gain screens out both (one holds another place's continuation,
@@ -450,10 +450,14 @@ fn a_binary_read_with_a_gain_screens_out_data_from_elsewhere_on_the_path() {
     };
     let q = at_levels(take1[1]);
     let mut paper = learn(MemoryConfig::paper(Mode::Binary));
-    // At the fixed 0.1° levels the codes above are built in.
-    let mut defaults = MemoryConfig::defaults(Mode::Binary);
-    defaults.fix_levels();
-    let mut gain = learn(defaults);
+    // A radius given, so that the memory writes as the paper does (a derived one writes
+    // locally and leaves take 1's location intact), at the fixed 0.1° levels the codes
+    // above are built in.
+    let given = MemoryConfig::builder(Mode::Binary)
+        .radius(1.0)
+        .build()
+        .unwrap();
+    let mut gain = learn(given);
     assert_eq!(gain.neighbourhood_of(&q).unwrap().len(), 2);
 
     let p = paper.predict(&q).unwrap();

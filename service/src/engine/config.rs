@@ -250,7 +250,8 @@ pub struct MemoryConfig {
     /// Representation and distance.
     pub mode: Mode,
     /// Activation radius (inclusive), in the mode's unit (see [`Mode::distance_unit`]),
-    /// `0..=MAX_RADIUS`.
+    /// `0..=MAX_RADIUS`. A derived radius is the read's; the write is then local (see
+    /// [`MemoryConfig::writes_locally`]).
     pub radius: f64,
     /// Maximum number of hard locations per fold, `1..=MAX_CAPACITY`.
     pub capacity: u32,
@@ -343,7 +344,8 @@ pub struct MemoryConfig {
 /// settings win: a flag is cleared by the builder's setter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub struct Derive {
-    /// The activation radius follows the data.
+    /// The activation radius follows the data (and the memory writes locally:
+    /// [`MemoryConfig::writes_locally`]).
     pub radius: bool,
     /// The stream conditioning step follows the data.
     pub min_step: bool,
@@ -457,6 +459,27 @@ impl MemoryConfig {
             jump: JumpPolicy::Flag,
             derive: Derive::all_for(mode),
         }
+    }
+
+    /// Whether a write stores its datum only at the locations at its own address (and those
+    /// it allocates), leaving the other locations within the radius as they were: so in a
+    /// memory whose radius follows the data ([`Derive::radius`]); one given a radius writes
+    /// as the paper does, into every location within it.
+    ///
+    /// The read with a gain takes each location's datum as the continuation from that
+    /// location's own address (κ·(q − mean(a)) moves the read by the query's offset from
+    /// the addresses). The paper's write breaks that: a take written after another
+    /// overwrites the earlier take's locations within the radius with its own
+    /// continuation, which starts elsewhere. Sum-code at its derived step and radius
+    /// ([`super::scale::SUM_CODE_RADIUS_PER_STEP`], a radius wide enough to average the
+    /// neighbouring takes) scores, with the paper's write and writing locally: on tasks A–C
+    /// with takes 3° apart (`sim-arm generalise`, 10 / 100 / 1000 Hz, replay 1.41 / 1.39 /
+    /// 1.39°) 1.60 / 1.63 / 1.62° and 1.13 / 1.08 / 1.07°; on the issue-22 grid 0.96 and
+    /// 0.81 of the nearest-take replay, 500 and 504 goals of 504. Arithmetic (an existing
+    /// location moves by only α = 0.02 of a write) scores 0.812 and 0.811, binary (its
+    /// radius kept below its takes' own spacing) 0.906 and 0.907.
+    pub fn writes_locally(&self) -> bool {
+        self.derive.radius
     }
 
     /// The paper's memory (Jockel et al.): the defaults with one fold, the paper's read

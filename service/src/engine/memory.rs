@@ -505,7 +505,10 @@ impl Memory {
     }
 
     /// Writes one transition: `datum` is stored at the locations within the radius of
-    /// `address` (the memory's joint angles), allocating locations as needed.
+    /// `address` (the memory's joint angles), allocating locations as needed — or, in a
+    /// memory whose radius follows the data ([`MemoryConfig::writes_locally`]), at the
+    /// locations at `address` itself and those allocated for it; the others within the
+    /// radius are activated (their recency is renewed) but keep their data.
     pub fn write(&mut self, address: &[f64], datum: &State) -> Result<WriteOutcome, WriteError> {
         let address = self
             .joint_slots(address)
@@ -562,8 +565,13 @@ impl Memory {
             }
         }
         let datum_levels = self.codec.datum_levels(&values);
-        for (n, &(i, _)) in nb.iter().enumerate() {
-            self.update_datum(i as usize, n >= first_new, &values, &datum_levels, datum);
+        let local = self.config.writes_locally();
+        for (n, &(i, d)) in nb.iter().enumerate() {
+            let is_new = n >= first_new;
+            if local && !is_new && d != 0.0 {
+                continue;
+            }
+            self.update_datum(i as usize, is_new, &values, &datum_levels, datum);
         }
         self.steps
             .record(self.step_distance(&address, &datum.joints));

@@ -30,22 +30,31 @@ pub const ARITHMETIC_STEPS_PER_EXTENT: f64 = 36.0;
 /// Arithmetic: the Euclidean joint extent over the radius (see
 /// [`ARITHMETIC_STEPS_PER_EXTENT`]).
 pub const ARITHMETIC_RADII_PER_EXTENT: f64 = 27.0;
-/// Sum-code: a take's L1 extent in levels over the conditioning step (about 3500 levels
-/// on the PA10 tasks at 0.1°, so 16 levels there). On tasks A–C at 10 / 100 / 1000 Hz
-/// (`sim-arm generalise`, judged with relative thresholds): 175 scored 1.31 / 1.39 / –°,
-/// 220 scores 1.30 / 1.37 / 1.36° against replay's 1.41 / 1.39 / 1.39°.
+/// Sum-code: a take's L1 extent in levels over the conditioning step, as many states per
+/// take as arithmetic keeps ([`ARITHMETIC_STEPS_PER_EXTENT`]).
 ///
-/// On the issue-22 grid (human variation: takes a quarter of the motion apart at the
-/// start) a coarser step with a radius of 1.4 steps (L1 / 38, as many states per take as
-/// arithmetic keeps) scores better, 2.53 % of the extent against 2.63 % with no jump, but
-/// loses to replay on A–C with takes 3° apart (1.58° against 1.41°): a radius that reaches
-/// the neighbouring takes on the grid averages across them on A–C. One take, from which the
-/// scale is derived, says nothing about how far apart the takes lie. Not resolved; the
-/// finer step is kept because it passes both suites' goal and jump checks more often.
-pub const SUM_CODE_STEPS_PER_EXTENT: f64 = 220.0;
-/// Sum-code: the radius is this fraction of the conditioning step (10 bits at 20 levels:
-/// a sum-code Hamming distance is an L1 distance in levels).
-pub const SUM_CODE_RADIUS_PER_STEP: f64 = 0.5;
+/// Until 2026-12-25 it was 220 (16 levels on the PA10 tasks at 0.1°) with a radius of half
+/// a step: a coarser step with a wider radius averaged the takes of the issue-22 grid
+/// better (L1 / 38 at 1.4 steps: 2.53 % of the extent against 2.63 %) but lost to replay on
+/// tasks A–C with takes 3° apart (1.58° against 1.41°), because the paper's write
+/// overwrote the neighbouring takes' locations within the radius. Since a memory whose
+/// radius follows the data writes locally ([`MemoryConfig::writes_locally`]) the wider
+/// radius costs nothing there. `sim-arm generalise --grid --mode sum-code` (ratio of the
+/// grid mean to the nearest-take replay's, cells above that replay of 72), with local
+/// writes: L1 / 24 at 0.5,
+/// 0.7, 1.0, 1.1, 1.4, 2.0 steps 0.85, 0.82, 0.78, 0.77, 0.89, 1.06; L1 / 36 at 0.7, 1.0,
+/// 1.2, 1.33, 1.4, 2.0 steps 0.87, 0.82, **0.81** (2 cells, both the zigzag; every goal),
+/// 0.82, 0.82, 1.00; L1 / 48 at 1.0 and 1.33 steps 0.85, 0.84. A radius past about L1 / 24
+/// reaches across task B's path to another phase of it (4.7× replay there at L1 / 8).
+/// On tasks A–C with takes 3° apart (`sim-arm/tests/generalisation.rs`, 10 / 100 / 1000
+/// Hz, replay 1.41 / 1.39 / 1.39°): L1 / 24 at one step 1.54 / 1.09 / 1.05°, L1 / 36 at
+/// 1.2 steps 1.13 / 1.08 / 1.07°.
+pub const SUM_CODE_STEPS_PER_EXTENT: f64 = 36.0;
+/// Sum-code: the radius is this multiple of the conditioning step (a sum-code Hamming
+/// distance is an L1 distance in levels), so about L1 / 30 of the take: wide enough to take
+/// in the neighbouring takes at the query's phase, which the read with a gain then
+/// averages (see [`SUM_CODE_STEPS_PER_EXTENT`]).
+pub const SUM_CODE_RADIUS_PER_STEP: f64 = 1.2;
 /// Sum-code: the smallest derived conditioning step, in levels. Sensor noise of 0.02° per
 /// joint is 0.2 of a 0.1° level, and the L1 distance over six joints adds it up: two
 /// samples of a resting arm lie a level or two apart. On a motion of a few degrees the
