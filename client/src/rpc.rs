@@ -122,7 +122,7 @@ pub(crate) struct RpcClient {
 /// daemon does not know our listener until our request reaches it).
 const RECHECK: Duration = Duration::from_millis(20);
 /// How long a blocking call busy-polls for its answer before it sleeps on the reply event,
-/// at least; twice the recent round trip when that is longer, up to [`SPIN_MAX`] (an
+/// at least; twice the recent round trip when that is longer, up to 100 µs (an
 /// answer that comes after 35 µs should not pay for a 50 µs wake-up).
 pub const SPIN_FIRST: Duration = Duration::from_micros(30);
 /// The longest a blocking call busy-polls.

@@ -493,6 +493,22 @@ pub struct EffectiveSettings {
 }
 
 impl EffectiveSettings {
+    /// Whether the memory writes each state only at its own address (its radius follows the
+    /// data, so the radius is the read's), not into every location within the radius as
+    /// the paper does (its radius was given). LAYOUT.md, "A derived radius is the read's".
+    pub fn writes_locally(&self) -> bool {
+        self.radius.source != SettingSource::Set
+    }
+
+    /// The name `sdmctl stats` and Python's `stats()` give the write: `local` or `radius`.
+    pub fn write_name(&self) -> &'static str {
+        if self.writes_locally() {
+            "local"
+        } else {
+            "radius"
+        }
+    }
+
     fn from_wire(s: &WireStats) -> Self {
         let scaled = s.scale_states > 0;
         let source = |bit: u32| match (s.derived & bit != 0, scaled) {

@@ -86,7 +86,8 @@ pub(crate) fn stats<'py>(py: Python<'py>, memory: &str, s: &Stats) -> PyResult<B
 }
 
 /// The keys of `sdmctl --json stats MEMORY`'s `effective`: each scale-dependent setting's
-/// value in force and its source (`set`, `derived`, `provisional`), and the scale.
+/// value in force and its source (`set`, `derived`, `provisional`), the write (`local` or
+/// `radius`) and the scale.
 fn effective<'py>(py: Python<'py>, e: &EffectiveSettings) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (name, x) in [
@@ -100,6 +101,7 @@ fn effective<'py>(py: Python<'py>, e: &EffectiveSettings) -> PyResult<Bound<'py,
         one.set_item("source", x.source.name())?;
         d.set_item(name, one)?;
     }
+    d.set_item("write", e.write_name())?;
     match &e.scale {
         Some(t) => {
             let sd = PyDict::new(py);

@@ -207,6 +207,8 @@ def test_a_default_memory_derives_its_settings_from_its_first_take(daemon):
         e = stats["effective"]
         assert e["radius"]["source"] == "derived"
         assert e["min_step"]["source"] == "derived"
+        # A derived radius is the read's: the memory writes each state at its own address.
+        assert e["write"] == "local"
         assert stats["settings"]["radius"] is None
         assert e["scale"]["seq_id"] == 1 and e["scale"]["states"] == 40
         joints = [j for _, _, j, _ in states]
@@ -225,6 +227,8 @@ def test_a_quantised_memory_derives_its_level_unless_a_level_setting_is_given(da
         assert created["effective"]["resolution"] == {"value": 0.1, "source": "provisional"}
         fixed = control.create("fixed", mode="sum-code", radius=10.0)
         assert fixed["effective"]["resolution"] == {"value": 0.1, "source": "set"}
+        assert fixed["effective"]["write"] == "radius"
+        assert created["effective"]["write"] == "local"
     # A small motion: 0.05° a state over 40 states in one joint, 2° in all.
     states = [(1, i, [10.0 + 0.05 * i, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 6) for i in range(40)]
     with sdm.Client(domain=daemon.domain, memory="levels") as c:

@@ -577,6 +577,13 @@ fn sdmctl_reports_in_text_and_json_and_fails_clearly() {
     assert!(s.success());
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["writes"], 11);
+    // Given its radius, the memory writes as the paper does: into every location within it.
+    assert_eq!(v["effective"]["write"], "radius");
+    let (s, out, _) = run(&ctl, &["--domain", d, "stats", "sc"]);
+    assert!(
+        s.success() && out.contains("write           radius: "),
+        "{out}"
+    );
     let (s, out, _) = run(&ctl, &["--domain", d, "snapshot", "sc"]);
     assert!(s.success() && out.contains("snapshot written"), "{out}");
     let (s, out, _) = run(&ctl, &["--domain", d, "list", "--json"]);

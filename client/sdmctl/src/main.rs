@@ -664,6 +664,7 @@ fn effective_json(e: &EffectiveSettings) -> Value {
         "min_step": one(&e.min_step),
         "max_step": one(&e.max_step),
         "resolution": one(&e.resolution),
+        "write": e.write_name(),
         "scale": e.scale.as_ref().map(|t| json!({
             "seq_id": t.seq_id,
             "states": t.states,
@@ -696,6 +697,14 @@ fn print_stats(as_json: bool, memory: &str, s: &Stats) {
         "  steps           min_step {}  jump limit {}",
         effective_line(&e.min_step),
         effective_line(&e.max_step)
+    );
+    outln!(
+        "  write           {}",
+        if e.writes_locally() {
+            "local: at the state's own address (the radius is derived, the read's)"
+        } else {
+            "radius: into every location within the radius (the paper's)"
+        }
     );
     if st.mode.is_some_and(|m| m != Mode::Arithmetic) {
         outln!(
