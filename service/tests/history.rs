@@ -415,9 +415,9 @@ fn code_distance(a: [u16; 6], b: [u16; 6]) -> u32 {
 
 /// Binary mode at its defaults (κ 0.8) with a radius of one bit given: take 1 moves 30
 /// levels per joint per sample; take 2 is take 1's samples 1 and 2 with joint 1's top bit
-/// flipped — one bit from them, 204.8° away. Its write at the flipped sample 1 overwrites take 1's location at sample 1 with
-/// take 2's continuation (the paper's write), so a query at take 1's sample 1 activates
-/// only that location and take 2's. The paper's read answers take 2's continuation, a
+/// flipped — one bit from them, 204.8° away. Its write at the flipped sample 1 overwrites
+/// take 1's location at sample 1 with take 2's continuation (the paper's write), so a query
+/// at take 1's sample 1 activates only that location and take 2's. The paper's read answers take 2's continuation, a
 /// jump; the read with a gain screens out both (one holds another place's continuation,
 /// the other lies beyond the jump limit along the joints) and falls back to the intact
 /// location nearest in levels, a step along take 1.

@@ -44,23 +44,25 @@ fn assert_predicts_as(
             .state
             .map(|s| State::from_slice(s.seq_id, s.index, &s.joints[..6], s.pose).unwrap());
         assert_eq!(remote.state, local_state, "{what}: query {k}");
+        // (neighbours, nearest, second nearest, mean distance, fell back)
+        let d = &local.diagnostics;
         assert_eq!(
-            remote.neighbours, local.diagnostics.neighbours,
+            (
+                remote.neighbours,
+                remote.nearest,
+                remote.second_nearest,
+                remote.mean_distance,
+                remote.fell_back
+            ),
+            (
+                d.neighbours,
+                d.nearest,
+                d.second_nearest,
+                d.mean_distance,
+                local.fell_back
+            ),
             "{what}: query {k}"
         );
-        assert_eq!(
-            remote.nearest, local.diagnostics.nearest,
-            "{what}: query {k}"
-        );
-        assert_eq!(
-            remote.second_nearest, local.diagnostics.second_nearest,
-            "{what}: query {k}"
-        );
-        assert_eq!(
-            remote.mean_distance, local.diagnostics.mean_distance,
-            "{what}: query {k}"
-        );
-        assert_eq!(remote.fell_back, local.fell_back, "{what}: query {k}");
     }
 }
 

@@ -41,10 +41,9 @@ pub const ARITHMETIC_RADII_PER_EXTENT: f64 = 27.0;
 /// radius follows the data writes locally ([`MemoryConfig::writes_locally`]) the wider
 /// radius costs nothing there. `sim-arm generalise --grid --mode sum-code` (ratio of the
 /// grid mean to the nearest-take replay's, cells above that replay of 72), with local
-/// writes: L1 / 24 at 0.5,
-/// 0.7, 1.0, 1.1, 1.4, 2.0 steps 0.85, 0.82, 0.78, 0.77, 0.89, 1.06; L1 / 36 at 0.7, 1.0,
-/// 1.2, 1.33, 1.4, 2.0 steps 0.87, 0.82, **0.81** (2 cells, both the zigzag; every goal),
-/// 0.82, 0.82, 1.00; L1 / 48 at 1.0 and 1.33 steps 0.85, 0.84. A radius past about L1 / 24
+/// writes: L1 / 24 at 0.5, 0.7, 1.0, 1.1, 1.4, 2.0 steps 0.85, 0.82, 0.78, 0.77, 0.89,
+/// 1.06; L1 / 36 at 0.7, 1.0, 1.2, 1.33, 1.4, 2.0 steps 0.87, 0.82, **0.81** (2 cells, both
+/// the zigzag; every goal), 0.82, 0.82, 1.00; L1 / 48 at 1.0 and 1.33 steps 0.85, 0.84. A radius past about L1 / 24
 /// reaches across task B's path to another phase of it (4.7× replay there at L1 / 8).
 /// On tasks A–C with takes 3° apart (`sim-arm/tests/generalisation.rs`, 10 / 100 / 1000
 /// Hz, replay 1.41 / 1.39 / 1.39°): L1 / 24 at one step 1.54 / 1.09 / 1.05°, L1 / 36 at
