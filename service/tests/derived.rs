@@ -93,12 +93,26 @@ fn a_default_memory_holds_its_first_take_until_it_ends_then_derives_its_settings
             }
             Mode::Binary => {
                 let e = scale.levels_l1(&c.fields);
+                // Its radius derived, it writes locally, at the finer local step.
+                assert!(c.writes_locally());
                 assert_eq!(
                     c.min_step,
-                    (e / scale::BINARY_STEPS_PER_EXTENT).max(scale::BINARY_MIN_STEP_LEVELS)
+                    (e / scale::BINARY_LOCAL_STEPS_PER_EXTENT).max(scale::BINARY_MIN_STEP_LEVELS)
                 );
-                // Sized to the data: well below the 10 bits fitted to 200° motions.
-                assert!(c.radius < 10.0, "binary radius {}", c.radius);
+                // A whole multiple of the take's spacing in bits, so wider than it: the
+                // ball holds the states beside the query, which the read then screens
+                // along the joints.
+                assert!(
+                    c.radius >= scale::BINARY_RADIUS_FRACTION,
+                    "binary radius {}",
+                    c.radius
+                );
+                assert_eq!(
+                    c.radius % scale::BINARY_RADIUS_FRACTION,
+                    0.0,
+                    "{}",
+                    c.radius
+                );
             }
         }
         // The take was learnt: a good part of it kept, far from the two or three states
@@ -149,8 +163,14 @@ fn the_derived_settings_scale_with_the_motion() {
                         "{mode:?} ×{f}: {s} levels vs {s1}"
                     );
                     // A radius in bits: the same or a bit apart (a natural-binary code's
-                    // bits are not its levels).
-                    assert!((r - r1).abs() <= 1.0, "{mode:?} ×{f}: radius {r} vs {r1}");
+                    // bits are not its levels), binary's in whole multiples of its takes'
+                    // spacing.
+                    let bit = if mode == Mode::Binary {
+                        scale::BINARY_RADIUS_FRACTION
+                    } else {
+                        1.0
+                    };
+                    assert!((r - r1).abs() <= bit, "{mode:?} ×{f}: radius {r} vs {r1}");
                 }
             }
             // And so the take keeps about as many states at every scale.

@@ -2,23 +2,20 @@
 //! baselines computed in the same run on the same recordings: scales ×0.2 and ×1, 10, 100
 //! and 1000 Hz, tasks A–C and the planar family, 7 human takes each, leave-one-out.
 //!
-//! What holds, and is asserted, for arithmetic and sum-code: over the grid the mean
-//! normalised DTW is at most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no
-//! prediction is a jump, and every held-out goal is reached (arithmetic 2.04 % against
-//! 2.28 %, 0.894×; sum-code, since a memory whose radius follows the data writes locally
-//! and its radius is 1.2 of its step, `scale::SUM_CODE_RADIUS_PER_STEP`, 2.05 %, 0.897×;
-//! against the nearest-take replay's 2.51 % both 0.81×). What does not hold yet, and is
-//! printed (`generalise::margins`): the per-cell margins on the zigzag, whose strokes a
-//! start a quarter of the motion away lands between, so that the memory, following the
-//! flow of the takes near the arm, draws one zig more or less than the held-out take (2
-//! cells of 72 above the nearest replay for each mode); against the decaying bars also the
-//! hook and the L, where the decaying arc mean (every take averaged by phase, then shifted
-//! onto the start) is closer.
-//!
-//! Binary, since its level follows the data (`scale::RESOLUTION_LEVELS_PER_EXTENT`), is
-//! about level with the decaying replay over the grid (1.00×: 2.28 % against 2.28 %), not a
-//! tenth ahead of it; what is asserted for it is what holds: closer than the nearest-take
-//! replay over the grid (2.51 %), no jump, at least 99 % of the goals (502 of 504).
+//! What holds, and is asserted, for every mode: over the grid the mean normalised DTW is at
+//! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, and
+//! every held-out goal is reached (against the decaying replay's 2.28 %: arithmetic 2.04 %,
+//! 0.894×; sum-code, since a memory whose radius follows the data writes locally and its
+//! radius is 1.2 of its step, `scale::SUM_CODE_RADIUS_PER_STEP`, 2.05 %, 0.897×; binary,
+//! writing locally with its read screened to `scale::BINARY_LOCAL_REACH_STEPS` along the
+//! joints, 2.03 %, 0.888×; against the nearest-take replay's 2.51 % 0.81×, 0.81× and
+//! 0.81×). What does not hold yet, and is printed (`generalise::margins`): the per-cell
+//! margins on the zigzag, whose strokes a start a quarter of the motion away lands
+//! between, so that the memory, following the flow of the takes near the arm, draws one
+//! zig more or less than the held-out take (of 72 cells above the nearest replay:
+//! arithmetic and sum-code 2, binary 3 and the W at ×0.2, 1000 Hz, by 1.7 %); against the
+//! decaying bars also the hook and the L, where the decaying arc mean (every take averaged
+//! by phase, then shifted onto the start) is closer.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
@@ -93,9 +90,8 @@ fn judged(mode: Mode, bar: Method) -> (f64, f64, usize, usize, u32) {
 }
 
 #[test]
-fn arithmetic_and_sum_code_at_their_defaults_reach_every_goal_a_tenth_closer_than_replay_over_the_grid()
- {
-    for mode in [Mode::Arithmetic, Mode::SumCode] {
+fn every_mode_at_its_defaults_reaches_every_goal_a_tenth_closer_than_replay_over_the_grid() {
+    for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
         let (memory, replay, goals, runs, jumps) = judged(mode, Method::DecayingReplay);
         assert!(
             memory <= GRID_REPLAY_MARGIN * replay,
@@ -104,14 +100,4 @@ fn arithmetic_and_sum_code_at_their_defaults_reach_every_goal_a_tenth_closer_tha
         assert_eq!(jumps, 0, "{mode:?}");
         assert_eq!(goals, runs, "{mode:?}: {goals} of {runs} goals");
     }
-}
-
-/// Binary at its defaults over the same grid: its grid mean is at most the nearest-take
-/// replay's, computed in the same run, with no jump and at least 99 % of the goals reached.
-#[test]
-fn binary_at_its_defaults_is_closer_than_nearest_replay_over_the_grid() {
-    let (memory, replay, goals, runs, jumps) = judged(Mode::Binary, Method::NearestReplay);
-    assert!(memory <= replay, "{memory} > {replay}");
-    assert_eq!(jumps, 0);
-    assert!(goals * 100 >= runs * 99, "{goals} of {runs} goals");
 }

@@ -78,7 +78,7 @@ fn follow(demo: &Trajectory, spec: &MemorySpec) -> (RunReport, Memory) {
 }
 
 /// Rate invariance (issue 9, item 1 and 2): tasks A–C recorded at 10, 100 and 1000 Hz, each
-/// learnt into a memory at the engine's defaults (only mode and radius 10 given) and
+/// learnt into a memory at the engine's defaults (only the mode given) and
 /// followed from the first sample: the end is reached, at most one error, no jump flagged,
 /// and the followed path stays close to the demonstrated one.
 ///
@@ -154,6 +154,37 @@ fn tasks_a_to_c_at_10_100_and_1000_hz_are_followed_to_the_end_at_the_default_set
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Binary at its defaults writes locally, so no location holds a datum from elsewhere and
+/// its read screens nothing by the step held: from every location of a dense take (task B
+/// at 1000 Hz), the read with a gain answers the take's next location. A bound at the 99th
+/// percentile of the steps written (a bin edge of `Steps`, 107.6 levels here) dropped the
+/// six locations whose quantised step (108–110 levels) lay just above it, and the closed
+/// loop above then left its path by 0.52° and stalled short of the end.
+#[test]
+fn binary_at_its_defaults_reads_every_step_of_a_dense_take() {
+    let demo = recording(TaskId::B, 1000.0);
+    let mut memory = InProcess::new(&MemorySpec::defaults(Mode::Binary)).unwrap();
+    learn(&mut memory, &demo).unwrap();
+    let mut m = memory.memory().clone();
+    assert!(m.config().writes_locally());
+    let address = |m: &Memory, i: usize| m.location_address(i).unwrap();
+    let mut missed = Vec::new();
+    for i in 0..m.len() - 1 {
+        let (here, next) = (address(&m, i), address(&m, i + 1));
+        let read = m.predict(&here).unwrap().state.unwrap().joints;
+        let off = (0..6)
+            .map(|j| (read[j] - next[j]).abs())
+            .fold(0.0, f64::max);
+        if off > 1e-9 {
+            missed.push(format!(
+                "location {i}: step {:.1} levels, read {off:.3}° off the next",
+                m.step_distance(&here, &next)
+            ));
+        }
+    }
+    assert!(missed.is_empty(), "{}", missed.join("\n"));
 }
 
 /// The paper's memory (κ = 0, no conditioning) on the same dense recordings is what issue 9

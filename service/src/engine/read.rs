@@ -9,6 +9,7 @@ use super::memory::{
     Scratch,
 };
 use super::modes::{Buffers, Ctx, Representation as _, dispatch};
+use super::scale::BINARY_LOCAL_REACH_STEPS;
 use super::state::{DATUM_FIELDS, MAX_JOINTS, State};
 use super::store::Addresses;
 use super::stream::JUMP_QUANTILE;
@@ -361,10 +362,21 @@ impl Memory {
             return None;
         }
         let p99 = self.steps.quantile(JUMP_QUANTILE)?;
-        Some(Screen {
-            held: p99 * fold as f64,
-            reach: self.max_step_limit().unwrap_or(f64::INFINITY),
-        })
+        let jump = self.max_step_limit().unwrap_or(f64::INFINITY);
+        let (held, reach) = if self.config.writes_locally() {
+            // Every location holds its own take's step onward: none is foreign, and a
+            // bound on the held step would only drop the take's longest step (task B at
+            // 1000 Hz, followed alone, then left its path by 0.52° and stalled short of
+            // its end). The ball is wide in bits (`BINARY_RADIUS_FRACTION`); the
+            // neighbourhood is what lies this near along the joints.
+            (
+                f64::INFINITY,
+                jump.min(BINARY_LOCAL_REACH_STEPS * self.config.min_step),
+            )
+        } else {
+            (p99 * fold as f64, jump)
+        };
+        Some(Screen { held, reach })
     }
 
     /// Whether location `i` holds a step of at most `limit` (see [`Memory::screen`]).
@@ -547,10 +559,11 @@ impl Memory {
     /// `q` has on average): with the rounded level the loop's rest point lay up to
     /// κ/(1 − κ) = 4 rounding errors, two levels per joint, from the takes' goal, and
     /// sum-code came to rest 0.2–0.3° short of it (issue-22 grid: 2.62 → 2.47 % of the
-    /// extent). Sum-code only: binary's natural-binary distance does not follow the levels,
-    /// and there the unrounded rest point moved the arm across code boundaries (task E in
-    /// one memory with A–D, two folds, left its path by 9.7°; `sim-arm/tests/sequences.rs`
-    /// bounds it at 5°), though the grid improved (2.73 → 2.51 %, goals 432 → 480).
+    /// extent). Sum-code, and binary writing locally: with the paper's write binary's
+    /// natural-binary ball overwrites locations far along the joints, and there the
+    /// unrounded rest point moved the arm across code boundaries (task E in one memory with
+    /// A–D, two folds, left its path by 9.7°; `sim-arm/tests/sequences.rs` bounds it at
+    /// 5°), though the grid improved (2.73 → 2.51 %, goals 432 → 480).
     fn apply_gain(
         &self,
         query: &Query,
@@ -570,7 +583,8 @@ impl Memory {
             }
             (Query::Levels(q, _), Addresses::Levels(cols)) => {
                 // Binary's Hamming distance does not follow the levels: see the docs above.
-                let fractional = dispatch!(&self.mode, r => r.gain_from_unrounded_level());
+                let local = self.config.writes_locally();
+                let fractional = dispatch!(&self.mode, r => r.gain_from_unrounded_level(local));
                 for f in 0..self.codec.joints {
                     let mean: f64 = nb
                         .iter()

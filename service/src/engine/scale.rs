@@ -66,25 +66,48 @@ pub const SUM_CODE_MIN_STEP_LEVELS: f64 = 4.0;
 /// Binary: a take's L1 extent in levels over the conditioning step (150 levels on the
 /// PA10 tasks).
 pub const BINARY_STEPS_PER_EXTENT: f64 = 23.0;
+/// Binary writing locally (its radius derived, [`MemoryConfig::writes_locally`]): the take's
+/// L1 extent in levels over the conditioning step. Finer than [`BINARY_STEPS_PER_EXTENT`]:
+/// the read then averages the neighbouring takes within [`BINARY_LOCAL_REACH_STEPS`] of
+/// the query, and a finer step keeps that reach short of the path's other phases. With the
+/// reach at 1.2 steps (`sim-arm generalise --grid --mode binary`, ratio to the nearest-take
+/// replay, cells above it of 72, goals missed of 504; tasks A–C with takes 3° apart at 10 Hz,
+/// replay 1.41°): L1 / 23 0.822, 4, 0, 1.48° (and scale invariance broken: the planar N at
+/// ×0.1 22 % above ×1); / 33 0.817, 6, 0, 1.27°; / 40 0.839, 5, 2, 1.13°.
+pub const BINARY_LOCAL_STEPS_PER_EXTENT: f64 = 33.0;
+/// Binary writing locally: the read with a gain takes the members within this many
+/// conditioning steps of the query along the joints (L1 in levels), and within the jump
+/// limit. The Hamming ball of [`BINARY_RADIUS_FRACTION`] does not follow the joints; this
+/// reach is what sizes the neighbourhood, as sum-code's radius of
+/// [`SUM_CODE_RADIUS_PER_STEP`] steps does. On the grid at L1 / 33 (as above): 1.0 steps
+/// 0.826, 6 cells; 1.2 0.817, 6; 1.33 0.813, 5; **1.4 0.806, 4** (0.888 of the decaying
+/// replay); 1.5 0.806, 6; 1.6 0.834, 7; 1.75 0.920, 9 (scale invariance broken); 2.0 0.983,
+/// 10. Every goal reached at each; tasks A–C 1.27 / 1.07 / 1.07° at 10 / 100 / 1000 Hz
+/// throughout. Past about 1.6 steps the reach takes in another phase of the path.
+pub const BINARY_LOCAL_REACH_STEPS: f64 = 1.4;
 /// Binary: the smallest derived conditioning step, in levels (see
 /// [`SUM_CODE_MIN_STEP_LEVELS`] for why a floor): on the grid no floor (4 levels at ×0.2)
 /// scored 3.35 % of the extent and 416 goals, a floor of 6 levels 2.73 % and 432, 8 levels
 /// 2.97 % and 401, 10 levels 2.85 % and 371.
 pub const BINARY_MIN_STEP_LEVELS: f64 = 6.0;
-/// Binary: the radius is [`BINARY_RADIUS_FRACTION`] of the Hamming distance from each of
-/// the take's kept states to the nearest other one, at this quantile — so that a write's
-/// neighbourhood, which the paper's single-bit write overwrites, does not reach other
-/// states of its own take nor, as a rule, those of the takes beside it (a few percent of
-/// the motion away, where a radius just under the take's own spacing, 17 bits on task A,
-/// overwrote them: 4.1° against 1.2°). Over natural binary a Hamming distance does not follow the joints (two states far
-/// apart along the path can be a bit apart), so the radius is measured on the codes
-/// themselves rather than derived from the step. On tasks A–C (10 Hz, `sim-arm
-/// generalise`) radii of 0–6 bits score alike (1.15–1.30° against replay's 1.28–1.51°),
-/// 10 bits 1.42–1.47°, 14 bits 1.8–1.9°.
+/// Binary: the radius is [`BINARY_RADIUS_FRACTION`] times the Hamming distance from each of
+/// the take's kept states to the nearest other one, at this quantile. Over natural binary a
+/// Hamming distance does not follow the joints (two states far apart along the path can be
+/// a bit apart, neighbours can be many bits apart), so the radius is measured on the codes
+/// themselves rather than derived from the step. A derived radius writes locally: the ball
+/// decides which locations the read can see, not which a write overwrites.
 pub const BINARY_RADIUS_QUANTILE: f64 = 0.1;
-/// Binary: the fraction of the take's nearest-neighbour Hamming distance the radius is
-/// (see [`BINARY_RADIUS_QUANTILE`]).
-pub const BINARY_RADIUS_FRACTION: f64 = 0.25;
+/// Binary: the multiple of the take's nearest-neighbour Hamming distance the radius is (see
+/// [`BINARY_RADIUS_QUANTILE`]). A derived radius writes locally, so a wide ball overwrites
+/// nothing; it must hold the neighbouring takes at the query's phase, which the read then
+/// screens to [`BINARY_LOCAL_REACH_STEPS`] along the joints and averages. Below the take's
+/// own spacing (0.25×, with the paper's write, which overwrote the takes beside it) binary
+/// read one take at a time and followed its nearest take: 0.907 of the nearest-take replay
+/// over the issue-22 grid (`sim-arm generalise --grid`), 24 cells of 72 above it, 502 goals
+/// of 504. At L1 / 33 and a reach of 1.2 steps: 2× 0.850 (8 cells; the planar N at ×0.2
+/// 21 % above ×1), 4× and 8× alike, 0.817 (6 cells): at 4× the ball already holds every
+/// member the reach lets in.
+pub const BINARY_RADIUS_FRACTION: f64 = 4.0;
 /// Binary and sum-code: a take's L1 joint extent (degrees, summed over the joints) over the
 /// derived quantisation step, so that a motion spans the same number of levels at any
 /// scale. At the fixed 0.1° a planar motion of 10–30° in two joints spans 400 levels at ×1
@@ -267,8 +290,15 @@ pub(crate) fn derived_settings(
             Mode::Arithmetic => scale.euclidean() / ARITHMETIC_STEPS_PER_EXTENT,
             Mode::SumCode => (scale.levels_l1(fields) / SUM_CODE_STEPS_PER_EXTENT)
                 .max(floor(SUM_CODE_MIN_STEP_LEVELS, SUM_CODE_NOISE_FLOOR)),
-            Mode::Binary => (scale.levels_l1(fields) / BINARY_STEPS_PER_EXTENT)
-                .max(floor(BINARY_MIN_STEP_LEVELS, BINARY_NOISE_FLOOR)),
+            Mode::Binary => {
+                let per_extent = if config.writes_locally() {
+                    BINARY_LOCAL_STEPS_PER_EXTENT
+                } else {
+                    BINARY_STEPS_PER_EXTENT
+                };
+                (scale.levels_l1(fields) / per_extent)
+                    .max(floor(BINARY_MIN_STEP_LEVELS, BINARY_NOISE_FLOOR))
+            }
         }
     } else {
         config.min_step
@@ -286,8 +316,8 @@ pub(crate) fn derived_settings(
 }
 
 /// The binary radius of [`BINARY_RADIUS_QUANTILE`]: the take conditioned at `step` (L1 in
-/// levels, as the stream conditions it), the Hamming distances between its consecutive
-/// kept states' natural-binary codes, their quantile less one bit.
+/// levels, as the stream conditions it), each kept state's Hamming distance to the nearest
+/// other one over natural binary, their quantile times [`BINARY_RADIUS_FRACTION`].
 fn binary_radius(codec: &Codec, take: &[State], step: f64) -> f64 {
     // The take's states were validated when they were held.
     let level = |s: &State| -> [u32; MAX_JOINTS] {

@@ -366,6 +366,13 @@ impl Representation for Binary {
         })
     }
 
+    /// Writing locally, every location holds its own take's step onward and the read
+    /// screens its members along the joints, so the unrounded level is as safe as in
+    /// sum-code; with the paper's write it is not (see `Memory::apply_gain`).
+    fn gain_from_unrounded_level(&self, local: bool) -> bool {
+        local
+    }
+
     /// The L1 distance of the levels: Hamming over natural binary says nothing about how
     /// far along the joints a location lies (one level can flip every bit of a field, a
     /// single high bit is hundreds of levels).

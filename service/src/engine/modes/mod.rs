@@ -137,8 +137,11 @@ pub(super) trait Representation {
 
     /// Whether the read with a gain measures the query's offset from its unrounded level
     /// (see `Memory::apply_gain`): where the mode's distance is an L1 distance in levels,
-    /// so that a fraction of a level is a fraction of its distance.
-    fn gain_from_unrounded_level(&self) -> bool {
+    /// so that a fraction of a level is a fraction of its distance; `local`: the memory
+    /// writes locally ([`MemoryConfig::writes_locally`]).
+    ///
+    /// [`MemoryConfig::writes_locally`]: super::config::MemoryConfig::writes_locally
+    fn gain_from_unrounded_level(&self, _local: bool) -> bool {
         false
     }
 

@@ -56,7 +56,7 @@ impl SumCode {
 }
 
 impl Representation for SumCode {
-    fn gain_from_unrounded_level(&self) -> bool {
+    fn gain_from_unrounded_level(&self, _local: bool) -> bool {
         true
     }
 
