@@ -99,18 +99,12 @@ fn a_default_memory_holds_its_first_take_until_it_ends_then_derives_its_settings
                     c.min_step,
                     (e / scale::BINARY_LOCAL_STEPS_PER_EXTENT).max(scale::BINARY_MIN_STEP_LEVELS)
                 );
-                // A whole multiple of the take's spacing in bits, so wider than it: the
-                // ball holds the states beside the query, which the read then screens
-                // along the joints.
+                // Sized to the data: the take's own spacing in bits, well below the 10
+                // bits fitted to 200° motions (the read takes its members along the
+                // joints, not from the ball).
                 assert!(
-                    c.radius >= scale::BINARY_RADIUS_FRACTION,
+                    (1.0..10.0).contains(&c.radius),
                     "binary radius {}",
-                    c.radius
-                );
-                assert_eq!(
-                    c.radius % scale::BINARY_RADIUS_FRACTION,
-                    0.0,
-                    "{}",
                     c.radius
                 );
             }
@@ -163,14 +157,8 @@ fn the_derived_settings_scale_with_the_motion() {
                         "{mode:?} ×{f}: {s} levels vs {s1}"
                     );
                     // A radius in bits: the same or a bit apart (a natural-binary code's
-                    // bits are not its levels), binary's in whole multiples of its takes'
-                    // spacing.
-                    let bit = if mode == Mode::Binary {
-                        scale::BINARY_RADIUS_FRACTION
-                    } else {
-                        1.0
-                    };
-                    assert!((r - r1).abs() <= bit, "{mode:?} ×{f}: radius {r} vs {r1}");
+                    // bits are not its levels).
+                    assert!((r - r1).abs() <= 1.0, "{mode:?} ×{f}: radius {r} vs {r1}");
                 }
             }
             // And so the take keeps about as many states at every scale.

@@ -384,6 +384,22 @@ impl Memory {
         dispatch!(&self.mode, r => r.held_step(self.ctx(), i as usize)) <= limit
     }
 
+    /// Whether the read with a gain takes its members along the joints (binary writing
+    /// locally, [`Representation::reads_along_joints`]).
+    ///
+    /// [`Representation::reads_along_joints`]: super::modes::Representation::reads_along_joints
+    fn reads_along_joints(&self) -> bool {
+        let local = self.config.writes_locally();
+        dispatch!(&self.mode, r => r.reads_along_joints(local))
+    }
+
+    /// Fills `members` with the locations within `reach` of the query along the joints;
+    /// returns whether there is any.
+    fn within_reach(&self, query: &Query, reach: f64, members: &mut Vec<(u32, f64)>) -> bool {
+        dispatch!(&self.mode, r => r.within_reach(self.ctx(), query, reach, self.exhaustive, members))
+            && !members.is_empty()
+    }
+
     /// Keeps of `members` those that pass the screen, unless none does: then all (the read
     /// is over what was activated). Returns whether any passes.
     fn retain_screened(&self, query: &Query, members: &mut Vec<(u32, f64)>, s: Screen) -> bool {
@@ -504,7 +520,19 @@ impl Memory {
             // fallback answers from the nearest intact location.
             let mut members = nb.clone();
             if let Some(s) = self.screen(1) {
-                let passed = !fell_back && self.retain_screened(query, &mut members, s);
+                let passed = if self.reads_along_joints() {
+                    // The members are what lies within reach, whatever the ball holds;
+                    // with none there, as below when none passes the screen.
+                    let found = self.within_reach(query, s.reach, &mut members);
+                    if found {
+                        fell_back = false;
+                    } else {
+                        members.clone_from(&nb);
+                    }
+                    found
+                } else {
+                    !fell_back && self.retain_screened(query, &mut members, s)
+                };
                 if !passed
                     && fallback == Fallback::Nearest
                     && let Some(m) = self.nearest_intact(query, s.held)

@@ -75,11 +75,12 @@ pub const BINARY_STEPS_PER_EXTENT: f64 = 23.0;
 /// replay 1.41°): L1 / 23 0.822, 4, 0, 1.48° (and scale invariance broken: the planar N at
 /// ×0.1 22 % above ×1); / 33 0.817, 6, 0, 1.27°; / 40 0.839, 5, 2, 1.13°.
 pub const BINARY_LOCAL_STEPS_PER_EXTENT: f64 = 33.0;
-/// Binary writing locally: the read with a gain takes the members within this many
-/// conditioning steps of the query along the joints (L1 in levels), and within the jump
-/// limit. The Hamming ball of [`BINARY_RADIUS_FRACTION`] does not follow the joints; this
-/// reach is what sizes the neighbourhood, as sum-code's radius of
-/// [`SUM_CODE_RADIUS_PER_STEP`] steps does. On the grid at L1 / 33 (as above): 1.0 steps
+/// Binary writing locally: the read with a gain takes as its members the locations within
+/// this many conditioning steps of the query along the joints (L1 in levels), and within
+/// the jump limit, whatever its Hamming ball holds: a Hamming distance over natural binary
+/// does not follow the joints, and this reach sizes the read as sum-code's radius of
+/// [`SUM_CODE_RADIUS_PER_STEP`] steps does. Figures measured with a ball of 4× (which
+/// held every member of the reach). On the grid at L1 / 33 (as above): 1.0 steps
 /// 0.826, 6 cells; 1.2 0.817, 6; 1.33 0.813, 5; **1.4 0.806, 4** (0.888 of the decaying
 /// replay); 1.5 0.806, 6; 1.6 0.834, 7; 1.75 0.920, 9 (scale invariance broken); 2.0 0.983,
 /// 10. Every goal reached at each; tasks A–C 1.27 / 1.07 / 1.07° at 10 / 100 / 1000 Hz
@@ -98,16 +99,19 @@ pub const BINARY_MIN_STEP_LEVELS: f64 = 6.0;
 /// decides which locations the read can see, not which a write overwrites.
 pub const BINARY_RADIUS_QUANTILE: f64 = 0.1;
 /// Binary: the multiple of the take's nearest-neighbour Hamming distance the radius is (see
-/// [`BINARY_RADIUS_QUANTILE`]). A derived radius writes locally, so a wide ball overwrites
-/// nothing; it must hold the neighbouring takes at the query's phase, which the read then
-/// screens to [`BINARY_LOCAL_REACH_STEPS`] along the joints and averages. Below the take's
-/// own spacing (0.25×, with the paper's write, which overwrote the takes beside it) binary
-/// read one take at a time and followed its nearest take: 0.907 of the nearest-take replay
-/// over the issue-22 grid (`sim-arm generalise --grid`), 24 cells of 72 above it, 502 goals
-/// of 504. At L1 / 33 and a reach of 1.2 steps: 2× 0.850 (8 cells; the planar N at ×0.2
-/// 21 % above ×1), 4× and 8× alike, 0.817 (6 cells): at 4× the ball already holds every
-/// member the reach lets in.
-pub const BINARY_RADIUS_FRACTION: f64 = 4.0;
+/// [`BINARY_RADIUS_QUANTILE`]). A derived radius writes locally, and its read with a gain
+/// takes its members along the joints, within [`BINARY_LOCAL_REACH_STEPS`], not from the
+/// ball; the ball sizes |NB|, the k-fold vote and a write's activation, and what a
+/// prediction costs. Below the take's own spacing (0.25×, when the read took the ball's
+/// members and the paper's write overwrote the takes beside it) binary read one take at a
+/// time: 0.907 of the nearest-take replay over the issue-22 grid (`sim-arm generalise
+/// --grid`), 24 cells of 72 above it, 502 goals of 504. Reading within the reach, the grid
+/// is the same at 0.5×, 1× and 4× (0.806, 4 cells, every goal); `sdm-bench engine --derived
+/// --read-gain 0.8 --mode binary` at 10 000 locations (the ball's bits in brackets):
+/// 0.5× 23.9 µs (7; the ball mostly empty, so the two nearest are searched for), 1× 8.8–15
+/// µs (15; the memory given 10 bits 8.5–14.6 µs in the same runs), 4× 31.5 µs (60: the
+/// ball held all 10 000 locations).
+pub const BINARY_RADIUS_FRACTION: f64 = 1.0;
 /// Binary and sum-code: a take's L1 joint extent (degrees, summed over the joints) over the
 /// derived quantisation step, so that a motion spans the same number of levels at any
 /// scale. At the fixed 0.1° a planar motion of 10–30° in two joints spans 400 levels at ×1

@@ -454,6 +454,61 @@ impl Representation for Binary {
         best.map(|(_, i)| (i as u32, self.distance(ctx, query, i)))
     }
 
+    /// Writing locally, no location holds a datum from elsewhere, and the Hamming ball,
+    /// which does not follow the joints, would have to hold most of the memory to hold
+    /// the takes beside the arm (a ball of 60 bits held all 10 000 locations of the
+    /// `sdm-bench engine` workload, 562 µs a prediction): the members are read along the
+    /// joints, and the ball keeps its other uses (|NB|, the k-fold vote, a write's
+    /// activation).
+    fn reads_along_joints(&self, local: bool) -> bool {
+        local
+    }
+
+    /// From the k-d tree of the levels, or (with `scan`, or without a tree) over the
+    /// level columns a block at a time, as [`Representation::nearest_intact`].
+    fn within_reach(
+        &self,
+        ctx: Ctx<'_>,
+        query: &Query,
+        reach: f64,
+        scan: bool,
+        out: &mut Vec<(u32, f64)>,
+    ) -> bool {
+        const BLOCK: usize = 256;
+        out.clear();
+        let (Query::Levels(q, _), Addresses::Levels(cols)) = (query, &ctx.store.addr) else {
+            return false;
+        };
+        if let Some(tree) = self.tree.as_ref().filter(|_| !scan) {
+            tree.search(q, reach, out, None);
+            out.sort_unstable_by_key(|m| m.0);
+        } else {
+            let n = ctx.store.len();
+            let mut phase = [0u32; BLOCK];
+            for start in (0..n).step_by(BLOCK) {
+                let len = BLOCK.min(n - start);
+                let block = &mut phase[..len];
+                block.fill(0);
+                for (col, &qf) in cols.iter().zip(q) {
+                    for (p, &a) in block.iter_mut().zip(&col[start..start + len]) {
+                        *p += u32::from(a.abs_diff(qf));
+                    }
+                }
+                out.extend(
+                    block
+                        .iter()
+                        .enumerate()
+                        .filter(|&(_, &p)| f64::from(p) <= reach)
+                        .map(|(k, _)| ((start + k) as u32, 0.0)),
+                );
+            }
+        }
+        for m in out.iter_mut() {
+            m.1 = self.distance(ctx, query, m.0 as usize);
+        }
+        true
+    }
+
     fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query {
         const TRIES: usize = 64;
         let Query::Levels(_, word) = *query else {
@@ -691,11 +746,12 @@ mod tests {
     }
 
     /// The fallback of the read with a gain, from the k-d tree of the levels, equals the
-    /// pass over every location at every limit: on walks that cross and revisit (many ties
-    /// along the joints), with data both one step on and far away (locations that fail the
-    /// screen), through reallocation.
+    /// pass over every location at every limit, and so do the members within reach along
+    /// the joints at every reach: on walks that cross and revisit (many ties along the
+    /// joints), with data both one step on and far away (locations that fail the screen),
+    /// through reallocation.
     #[test]
-    fn the_nearest_intact_location_from_the_tree_equals_the_scan() {
+    fn the_nearest_intact_location_and_the_members_within_reach_from_the_tree_equal_the_scan() {
         use crate::engine::modes::{Modes, Representation as _};
         let config = MemoryConfig::builder(Mode::Binary)
             .joint_range(FieldRange::new(-20.0, 20.0, 0.5))
@@ -729,7 +785,11 @@ mod tests {
         };
         assert!(b.tree.is_some(), "every level lies in the tree's cell");
         let ctx = memory.ctx();
-        let mut asked = 0;
+        let query_of = |q: &[f64; 6]| {
+            b.encode(&memory.codec, &crate::engine::state::pad(q))
+                .unwrap()
+        };
+        let (mut asked, mut within) = (0, 0);
         for (k, a) in addresses.iter().enumerate().step_by(37) {
             let shifted = a.map(|x| (x + 0.5 * (k % 3) as f64).clamp(-20.0, 20.0));
             for q in [*a, shifted, a.map(|x| -x)] {
@@ -742,9 +802,23 @@ mod tests {
                     assert_eq!(fast, scan, "{q:?} limit {limit}");
                     asked += usize::from(scan.is_some());
                 }
+                // The members within reach along the joints, as the read of a memory
+                // writing locally takes them: the tree's and the scan's are the same.
+                for reach in [0.0, 1.0, 4.0, 9.0, 40.0] {
+                    let (mut fast, mut scan) = (Vec::new(), Vec::new());
+                    assert!(b.within_reach(ctx, &query_of(&q), reach, false, &mut fast));
+                    assert!(b.within_reach(ctx, &query_of(&q), reach, true, &mut scan));
+                    assert_eq!(fast, scan, "{q:?} reach {reach}");
+                    assert!(scan.iter().all(|&(i, d)| {
+                        b.phase_distance(ctx, &query_of(&q), i as usize, d) <= reach
+                            && d == b.distance(ctx, &query_of(&q), i as usize)
+                    }));
+                    within += scan.len();
+                }
             }
         }
         assert!(asked > 100, "the screen left locations to find: {asked}");
+        assert!(within > 1000, "the reaches held locations: {within}");
     }
 
     /// Without the test switch, a large memory at a small radius uses the index and a radius

@@ -168,6 +168,31 @@ pub(super) trait Representation {
         None
     }
 
+    /// Fills `out` with every location within `reach` of the query along the joints (the
+    /// phase distance, inclusive; in no particular order), each with its distance in the
+    /// mode's metric: from the mode's index, or with `scan` (the oracle) by one pass over
+    /// every location. Returns false, leaving `out` empty, where the mode does not read
+    /// this way ([`Representation::reads_along_joints`]).
+    fn within_reach(
+        &self,
+        _ctx: Ctx<'_>,
+        _query: &Query,
+        _reach: f64,
+        _scan: bool,
+        _out: &mut Vec<(u32, f64)>,
+    ) -> bool {
+        false
+    }
+
+    /// Whether the read with a gain takes its members along the joints
+    /// ([`Representation::within_reach`]) instead of from the neighbourhood in the mode's
+    /// distance; `local`: the memory writes locally ([`MemoryConfig::writes_locally`]).
+    ///
+    /// [`MemoryConfig::writes_locally`]: super::config::MemoryConfig::writes_locally
+    fn reads_along_joints(&self, _local: bool) -> bool {
+        false
+    }
+
     /// A position within the radius of `query`, drawn from `rng`.
     fn random_near(&self, ctx: Ctx<'_>, rng: &mut ChaCha8Rng, query: &Query) -> Query;
 
