@@ -83,8 +83,14 @@ pub struct EngineArgs {
     pub max_seconds: f64,
     /// Activation radius, in the mode's unit (degrees, or bits); default per mode:
     /// arithmetic 10, binary 10, sum-code 30.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "derived")]
     pub radius: Option<f64>,
+    /// Memories left at the engine's defaults, their radius, conditioning step and (binary,
+    /// sum-code) quantisation derived from the first demonstration (DESIGN §14), writing
+    /// locally; every demonstration is ended when the next begins. The read gain is still
+    /// `--read-gain` (the defaults' is 0.8). The radius reported is the derived one.
+    #[arg(long)]
+    pub derived: bool,
     /// Seed of the data and of the memories.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -129,6 +135,8 @@ pub struct Variant {
     pub folds: u32,
     /// Predicts carry at least the state before the query ([`EngineArgs::heading`]).
     pub heading: bool,
+    /// The memory's settings follow the data ([`EngineArgs::derived`]).
+    pub derived: bool,
 }
 
 impl Variant {
@@ -137,6 +145,7 @@ impl Variant {
         read_gain: 0.0,
         folds: 1,
         heading: false,
+        derived: false,
     };
 }
 
@@ -147,8 +156,10 @@ pub struct EngineRow {
     pub mode: &'static str,
     /// Hard locations in the memory while timing.
     pub locations: usize,
-    /// Activation radius (mode's unit).
+    /// Activation radius (mode's unit) in force: as given, or derived.
     pub radius: f64,
+    /// Whether the radius and step were derived from the data (`--derived`).
+    pub derived: bool,
     /// Read gain κ.
     pub read_gain: f64,
     /// Folds k.
@@ -249,6 +260,7 @@ pub fn run(args: &EngineArgs) -> anyhow::Result<()> {
                 read_gain,
                 folds,
                 heading: args.heading,
+                derived: args.derived,
             });
         }
     }
@@ -295,6 +307,7 @@ pub fn run(args: &EngineArgs) -> anyhow::Result<()> {
 pub fn table(rows: &[EngineRow]) -> Table {
     let mut t = Table::new([
         "mode",
+        "r",
         "κ",
         "k",
         "locations",
@@ -316,6 +329,11 @@ pub fn table(rows: &[EngineRow]) -> Table {
     for r in rows {
         t.push([
             r.mode.to_owned(),
+            if r.derived {
+                format!("{} (derived)", r.radius)
+            } else {
+                r.radius.to_string()
+            },
             r.read_gain.to_string(),
             r.folds.to_string(),
             r.locations.to_string(),
@@ -378,9 +396,13 @@ pub fn config_variant(
     variant: Variant,
 ) -> anyhow::Result<MemoryConfig> {
     let capacity = u32::try_from(locations).context("too many locations")?;
-    Ok(MemoryConfig::paper_builder(mode)
+    let builder = if variant.derived {
+        MemoryConfig::builder(mode)
+    } else {
+        MemoryConfig::paper_builder(mode).radius(radius)
+    };
+    Ok(builder
         .capacity(capacity)
-        .radius(radius)
         .seed(seed)
         .read_gain(variant.read_gain)
         .folds(variant.folds)
@@ -424,8 +446,17 @@ pub fn filled_variant(
     let k = variant.folds.max(1) as usize;
     let depth = if variant.heading { k.max(2) } else { k };
     let target = locations * k;
-    let max_states = target as u64 * 4 + 10_000;
-    let fill = fill(&mut memory, &mut data, target, max_states, &mut progress)?;
+    // A derived memory conditions its stream: it keeps a few dozen states of a take.
+    let per_location = if variant.derived { 40 } else { 4 };
+    let max_states = target as u64 * per_location + 10_000;
+    let fill = fill(
+        &mut memory,
+        &mut data,
+        target,
+        max_states,
+        variant.derived,
+        &mut progress,
+    )?;
     anyhow::ensure!(
         fill.locations >= target,
         "only {} locations after {} states",
@@ -577,7 +608,8 @@ fn measure(mode: Mode, n: usize, variant: Variant, args: &EngineArgs) -> anyhow:
     Ok(EngineRow {
         mode: mode.as_str(),
         locations: memory.len(),
-        radius,
+        radius: memory.config().radius,
+        derived: variant.derived,
         read_gain: variant.read_gain,
         folds: variant.folds,
         bytes_per_location: memory.bytes_per_location(),

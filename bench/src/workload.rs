@@ -185,20 +185,29 @@ pub struct Fill {
 
 /// Streams demonstrations into `memory` until it holds `target` locations (or `max_states`
 /// states were streamed). Set the memory's capacity to `target` so that it stays there.
-/// `progress` is called about every tenth of the way with the locations so far.
+/// With `end_takes` each demonstration is ended when the next begins, as a recorder does:
+/// a memory that derives its settings holds its first take until then. `progress` is
+/// called about every tenth of the way with the locations so far.
 pub fn fill(
     memory: &mut Memory,
     data: &mut Trajectories,
     target: usize,
     max_states: u64,
+    end_takes: bool,
     mut progress: impl FnMut(usize),
 ) -> Result<Fill, WriteError> {
     let started = Instant::now();
     let mut states = 0u64;
     let step = (target / 10).max(1);
     let mut next_report = step;
+    let mut open: Option<u32> = None;
     while memory.len() < target && states < max_states {
-        memory.observe(&data.next_state())?;
+        let state = data.next_state();
+        if end_takes && let Some(seq_id) = open.filter(|&s| s != state.seq_id) {
+            memory.end_sequence(seq_id);
+        }
+        open = Some(state.seq_id);
+        memory.observe(&state)?;
         states += 1;
         if memory.len() >= next_report {
             progress(memory.len());
@@ -239,9 +248,43 @@ mod tests {
                 .unwrap();
             let mut memory = Memory::new(config).unwrap();
             let mut data = Trajectories::new(1, 1);
-            let f = fill(&mut memory, &mut data, 300, 100_000, |_| {}).unwrap();
+            let f = fill(&mut memory, &mut data, 300, 100_000, false, |_| {}).unwrap();
             assert_eq!(f.locations, 300, "{mode:?}");
             assert!(f.writes >= 299, "{mode:?}");
+        }
+    }
+
+    #[test]
+    fn a_memory_left_to_its_data_is_filled_when_its_takes_are_ended() {
+        for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
+            let config = MemoryConfig::builder(mode).capacity(300).build().unwrap();
+            let mut memory = Memory::new(config.clone()).unwrap();
+            let f = fill(
+                &mut memory,
+                &mut Trajectories::new(1, 1),
+                300,
+                100_000,
+                true,
+                |_| {},
+            )
+            .unwrap();
+            assert_eq!(f.locations, 300, "{mode:?}");
+            assert!(
+                memory.scale().is_some(),
+                "{mode:?}: the first take set the scale"
+            );
+            // Left open, the first take is held and nothing is written.
+            let mut held = Memory::new(config).unwrap();
+            let f = fill(
+                &mut held,
+                &mut Trajectories::new(1, 1),
+                300,
+                5_000,
+                false,
+                |_| {},
+            )
+            .unwrap();
+            assert_eq!(f.locations, 0, "{mode:?}");
         }
     }
 

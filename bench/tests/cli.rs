@@ -125,6 +125,47 @@ fn engine_snapshot_reloads_every_mode_to_the_same_predictions() {
     }
 }
 
+/// `--derived` times memories left at their defaults: each reports the radius it derived
+/// from its first demonstration (not the benchmark's default), and is filled all the same.
+#[test]
+fn engine_derived_reports_the_radius_each_memory_derived() {
+    let args = |extra: &[&'static str]| {
+        let mut a = vec![
+            "engine",
+            "--locations",
+            "1000",
+            "--json",
+            "--samples",
+            "200",
+            "--read-gain",
+            "0.8",
+        ];
+        a.extend_from_slice(extra);
+        a
+    };
+    let given = json_lines(&ok_stdout(&args(&[])));
+    let derived = json_lines(&ok_stdout(&args(&["--derived"])));
+    assert_eq!((given.len(), derived.len()), (3, 3));
+    for (g, d) in given.iter().zip(&derived) {
+        assert_eq!(g["mode"], d["mode"]);
+        assert_eq!(
+            (g["derived"].as_bool(), d["derived"].as_bool()),
+            (Some(false), Some(true))
+        );
+        assert_eq!(d["locations"], 1000, "{d}");
+        let (rg, rd) = (g["radius"].as_f64().unwrap(), d["radius"].as_f64().unwrap());
+        assert!(
+            rd > 0.0 && rd != rg,
+            "{}: derived radius {rd}, given {rg}",
+            d["mode"]
+        );
+        assert!(d["predict_p50_us"].as_f64().unwrap() > 0.0, "{d}");
+    }
+    // A radius and --derived contradict each other.
+    let out = sdm_bench(&["engine", "--derived", "--radius", "5"]);
+    assert!(!out.status.success());
+}
+
 #[test]
 fn engine_prints_a_table_by_default() {
     let out = ok_stdout(&[
