@@ -424,7 +424,6 @@ impl Representation for Binary {
         limit: f64,
         scan: bool,
     ) -> Option<(u32, f64)> {
-        const BLOCK: usize = 256;
         let (Query::Levels(q, _), Addresses::Levels(cols)) = (query, &ctx.store.addr) else {
             return None;
         };
@@ -433,24 +432,14 @@ impl Representation for Binary {
                 .nearest_where(q, |i| self.held_step(ctx, i as usize) <= limit)
                 .map(|(i, _)| (i, self.distance(ctx, query, i as usize)));
         }
-        let n = ctx.store.len();
         let mut best: Option<(u32, usize)> = None;
-        let mut phase = [0u32; BLOCK];
-        for start in (0..n).step_by(BLOCK) {
-            let len = BLOCK.min(n - start);
-            let block = &mut phase[..len];
-            block.fill(0);
-            for (col, &qf) in cols.iter().zip(q) {
-                for (p, &a) in block.iter_mut().zip(&col[start..start + len]) {
-                    *p += u32::from(a.abs_diff(qf));
-                }
-            }
+        level_l1_blocks(cols, q, ctx.store.len(), |start, block| {
             for (k, &p) in block.iter().enumerate() {
                 if best.is_none_or(|(b, _)| p < b) && self.held_step(ctx, start + k) <= limit {
                     best = Some((p, start + k));
                 }
             }
-        }
+        });
         best.map(|(_, i)| (i as u32, self.distance(ctx, query, i)))
     }
 
@@ -474,7 +463,6 @@ impl Representation for Binary {
         scan: bool,
         out: &mut Vec<(u32, f64)>,
     ) -> bool {
-        const BLOCK: usize = 256;
         out.clear();
         let (Query::Levels(q, _), Addresses::Levels(cols)) = (query, &ctx.store.addr) else {
             return false;
@@ -483,17 +471,7 @@ impl Representation for Binary {
             tree.search(q, reach, out, None);
             out.sort_unstable_by_key(|m| m.0);
         } else {
-            let n = ctx.store.len();
-            let mut phase = [0u32; BLOCK];
-            for start in (0..n).step_by(BLOCK) {
-                let len = BLOCK.min(n - start);
-                let block = &mut phase[..len];
-                block.fill(0);
-                for (col, &qf) in cols.iter().zip(q) {
-                    for (p, &a) in block.iter_mut().zip(&col[start..start + len]) {
-                        *p += u32::from(a.abs_diff(qf));
-                    }
-                }
+            level_l1_blocks(cols, q, ctx.store.len(), |start, block| {
                 out.extend(
                     block
                         .iter()
@@ -501,7 +479,7 @@ impl Representation for Binary {
                         .filter(|&(_, &p)| f64::from(p) <= reach)
                         .map(|(k, _)| ((start + k) as u32, 0.0)),
                 );
-            }
+            });
         }
         for m in out.iter_mut() {
             m.1 = self.distance(ctx, query, m.0 as usize);
@@ -605,6 +583,30 @@ impl Visit for BinaryVisit<'_> {
             two.consider(i as u32, df);
         }
         self.threshold()
+    }
+}
+
+/// Calls `visit(start, block)` with the L1 distances in levels from `q` to the locations
+/// `start..start + block.len()` of `n`, a block at a time: the sums over the level columns
+/// vectorise.
+fn level_l1_blocks(
+    cols: &[Vec<u16>; MAX_JOINTS],
+    q: &[u16; MAX_JOINTS],
+    n: usize,
+    mut visit: impl FnMut(usize, &[u32]),
+) {
+    const BLOCK: usize = 256;
+    let mut phase = [0u32; BLOCK];
+    for start in (0..n).step_by(BLOCK) {
+        let len = BLOCK.min(n - start);
+        let block = &mut phase[..len];
+        block.fill(0);
+        for (col, &qf) in cols.iter().zip(q) {
+            for (p, &a) in block.iter_mut().zip(&col[start..start + len]) {
+                *p += u32::from(a.abs_diff(qf));
+            }
+        }
+        visit(start, block);
     }
 }
 
