@@ -367,8 +367,8 @@ impl Memory {
             // Every location holds its own take's step onward: none is foreign, and a
             // bound on the held step would only drop the take's longest step (task B at
             // 1000 Hz, followed alone, then left its path by 0.52° and stalled short of
-            // its end). The ball is wide in bits (`BINARY_RADIUS_FRACTION`); the
-            // neighbourhood is what lies this near along the joints.
+            // its end). The reach is also where the read takes its members from
+            // (`reads_along_joints`): a Hamming ball does not follow the joints.
             (
                 f64::INFINITY,
                 jump.min(BINARY_LOCAL_REACH_STEPS * self.config.min_step),
