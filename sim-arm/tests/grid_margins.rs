@@ -101,3 +101,48 @@ fn every_mode_at_its_defaults_reaches_every_goal_a_tenth_closer_than_replay_over
         assert_eq!(goals, runs, "{mode:?}: {goals} of {runs} goals");
     }
 }
+
+/// A k-fold read of binary at its defaults takes every fold's members along the joints, as
+/// the one-fold read with a gain does (`Memory::vote_reach`): from the folds' Hamming balls,
+/// which do not follow the joints, two folds over the planar family at 1000 Hz jumped 105
+/// times, reached 26 of 63 goals and came to 2.57× the nearest-take replay (the whole grid:
+/// 2.42×, 197 of 504 goals missed; one fold 0.81×). Now 0 jumps, 63 goals, 0.85×.
+#[test]
+fn binary_with_two_folds_at_its_defaults_follows_the_planar_family_without_a_jump() {
+    let mode = Mode::Binary;
+    let plan = GeneralisePlan {
+        tasks: sim_arm::PlanarShape::ALL.map(TaskId::Planar).to_vec(),
+        modes: vec![mode],
+        demos: 7,
+        recording: TaskSpec::new(TaskId::A)
+            .with_rate_hz(1000.0, 1000.0)
+            .with_min_step_deg(0.0)
+            .with_variation(Variation::human(0)),
+        memory: MemorySpec::defaults(mode).with_folds(2),
+    };
+    let runs = run_generalise(
+        &mut InProcessFactory,
+        &ArmModel::pa10_6c(),
+        &plan,
+        |_, _| {},
+    )
+    .unwrap();
+    let memory = grid_mean(&runs, Method::Memory(mode)).unwrap();
+    let replay = grid_mean(&runs, Method::NearestReplay).unwrap();
+    let of_mode: Vec<&GeneraliseRun> = runs
+        .iter()
+        .filter(|r| r.method == Method::Memory(mode))
+        .collect();
+    assert_eq!(of_mode.len(), 9 * 7);
+    let goals = of_mode
+        .iter()
+        .filter(|r| r.reached_end == Some(true))
+        .count();
+    let jumps: u32 = of_mode.iter().filter_map(|r| r.jumps).sum();
+    println!(
+        "two folds: {memory} against the nearest replay's {replay}, goals {goals}, jumps {jumps}"
+    );
+    assert_eq!(jumps, 0);
+    assert_eq!(goals, of_mode.len());
+    assert!(memory <= replay, "{memory} > {replay}");
+}

@@ -111,9 +111,14 @@ impl Memory {
         }
         let mut context = std::mem::take(&mut scratch.context);
         context.clear();
+        let reach = self.vote_reach();
         for (fold, query) in self.folds.iter().zip(&queries[1..used]) {
             let mut nb = Vec::new();
-            fold.within(query, &mut nb);
+            // Empty where none lies within reach: the fold does not vote.
+            match reach {
+                Some(reach) => _ = fold.within_reach(query, reach, &mut nb),
+                None => fold.within(query, &mut nb),
+            }
             context.push(nb);
         }
         let fallback = options.fallback.unwrap_or(self.config.fallback);
@@ -129,7 +134,14 @@ impl Memory {
             scratch,
         );
         if context.iter().any(|nb| !nb.is_empty()) {
-            first.read = self.vote(&queries[..used], &history[..used], nb, &context, scratch);
+            first.read = self.vote(
+                &queries[..used],
+                &history[..used],
+                nb,
+                &context,
+                reach,
+                scratch,
+            );
             first.fell_back = false;
             first.gain_read = false;
         } else {
@@ -181,32 +193,42 @@ impl Memory {
     }
 
     /// The k-fold read (see [`Memory::predict_history`]): `nb` is fold 1's neighbourhood
-    /// (before any fallback), `context[j − 2]` fold j's.
+    /// (before any fallback), `context[j − 2]` fold j's; with `reach` ([`Memory::vote_reach`])
+    /// each fold's members within it along the joints, fold 1's taken here.
     fn vote(
         &self,
         queries: &[Query],
         history: &[[f64; MAX_JOINTS]],
         mut nb: Vec<(u32, f64)>,
         context: &[Vec<(u32, f64)>],
+        reach: Option<f64>,
         scratch: &mut Scratch,
     ) -> Option<Read1> {
-        if scratch.fell_back_member {
+        if let Some(reach) = reach {
+            // Fold 1's members as the read with a gain takes them, along the joints (the
+            // ball, which does not follow them, is |NB|'s).
+            self.within_reach(&queries[0], reach, &mut nb);
+        } else if scratch.fell_back_member {
             nb.clear();
         }
         // (datum tag, fold, closeness) for every member of every fold, folds numbered from
         // 1; closeness (r + 1 − d)/(r + 1) is 1 at the query and falls to 1/(r + 1) at the
-        // radius.
-        let r = self.config.radius;
+        // radius — along the joints, at the reach, where the members are taken from there.
         let mut tags: Vec<((u32, u32), usize, f64)> = Vec::new();
         for (j, members) in std::iter::once(&nb).chain(context).enumerate() {
-            let store = if j == 0 {
-                &self.store
-            } else {
-                &self.folds[j - 1].store
-            };
-            tags.extend(members.iter().map(|&(i, d)| {
-                let tag = (store.seq[i as usize], store.index[i as usize]);
-                (tag, j + 1, (r + 1.0 - d) / (r + 1.0))
+            let memory = if j == 0 { self } else { &self.folds[j - 1] };
+            let store = &memory.store;
+            tags.extend(members.iter().map(|&m| {
+                let (r, d) = match reach {
+                    Some(reach) => (reach, memory.phase_distance(&queries[j], m)),
+                    None => (self.config.radius, m.1),
+                };
+                let i = m.0 as usize;
+                (
+                    (store.seq[i], store.index[i]),
+                    j + 1,
+                    (r + 1.0 - d) / (r + 1.0),
+                )
             }));
         }
         tags.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(&b.1)).then(b.2.total_cmp(&a.2)));
@@ -391,6 +413,18 @@ impl Memory {
     fn reads_along_joints(&self) -> bool {
         let local = self.config.writes_locally();
         dispatch!(&self.mode, r => r.reads_along_joints(local))
+    }
+
+    /// The reach along the joints within which every fold's members are taken in the
+    /// k-fold read, where the read with a gain takes them along the joints
+    /// ([`Memory::reads_along_joints`]); `None`: from each fold's ball. The folds hold no
+    /// conditioning step of their own (`fold_config`): the memory's reach is theirs, in the
+    /// same levels.
+    fn vote_reach(&self) -> Option<f64> {
+        if self.config.read_gain == 0.0 || !self.reads_along_joints() {
+            return None;
+        }
+        self.screen(1).map(|s| s.reach)
     }
 
     /// Fills `members` with the locations within `reach` of the query along the joints;
