@@ -4,25 +4,28 @@
 //!
 //! What holds, and is asserted, for every mode: over the grid the mean normalised DTW is at
 //! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, and
-//! every held-out goal is reached (against the decaying replay's 2.28 %: arithmetic 2.04 %,
-//! 0.894×; sum-code, since a memory whose radius follows the data writes locally and its
-//! radius is 1.2 of its step, `scale::SUM_CODE_RADIUS_PER_STEP`, 2.05 %, 0.897×; binary,
+//! every held-out goal is reached (against the decaying replay's 2.28 %: arithmetic 2.01 %,
+//! 0.883×; sum-code, since a memory whose radius follows the data writes locally and its
+//! radius is 1.2 of its step, `scale::SUM_CODE_RADIUS_PER_STEP`, 2.05 %, 0.899×; binary,
 //! writing locally with its read screened to `scale::BINARY_LOCAL_REACH_STEPS` along the
-//! joints, 2.03 %, 0.888×; against the nearest-take replay's 2.51 % 0.81×, 0.81× and
-//! 0.81×). What does not hold yet, and is printed (`generalise::margins`): the per-cell
-//! margins on the zigzag, whose strokes a start a quarter of the motion away lands
-//! between, so that the memory, following the flow of the takes near the arm, draws one
-//! zig more or less than the held-out take (of 72 cells above the nearest replay:
-//! arithmetic and sum-code 2, binary 3 and the W at ×0.2, 1000 Hz, by 1.7 %); against the
-//! decaying bars also the hook and the L, where the decaying arc mean (every take averaged
-//! by phase, then shifted onto the start) is closer.
+//! joints, 2.01 %, 0.880×; against the nearest-take replay's 2.51 % 0.80×, 0.82× and
+//! 0.80×). For arithmetic also, since its read looks past a turn
+//! (`Memory::look_past_turn`), the per-cell margins: in every cell at most the
+//! nearest-take replay and the arc-aligned mean. What does not hold yet, and is printed
+//! (`generalise::margins`): those per-cell margins in binary and sum-code on the zigzag at
+//! ×0.2, whose strokes a start a quarter of the motion away lands between, so that the
+//! memory, following the flow of the takes near the arm, draws one zig more or less than
+//! the held-out take (above the nearest replay: binary at 1000 Hz and the W there by 1.7 %,
+//! sum-code at 10 and 1000 Hz); against the decaying bars also the hook and the L, where the
+//! decaying arc mean (every take averaged by phase, then shifted onto the start) is closer.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
 use sim_arm::Variation;
 use sim_arm::eval::{InProcessFactory, MemorySpec};
 use sim_arm::generalise::{
-    GRID_REPLAY_MARGIN, GeneralisePlan, GeneraliseRun, Method, grid_mean, margins, run_generalise,
+    Cell, GRID_REPLAY_MARGIN, GeneralisePlan, GeneraliseRun, Method, cell_mean, cells, grid_mean,
+    margins, run_generalise,
 };
 use sim_arm::prelude::*;
 
@@ -57,9 +60,35 @@ fn grid(mode: Mode) -> Vec<GeneraliseRun> {
     runs
 }
 
+/// The cells where `mode`'s mean normalised DTW is above `bar`'s, computed in the same run.
+fn cells_above(runs: &[GeneraliseRun], mode: Mode, bar: Method) -> Vec<(Cell, f64)> {
+    cells(runs)
+        .into_iter()
+        .filter_map(|cell| {
+            let memory = cell_mean(runs, &cell, Method::Memory(mode))?;
+            let bar = cell_mean(runs, &cell, bar)?;
+            (memory > bar).then_some((cell, memory / bar))
+        })
+        .collect()
+}
+
+/// What [`judged`] measured of one mode's grid.
+struct Judged {
+    /// Grid means of the memory and of the bar.
+    memory: f64,
+    bar: f64,
+    goals: usize,
+    runs: usize,
+    jumps: u32,
+    /// Cells above the nearest-take replay, and above the arc-aligned mean (the issue's
+    /// per-cell bars), with the ratio.
+    above_replay: Vec<(Cell, f64)>,
+    above_arc_mean: Vec<(Cell, f64)>,
+}
+
 /// The grid's runs of `mode` with their figures printed: the grid means of the memory and
-/// of `bar`, the goals reached and the jumps.
-fn judged(mode: Mode, bar: Method) -> (f64, f64, usize, usize, u32) {
+/// of `bar`, the goals reached, the jumps and the cells above the per-cell bars.
+fn judged(mode: Mode, bar: Method) -> Judged {
     let runs = grid(mode);
     let memory = grid_mean(&runs, Method::Memory(mode)).unwrap();
     let baseline = grid_mean(&runs, bar).unwrap();
@@ -86,19 +115,40 @@ fn judged(mode: Mode, bar: Method) -> (f64, f64, usize, usize, u32) {
     for v in &violations {
         println!("  {}", serde_json::to_string(v).unwrap());
     }
-    (memory, baseline, goals, of_mode.len(), jumps)
+    let above_replay = cells_above(&runs, mode, Method::NearestReplay);
+    let above_arc_mean = cells_above(&runs, mode, Method::ArcAlignedMean);
+    println!("  above the nearest replay: {above_replay:?}");
+    println!("  above the arc-aligned mean: {above_arc_mean:?}");
+    Judged {
+        memory,
+        bar: baseline,
+        goals,
+        runs: of_mode.len(),
+        jumps,
+        above_replay,
+        above_arc_mean,
+    }
 }
 
+/// And arithmetic is at or under the nearest-take replay and the arc-aligned mean in every
+/// cell, since its read looks past a turn (`Memory::look_past_turn`; before it, the zigzag
+/// at 10 Hz, ×0.2 and ×1, was 1.20× and 1.11× the replay).
 #[test]
 fn every_mode_at_its_defaults_reaches_every_goal_a_tenth_closer_than_replay_over_the_grid() {
     for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
-        let (memory, replay, goals, runs, jumps) = judged(mode, Method::DecayingReplay);
+        let j = judged(mode, Method::DecayingReplay);
         assert!(
-            memory <= GRID_REPLAY_MARGIN * replay,
-            "{mode:?}: {memory} > {GRID_REPLAY_MARGIN} × {replay}"
+            j.memory <= GRID_REPLAY_MARGIN * j.bar,
+            "{mode:?}: {} > {GRID_REPLAY_MARGIN} × {}",
+            j.memory,
+            j.bar
         );
-        assert_eq!(jumps, 0, "{mode:?}");
-        assert_eq!(goals, runs, "{mode:?}: {goals} of {runs} goals");
+        assert_eq!(j.jumps, 0, "{mode:?}");
+        assert_eq!(j.goals, j.runs, "{mode:?}: {} of {} goals", j.goals, j.runs);
+        if mode == Mode::Arithmetic {
+            assert!(j.above_replay.is_empty(), "{:?}", j.above_replay);
+            assert!(j.above_arc_mean.is_empty(), "{:?}", j.above_arc_mean);
+        }
     }
 }
 

@@ -97,6 +97,34 @@ impl Representation for Arithmetic {
         })
     }
 
+    /// From the k-d tree (the Euclidean distance is the distance along the joints), or one
+    /// pass over every location with `scan` or without a tree; in location order.
+    fn within_reach(
+        &self,
+        ctx: Ctx<'_>,
+        query: &Query,
+        reach: f64,
+        scan: bool,
+        out: &mut Vec<(u32, f64)>,
+    ) -> bool {
+        out.clear();
+        let Query::Real(q) = query else {
+            return false;
+        };
+        match self.tree.as_ref().filter(|_| !scan) {
+            Some(tree) => {
+                tree.search(q, reach, out, None);
+                out.sort_unstable_by_key(|m| m.0);
+            }
+            None => out.extend(
+                (0..ctx.store.len())
+                    .map(|i| (i as u32, self.distance(ctx, query, i)))
+                    .filter(|&(_, d)| d <= reach),
+            ),
+        }
+        true
+    }
+
     fn rebuild(&mut self, ctx: Ctx<'_>) {
         self.tree = None;
         let Some(cols) = cols(&ctx) else { return };

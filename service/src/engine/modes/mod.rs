@@ -171,8 +171,10 @@ pub(super) trait Representation {
     /// Fills `out` with every location within `reach` of the query along the joints (the
     /// phase distance, inclusive; in no particular order), each with its distance in the
     /// mode's metric: from the mode's index, or with `scan` (the oracle) by one pass over
-    /// every location. Returns false, leaving `out` empty, where the mode does not read
-    /// this way ([`Representation::reads_along_joints`]).
+    /// every location. Returns false, leaving `out` empty, where the mode has no such
+    /// search. Binary's read with a gain takes its members so when it writes locally
+    /// ([`Representation::reads_along_joints`]); every mode's read looks so past a turn
+    /// (`Memory::look_past_turn`).
     fn within_reach(
         &self,
         _ctx: Ctx<'_>,
@@ -446,4 +448,69 @@ pub(super) fn scan_all<R: Representation>(
     }
     scan.sum = sum.total();
     scan
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::Representation as _;
+    use crate::engine::{FieldRange, Memory, MemoryConfig, Mode, State};
+
+    /// The members within reach along the joints, as the read takes them past a turn, are
+    /// the same from the arithmetic and sum-code trees as from the pass over every location,
+    /// at every reach: on a walk that crosses and revisits (ties along the joints).
+    #[test]
+    fn the_members_within_reach_from_the_tree_equal_the_scan_in_arithmetic_and_sum_code() {
+        for mode in [Mode::Arithmetic, Mode::SumCode] {
+            let config = MemoryConfig::builder(mode)
+                .joint_range(FieldRange::new(-20.0, 20.0, 0.5))
+                .radius(3.0)
+                .capacity(1500)
+                .seed(7)
+                .build()
+                .unwrap();
+            let mut memory = Memory::new(config).unwrap();
+            let mut rng = 0x2545_f491_4f6c_dd1du64;
+            let mut next = move || {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                rng
+            };
+            let mut at = [0.0f64; 6];
+            let mut addresses = Vec::new();
+            for i in 0..2000u32 {
+                let step: [f64; 6] = std::array::from_fn(|_| (next() % 5) as f64 * 0.5 - 1.0);
+                let to = std::array::from_fn(|f| (at[f] + step[f]).clamp(-20.0, 20.0));
+                memory.write(&at, &State::new(0, i, to, [0.0; 6])).unwrap();
+                addresses.push(at);
+                at = to;
+            }
+            let ctx = memory.ctx();
+            let mut within = 0;
+            for (k, a) in addresses.iter().enumerate().step_by(41) {
+                let shifted = a.map(|x| (x + 0.25 * (k % 3) as f64).clamp(-20.0, 20.0));
+                for q in [*a, shifted] {
+                    let query = memory.query(&crate::engine::state::pad(&q)).unwrap();
+                    for reach in [0.0, 1.0, 4.0, 9.0, 40.0] {
+                        let (mut fast, mut scan) = (Vec::new(), Vec::new());
+                        let (f, s) = dispatch!(&memory.mode, r => (
+                            r.within_reach(ctx, &query, reach, false, &mut fast),
+                            r.within_reach(ctx, &query, reach, true, &mut scan),
+                        ));
+                        assert!(f && s, "{mode:?}");
+                        assert_eq!(fast, scan, "{mode:?} {q:?} reach {reach}");
+                        assert!(scan.iter().all(|&(i, d)| d <= reach
+                            && d == dispatch!(&memory.mode, r => r.distance(ctx, &query, i as usize))));
+                        within += scan.len();
+                    }
+                }
+            }
+            assert!(
+                within > 1000,
+                "{mode:?}: the reaches held locations: {within}"
+            );
+        }
+    }
 }

@@ -109,6 +109,34 @@ impl Representation for SumCode {
         })
     }
 
+    /// From the k-d tree of the levels (the L1 distance of the levels is the mode's own),
+    /// or one pass over every location with `scan` or without a tree; in location order.
+    fn within_reach(
+        &self,
+        ctx: Ctx<'_>,
+        query: &Query,
+        reach: f64,
+        scan: bool,
+        out: &mut Vec<(u32, f64)>,
+    ) -> bool {
+        out.clear();
+        let Query::Levels(q, _) = query else {
+            return false;
+        };
+        match self.index.as_ref().filter(|_| !scan) {
+            Some((tree, _)) => {
+                tree.search(q, reach, out, None);
+                out.sort_unstable_by_key(|m| m.0);
+            }
+            None => out.extend(
+                (0..ctx.store.len())
+                    .map(|i| (i as u32, self.distance(ctx, query, i)))
+                    .filter(|&(_, d)| d <= reach),
+            ),
+        }
+        true
+    }
+
     fn rebuild(&mut self, ctx: Ctx<'_>) {
         let mut sums = LevelSums::new(&self.levels);
         self.index = None;
