@@ -8,6 +8,11 @@ use sdm_service::engine::{Memory, MemoryConfig, Mode, PredictOptions, State, slo
 /// strokes of a cusp, farther apart than the radius (a write of one does not reach the
 /// other's locations) and both within it of a query between them.
 fn two_strokes(mode: Mode, read_gain: Option<f64>) -> Memory {
+    strokes_apart(mode, read_gain, 3.0)
+}
+
+/// [`two_strokes`] with the stroke going down `apart` degrees beside the one going up.
+fn strokes_apart(mode: Mode, read_gain: Option<f64>, apart: f64) -> Memory {
     let mut config = MemoryConfig::builder(mode)
         .radius(match mode {
             Mode::Arithmetic => 2.0,
@@ -28,7 +33,7 @@ fn two_strokes(mode: Mode, read_gain: Option<f64>) -> Memory {
     }
     m.end_sequence(1);
     for i in 0..=20u32 {
-        let down = [f64::from(20 - i), 3.0, 90.0, 0.0, 45.0, 0.0];
+        let down = [f64::from(20 - i), apart, 90.0, 0.0, 45.0, 0.0];
         m.observe(&State::new(2, i, down, [0.0; 6])).unwrap();
     }
     m.end_sequence(2);
@@ -74,6 +79,49 @@ fn beside_a_stroke_going_back_the_arm_keeps_its_heading() {
             p.joints[0] < here[0] - 0.5,
             "{mode:?}: moves on down, {:?}",
             p.joints
+        );
+    }
+}
+
+/// Where every member within the radius turns back (only the stroke going down lies within
+/// it), the read looks 1.5 radii along the joints (LAYOUT.md "The arm's heading") and goes
+/// on with the stroke the arm came along, 2.5° away: before, the arm turned down with the
+/// other stroke.
+#[test]
+fn where_every_member_turns_back_the_read_goes_on_with_a_stroke_just_beyond_its_reach() {
+    for mode in [Mode::Arithmetic, Mode::SumCode] {
+        // Radius 2° (sum-code: 20 levels of 0.1°); the query 2.5° from the stroke going up
+        // (beyond the radius, within 1.5 of it) and 0.5° from the one going down.
+        let mut m = strokes_apart(mode, None, 3.0);
+        let here = [10.0, 2.5, 90.0, 0.0, 45.0, 0.0];
+        let before = [9.0, 2.5, 90.0, 0.0, 45.0, 0.0];
+        let p = m
+            .predict_history(&[slots(here), slots(before)], PredictOptions::default())
+            .unwrap();
+        let state = p.state.unwrap();
+        assert_eq!(
+            state.seq_id, 1,
+            "{mode:?}: read the stroke the arm came along"
+        );
+        assert!(
+            state.joints[0] > here[0] + 0.5,
+            "{mode:?}: goes on up, {:?}",
+            state.joints
+        );
+        assert!(p.jump.is_none(), "{mode:?}: {:?}", p.jump);
+        // Coming down, the stroke going down is within the radius and along the heading: the
+        // read stays with it.
+        let above = [11.0, 2.5, 90.0, 0.0, 45.0, 0.0];
+        let state = m
+            .predict_history(&[slots(here), slots(above)], PredictOptions::default())
+            .unwrap()
+            .state
+            .unwrap();
+        assert_eq!(state.seq_id, 2, "{mode:?}");
+        assert!(
+            state.joints[0] < here[0] - 0.5,
+            "{mode:?}: {:?}",
+            state.joints
         );
     }
 }
