@@ -406,6 +406,23 @@ pub(super) struct Scan {
     pub(super) best_in_nb: Option<u32>,
 }
 
+/// Appends, in location order, every location within `reach` of the query in the mode's own
+/// distance, with that distance: [`Representation::within_reach`]'s pass over every location
+/// where the mode's distance is the distance along the joints (arithmetic, sum-code).
+pub(super) fn scan_within<R: Representation>(
+    mode: &R,
+    ctx: Ctx<'_>,
+    query: &Query,
+    reach: f64,
+    out: &mut Vec<(u32, f64)>,
+) {
+    out.extend(
+        (0..ctx.store.len())
+            .map(|i| (i as u32, mode.distance(ctx, query, i)))
+            .filter(|&(_, d)| d <= reach),
+    );
+}
+
 /// Scans every location (the oracle): fills `nb` with those within the radius and returns
 /// the nearest, the second nearest and (if asked) the sum of all distances. Generic, so that
 /// the distance is the mode's, inlined.

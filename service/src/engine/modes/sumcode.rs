@@ -128,11 +128,7 @@ impl Representation for SumCode {
                 tree.search(q, reach, out, None);
                 out.sort_unstable_by_key(|m| m.0);
             }
-            None => out.extend(
-                (0..ctx.store.len())
-                    .map(|i| (i as u32, self.distance(ctx, query, i)))
-                    .filter(|&(_, d)| d <= reach),
-            ),
+            None => super::scan_within(self, ctx, query, reach, out),
         }
         true
     }
