@@ -31,6 +31,7 @@
 
 mod config;
 pub mod follow;
+mod heading;
 mod index;
 mod kanerva;
 mod memory;

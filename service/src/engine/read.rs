@@ -4,6 +4,7 @@
 use std::time::{Duration, Instant};
 
 use super::config::{Fallback, JumpPolicy, MAX_FOLDS};
+use super::heading::heading;
 use super::memory::{
     Diagnostics, Jump, MeanDistance, Memory, PredictError, PredictOptions, Prediction, Query,
     Scratch,
@@ -294,7 +295,7 @@ impl Memory {
     /// read with a gain (κ > 0) is taken over these (see [`MemoryConfig::read_gain`]).
     ///
     /// [`MemoryConfig::read_gain`]: super::config::MemoryConfig::read_gain
-    fn nearest_per_sequence(&self, query: &Query, members: &mut Vec<(u32, f64)>) {
+    pub(super) fn nearest_per_sequence(&self, query: &Query, members: &mut Vec<(u32, f64)>) {
         if members.len() < 2 {
             return;
         }
@@ -312,88 +313,6 @@ impl Memory {
         members.clear();
         members.extend(keyed.iter().map(|k| k.2));
         members.sort_unstable_by_key(|m| m.0);
-    }
-
-    /// Keeps of `members` (one per sequence) those whose held step ([`held_motion`]) turns
-    /// at most [`TURN_LIMIT_COS`]'s 120° away from `heading`, the arm's own last step,
-    /// unless none does (then all: the read is over what was activated). A member whose
-    /// take went back from there is on the other side of a cusp — the return stroke of an N
-    /// or a zigzag, lying beside the stroke the arm is on — and averaging it in turns the
-    /// arm before the take it follows turns. A member without a held step stays.
-    ///
-    /// [`held_motion`]: super::modes::Representation::held_motion
-    fn retain_heading(&self, heading: &[f64; MAX_JOINTS], members: &mut Vec<(u32, f64)>) {
-        let along = |m: &(u32, f64)| self.is_along(heading, m.0);
-        if members.len() > 1 && members.iter().any(along) {
-            members.retain(along);
-        }
-    }
-
-    /// Whether location `i`'s held step ([`held_motion`]) turns at most [`TURN_LIMIT_COS`]'s
-    /// 120° away from `heading`; a location without a held step is.
-    ///
-    /// [`held_motion`]: super::modes::Representation::held_motion
-    fn is_along(&self, heading: &[f64; MAX_JOINTS], i: u32) -> bool {
-        let Some(d) = dispatch!(&self.mode, r => r.held_motion(self.ctx(), i as usize)) else {
-            return true;
-        };
-        let dot: f64 = d.iter().zip(heading).map(|(a, b)| a * b).sum();
-        dot >= TURN_LIMIT_COS * norm(&d) * norm(heading)
-    }
-
-    /// Where every member turns back from `heading`, replaces them with the locations
-    /// within [`PAST_TURN_REACH`] of the read's own reach that go on along it and lie ahead
-    /// of the arm (not behind it along `heading`), one per sequence — if there are any.
-    ///
-    /// Why: every member turning back is either a turn all the takes make here (the apex of
-    /// an N or a zigzag: nothing lies ahead that goes on, and the arm turns with them) or the
-    /// arm's own stroke passing just beyond the read's reach while the return stroke of
-    /// another take lies inside it. The second turned the arm onto that take's stroke, a zig
-    /// early: on the issue-22 grid at ×0.2, 10 Hz, a held-out zigzag whose first stroke only
-    /// one take shared was followed down at its second prediction (its nearest member the
-    /// other takes' return stroke, 0.27° away; its own continuation at 0.33°, the radius
-    /// 0.3°) and scored 9.0 % against the nearest-take replay's 3.4 %.
-    fn look_past_turn(
-        &self,
-        query: &Query,
-        joints: &[f64; MAX_JOINTS],
-        heading: &[f64; MAX_JOINTS],
-        members: &mut Vec<(u32, f64)>,
-    ) {
-        // None at all: the fallback decides (with none, the prediction has no state).
-        if members.is_empty() || members.iter().any(|m| self.is_along(heading, m.0)) {
-            return;
-        }
-        let reach = if self.reads_along_joints() {
-            match self.screen(1) {
-                Some(s) => s.reach,
-                None => return,
-            }
-        } else if dispatch!(&self.mode, r => r.screens_foreign_data()) {
-            // The paper's binary write: a Hamming radius is no reach along the joints.
-            return;
-        } else {
-            self.config.radius
-        };
-        let mut wide = Vec::new();
-        if !self.within_reach(query, PAST_TURN_REACH * reach, &mut wide) {
-            return;
-        }
-        wide.retain(|m| {
-            let Some(a) = self.location_address(m.0 as usize) else {
-                return false;
-            };
-            let ahead: f64 = (0..MAX_JOINTS)
-                .map(|j| (a[j] - joints[j]) * heading[j])
-                .sum();
-            ahead >= 0.0 && self.is_along(heading, m.0)
-        });
-        if wide.is_empty() {
-            return;
-        }
-        wide.sort_unstable_by_key(|m| m.0);
-        self.nearest_per_sequence(query, &mut wide);
-        *members = wide;
     }
 
     /// The mean over `members` of the step each holds ([`held_motion`]), in the step metric
@@ -419,7 +338,7 @@ impl Memory {
     }
 
     /// The phase distance of member `m` = (location, distance) from the query.
-    fn phase_distance(&self, query: &Query, m: (u32, f64)) -> f64 {
+    pub(super) fn phase_distance(&self, query: &Query, m: (u32, f64)) -> f64 {
         dispatch!(&self.mode, r => r.phase_distance(self.ctx(), query, m.0 as usize, m.1))
     }
 
@@ -473,6 +392,19 @@ impl Memory {
         dispatch!(&self.mode, r => r.reads_along_joints(local))
     }
 
+    /// How far along the joints the read with a gain takes its members: binary writing
+    /// locally its reach ([`Memory::screen`]), arithmetic and sum-code their radius;
+    /// `None` for binary given a radius, a Hamming radius being no distance along the joints.
+    pub(super) fn reach_along_joints(&self) -> Option<f64> {
+        if self.reads_along_joints() {
+            self.screen(1).map(|s| s.reach)
+        } else if dispatch!(&self.mode, r => r.screens_foreign_data()) {
+            None
+        } else {
+            Some(self.config.radius)
+        }
+    }
+
     /// The reach along the joints within which every fold's members are taken in the
     /// k-fold read, where the read with a gain takes them along the joints
     /// ([`Memory::reads_along_joints`]); `None`: from each fold's ball. The folds hold no
@@ -487,7 +419,12 @@ impl Memory {
 
     /// Fills `members` with the locations within `reach` of the query along the joints;
     /// returns whether there is any.
-    fn within_reach(&self, query: &Query, reach: f64, members: &mut Vec<(u32, f64)>) -> bool {
+    pub(super) fn within_reach(
+        &self,
+        query: &Query,
+        reach: f64,
+        members: &mut Vec<(u32, f64)>,
+    ) -> bool {
         dispatch!(&self.mode, r => r.within_reach(self.ctx(), query, reach, self.exhaustive, members))
             && !members.is_empty()
     }
@@ -743,35 +680,6 @@ impl Memory {
         };
         dispatch!(&self.mode, m => m.combine_gain(ctx, nb, buffers))
     }
-}
-
-/// The read with a gain leaves out a member whose held step turns farther than this
-/// (cosine; 120°) from the arm's last step (see [`Memory::retain_heading`]). Measured with
-/// `sim-arm generalise --grid`, arithmetic at the derived defaults (mean normalised DTW,
-/// ratio to the decaying replay): no screen 2.17 % (0.95), cos > 0 2.13 % (0.93), > −0.3
-/// 2.07 % (0.91), > −0.5 2.04 % (0.89), > −0.8 2.15 % (0.94). Stricter limits keep the arm
-/// from turning at an apex where every take turns; looser ones let the return strokes in.
-const TURN_LIMIT_COS: f64 = -0.5;
-
-/// How far the read looks past a turn ([`Memory::look_past_turn`]), as a multiple of its
-/// reach (arithmetic and sum-code: the radius; binary writing locally: its reach along the
-/// joints). Measured with `sim-arm generalise --grid` at the defaults (mean normalised DTW
-/// over the nearest-take replay's, cells above it): arithmetic without 0.811 and 2 cells,
-/// 1.5× 0.801 and 0, 2× 0.802 and 1, 3× 0.803 and 0; binary 0.806 and 4, 1.5× 0.799 and 2,
-/// 2× 0.800 and 2; sum-code 0.814 and 2, 1.25× 0.814 and 2, 1.5× 0.817 and 2, 2× 0.821 and 2
-/// (its cells above the replay are the zigzag's, where the read goes wrong at the first
-/// prediction, which has no heading).
-const PAST_TURN_REACH: f64 = 1.5;
-
-/// The Euclidean norm of a joint vector.
-fn norm(v: &[f64; MAX_JOINTS]) -> f64 {
-    v.iter().map(|x| x * x).sum::<f64>().sqrt()
-}
-
-/// The arm's last step, `current − previous`; `None` when it did not move (no heading).
-fn heading(previous: &[f64; MAX_JOINTS], current: &[f64; MAX_JOINTS]) -> Option<[f64; MAX_JOINTS]> {
-    let h: [f64; MAX_JOINTS] = std::array::from_fn(|j| current[j] - previous[j]);
-    (h.iter().any(|&x| x != 0.0) && h.iter().all(|x| x.is_finite())).then_some(h)
 }
 
 /// A continuation is read in a k-fold read when its score is at least this fraction of the
