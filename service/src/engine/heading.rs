@@ -21,22 +21,23 @@ impl Memory {
         heading: &[f64; MAX_JOINTS],
         members: &mut Vec<(u32, f64)>,
     ) {
-        let along = |m: &(u32, f64)| self.is_along(heading, m.0);
+        let h = norm(heading);
+        let along = |m: &(u32, f64)| self.is_along(heading, h, m.0);
         if members.len() > 1 && members.iter().any(along) {
             members.retain(along);
         }
     }
 
     /// Whether location `i`'s held step ([`held_motion`]) turns at most [`TURN_LIMIT_COS`]'s
-    /// 120° away from `heading`; a location without a held step is.
+    /// 120° away from `heading` (of norm `h`); a location without a held step is.
     ///
     /// [`held_motion`]: super::modes::Representation::held_motion
-    fn is_along(&self, heading: &[f64; MAX_JOINTS], i: u32) -> bool {
+    fn is_along(&self, heading: &[f64; MAX_JOINTS], h: f64, i: u32) -> bool {
         let Some(d) = dispatch!(&self.mode, r => r.held_motion(self.ctx(), i as usize)) else {
             return true;
         };
         let dot: f64 = d.iter().zip(heading).map(|(a, b)| a * b).sum();
-        dot >= TURN_LIMIT_COS * norm(&d) * norm(heading)
+        dot >= TURN_LIMIT_COS * norm(&d) * h
     }
 
     /// Where every member turns back from `heading`, replaces them with the locations
@@ -59,7 +60,8 @@ impl Memory {
         members: &mut Vec<(u32, f64)>,
     ) {
         // None at all: the fallback decides (with none, the prediction has no state).
-        if members.is_empty() || members.iter().any(|m| self.is_along(heading, m.0)) {
+        let h = norm(heading);
+        if members.is_empty() || members.iter().any(|m| self.is_along(heading, h, m.0)) {
             return;
         }
         let Some(reach) = self.reach_along_joints() else {
@@ -76,12 +78,11 @@ impl Memory {
             let ahead: f64 = (0..MAX_JOINTS)
                 .map(|j| (a[j] - joints[j]) * heading[j])
                 .sum();
-            ahead >= 0.0 && self.is_along(heading, m.0)
+            ahead >= 0.0 && self.is_along(heading, h, m.0)
         });
         if wide.is_empty() {
             return;
         }
-        wide.sort_unstable_by_key(|m| m.0);
         self.nearest_per_sequence(query, &mut wide);
         *members = wide;
     }

@@ -409,12 +409,12 @@ impl Memory {
     /// k-fold read, where the read with a gain takes them along the joints
     /// ([`Memory::reads_along_joints`]); `None`: from each fold's ball. The folds hold no
     /// conditioning step of their own (`fold_config`): the memory's reach is theirs, in the
-    /// same levels.
+    /// same levels. Not asked of a one-fold memory, which has no vote.
     fn vote_reach(&self) -> Option<f64> {
-        if self.config.read_gain == 0.0 || !self.reads_along_joints() {
+        if self.folds.is_empty() || self.config.read_gain == 0.0 || !self.reads_along_joints() {
             return None;
         }
-        self.screen(1).map(|s| s.reach)
+        self.reach_along_joints()
     }
 
     /// Fills `members` with the locations within `reach` of the query along the joints;

@@ -320,6 +320,14 @@ fn sum_distances_body(cols: &[Vec<f64>], n: usize, q: &[f64; MAX_JOINTS]) -> f64
 }
 
 #[cfg(test)]
+impl Arithmetic {
+    /// Whether the searches have the k-d tree (else every one is a scan).
+    pub(super) fn indexed(&self) -> bool {
+        self.tree.is_some()
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use proptest::prelude::*;
 

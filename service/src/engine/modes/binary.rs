@@ -764,13 +764,7 @@ mod tests {
             .unwrap();
         let mut memory = Memory::new(config).unwrap();
         memory.always_index();
-        let mut rng = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
-            rng
-        };
+        let mut next = crate::engine::modes::tests::xorshift();
         let mut at = [0.0f64; 6];
         let mut addresses = Vec::new();
         for i in 0..3000 {

@@ -474,6 +474,18 @@ mod tests {
     use super::Representation as _;
     use crate::engine::{FieldRange, Memory, MemoryConfig, Mode, State};
 
+    /// A xorshift64 generator, the same stream every run: the random walks of the
+    /// tree-against-scan tests.
+    pub(super) fn xorshift() -> impl FnMut() -> u64 {
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng
+        }
+    }
+
     /// The members within reach along the joints, as the read takes them past a turn, are
     /// the same from the arithmetic and sum-code trees as from the pass over every location,
     /// at every reach: on a walk that crosses and revisits (ties along the joints).
@@ -488,13 +500,7 @@ mod tests {
                 .build()
                 .unwrap();
             let mut memory = Memory::new(config).unwrap();
-            let mut rng = 0x2545_f491_4f6c_dd1du64;
-            let mut next = move || {
-                rng ^= rng << 13;
-                rng ^= rng >> 7;
-                rng ^= rng << 17;
-                rng
-            };
+            let mut next = xorshift();
             let mut at = [0.0f64; 6];
             let mut addresses = Vec::new();
             for i in 0..2000u32 {
@@ -504,6 +510,12 @@ mod tests {
                 addresses.push(at);
                 at = to;
             }
+            let indexed = match &memory.mode {
+                super::Modes::Arithmetic(a) => a.indexed(),
+                super::Modes::SumCode(s) => s.indexed(),
+                super::Modes::Binary(_) => false,
+            };
+            assert!(indexed, "{mode:?}: the fast path is the tree's");
             let ctx = memory.ctx();
             let mut within = 0;
             for (k, a) in addresses.iter().enumerate().step_by(41) {

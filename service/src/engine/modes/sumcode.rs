@@ -306,3 +306,10 @@ fn upper_median(levels: &mut [u16]) -> u16 {
     let (_, x, _) = levels.select_nth_unstable_by(k, |a, b| b.cmp(a));
     *x
 }
+#[cfg(test)]
+impl SumCode {
+    /// Whether the searches have the k-d tree (else every one is a scan).
+    pub(super) fn indexed(&self) -> bool {
+        self.index.is_some()
+    }
+}
