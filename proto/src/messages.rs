@@ -64,7 +64,7 @@ pub const REQUEST_FLAG_MEAN_DISTANCE: u32 = 1 << 2;
 pub const MEAN_DISTANCE_EXACT_LIMIT: u64 = 16_384;
 
 /// `Request::flags` bit 1: no nearest-location fallback for this prediction, whatever the
-/// memory's [`Fallback`] setting.
+/// memory's [`Fallback`](crate::Fallback) setting.
 pub const REQUEST_FLAG_NO_FALLBACK: u32 = 1 << 1;
 
 /// Every `Request::flags` bit this contract version defines; any other bit is refused with

@@ -5,8 +5,8 @@
 //! its diagnostics, and the exceptions of `errors.py` carry the contract's error codes. No
 //! wire layout is repeated here; every message goes through the Rust client.
 //!
-//! Every call that waits on the daemon releases the GIL ([`owned::detached`]), and a
-//! connection refuses threads other than its own ([`owned::Owned`]).
+//! Every call that waits on the daemon releases the GIL (`owned::detached`), and a
+//! connection refuses threads other than its own (`owned::Owned`).
 
 mod args;
 mod bags;

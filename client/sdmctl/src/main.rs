@@ -564,7 +564,7 @@ fn replica_line(r: &ReplicaStats) -> String {
     )
 }
 
-/// "not connected to its leader since <time> (<n> s)".
+/// "not connected to its leader since `<time>` (`<n>` s)".
 fn not_connected(i: &DaemonInfo) -> String {
     format!(
         "not connected to its leader{} ({:.1} s)",

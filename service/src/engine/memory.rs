@@ -423,7 +423,7 @@ impl Memory {
     }
 
     /// The jump limit in force now, in the step metric of [`Mode::step_unit`](crate::engine::Mode::step_unit): the
-    /// configured `max_step`, or else [`JUMP_FACTOR`](super::stream) (3) times the 99th
+    /// configured `max_step`, or else `JUMP_FACTOR` (3) times the 99th
     /// percentile of the lengths of the transitions written to fold 1 (known to within a
     /// quarter octave, from a histogram kept in the snapshot). `None` while nothing has been
     /// written and no limit is configured.

@@ -4,7 +4,7 @@
 //!   dynamic allocation after Ratitch & Precup and the diagnostics of Table I.
 //! - [`KanervaMemory`]: Kanerva's classical memory over raw n-bit vectors, with [`theory`].
 //! - [`follow`](follow::follow): closed-loop following of a demonstration and its error count.
-//! - [`reference`]: a literal bit-vector implementation that the fast paths are tested against.
+//! - [`reference`](mod@reference): a literal bit-vector implementation that the fast paths are tested against.
 //!
 //! Beyond the paper (DESIGN §8–9): the stream is conditioned where it enters the memory
 //! (`min_step`, merged samples counted, a sequence's last sample always kept), the read can

@@ -123,7 +123,7 @@ pub const BINARY_RADIUS_FRACTION: f64 = 1.0;
 /// 2.73 / 2.47 % at the fixed 0.1°.
 pub const RESOLUTION_LEVELS_PER_EXTENT: f64 = 1600.0;
 /// Sum-code with a derived resolution: the smallest conditioning step is this many times
-/// the take's sensor noise, summed over the joints in levels ([`noise_levels_l1`]). A
+/// the take's sensor noise, summed over the joints in levels (`noise_levels_l1`). A
 /// level of a derived resolution is no longer a fixed number of degrees, so the floor of
 /// [`SUM_CODE_MIN_STEP_LEVELS`] cannot be either: it is there to keep the noise of a
 /// resting arm from being learnt as motion, and the noise is measured on the take itself.

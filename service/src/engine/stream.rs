@@ -15,7 +15,7 @@ use super::store::{Addresses, Data, Store};
 impl Memory {
     /// Streams one state: pairs it with the previous kept state of its sequence and writes
     /// the transition (address = previous joints, datum = this state), in every fold that has
-    /// the history for it — unless conditioning holds it back ([`MemoryConfig::min_step`]).
+    /// the history for it — unless conditioning holds it back ([`MemoryConfig::min_step`](super::config::MemoryConfig::min_step)).
     pub fn observe(&mut self, state: &State) -> Result<Observed, WriteError> {
         self.check_state(state)?;
         if self.awaits_scale() {
