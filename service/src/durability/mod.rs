@@ -182,18 +182,20 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod config_diff;
 mod durable;
 mod error;
 mod format;
 mod log;
 mod manifest;
+mod recovery;
 mod replica;
 mod sim;
 mod storage;
 
+pub use config_diff::config_differences;
 pub use durable::{
     DurableMemory, FsyncPolicy, Logged, RecoveryOptions, RecoveryReport, SnapshotInfo,
-    config_differences,
 };
 pub use error::{
     ApplyError, ConfigConflict, ConfigDifference, CreateError, Damage, ObserveError, OpenError,
