@@ -1,5 +1,8 @@
 //! The daemon: node, control service, memories, main loop, signals and systemd notifications.
 
+mod control;
+mod reload;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -14,8 +17,7 @@ use sd_notify::NotifyState;
 use sdm_proto::prelude::*;
 use std::sync::{Mutex, PoisonError, mpsc};
 
-use super::config::{self, Cli, DaemonConfig, FsyncMode, MemorySpec, OnStorageFailure};
-use super::convert::spec_to_config;
+use super::config::{self, Cli, DaemonConfig, FsyncMode, OnStorageFailure};
 use super::datadir::{self, DataDirLock, LockError, read_manifest, write_manifest};
 use super::hosted::{DaemonFacts, unix_ms};
 use super::inbox::Inboxes;
@@ -832,221 +834,6 @@ impl Daemon {
         }
     }
 
-    fn serve_control(&mut self) -> Result<bool, DaemonError> {
-        let mut busy = false;
-        loop {
-            match self.control.server.receive() {
-                Ok(Some(incoming)) => {
-                    busy = true;
-                    self.handle_control(Incoming::Local(incoming))?;
-                }
-                Ok(None) => return Ok(busy),
-                Err(e) => {
-                    tracing::warn!(error = ?e, "receiving a control request failed");
-                    return Ok(busy);
-                }
-            }
-        }
-    }
-
-    fn handle_control(&mut self, incoming: Incoming) -> Result<(), DaemonError> {
-        self.requests += 1;
-        let request = *incoming.payload();
-        let response = match self.control_response(&request) {
-            Ok(r) => r,
-            Err(refusal) => {
-                self.errors_refused += 1;
-                request.refuse_with(&refusal)
-            }
-        };
-        self.control.answer(incoming, &response);
-        Ok(())
-    }
-
-    fn control_response(&mut self, request: &Request) -> Result<Response, Refusal> {
-        let op = request.validate_envelope()?;
-        if !op.served_on_control() {
-            return Err(Refusal {
-                code: ErrorCode::InvalidRequest,
-                message: format!(
-                    "{op} is served on sdm/<memory>/rpc, not on {}",
-                    names::CONTROL
-                ),
-            });
-        }
-        let mut response = request.reply();
-        match op {
-            Op::Hello | Op::Status => {
-                response.info = self.facts().info;
-                if op == Op::Hello && request.memory.len != 0 {
-                    let name = request.memory.as_str().map_err(|e| Refusal {
-                        code: ErrorCode::InvalidRequest,
-                        message: e.to_string(),
-                    })?;
-                    let m = self
-                        .memories
-                        .iter()
-                        .find(|m| m.name == name)
-                        .ok_or_else(|| Refusal {
-                            code: ErrorCode::UnknownMemory,
-                            message: format!("no memory named {name:?} on this daemon"),
-                        })?;
-                    response.stats = m.shared.stats();
-                }
-            }
-            Op::ListMemories => {
-                let names: Vec<WireName> = self.memories.iter().map(|m| m.wire_name).collect();
-                let n = response.set_names(&names);
-                for (slot, m) in response.states[..n].iter_mut().zip(&self.memories) {
-                    *slot = m.state_code();
-                }
-            }
-            Op::CreateMemory | Op::DropMemory if self.follow.is_some() => {
-                return Err(Refusal {
-                    code: ErrorCode::ReadOnly,
-                    message: format!(
-                        "this daemon is a read-only replica (sdmd --follow): {op} on its leader"
-                    ),
-                });
-            }
-            Op::CreateMemory => {
-                let name = request.memory.as_str().map_err(|e| Refusal {
-                    code: ErrorCode::InvalidRequest,
-                    message: e.to_string(),
-                })?;
-                let name = name.to_owned();
-                if self.memories.iter().any(|m| m.name == name) {
-                    return Err(Refusal {
-                        code: ErrorCode::AlreadyExists,
-                        message: format!("memory {name:?} already exists"),
-                    });
-                }
-                if self.memories.len() >= MAX_MEMORIES {
-                    return Err(Refusal {
-                        code: ErrorCode::LimitReached,
-                        message: format!("this daemon serves at most {MAX_MEMORIES} memories"),
-                    });
-                }
-                let c = spec_to_config(&request.spec)?;
-                let (budget, committed, wanted) =
-                    (self.budget_bytes(), self.committed_bytes(), c.max_bytes());
-                if committed.saturating_add(wanted) > budget {
-                    return Err(Refusal {
-                        code: ErrorCode::LimitReached,
-                        message: format!(
-                            "memory {name:?} needs up to {} MiB at full capacity; {} MiB of this daemon's budget of {} MiB are taken",
-                            wanted >> 20,
-                            committed >> 20,
-                            budget >> 20
-                        ),
-                    });
-                }
-                let dir = self.memory_dir(&name);
-                let store =
-                    DurableMemory::create(FsStorage::new(), &dir, c).map_err(|e| Refusal {
-                        code: ErrorCode::StorageFailure,
-                        message: format!("creating memory {name:?}: {e}"),
-                    })?;
-                self.attach(&name, store).map_err(|e| Refusal {
-                    code: ErrorCode::Internal,
-                    message: format!("serving memory {name:?}: {e:#}"),
-                })?;
-                if let Some(m) = self.memories.last() {
-                    response.stats = m.shared.stats();
-                }
-                self.save_manifest();
-                tracing::info!(memory = %name, "memory created");
-            }
-            Op::DropMemory => {
-                let name = request.memory.as_str().map_err(|e| Refusal {
-                    code: ErrorCode::InvalidRequest,
-                    message: e.to_string(),
-                })?;
-                let index = self
-                    .memories
-                    .iter()
-                    .position(|m| m.name == name)
-                    .ok_or_else(|| Refusal {
-                        code: ErrorCode::UnknownMemory,
-                        message: format!("no memory named {name:?} on this daemon"),
-                    })?;
-                self.drop_memory(index).map_err(|message| Refusal {
-                    code: ErrorCode::StorageFailure,
-                    message,
-                })?;
-                tracing::info!(memory = %name, "memory dropped and its data deleted");
-            }
-            _ => unreachable_refusal(op)?,
-        }
-        Ok(response)
-    }
-
-    /// SIGHUP: re-read the configuration; apply what can change live, keep the rest.
-    fn reload(&mut self) {
-        notify(&[NotifyState::Reloading, monotonic_now()]);
-        match config::load(&self.cli) {
-            Ok(new) => {
-                if let Err(e) = self.log.set_filter(&new.log_filter) {
-                    tracing::warn!(error = %e, "log filter not changed");
-                }
-                if new.domain != self.config.domain
-                    || new.data_dir != self.config.data_dir
-                    || new.poll != self.config.poll
-                    || new.max_clients != self.config.max_clients
-                    || new.read_threads != self.config.read_threads
-                    || new.read_split_us != self.config.read_split_us
-                {
-                    tracing::warn!(
-                        "domain, data_dir, poll, max_clients, read_threads and read_split_us change only on restart; kept the running values"
-                    );
-                }
-                for spec in &new.memories {
-                    self.reload_memory(spec);
-                }
-                let keep = (
-                    self.config.domain.clone(),
-                    self.config.data_dir.clone(),
-                    self.config.poll,
-                    self.config.max_clients,
-                    self.config.read_threads,
-                    self.config.read_split_us,
-                );
-                self.config = new;
-                (
-                    self.config.domain,
-                    self.config.data_dir,
-                    self.config.poll,
-                    self.config.max_clients,
-                    self.config.read_threads,
-                    self.config.read_split_us,
-                ) = keep;
-                tracing::info!(log_filter = %self.config.log_filter, "configuration reloaded");
-            }
-            Err(e) => {
-                tracing::error!(error = %format!("{e:#}"), "configuration not reloaded; the old one stays in force");
-            }
-        }
-        notify(&[NotifyState::Ready]);
-    }
-
-    fn reload_memory(&mut self, spec: &MemorySpec) {
-        let Ok(wanted) = spec.to_memory_config() else {
-            return;
-        };
-        match self.memories.iter().find(|m| m.name == spec.name) {
-            Some(m) if m.config != wanted => tracing::warn!(
-                memory = %spec.name,
-                "the configuration of an existing memory changes only with a new memory; kept the stored one"
-            ),
-            Some(_) => {}
-            None => {
-                if let Err(e) = self.open_memory(&spec.name, Some(&wanted)) {
-                    tracing::error!(memory = %spec.name, error = %format!("{e:#}"), "a newly configured memory could not be opened");
-                }
-            }
-        }
-    }
-
     /// Answers what is in flight, tells every listening client that the daemon stops
     /// (`SHUTDOWN`), syncs and snapshots every memory, and answers what arrives meanwhile
     /// with `shutting-down`, for at least the configured grace period. The memories' threads
@@ -1101,13 +888,6 @@ fn physical_memory_bytes() -> u64 {
     u64::try_from(pages)
         .unwrap_or(0)
         .saturating_mul(u64::try_from(size).unwrap_or(0))
-}
-
-fn unreachable_refusal(op: Op) -> Result<(), Refusal> {
-    Err(Refusal {
-        code: ErrorCode::InvalidRequest,
-        message: format!("{op} is not served on {}", names::CONTROL),
-    })
 }
 
 fn monotonic_now() -> NotifyState<'static> {
