@@ -5,19 +5,20 @@
 //! What holds, and is asserted, for every mode: over the grid the mean normalised DTW is at
 //! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, and
 //! every held-out goal is reached (against the decaying replay's 2.28 %: arithmetic 2.01 %,
-//! 0.883×; sum-code, since a memory whose radius follows the data writes locally and its
-//! radius is 1.2 of its step, `scale::SUM_CODE_RADIUS_PER_STEP`, 2.05 %, 0.899×; binary,
-//! writing locally with its read screened to `scale::BINARY_LOCAL_REACH_STEPS` along the
-//! joints, 2.01 %, 0.880×; against the nearest-take replay's 2.51 % 0.80×, 0.82× and
-//! 0.80×). For arithmetic also, since its read looks past a turn
-//! (`Memory::look_past_turn`), the per-cell margins: in every cell at most the
-//! nearest-take replay and the arc-aligned mean. What does not hold yet, and is printed
-//! (`generalise::margins`): those per-cell margins in binary and sum-code on the zigzag at
-//! ×0.2, whose strokes a start a quarter of the motion away lands between, so that the
-//! memory, following the flow of the takes near the arm, draws one zig more or less than
-//! the held-out take (above the nearest replay: binary at 1000 Hz and the W there by 1.7 %,
-//! sum-code at 10 and 1000 Hz); against the decaying bars also the hook and the L, where the
-//! decaying arc mean (every take averaged by phase, then shifted onto the start) is closer.
+//! 0.883×; sum-code, writing locally with its radius at 1.2 of its step
+//! (`scale::SUM_CODE_RADIUS_PER_STEP`), its step L1 / 32 and its noise floor measured as the
+//! median over the joints, 1.96 %, 0.859×; binary, writing locally with its read screened to
+//! `scale::BINARY_LOCAL_REACH_STEPS` along the joints, 2.01 %, 0.879×; against the
+//! nearest-take replay's 2.51 % 0.80×, 0.78× and 0.80×). For arithmetic and sum-code also
+//! the per-cell margins: in every cell at most the nearest-take replay and the
+//! arc-aligned mean (arithmetic since its read looks past a turn, `Memory::look_past_turn`;
+//! sum-code since its noise floor stopped counting a 10 Hz take's motion as noise). What
+//! does not hold yet, and is printed (`generalise::margins`): those per-cell margins in
+//! binary on the zigzag and the W at ×0.2 and 1000 Hz (above the nearest replay by 20 % and
+//! 1.7 %), where the sensor noise of the four joints the planar family leaves at rest turns
+//! the arm's heading enough to let a crossing return stroke in; against the decaying bars
+//! also the hook and the L, where the decaying arc mean (every take averaged by phase, then
+//! shifted onto the start) is closer.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
@@ -130,9 +131,11 @@ fn judged(mode: Mode, bar: Method) -> Judged {
     }
 }
 
-/// And arithmetic is at or under the nearest-take replay and the arc-aligned mean in every
-/// cell, since its read looks past a turn (`Memory::look_past_turn`; before it, the zigzag
-/// at 10 Hz, ×0.2 and ×1, was 1.20× and 1.11× the replay).
+/// And arithmetic and sum-code are at or under the nearest-take replay and the arc-aligned
+/// mean in every cell: arithmetic since its read looks past a turn
+/// (`Memory::look_past_turn`; before it, the zigzag at 10 Hz, ×0.2 and ×1, was 1.20× and
+/// 1.11× the replay), sum-code since its noise floor is the median over the joints (before,
+/// the zigzag at ×0.2 was 1.48× the replay at 10 Hz and 1.17× at 1000 Hz).
 #[test]
 fn every_mode_at_its_defaults_reaches_every_goal_a_tenth_closer_than_replay_over_the_grid() {
     for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
@@ -145,7 +148,7 @@ fn every_mode_at_its_defaults_reaches_every_goal_a_tenth_closer_than_replay_over
         );
         assert_eq!(j.jumps, 0, "{mode:?}");
         assert_eq!(j.goals, j.runs, "{mode:?}: {} of {} goals", j.goals, j.runs);
-        if mode == Mode::Arithmetic {
+        if mode != Mode::Binary {
             assert!(j.above_replay.is_empty(), "{:?}", j.above_replay);
             assert!(j.above_arc_mean.is_empty(), "{:?}", j.above_arc_mean);
         }

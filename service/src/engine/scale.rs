@@ -48,7 +48,16 @@ pub const ARITHMETIC_RADII_PER_EXTENT: f64 = 27.0;
 /// On tasks A–C with takes 3° apart (`sim-arm/tests/generalisation.rs`, 10 / 100 / 1000
 /// Hz, replay 1.41 / 1.39 / 1.39°): L1 / 24 at one step 1.54 / 1.09 / 1.05°, L1 / 36 at
 /// 1.2 steps 1.13 / 1.08 / 1.07°.
-pub const SUM_CODE_STEPS_PER_EXTENT: f64 = 36.0;
+///
+/// Since the noise floor stopped counting a 10 Hz take's motion as noise
+/// (`noise_levels_l1`, 2026-12-25), the floor of [`SUM_CODE_NOISE_FLOOR`] no longer
+/// coarsened the 10 Hz cells, and L1 / 36 left the ×1 zigzag at 10 Hz 8 % above the replay.
+/// With the floor at 3.5× (grid ratio, cells above the nearest replay, cells above the
+/// arc-aligned mean; tasks A–C with takes 3° apart at 10 Hz, replay 1.41°): L1 / 28 0.765,
+/// 0, 0, 1.31°; / 30 0.773, 0, 0, 1.41°; / 31 0.779, 0, 0; **/ 32 0.780, 0, 0, 1.27°**; / 33
+/// 0.786, 1, 0, 1.27°; / 34 0.791, 2, 0, 1.25°; / 36 0.789, 1, 0, 1.13°. Every goal at each.
+/// L1 / 32 meets the per-cell margins with the most room left on tasks A–C.
+pub const SUM_CODE_STEPS_PER_EXTENT: f64 = 32.0;
 /// Sum-code: the radius is this multiple of the conditioning step (a sum-code Hamming
 /// distance is an L1 distance in levels), so about L1 / 30 of the take: wide enough to take
 /// in the neighbouring takes at the query's phase, which the read with a gain then
@@ -129,8 +138,14 @@ pub const RESOLUTION_LEVELS_PER_EXTENT: f64 = 1600.0;
 /// resting arm from being learnt as motion, and the noise is measured on the take itself.
 /// On the grid (binary at 1×): 1× the noise 10.1 % (every noisy sample kept, the memory full
 /// of noise), 2× 2.34 % and 484 goals, 2.5× 2.33 % and 483, 3× 2.33 % and 480, 5× 2.38 %
-/// and 436. (4 levels at 0.1° was 3.3× the grid's 0.02° noise.)
-pub const SUM_CODE_NOISE_FLOOR: f64 = 2.5;
+/// and 436. (4 levels at 0.1° was 3.3× the grid's 0.02° noise.) Those figures are of the
+/// noise summed over the joints, which at 10 Hz counted a turning joint's motion too; with
+/// the median over the joints (`noise_levels_l1`) and L1 / 36 (grid ratio to the nearest
+/// replay, cells above it, above the arc-aligned mean): 2.5× 0.812, 3, 1; 3× 0.798, 2, 1;
+/// 3.25× 0.795, 2, 0; **3.5×** 0.789, 1, 0; 3.75× 0.785, 1, 0; 4× 0.791, 2, 0; with L1 / 32
+/// (the step kept, [`SUM_CODE_STEPS_PER_EXTENT`]): 2.5× 0.804, 2, 1; 3× 0.790, 1, 1; 3.5×
+/// 0.780, 0, 0.
+pub const SUM_CODE_NOISE_FLOOR: f64 = 3.5;
 /// Binary with a derived resolution: the smallest conditioning step in noise units (see
 /// [`SUM_CODE_NOISE_FLOOR`]). On the grid (sum-code at 2.5×): 0.7× 2.28 % and 490 goals, 1×
 /// 2.28 % and 490, 1.5× 2.27 % and 490, 3× 2.30 % and 478, 7.5× 2.45 % and 382.
@@ -214,10 +229,17 @@ pub(crate) fn derived_fields(config: &MemoryConfig, scale: &Scale) -> Option<Vec
 /// The take's sensor noise, summed over the joints, in levels of `codec`: per joint the
 /// median absolute second difference of its samples, scaled to a standard deviation
 /// (×1.4826 for a normal law, /√6 because a second difference of white noise has six times
-/// its variance). A smooth motion's own second differences are small beside the noise at
-/// dense rates; at 10 Hz they add to it, which only raises the floor a little.
+/// its variance), and of those the median over the joints, times the joint count.
+///
+/// Why the median over the joints and not their sum: at dense rates a smooth motion's own
+/// second differences are small beside the noise, but at 10 Hz a joint that turns within
+/// three samples adds its motion to them. On the issue-22 zigzag at ×0.2 and 10 Hz the
+/// elbow's estimate was 0.080° against the 0.017–0.029° of the other five (the sensor's
+/// 0.02°), which raised sum-code's noise floor above the step of the data (0.45° of a 9.9°
+/// motion against L1 / 36 = 0.28°), and a radius of 1.2 steps took in the other strokes.
+/// The noise of one sensor is alike on its joints; the motion is not.
 pub(crate) fn noise_levels_l1(take: &[State], codec: &Codec) -> f64 {
-    let mut total = 0.0;
+    let mut per_joint: Vec<f64> = Vec::with_capacity(codec.joints);
     let mut d: Vec<f64> = Vec::with_capacity(take.len());
     for j in 0..codec.joints {
         d.clear();
@@ -230,9 +252,23 @@ pub(crate) fn noise_levels_l1(take: &[State], codec: &Codec) -> f64 {
         }
         let mid = d.len() / 2;
         let (_, median, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
-        total += 1.4826 * *median / 6f64.sqrt() / codec.fields[j].resolution;
+        per_joint.push(1.4826 * *median / 6f64.sqrt() / codec.fields[j].resolution);
     }
-    total
+    median(&mut per_joint) * codec.joints as f64
+}
+
+/// The median of `v` (the mean of the two middle values of an even count; 0 when empty).
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_unstable_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
 }
 
 /// Where a setting's value in force came from.
