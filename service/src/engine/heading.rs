@@ -8,23 +8,40 @@ use super::modes::{Representation as _, dispatch};
 use super::state::MAX_JOINTS;
 
 impl Memory {
-    /// Keeps of `members` (one per sequence) those whose held step ([`held_motion`]) turns
-    /// at most [`TURN_LIMIT_COS`]'s 120° away from `heading`, the arm's own last step,
-    /// unless none does (then all: the read is over what was activated). A member whose
-    /// take went back from there is on the other side of a cusp — the return stroke of an N
-    /// or a zigzag, lying beside the stroke the arm is on — and averaging it in turns the
-    /// arm before the take it follows turns. A member without a held step stays.
-    ///
-    /// [`held_motion`]: super::modes::Representation::held_motion
-    pub(super) fn retain_heading(
+    /// Screens `members` (one per sequence) by the arm's `heading`: where some go on along
+    /// it, keeps those ([`retain_heading`](Self::retain_heading)); where every one turns
+    /// back, looks past the turn ([`look_past_turn`](Self::look_past_turn)). Whether any
+    /// goes on is asked once for both.
+    pub(super) fn screen_heading(
         &self,
+        query: &Query,
+        joints: &[f64; MAX_JOINTS],
         heading: &[f64; MAX_JOINTS],
         members: &mut Vec<(u32, f64)>,
     ) {
+        // None at all: the fallback decides (with none, the prediction has no state).
+        if members.is_empty() {
+            return;
+        }
         let h = norm(heading);
-        let along = |m: &(u32, f64)| self.is_along(heading, h, m.0);
-        if members.len() > 1 && members.iter().any(along) {
-            members.retain(along);
+        if members.iter().any(|m| self.is_along(heading, h, m.0)) {
+            self.retain_heading(heading, h, members);
+        } else {
+            self.look_past_turn(query, joints, heading, h, members);
+        }
+    }
+
+    /// Keeps of `members` (one per sequence, some of them along `heading`) those whose held
+    /// step ([`held_motion`]) turns at most [`TURN_LIMIT_COS`]'s 120° away from `heading`,
+    /// the arm's own last step (of norm `h`). A member whose take went back from there is on
+    /// the other side of a cusp — the return stroke of an N or a zigzag, lying beside the
+    /// stroke the arm is on — and averaging it in turns the arm before the take it follows
+    /// turns. A member without a held step stays.
+    ///
+    /// [`held_motion`]: super::modes::Representation::held_motion
+    fn retain_heading(&self, heading: &[f64; MAX_JOINTS], h: f64, members: &mut Vec<(u32, f64)>) {
+        if members.len() > 1 {
+            members.retain(|m| self.is_along(heading, h, m.0));
         }
     }
 
@@ -40,7 +57,7 @@ impl Memory {
         dot >= TURN_LIMIT_COS * norm(&d) * h
     }
 
-    /// Where every member turns back from `heading`, replaces them with the locations
+    /// Where every member turns back from `heading` (of norm `h`), replaces them with the locations
     /// within [`PAST_TURN_REACH`] of the read's own reach that go on along it and lie ahead
     /// of the arm (not behind it along `heading`), one per sequence — if there are any.
     ///
@@ -52,18 +69,14 @@ impl Memory {
     /// one take shared was followed down at its second prediction (its nearest member the
     /// other takes' return stroke, 0.27° away; its own continuation at 0.33°, the radius
     /// 0.3°) and scored 9.0 % against the nearest-take replay's 3.4 %.
-    pub(super) fn look_past_turn(
+    fn look_past_turn(
         &self,
         query: &Query,
         joints: &[f64; MAX_JOINTS],
         heading: &[f64; MAX_JOINTS],
+        h: f64,
         members: &mut Vec<(u32, f64)>,
     ) {
-        // None at all: the fallback decides (with none, the prediction has no state).
-        let h = norm(heading);
-        if members.is_empty() || members.iter().any(|m| self.is_along(heading, h, m.0)) {
-            return;
-        }
         let Some(reach) = self.reach_along_joints() else {
             return;
         };

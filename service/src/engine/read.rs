@@ -573,8 +573,7 @@ impl Memory {
             }
             self.nearest_per_sequence(query, &mut members);
             if let Some(h) = heading {
-                self.look_past_turn(query, joints, h, &mut members);
-                self.retain_heading(h, &mut members);
+                self.screen_heading(query, joints, h, &mut members);
             }
             let read = self.read_members(query, joints, &members, scratch);
             // Kept for the jump guard, which asks the members' own step only on a jump.
