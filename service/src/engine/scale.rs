@@ -399,3 +399,41 @@ fn binary_radius(codec: &Codec, take: &[State], step: f64) -> f64 {
     let at = ((bits.len() - 1) as f64 * BINARY_RADIUS_QUANTILE).floor() as usize;
     (f64::from(bits[at]) * BINARY_RADIUS_FRACTION).floor()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The same white-ish noise on every joint (a fixed sequence), and on `moving` joints
+    /// also a motion that reverses every 3 samples, as a joint turning at 10 Hz does.
+    fn take(moving: &[usize]) -> Vec<State> {
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        (0..200u32)
+            .map(|i| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let noise = ((x % 1000) as f64 / 1000.0 - 0.5) * 0.07;
+                let zig = f64::from(i % 6).min(f64::from(6 - i % 6)) * 0.5;
+                let joints: [f64; 6] = std::array::from_fn(|j| {
+                    10.0 + noise + if moving.contains(&j) { zig } else { 0.0 }
+                });
+                State::new(1, i, joints, [0.0; 6])
+            })
+            .collect()
+    }
+
+    /// A joint whose motion turns within three samples does not raise the noise: it is the
+    /// median of the joints' estimates (the sum counted the motion as noise).
+    #[test]
+    fn a_joint_turning_within_three_samples_does_not_raise_the_noise() {
+        let config = MemoryConfig::builder(Mode::SumCode).build().unwrap();
+        let codec = Codec::new(&config);
+        let still = noise_levels_l1(&take(&[]), &codec);
+        let one_turning = noise_levels_l1(&take(&[2]), &codec);
+        assert!(still > 0.0);
+        assert_eq!(one_turning, still);
+        // Most joints turning is motion the estimate cannot tell from noise: it rises.
+        assert!(noise_levels_l1(&take(&[0, 1, 2, 3]), &codec) > still);
+    }
+}
