@@ -211,3 +211,61 @@ fn predict_next_keeps_the_history_a_folded_memory_needs() {
     assert_eq!(via_next.state, b.state);
     assert!(a.state.is_some());
 }
+
+/// The daemon answers a request and lets go of it at once: a client that looks at the
+/// connection between the two must take the answer, not send the request again. Before the
+/// client looked for an answer once more, a spinning client had 1-4 % of its requests served
+/// twice on this 2-core machine; each shows as one refusal too many, or a write counted as
+/// its own repeat.
+#[test]
+fn each_request_is_served_once_however_its_answer_meets_the_client() {
+    const PER_CLIENT: u32 = 4000;
+    for poll in [Poll::Spin, Poll::Blocking] {
+        let domain = Domain::new("once");
+        let dir = tempfile::tempdir().unwrap();
+        let daemon = Daemon::start(domain.name(), dir.path(), &DaemonOptions::default());
+        let connect = || {
+            Client::builder()
+                .domain(daemon.domain())
+                .poll(poll)
+                .timeout(Duration::from_secs(10))
+                .connect()
+                .unwrap()
+        };
+        let mut watcher = connect();
+        let before = watcher.stats().unwrap();
+        let mut far = state(1, 0).joints;
+        far[0] = 400.0;
+        // Spinning clients, one more than the cores beside the daemon's, would wait for
+        // the scheduler's tick on every call.
+        let clients = if poll == Poll::Spin { 1 } else { 2 };
+        std::thread::scope(|s| {
+            for seq_id in 1..=clients {
+                let mut c = connect();
+                s.spawn(move || {
+                    for k in 0..PER_CLIENT {
+                        match c.predict(&far) {
+                            Err(RequestError::Refused { .. }) => {}
+                            other => panic!("{poll:?}, request {k}: {other:?}"),
+                        }
+                        // Writes wait for the log: fewer of them keep the test short.
+                        if k % 10 == 0 {
+                            let along = state(seq_id, k % 100);
+                            c.write(&State::new(seq_id, k, along.joints, along.pose))
+                                .unwrap();
+                        }
+                    }
+                });
+            }
+        });
+        let after = watcher.stats().unwrap();
+        assert_eq!(
+            (
+                after.errors_refused - before.errors_refused,
+                after.duplicates - before.duplicates
+            ),
+            (u64::from(clients * PER_CLIENT), 0),
+            "{poll:?}: (refusals, repeated writes) served"
+        );
+    }
+}

@@ -525,6 +525,11 @@ impl Local {
                 }
             }
             if !pending.is_connected() || pending.number_of_server_connections() == 0 {
+                // An answer that came since the look above is in the queue even after the
+                // memory's thread has let go of the request.
+                if pending.has_response() {
+                    continue;
+                }
                 return None;
             }
             if stopping.load(Ordering::Relaxed) {
