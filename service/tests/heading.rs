@@ -11,8 +11,8 @@ fn two_strokes(mode: Mode, read_gain: Option<f64>) -> Memory {
     strokes_apart(mode, read_gain, 3.0)
 }
 
-/// [`two_strokes`] with the stroke going down `apart` degrees beside the one going up.
-fn strokes_apart(mode: Mode, read_gain: Option<f64>, apart: f64) -> Memory {
+/// A memory of radius 2° and conditioning step 1° (sum-code: 20 and 10 levels of 0.1°).
+fn memory(mode: Mode, read_gain: Option<f64>) -> Memory {
     let mut config = MemoryConfig::builder(mode)
         .radius(match mode {
             Mode::Arithmetic => 2.0,
@@ -25,8 +25,12 @@ fn strokes_apart(mode: Mode, read_gain: Option<f64>, apart: f64) -> Memory {
     if let Some(kappa) = read_gain {
         config = config.read_gain(kappa);
     }
-    let config = config.build().unwrap();
-    let mut m = Memory::new(config).unwrap();
+    Memory::new(config.build().unwrap()).unwrap()
+}
+
+/// [`two_strokes`] with the stroke going down `apart` degrees beside the one going up.
+fn strokes_apart(mode: Mode, read_gain: Option<f64>, apart: f64) -> Memory {
+    let mut m = memory(mode, read_gain);
     for i in 0..=20u32 {
         let up = [f64::from(i), 0.0, 90.0, 0.0, 45.0, 0.0];
         m.observe(&State::new(1, i, up, [0.0; 6])).unwrap();
@@ -138,4 +142,45 @@ fn the_paper_read_takes_no_heading() {
         .state
         .unwrap();
     assert_eq!(plain, with);
+}
+
+/// Where the takes turn at the point the arm has come to, the read turns with them, though
+/// a stroke just beyond its reach goes on: seq 1 comes up j1 to 10° and goes back down a
+/// diagonal (a cusp, as an N's apex); seq 2, 2.5° beside it in j2 (beyond the radius of
+/// 2°, within 1.5 of it), goes on up to 14°. Its member within reach came along the arm's
+/// heading, so the takes turn here; a member that came the other way would be another
+/// take's return stroke (see the test above).
+#[test]
+fn where_the_takes_turn_here_the_read_turns_with_them() {
+    for mode in [Mode::Arithmetic, Mode::SumCode] {
+        let mut m = memory(mode, None);
+        let apex = (0..=10u32).map(|i| [f64::from(i), 0.0]);
+        let back = (1..=8u32).map(|i| [10.0 - f64::from(i), f64::from(i)]);
+        for (i, [a, b]) in apex.chain(back).enumerate() {
+            let q = [a, b, 90.0, 0.0, 45.0, 0.0];
+            m.observe(&State::new(1, i as u32, q, [0.0; 6])).unwrap();
+        }
+        m.end_sequence(1);
+        for i in 0..=14u32 {
+            let up = [f64::from(i), -2.5, 90.0, 0.0, 45.0, 0.0];
+            m.observe(&State::new(2, i, up, [0.0; 6])).unwrap();
+        }
+        m.end_sequence(2);
+        let here = [10.0, 0.0, 90.0, 0.0, 45.0, 0.0];
+        let before = [9.0, 0.0, 90.0, 0.0, 45.0, 0.0];
+        let state = m
+            .predict_history(&[slots(here), slots(before)], PredictOptions::default())
+            .unwrap()
+            .state
+            .unwrap();
+        assert_eq!(
+            state.seq_id, 1,
+            "{mode:?}: turned with the take that turns here"
+        );
+        assert!(
+            state.joints[0] < here[0] && state.joints[1] > here[1],
+            "{mode:?}: down the diagonal, {:?}",
+            state.joints
+        );
+    }
 }

@@ -3,22 +3,23 @@
 //! and 1000 Hz, tasks A–C and the planar family, 7 human takes each, leave-one-out.
 //!
 //! What holds, and is asserted, for every mode: over the grid the mean normalised DTW is at
-//! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, and
-//! every held-out goal is reached (against the decaying replay's 2.28 %: arithmetic 2.01 %,
-//! 0.883×; sum-code, writing locally with its radius at 1.2 of its step
-//! (`scale::SUM_CODE_RADIUS_PER_STEP`), its step L1 / 32 and its noise floor measured as the
-//! median over the joints, 1.96 %, 0.859×; binary, writing locally with its read screened to
-//! `scale::BINARY_LOCAL_REACH_STEPS` along the joints, 2.01 %, 0.879×; against the
-//! nearest-take replay's 2.51 % 0.80×, 0.78× and 0.80×). For arithmetic and sum-code also
-//! the per-cell margins: in every cell at most the nearest-take replay and the
-//! arc-aligned mean (arithmetic since its read looks past a turn, `Memory::look_past_turn`;
+//! most `GRID_REPLAY_MARGIN` (0.9) × the decaying replay's, no prediction is a jump, every
+//! held-out goal is reached, and in every cell the mean is at most the arc-aligned mean's
+//! (against the decaying replay's 2.28 %: arithmetic 2.02 %, 0.883×; sum-code, writing
+//! locally with its radius at 1.2 of its step (`scale::SUM_CODE_RADIUS_PER_STEP`), its step
+//! L1 / 32 and its noise floor measured as the median over the joints, 1.96 %, 0.857×;
+//! binary, writing locally with its read screened to `scale::BINARY_LOCAL_REACH_STEPS` along
+//! the joints, 1.98 %, 0.867×; against the nearest-take replay's 2.51 % 0.80×, 0.78× and
+//! 0.79×). For arithmetic and sum-code also the other per-cell margin: in every cell
+//! at most the nearest-take replay (arithmetic since its read looks past a turn,
+//! `Memory::look_past_turn`, and turns with the takes where they turn, `arrived_along`;
 //! sum-code since its noise floor stopped counting a 10 Hz take's motion as noise). What
-//! does not hold yet, and is printed (`generalise::margins`): those per-cell margins in
-//! binary on the zigzag and the W at ×0.2 and 1000 Hz (above the nearest replay by 20 % and
-//! 1.7 %), where the sensor noise of the four joints the planar family leaves at rest turns
-//! the arm's heading enough to let a crossing return stroke in; against the decaying bars
-//! also the hook and the L, where the decaying arc mean (every take averaged by phase, then
-//! shifted onto the start) is closer.
+//! does not hold yet, and is printed (`generalise::margins`): that margin in binary on the
+//! zigzag at ×0.2 and 1000 Hz (1.2 % above the nearest replay: of its seven held-out takes
+//! the one whose start lies among the other takes' return strokes, with no take sharing its
+//! first stroke, scores 6.3 % against the replay's 3.7 %, as arithmetic's does); against
+//! the decaying bars also the hook and the L, where the decaying arc mean (every take
+//! averaged by phase, then shifted onto the start) is closer.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use sdm_service::engine::Mode;
@@ -131,8 +132,10 @@ fn judged(mode: Mode, bar: Method) -> Judged {
     }
 }
 
-/// And arithmetic and sum-code are at or under the nearest-take replay and the arc-aligned
-/// mean in every cell: arithmetic since its read looks past a turn
+/// Every mode is at or under the arc-aligned mean in every cell (binary since its heading
+/// is measured over the joints the takes move, `Memory::heading_joints`: before, the zigzag
+/// at ×0.2 and 1000 Hz was 1.06× it), and arithmetic and sum-code also at or under the
+/// nearest-take replay: arithmetic since its read looks past a turn
 /// (`Memory::look_past_turn`; before it, the zigzag at 10 Hz, ×0.2 and ×1, was 1.20× and
 /// 1.11× the replay), sum-code since its noise floor is the median over the joints (before,
 /// the zigzag at ×0.2 was 1.48× the replay at 10 Hz and 1.17× at 1000 Hz).
@@ -148,9 +151,9 @@ fn every_mode_at_its_defaults_reaches_every_goal_a_tenth_closer_than_replay_over
         );
         assert_eq!(j.jumps, 0, "{mode:?}");
         assert_eq!(j.goals, j.runs, "{mode:?}: {} of {} goals", j.goals, j.runs);
+        assert!(j.above_arc_mean.is_empty(), "{:?}", j.above_arc_mean);
         if mode != Mode::Binary {
             assert!(j.above_replay.is_empty(), "{:?}", j.above_replay);
-            assert!(j.above_arc_mean.is_empty(), "{:?}", j.above_arc_mean);
         }
     }
 }

@@ -1,7 +1,8 @@
 //! The arm's heading in the read with a gain (LAYOUT.md "The arm's heading"): the arm's
 //! own last step, `current − history[0]`, tells a stroke it is on from the return stroke of
 //! another take lying beside it, and where every member turns back, whether the takes turn
-//! there or the arm's own stroke lies just beyond the read's reach.
+//! there or the arm's own stroke lies just beyond the read's reach. Both are measured over
+//! the joints the demonstrations move ([`Memory::heading_joints`]).
 
 use super::memory::{Memory, Query};
 use super::modes::{Representation as _, dispatch};
@@ -10,8 +11,9 @@ use super::state::MAX_JOINTS;
 impl Memory {
     /// Screens `members` (one per sequence) by the arm's `heading`: where some go on along
     /// it, keeps those ([`retain_heading`](Self::retain_heading)); where every one turns
-    /// back, looks past the turn ([`look_past_turn`](Self::look_past_turn)). Whether any
-    /// goes on is asked once for both.
+    /// back, turns with them if some came along the heading to where they are (the takes
+    /// turn here), else looks past the turn ([`look_past_turn`](Self::look_past_turn)).
+    /// Whether any goes on is asked once for both.
     pub(super) fn screen_heading(
         &self,
         query: &Query,
@@ -26,9 +28,24 @@ impl Memory {
         let h = norm(heading);
         if members.iter().any(|m| self.is_along(heading, h, m.0)) {
             self.retain_heading(heading, h, members);
-        } else {
+        } else if !members.iter().any(|m| self.arrived_along(heading, h, m.0)) {
             self.look_past_turn(query, joints, heading, h, members);
         }
+    }
+
+    /// The joints the heading is measured over: with derived settings, those the memory's
+    /// first take moves at least [`STILL_FRACTION`] as far as its widest joint; every joint
+    /// otherwise. Why: a joint the demonstrations hold still shows only sensor noise in the
+    /// arm's step and in the locations' held steps, and noise on four resting joints pulls
+    /// every cosine towards 0. On the issue-22 grid (planar shapes drawn in two joints, 0.02°
+    /// of noise on all six) a stroke 129° from the heading (cosine −0.63) was read at −0.49,
+    /// within the 120° limit, and a binary memory followed the other takes' return stroke.
+    pub(super) fn heading_joints(&self) -> [bool; MAX_JOINTS] {
+        let Some(scale) = &self.scale else {
+            return [true; MAX_JOINTS];
+        };
+        let widest = scale.extent.iter().copied().fold(0.0, f64::max);
+        std::array::from_fn(|j| scale.extent[j] >= STILL_FRACTION * widest)
     }
 
     /// Keeps of `members` (one per sequence, some of them along `heading`) those whose held
@@ -50,11 +67,38 @@ impl Memory {
     ///
     /// [`held_motion`]: super::modes::Representation::held_motion
     fn is_along(&self, heading: &[f64; MAX_JOINTS], h: f64, i: u32) -> bool {
-        let Some(d) = dispatch!(&self.mode, r => r.held_motion(self.ctx(), i as usize)) else {
-            return true;
-        };
+        self.step_along(heading, h, i as usize).unwrap_or(true)
+    }
+
+    /// Whether location `i`'s take came to it along `heading` (of norm `h`): whether the
+    /// location written before it, of the same take and an earlier sample, held a step
+    /// within [`TURN_LIMIT_COS`]'s 120° of the heading. A member that did is at the takes'
+    /// turn (an N's apex); one that did not is on a stroke that was going the other way
+    /// already (another take's return stroke beside the arm). Why it matters: at an apex
+    /// where one take goes on a little farther than the others, looking past the turn
+    /// followed that take up and along its own, farther, diagonal (N ×0.2, 10 Hz,
+    /// arithmetic: a held-out take at 3.7 % against the replay's 2.0 %).
+    fn arrived_along(&self, heading: &[f64; MAX_JOINTS], h: f64, i: u32) -> bool {
+        let i = i as usize;
+        let store = &self.store;
+        i > 0
+            && store.seq[i - 1] == store.seq[i]
+            && store.index[i - 1] <= store.index[i]
+            && self.step_along(heading, h, i - 1) == Some(true)
+    }
+
+    /// Whether location `i`'s held step ([`held_motion`]) over the [`heading_joints`] turns
+    /// at most [`TURN_LIMIT_COS`]'s 120° away from `heading` (of norm `h`, over the same
+    /// joints); `None` for a location without a held step.
+    ///
+    /// [`held_motion`]: super::modes::Representation::held_motion
+    /// [`heading_joints`]: Self::heading_joints
+    fn step_along(&self, heading: &[f64; MAX_JOINTS], h: f64, i: usize) -> Option<bool> {
+        let d = dispatch!(&self.mode, r => r.held_motion(self.ctx(), i))?;
+        let moving = self.heading_joints();
+        let d: [f64; MAX_JOINTS] = std::array::from_fn(|j| if moving[j] { d[j] } else { 0.0 });
         let dot: f64 = d.iter().zip(heading).map(|(a, b)| a * b).sum();
-        dot >= TURN_LIMIT_COS * norm(&d) * h
+        Some(dot >= TURN_LIMIT_COS * norm(&d) * h)
     }
 
     /// Where every member turns back from `heading` (of norm `h`), replaces them with the locations
@@ -119,16 +163,83 @@ const TURN_LIMIT_COS: f64 = -0.5;
 /// prediction, which has no heading).
 const PAST_TURN_REACH: f64 = 1.5;
 
+/// A joint whose range over the memory's first take is below this fraction of the widest
+/// joint's is held still by the demonstrations ([`Memory::heading_joints`]). On the issue-22
+/// grid (`sim-arm generalise --grid`, every mode at its defaults) fractions from 0.03 to
+/// 0.3 give the same figures: the planar shapes move two joints of six, tasks A–C all six.
+const STILL_FRACTION: f64 = 0.1;
+
 /// The Euclidean norm of a joint vector.
 fn norm(v: &[f64; MAX_JOINTS]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
-/// The arm's last step, `current − previous`; `None` when it did not move (no heading).
+/// The arm's last step, `current − previous`, over the joints in `moving`
+/// ([`Memory::heading_joints`]); `None` when it did not move along them (no heading).
 pub(super) fn heading(
     previous: &[f64; MAX_JOINTS],
     current: &[f64; MAX_JOINTS],
+    moving: &[bool; MAX_JOINTS],
 ) -> Option<[f64; MAX_JOINTS]> {
-    let h: [f64; MAX_JOINTS] = std::array::from_fn(|j| current[j] - previous[j]);
+    let h: [f64; MAX_JOINTS] = std::array::from_fn(|j| {
+        if moving[j] {
+            current[j] - previous[j]
+        } else {
+            0.0
+        }
+    });
     (h.iter().any(|&x| x != 0.0) && h.iter().all(|x| x.is_finite())).then_some(h)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::engine::{MemoryConfig, Mode, State};
+
+    /// A take drawn in j1 and j2 (10° and 6°) with 0.05° of noise on every joint.
+    fn learnt(config: MemoryConfig) -> Memory {
+        let mut m = Memory::new(config).unwrap();
+        for i in 0..200u32 {
+            let t = f64::from(i) / 199.0;
+            let noise = (f64::from(i * 7919 % 100) / 100.0 - 0.5) * 0.1;
+            let q = [10.0 * t, 6.0 * t, 90.0, 0.0, 45.0, 0.0].map(|x| x + noise);
+            m.observe(&State::new(1, i, q, [0.0; 6])).unwrap();
+        }
+        m.end_sequence(1);
+        m
+    }
+
+    /// The joints a take holds still do not enter the heading, so their noise cannot pull
+    /// the cosine of a turn towards 0; with the paper's settings every joint does.
+    #[test]
+    fn the_heading_is_taken_over_the_joints_the_takes_move() {
+        for mode in [Mode::Arithmetic, Mode::Binary, Mode::SumCode] {
+            let derived = learnt(MemoryConfig::builder(mode).build().unwrap());
+            assert!(derived.scale().is_some(), "{mode:?}");
+            let moving = derived.heading_joints();
+            assert_eq!(
+                moving,
+                [true, true, false, false, false, false, false, false],
+                "{mode:?}"
+            );
+            let previous = [1.0, 1.0, 90.03, -0.04, 45.02, 0.05, 0.0, 0.0];
+            let current = [1.5, 1.2, 89.97, 0.04, 44.98, -0.05, 0.0, 0.0];
+            let h = heading(&previous, &current, &moving).unwrap();
+            assert!((h[0] - 0.5).abs() < 1e-12 && (h[1] - 0.2).abs() < 1e-12);
+            assert!(h[2..].iter().all(|&x| x == 0.0), "{h:?}");
+            // Noise on the resting joints alone is no heading.
+            let still = [1.0, 1.0, 89.97, 0.04, 44.98, -0.05, 0.0, 0.0];
+            assert_eq!(heading(&previous, &still, &moving), None);
+        }
+        let paper = learnt(
+            MemoryConfig::builder(Mode::Arithmetic)
+                .radius(2.0)
+                .min_step(1.0)
+                .build()
+                .unwrap(),
+        );
+        assert_eq!(paper.heading_joints(), [true; MAX_JOINTS]);
+    }
 }

@@ -125,7 +125,7 @@ impl Memory {
         let fallback = options.fallback.unwrap_or(self.config.fallback);
         let heading = history
             .get(1)
-            .and_then(|previous| heading(previous, current));
+            .and_then(|previous| heading(previous, current, &self.heading_joints()));
         let (mut first, nb) = self.read_fold(
             &queries[0],
             current,
