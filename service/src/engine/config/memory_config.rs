@@ -1,202 +1,13 @@
-//! Configuration of a memory: its mode, radius, allocation and per-field quantisation.
+//! [`MemoryConfig`], what it derives from the data ([`Derive`]), and its validation.
 
 use serde::{Deserialize, Serialize};
 
-use super::state::{DATUM_FIELDS, DEFAULT_JOINTS, FIELD_NAMES, MAX_JOINTS, POSE_START};
-
-/// How addresses and data are represented, and which distance compares them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Mode {
-    /// Real values, Euclidean distance over the joints (degrees), mean of the neighbourhood.
-    Arithmetic,
-    /// Natural binary per field at a fixed width, Hamming distance, per-bit majority.
-    Binary,
-    /// Thermometer ("sum") code per field, Hamming distance, mean level (or majority).
-    SumCode,
-}
-
-impl Mode {
-    /// The mode's name as used in configuration files and on the command line.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Mode::Arithmetic => "arithmetic",
-            Mode::Binary => "binary",
-            Mode::SumCode => "sum-code",
-        }
-    }
-
-    /// The unit of `min_step`, `max_step` and a jump's step: Euclidean degrees over the
-    /// joints in arithmetic mode; in binary and sum-code mode the L1 distance of the joint
-    /// levels (quantisation steps, 0.1° at the default fields). For sum-code that is its own
-    /// Hamming distance; for binary it is not — a Hamming step over natural binary says
-    /// nothing about how far the arm moved (one level can flip every bit), so motion is
-    /// measured in levels there too.
-    pub fn step_unit(self) -> &'static str {
-        match self {
-            Mode::Arithmetic => "degrees (Euclidean over the joints)",
-            Mode::Binary | Mode::SumCode => "quantisation levels (L1 over the joints)",
-        }
-    }
-
-    /// The unit of the activation radius and of every distance this mode reports.
-    pub fn distance_unit(self) -> &'static str {
-        match self {
-            Mode::Arithmetic => "degrees (Euclidean over the joints)",
-            Mode::Binary => "bits (Hamming over the natural-binary joint codes)",
-            Mode::SumCode => {
-                "bits (Hamming over the sum-code joint codes = quantisation steps, L1)"
-            }
-        }
-    }
-}
-
-/// How a binary or sum-code location stores its datum.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Storage {
-    /// One bit per datum bit; a write overwrites the datum of every active location (the
-    /// paper's rule).
-    SingleBit,
-    /// Kanerva's counters: an `i8` per datum bit, +1 for a one and −1 for a zero, saturating
-    /// at ±127 (never wrapping).
-    Counters,
-}
-
-/// How a sum-code read combines the neighbourhood.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Read {
-    /// Per-bit mean summed per field, which is the mean quantisation level (default).
-    Mean,
-    /// Per-bit majority (a tie reads 0).
-    Majority,
-}
-
-/// What a prediction answers when no location lies within the radius.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Fallback {
-    /// Report "no neighbours" and no state.
-    None,
-    /// Answer with the datum of the nearest location (flagged as a fallback).
-    Nearest,
-}
-
-/// Which location is given up when a full memory must allocate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Reallocation {
-    /// A location drawn uniformly at random from those not active in the current write
-    /// (Ratitch & Precup's randomised reallocation). Default. Up to 32 random draws; only
-    /// when they all hit active locations (a write activating most of the memory) is the
-    /// first inactive location after a random start searched for by a scan.
-    Random,
-    /// The location whose last activation is oldest (ties: the lowest location number).
-    /// Found in O(1): the memory keeps its locations in order of last activation (a write
-    /// reorders its active locations, O(1) each).
-    LeastRecentlyUsed,
-}
-
-/// What a prediction farther than the jump limit from its query does (see
-/// [`MemoryConfig::max_step`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum JumpPolicy {
-    /// Answer the prediction as read, flagged as a jump (default: the caller decides).
-    Flag,
-    /// Move the predicted joints back along the step to the limit, flagged.
-    Clamp,
-    /// Answer no state, flagged.
-    Refuse,
-}
-
-/// Most folds a memory may have: a predict carries at most this many states of history.
-pub const MAX_FOLDS: u32 = 8;
-/// Most hard locations per fold. At 2^27 an arithmetic fold holds about 30 GB; the bound
-/// exists so that a typo cannot ask the daemon for more than a machine has (see
-/// [`MemoryConfig::max_bytes`] for the real budget check).
-pub const MAX_CAPACITY: u32 = 1 << 27;
-/// Most locations a write may allocate: each one is a random draw near the address, and
-/// more than this turns a single write into a scan-sized burst of work.
-pub const MAX_MIN_ACTIVE: u32 = 64;
-/// Largest activation radius (and novelty distance, step and jump limit) accepted, in the
-/// mode's unit. Every distance of every mode is below it (a sum-code address is at most
-/// 6 × 65535 levels wide, far under 10^6 only when fields are coarse; a larger radius
-/// means "everything" and is better said as such), so it only refuses nonsense such as 1e300.
-pub const MAX_RADIUS: f64 = 1.0e6;
-/// Largest read gain κ: beyond 2 the read extrapolates further than the neighbourhood's
-/// own displacement reaches and the closed loop overshoots.
-pub const MAX_READ_GAIN: f64 = 2.0;
-
-/// Range and resolution of one quantised field.
-///
-/// A value `v` in `[min, max]` is quantised to level `q = floor((v − min) / resolution)`, with
-/// `v = max` mapped to the top level, so a field has `levels = (max − min) / resolution` levels
-/// `0..levels`. A level decodes to the centre of its bin. Values outside the range are refused.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FieldRange {
-    /// Smallest accepted value.
-    pub min: f64,
-    /// Largest accepted value.
-    pub max: f64,
-    /// Width of one quantisation step.
-    pub resolution: f64,
-}
-
-impl FieldRange {
-    /// A range from its parts (validated by [`MemoryConfig::validate`]).
-    pub const fn new(min: f64, max: f64, resolution: f64) -> Self {
-        Self {
-            min,
-            max,
-            resolution,
-        }
-    }
-
-    /// A joint's range whose quantisation step follows the data ([`Derive::resolution`]):
-    /// `resolution` 0 (see [`MemoryConfig::set_joint_field`]).
-    pub const fn derived(min: f64, max: f64) -> Self {
-        Self::new(min, max, 0.0)
-    }
-
-    /// The quantisation in force until the data says otherwise: for a range whose level
-    /// follows the data ([`FieldRange::derived`]) the whole number of levels nearest to 0.1°;
-    /// any other range as it is.
-    pub fn resolved(self) -> Self {
-        let span = self.max - self.min;
-        if self.resolution == 0.0 && span.is_finite() && span > 0.0 {
-            self.cut_near(DEFAULT_JOINT_RANGE.resolution, 2.0)
-        } else {
-            self
-        }
-    }
-
-    /// This range cut into the whole number of levels nearest to `step` each, at least
-    /// `fewest` and at most 65535, so that it validates.
-    pub(crate) fn cut_near(self, step: f64, fewest: f64) -> Self {
-        let span = self.max - self.min;
-        let levels = (span / step).round().clamp(fewest, 65535.0);
-        Self::new(self.min, self.max, span / levels)
-    }
-
-    /// Number of quantisation levels. Only meaningful on a validated range.
-    pub fn levels(&self) -> u32 {
-        // Validation guarantees the quotient is within 1e-6 of an integer in 2..=65535.
-        ((self.max - self.min) / self.resolution).round() as u32
-    }
-
-    /// Width in bits of the natural binary code of this field.
-    pub fn binary_width(&self) -> u32 {
-        bits_for(self.levels())
-    }
-}
-
-/// Smallest width that holds the levels `0..levels`.
-pub(crate) fn bits_for(levels: u32) -> u32 {
-    u32::BITS - (levels.saturating_sub(1)).leading_zeros()
-}
+use super::{
+    ConfigError, DEFAULT_FIELDS, Fallback, FieldRange, JumpPolicy, MAX_CAPACITY, MAX_FOLDS,
+    MAX_MIN_ACTIVE, MAX_RADIUS, MAX_READ_GAIN, MemoryConfigBuilder, Mode, Read, Reallocation,
+    Storage,
+};
+use crate::engine::state::{DATUM_FIELDS, DEFAULT_JOINTS, FIELD_NAMES, MAX_JOINTS, POSE_START};
 
 /// Default κ of every mode (see [`MemoryConfig::defaults`]).
 pub const DEFAULT_READ_GAIN: f64 = 0.8;
@@ -206,34 +17,6 @@ pub const DEFAULT_MIN_STEP_ARITHMETIC: f64 = 6.0;
 pub const DEFAULT_MIN_STEP_BINARY: f64 = 150.0;
 /// Default `min_step` of a sum-code memory, quantisation levels.
 pub const DEFAULT_MIN_STEP_SUM_CODE: f64 = 20.0;
-
-/// Default joint range: ±185° at 0.1° (3700 levels, so a sum-code address is 22200 bits).
-pub const DEFAULT_JOINT_RANGE: FieldRange = FieldRange::new(-185.0, 185.0, 0.1);
-/// Default x and y range of the tool centre point: ±1.5 m at 1 mm.
-pub const DEFAULT_XY_RANGE: FieldRange = FieldRange::new(-1.5, 1.5, 0.001);
-/// Default z range of the tool centre point: −1 m to 2 m at 1 mm.
-pub const DEFAULT_Z_RANGE: FieldRange = FieldRange::new(-1.0, 2.0, 0.001);
-/// Default range of roll, pitch and yaw: ±180° at 0.1°.
-pub const DEFAULT_ANGLE_RANGE: FieldRange = FieldRange::new(-180.0, 180.0, 0.1);
-
-/// The default quantisation of every field, suited to a PA10-6C-sized arm (joint slots
-/// past a memory's joint count are not used).
-pub const DEFAULT_FIELDS: [FieldRange; DATUM_FIELDS] = [
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_JOINT_RANGE,
-    DEFAULT_XY_RANGE,
-    DEFAULT_XY_RANGE,
-    DEFAULT_Z_RANGE,
-    DEFAULT_ANGLE_RANGE,
-    DEFAULT_ANGLE_RANGE,
-    DEFAULT_ANGLE_RANGE,
-];
 
 /// Everything that defines a memory. Build one with [`MemoryConfig::builder`].
 ///
@@ -342,6 +125,8 @@ pub struct MemoryConfig {
 /// provisional default (the PA10-fitted constant) until the memory has learnt its first
 /// take, then the value derived from that take's size ([`super::scale::Scale`]). Explicit
 /// settings win: a flag is cleared by the builder's setter.
+///
+/// [`super::scale::Scale`]: crate::engine::scale::Scale
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub struct Derive {
     /// The activation radius follows the data (and the memory writes locally:
@@ -356,6 +141,8 @@ pub struct Derive {
     /// counted in levels or bits (radius, conditioning step, jump limit) given. Never set in
     /// arithmetic mode, whose addresses are not quantised, nor with counter storage, whose
     /// size follows the number of levels.
+    ///
+    /// [`super::scale::RESOLUTION_LEVELS_PER_EXTENT`]: crate::engine::scale::RESOLUTION_LEVELS_PER_EXTENT
     pub resolution: bool,
 }
 
@@ -429,6 +216,8 @@ impl MemoryConfig {
     ///   bitwise majority (100 levels) jumped: 9.9 / 10.5 / 6.3°, 7–12 of 18 goals.
     ///
     /// The paper's own set-up is [`MemoryConfig::paper`].
+    ///
+    /// [`super::scale`]: crate::engine::scale
     pub fn defaults(mode: Mode) -> Self {
         Self {
             mode,
@@ -478,6 +267,8 @@ impl MemoryConfig {
     /// 0.81 of the nearest-take replay, 500 and 504 goals of 504. Arithmetic (an existing
     /// location moves by only α = 0.02 of a write) scores 0.812 and 0.811, binary (its
     /// radius kept below its takes' own spacing) 0.906 and 0.907.
+    ///
+    /// [`super::scale::SUM_CODE_RADIUS_PER_STEP`]: crate::engine::scale::SUM_CODE_RADIUS_PER_STEP
     pub fn writes_locally(&self) -> bool {
         self.derive.radius
     }
@@ -644,10 +435,10 @@ impl MemoryConfig {
                 };
                 let words = if self.address_bits() > 64 { 16 } else { 8 };
                 // The multi-index over the codes, spread over the locations.
-                let index = super::modes::mih_max_bytes(self.address_bits(), self.capacity)
+                let index = crate::engine::modes::mih_max_bytes(self.address_bits(), self.capacity)
                     .div_ceil(u64::from(self.capacity.max(1)));
                 // And the k-d tree of the levels, for the fallback of the read with a gain.
-                let (index, tree) = if self.capacity >= super::modes::INDEX_MIN_CAPACITY {
+                let (index, tree) = if self.capacity >= crate::engine::modes::INDEX_MIN_CAPACITY {
                     (index, 2 * (joints * 2 + 4))
                 } else {
                     (0, 0)
@@ -722,207 +513,4 @@ fn validate_field(name: &'static str, f: &FieldRange) -> Result<(), ConfigError>
         return Err(bad("a field needs between 2 and 65535 levels"));
     }
     Ok(())
-}
-
-/// Builds a [`MemoryConfig`] from [`MemoryConfig::defaults`] or [`MemoryConfig::paper`].
-#[derive(Debug, Clone)]
-#[must_use]
-pub struct MemoryConfigBuilder {
-    config: MemoryConfig,
-}
-
-impl MemoryConfigBuilder {
-    /// Activation radius in the mode's unit.
-    pub fn radius(mut self, radius: f64) -> Self {
-        self.config.radius = radius;
-        self.config.derive.radius = false;
-        self.config.fix_levels();
-        self
-    }
-    /// Which settings follow the data ([`Derive`]); a later `radius` or `min_step` still
-    /// clears its flag.
-    pub fn derive(mut self, derive: Derive) -> Self {
-        self.config.derive = derive;
-        self
-    }
-    /// Maximum number of hard locations.
-    pub fn capacity(mut self, capacity: u32) -> Self {
-        self.config.capacity = capacity;
-        self
-    }
-    /// Minimum number of active locations after a write.
-    pub fn min_active(mut self, min_active: u32) -> Self {
-        self.config.min_active = min_active;
-        self
-    }
-    /// Novelty distance: allocate at an address with no location this close (`None`: never).
-    pub fn novelty(mut self, novelty: Option<f64>) -> Self {
-        self.config.novelty = novelty;
-        self
-    }
-    /// Reallocation policy of a full memory.
-    pub fn reallocation(mut self, policy: Reallocation) -> Self {
-        self.config.reallocation = policy;
-        self
-    }
-    /// Arithmetic learning rate α.
-    pub fn learning_rate(mut self, alpha: f64) -> Self {
-        self.config.learning_rate = alpha;
-        self
-    }
-    /// Datum storage of binary and sum-code locations.
-    pub fn storage(mut self, storage: Storage) -> Self {
-        self.config.storage = storage;
-        self
-    }
-    /// Read rule of sum-code memories.
-    pub fn read(mut self, read: Read) -> Self {
-        self.config.read = read;
-        self
-    }
-    /// Answer to an empty neighbourhood.
-    pub fn fallback(mut self, fallback: Fallback) -> Self {
-        self.config.fallback = fallback;
-        self
-    }
-    /// Number of joints of every state, 1 to [`MAX_JOINTS`].
-    pub fn joints(mut self, joints: u32) -> Self {
-        self.config.joints = joints;
-        self
-    }
-    /// Quantisation of every joint; with `resolution` 0 the range is given and the level left
-    /// to the data ([`MemoryConfig::set_joint_field`]).
-    pub fn joint_range(mut self, range: FieldRange) -> Self {
-        for j in 0..MAX_JOINTS {
-            self.config.set_joint_field(j, range);
-        }
-        self
-    }
-    /// Quantisation of all fields; a joint's range with `resolution` 0 leaves its level to
-    /// the data ([`MemoryConfig::set_joint_field`]). Set [`MemoryConfigBuilder::joints`]
-    /// first: the slots past the joint count are not the memory's and fix nothing.
-    pub fn fields(mut self, fields: [FieldRange; DATUM_FIELDS]) -> Self {
-        self.config.fields = fields;
-        for (j, f) in fields
-            .into_iter()
-            .enumerate()
-            .take(self.config.joint_count())
-        {
-            self.config.set_joint_field(j, f);
-        }
-        self
-    }
-    /// Seed of the memory's random number generator.
-    pub fn seed(mut self, seed: u64) -> Self {
-        self.config.seed = seed;
-        self
-    }
-    /// Number of folds k.
-    pub fn folds(mut self, folds: u32) -> Self {
-        self.config.folds = folds;
-        self
-    }
-    /// Read gain κ.
-    pub fn read_gain(mut self, kappa: f64) -> Self {
-        self.config.read_gain = kappa;
-        self
-    }
-    /// Stream conditioning step.
-    pub fn min_step(mut self, step: f64) -> Self {
-        self.config.min_step = step;
-        self.config.derive.min_step = false;
-        self.config.fix_levels();
-        self
-    }
-    /// Jump limit (`None`: derived from the data).
-    pub fn max_step(mut self, limit: Option<f64>) -> Self {
-        self.config.max_step = limit;
-        if limit.is_some() {
-            self.config.fix_levels();
-        }
-        self
-    }
-    /// What a jump does.
-    pub fn jump(mut self, policy: JumpPolicy) -> Self {
-        self.config.jump = policy;
-        self
-    }
-    /// The validated configuration. The joint slots past the joint count take the default
-    /// range, whatever was set for them: they are not used, and a memory's configuration
-    /// is then the same however it was built (or read back from the wire).
-    pub fn build(mut self) -> Result<MemoryConfig, ConfigError> {
-        self.config.validate()?;
-        // An arithmetic address is not quantised: nothing to derive, whatever `derive` said.
-        // Counter storage keeps a counter per level, so its size, checked against the
-        // limits here, must not change with the data.
-        if self.config.mode == Mode::Arithmetic || self.config.storage == Storage::Counters {
-            self.config.fix_levels();
-        }
-        let used = self.config.joint_count();
-        self.config.fields[used..MAX_JOINTS].fill(DEFAULT_JOINT_RANGE);
-        Ok(self.config)
-    }
-}
-
-/// A configuration that makes no sense.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    /// The activation radius is negative, NaN or above [`MAX_RADIUS`].
-    #[error("the activation radius must lie in [0, {MAX_RADIUS}], got {0}")]
-    Radius(f64),
-    /// A memory must be able to hold at least one location.
-    #[error("the capacity must be at least 1")]
-    ZeroCapacity,
-    /// The capacity is above [`MAX_CAPACITY`].
-    #[error("the capacity must be at most {MAX_CAPACITY}, got {0}")]
-    CapacityTooLarge(u32),
-    /// `min_active` 0 would never allocate a location.
-    #[error("min_active must be at least 1")]
-    ZeroMinActive,
-    /// `min_active` is above [`MAX_MIN_ACTIVE`].
-    #[error("min_active must be at most {MAX_MIN_ACTIVE}, got {0}")]
-    MinActiveTooLarge(u32),
-    /// A write could never hold `min_active` locations.
-    #[error("min_active ({min_active}) must not exceed the capacity ({capacity})")]
-    MinActiveAboveCapacity {
-        /// The requested minimum.
-        min_active: u32,
-        /// The capacity.
-        capacity: u32,
-    },
-    /// The novelty distance is negative, NaN or above [`MAX_RADIUS`].
-    #[error("the novelty distance must lie in [0, {MAX_RADIUS}], got {0}")]
-    Novelty(f64),
-    /// The number of folds is 0 or above [`MAX_FOLDS`].
-    #[error("folds must lie in 1..={MAX_FOLDS}, got {0}")]
-    Folds(u32),
-    /// κ is negative, NaN or above [`MAX_READ_GAIN`].
-    #[error("the read gain must lie in [0, {MAX_READ_GAIN}], got {0}")]
-    ReadGain(f64),
-    /// The conditioning step is negative, NaN or above [`MAX_RADIUS`].
-    #[error("min_step must lie in [0, {MAX_RADIUS}], got {0}")]
-    MinStep(f64),
-    /// The jump limit is negative, NaN or above [`MAX_RADIUS`].
-    #[error("max_step must lie in [0, {MAX_RADIUS}], got {0}")]
-    MaxStep(f64),
-    /// α outside `[0, 1]` (or NaN).
-    #[error("the learning rate must lie in [0, 1], got {0}")]
-    LearningRate(f64),
-    /// Binary mode reads by majority; a mean of natural-binary bits is not a value.
-    #[error("binary mode reads by per-bit majority; read = \"mean\" applies to sum-code only")]
-    BinaryMeanRead,
-    /// The joint count is 0 or above [`MAX_JOINTS`].
-    #[error("joints must lie in 1..={MAX_JOINTS}, got {0}")]
-    Joints(u32),
-    /// A quantisation range is unusable.
-    #[error("field {field}: {reason}")]
-    Field {
-        /// The field's name (j1..j8, x, y, z, roll, pitch, yaw).
-        field: &'static str,
-        /// What is wrong with it.
-        reason: &'static str,
-    },
-    /// Binary addresses are packed into 128 bits.
-    #[error("a binary address of {0} bits is wider than the supported 128")]
-    BinaryAddressTooWide(u32),
 }
