@@ -362,7 +362,7 @@ impl RpcClient {
                 if !pending.is_connected() || pending.number_of_server_connections() == 0 {
                     // The daemon lets go of a request just after answering it: an answer that
                     // came since the look above is in the queue, and sending the request
-                    // again would have it served twice (a write refused as a repeat).
+                    // again would have it served twice (a write answered as its own repeat).
                     if pending.has_response() {
                         continue;
                     }

@@ -25,11 +25,17 @@ impl Memory {
         if members.is_empty() {
             return;
         }
-        let h = norm(heading);
-        if members.iter().any(|m| self.is_along(heading, h, m.0)) {
-            self.retain_heading(heading, h, members);
-        } else if !members.iter().any(|m| self.arrived_along(heading, h, m.0)) {
-            self.look_past_turn(query, joints, heading, h, members);
+        // The joints are asked once here, not per member: the screen runs on every
+        // predict with a history.
+        let arm = Arm {
+            step: heading,
+            norm: norm(heading),
+            joints: self.heading_joints(),
+        };
+        if members.iter().any(|m| self.is_along(&arm, m.0)) {
+            self.retain_heading(&arm, members);
+        } else if !members.iter().any(|m| self.arrived_along(&arm, m.0)) {
+            self.look_past_turn(query, joints, &arm, members);
         }
     }
 
@@ -48,62 +54,61 @@ impl Memory {
         std::array::from_fn(|j| scale.extent[j] >= STILL_FRACTION * widest)
     }
 
-    /// Keeps of `members` (one per sequence, some of them along `heading`) those whose held
-    /// step ([`held_motion`]) turns at most [`TURN_LIMIT_COS`]'s 120° away from `heading`,
-    /// the arm's own last step (of norm `h`). A member whose take went back from there is on
+    /// Keeps of `members` (one per sequence, some of them along the arm's heading) those
+    /// whose held step ([`held_motion`]) turns at most [`TURN_LIMIT_COS`]'s 120° away from
+    /// that heading, the arm's own last step. A member whose take went back from there is on
     /// the other side of a cusp — the return stroke of an N or a zigzag, lying beside the
     /// stroke the arm is on — and averaging it in turns the arm before the take it follows
     /// turns. A member without a held step stays.
     ///
     /// [`held_motion`]: super::modes::Representation::held_motion
-    fn retain_heading(&self, heading: &[f64; MAX_JOINTS], h: f64, members: &mut Vec<(u32, f64)>) {
+    fn retain_heading(&self, arm: &Arm<'_>, members: &mut Vec<(u32, f64)>) {
         if members.len() > 1 {
-            members.retain(|m| self.is_along(heading, h, m.0));
+            members.retain(|m| self.is_along(arm, m.0));
         }
     }
 
     /// Whether location `i`'s held step ([`held_motion`]) turns at most [`TURN_LIMIT_COS`]'s
-    /// 120° away from `heading` (of norm `h`); a location without a held step is.
+    /// 120° away from the arm's heading; a location without a held step is.
     ///
     /// [`held_motion`]: super::modes::Representation::held_motion
-    fn is_along(&self, heading: &[f64; MAX_JOINTS], h: f64, i: u32) -> bool {
-        self.step_along(heading, h, i as usize).unwrap_or(true)
+    fn is_along(&self, arm: &Arm<'_>, i: u32) -> bool {
+        self.step_along(arm, i as usize).unwrap_or(true)
     }
 
-    /// Whether location `i`'s take came to it along `heading` (of norm `h`): whether the
-    /// location written before it, of the same take and an earlier sample, held a step
-    /// within [`TURN_LIMIT_COS`]'s 120° of the heading. A member that did is at the takes'
+    /// Whether location `i`'s take came to it along the arm's heading: whether the location
+    /// written before it, of the same take and no later sample (a sum-code location
+    /// rewritten by its take's later states carries the latest index), held a step within [`TURN_LIMIT_COS`]'s 120° of the heading. A member that did is at the takes'
     /// turn (an N's apex); one that did not is on a stroke that was going the other way
     /// already (another take's return stroke beside the arm). Why it matters: at an apex
     /// where one take goes on a little farther than the others, looking past the turn
     /// followed that take up and along its own, farther, diagonal (N ×0.2, 10 Hz,
     /// arithmetic: a held-out take at 3.7 % against the replay's 2.0 %).
-    fn arrived_along(&self, heading: &[f64; MAX_JOINTS], h: f64, i: u32) -> bool {
+    fn arrived_along(&self, arm: &Arm<'_>, i: u32) -> bool {
         let i = i as usize;
         let store = &self.store;
         i > 0
             && store.seq[i - 1] == store.seq[i]
             && store.index[i - 1] <= store.index[i]
-            && self.step_along(heading, h, i - 1) == Some(true)
+            && self.step_along(arm, i - 1) == Some(true)
     }
 
     /// Whether location `i`'s held step ([`held_motion`]) over the [`heading_joints`] turns
-    /// at most [`TURN_LIMIT_COS`]'s 120° away from `heading` (of norm `h`, over the same
+    /// at most [`TURN_LIMIT_COS`]'s 120° away from the arm's heading (over the same
     /// joints); `None` for a location without a held step.
     ///
     /// [`held_motion`]: super::modes::Representation::held_motion
     /// [`heading_joints`]: Self::heading_joints
-    fn step_along(&self, heading: &[f64; MAX_JOINTS], h: f64, i: usize) -> Option<bool> {
+    fn step_along(&self, arm: &Arm<'_>, i: usize) -> Option<bool> {
         let d = dispatch!(&self.mode, r => r.held_motion(self.ctx(), i))?;
-        let moving = self.heading_joints();
-        let d: [f64; MAX_JOINTS] = std::array::from_fn(|j| if moving[j] { d[j] } else { 0.0 });
-        let dot: f64 = d.iter().zip(heading).map(|(a, b)| a * b).sum();
-        Some(dot >= TURN_LIMIT_COS * norm(&d) * h)
+        let d: [f64; MAX_JOINTS] = std::array::from_fn(|j| if arm.joints[j] { d[j] } else { 0.0 });
+        let dot: f64 = d.iter().zip(arm.step).map(|(a, b)| a * b).sum();
+        Some(dot >= TURN_LIMIT_COS * norm(&d) * arm.norm)
     }
 
-    /// Where every member turns back from `heading` (of norm `h`), replaces them with the locations
-    /// within [`PAST_TURN_REACH`] of the read's own reach that go on along it and lie ahead
-    /// of the arm (not behind it along `heading`), one per sequence — if there are any.
+    /// Where every member turns back from the arm's heading, replaces them with the
+    /// locations within [`PAST_TURN_REACH`] of the read's own reach that go on along it and lie ahead
+    /// of the arm (not behind it along the heading), one per sequence — if there are any.
     ///
     /// Why: every member turning back is either a turn all the takes make here (the apex of
     /// an N or a zigzag: nothing lies ahead that goes on, and the arm turns with them) or the
@@ -117,8 +122,7 @@ impl Memory {
         &self,
         query: &Query,
         joints: &[f64; MAX_JOINTS],
-        heading: &[f64; MAX_JOINTS],
-        h: f64,
+        arm: &Arm<'_>,
         members: &mut Vec<(u32, f64)>,
     ) {
         let Some(reach) = self.reach_along_joints() else {
@@ -133,9 +137,9 @@ impl Memory {
                 return false;
             };
             let ahead: f64 = (0..MAX_JOINTS)
-                .map(|j| (a[j] - joints[j]) * heading[j])
+                .map(|j| (a[j] - joints[j]) * arm.step[j])
                 .sum();
-            ahead >= 0.0 && self.is_along(heading, h, m.0)
+            ahead >= 0.0 && self.is_along(arm, m.0)
         });
         if wide.is_empty() {
             return;
@@ -162,6 +166,14 @@ const TURN_LIMIT_COS: f64 = -0.5;
 /// (its cells above the replay are the zigzag's, where the read goes wrong at the first
 /// prediction, which has no heading).
 const PAST_TURN_REACH: f64 = 1.5;
+
+/// The arm's heading as the screen reads it: its last step (over `joints`), the step's
+/// norm, and the joints it is measured over ([`Memory::heading_joints`]).
+struct Arm<'a> {
+    step: &'a [f64; MAX_JOINTS],
+    norm: f64,
+    joints: [bool; MAX_JOINTS],
+}
 
 /// A joint whose range over the memory's first take is below this fraction of the widest
 /// joint's is held still by the demonstrations ([`Memory::heading_joints`]). On the issue-22
